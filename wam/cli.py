@@ -1,0 +1,55 @@
+"""`wam` command line: one entry point; each subcommand lives beside the code it drives.
+
+Subcommands are imported only when invoked, so `wam --help` stays fast and `wam report`
+never imports torch, Ray or the training code.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+# name -> "module:attribute" of a click command or group
+SUBCOMMANDS = {
+    "demos": "wam.sim.commands:demos",
+    "train": "wam.train:train_command",
+    "eval": "wam.sim.commands:eval_command",
+    "sweep": "wam.sweep.commands:sweep",
+    "report": "wam.report.commands:report",
+    "latency": "wam.latency:latency_command",
+}
+
+HELP = {
+    "demos": "Scripted-expert demonstrations into an episode store.",
+    "train": "One training trial from a config file plus dotted overrides.",
+    "eval": "Closed-loop success rate of a checkpoint on a task.",
+    "sweep": "Plan, run and inspect a YAML sweep (Ray + MLflow).",
+    "report": "Tables and figures for a sweep, from MLflow.",
+    "latency": "Batch-1 inference-latency benchmark over policies.",
+}
+
+
+class LazyGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(SUBCOMMANDS)
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name not in SUBCOMMANDS:
+            return None
+        module_name, attr = SUBCOMMANDS[name].split(":")
+        return getattr(importlib.import_module(module_name), attr)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, HELP[name]) for name in SUBCOMMANDS])
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="agile-wam-lab")
+def main() -> None:
+    """Agile-WAM lab: demos -> train -> eval -> sweeps on Ray -> MLflow -> reports."""
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""The one small interface every policy family implements.
+
+Observation dict (physical units, channels first):
+    image    (B, 3, S, S) float in [0, 1]          S = obs.image_size
+    tactile  (B, 3, 10, 14) newtons                 channels: normal, shear x, shear y
+    proprio  (B, P)                                  P = obs.proprio_dim
+With horizon.obs = T > 1 each observation key gains a time axis after the batch: (B, T, ...).
+
+A training batch adds
+    action          (B, H, A)     H = horizon.action, A = action.dim, physical units
+    action_is_pad   (B, H) bool   steps past the episode end (repeated last action)
+    future_image    (B, 3, S, S)  the frame at t + horizon.vis
+    future_tactile  (B, 3, 10, 14) the force field at t + horizon.tac
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+from torch import nn
+
+from wam.config import Config
+
+OBS_KEYS = ("image", "tactile", "proprio")
+TACTILE_SHAPE = (3, 10, 14)
+
+
+class Policy(nn.Module, ABC):
+    """A policy: a torch Module whose state (normalisation included) is its checkpoint."""
+
+    #: Names of the loss terms `compute_loss` returns, in logging order.
+    loss_names: tuple[str, ...] = ()
+
+    def __init__(self, config: Config):
+        super().__init__()
+        self.config = config
+
+    @abstractmethod
+    def compute_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(total, terms): terms maps every name in `loss_names` to its unweighted value
+        (a zero tensor where the term's weight is 0); total is the λ-weighted sum."""
+
+    @abstractmethod
+    def predict_action_chunk(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """(B, H, A) actions in physical units for the observations in `obs`."""
+
+    @abstractmethod
+    def set_normalizer(self, stats: dict[str, dict[str, torch.Tensor]]) -> None:
+        """Install dataset statistics (see wam.data.stats) into the policy's state."""
+
+    def on_train_step_end(self) -> None:
+        """Hook after each optimiser step (e.g. to update an EMA target encoder)."""

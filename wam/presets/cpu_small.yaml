@@ -1,0 +1,26 @@
+# Laptop-scale preset for 2 CPU cores: small images, a narrower velocity net, a short
+# training budget. Reports state that they were produced with this preset.
+meta:
+  preset: cpu_small
+obs:
+  image_size: 64
+model:
+  velocity_width: 256
+  velocity_hidden: 1024
+  action_latent_dim: 64
+  vis_latent_dim: 32
+  tac_latent_dim: 16
+data:
+  demos: 20
+train:
+  steps: 300
+  batch_size: 16
+  lr: 3.0e-4
+  warmup_steps: 20
+  log_every: 10
+  checkpoint_every: 100
+  ema_decay: 0.99
+  threads: 1
+eval:
+  every: 100
+  episodes: 10
