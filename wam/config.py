@@ -104,18 +104,30 @@ class ModelConfig(_Section):
     target_ema_decay: float = Field(0.995, ge=0, lt=1)
     unsupervised_future: Literal["zeros", "future"] = "zeros"  # predict.* on, λ = 0
     pairing: Literal["linear", "minibatch_ot"] = "linear"
+    detach_action_target: bool = True  # FM target z_a = sg(E_a(a)); only L_AE trains E_a
+    action_ae_hidden: int = Field(256, gt=0)  # width of the action autoencoder
+    parallel_encoders: bool = False  # run visual and tactile encoders in two threads
 
 
 class DataConfig(_Section):
     path: str | None = None  # episode store (zarr); None: the task's demo cache
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty
     val_fraction: float = Field(0.0, ge=0, lt=1)
+    synthetic_episodes: int = Field(32, ge=1)  # task "synthetic": episodes generated
+    synthetic_steps: int = Field(40, ge=2)  # task "synthetic": steps per episode
 
 
 class TaskConfig(_Section):
     name: str = "peg_insertion"
     control_hz: float = Field(10.0, gt=0)
     max_steps: int = Field(150, ge=1)  # time limit of one episode, control steps
+    physics_hz: float = Field(240.0, gt=0)  # physics step rate; substeps = physics_hz / control_hz
+    solver_iterations: int = Field(150, ge=1)  # >= 150 keeps a rim solid under a pushing peg
+    max_delta_m: float = Field(0.01, gt=0)  # per-step clip of the EE position delta, m
+    max_delta_rad: float = Field(0.1, gt=0)  # per-step clip of the EE rotation delta norm, rad
+    clearance_mm: float | None = Field(None, gt=0)  # hole minus plug width; None: the task's range
+    offset_mm: tuple[float, float] = (2.0, 4.0)  # the expert's coarse hole estimate is off by this much
+    tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
 
 
 class TrainConfig(_Section):

@@ -1,0 +1,92 @@
+"""CPU (or GPU) batch-1 FP32 latency: Agile-WAM vs VITA vs VITA-VT vs their encoders, side by side.
+
+    .venv/bin/python benchmarks/latency.py            # 96 and 256 px, 50 runs, 10 warm-up per case
+    .venv/bin/python benchmarks/latency.py --quick    # smoke: 96 px, 5 runs
+
+Cases per image size: the three policies as configured (sequential encoders, tactile
+ResNet-18); Agile-WAM and VITA-VT with model.parallel_encoders=true and with
+model.tactile_encoder=small_cnn; the encoder floors (visual; visual + tactile in each
+variant); the flow unroll alone. Prints the table and the ratios Agile-WAM / VITA and
+Agile-WAM / its encoders (targets: <= 1.05 and <= 1.25), saves JSON to benchmarks/results/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import torch
+
+from wam.config import load_tree
+from wam.latency import Case, format_table, measure_cases, resolve_device
+
+RESULTS = Path(__file__).parent / "results"
+VARIANTS = {  # label suffix -> overrides for the tactile policies
+    "": (),
+    "+parallel": ("model.parallel_encoders=true",),
+    "+small_cnn": ("model.tactile_encoder=small_cnn",),
+}
+
+
+def cases_for(size: int) -> list[Case]:
+    cases = [Case(f"vita@{size}", "vita", size), Case(f"encoders:visual@{size}", "vita", size, "visual")]
+    for suffix, overrides in VARIANTS.items():
+        cases += [
+            Case(f"agile_wam{suffix}@{size}", "agile_wam", size, "policy", overrides),
+            Case(f"vita_vt{suffix}@{size}", "vita_vt", size, "policy", overrides),
+            Case(f"encoders:visual+tactile{suffix}@{size}", "agile_wam", size, "visual+tactile", overrides),
+        ]
+    cases.append(Case(f"flow:agile_wam@{size}", "agile_wam", size, "flow"))
+    return cases
+
+
+def ratios(by_label: dict[str, float], size: int) -> dict[str, float]:
+    """Agile-WAM / VITA and Agile-WAM / its encoders, per variant, from medians."""
+    out = {}
+    for suffix in VARIANTS:
+        agile = by_label[f"agile_wam{suffix}@{size}"]
+        out[f"agile_wam{suffix}/vita@{size}"] = agile / by_label[f"vita@{size}"]
+        out[f"agile_wam{suffix}/encoders{suffix}@{size}"] = agile / by_label[f"encoders:visual+tactile{suffix}@{size}"]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="smoke run: 96 px only, 5 runs, 3 warm-up")
+    parser.add_argument("--config", default="paper", help="preset or YAML (default: paper)")
+    parser.add_argument("--sizes", type=int, nargs="+", default=None)
+    parser.add_argument("--n-runs", type=int, default=None)
+    parser.add_argument("--warmup", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    sizes = args.sizes or ([96] if args.quick else [96, 256])
+    n_runs = args.n_runs or (5 if args.quick else 50)
+    warmup = args.warmup if args.warmup is not None else (3 if args.quick else 10)
+    device = resolve_device(args.device)
+    tree, _ = load_tree(args.config)
+    cases = [case for size in sizes for case in cases_for(size)]
+    results = measure_cases(cases, tree, n_runs, warmup, device)
+    print(format_table(results))
+    medians = {r.label: r.latency_ms_median for r in results}
+    ratio = {k: v for size in sizes for k, v in ratios(medians, size).items()}
+    for key, value in ratio.items():
+        print(f"{key:44s} {value:6.3f}")
+    report = {
+        "config": args.config, "quick": args.quick, "device": str(device), "threads": torch.get_num_threads(),
+        "torch": torch.__version__, "machine": platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "results": [r.as_dict() for r in results], "ratios": ratio,
+    }
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"latency{'_quick' if args.quick else ''}_{device.type}.json"
+    path.write_text(json.dumps(report, indent=2))
+    print(f"saved {path}")
+
+
+if __name__ == "__main__":
+    main()

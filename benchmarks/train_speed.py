@@ -1,0 +1,97 @@
+"""Training steps per second on CPU (cpu_small preset, synthetic data), 1 vs 2 threads.
+
+    .venv/bin/python benchmarks/train_speed.py            # the measurement (batch 16, 64 px)
+    .venv/bin/python benchmarks/train_speed.py --quick    # a smoke run (tiny, seconds)
+
+Each thread count runs in its own process (so torch's thread pool and the peak RSS are
+its own): build the synthetic store and the policy, run --warmup steps, then time
+--steps optimiser steps (data loading included, num_workers 0). Prints a table and writes
+benchmarks/results/train_speed.json (or train_speed_quick.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def measure_one(args: argparse.Namespace) -> dict[str, Any]:
+    """In this process: steps/s and peak RSS for args.threads threads."""
+    import torch
+
+    from wam.config import load_config
+    from wam.data.loader import make_loader
+    from wam.data.sampler import EpisodeWindows
+    from wam.train import build_trainer, open_training_store, to_device, train_step
+
+    torch.set_num_threads(args.threads)
+    overrides = ["task.name=synthetic", f"obs.image_size={args.image_size}", f"train.batch_size={args.batch}",
+                 f"train.threads={args.threads}", "train.device=cpu", f"train.steps={args.warmup + args.steps}"]
+    config = load_config("cpu_small", overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        store = open_training_store(config, Path(tmp))
+        episodes = list(range(store.n_episodes))
+        trainer = build_trainer(config, store, episodes, Path(tmp))
+        loader = iter(make_loader(EpisodeWindows(store, config, episodes), args.batch, 0, 0, config.train.steps))
+        for _ in range(args.warmup):
+            train_step(trainer, to_device(next(loader), trainer.device))
+        start = time.perf_counter()
+        for _ in range(args.steps):
+            train_step(trainer, to_device(next(loader), trainer.device))
+        seconds = time.perf_counter() - start
+    return {"threads": args.threads, "steps": args.steps, "seconds": round(seconds, 3),
+            "steps_per_s": round(args.steps / seconds, 3), "samples_per_s": round(args.steps * args.batch / seconds, 2),
+            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+
+
+def run_child(args: argparse.Namespace, threads: int) -> dict[str, Any]:
+    cmd = [sys.executable, __file__, "--child", "--threads", str(threads), "--steps", str(args.steps),
+           "--warmup", str(args.warmup), "--batch", str(args.batch), "--image-size", str(args.image_size)]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="tiny smoke run (32 px, batch 4, 2 steps)")
+    parser.add_argument("--steps", type=int, default=20)
+    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--image-size", type=int, default=64)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        args.threads = args.threads[0]
+        print(json.dumps(measure_one(args)))
+        return
+    if args.quick:
+        args.steps, args.warmup, args.batch, args.image_size, args.threads = 2, 1, 4, 32, [1]
+    rows = [run_child(args, n) for n in args.threads]
+    print(f"{'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
+    for r in rows:
+        print(f"{r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} {r['peak_rss_mb']:>12.0f}")
+    import torch
+
+    record = {"benchmark": "train_speed", "preset": "cpu_small", "task": "synthetic", "batch": args.batch,
+              "image_size": args.image_size, "quick": args.quick, "torch": torch.__version__,
+              "machine": platform.processor() or platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+              "results": rows}
+    RESULTS.mkdir(exist_ok=True)
+    out = RESULTS / ("train_speed_quick.json" if args.quick else "train_speed.json")
+    out.write_text(json.dumps(record, indent=2))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""Episode store: round trip, interrupted appends, validation errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wam.config import load_config
+from wam.data.store import EpisodeStore, StoreError, data_layout
+
+ATTRS = {"task": "peg_insertion", "image_size": 8, "control_hz": 10.0, "proprio_dim": 10, "action_dim": 7}
+
+
+def make_episode(length: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    out = {}
+    for key, (shape, dtype) in data_layout(ATTRS).items():
+        if dtype == np.uint8:
+            out[key] = rng.integers(0, 256, size=(length, *shape), dtype=np.uint8)
+        else:
+            out[key] = rng.normal(size=(length, *shape)).astype(dtype)
+    return out
+
+
+@pytest.fixture
+def config():
+    return load_config(overrides=["obs.image_size=8"])
+
+
+def test_round_trip(tmp_path):
+    rng = np.random.default_rng(0)
+    episodes = [make_episode(n, rng) for n in (5, 3, 7)]
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    for seed, ep in enumerate(episodes):
+        store.append_episode(ep, seed=10 + seed)
+    reopened = EpisodeStore.open(tmp_path / "s.zarr", mode="r")
+    assert reopened.n_episodes == 3 and reopened.n_steps == 15
+    assert reopened.seeds.tolist() == [10, 11, 12]
+    assert reopened.episode_ends.tolist() == [5, 8, 15]
+    assert reopened.attrs["format"] == "wam-episodes/1" and reopened.attrs["task"] == "peg_insertion"
+    for i, ep in enumerate(episodes):
+        got = reopened.episode(i)
+        for key in ep:
+            np.testing.assert_array_equal(got[key], ep[key])
+            assert got[key].dtype == ep[key].dtype
+    np.testing.assert_array_equal(reopened.load(("action",))["action"][5:8], episodes[1]["action"])
+
+
+def test_interrupted_append_leaves_readable_store(tmp_path):
+    rng = np.random.default_rng(1)
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(4, rng), seed=1)
+    # simulate a crash after the data arrays (and the seed) were written, before episode_ends
+    group = store._group
+    for key in data_layout(ATTRS):
+        group[f"data/{key}"].resize((9, *group[f"data/{key}"].shape[1:]))
+    group["meta/episode_seeds"].resize((2,))
+    group["meta/episode_seeds"][1] = 2
+    reopened = EpisodeStore.open(tmp_path / "s.zarr")
+    assert reopened.n_episodes == 1 and reopened.n_steps == 4 and reopened.seeds.tolist() == [1]
+    assert len(reopened.load()["image"]) == 4
+    last = make_episode(3, rng)
+    reopened.append_episode(last, seed=3)
+    again = EpisodeStore.open(tmp_path / "s.zarr")
+    assert again.episode_ends.tolist() == [4, 7] and again.seeds.tolist() == [1, 3]
+    np.testing.assert_array_equal(again.episode(1)["proprio"], last["proprio"])
+    assert group["data/image"].shape[0] == 7  # trailing rows were overwritten, not kept
+
+
+def test_append_rejects_bad_episodes(tmp_path):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    ep = make_episode(3, np.random.default_rng(0))
+    with pytest.raises(StoreError, match="missing \\['action'\\]"):
+        store.append_episode({k: v for k, v in ep.items() if k != "action"}, seed=0)
+    with pytest.raises(StoreError, match="'proprio' steps have shape"):
+        store.append_episode({**ep, "proprio": ep["proprio"][:, :4]}, seed=0)
+    with pytest.raises(StoreError, match="one non-zero length"):
+        store.append_episode({**ep, "action": ep["action"][:2]}, seed=0)
+    assert EpisodeStore.open(tmp_path / "s.zarr").n_episodes == 0
+
+
+def test_create_and_open_errors_name_the_path(tmp_path):
+    with pytest.raises(StoreError, match="attrs lack"):
+        EpisodeStore.create(tmp_path / "a.zarr", {"task": "x"})
+    EpisodeStore.create(tmp_path / "b.zarr", ATTRS)
+    with pytest.raises(StoreError, match="already exists"):
+        EpisodeStore.create(tmp_path / "b.zarr", ATTRS)
+    with pytest.raises(StoreError, match="no episode store"):
+        EpisodeStore.open(tmp_path / "missing.zarr")
+
+
+def test_validate_for_accepts_matching_config(tmp_path, config):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)
+    store.validate_for(config)
+
+
+@pytest.mark.parametrize("override, message", [
+    ("task.name=usb_insertion", "attrs.task is 'peg_insertion', config expects 'usb_insertion'"),
+    ("obs.image_size=16", "attrs.image_size is 8, config expects 16"),
+    ("obs.proprio_dim=9", "attrs.proprio_dim is 10, config expects 9"),
+    ("action.dim=6", "attrs.action_dim is 7, config expects 6"),
+])
+def test_validate_for_names_path_and_mismatch(tmp_path, override, message):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)
+    cfg = load_config(overrides=["obs.image_size=8", override])
+    with pytest.raises(StoreError) as info:
+        store.validate_for(cfg)
+    assert str(tmp_path / "s.zarr") in str(info.value) and message in str(info.value)
+
+
+def test_validate_for_missing_key_and_empty_store(tmp_path, config):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    with pytest.raises(StoreError, match="holds no episodes"):
+        store.validate_for(config)
+    store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)
+    del store._group["data/tactile_right"]
+    with pytest.raises(StoreError, match="missing array 'data/tactile_right'"):
+        EpisodeStore.open(tmp_path / "s.zarr").validate_for(config)

@@ -1,0 +1,65 @@
+"""Normalizer: min-max to [-1, 1], per-channel tactile standardisation, buffers, clear errors."""
+
+import pytest
+import torch
+
+from wam.nn.normalizer import Normalizer
+
+
+def _stats(action, proprio, tactile):
+    return {
+        "action": {"min": action.amin(dim=(0, 1)), "max": action.amax(dim=(0, 1))},
+        "proprio": {"min": proprio.amin(0), "max": proprio.amax(0)},
+        "tactile": {"mean": tactile.mean(dim=(0, 2, 3)), "std": tactile.std(dim=(0, 2, 3))},
+    }
+
+
+@pytest.fixture
+def data():
+    g = torch.Generator().manual_seed(0)
+    action = torch.randn(20, 16, 7, generator=g) * 0.01 + 0.3
+    action[..., 6] = 0.04  # a constant gripper channel
+    proprio = torch.randn(20, 10, generator=g) * 3.0
+    tactile = torch.randn(20, 3, 10, 14, generator=g) * torch.tensor([5.0, 0.5, 0.2]).view(1, 3, 1, 1) + 2.0
+    return action, proprio, tactile
+
+
+def test_minmax_maps_data_to_unit_interval_and_round_trips(data):
+    action, proprio, tactile = data
+    norm = Normalizer(7, 10)
+    norm.load_stats(_stats(action, proprio, tactile))
+    a = norm.normalize_action(action)
+    assert a[..., :6].amin() == pytest.approx(-1.0, abs=1e-5) and a[..., :6].amax() == pytest.approx(1.0, abs=1e-5)
+    assert torch.allclose(a[..., 6], torch.zeros(()), atol=1e-6)  # constant dim: centred, not blown up
+    assert torch.allclose(norm.unnormalize_action(a), action, atol=1e-6)
+    q = norm.normalize_proprio(proprio)
+    assert q.amin() >= -1 - 1e-5 and q.amax() <= 1 + 1e-5
+
+
+def test_tactile_is_standardised_per_channel(data):
+    action, proprio, tactile = data
+    norm = Normalizer(7, 10)
+    norm.load_stats(_stats(action, proprio, tactile))
+    t = norm.normalize_tactile(tactile)
+    assert torch.allclose(t.mean(dim=(0, 2, 3)), torch.zeros(3), atol=1e-4)
+    assert torch.allclose(t.std(dim=(0, 2, 3)), torch.ones(3), atol=1e-4)
+
+
+def test_stats_are_buffers_in_the_state_dict(data):
+    norm = Normalizer(7, 10)
+    assert not bool(norm.fitted)
+    norm.load_stats(_stats(*data))
+    other = Normalizer(7, 10)
+    other.load_state_dict(norm.state_dict())
+    assert bool(other.fitted)
+    assert torch.equal(other.action_scale, norm.action_scale)
+
+
+def test_bad_stats_name_the_key(data):
+    stats = _stats(*data)
+    norm = Normalizer(7, 10)
+    with pytest.raises(ValueError, match="'tactile'"):
+        norm.load_stats({k: v for k, v in stats.items() if k != "tactile"})
+    stats["proprio"]["min"] = torch.zeros(9)
+    with pytest.raises(ValueError, match=r"proprio\.min.*expected \(10,\)"):
+        norm.load_stats(stats)

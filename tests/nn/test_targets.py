@@ -1,0 +1,33 @@
+"""Future targets: no gradients, normalised, EMA moves towards the online encoder."""
+
+import torch
+
+from wam.nn.encoders import SmallTactileCNN
+from wam.nn.targets import FutureTargetEncoder
+
+
+def test_targets_carry_no_gradient_and_are_layer_normalised():
+    online = SmallTactileCNN()
+    for mode in ("ema", "stop_grad"):
+        target = FutureTargetEncoder(online, 16, mode, decay=0.9)
+        z = target(torch.randn(4, 3, 10, 14), online)
+        assert z.shape == (4, 16) and not z.requires_grad
+        assert torch.allclose(z.mean(-1), torch.zeros(4), atol=1e-5)
+        assert all(not p.requires_grad for p in target.parameters())
+
+
+def test_ema_update_moves_towards_online_and_stop_grad_tracks_it():
+    online = SmallTactileCNN()
+    ema = FutureTargetEncoder(online, 16, "ema", decay=0.5)
+    with torch.no_grad():
+        for p in online.parameters():
+            p.add_(1.0)
+    before = ema.ema.net[0].weight.clone()
+    ema.update(online)
+    assert torch.allclose(ema.ema.net[0].weight, 0.5 * before + 0.5 * online.net[0].weight)
+    ema.train()
+    assert not ema.ema.training  # the EMA copy stays in eval mode
+    x = torch.randn(2, 3, 10, 14)
+    stop = FutureTargetEncoder(online, 16, "stop_grad", decay=0.5)
+    stop.projection.weight.copy_(ema.projection.weight)
+    assert not torch.allclose(stop(x, online), ema(x, online))  # ema lags, stop_grad is current

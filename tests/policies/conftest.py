@@ -1,0 +1,63 @@
+"""Tiny configs and batches for fast policy tests (32 px images, narrow nets)."""
+
+from __future__ import annotations
+
+import torch
+
+from wam.config import Config, load_config
+
+TINY = (
+    "obs.image_size=32",
+    "model.velocity_width=64",
+    "model.velocity_hidden=128",
+    "model.velocity_blocks=2",
+    "model.action_latent_dim=16",
+    "model.vis_latent_dim=8",
+    "model.tac_latent_dim=8",
+    "model.action_ae_hidden=32",
+    "model.tactile_encoder=small_cnn",
+)
+
+
+def tiny_config(name: str = "agile_wam", *overrides: str) -> Config:
+    return load_config("cpu_small", (f"policy.name={name}", *TINY, *overrides))
+
+
+def make_batch(config: Config, batch: int = 4, seed: int = 0) -> dict[str, torch.Tensor]:
+    """A random training batch in physical units with every key of wam.policies.base."""
+    g = torch.Generator().manual_seed(seed)
+    S, H, A, P = config.obs.image_size, config.horizon.action, config.action.dim, config.obs.proprio_dim
+    is_pad = torch.zeros(batch, H, dtype=torch.bool)
+    is_pad[0, -3:] = True
+    return {
+        "image": torch.rand(batch, 3, S, S, generator=g),
+        "tactile": torch.randn(batch, 3, 10, 14, generator=g) * 2.0,
+        "proprio": torch.randn(batch, P, generator=g),
+        "action": torch.randn(batch, H, A, generator=g) * 0.02,
+        "action_is_pad": is_pad,
+        "future_image": torch.rand(batch, 3, S, S, generator=g),
+        "future_tactile": torch.randn(batch, 3, 10, 14, generator=g) * 2.0,
+    }
+
+
+def stats_for(batch: dict[str, torch.Tensor]) -> dict[str, dict[str, torch.Tensor]]:
+    """Normalizer stats (wam.nn.normalizer format) computed from a batch."""
+    return {
+        "action": {"min": batch["action"].amin(dim=(0, 1)), "max": batch["action"].amax(dim=(0, 1))},
+        "proprio": {"min": batch["proprio"].amin(0), "max": batch["proprio"].amax(0)},
+        "tactile": {"mean": batch["tactile"].mean(dim=(0, 2, 3)), "std": batch["tactile"].std(dim=(0, 2, 3))},
+    }
+
+
+class CallCounter:
+    """Counts forward calls of a module (a forward hook); `.remove()` detaches it."""
+
+    def __init__(self, module: torch.nn.Module):
+        self.calls = 0
+        self._handle = module.register_forward_hook(self._hook)
+
+    def _hook(self, module, args, output):
+        self.calls += 1
+
+    def remove(self) -> None:
+        self._handle.remove()

@@ -1,0 +1,92 @@
+"""Config: defaults, presets, overrides, and errors that name the key and the file."""
+
+import pytest
+
+from wam.config import POLICY_PRESETS, Config, ConfigError, build_config, load_config, load_tree
+
+
+def test_defaults_are_the_paper_setting():
+    config = load_config()
+    assert (config.horizon.action, config.horizon.execute) == (16, 8)
+    assert (config.horizon.vis, config.horizon.tac) == (8, 1)
+    assert config.obs.image_size == 256
+    assert config.model.flow_steps == 6
+    assert load_config("paper") == config.model_copy(update={"meta": config.meta})
+
+
+def test_cpu_preset_and_dotted_overrides(tmp_path):
+    config = load_config("cpu_small", ["loss.vis=0.25", "horizon.tac=2", "obs.tactile=false"])
+    assert config.meta.preset == "cpu_small"
+    assert config.obs.image_size == 64
+    assert config.loss.vis == 0.25 and config.horizon.tac == 2 and config.obs.tactile is False
+
+
+def test_yaml_file_then_overrides_win(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("loss:\n  vis: 2.0\ntrain:\n  steps: 7\n")
+    config = load_config(path, ["train.steps=9"])
+    assert config.loss.vis == 2.0 and config.train.steps == 9
+
+
+@pytest.mark.parametrize(
+    "overrides, key",
+    [
+        (["loss.vsi=1"], "loss.vsi"),
+        (["horizon.vis=-1"], "horizon.vis"),
+        (["horizon.execute=17"], "horizon.execute"),
+        (["train.steps=abc"], "train.steps"),
+        (["policy.name=vitaa"], "policy.name"),
+        (["obs.image_size=0"], "obs.image_size"),
+    ],
+)
+def test_bad_values_name_the_key_and_the_file(overrides, key):
+    with pytest.raises(ConfigError) as info:
+        load_config("cpu_small", overrides)
+    message = str(info.value)
+    assert key in message
+    assert "cpu_small.yaml" in message
+
+
+def test_typo_in_a_yaml_file_names_file_and_key(tmp_path):
+    path = tmp_path / "typo.yaml"
+    path.write_text("horizon:\n  actoin: 16\n")
+    with pytest.raises(ConfigError, match=r"typo\.yaml.*horizon\.actoin"):
+        load_config(path)
+
+
+def test_invalid_yaml_reports_the_line(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("loss:\n  vis: [1, 2\n")
+    with pytest.raises(ConfigError, match=r"broken\.yaml.*line \d+"):
+        load_config(path)
+
+
+def test_unknown_preset_lists_the_known_ones():
+    with pytest.raises(ConfigError, match="cpu_small"):
+        load_config("no_such_preset")
+
+
+@pytest.mark.parametrize("name", sorted(POLICY_PRESETS))
+def test_policy_presets_are_applied(name):
+    config = load_config(None, [f"policy.name={name}"])
+    for key, value in POLICY_PRESETS[name].items():
+        assert config.flat()[key] == value
+
+
+def test_contradicting_a_policy_preset_is_an_error():
+    with pytest.raises(ConfigError, match="obs.tactile"):
+        load_config(None, ["policy.name=vita", "obs.tactile=true"])
+
+
+def test_presets_follow_the_final_policy_name():
+    tree, source = load_tree("cpu_small", ["policy.name=vita"])
+    tree["policy"]["name"] = "agile_wam"
+    config = build_config(tree, source)
+    assert config.obs.tactile is True and config.predict.vis is True
+
+
+def test_flat_round_trip():
+    config = Config()
+    flat = config.flat()
+    assert flat["loss.fm"] == 1.0 and flat["horizon.action"] == 16
+    assert all("." in key for key in flat)

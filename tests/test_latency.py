@@ -1,0 +1,48 @@
+"""Latency benchmark: every case is timed, floors are cheaper than the policy, the CLI logs
+the latency schema to MLflow and turns bad input into exit code 2."""
+
+import mlflow
+import pytest
+import torch
+from click.testing import CliRunner
+
+from wam.config import load_tree
+from wam.latency import Case, default_cases, latency_command, measure_cases
+
+TINY = (
+    "model.velocity_width=64", "model.velocity_hidden=128", "model.velocity_blocks=2",
+    "model.action_latent_dim=16", "model.vis_latent_dim=8", "model.tac_latent_dim=8",
+    "model.action_ae_hidden=32", "model.tactile_encoder=small_cnn",
+)
+
+
+def test_measure_cases_times_every_case_and_floors():
+    torch.set_num_threads(1)
+    tree, _ = load_tree("cpu_small", TINY)
+    cases = default_cases(("agile_wam", "vita"), (32,), floors=True) + [Case("flow@32", "agile_wam", 32, "flow")]
+    results = measure_cases(cases, tree, n_runs=3, warmup=1, device=torch.device("cpu"))
+    assert [r.label for r in results] == [c.label for c in cases]
+    assert all(r.latency_ms_median > 0 and r.latency_ms_std >= 0 and r.n_runs == 3 for r in results)
+
+
+def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    args = ["--config", "cpu_small", "--policies", "vita", "--image-size", "32", "--n-runs", "2",
+            "--warmup", "1", "--no-floors", "--experiment", "lat"]
+    for item in TINY:
+        args += ["--set", item]
+    result = CliRunner().invoke(latency_command, args)
+    assert result.exit_code == 0, result.output
+    runs = mlflow.search_runs(experiment_names=["lat"])
+    assert len(runs) == 1
+    row = runs.iloc[0]
+    assert row["tags.wam.role"] == "latency" and row["tags.wam.policy"] == "vita" and row["tags.wam.device"] == "cpu"
+    assert row["params.image_size"] == "32" and row["params.precision"] == "fp32" and row["params.batch_size"] == "1"
+    assert row["metrics.latency_ms_median"] > 0
+
+
+@pytest.mark.parametrize("args", [["--policies", "nope"], ["--set", "model.bogus=1"], ["--n-runs", "0"]])
+def test_cli_bad_input_exits_2_without_traceback(args):
+    result = CliRunner().invoke(latency_command, ["--config", "cpu_small", "--image-size", "32", *args])
+    assert result.exit_code == 2
+    assert "Traceback" not in result.output

@@ -1,0 +1,212 @@
+"""Training trials on the synthetic task: learning, metrics, checkpoints, resume, errors."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from click.testing import CliRunner
+
+from wam.checkpoint import read_checkpoint
+from wam.config import load_config
+from wam.data.sampler import EpisodeWindows
+from wam.data.store import EpisodeStore
+from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
+from wam.train import (Callback, Ema, NonFiniteLossError, build_optimizer, build_trainer, load_policy,
+                       run_trial, save_last, to_device, train_command, train_step)
+
+TINY = {
+    "task": {"name": "synthetic"},
+    "obs": {"image_size": 32},
+    "horizon": {"action": 8, "execute": 4, "vis": 4, "tac": 1},
+    "model": {"velocity_width": 32, "velocity_hidden": 64, "action_latent_dim": 16, "vis_latent_dim": 8,
+              "tac_latent_dim": 8, "action_ae_hidden": 32, "tactile_encoder": "small_cnn"},
+    "data": {"synthetic_episodes": 6, "synthetic_steps": 20},
+    "train": {"steps": 24, "batch_size": 8, "lr": 1e-3, "warmup_steps": 3, "log_every": 4,
+              "checkpoint_every": 10, "threads": 1, "device": "cpu"},
+}
+
+
+def tiny_overrides(**train) -> list[str]:
+    flat = [f"{s}.{k}={v}" for s, section in TINY.items() for k, v in section.items()]
+    return flat + [f"train.{k}={v}" for k, v in train.items()]
+
+
+def tiny_config(*overrides: str, **train):
+    return load_config(overrides=[*tiny_overrides(**train), *overrides])
+
+
+class Recorder(Callback):
+    def __init__(self, stop_at: int | None = None):
+        self.metrics: list[tuple[int, dict[str, float]]] = []
+        self.checkpoints: list[tuple[int, Path, bool]] = []
+        self.stop_at = stop_at
+
+    def on_metrics(self, step, metrics):
+        self.metrics.append((step, dict(metrics)))
+
+    def on_checkpoint(self, step, path, is_best):
+        self.checkpoints.append((step, path, is_best))
+        if step == self.stop_at:
+            raise KeyboardInterrupt("simulated crash after a checkpoint")
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    torch.set_num_threads(1)
+    recorder = Recorder()
+    workdir = tmp_path_factory.mktemp("trial")
+    result = run_trial(tiny_config(), workdir, recorder)
+    return result, recorder, workdir
+
+
+def test_loss_decreases(trained):
+    _, recorder, _ = trained
+    losses = [m["train/loss"] for _, m in recorder.metrics]
+    assert len(losses) == 6 and all(math.isfinite(x) for x in losses)
+    assert losses[-1] < 0.7 * losses[0], losses
+
+
+def test_metric_names_and_steps(trained):
+    result, recorder, _ = trained
+    expected = {"train/loss", "train/lr", "train/grad_norm", "train/action_l1", "train/steps_per_s",
+                *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac"))}
+    assert [s for s, _ in recorder.metrics] == [4, 8, 12, 16, 20, 24]
+    for _, metrics in recorder.metrics:
+        assert set(metrics) == expected  # synthetic: no eval, so no success metrics at all
+    assert result.success_rate_best is None and result.success_rate_final is None
+    assert result.steps == 24 and set(result.metrics) == expected
+
+
+def test_checkpoints_every_n_and_at_the_end(trained):
+    result, recorder, workdir = trained
+    assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(10, "last.pt", False), (20, "last.pt", False),
+                                                                   (24, "last.pt", False)]
+    assert result.last_checkpoint == workdir / "checkpoints" / "last.pt" and result.best_checkpoint is None
+    checkpoint = read_checkpoint(result.last_checkpoint)
+    assert checkpoint["step"] == 24 and checkpoint["config"]["train"]["steps"] == 24
+
+
+def test_schedule_warms_up_then_decays_to_zero():
+    config = tiny_config(steps=20, warmup_steps=4, lr=0.1)
+    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    lrs = []
+    for _ in range(20):
+        lrs.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        scheduler.step()
+    assert lrs[0] == pytest.approx(0.1 / 5) and lrs[4] == pytest.approx(0.1)
+    assert all(a < b for a, b in zip(lrs[:4], lrs[1:5])) and all(a > b for a, b in zip(lrs[4:], lrs[5:]))
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_ema_warms_up_and_tracks():
+    live = torch.nn.Linear(1, 1, bias=False)
+    ema = Ema(live, decay=0.9)
+    with torch.no_grad():
+        live.weight.fill_(1.0)
+        ema.module.weight.fill_(0.0)
+    ema.update(live)  # first update: decay min(0.9, 2/11)
+    assert float(ema.module.weight) == pytest.approx(1 - 2 / 11)
+
+
+def small_trainer(tmp_path):
+    config = tiny_config(steps=3)
+    store = ensure_synthetic_store(config, tmp_path / "data")
+    trainer = build_trainer(config, store, list(range(store.n_episodes)), tmp_path)
+    batch = torch.utils.data.default_collate([EpisodeWindows(store, config)[i] for i in range(0, 40, 10)])
+    return trainer, to_device(batch, trainer.device)
+
+
+def test_checkpoint_round_trip_gives_identical_predictions(tmp_path):
+    torch.set_num_threads(1)
+    trainer, batch = small_trainer(tmp_path)
+    for _ in range(2):
+        train_step(trainer, batch)
+    path = save_last(trainer)
+    loaded = load_policy(path)
+    obs = {k: batch[k] for k in ("image", "tactile", "proprio")}
+    assert bool(loaded.normalizer.fitted) and not loaded.training
+    assert torch.equal(loaded.predict_action_chunk(obs), trainer.ema.module.predict_action_chunk(obs))
+
+
+def test_non_finite_loss_names_step_and_terms(tmp_path):
+    trainer, batch = small_trainer(tmp_path)
+    batch["tactile"] = torch.full_like(batch["tactile"], float("inf"))
+    with pytest.raises(NonFiniteLossError, match=r"training step 1: .*non-finite terms: \{'fm'"):
+        train_step(trainer, batch)
+
+
+def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
+    torch.set_num_threads(1)
+    config = tiny_config(steps=8, batch_size=4, log_every=2, checkpoint_every=4)
+    run_trial(config, tmp_path / "a")
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(config, tmp_path / "b", Recorder(stop_at=4))
+    resumed = Recorder()
+    run_trial(config, tmp_path / "b", resumed)
+    assert [s for s, _ in resumed.metrics] == [6, 8]
+    a, b = (read_checkpoint(tmp_path / d / "checkpoints" / "last.pt") for d in ("a", "b"))
+    for name, tensor in a["train"]["model"].items():
+        assert torch.equal(tensor, b["train"]["model"][name]), name
+    for name, tensor in a["policy"].items():
+        assert torch.equal(tensor, b["policy"][name]), name
+    finished = Recorder()
+    again = run_trial(config, tmp_path / "a", finished)  # nothing left to do
+    assert again.steps == 8 and finished.metrics == [] and again.metrics["train/loss"] == resumed.metrics[-1][1]["train/loss"]
+
+
+def test_resume_refuses_a_changed_config(tmp_path):
+    run_trial(tiny_config(steps=1, batch_size=2), tmp_path)
+    with pytest.raises(ValueError, match=r"cannot resume, the config changed \(train.lr: 0.001 -> 0.002\)"):
+        run_trial(tiny_config(steps=1, batch_size=2, lr=0.002), tmp_path)
+
+
+def test_cli_trains_a_config_file(tmp_path):
+    config_file = tmp_path / "tiny.yaml"
+    config_file.write_text(yaml.safe_dump(TINY))
+    result = CliRunner().invoke(train_command, [str(config_file), "train.steps=2", "train.batch_size=2",
+                                                "--workdir", str(tmp_path / "run")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "run" / "checkpoints" / "last.pt").exists() and (tmp_path / "run" / "config.yaml").exists()
+    assert "trained 2 steps" in result.output and "train/loss = " in result.output
+
+
+def test_cli_bad_config_exits_2_with_a_clear_message(tmp_path):
+    config_file = tmp_path / "bad.yaml"
+    config_file.write_text(yaml.safe_dump({**TINY, "train": {"stepz": 3}}))
+    result = CliRunner().invoke(train_command, [str(config_file), "--workdir", str(tmp_path / "run")])
+    assert result.exit_code == 2
+    assert "unknown key 'train.stepz'" in result.output and str(config_file) in result.output
+    assert "Traceback" not in result.output
+
+
+def test_held_out_episodes_give_val_loss(tmp_path):
+    recorder = Recorder()
+    run_trial(tiny_config("data.val_fraction=0.34", steps=2, batch_size=2, log_every=2), tmp_path, recorder)
+    (step, metrics), = recorder.metrics
+    assert step == 2 and math.isfinite(metrics["val/loss"]) and metrics["val/loss"] > 0
+
+
+def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
+    """Real pybullet evaluation (1 short episode) of a policy trained on a relabelled store."""
+    torch.set_num_threads(1)
+    store_path = tmp_path / "store.zarr"
+    config = tiny_config("task.name=peg_insertion", "eval.every=2", "eval.episodes=1", "task.max_steps=3",
+                         f"data.path={store_path}", steps=2, batch_size=2, log_every=1)
+    store = EpisodeStore.create(store_path, {**synthetic_attrs(config), "task": "peg_insertion"})
+    for seed in range(2):
+        store.append_episode(synthetic_episode(np.random.default_rng(seed), 10, 32), seed=seed)
+    recorder = Recorder()
+    result = run_trial(config, tmp_path / "run", recorder)
+    assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(2, "best.pt", True), (2, "last.pt", False)]
+    evals = [m for _, m in recorder.metrics if "eval/success_rate" in m]
+    assert len(evals) == 1 and set(evals[0]) == {"eval/success_rate", "eval/episode_length", "eval/success_rate_best"}
+    assert recorder.metrics[-1] == (2, {"success_rate_best": result.success_rate_best,
+                                        "success_rate_final": result.success_rate_final})
+    assert 0.0 <= result.success_rate_final <= 1.0 and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
+    assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"

@@ -1,0 +1,1 @@
+"""Episode store, observation conversion, windowed sampler, normalisation stats, synthetic data."""

@@ -1,0 +1,213 @@
+"""Episode store: a zarr v3 group in the diffusion_policy layout.
+
+    data/image          uint8   (N, 3, S, S)     S = attrs["image_size"]
+    data/tactile_left   float32 (N, 3, 10, 14)   newtons (normal, shear x, shear y)
+    data/tactile_right  float32 (N, 3, 10, 14)   newtons
+    data/proprio        float32 (N, P)           P = attrs["proprio_dim"]
+    data/action         float32 (N, A)           A = attrs["action_dim"]
+    meta/episode_ends   int64   (E,)             exclusive cumulative ends
+    meta/episode_seeds  int64   (E,)             env seed of each episode
+
+Group attrs: format, task, image_size, control_hz (Hz), proprio_dim, action_dim.
+
+Appends are single-writer and commit in order data -> seeds -> episode_ends, so an
+interrupted append leaves a readable store: everything past episode_ends[-1] (data rows,
+a trailing seed) is ignored on open and overwritten by the next append.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import zarr
+
+from wam.config import Config
+
+FORMAT = "wam-episodes/1"
+TACTILE_SHAPE = (3, 10, 14)
+REQUIRED_ATTRS = ("task", "image_size", "control_hz", "proprio_dim", "action_dim")
+CHUNK_BYTES = 4 * 2**20  # target size of one time chunk of a data array
+
+
+class StoreError(ValueError):
+    """A store that cannot be read or does not fit; the message names the store path."""
+
+
+def data_layout(attrs: Mapping[str, Any]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Per-step shape and dtype of every data key, from the group attrs."""
+    s = int(attrs["image_size"])
+    return {
+        "image": ((3, s, s), np.dtype(np.uint8)),
+        "tactile_left": (TACTILE_SHAPE, np.dtype(np.float32)),
+        "tactile_right": (TACTILE_SHAPE, np.dtype(np.float32)),
+        "proprio": ((int(attrs["proprio_dim"]),), np.dtype(np.float32)),
+        "action": ((int(attrs["action_dim"]),), np.dtype(np.float32)),
+    }
+
+
+def _time_chunk(step_shape: tuple[int, ...], dtype: np.dtype) -> int:
+    step_bytes = int(np.prod(step_shape)) * dtype.itemsize
+    return max(1, min(1024, CHUNK_BYTES // step_bytes))
+
+
+class EpisodeStore:
+    """Append-only episodes of (image, tactile_left/right, proprio, action) steps."""
+
+    def __init__(self, path: Path, group: zarr.Group):
+        self.path = Path(path)
+        self._group = group
+        self._ends = np.asarray(group["meta/episode_ends"][:], dtype=np.int64)
+        seeds = np.asarray(group["meta/episode_seeds"][:], dtype=np.int64)
+        if len(seeds) < len(self._ends):
+            raise StoreError(f"{self.path}: meta/episode_seeds has {len(seeds)} entries, "
+                             f"expected at least {len(self._ends)} (one per episode)")
+        self._seeds = seeds[: len(self._ends)]
+
+    # ---- construction -------------------------------------------------------------
+    @classmethod
+    def create(cls, path: str | Path, attrs: Mapping[str, Any]) -> "EpisodeStore":
+        """A new empty store at `path` (which must not exist)."""
+        path = Path(path)
+        missing = [k for k in REQUIRED_ATTRS if k not in attrs]
+        if missing:
+            raise StoreError(f"{path}: attrs lack {missing}; required: {list(REQUIRED_ATTRS)}")
+        if path.exists():
+            raise StoreError(f"{path}: already exists; open it or choose a new path")
+        group = zarr.open_group(str(path), mode="w-", zarr_format=3)
+        group.attrs.update({"format": FORMAT, **dict(attrs)})
+        for key, (shape, dtype) in data_layout(attrs).items():
+            group.create_array(f"data/{key}", shape=(0, *shape), dtype=dtype,
+                               chunks=(_time_chunk(shape, dtype), *shape))
+        for key in ("episode_ends", "episode_seeds"):
+            group.create_array(f"meta/{key}", shape=(0,), dtype=np.int64, chunks=(4096,))
+        return cls(path, group)
+
+    @classmethod
+    def open(cls, path: str | Path, mode: str = "r+") -> "EpisodeStore":
+        """An existing store; `mode="r"` for read-only access."""
+        path = Path(path)
+        if not path.exists():
+            raise StoreError(f"{path}: no episode store there")
+        try:
+            group = zarr.open_group(str(path), mode=mode)
+        except Exception as exc:  # zarr raises several types for a non-store directory
+            raise StoreError(f"{path}: not a zarr group ({exc})") from exc
+        if group.attrs.get("format") != FORMAT:
+            raise StoreError(f"{path}: attrs.format is {group.attrs.get('format')!r}, expected {FORMAT!r}")
+        for key in ("meta/episode_ends", "meta/episode_seeds"):
+            if key not in group:
+                raise StoreError(f"{path}: missing array '{key}'")
+        return cls(path, group)
+
+    # ---- reading ------------------------------------------------------------------
+    @property
+    def attrs(self) -> dict[str, Any]:
+        return dict(self._group.attrs)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self._ends)
+
+    @property
+    def n_steps(self) -> int:
+        return int(self._ends[-1]) if len(self._ends) else 0
+
+    @property
+    def episode_ends(self) -> np.ndarray:
+        """(E,) int64 exclusive cumulative ends."""
+        return self._ends.copy()
+
+    @property
+    def seeds(self) -> np.ndarray:
+        """(E,) int64 env seed of each episode."""
+        return self._seeds.copy()
+
+    @property
+    def keys(self) -> list[str]:
+        return sorted(self._group["data"].array_keys())
+
+    def episode_bounds(self, i: int) -> tuple[int, int]:
+        """[start, end) step indices of episode i."""
+        if not 0 <= i < self.n_episodes:
+            raise IndexError(f"{self.path}: episode {i} out of range (0..{self.n_episodes - 1})")
+        return (int(self._ends[i - 1]) if i else 0), int(self._ends[i])
+
+    def episode(self, i: int) -> dict[str, np.ndarray]:
+        """Episode i as {key: (T, ...) array}."""
+        start, end = self.episode_bounds(i)
+        return {k: np.asarray(self._group[f"data/{k}"][start:end]) for k in self.keys}
+
+    def load(self, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+        """Every committed step of the chosen keys in memory: {key: (N, ...) array}."""
+        n = self.n_steps
+        return {k: np.asarray(self._group[f"data/{k}"][:n]) for k in (keys or self.keys)}
+
+    # ---- writing ------------------------------------------------------------------
+    def append_episode(self, arrays: Mapping[str, np.ndarray], seed: int) -> None:
+        """Append one episode: `arrays` maps every data key to a (T, ...) array."""
+        length = self._check_episode(arrays)
+        start = self.n_steps
+        for key in data_layout(self.attrs):
+            array = self._group[f"data/{key}"]
+            array.resize((start + length, *array.shape[1:]))
+            array[start:] = np.asarray(arrays[key], dtype=array.dtype)
+        self._write_meta("episode_seeds", self._seeds, seed)
+        self._write_meta("episode_ends", self._ends, start + length)
+        self._seeds = np.append(self._seeds, np.int64(seed))
+        self._ends = np.append(self._ends, np.int64(start + length))
+
+    def _write_meta(self, key: str, committed: np.ndarray, value: int) -> None:
+        array = self._group[f"meta/{key}"]
+        array.resize((len(committed) + 1,))
+        array[len(committed)] = np.int64(value)
+
+    def _check_episode(self, arrays: Mapping[str, np.ndarray]) -> int:
+        layout = data_layout(self.attrs)
+        missing = sorted(set(layout) - set(arrays))
+        extra = sorted(set(arrays) - set(layout))
+        if missing or extra:
+            raise StoreError(f"{self.path}: episode keys missing {missing}, unknown {extra}")
+        lengths = {k: len(arrays[k]) for k in layout}
+        if len(set(lengths.values())) != 1 or 0 in lengths.values():
+            raise StoreError(f"{self.path}: episode arrays need one non-zero length T, got {lengths}")
+        for key, (shape, _) in layout.items():
+            if tuple(np.shape(arrays[key])[1:]) != shape:
+                raise StoreError(f"{self.path}: '{key}' steps have shape "
+                                 f"{tuple(np.shape(arrays[key])[1:])}, expected {shape}")
+        return next(iter(lengths.values()))
+
+    # ---- checks -------------------------------------------------------------------
+    def validate_for(self, config: Config) -> None:
+        """Raise StoreError naming the store and every mismatch with `config`."""
+        attrs = self.attrs
+        expected = {
+            "task": config.task.name,
+            "image_size": config.obs.image_size,
+            "proprio_dim": config.obs.proprio_dim,
+            "action_dim": config.action.dim,
+            "control_hz": config.task.control_hz,
+        }
+        problems = [f"attrs.{k} is {attrs.get(k)!r}, config expects {v!r}"
+                    for k, v in expected.items() if attrs.get(k) != v]
+        for key, (shape, dtype) in data_layout({**attrs, **expected}).items():
+            problems += self._array_problems(key, shape, dtype)
+        if self.n_episodes == 0:
+            problems.append("it holds no episodes")
+        if problems:
+            raise StoreError(f"episode store {self.path} does not fit the config: " + "; ".join(problems))
+
+    def _array_problems(self, key: str, shape: tuple[int, ...], dtype: np.dtype) -> list[str]:
+        name = f"data/{key}"
+        if name not in self._group:
+            return [f"missing array '{name}'"]
+        array = self._group[name]
+        problems = []
+        if tuple(array.shape[1:]) != shape:
+            problems.append(f"'{name}' steps have shape {tuple(array.shape[1:])}, expected {shape}")
+        if np.dtype(array.dtype) != dtype:
+            problems.append(f"'{name}' has dtype {array.dtype}, expected {dtype}")
+        if array.shape[0] < self.n_steps:
+            problems.append(f"'{name}' has {array.shape[0]} rows, episode_ends needs {self.n_steps}")
+        return problems

@@ -1,0 +1,212 @@
+"""Inference latency of policies: batch 1, FP32, median and spread over timed runs.
+
+Every (policy, image size) case is built and warmed up on its own input shape first (the
+first calls of a new shape are ~40x slower on CPU), then all cases are timed round-robin,
+one call each per round, so slow drift of a shared machine hits every case alike.
+Encoder "floors" time the observation encoders alone (visual; visual + tactile), the part
+no flow policy can avoid. `wam latency --experiment E` records one MLflow run per policy
+and image size (tags wam.role=latency, wam.policy, wam.device).
+"""
+
+from __future__ import annotations
+
+import copy
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass
+from typing import Callable, Sequence
+
+import click
+import torch
+
+from wam.config import Config, ConfigError, apply_delta, build_config, load_tree, parse_override
+from wam.nn.flow import euler_integrate
+from wam.policies import make_policy
+
+DEFAULT_POLICIES = ("agile_wam", "vita", "vita_vt")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One thing to time: `label` names it; `kind` is "policy" (predict_action_chunk), "visual"
+    or "visual+tactile" (encoders alone) or "flow" (the Euler unroll of the velocity net alone)."""
+
+    label: str
+    policy: str
+    image_size: int
+    kind: str = "policy"
+    overrides: tuple[str, ...] = ()
+
+
+@dataclass
+class LatencyResult:
+    label: str
+    policy: str
+    kind: str
+    image_size: int
+    n_runs: int
+    warmup: int
+    device_name: str
+    latency_ms_median: float
+    latency_ms_mean: float
+    latency_ms_std: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str, torch.Tensor]:
+    """A random batch-1 observation in physical units (wam.policies.base layout)."""
+    S, P = config.obs.image_size, config.obs.proprio_dim
+    return {
+        "image": torch.rand(batch, 3, S, S, device=device),
+        "tactile": torch.randn(batch, 3, 10, 14, device=device),
+        "proprio": torch.randn(batch, P, device=device),
+    }
+
+
+def case_config(base_tree: dict, case: Case) -> Config:
+    """The base config tree with the case's policy name, image size and overrides."""
+    tree = copy.deepcopy(base_tree)
+    delta = {"policy.name": case.policy, "obs.image_size": case.image_size}
+    delta.update(parse_override(text) for text in case.overrides)
+    apply_delta(tree, delta)
+    return build_config(tree, f"<latency case {case.label}>")
+
+
+def case_callable(case: Case, config: Config, device: torch.device) -> Callable[[], object]:
+    """A no-argument function doing one batch-1 inference of `case` (under no_grad)."""
+    policy = make_policy(config).to(device).eval()
+    obs = dummy_obs(config, device)
+    if case.kind == "policy":
+        return lambda: policy.predict_action_chunk(obs)
+    encoder = getattr(policy, "obs_encoder", None)
+    if encoder is None:
+        raise ValueError(f"{case.label}: encoder floors need a flow policy (agile_wam, vita, vita_vt)")
+    if case.kind == "visual":
+        return lambda: encoder.visual(obs["image"])
+    if case.kind == "visual+tactile":
+        tactile = policy.normalizer.normalize_tactile(obs["tactile"])
+        return lambda: encoder.features(obs["image"], tactile)
+    if case.kind == "flow":
+        z0 = policy.encode(obs)
+        steps = config.model.flow_steps
+        return lambda: euler_integrate(policy.velocity.on_grid(steps, device), z0, steps)
+    raise ValueError(f"{case.label}: unknown case kind {case.kind!r}")
+
+
+def _timed(fn: Callable[[], object], device: torch.device) -> float:
+    """Milliseconds of one call, synchronising the GPU around it."""
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    start = time.perf_counter()
+    with torch.no_grad():
+        fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return (time.perf_counter() - start) * 1e3
+
+
+def device_name(device: torch.device) -> str:
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    return f"cpu ({torch.get_num_threads()} threads)"
+
+
+def measure_cases(
+    cases: Sequence[Case], base_tree: dict, n_runs: int, warmup: int, device: torch.device
+) -> list[LatencyResult]:
+    """Warm every case up on its own shape, then time all cases round-robin."""
+    if n_runs < 1 or warmup < 0:
+        raise ValueError(f"n_runs must be >= 1 and warmup >= 0, got {n_runs}, {warmup}")
+    fns = [case_callable(case, case_config(base_tree, case), device) for case in cases]
+    for fn in fns:
+        for _ in range(warmup):
+            _timed(fn, device)
+    times: list[list[float]] = [[] for _ in cases]
+    for _ in range(n_runs):
+        for fn, bucket in zip(fns, times):
+            bucket.append(_timed(fn, device))
+    name = device_name(device)
+    return [
+        LatencyResult(
+            c.label, c.policy, c.kind, c.image_size, n_runs, warmup, name,
+            statistics.median(t), statistics.fmean(t), statistics.pstdev(t),
+        )
+        for c, t in zip(cases, times)
+    ]
+
+
+def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: bool) -> list[Case]:
+    """Each policy at each size, plus the encoder floors of the tactile flow policy."""
+    cases = [Case(f"{p}@{s}", p, s) for s in image_sizes for p in policies]
+    if floors:
+        for s in image_sizes:
+            cases += [
+                Case(f"encoders:visual@{s}", "vita", s, "visual"),
+                Case(f"encoders:visual+tactile@{s}", "vita_vt", s, "visual+tactile"),
+            ]
+    return cases
+
+
+def format_table(results: Sequence[LatencyResult]) -> str:
+    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s}"]
+    lines += [f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f}" for r in results]
+    return "\n".join(lines)
+
+
+def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: torch.device) -> None:
+    """One MLflow run per policy case, in the latency schema of the contracts."""
+    import mlflow
+
+    mlflow.set_experiment(experiment)
+    for r in results:
+        if r.kind != "policy":
+            continue
+        with mlflow.start_run(run_name=f"latency-{r.label}"):
+            mlflow.set_tags({"wam.role": "latency", "wam.policy": r.policy, "wam.device": device.type})
+            mlflow.log_params(
+                {"precision": "fp32", "batch_size": 1, "image_size": r.image_size, "n_runs": r.n_runs,
+                 "warmup": r.warmup, "device_name": r.device_name}
+            )
+            mlflow.log_metrics(
+                {"latency_ms_mean": r.latency_ms_mean, "latency_ms_std": r.latency_ms_std,
+                 "latency_ms_median": r.latency_ms_median}
+            )
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available")
+    return torch.device(name)
+
+
+@click.command("latency")
+@click.option("--config", "config_path", default="paper", show_default=True, help="YAML file or preset name.")
+@click.option("--set", "overrides", multiple=True, help="Dotted override, e.g. model.parallel_encoders=true.")
+@click.option("--policies", default=",".join(DEFAULT_POLICIES), show_default=True, help="Comma-separated policy names.")
+@click.option("--image-size", "image_sizes", type=int, multiple=True, help="Image side(s) in px; default: the config's.")
+@click.option("--n-runs", type=int, default=50, show_default=True)
+@click.option("--warmup", type=int, default=10, show_default=True, help="Warm-up calls per case (each shape).")
+@click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="cpu", show_default=True)
+@click.option("--threads", type=int, default=0, help="torch intra-op threads; 0 keeps torch's default.")
+@click.option("--floors/--no-floors", default=True, show_default=True, help="Also time the encoders alone.")
+@click.option("--experiment", default=None, help="Log one MLflow run per policy case to this experiment.")
+def latency_command(config_path, overrides, policies, image_sizes, n_runs, warmup, device, threads, floors, experiment):
+    """Batch-1 FP32 inference latency of policies (median/mean/std in ms)."""
+    try:
+        if threads:
+            torch.set_num_threads(threads)
+        tree, _ = load_tree(config_path, overrides)
+        sizes = image_sizes or (build_config(tree).obs.image_size,)
+        dev = resolve_device(device)
+        results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
+    except (ConfigError, ValueError, NotImplementedError) as exc:
+        click.echo(f"wam latency: {exc}", err=True)
+        sys.exit(2)
+    click.echo(format_table(results))
+    if experiment:
+        log_to_mlflow(results, experiment, dev)

@@ -1,0 +1,92 @@
+"""Dataset normalisation as a module: the statistics are buffers, so they live in the checkpoint.
+
+Stats dict format (what `set_normalizer` / `Normalizer.load_stats` accept; values are
+torch tensors, numpy arrays or lists, float, per channel):
+
+    {
+        "action":  {"min": (A,), "max": (A,)},      physical action units (m, rad, m)
+        "proprio": {"min": (P,), "max": (P,)},      physical proprio units (m, 6D rotation, m)
+        "tactile": {"mean": (3,), "std": (3,)},     newtons, per force-field channel
+    }
+
+Action and proprio are min-max scaled to [-1, 1] per dimension; a dimension whose range is
+(almost) zero is only centred (scale 1), so a constant gripper channel does not blow up.
+Tactile is standardised per channel: (x - mean) / std, std floored at `EPS`.
+Before `load_stats` the module is the identity (`fitted` is False).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import torch
+from torch import nn
+
+EPS = 1e-4
+
+_EXPECTED = {
+    "action": ("min", "max"),
+    "proprio": ("min", "max"),
+    "tactile": ("mean", "std"),
+}
+
+
+class Normalizer(nn.Module):
+    """Physical units <-> network units for action (B, ..., A), proprio (B, P), tactile (B, 3, 10, 14)."""
+
+    def __init__(self, action_dim: int, proprio_dim: int, tactile_channels: int = 3):
+        super().__init__()
+        self.register_buffer("action_center", torch.zeros(action_dim))
+        self.register_buffer("action_scale", torch.ones(action_dim))
+        self.register_buffer("proprio_center", torch.zeros(proprio_dim))
+        self.register_buffer("proprio_scale", torch.ones(proprio_dim))
+        self.register_buffer("tactile_mean", torch.zeros(tactile_channels))
+        self.register_buffer("tactile_std", torch.ones(tactile_channels))
+        self.register_buffer("fitted", torch.tensor(False))
+
+    def load_stats(self, stats: Mapping[str, Mapping[str, Any]]) -> None:
+        """Install statistics in the format of the module docstring; errors name the key."""
+        for key, fields in _EXPECTED.items():
+            if key not in stats:
+                raise ValueError(f"normalizer stats: missing key '{key}' (expected {list(_EXPECTED)})")
+            missing = [f for f in fields if f not in stats[key]]
+            if missing:
+                raise ValueError(f"normalizer stats: '{key}' lacks {missing} (expected {list(fields)})")
+        for key in ("action", "proprio"):
+            lo = self._stat(stats, key, "min")
+            hi = self._stat(stats, key, "max")
+            half = (hi - lo) / 2
+            getattr(self, f"{key}_center").copy_((hi + lo) / 2)
+            getattr(self, f"{key}_scale").copy_(torch.where(half < EPS, torch.ones_like(half), half))
+        self.tactile_mean.copy_(self._stat(stats, "tactile", "mean"))
+        self.tactile_std.copy_(self._stat(stats, "tactile", "std").clamp_min(EPS))
+        self.fitted.fill_(True)
+
+    def _stat(self, stats: Mapping[str, Mapping[str, Any]], key: str, field: str) -> torch.Tensor:
+        target = getattr(self, f"{key}_center" if key != "tactile" else "tactile_mean")
+        value = torch.as_tensor(stats[key][field], dtype=torch.float32).reshape(-1)
+        if value.shape != target.shape:
+            raise ValueError(
+                f"normalizer stats: '{key}.{field}' has shape {tuple(value.shape)}, "
+                f"expected {tuple(target.shape)}"
+            )
+        if not torch.isfinite(value).all():
+            raise ValueError(f"normalizer stats: '{key}.{field}' contains NaN or inf")
+        return value.to(target.device)
+
+    def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
+        """(..., A) physical -> (..., A) in about [-1, 1]."""
+        return (action - self.action_center) / self.action_scale
+
+    def unnormalize_action(self, action: torch.Tensor) -> torch.Tensor:
+        """(..., A) network units -> (..., A) physical."""
+        return action * self.action_scale + self.action_center
+
+    def normalize_proprio(self, proprio: torch.Tensor) -> torch.Tensor:
+        """(..., P) physical -> (..., P) in about [-1, 1]."""
+        return (proprio - self.proprio_center) / self.proprio_scale
+
+    def normalize_tactile(self, tactile: torch.Tensor) -> torch.Tensor:
+        """(B, 3, 10, 14) newtons -> standardised per channel."""
+        shape = (-1, 1, 1)
+        return (tactile - self.tactile_mean.view(shape)) / self.tactile_std.view(shape)

@@ -1,0 +1,62 @@
+"""Future-observation targets z_vis, z_tac: a gradient-free copy of an input encoder + projection.
+
+    target(x) = LayerNorm( P( E_target(x) ) )      x: future image or force field -> (B, d)
+
+- E_target is `model.target_encoder`:
+  "ema":       an exponential moving average of the online encoder (decay
+               `model.target_ema_decay`, updated by `update()` after each optimiser step),
+               always in eval mode (BatchNorm uses the copied running statistics);
+  "stop_grad": the online encoder itself, run under no_grad.
+- P is a fixed random linear map 512 -> d (seeded by the module's init, stored in the
+  checkpoint, never trained); LayerNorm has no affine parameters.
+
+Why the latent cannot collapse: the targets never carry gradients, so L_vis / L_tac can
+only move the *prediction* (z0, the velocity net, the online encoders through z0), never
+pull the targets towards a constant. The target encoder's weights are the online
+encoder's (or their slow average), and those are shaped by the action losses, which need
+z0 to tell observations apart; a collapsed encoder would raise L_act / L_FM. The fixed P
+cannot shrink, and the affine-free LayerNorm pins every target vector to zero mean and unit
+variance over its d channels, so the MSE cannot be lowered by scaling targets down.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Literal
+
+import torch
+from torch import nn
+
+
+class FutureTargetEncoder(nn.Module):
+    """(B, ...) future observation -> (B, d) normalised target latent, without gradients."""
+
+    def __init__(self, online: nn.Module, latent_dim: int, mode: Literal["ema", "stop_grad"], decay: float):
+        super().__init__()
+        if mode not in ("ema", "stop_grad"):
+            raise ValueError(f"model.target_encoder={mode!r}: expected 'ema' or 'stop_grad'")
+        self.mode, self.decay = mode, decay
+        self.ema = copy.deepcopy(online).requires_grad_(False).eval() if mode == "ema" else None
+        self.projection = nn.Linear(online.out_dim, latent_dim, bias=False).requires_grad_(False)
+        self.norm = nn.LayerNorm(latent_dim, elementwise_affine=False)
+
+    def train(self, mode: bool = True) -> "FutureTargetEncoder":
+        super().train(mode)
+        if self.ema is not None:
+            self.ema.eval()
+        return self
+
+    @torch.no_grad()
+    def forward(self, x: torch.Tensor, online: nn.Module) -> torch.Tensor:
+        encoder = self.ema if self.ema is not None else online
+        return self.norm(self.projection(encoder(x)))
+
+    @torch.no_grad()
+    def update(self, online: nn.Module) -> None:
+        """EMA step: target <- decay * target + (1 - decay) * online; buffers are copied."""
+        if self.ema is None:
+            return
+        for p_target, p_online in zip(self.ema.parameters(), online.parameters()):
+            p_target.lerp_(p_online, 1.0 - self.decay)
+        for b_target, b_online in zip(self.ema.buffers(), online.buffers()):
+            b_target.copy_(b_online)

@@ -1,0 +1,407 @@
+"""One training trial: data -> policy -> AdamW steps -> periodic eval and checkpoints.
+
+`run_trial` orchestrates small pieces; everything a run reports goes through a Callback
+(the sweep subclasses it for Ray Tune + MLflow). This module imports neither.
+
+- Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip).
+- Schedule: linear warm-up over train.warmup_steps from lr / (warmup + 1) to lr, then
+  cosine decay to 0 at train.steps (torch LinearLR + CosineAnnealingLR in SequentialLR).
+- EMA of all weights (train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n)) after
+  n updates) is the policy that is evaluated, checkpointed and deployed.
+- Determinism: train.seed seeds python/numpy/torch; batches are a function of the step
+  (wam.data.loader), so resuming from last.pt gives the run an uninterrupted one gives.
+- Checkpoints in workdir/checkpoints: last.pt every train.checkpoint_every steps and at
+  the end (resume state included); best.pt at each new best eval success rate.
+  workdir/config.yaml is the resolved config; the synthetic store is cached in workdir/data.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import random
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import click
+import numpy as np
+import torch
+import yaml
+from tqdm import tqdm
+
+from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
+from wam.config import Config, ConfigError, flatten, load_config
+from wam.data.loader import make_loader
+from wam.data.sampler import EpisodeWindows, split_episodes
+from wam.data.stats import compute_stats
+from wam.data.store import EpisodeStore
+from wam.policies import Policy, make_policy
+
+__all__ = ["Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial", "train_command"]
+
+# Keys that may change between a run and its resumption (they do not change the result).
+RESUMABLE_CHANGES = {"train.device", "train.threads", "train.num_workers", "train.log_every",
+                     "train.checkpoint_every", "eval.workers", "eval.video"}
+VAL_BATCHES = 4  # held-out batches averaged into val/loss at each log step
+
+
+class Callback:
+    """No-op receiver of a trial's metrics and checkpoints."""
+
+    def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
+        pass
+
+    def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
+        pass
+
+
+class NonFiniteLossError(RuntimeError):
+    """The loss became NaN or inf; the message names the step and the bad terms."""
+
+
+@dataclass
+class TrialResult:
+    steps: int
+    success_rate_best: float | None  # None when the task has no closed-loop eval
+    success_rate_final: float | None
+    best_checkpoint: Path | None
+    last_checkpoint: Path
+    metrics: dict[str, float] = field(default_factory=dict)  # the latest value of every metric
+
+
+class Ema:
+    """Exponential moving average of a module's parameters and float buffers."""
+
+    def __init__(self, model: torch.nn.Module, decay: float):
+        self.module = copy.deepcopy(model).eval().requires_grad_(False)
+        self.decay, self.updates = decay, 0
+
+    @torch.no_grad()
+    def update(self, model: torch.nn.Module) -> None:
+        self.updates += 1
+        decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
+        for ema, live in zip(self.module.state_dict().values(), model.state_dict().values()):
+            if ema.is_floating_point():
+                ema.lerp_(live, 1.0 - decay)
+            else:
+                ema.copy_(live)
+
+
+@dataclass
+class Trainer:
+    """Everything a checkpoint restores, plus where the run writes."""
+
+    config: Config
+    policy: Policy
+    ema: Ema
+    optimizer: torch.optim.Optimizer
+    scheduler: torch.optim.lr_scheduler.LRScheduler
+    device: torch.device
+    checkpoints: Path
+    step: int = 0
+    best_success: float = -math.inf
+    latest: dict[str, float] = field(default_factory=dict)
+
+
+# ---- setup ------------------------------------------------------------------------------
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("train.device=cuda, but no CUDA device is available")
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    return torch.device(name)
+
+
+def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
+    """data.path, else the synthetic store (task synthetic), else the task's demo cache."""
+    if config.data.path:
+        store = EpisodeStore.open(config.data.path, mode="r")
+    elif config.task.name == "synthetic":
+        from wam.data.synthetic import ensure_synthetic_store
+
+        store = ensure_synthetic_store(config, workdir / "data")
+    else:
+        from wam.sim.demos import ensure_demos
+
+        store = EpisodeStore.open(ensure_demos(config), mode="r")  # cache: $WAM_DEMO_CACHE or ~/.cache/wam/demos
+    store.validate_for(config)
+    return store
+
+
+def build_optimizer(policy: Policy, config: Config):
+    """AdamW + linear warm-up + cosine decay (see the module docstring)."""
+    t = config.train
+    optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad],
+                                  lr=t.lr, weight_decay=t.weight_decay)
+    warmup = min(t.warmup_steps, t.steps - 1)
+    cosine = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(1, t.steps - warmup))
+    if warmup == 0:
+        return optimizer, cosine
+    linear = torch.optim.lr_scheduler.LinearLR(optimizer, 1.0 / (warmup + 1), 1.0, total_iters=warmup)
+    return optimizer, torch.optim.lr_scheduler.SequentialLR(optimizer, [linear, cosine], [warmup])
+
+
+def build_trainer(config: Config, store: EpisodeStore, train_episodes: list[int], workdir: Path) -> Trainer:
+    device = resolve_device(config.train.device)
+    policy = make_policy(config)
+    policy.set_normalizer(compute_stats(store, config, train_episodes))
+    policy.to(device)
+    optimizer, scheduler = build_optimizer(policy, config)
+    return Trainer(config, policy, Ema(policy, config.train.ema_decay), optimizer, scheduler, device,
+                   workdir / "checkpoints")
+
+
+def build_loaders(trainer: Trainer, store: EpisodeStore, train_eps: list[int], val_eps: list[int]):
+    """(training batches from the trainer's step on, held-out batches or None)."""
+    config, t = trainer.config, trainer.config.train
+    pin = trainer.device.type == "cuda"
+    loader = make_loader(EpisodeWindows(store, config, train_eps), t.batch_size, t.seed, trainer.step,
+                         t.steps, t.num_workers, pin)
+    if not val_eps:
+        return loader, None
+    return loader, make_loader(EpisodeWindows(store, config, val_eps), t.batch_size, t.seed + 1, 0, VAL_BATCHES)
+
+
+# ---- checkpoints ------------------------------------------------------------------------
+def save_last(trainer: Trainer) -> Path:
+    return save_checkpoint(trainer.checkpoints / "last.pt", {
+        "config": trainer.config.to_dict(), "step": trainer.step,
+        "policy": trainer.ema.module.state_dict(),
+        "train": {"model": trainer.policy.state_dict(), "optimizer": trainer.optimizer.state_dict(),
+                  "scheduler": trainer.scheduler.state_dict(), "ema_updates": trainer.ema.updates,
+                  "best_success": trainer.best_success, "metrics": trainer.latest, "rng": rng_state()},
+    })
+
+
+def save_best(trainer: Trainer) -> Path:
+    return save_checkpoint(trainer.checkpoints / "best.pt", {
+        "config": trainer.config.to_dict(), "step": trainer.step, "policy": trainer.ema.module.state_dict()})
+
+
+def resume(trainer: Trainer) -> None:
+    """Restore weights, optimiser, schedule, EMA, step and RNG from checkpoints/last.pt."""
+    path = trainer.checkpoints / "last.pt"
+    if not path.exists():
+        return
+    ckpt = read_checkpoint(path, trainer.device)
+    saved, current = flatten(ckpt["config"]), trainer.config.flat()
+    changed = sorted(k for k in current if saved.get(k) != current[k] and k not in RESUMABLE_CHANGES)
+    if changed:
+        diffs = ", ".join(f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in changed)
+        raise ValueError(f"{path}: cannot resume, the config changed ({diffs}); use a new --workdir")
+    state = ckpt["train"]
+    trainer.policy.load_state_dict(state["model"])
+    trainer.ema.module.load_state_dict(ckpt["policy"])
+    trainer.optimizer.load_state_dict(state["optimizer"])
+    trainer.scheduler.load_state_dict(state["scheduler"])
+    trainer.ema.updates, trainer.best_success = state["ema_updates"], state["best_success"]
+    trainer.latest = dict(state["metrics"])
+    trainer.step = ckpt["step"]
+    set_rng_state(state["rng"])
+
+
+# ---- one step ---------------------------------------------------------------------------
+def to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+
+
+def check_finite(step: int, total: torch.Tensor, terms: dict[str, torch.Tensor]) -> None:
+    if torch.isfinite(total):
+        return
+    bad = {k: float(v.detach()) for k, v in terms.items() if not torch.isfinite(v)}
+    raise NonFiniteLossError(f"training step {step}: the loss is {float(total.detach())}; "
+                             f"non-finite terms: {bad or 'none (the weighted sum overflowed)'}")
+
+
+def train_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+    """One optimiser step on `batch` (on the device); returns the step's scalars."""
+    policy = trainer.policy
+    policy.train()
+    total, terms = policy.compute_loss(batch)
+    check_finite(trainer.step + 1, total, terms)
+    trainer.optimizer.zero_grad(set_to_none=True)
+    total.backward()
+    grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), trainer.config.train.grad_clip)
+    if not torch.isfinite(grad_norm):
+        raise NonFiniteLossError(f"training step {trainer.step + 1}: the loss is finite but the gradient "
+                                 f"norm is {float(grad_norm)} (terms: {sorted(terms)})")
+    trainer.optimizer.step()
+    trainer.scheduler.step()
+    policy.on_train_step_end()
+    trainer.ema.update(policy)
+    trainer.step += 1
+    scalars = {"train/loss": float(total.detach()), "train/grad_norm": float(grad_norm)}
+    return scalars | {f"train/loss_{k}": float(terms[k].detach()) for k in policy.loss_names}
+
+
+@torch.no_grad()
+def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
+    """Mean |predicted chunk - ground truth| over non-padded steps, physical units."""
+    was_training = policy.training
+    policy.eval()
+    pred = policy.predict_action_chunk({k: batch[k] for k in ("image", "tactile", "proprio")})
+    policy.train(was_training)
+    valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
+    return float(((pred - batch["action"]).abs() * valid).sum() / (valid.sum() * pred.shape[-1]))
+
+
+@torch.no_grad()
+def validation_loss(policy: Policy, loader, device: torch.device) -> float:
+    """Mean loss of the EMA policy over the first VAL_BATCHES held-out batches."""
+    with torch.random.fork_rng(devices=[device.index or 0] if device.type == "cuda" else []):
+        torch.manual_seed(0)
+        losses = [float(policy.compute_loss(to_device(b, device))[0]) for _, b in zip(range(VAL_BATCHES), loader)]
+    return sum(losses) / len(losses)
+
+
+# ---- logging, eval, checkpoints -----------------------------------------------------------
+class MetricWindow:
+    """Means of the per-step scalars since the last log, and the step rate (steps per second
+    of wall time, data loading included, evaluation and checkpoint writing excluded)."""
+
+    def __init__(self) -> None:
+        self.sums: dict[str, float] = {}
+        self.count, self.since = 0, time.perf_counter()
+
+    def add(self, scalars: dict[str, float]) -> None:
+        for k, v in scalars.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.count += 1
+
+    def exclude(self, seconds: float) -> None:
+        """Leave `seconds` of non-training time (evaluation, checkpoints) out of the rate."""
+        self.since += seconds
+
+    def flush(self) -> dict[str, float]:
+        now = time.perf_counter()
+        out = {k: v / self.count for k, v in self.sums.items()}
+        out["train/steps_per_s"] = self.count / max(now - self.since, 1e-9)
+        self.sums, self.count, self.since = {}, 0, now
+        return out
+
+
+def emit(trainer: Trainer, callback: Callback, metrics: dict[str, float]) -> None:
+    trainer.latest.update(metrics)
+    callback.on_metrics(trainer.step, metrics)
+
+
+def log_train_metrics(trainer: Trainer, window: MetricWindow, batch: dict[str, torch.Tensor],
+                      val_loader, callback: Callback) -> None:
+    metrics, start = window.flush(), time.perf_counter()
+    metrics["train/lr"] = trainer.scheduler.get_last_lr()[0]
+    metrics["train/action_l1"] = action_l1(trainer.policy, batch)
+    if val_loader is not None:
+        metrics["val/loss"] = validation_loss(trainer.ema.module, val_loader, trainer.device)
+    emit(trainer, callback, metrics)
+    window.exclude(time.perf_counter() - start)
+
+
+def evaluation_enabled(config: Config) -> bool:
+    return config.eval.every > 0 and config.eval.episodes > 0 and config.task.name != "synthetic"
+
+
+def evaluate(trainer: Trainer, callback: Callback) -> None:
+    """Closed-loop eval of the EMA policy; a new best writes best.pt."""
+    from wam.sim.evaluate import evaluate_policy
+
+    video = None
+    if trainer.config.eval.video:
+        video = trainer.checkpoints.parent / "videos" / f"eval_{trainer.step:06d}.gif"
+        video.parent.mkdir(parents=True, exist_ok=True)
+    result = evaluate_policy(trainer.ema.module, trainer.config, trainer.step, video_path=video)
+    improved = result.success_rate > trainer.best_success
+    trainer.best_success = max(trainer.best_success, result.success_rate)
+    emit(trainer, callback, {"eval/success_rate": result.success_rate, "eval/episode_length": result.mean_length,
+                             "eval/success_rate_best": trainer.best_success})
+    if improved:
+        callback.on_checkpoint(trainer.step, save_best(trainer), True)
+
+
+def after_step(trainer: Trainer, callback: Callback) -> float:
+    """Periodic eval and last.pt (eval first, so last.pt records the best success so far).
+
+    Returns the seconds it took (kept out of train/steps_per_s)."""
+    start, step, config = time.perf_counter(), trainer.step, trainer.config
+    final = step == config.train.steps
+    if evaluation_enabled(config) and (step % config.eval.every == 0 or final):
+        evaluate(trainer, callback)
+    if step % config.train.checkpoint_every == 0 or final:
+        callback.on_checkpoint(step, save_last(trainer), False)
+    return time.perf_counter() - start
+
+
+def progress_bar(trainer: Trainer) -> tqdm:
+    hidden = os.environ.get("WAM_NO_PROGRESS") == "1" or not sys.stderr.isatty()
+    return tqdm(total=trainer.config.train.steps, initial=trainer.step, desc="train", unit="step",
+                disable=hidden, dynamic_ncols=True)
+
+
+def final_result(trainer: Trainer, callback: Callback) -> TrialResult:
+    best = trainer.checkpoints / "best.pt"
+    final_sr = trainer.latest.get("eval/success_rate") if evaluation_enabled(trainer.config) else None
+    best_sr = trainer.best_success if final_sr is not None else None
+    if final_sr is not None:
+        emit(trainer, callback, {"success_rate_best": best_sr, "success_rate_final": final_sr})
+    return TrialResult(trainer.step, best_sr, final_sr, best if best.exists() else None,
+                       trainer.checkpoints / "last.pt", dict(trainer.latest))
+
+
+# ---- the trial --------------------------------------------------------------------------
+def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -> TrialResult:
+    """Train `config` in `workdir` (resuming from workdir/checkpoints/last.pt if present)."""
+    workdir, callback, t = Path(workdir), callback or Callback(), config.train
+    workdir.mkdir(parents=True, exist_ok=True)
+    if t.threads:
+        torch.set_num_threads(t.threads)
+    seed_everything(t.seed)
+    store = open_training_store(config, workdir)
+    train_eps, val_eps = split_episodes(store.n_episodes, config.data.val_fraction)
+    trainer = build_trainer(config, store, train_eps, workdir)
+    resume(trainer)
+    (workdir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    loader, val_loader = build_loaders(trainer, store, train_eps, val_eps)
+    window = MetricWindow()
+    with progress_bar(trainer) as bar:
+        for batch in loader:
+            batch = to_device(batch, trainer.device)
+            window.add(train_step(trainer, batch))
+            if trainer.step % t.log_every == 0 or trainer.step == t.steps:
+                log_train_metrics(trainer, window, batch, val_loader, callback)
+                bar.set_postfix(loss=f"{trainer.latest['train/loss']:.4f}")
+            window.exclude(after_step(trainer, callback))
+            bar.update(1)
+    return final_result(trainer, callback)
+
+
+# ---- command line -----------------------------------------------------------------------
+@click.command("train")
+@click.argument("config_path", metavar="CONFIG")
+@click.argument("overrides", nargs=-1, metavar="[KEY=VALUE]...")
+@click.option("--workdir", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Run directory: checkpoints/, data/ (synthetic), config.yaml. Re-running resumes.")
+def train_command(config_path: str, overrides: tuple[str, ...], workdir: Path) -> None:
+    """Train one trial from CONFIG (a YAML file or preset name) plus dotted KEY=VALUE overrides.
+
+    Example: wam train cpu_small task.name=synthetic train.steps=50 --workdir runs/smoke
+    """
+    try:
+        result = run_trial(load_config(config_path, overrides), workdir)
+    except (ConfigError, ValueError) as exc:
+        click.echo(f"wam train: {exc}", err=True)
+        sys.exit(2)
+    except NonFiniteLossError as exc:
+        click.echo(f"wam train: {exc}", err=True)
+        sys.exit(1)
+    click.echo(f"trained {result.steps} steps; last checkpoint {result.last_checkpoint}")
+    for name in ("train/loss", "train/action_l1", "success_rate_best", "success_rate_final"):
+        if name in result.metrics:
+            click.echo(f"  {name} = {result.metrics[name]:.4g}")
