@@ -1,0 +1,161 @@
+"""A real MLflow sqlite store, filled exactly per the MLflow schema of notes/contracts.md.
+
+`log_sweep` writes a parent run (tags + plan.json) and one child run per trial (tags,
+params, metrics with steps, terminal status); `log_latency` writes a `wam latency` run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+
+import pytest
+from mlflow import MlflowClient
+from mlflow.entities import Metric, Param
+
+
+@dataclass
+class TrialSpec:
+    """One planned trial and (unless `run` is False) the run that logged it."""
+
+    variant: str
+    task: str
+    seed: int
+    best: float | None = None          # success_rate_best, 0..1 (None: not logged)
+    final: float | None = None         # success_rate_final
+    study: str = ""
+    hypothesis: str = ""
+    status: str = "FINISHED"           # FINISHED / FAILED / RUNNING / KILLED
+    failure: str = ""
+    curve: list[tuple[int, float]] = field(default_factory=list)   # eval/success_rate (step, value)
+    loss: list[tuple[int, float]] = field(default_factory=list)    # train/loss
+    run: bool = True                   # False: planned but never started (MISSING)
+    policy: str = ""
+    config_hash: str = ""              # default: derived from the trial id (distinct configs)
+
+    @property
+    def trial_id(self) -> str:
+        return f"{self.study or 'main'}-{self.variant}-{self.task}-s{self.seed}"
+
+    def plan_entry(self) -> dict:
+        grid = {"policy.name": self.policy or self.variant, "seed": self.seed}
+        return {"trial_id": self.trial_id, "variant": self.variant, "study": self.study,
+                "hypothesis": self.hypothesis, "task": self.task, "seed": self.seed, "grid": grid,
+                "config_hash": self.config_hash or hashlib.sha1(self.trial_id.encode()).hexdigest()[:12], "policy": self.policy or self.variant}
+
+
+def _experiment(client: MlflowClient, name: str, root) -> str:
+    exp = client.get_experiment_by_name(name)
+    if exp:
+        return exp.experiment_id
+    return client.create_experiment(name, artifact_location=(root / name).as_uri())
+
+
+def log_trial(client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spec: TrialSpec,
+              preset: str, commit: str) -> str:
+    entry = spec.plan_entry()
+    tags = {"mlflow.parentRunId": parent_id, "wam.role": "trial", "wam.sweep": sweep,
+            "wam.trial_id": spec.trial_id, "wam.variant": spec.variant, "wam.study": spec.study,
+            "wam.hypothesis": spec.hypothesis, "wam.task": spec.task, "wam.seed": str(spec.seed),
+            "wam.config_hash": entry["config_hash"], "wam.policy": entry["policy"],
+            "wam.grid": json.dumps(entry["grid"]), "wam.preset": preset, "wam.version": "0.1.0",
+            "wam.git_commit": commit}
+    if spec.failure:
+        tags["wam.failure"] = spec.failure
+    run = client.create_run(exp_id, tags=tags, run_name=spec.trial_id)
+    rid, now = run.info.run_id, int(time.time() * 1000)
+    metrics = [Metric("eval/success_rate", v, now, s) for s, v in spec.curve]
+    metrics += [Metric("train/loss", v, now, s) for s, v in spec.loss]
+    last = max([s for s, _ in spec.curve + spec.loss], default=0)
+    for key, value in (("success_rate_best", spec.best), ("success_rate_final", spec.final)):
+        if value is not None:
+            metrics.append(Metric(key, value, now, last))
+    params = [Param("policy.name", entry["policy"]), Param("train.seed", str(spec.seed))]
+    client.log_batch(rid, metrics=metrics, params=params)
+    if spec.status != "RUNNING":
+        client.set_terminated(rid, status=spec.status)
+    return rid
+
+
+def log_sweep(client: MlflowClient, root, experiment: str, name: str, trials: list[TrialSpec],
+              preset: str = "cpu_small", commit: str = "0123abc") -> str:
+    """Parent run with plan.json listing every trial + child runs of the trials with run=True."""
+    exp_id = _experiment(client, experiment, root)
+    parent = client.create_run(exp_id, run_name=f"sweep-{name}", tags={
+        "wam.role": "sweep", "wam.sweep": name, "wam.sweep_file": f"sweeps/{name}.yaml",
+        "wam.git_commit": commit, "wam.version": "0.1.0", "wam.preset": preset})
+    pid = parent.info.run_id
+    client.log_text(pid, json.dumps([t.plan_entry() for t in trials]), "plan.json")
+    for spec in trials:
+        if spec.run:
+            log_trial(client, exp_id, name, pid, spec, preset, commit)
+    client.set_terminated(pid, status="FINISHED")
+    return pid
+
+
+def log_latency(client: MlflowClient, root, experiment: str, policy: str, mean: float | None,
+                std: float, device: str = "cpu", precision: str = "fp32", image_size: int = 96) -> str:
+    exp_id = _experiment(client, experiment, root)
+    run = client.create_run(exp_id, tags={"wam.role": "latency", "wam.policy": policy, "wam.device": device})
+    params = {"precision": precision, "batch_size": "1", "image_size": str(image_size), "n_runs": "50",
+              "warmup": "10", "device_name": f"test-{device}"}
+    now = int(time.time() * 1000)
+    metrics = [] if mean is None else [Metric("latency_ms_mean", mean, now, 0),
+                                        Metric("latency_ms_std", std, now, 0),
+                                        Metric("latency_ms_median", mean, now, 0)]
+    client.log_batch(run.info.run_id, metrics=metrics, params=[Param(k, v) for k, v in params.items()])
+    client.set_terminated(run.info.run_id, status="FINISHED")
+    return run.info.run_id
+
+
+@pytest.fixture(scope="session")
+def store(tmp_path_factory):
+    """(client, tracking_uri, artifact root) of one sqlite store shared by the report tests."""
+    root = tmp_path_factory.mktemp("mlflow")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    return MlflowClient(tracking_uri=uri), uri, root
+
+
+def _main_specs() -> list[TrialSpec]:
+    """Main comparison on two tasks; usb/dp seed 2 FAILED (so that cell has n=2)."""
+    best = {("peg_insertion", "agile_wam"): (0.90, 0.92, 0.96), ("peg_insertion", "vita"): (0.70, 0.72, 0.72),
+            ("peg_insertion", "dp"): (0.04, 0.06, 0.06), ("usb_insertion", "agile_wam"): (0.60, 0.62, 0.64),
+            ("usb_insertion", "vita"): (0.66, 0.60, 0.62), ("usb_insertion", "dp"): (0.40, 0.44, None)}
+    specs = []
+    for (task, variant), values in best.items():
+        for seed, b in enumerate(values):
+            failed = b is None
+            specs.append(TrialSpec(variant, task, seed, best=b, final=None if failed else b - 0.02 * seed,
+                                   status="FAILED" if failed else "FINISHED",
+                                   failure="NonFiniteLossError: loss is nan at step 300" if failed else "",
+                                   curve=[] if failed else [(500, b / 2), (1000, b)],
+                                   loss=[(100, 1.0 + seed), (200, 0.5 + seed)]))
+    return specs
+
+
+def _ablation_specs() -> list[TrialSpec]:
+    """world_model: no_wm with seed 2 MISSING, vis_only RUNNING; horizon: same_h one seed."""
+    hyp = {"no_wm": "Without L_vis and L_tac the enlarged latent is capacity only",
+           "vis_only": "Predicting only the visual future gives incomplete supervision",
+           "same_h": "The same horizon for vision and touch degrades performance"}
+    specs = [TrialSpec("no_wm", "peg_insertion", s, best=b, final=b, study="world_model",
+                       hypothesis=hyp["no_wm"], curve=[(500, b)]) for s, b in ((0, 0.80), (1, 0.84))]
+    specs.append(TrialSpec("no_wm", "peg_insertion", 2, study="world_model", hypothesis=hyp["no_wm"], run=False))
+    specs.append(TrialSpec("vis_only", "peg_insertion", 0, study="world_model", hypothesis=hyp["vis_only"],
+                           status="RUNNING", curve=[(500, 0.5)]))
+    specs.append(TrialSpec("same_h", "peg_insertion", 0, best=0.86, final=0.8, study="horizon",
+                           hypothesis=hyp["same_h"], curve=[(500, 0.86)]))
+    return specs
+
+
+@pytest.fixture(scope="session")
+def paper_sweep(store):
+    """The 'paper' sweep (experiment 'exp-paper') + latency runs; returns (specs, tracking uri)."""
+    client, uri, root = store
+    specs = _main_specs() + _ablation_specs()
+    log_sweep(client, root, "exp-paper", "paper", specs, preset="cpu_small", commit="feedbee")
+    for policy, mean, std in (("agile_wam", 10.35, 0.14), ("vita", 9.71, 0.11), ("dp", 408.59, 0.47)):
+        log_latency(client, root, "exp-paper", policy, mean, std)
+    return specs, uri

@@ -1,0 +1,82 @@
+"""collect: plan x runs -> one row per planned trial; attempts, unplanned runs, filters, sweep refs."""
+
+from __future__ import annotations
+
+import pytest
+from mlflow import MlflowClient
+
+from conftest import TrialSpec, log_sweep, log_trial
+from wam.report.collect import collect_filtered, collect_sweep, resolve_sweep
+from wam.report.errors import ReportError
+from wam.report.index import status_counts
+
+
+def test_plan_merged_with_runs(paper_sweep):
+    specs, uri = paper_sweep
+    runs = collect_sweep(MlflowClient(uri), resolve_sweep("paper", "exp-paper"))
+    t = runs.trials.set_index("trial_id")
+    assert runs.has_plan and len(t) == len(specs)
+    assert list(t.index) == [s.trial_id for s in specs]       # plan order kept
+    assert status_counts(runs.trials) == {"planned": 23, "finished": 20, "failed": 1, "running": 1,
+                                          "missing": 1, "unplanned": 0}
+    failed = t.loc["main-dp-usb_insertion-s2"]
+    assert failed["status"] == "FAILED" and "NonFiniteLossError" in failed["failure"]
+    missing = t.loc["world_model-no_wm-peg_insertion-s2"]
+    assert missing["attempts"] == 0 and missing["hypothesis"].startswith("Without L_vis")
+    row = t.loc["main-agile_wam-peg_insertion-s2"]
+    assert (row["success_rate_best"], row["seed"], row["preset"]) == (0.96, 2, "cpu_small")
+    assert runs.parent_tags["wam.git_commit"] == "feedbee"
+
+
+def test_retry_counts_best_attempt_and_keeps_unplanned(store):
+    client, uri, root = store
+    first = TrialSpec("vita", "peg_insertion", 0, status="FAILED", failure="OOM")
+    log_sweep(client, root, "exp-retry", "retry", [first, TrialSpec("vita", "peg_insertion", 1, run=False)])
+    pid = log_sweep(client, root, "exp-retry", "retry",
+                    [TrialSpec("vita", "peg_insertion", 0, best=0.7, final=0.6),
+                     TrialSpec("vita", "peg_insertion", 1, run=False)])
+    exp_id = client.get_experiment_by_name("exp-retry").experiment_id
+    log_trial(client, exp_id, "retry", pid, TrialSpec("dp", "peg_insertion", 9, best=0.1), "cpu_small", "x")
+    t = collect_sweep(client, resolve_sweep("retry", "exp-retry")).trials.set_index("trial_id")
+    assert (t.loc["main-vita-peg_insertion-s0", "status"], t.loc["main-vita-peg_insertion-s0", "attempts"]) == ("FINISHED", 2)
+    assert t.loc["main-vita-peg_insertion-s1", "status"] == "MISSING"
+    assert not t.loc["main-dp-peg_insertion-s9", "planned"]
+
+
+def test_filter_mode(paper_sweep):
+    _, uri = paper_sweep
+    runs = collect_filtered(MlflowClient(uri), "exp-paper", "tags.`wam.task` = 'usb_insertion'")
+    assert set(runs.trials["task"]) == {"usb_insertion"} and len(runs.trials) == 9
+    assert not runs.has_plan and runs.ref.name is None
+
+
+def test_resolve_sweep_file(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("name: paper\nexperiment: exp-paper\nvariants: {ignored: true}\n")
+    assert resolve_sweep(str(f)).experiment == "exp-paper"
+    assert resolve_sweep(str(f), "other").experiment == "other"
+    f.write_text("experiment: e\n")
+    with pytest.raises(ReportError, match=r"s\.yaml: key 'name' must be a non-empty string"):
+        resolve_sweep(str(f))
+    with pytest.raises(ReportError, match="does not exist"):
+        resolve_sweep(str(tmp_path / "nope.yaml"))
+    assert resolve_sweep("bare").experiment == "bare"
+
+
+def test_unknown_sweep_and_experiment(paper_sweep):
+    client = MlflowClient(paper_sweep[1])
+    with pytest.raises(ReportError, match="no runs of sweep 'nope' in MLflow experiment 'exp-paper'"):
+        collect_sweep(client, resolve_sweep("nope", "exp-paper"))
+    with pytest.raises(ReportError, match="experiment 'nope' not found"):
+        collect_sweep(client, resolve_sweep("nope"))
+
+
+def test_identical_config_of_another_sweep_is_reused_not_missing(store):
+    client, uri, root = store
+    done = TrialSpec("vita", "gear_assembly", 0, best=0.5, final=0.5)
+    log_sweep(client, root, "exp-reuse", "first", [done])
+    log_sweep(client, root, "exp-reuse", "second", [TrialSpec("vita", "gear_assembly", 0, run=False),
+                                                   TrialSpec("vita", "gear_assembly", 1, run=False)])
+    t = collect_sweep(client, resolve_sweep("second", "exp-reuse")).trials.set_index("seed")
+    assert (t.loc[0, "status"], t.loc[0, "reused_from"], t.loc[0, "success_rate_best"]) == ("FINISHED", "first:main-vita-gear_assembly-s0", 0.5)
+    assert (t.loc[1, "status"], t.loc[1, "reused_from"]) == ("MISSING", "")

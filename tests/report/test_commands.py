@@ -1,0 +1,122 @@
+"""`wam report` end to end on a real MLflow store: outputs, index, and bad input (exit 2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from conftest import TrialSpec, log_latency, log_sweep
+from wam.report.commands import report
+
+
+PAPER_DEFINITION = Path(__file__).resolve().parents[2] / "reports" / "paper.yaml"
+
+
+def _run(*args):
+    """`wam report ARGS` in-process, with the repository's report definition (labels, order)."""
+    return CliRunner().invoke(report, [*args, "--definition", str(PAPER_DEFINITION)])
+
+
+@pytest.fixture(scope="module")
+def written(paper_sweep, tmp_path_factory):
+    _, uri = paper_sweep
+    sweep_file = tmp_path_factory.mktemp("sweeps") / "paper.yaml"
+    sweep_file.write_text("name: paper\nexperiment: exp-paper\n")
+    out = tmp_path_factory.mktemp("report")
+    result = _run(str(sweep_file), "--tracking-uri", uri, "--out", str(out))
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_every_output_written(written):
+    for name in ("success_best", "success_final", "latency", "statistics"):
+        for ext in ("md", "tex", "csv"):
+            assert (written / f"{name}.{ext}").stat().st_size > 0
+    for stem in ("ablation", "curves_eval_success_rate", "curves_train_loss"):
+        for ext in ("png", "pdf"):
+            assert (written / f"{stem}.{ext}").stat().st_size > 1000
+        assert (written / f"{stem}_caption.txt").read_text().strip()
+
+
+def test_index_lists_provenance_and_every_unfinished_trial(written):
+    index = (written / "index.md").read_text()
+    assert "# Report: paper" in index
+    assert "Git commit: `feedbee`" in index and "Preset: `cpu_small`" in index
+    assert "23 planned; 20 finished, 1 failed, 1 running, 1 missing" in index
+    assert "| main-dp-usb_insertion-s2 | dp | (main) | usb_insertion | 2 | FAILED | NonFiniteLossError" in index
+    assert "## Missing trials" in index and "world_model-no_wm-peg_insertion-s2" in index
+    assert "## Running trials" in index and "world_model-vis_only-peg_insertion-s0" in index
+    for f in ("success_best.md", "ablation.png", "latency.tex", "statistics.csv", "trials.csv"):
+        assert f"]({f})" in index
+
+
+def test_statistics_lines(written):
+    text = (written / "statistics.md").read_text()
+    assert "world_model: no_wm vs Agile-WAM: Δ = -9.0 pp [95% CI" in text   # (80-90, 84-92)/2 = -9
+    assert "horizon: same_h vs Agile-WAM: Δ = -4.0 pp (1 pair, no CI)" in text
+    assert "vis_only vs Agile-WAM: no (task, seed) pair where both finished" in text
+
+
+@pytest.mark.parametrize("args, message", [
+    (["nope", "--experiment", "exp-paper"], "no runs of sweep 'nope'"),
+    (["nope"], "MLflow experiment 'nope' not found"),
+    (["missing.yaml"], "sweep file missing.yaml does not exist"),
+    (["paper", "--experiment", "exp-paper", "--format", "md,docx"], "--format 'md,docx'"),
+    (["--experiment", "exp-paper", "--filter", "tags.`wam.task` = 'no_such_task'"], "no trial runs"),
+    (["--experiment", "exp-paper", "--filter", "this is not a filter"], "bad --filter"),
+    ([], "give a sweep file or name"),
+])
+def test_bad_input_is_one_clear_message(paper_sweep, tmp_path, args, message):
+    result = _run(*args, "--tracking-uri", paper_sweep[1], "--out", str(tmp_path))
+    assert result.exit_code == 2, result.output
+    assert message in result.output and "Traceback" not in result.output
+
+
+def test_experiment_without_runs(store, tmp_path):
+    client, uri, root = store
+    client.create_experiment("exp-empty", artifact_location=(root / "exp-empty").as_uri())
+    result = _run("empty", "--experiment", "exp-empty", "--tracking-uri", uri, "--out", str(tmp_path))
+    assert result.exit_code == 2 and "no runs of sweep 'empty'" in result.output
+
+
+def test_runs_without_the_metric_give_marked_cells(store, tmp_path):
+    client, uri, root = store
+    log_sweep(client, root, "exp-nometric", "nometric",
+              [TrialSpec("vita", "peg_insertion", 0), TrialSpec("dp", "peg_insertion", 0, best=0.3)])
+    result = _run("nometric", "--experiment", "exp-nometric", "--tracking-uri", uri, "--out", str(tmp_path),
+                  "--format", "md")
+    assert result.exit_code == 0, result.output
+    table = (tmp_path / "success_best.md").read_text()
+    assert "| Peg Insertion | — <sup>a</sup> | **30.00** |" in table
+    assert "a: — no FINISHED trial with metric `success_rate_best`: Peg Insertion / VITA (1 FINISHED)" in table
+    index = (tmp_path / "index.md").read_text()
+    assert "Finished without `success_rate_best`" in index
+    assert "Latency table: no FINISHED run tagged `wam.role=latency`" in index
+    assert not (tmp_path / "success_best.tex").exists()
+
+
+def test_latency_tables_per_image_size(store, tmp_path):
+    client, uri, root = store
+    log_sweep(client, root, "exp-lat-sizes", "latsizes", [TrialSpec("vita", "peg_insertion", 0, best=0.3)])
+    for size, scale in ((96, 1.0), (256, 3.0)):
+        for policy, ms in (("vita", 10.0), ("agile_wam", 12.0)):
+            log_latency(client, root, "exp-lat-sizes", policy, ms * scale, 0.1, image_size=size)
+    result = _run("latsizes", "--experiment", "exp-lat-sizes", "--tracking-uri", uri, "--out", str(tmp_path),
+                  "--format", "md")
+    assert result.exit_code == 0, result.output
+    for size in (96, 256):
+        text = (tmp_path / f"latency_test_cpu_{size}px.md").read_text()
+        assert f"test-cpu, {size} px images" in text
+        assert "| Agile-WAM | " in text and "1.20×" in text and "0.83×" in text   # 12/10 at both sizes
+
+
+def test_filter_mode_report_says_missing_is_unknown(paper_sweep, tmp_path):
+    result = _run("--experiment", "exp-paper", "--filter", "tags.`wam.task` = 'usb_insertion'",
+                  "--tracking-uri", paper_sweep[1], "--out", str(tmp_path), "--format", "csv")
+    assert result.exit_code == 0, result.output
+    index = (tmp_path / "index.md").read_text()
+    assert "No plan.json (parent run) found: MISSING trials cannot be determined." in index
+    assert "Git commit: `feedbee`" in index and "## Failed trials" in index
+    assert (tmp_path / "success_best.csv").read_text().count("usb_insertion") == 3

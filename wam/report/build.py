@@ -1,0 +1,186 @@
+"""Write every output of a report definition for one sweep into a folder, then the index.
+
+Which variants go where:
+- success tables and statistics: the main comparison, trials whose `wam.study` is "" or the
+  definition's `main_study` ("policies", ablations/policies.yaml); a sweep with neither
+  uses all trials;
+- ablation figure: one panel per other study (plan order), the reference variant
+  (definition `reference_variant`) first in every panel: the study's own, else the main
+  comparison's runs on the study's tasks;
+- learning curves: every variant.
+A variant that appears in several studies (the reference) counts once per (task, seed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from wam.report import figures, render, tables
+from wam.report.collect import SweepRuns
+from wam.report.definition import ReportDefinition
+from wam.report.stats import paired_delta, unique_runs
+
+FORMATS = ("md", "tex", "csv")
+METRICS = ("success_rate_best", "success_rate_final")
+CURVE_STATUSES = ("FINISHED", "RUNNING")  # a FAILED run's partial curve would bias the mean
+
+
+@dataclass
+class Output:
+    """One written table or figure: title, files (relative to the report folder), caption."""
+
+    title: str
+    files: list[str]
+    caption: str = ""
+
+
+@dataclass
+class Report:
+    folder: Path
+    outputs: list[Output] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+
+def _main_mask(trials: pd.DataFrame, d: ReportDefinition) -> pd.Series:
+    return trials["study"].isin(["", d.main_study])
+
+
+def main_rows(trials: pd.DataFrame, d: ReportDefinition) -> pd.DataFrame:
+    """Trials of the main comparison, one per (variant, task, seed); all trials without one."""
+    mask = _main_mask(trials, d)
+    return unique_runs(trials[mask] if mask.any() else trials, d.main_study)
+
+
+def ablation_studies(trials: pd.DataFrame, d: ReportDefinition) -> list[tuple[str, list[str], pd.DataFrame]]:
+    """[(study, variants with the reference first, rows: one per variant/task/seed)]."""
+    ref, studies = d.reference_variant, []
+    main = trials[_main_mask(trials, d)]
+    for study in dict.fromkeys(trials.loc[~_main_mask(trials, d), "study"]):
+        own = trials[trials["study"] == study]
+        borrowed = main[(main["variant"] == ref) & main["task"].isin(set(own["task"]))]
+        rows = unique_runs(pd.concat([own, borrowed]), prefer_study=study)
+        variants = [v for v in dict.fromkeys(own["variant"]) if v != ref]
+        studies.append((study, ([ref] if ref in set(rows["variant"]) else []) + variants, rows))
+    return studies
+
+
+def _write_table(report: Report, stem: str, table: render.Table, csv: pd.DataFrame, formats) -> None:
+    writers = {"md": render.to_markdown, "tex": render.to_latex}
+    files = []
+    for fmt in formats:
+        path = report.folder / f"{stem}.{fmt}"
+        if fmt == "csv":
+            csv.to_csv(path, index=False)
+        else:
+            path.write_text(writers[fmt](table))
+        files.append(path.name)
+    report.outputs.append(Output(table.title, files, render.to_markdown(table)))
+
+
+def _write_figure(report: Report, stem: str, title: str, fig, caption: str) -> None:
+    paths = figures.save(fig, report.folder / stem)
+    (report.folder / f"{stem}_caption.txt").write_text(caption + "\n")
+    report.outputs.append(Output(title, [p.name for p in paths] + [f"{stem}_caption.txt"], caption))
+
+
+def success_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
+    rows = main_rows(runs.trials, d)
+    for metric in METRICS:
+        table, csv = tables.success_table(rows, metric, d.order(rows["variant"]), d.labels)
+        _write_table(report, f"success_{metric.removeprefix('success_rate_')}", table, csv, formats)
+
+
+def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> None:
+    studies = ablation_studies(runs.trials, d)
+    if not studies:
+        report.notes.append(f"Ablation figure: no ablation study (every trial's `wam.study` is empty or "
+                            f"the main study {d.main_study!r}).")
+        return
+    fig, caption = figures.ablation_figure(studies, "success_rate_best", d.labels)
+    _write_figure(report, "ablation", "Ablation studies (best success rate during training)", fig, caption)
+
+
+def curve_histories(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFrame:
+    """Histories of FINISHED/RUNNING trials, one trial per (variant, task, seed)."""
+    live = unique_runs(trials)
+    live = live[live["status"].isin(CURVE_STATUSES)]
+    return histories[histories["trial_id"].isin(set(live["trial_id"]))]
+
+
+def curve_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: ReportDefinition) -> None:
+    variants = d.order(runs.trials["variant"])
+    histories = curve_histories(runs.trials, histories)
+    for key in ("eval/success_rate", "train/loss"):
+        if histories[histories["key"] == key].empty:
+            report.notes.append(f"Learning curves: no run logged `{key}`.")
+            continue
+        fig, caption = figures.learning_curves(histories, key, variants, d.labels)
+        _write_figure(report, "curves_" + key.replace("/", "_"), f"Learning curves: {key}", fig, caption)
+
+
+def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
+    """One latency table per (device, image size): policies are compared on equal terms."""
+    if latency["latency_ms_mean"].isna().all():
+        report.notes.append("Latency table: no FINISHED run tagged `wam.role=latency` with metric "
+                            "`latency_ms_mean` (run `wam latency`, or pass --latency-experiment).")
+        return
+    groups = list(latency.groupby(["device_name", "image_size"], sort=False))
+    for (device, size), rows in groups:
+        order = d.order(rows["policy"])
+        table, csv = tables.latency_table(rows.set_index("policy").loc[order].reset_index(),
+                                          d.labels, d.latency_reference)
+        stem = "latency" if len(groups) == 1 else f"latency_{_slug(device)}_{size}px"
+        if len(groups) > 1:
+            table.title += f" ({device or 'device not recorded'}, {size} px images)"
+        _write_table(report, stem, table, csv, formats)
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() else "_" for ch in str(text)).strip("_") or "device"
+
+
+def statistics_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
+    rows = main_rows(runs.trials, d)
+    table, csv = tables.interval_table(rows, "success_rate_best", d.order(rows["variant"]), d.labels,
+                                       d.resamples, d.seed)
+    table.notes += delta_lines(runs.trials, d)
+    _write_table(report, "statistics", table, csv, formats)
+
+
+def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
+    """One plain-language line per ablation variant: Δ vs the reference, paired by task and seed."""
+    ref, lines = d.reference_variant, []
+    ref_label = d.labels.get(ref, ref)
+    for study, variants, rows in ablation_studies(trials, d):
+        for v in (v for v in variants if v != ref):
+            r = paired_delta(rows, "success_rate_best", v, ref, d.resamples, d.seed)
+            name = f"{study}: {d.labels.get(v, v)} vs {ref_label}"
+            if r["n_pairs"] == 0:
+                lines.append(f"{name}: no (task, seed) pair where both finished, no Δ.")
+            elif r["n_pairs"] == 1:
+                lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp (1 pair, no CI).")
+            else:
+                lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
+                             f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs.")
+    return lines
+
+
+def build_report(runs: SweepRuns, histories: pd.DataFrame, latency: pd.DataFrame,
+                 definition: ReportDefinition, folder: Path, formats=FORMATS) -> Report:
+    """Write the outputs named in `definition.outputs` plus trials.csv into `folder`."""
+    folder.mkdir(parents=True, exist_ok=True)
+    report = Report(folder)
+    runs.trials.to_csv(folder / "trials.csv", index=False)
+    steps = {
+        "success_table": lambda: success_outputs(report, runs, definition, formats),
+        "ablation_figure": lambda: ablation_outputs(report, runs, definition),
+        "learning_curves": lambda: curve_outputs(report, histories, runs, definition),
+        "latency_table": lambda: latency_outputs(report, latency, definition, formats),
+        "statistics": lambda: statistics_outputs(report, runs, definition, formats),
+    }
+    for name in definition.outputs:
+        steps[name]()
+    return report

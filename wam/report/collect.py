@@ -1,0 +1,295 @@
+"""MLflow runs of a sweep -> tidy pandas tables (one row per planned trial).
+
+Reads exactly the schema of notes/contracts.md ("MLflow schema"): a parent run per sweep
+(tags `wam.role=sweep`, `wam.sweep`, artifact `plan.json`), child runs per trial
+(`wam.role=trial`, `wam.trial_id`, `wam.variant`, ...), latency runs (`wam.role=latency`).
+
+How the trial table is built:
+- the plan is the `plan.json` of the LATEST parent run of the sweep (by start time);
+- every child run of the experiment tagged `wam.sweep=<name>` is an attempt of the trial
+  named by its `wam.trial_id`; several attempts (a resumed sweep) -> the best one counts:
+  FINISHED before RUNNING before FAILED/KILLED, the latest start time among equals;
+- a planned trial with no attempt of its own, whose `config_hash` matches a FINISHED trial
+  run in the same experiment (an earlier sweep, or an identical config elsewhere in this
+  plan: the sweep runs each config once), takes that run; `reused_from` = "sweep:trial_id";
+- a planned trial with neither is MISSING; a run whose trial id is not in the plan is
+  kept with `planned=False` (never silently dropped).
+Success rates are fractions (0..1) as logged; tables convert to percent.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+import yaml
+from mlflow import MlflowClient
+from mlflow.entities import Run, ViewType
+
+from wam.report.errors import ReportError
+
+TRIAL_COLUMNS = (
+    "trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash",
+    "policy", "status", "failure", "success_rate_best", "success_rate_final", "last_step",
+    "run_id", "attempts", "planned", "reused_from", "git_commit", "preset",
+)
+HISTORY_KEYS = ("eval/success_rate", "train/loss")
+_STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
+_PLAN_KEYS = ("trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash")
+
+
+@dataclass(frozen=True)
+class SweepRef:
+    """Which sweep to report: its name, its MLflow experiment and where that came from."""
+
+    name: str | None
+    experiment: str
+    source: str
+
+
+@dataclass
+class SweepRuns:
+    """Everything a report needs from MLflow for one sweep.
+
+    trials: one row per planned trial (+ unplanned runs), columns TRIAL_COLUMNS.
+    parent_tags: tags of the parent run ({} without a plan, e.g. --filter mode).
+    has_plan: whether MISSING can be determined (a plan.json was found).
+    """
+
+    ref: SweepRef
+    trials: pd.DataFrame
+    parent_tags: dict
+    has_plan: bool
+
+
+def resolve_sweep(arg: str, experiment: str | None = None) -> SweepRef:
+    """A sweep file (only its `name`/`experiment` keys are read) or a bare sweep name."""
+    path = Path(arg)
+    if not path.is_file() and not path.suffix and Path("sweeps", f"{arg}.yaml").is_file():
+        path = Path("sweeps", f"{arg}.yaml")
+    if path.is_file():
+        return _ref_from_file(path, experiment)
+    if path.suffix in (".yaml", ".yml"):
+        raise ReportError(f"sweep file {arg} does not exist")
+    return SweepRef(name=arg, experiment=experiment or arg, source="name")
+
+
+def _ref_from_file(path: Path, experiment: str | None) -> SweepRef:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise ReportError(f"sweep file {path}: not valid YAML ({err})") from None
+    name = data.get("name") if isinstance(data, dict) else None
+    if not isinstance(name, str) or not name:
+        raise ReportError(f"sweep file {path}: key 'name' must be a non-empty string")
+    exp = experiment or data.get("experiment") or name
+    return SweepRef(name=name, experiment=str(exp), source=str(path))
+
+
+def experiment_id(client: MlflowClient, name: str) -> str:
+    """Id of the experiment `name`; ReportError naming the tracking URI when it is absent."""
+    exp = client.get_experiment_by_name(name)
+    if exp is None:
+        raise ReportError(
+            f"MLflow experiment {name!r} not found at tracking URI {client.tracking_uri!r} "
+            "(pass --experiment or --tracking-uri)")
+    return exp.experiment_id
+
+
+def search_all(client: MlflowClient, exp_id: str, filter_string: str) -> list[Run]:
+    """All active runs matching the filter, following MLflow's pagination."""
+    runs, token = [], None
+    while True:
+        page = client.search_runs([exp_id], filter_string, ViewType.ACTIVE_ONLY,
+                                  max_results=1000, page_token=token)
+        runs.extend(page)
+        token = page.token
+        if not token:
+            return runs
+
+
+def _tag_filter(tags: dict[str, str]) -> str:
+    """MLflow filter string: every tag equals its value (backticks: the keys contain dots)."""
+    return " and ".join(f"tags.`{k}` = '{v}'" for k, v in tags.items())
+
+
+def load_plan(client: MlflowClient, parent: Run) -> list[dict]:
+    """The parent run's plan.json: a list of planned trials (see the schema)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            local = client.download_artifacts(parent.info.run_id, "plan.json", tmp)
+        except Exception as err:  # MLflow raises several types for an absent artifact
+            raise ReportError(f"parent run {parent.info.run_id}: no plan.json artifact ({err})") from None
+        plan = json.loads(Path(local).read_text())
+    if not isinstance(plan, list) or not all(isinstance(t, dict) and "trial_id" in t for t in plan):
+        raise ReportError(f"parent run {parent.info.run_id}: plan.json must be a list of "
+                          "objects with a 'trial_id' key")
+    return plan
+
+
+def _canonical_grid(grid) -> str:
+    if isinstance(grid, str):
+        try:
+            grid = json.loads(grid)
+        except json.JSONDecodeError:
+            return grid
+    return json.dumps(grid or {}, sort_keys=True)
+
+
+def _int_or_none(value) -> int | None:
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def run_row(run: Run) -> dict:
+    """One child run -> one trial row (identity from tags, outcome from status and metrics)."""
+    tags, metrics = run.data.tags, run.data.metrics
+    return {
+        "trial_id": tags.get("wam.trial_id", run.info.run_id), "variant": tags.get("wam.variant", ""),
+        "study": tags.get("wam.study", ""), "hypothesis": tags.get("wam.hypothesis", ""),
+        "task": tags.get("wam.task", ""), "seed": _int_or_none(tags.get("wam.seed")),
+        "grid": _canonical_grid(tags.get("wam.grid", "{}")), "config_hash": tags.get("wam.config_hash", ""),
+        "policy": tags.get("wam.policy", ""), "status": run.info.status, "sweep": tags.get("wam.sweep", ""),
+        "failure": tags.get("wam.failure", ""),
+        "success_rate_best": metrics.get("success_rate_best"),
+        "success_rate_final": metrics.get("success_rate_final"),
+        "git_commit": tags.get("wam.git_commit"), "preset": tags.get("wam.preset"),
+        "last_step": None, "run_id": run.info.run_id, "start_time": run.info.start_time or 0,
+    }
+
+
+def best_attempts(rows: list[dict]) -> pd.DataFrame:
+    """One row per trial id: the best attempt, with the number of attempts."""
+    if not rows:
+        return pd.DataFrame(columns=[*TRIAL_COLUMNS, "start_time"])
+    df = pd.DataFrame(rows)
+    df["rank"] = df["status"].map(_STATUS_RANK).fillna(9)
+    df = df.sort_values(["trial_id", "rank", "start_time"], ascending=[True, True, False])
+    attempts = df.groupby("trial_id").size().rename("attempts")
+    best = df.drop_duplicates("trial_id").drop(columns="rank").set_index("trial_id")
+    return best.join(attempts).reset_index()
+
+
+def merge_plan(plan: list[dict], attempts: pd.DataFrame) -> pd.DataFrame:
+    """Planned trials left-joined with their best attempt; unplanned attempts appended."""
+    planned = pd.DataFrame([{k: t.get(k, "") for k in (*_PLAN_KEYS, "policy")} for t in plan])
+    planned["grid"] = planned["grid"].map(_canonical_grid)
+    planned["seed"] = planned["seed"].map(_int_or_none)
+    outcome = attempts.drop(columns=[k for k in _PLAN_KEYS[1:] if k in attempts] + ["policy"])
+    merged = planned.merge(outcome, on="trial_id", how="left")
+    merged["status"] = merged["status"].fillna("MISSING")
+    merged["attempts"] = merged["attempts"].fillna(0).astype(int)
+    merged["planned"] = True
+    merged["reused_from"] = ""
+    extra = attempts[~attempts["trial_id"].isin(planned["trial_id"])].assign(planned=False)
+    return pd.concat([merged, extra], ignore_index=True)
+
+
+def _finish(df: pd.DataFrame) -> pd.DataFrame:
+    for col in TRIAL_COLUMNS:
+        if col not in df:
+            df[col] = None
+    df["failure"] = df["failure"].fillna("")
+    df["reused_from"] = df["reused_from"].fillna("")
+    df["study"] = df["study"].fillna("")
+    df["seed"] = df["seed"].astype("Int64")
+    for col in ("success_rate_best", "success_rate_final"):
+        df[col] = pd.to_numeric(df[col], errors="coerce")
+    return df[list(TRIAL_COLUMNS)].reset_index(drop=True)  # plan order: the sweep author's
+
+
+def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
+    """MISSING planned trials take a FINISHED trial run with the same config hash."""
+    done = others[(others["status"] == "FINISHED") & (others["config_hash"] != "")]
+    done = done.assign(origin=done["sweep"] + ":" + done["trial_id"])
+    done = done.sort_values("start_time", ascending=False).drop_duplicates("config_hash")
+    by_hash = done.set_index("config_hash")
+    hit = (trials["status"] == "MISSING") & trials["config_hash"].isin(by_hash.index)
+    if not hit.any():
+        return trials
+    trials = trials.astype({c: object for c in ("success_rate_best", "success_rate_final")})
+    take = ["status", "failure", "success_rate_best", "success_rate_final", "run_id", "git_commit", "preset"]
+    for col in take:
+        trials.loc[hit, col] = trials.loc[hit, "config_hash"].map(by_hash[col]).to_numpy()
+    trials.loc[hit, "reused_from"] = trials.loc[hit, "config_hash"].map(by_hash["origin"]).to_numpy()
+    return trials
+
+
+def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
+    """Trials of the sweep `ref` (plan of its latest parent run merged with child runs)."""
+    exp_id = experiment_id(client, ref.experiment)
+    parents = search_all(client, exp_id, _tag_filter({"wam.role": "sweep", "wam.sweep": ref.name}))
+    rows = [run_row(r) for r in search_all(client, exp_id, _tag_filter({"wam.role": "trial"}))]
+    own = [r for r in rows if r["sweep"] == ref.name]
+    if not parents and not own:
+        raise ReportError(f"no runs of sweep {ref.name!r} in MLflow experiment {ref.experiment!r} "
+                          f"at {client.tracking_uri!r} (was it run? is the name right?)")
+    attempts = best_attempts(own)
+    if not parents:
+        return SweepRuns(ref, _finish(attempts.assign(planned=False)), {}, has_plan=False)
+    parent = max(parents, key=lambda r: r.info.start_time or 0)
+    trials = merge_plan(load_plan(client, parent), attempts)
+    if rows:
+        trials = reuse_identical(trials, pd.DataFrame(rows))
+    return SweepRuns(ref, _finish(trials), dict(parent.data.tags), has_plan=True)
+
+
+def collect_filtered(client: MlflowClient, experiment: str, filter_string: str) -> SweepRuns:
+    """Trial runs of an experiment matching an MLflow filter (no plan: MISSING unknown)."""
+    exp_id = experiment_id(client, experiment)
+    query = _tag_filter({"wam.role": "trial"}) + (f" and {filter_string}" if filter_string else "")
+    try:
+        runs = search_all(client, exp_id, query)
+    except Exception as err:  # MlflowException for a malformed filter string
+        raise ReportError(f"bad --filter {filter_string!r}: {err}") from None
+    if not runs:
+        raise ReportError(f"no trial runs in experiment {experiment!r} match {query!r}")
+    trials = _finish(best_attempts([run_row(r) for r in runs]).assign(planned=False))
+    ref = SweepRef(name=None, experiment=experiment, source=f"filter: {filter_string or '(none)'}")
+    return SweepRuns(ref, trials, dict(runs[0].data.tags), has_plan=False)
+
+
+def metric_histories(client: MlflowClient, trials: pd.DataFrame,
+                     keys: tuple[str, ...] = HISTORY_KEYS) -> pd.DataFrame:
+    """Long table (trial_id, variant, study, task, seed, key, step, value) of metric histories."""
+    rows = []
+    for trial in trials.dropna(subset=["run_id"]).itertuples():
+        for key in keys:
+            for m in client.get_metric_history(trial.run_id, key):
+                rows.append({"trial_id": trial.trial_id, "variant": trial.variant, "study": trial.study,
+                             "task": trial.task, "seed": trial.seed, "status": trial.status,
+                             "key": key, "step": m.step, "value": m.value})
+    cols = ["trial_id", "variant", "study", "task", "seed", "status", "key", "step", "value"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def add_last_step(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFrame:
+    """Fill `last_step` (the largest step of any collected history) per trial."""
+    last = histories.groupby("trial_id")["step"].max()
+    return trials.assign(last_step=trials["trial_id"].map(last).astype("Int64"))
+
+
+LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name")
+LATENCY_METRICS = ("latency_ms_mean", "latency_ms_std", "latency_ms_median")
+
+
+def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
+    """Latency runs (wam.role=latency): the latest FINISHED run per (policy, device, image size)."""
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return pd.DataFrame(columns=["policy", "device", *LATENCY_PARAMS, *LATENCY_METRICS])
+    runs = search_all(client, exp.experiment_id, _tag_filter({"wam.role": "latency"}))
+    rows = [{"policy": r.data.tags.get("wam.policy", "?"), "device": r.data.tags.get("wam.device", ""),
+             "start_time": r.info.start_time or 0, "run_id": r.info.run_id,
+             **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
+             **{m: r.data.metrics.get(m) for m in LATENCY_METRICS}}
+            for r in runs if r.info.status == "FINISHED"]
+    df = pd.DataFrame(rows, columns=["policy", "device", "start_time", "run_id",
+                                     *LATENCY_PARAMS, *LATENCY_METRICS])
+    df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
+    return df.reset_index(drop=True)

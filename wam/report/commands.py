@@ -1,0 +1,89 @@
+"""`wam report`: tables and figures for a sweep, read from MLflow (never from training code)."""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+from pathlib import Path
+
+import click
+
+from wam.report.errors import ReportError
+
+DEFAULT_DEFINITION = Path("reports/paper.yaml")
+
+
+def _formats(value: str) -> tuple[str, ...]:
+    from wam.report.build import FORMATS
+
+    formats = tuple(f.strip() for f in value.split(",") if f.strip())
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise ReportError(f"--format {value!r}: expected a comma-separated subset of {','.join(FORMATS)}")
+    return formats
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "report"
+
+
+def run_report(sweep: str | None, experiment: str | None, filter_string: str | None,
+               tracking_uri: str | None, out: Path | None, formats: tuple[str, ...],
+               latency_experiment: str | None, definition: Path | None) -> Path:
+    """Collect, write every output and the index; returns the index path."""
+    from mlflow import MlflowClient
+
+    from wam.report import collect
+    from wam.report.build import build_report
+    from wam.report.definition import load_definition
+    from wam.report.index import write_index
+
+    d = load_definition(definition)
+    client = MlflowClient(tracking_uri=tracking_uri)
+    if sweep:
+        runs = collect.collect_sweep(client, collect.resolve_sweep(sweep, experiment))
+    elif experiment:
+        runs = collect.collect_filtered(client, experiment, filter_string or "")
+    else:
+        raise ReportError("give a sweep file or name, or --experiment E [--filter F]")
+    histories = collect.metric_histories(client, runs.trials)
+    runs.trials = collect.add_last_step(runs.trials, histories)
+    latency = collect.collect_latency(client, latency_experiment or runs.ref.experiment)
+    folder = out or Path("reports/generated") / _slug(runs.ref.name or runs.ref.experiment)
+    report = build_report(runs, histories, latency, d, folder, formats)
+    write_index(report, runs)
+    return folder / "index.md"
+
+
+@click.command("report")
+@click.argument("sweep", required=False, metavar="[SWEEP_FILE_OR_NAME]")
+@click.option("--experiment", help="MLflow experiment (default: the sweep's `experiment`, else its name).")
+@click.option("--filter", "filter_string", help="MLflow filter string, with --experiment and no sweep, "
+              "e.g. \"tags.`wam.task` = 'peg_insertion'\".")
+@click.option("--tracking-uri", help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else MLflow's default).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the report (default: reports/generated/<sweep>).")
+@click.option("--format", "formats", default="md,tex,csv", show_default=True,
+              help="Table formats, comma-separated subset of md,tex,csv (figures: always png+pdf).")
+@click.option("--latency-experiment", help="Experiment holding `wam latency` runs (default: the sweep's).")
+@click.option("--definition", type=click.Path(path_type=Path), default=None,
+              help=f"Report definition YAML (default: {DEFAULT_DEFINITION} if present, else built-in).")
+def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition):
+    """Write tables (md/tex/csv), figures (png/pdf) and index.md for a sweep, read from MLflow.
+
+    SWEEP_FILE_OR_NAME is a sweep YAML (only its `name` and `experiment` keys are read) or
+    a sweep name. Without it, --experiment E [--filter F] reports the matching trial runs.
+    """
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # plan.json only
+    if definition is None and DEFAULT_DEFINITION.is_file():
+        definition = DEFAULT_DEFINITION
+    try:
+        if sweep and filter_string:
+            raise ReportError("--filter works with --experiment and no sweep argument, not with a sweep")
+        index = run_report(sweep, experiment, filter_string, tracking_uri, out, _formats(formats),
+                           latency_experiment, definition)
+    except ReportError as err:
+        click.echo(f"wam report: {err}", err=True)
+        sys.exit(2)
+    click.echo(f"report written: {index}")

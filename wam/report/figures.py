@@ -1,0 +1,165 @@
+"""Paper-sized figures (Agg, no pyplot state): ablation bar panels and learning curves.
+
+Black-and-white safe: bars differ by grey level AND hatch, curves by grey AND line style.
+Error bars / bands are the population std over seeds and are drawn only where n >= 2;
+the caption says which variants had a single seed. Widths: 3.5 in (one column) for a
+single panel, 7 in (two columns) otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import matplotlib
+
+matplotlib.use("Agg")
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
+
+from wam.report.stats import summarize  # noqa: E402
+from wam.report.tables import task_label  # noqa: E402
+
+SINGLE, DOUBLE = 3.5, 7.0
+PANEL_HEIGHT = 2.3
+GREYS = ("0.15", "0.85", "0.55", "1.0", "0.35", "0.7", "0.95", "0.45")
+HATCHES = ("", "///", "", "xxx", "\\\\\\", "...", "++", "oo")
+LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
+RC = {"font.size": 7, "axes.titlesize": 8, "axes.labelsize": 7, "legend.fontsize": 6,
+      "xtick.labelsize": 6, "ytick.labelsize": 6, "hatch.linewidth": 0.6, "pdf.fonttype": 42}
+
+
+def _layout(n_panels: int, caption: str) -> tuple[Figure, list]:
+    """Figure with n panels (2 per row) and room below for a wrapped caption."""
+    width = SINGLE if n_panels == 1 else DOUBLE
+    ncols = 1 if n_panels == 1 else 2
+    nrows = math.ceil(n_panels / ncols)
+    wrapped = textwrap.fill(caption, width=int(width * 17))
+    cap_h = 0.105 * (wrapped.count("\n") + 1) + 0.1
+    height = nrows * PANEL_HEIGHT + cap_h
+    fig = Figure(figsize=(width, height))
+    axes = [fig.add_subplot(nrows, ncols, i + 1) for i in range(n_panels)]
+    fig.subplots_adjust(bottom=(cap_h + 0.35) / height, top=1 - 0.3 / height, hspace=0.55, wspace=0.3)
+    fig.text(0.01, 0.01, wrapped, ha="left", va="bottom", fontsize=6)
+    return fig, axes
+
+
+def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str], labels: dict) -> None:
+    """One bar per (variant, task) that has a value; an error bar only where n >= 2.
+
+    The legend has one hatched patch per variant, also for a variant without any value."""
+    width = 0.8 / len(variants)
+    x0 = np.arange(len(tasks))
+    handles = []
+    for i, variant in enumerate(variants):
+        style = {"facecolor": GREYS[i % len(GREYS)], "hatch": HATCHES[i % len(HATCHES)],
+                 "edgecolor": "black", "linewidth": 0.5}
+        handles.append(Patch(label=labels.get(variant, variant), **style))
+        cells = summary[summary["variant"] == variant].set_index("task").reindex(tasks)
+        mean = cells["mean"].to_numpy(dtype=float) * 100
+        has = ~np.isnan(mean)
+        x = x0 + (i - (len(variants) - 1) / 2) * width
+        if has.any():
+            ax.bar(x[has], mean[has], width * 0.92, **style)
+        with_err = has & (cells["n"].fillna(0).to_numpy() >= 2)
+        if with_err.any():
+            ax.errorbar(x[with_err], mean[with_err], yerr=cells["std"].to_numpy(dtype=float)[with_err] * 100,
+                        fmt="none", ecolor="black", elinewidth=0.6, capsize=1.5)
+    ax.set_xticks(x0, [task_label(t, labels) for t in tasks])
+    ax.set_xlim(-0.5, len(tasks) - 0.5)
+    ncol = min(3, len(handles))
+    ax.set_ylim(0, 100 + 11 * math.ceil(len(handles) / ncol))  # headroom for the legend
+    ax.set_yticks(range(0, 101, 25))
+    ax.legend(handles=handles, frameon=False, loc="upper center", ncol=ncol, columnspacing=0.8)
+
+
+def _panel_caption(letter: str, study: str, variants: list[str], rows: pd.DataFrame,
+                   summary: pd.DataFrame, labels: dict) -> str:
+    hyps = rows.drop_duplicates("variant").set_index("variant")["hypothesis"].fillna("")
+    main = set(rows.loc[rows["study"] != study, "variant"])
+    parts = [f"{labels.get(v, v)}: {hyps.get(v) or ('reference' if v in main else 'no hypothesis tag')}"
+             for v in variants]
+    parts += [f"{labels.get(v, v)}: no FINISHED run, no bar" for v in variants
+              if not (summary[summary["variant"] == v]["n"] > 0).any()]
+    text = f"({letter}) {study}. " + " ".join(p.rstrip(".") + "." for p in parts)
+    single = [labels.get(v, v) for v in variants if (summary[summary["variant"] == v]["n"] == 1).any()]
+    if single:
+        text += " One seed, so no error bar: " + ", ".join(single) + "."
+    ns = sorted(set(summary.loc[summary["n"] > 0, "n"]))
+    return text + f" Seeds per bar: {', '.join(map(str, ns)) or 'none finished'}."
+
+
+def ablation_figure(studies: list[tuple[str, list[str], pd.DataFrame]], metric: str,
+                    labels: dict) -> tuple[Figure, str]:
+    """One panel per ablation study: grouped bars (tasks) per variant, mean ± std over seeds.
+
+    studies: [(study name, variants in bar order, its trial rows: one per variant/task/seed)].
+    Returns the figure and its caption (also drawn in the figure's caption area).
+    """
+    panels = []
+    for i, (study, variants, rows) in enumerate(studies):
+        summary = summarize(rows, metric)
+        panels.append((study, variants, rows, summary,
+                       _panel_caption(chr(ord("a") + i), study, variants, rows, summary, labels)))
+    caption = (f"Ablations, `{metric}` in %: bars = mean over seeds, error bars = population std "
+               "(drawn only where n >= 2). " + " ".join(p[4] for p in panels))
+    with matplotlib.rc_context(RC):
+        fig, axes = _layout(len(panels), caption)
+        for i, (ax, (study, variants, rows, summary, _)) in enumerate(zip(axes, panels)):
+            _draw_bars(ax, summary, variants, list(dict.fromkeys(rows["task"])), labels)
+            ax.set_title(f"({chr(ord('a') + i)}) {study}", loc="left")
+            ax.set_ylabel("Success rate (%)")
+    return fig, caption
+
+
+def curve_stats(histories: pd.DataFrame, key: str) -> pd.DataFrame:
+    """Per (task, variant, step): mean, population std and n over seeds of metric `key`."""
+    rows = histories[histories["key"] == key]
+    g = rows.groupby(["task", "variant", "step"])["value"]
+    return g.agg(mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size").reset_index()
+
+
+def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labels: dict) -> tuple[Figure, str]:
+    """One panel per task; a line per variant (mean over seeds), band = ± population std (n >= 2)."""
+    stats = curve_stats(histories, key)
+    tasks = list(dict.fromkeys(stats["task"])) or ["(no data)"]
+    scale = 100.0 if key.startswith("eval/success") else 1.0
+    caption = (f"{key} vs training step, FINISHED and RUNNING trials (FAILED ones left out): line = "
+               "mean over seeds, band = ± population std over seeds (only at steps with n >= 2).")
+    single = sorted({labels.get(v, v) for (v, n) in zip(stats["variant"], stats["n"]) if n == 1})
+    if single:
+        caption += " Single seed (no band): " + ", ".join(single) + "."
+    with matplotlib.rc_context(RC):
+        fig, axes = _layout(len(tasks), caption)
+        for ax, task in zip(axes, tasks):
+            for i, variant in enumerate(v for v in variants if v in set(stats["variant"])):
+                _draw_curve(ax, stats[(stats["task"] == task) & (stats["variant"] == variant)], i,
+                            labels.get(variant, variant), scale)
+            ax.set_title(task_label(task, labels), loc="left")
+            ax.set_xlabel("training step")
+            ax.set_ylabel(f"{key}{' (%)' if scale == 100 else ''}")
+            if ax.lines:
+                ax.legend(frameon=False)
+    return fig, caption
+
+
+def _draw_curve(ax, s: pd.DataFrame, i: int, label: str, scale: float) -> None:
+    if s.empty:
+        return
+    grey = GREYS[i % len(GREYS)] if GREYS[i % len(GREYS)] not in ("1.0", "0.95", "0.85") else "0.6"
+    ax.plot(s["step"], s["mean"] * scale, color=grey, linestyle=LINESTYLES[i % len(LINESTYLES)],
+            linewidth=1.0, marker="o", markersize=2, label=label)
+    band = s[s["n"] >= 2]
+    if not band.empty:
+        ax.fill_between(band["step"], (band["mean"] - band["std"]) * scale,
+                        (band["mean"] + band["std"]) * scale, color=grey, alpha=0.2, linewidth=0)
+
+
+def save(fig: Figure, stem) -> list:
+    """Write `stem`.png (300 dpi) and `stem`.pdf; returns the paths."""
+    paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
+    for path in paths:
+        fig.savefig(path, dpi=300)
+    return paths

@@ -1,0 +1,101 @@
+"""Aggregation over seeds and small-sample statistics (numpy only).
+
+Conventions (stated once, used by every table and figure):
+- std is the POPULATION standard deviation (numpy ddof=0): the paper's Table I numbers
+  are reproduced by it (seeds 90/92/96 % -> 92.67 ± 2.49; ddof=1 would give 3.06).
+- Only FINISHED trials that logged the metric count; n is the number that did.
+- Bootstrap: stratified by task (seeds are resampled with replacement within each task),
+  the statistic is the interquartile mean (IQM) over all task x seed scores, as rliable
+  does; percentile interval; a seeded numpy Generator makes it reproducible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+N_BOOT = 2000
+CONFIDENCE = 0.95
+
+
+def finished(trials: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """FINISHED trials whose `metric` is a number."""
+    return trials[(trials["status"] == "FINISHED") & trials[metric].notna()]
+
+
+def unique_runs(trials: pd.DataFrame, prefer_study: str | None = None) -> pd.DataFrame:
+    """One row per (variant, task, seed): a variant listed in several studies (agile_wam as
+    every study's reference) counts once. Preference: rows of `prefer_study`, then FINISHED."""
+    key = trials.assign(_other=trials["study"] != prefer_study, _undone=trials["status"] != "FINISHED")
+    key = key.sort_values(["_other", "_undone"], kind="stable")
+    return key.drop_duplicates(["variant", "task", "seed"]).drop(columns=["_other", "_undone"])
+
+
+def summarize(trials: pd.DataFrame, metric: str, by: tuple[str, ...] = ("task", "variant")) -> pd.DataFrame:
+    """Mean, population std and n of `metric` over seeds, per group of `by`.
+
+    Groups that were planned/run but have no finished value keep a row with n=0 and NaN,
+    so a table can mark them instead of dropping them.
+    """
+    groups = trials[list(by)].drop_duplicates()
+    values = finished(trials, metric).groupby(list(by))[metric]
+    stats = values.agg(mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size").reset_index()
+    out = groups.merge(stats, on=list(by), how="left")
+    out["n"] = out["n"].fillna(0).astype(int)
+    return out.reset_index(drop=True)
+
+
+def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Interquartile mean: the mean of the middle 50 % (int(n/4) cut from each end)."""
+    scores = np.sort(scores, axis=axis)
+    n = scores.shape[axis]
+    cut = int(0.25 * n)
+    return np.take(scores, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
+
+
+def stratified_bootstrap(by_task: list[np.ndarray], statistic=iqm, n_boot: int = N_BOOT,
+                         seed: int = 0, confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+    """(point, low, high) of `statistic` over all scores; seeds resampled within each task.
+
+    by_task: one 1-D array of per-seed scores per task (lengths may differ).
+    """
+    by_task = [np.asarray(x, dtype=float) for x in by_task if len(x)]
+    if not by_task:
+        return (np.nan, np.nan, np.nan)
+    rng = np.random.default_rng(seed)
+    point = float(statistic(np.concatenate(by_task)))
+    samples = [x[rng.integers(0, len(x), size=(n_boot, len(x)))] for x in by_task]
+    boot = statistic(np.concatenate(samples, axis=1), axis=1)
+    alpha = (1 - confidence) / 2
+    low, high = np.quantile(boot, [alpha, 1 - alpha])
+    return point, float(low), float(high)
+
+
+def method_intervals(trials: pd.DataFrame, metric: str, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
+    """Per variant: IQM over task x seed scores with a stratified-bootstrap 95 % CI."""
+    rows = []
+    done = finished(trials, metric)
+    for variant, runs in done.groupby("variant", sort=False):
+        by_task = [g[metric].to_numpy() for _, g in runs.groupby("task")]
+        point, low, high = stratified_bootstrap(by_task, n_boot=n_boot, seed=seed)
+        rows.append({"variant": variant, "iqm": point, "low": low, "high": high,
+                     "n_tasks": len(by_task), "n_runs": len(runs)})
+    return pd.DataFrame(rows, columns=["variant", "iqm", "low", "high", "n_tasks", "n_runs"])
+
+
+def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
+    return np.mean(x, axis=axis)
+
+
+def paired_delta(trials: pd.DataFrame, metric: str, variant: str, reference: str,
+                 n_boot: int = N_BOOT, seed: int = 0) -> dict:
+    """Mean of (variant - reference) over (task, seed) pairs where both finished, with a
+    stratified-bootstrap CI (pairs resampled within each task). Fractions, not percent."""
+    done = finished(trials, metric)
+    a = done[done["variant"] == variant].drop_duplicates(["task", "seed"]).set_index(["task", "seed"])
+    b = done[done["variant"] == reference].drop_duplicates(["task", "seed"]).set_index(["task", "seed"])
+    diff = (a[metric] - b[metric]).dropna()
+    by_task = [g.to_numpy() for _, g in diff.groupby(level="task")]
+    point, low, high = stratified_bootstrap(by_task, statistic=_mean, n_boot=n_boot, seed=seed)
+    return {"variant": variant, "reference": reference, "delta": point, "low": low,
+            "high": high, "n_pairs": int(len(diff))}

@@ -1,0 +1,153 @@
+"""Paper-style tables: success rates (Table I form), latency (Table III form), statistics.
+
+Each builder returns (Table for Markdown/LaTeX, tidy DataFrame for CSV). Success rates are
+shown in percent, mean ± population std over seeds (see wam.report.stats).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from wam.report.render import EMPTY, Cell, Table
+from wam.report.stats import method_intervals, summarize
+
+METRIC_NAMES = {
+    "success_rate_best": "best during training (the paper's metric)",
+    "success_rate_final": "at the final training step",
+}
+
+
+def task_label(task: str, labels: dict[str, str]) -> str:
+    return labels.get(task) or str(task).replace("_", " ").title()
+
+
+def _status_counts(trials: pd.DataFrame) -> str:
+    counts = trials["status"].value_counts()
+    return ", ".join(f"{n} {status}" for status, n in counts.items())
+
+
+def _bold_mask(means: np.ndarray) -> np.ndarray:
+    """True where the mean (rounded as displayed, 2 decimals of percent) is the row maximum."""
+    shown = np.round(means, 2)
+    if np.all(np.isnan(shown)):
+        return np.zeros_like(shown, dtype=bool)
+    return shown == np.nanmax(shown)
+
+
+def success_table(trials: pd.DataFrame, metric: str, variants: list[str],
+                  labels: dict[str, str]) -> tuple[Table, pd.DataFrame]:
+    """Tasks x variants, mean ± std (percent) of `metric` over finished seeds; row best in bold."""
+    trials = trials[trials["variant"].isin(variants)]
+    summary = summarize(trials, metric)
+    summary[["mean", "std"]] = summary[["mean", "std"]] * 100
+    tasks = list(dict.fromkeys(trials["task"]))
+    ns = set(summary.loc[summary["n"] > 0, "n"])
+    rows, empty = [], []
+    for task in tasks:
+        cells = summary[summary["task"] == task].set_index("variant").reindex(variants)
+        bold = _bold_mask(cells["mean"].to_numpy(dtype=float))
+        row = [Cell(task_label(task, labels))]
+        for variant, stat, is_bold in zip(variants, cells.itertuples(), bold):
+            if not stat.n > 0:
+                empty.append((task, variant))
+                row.append(Cell(EMPTY, suffix="a"))
+                continue
+            suffix = f"n={stat.n}" if len(ns) > 1 else ""
+            pm = f"{stat.std:.2f}" if stat.n > 1 else ""
+            row.append(Cell(f"{stat.mean:.2f}", pm=pm, bold=bool(is_bold), suffix=suffix))
+        rows.append(row)
+    header = ["Task"] + [labels.get(v, v) for v in variants]
+    title = f"Success rate (%), {METRIC_NAMES.get(metric, metric)}"
+    notes = [_seed_note(ns), "Bold: best mean per task (ties all bold)."]
+    notes += _empty_notes(trials, empty, metric, labels)
+    csv = summary.rename(columns={"mean": "mean_pct", "std": "std_pct"}).assign(metric=metric)
+    return Table(title, header, rows, notes), csv
+
+
+def _seed_note(ns: set[int]) -> str:
+    base = "Mean ± population std (ddof=0) over seeds"
+    if len(ns) == 1:
+        n = ns.pop()
+        return base + (f", n={n} seeds per cell." if n > 1 else ", n=1 seed per cell: no std.")
+    return base + "; n per cell (differs between cells); a cell with n=1 has no std."
+
+
+def _empty_notes(trials: pd.DataFrame, empty: list, metric: str, labels: dict) -> list[str]:
+    if not empty:
+        return []
+    parts = []
+    for task, variant in empty:
+        cell = trials[(trials["task"] == task) & (trials["variant"] == variant)]
+        parts.append(f"{task_label(task, labels)} / {labels.get(variant, variant)} "
+                     f"({_status_counts(cell) or 'not planned'})")
+    return [f"a: {EMPTY} no FINISHED trial with metric `{metric}`: " + "; ".join(parts) + "."]
+
+
+def latency_table(latency: pd.DataFrame, labels: dict[str, str],
+                  reference: str = "vita") -> tuple[Table, pd.DataFrame]:
+    """Per policy: ms ± std, relative to `reference` (or the first policy), Hz = 1000/ms.
+
+    A policy whose run logged no `latency_ms_mean` keeps its row, marked "—" with a footnote.
+    """
+    df = latency.reset_index(drop=True)
+    measured = df.dropna(subset=["latency_ms_mean"])
+    ref = reference if reference in set(measured["policy"]) else measured["policy"].iloc[0]
+    ref_ms = float(measured.loc[measured["policy"] == ref, "latency_ms_mean"].iloc[0])
+    df["relative_ms"] = df["latency_ms_mean"] / ref_ms
+    df["hz"] = 1000.0 / df["latency_ms_mean"]
+    df["relative_hz"] = df["hz"] / (1000.0 / ref_ms)
+    rows = [[Cell(labels.get(r.policy, r.policy))] + (
+        [Cell(EMPTY, suffix="a")] + [Cell(EMPTY)] * 3 if pd.isna(r.latency_ms_mean) else
+        [Cell(f"{r.latency_ms_mean:.2f}", pm=_fmt(r.latency_ms_std)), Cell(f"{r.relative_ms:.2f}×"),
+         Cell(f"{r.hz:.2f}"), Cell(f"{r.relative_hz:.2f}×")]) for r in df.itertuples()]
+    header = ["Model", "Inference time (ms)", "Relative", "Control frequency (Hz)", "Relative"]
+    notes = [_reference_note(ref, reference, labels), latency_note(measured)]
+    unmeasured = [labels.get(p, p) for p in df.loc[df["latency_ms_mean"].isna(), "policy"]]
+    if unmeasured:
+        notes.append(f"a: {EMPTY} the latency run logged no `latency_ms_mean`: {', '.join(unmeasured)}.")
+    return Table("Inference efficiency", header, rows, notes), df
+
+
+def _fmt(value) -> str:
+    return "" if value is None or pd.isna(value) else f"{value:.2f}"
+
+
+def _reference_note(ref: str, wanted: str, labels: dict) -> str:
+    name = labels.get(ref, ref)
+    if ref == wanted:
+        return f"Relative values are normalised to {name} (1.00×); Hz = 1000 / ms."
+    return (f"{labels.get(wanted, wanted)} was not measured: relative values are normalised "
+            f"to the first policy, {name} (1.00×); Hz = 1000 / ms.")
+
+
+def _param_text(df: pd.DataFrame, col: str) -> str:
+    """One value if all policies agree, else 'mixed: v (policy), ...'; unset -> 'not recorded'."""
+    pairs = [(p, str(v)) for p, v in zip(df["policy"], df[col]) if v is not None and str(v) not in ("", "nan")]
+    uniq = list(dict.fromkeys(v for _, v in pairs))
+    if not uniq:
+        return "not recorded"
+    return uniq[0] if len(uniq) == 1 else "mixed: " + ", ".join(f"{v} ({p})" for p, v in pairs)
+
+
+def latency_note(df: pd.DataFrame) -> str:
+    """Device, precision, batch size, image size, runs and warm-up, from the runs' params."""
+    fields = [("device", "device_name"), ("precision", "precision"), ("batch size", "batch_size"),
+              ("image size (px)", "image_size"), ("timed runs", "n_runs"), ("warm-up runs", "warmup")]
+    if (df["device_name"].fillna("") == "").all():
+        fields[0] = ("device", "device")
+    return "Measured with " + "; ".join(f"{label}: {_param_text(df, col)}" for label, col in fields) + "."
+
+
+def interval_table(trials: pd.DataFrame, metric: str, variants: list[str], labels: dict,
+                   n_boot: int, seed: int) -> tuple[Table, pd.DataFrame]:
+    """Per variant: IQM (%) over task x seed with a 95 % stratified-bootstrap CI."""
+    df = method_intervals(trials[trials["variant"].isin(variants)], metric, n_boot, seed)
+    df = df.set_index("variant").reindex([v for v in variants if v in set(df["variant"])]).reset_index()
+    rows = [[Cell(labels.get(r.variant, r.variant)), Cell(f"{100 * r.iqm:.2f}"),
+             Cell(f"[{100 * r.low:.2f}, {100 * r.high:.2f}]"), Cell(str(r.n_tasks)), Cell(str(r.n_runs))]
+            for r in df.itertuples()]
+    header = ["Method", "IQM (%)", "95% CI", "Tasks", "Runs"]
+    notes = [f"Interquartile mean of `{metric}` over all task × seed runs; 95% percentile CI from "
+             f"{n_boot} stratified bootstrap resamples (seeds resampled within each task), numpy seed {seed}."]
+    return Table("Aggregate success rate with bootstrap confidence intervals", header, rows, notes), df
