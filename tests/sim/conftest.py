@@ -1,0 +1,35 @@
+"""Tiny real-pybullet configs for the sim-harness tests (demos, evaluation, CLI):
+peg insertion at 32 px, 2 evaluation episodes, narrow policy nets. (Owner: sim-harness.)"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from wam.config import Config, load_config
+
+TINY_POLICY = (
+    "model.velocity_width=64",
+    "model.velocity_hidden=128",
+    "model.velocity_blocks=2",
+    "model.action_latent_dim=16",
+    "model.vis_latent_dim=8",
+    "model.tac_latent_dim=8",
+    "model.action_ae_hidden=32",
+    "model.tactile_encoder=small_cnn",
+)
+
+
+def tiny_config(*overrides: str) -> Config:
+    """peg_insertion at 32 px, 2 evaluation episodes, one worker unless overridden."""
+    return load_config("cpu_small", ("task.name=peg_insertion", "obs.image_size=32",
+                                     "eval.episodes=2", "eval.workers=1", *overrides))
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """The machine is shared: one torch thread per test process."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

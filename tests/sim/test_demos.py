@@ -1,0 +1,84 @@
+"""Expert demonstrations into an episode store: resumable, successes only, sampler-ready."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+from wam.data.sampler import EpisodeWindows
+from wam.data.store import EpisodeStore, StoreError, data_layout
+from wam.sim.demos import collect_demos, demo_cache_key, ensure_demos, store_attrs
+
+from .conftest import tiny_config
+
+
+def test_resumed_collection_equals_an_uninterrupted_one(tmp_path):
+    config = tiny_config()
+    first = collect_demos(config, tmp_path / "a.zarr", 2, workers=1, progress=False)
+    assert first.new == 2 and first.attempts == first.new + first.discarded
+    resumed = collect_demos(config, tmp_path / "a.zarr", 3, workers=1, progress=False)
+    assert (resumed.new, resumed.episodes) == (1, 3)
+    again = collect_demos(config, tmp_path / "a.zarr", 3, workers=1, progress=False)
+    assert (again.new, again.attempts) == (0, 0)
+    at_once = collect_demos(config, tmp_path / "b.zarr", 3, workers=2, progress=False)
+    a, b = EpisodeStore.open(tmp_path / "a.zarr", "r"), EpisodeStore.open(tmp_path / "b.zarr", "r")
+    assert a.seeds.tolist() == b.seeds.tolist() and len(set(a.seeds.tolist())) == 3
+    assert at_once.discarded == first.discarded + resumed.discarded
+    for key in ("image", "action", "tactile_left"):
+        np.testing.assert_array_equal(a.episode(2)[key], b.episode(2)[key])
+
+
+def test_store_windows_have_the_training_layout(tmp_path):
+    config = tiny_config("horizon.obs=2")
+    collect_demos(config, tmp_path / "d.zarr", 1, progress=False)
+    store = EpisodeStore.open(tmp_path / "d.zarr", "r")
+    store.validate_for(config)
+    episode = store.episode(0)
+    assert episode["image"].dtype == np.uint8 and episode["image"].shape[1:] == (3, 32, 32)
+    assert np.abs(episode["action"][:, :3]).max() <= config.task.max_delta_m + 1e-7
+    windows = EpisodeWindows(store, config)
+    assert len(windows) == store.n_steps
+    item = windows[len(windows) // 2]
+    H, S = config.horizon.action, config.obs.image_size
+    assert item["image"].shape == (2, 3, S, S) and item["tactile"].shape == (2, 3, 10, 14)
+    assert item["proprio"].shape == (2, 10) and item["action"].shape == (H, 7)
+    assert item["future_image"].shape == (3, S, S) and item["future_tactile"].shape == (3, 10, 14)
+
+
+def _one_episode_store(path, attrs):
+    store = EpisodeStore.create(path, attrs)
+    store.append_episode({k: np.zeros((3, *shape), dtype) for k, (shape, dtype)
+                          in data_layout(attrs).items()}, seed=0)
+    return path
+
+
+def test_a_foreign_or_broken_store_is_refused(tmp_path):
+    config = tiny_config()
+    other = _one_episode_store(tmp_path / "other.zarr", {**store_attrs(config, 0.0), "task": "usb"})
+    with pytest.raises(StoreError, match=r"other\.zarr.*attrs\.task is 'usb'.*'peg_insertion'"):
+        collect_demos(config, other, 2, progress=False)
+    broken = _one_episode_store(tmp_path / "broken.zarr", store_attrs(config, 0.0))
+    shutil.rmtree(broken / "data" / "tactile_right")
+    with pytest.raises(StoreError, match=r"broken\.zarr.*data/tactile_right"):
+        collect_demos(config, broken, 2, progress=False)
+    noisy = _one_episode_store(tmp_path / "noisy.zarr", store_attrs(config, 0.5))
+    with pytest.raises(StoreError, match=r"noisy\.zarr.*expert_noise"):
+        collect_demos(config, noisy, 2, progress=False)
+
+
+def test_demo_cache_key_and_reuse(tmp_path):
+    config = tiny_config("data.demos=1")
+    key = demo_cache_key(config)
+    assert key.startswith("peg_insertion_32px_1demos_10hz_v")
+    for change in ("obs.image_size=48", "data.demos=2", "task.control_hz=20", "task.max_steps=99"):
+        assert demo_cache_key(tiny_config("data.demos=1", change)) != key, change
+    assert demo_cache_key(tiny_config("data.demos=1", "loss.vis=0")) == key
+    path = ensure_demos(config, tmp_path)
+    assert path == tmp_path / f"{key}.zarr"
+    store = EpisodeStore.open(path, "r")
+    assert store.n_episodes == 1
+    ends_before = store.episode_ends.tolist()
+    assert ensure_demos(config, tmp_path) == path  # cached: nothing is collected again
+    assert EpisodeStore.open(path, "r").episode_ends.tolist() == ends_before

@@ -1,0 +1,83 @@
+"""TaskEnv contract: registry, observation layout, bad actions, determinism, solid rims."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wam.config import TaskConfig
+from wam.sim import TASKS, make_env, make_expert
+from wam.sim.tasks.insertion import InsertionTask
+
+from .simtools import IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
+
+
+def test_unknown_task_lists_the_known_ones():
+    with pytest.raises(ValueError, match="unknown task 'nope'.*peg_insertion.*usb_insertion"):
+        make_env(TaskConfig(name="nope"), IMAGE)
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_observation_layout(env_factory, name):
+    env = env_factory(name)
+    obs = env.reset(seed=1)
+    assert obs["image"].dtype == np.uint8 and obs["image"].shape == (3, IMAGE, IMAGE)
+    assert obs["image"].std() > 5  # a real picture, not a blank frame
+    for pad in ("tactile_left", "tactile_right"):
+        assert obs[pad].dtype == np.float32 and obs[pad].shape == (3, 10, 14)
+    assert obs["proprio"].dtype == np.float32 and obs["proprio"].shape == (10,)
+    rot = obs["proprio"][3:9].reshape(2, 3)
+    np.testing.assert_allclose(np.linalg.norm(rot, axis=1), 1.0, atol=1e-5)
+    assert 0.0 < obs["proprio"][9] < 0.08  # the object is held: the gripper is partly closed
+    assert env.time_limit == TaskConfig().max_steps and env.substeps == 24
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.zeros(6), r"shape \(7,\)"), (np.zeros((1, 7)), r"shape \(7,\)"), (np.r_[np.nan, np.zeros(6)], "NaN"),
+    (np.r_[np.zeros(6), np.inf], "NaN or inf"),
+])
+def test_bad_actions_are_value_errors(env_factory, bad, match):
+    env = env_factory("peg_insertion")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(bad)
+
+
+def _expert_run(env, seed: int, steps: int):
+    obs = env.reset(seed)
+    first = {k: v.copy() for k, v in obs.items()}
+    expert, trace = make_expert(env), []
+    for _ in range(steps):
+        action = expert.act(obs)
+        obs, info = env.step(action)
+        trace.append(np.r_[action, obs["proprio"], obs["tactile_left"].ravel()])
+    return first, np.array(trace)
+
+
+def test_same_seed_same_start_and_same_expert_trajectory(env_factory):
+    env, other = env_factory("peg_insertion"), env_factory("peg_insertion")
+    first_a, trace_a = _expert_run(env, 7, 12)
+    first_b, trace_b = _expert_run(other, 7, 12)
+    for key in first_a:
+        np.testing.assert_array_equal(first_a[key], first_b[key], err_msg=key)
+    np.testing.assert_array_equal(trace_a, trace_b)
+    first_c, _ = _expert_run(env, 8, 0)
+    assert not np.array_equal(first_a["proprio"], first_c["proprio"])
+
+
+INSERTION = sorted(name for name, cls in TASKS.items() if issubclass(cls, InsertionTask))
+
+
+@pytest.mark.parametrize("name", INSERTION)
+def test_plug_on_the_rim_with_3mm_offset_never_counts_as_inserted(env_factory, name):
+    env = env_factory(name, clearance_mm=max(TASKS[name].clearance_mm))  # the widest hole: easiest to cheat into
+    env.reset(seed=3)
+    above_rim = env.socket_position() + np.array([0.003, 0.0, 0.004])
+    move_tip(env, above_rim, 6)
+    deepest = 0.0
+    for _ in range(15):  # keep shoving down 10 mm per step into the rim
+        _, info = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
+        assert not info["success"]
+        deepest = max(deepest, info["penetration_m"])
+    rel, _ = env.tip_in_socket()
+    assert -rel[2] < 0.003 and deepest < 0.003, (rel, deepest)  # it stayed on the rim

@@ -1,0 +1,136 @@
+"""Closed-loop evaluation on the real peg_insertion env (32 px, a few short episodes)."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from wam import make_policy
+from wam.checkpoint import save_checkpoint
+from wam.data.obs import ObsHistory, env_obs_to_policy
+from wam.sim import make_env
+from wam.sim.evaluate import (ExpertPolicy, ZeroPolicy, evaluate_callable, evaluate_checkpoint,
+                              evaluate_policy)
+from wam.sim.rollout import rollout
+
+from .conftest import TINY_POLICY, tiny_config
+
+
+class BreaksAfter:
+    """Zero chunks for `good` calls, then `bad` (a NaN chunk, a wrong shape, or an exception)."""
+
+    def __init__(self, good: int, bad: str):
+        self.good, self.bad = good, bad
+
+    def __call__(self, env, seed):
+        calls = []
+
+        def act(history):
+            calls.append(1)
+            if len(calls) <= self.good:
+                return np.zeros((4, 7))
+            if self.bad == "nan":
+                return np.full((4, 7), np.nan)
+            if self.bad == "shape":
+                return np.zeros((4, 6))
+            raise RuntimeError("policy exploded")
+
+        return act
+
+
+@pytest.mark.parametrize("bad, reason", [("nan", "non-finite"), ("shape", r"shape \(4, 6\)"),
+                                         ("raise", "RuntimeError: policy exploded")])
+def test_broken_act_fn_is_a_recorded_failure(bad, reason):
+    config = tiny_config("eval.episodes=1", "task.max_steps=20", "horizon.execute=2")
+    result = evaluate_callable(BreaksAfter(2, bad), config)
+    (episode,) = result.episodes
+    assert not episode.success and result.success_rate == 0.0
+    assert episode.length == 4  # two good chunks of execute = 2 steps ran before the bad one
+    assert "step 4" in episode.failure
+    assert re.search(reason, episode.failure), episode.failure
+
+
+def test_expert_parallel_equals_serial():
+    config = tiny_config("eval.episodes=3")
+    serial = evaluate_callable(ExpertPolicy(), config, execute=1, n_obs=1)
+    parallel = evaluate_callable(ExpertPolicy(), config.model_copy(
+        update={"eval": config.eval.model_copy(update={"workers": 2})}), execute=1, n_obs=1)
+    assert [e.seed for e in serial.episodes] == [100_000, 100_001, 100_002]
+    for a, b in zip(serial.episodes, parallel.episodes):
+        assert (a.seed, a.success, a.length, a.failure) == (b.seed, b.success, b.length, b.failure)
+        assert a.final_proprio == b.final_proprio
+    assert serial.success_rate >= 2 / 3, serial.summary()
+
+
+def test_policy_shipped_to_workers_acts_like_the_original():
+    config = tiny_config(*TINY_POLICY, "task.max_steps=6", "horizon.execute=3")
+    torch.manual_seed(0)
+    policy = make_policy(config)
+    serial = evaluate_policy(policy, config, step=7)
+    parallel = evaluate_policy(policy, config.model_copy(
+        update={"eval": config.eval.model_copy(update={"workers": 2})}), step=7)
+    assert serial.step == 7 and policy.training  # evaluation restores the training mode
+    for a, b in zip(serial.episodes, parallel.episodes):
+        assert (a.length, a.failure) == (b.length, b.failure)
+        np.testing.assert_allclose(a.final_proprio, b.final_proprio, atol=1e-5)
+    # different seeds start differently, so the comparison above is not trivially equal
+    assert serial.episodes[0].final_proprio != serial.episodes[1].final_proprio
+
+
+def test_observation_history_matches_training():
+    config = tiny_config("horizon.obs=3")
+    env = make_env(config.task, config.obs.image_size)
+    try:
+        seen = []
+
+        def act(history):
+            seen.append(env_obs_to_policy(history, config))
+            return np.zeros((1, 7))
+
+        rollout(env, act, seed=5, execute=1, max_steps=4, n_obs=3)
+        reference, history = [], ObsHistory(config)
+        obs = env.reset(5)
+        for _ in range(4):
+            reference.append(history.push(obs))
+            obs, _ = env.step(np.zeros(7))
+    finally:
+        env.close()
+    assert len(seen) == 4
+    for got, want in zip(seen, reference):
+        assert got.keys() == want.keys()
+        assert all(torch.equal(got[k], want[k]) for k in got)
+
+
+def test_video_of_the_first_episode(tmp_path):
+    config = tiny_config("eval.video=true", "task.max_steps=5")
+    result = evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.gif")
+    assert result.video_path.stat().st_size > 0
+    assert len(result.episodes[0].frames) == result.episodes[0].length + 1
+    assert result.episodes[1].frames is None
+    with pytest.raises(ValueError, match="imageio-ffmpeg|unknown format"):
+        evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.avi")
+
+
+def _checkpoint(tmp_path, *overrides):
+    config = tiny_config(*TINY_POLICY, *overrides)
+    path = tmp_path / "best.pt"
+    save_checkpoint(path, {"config": config.to_dict(), "step": 0,
+                           "policy": make_policy(config).state_dict()})
+    return path
+
+
+def test_checkpoint_that_does_not_fit_the_task(tmp_path):
+    path = _checkpoint(tmp_path, "obs.proprio_dim=12")
+    with pytest.raises(ValueError, match=r"proprio \(12,\).*proprio \(10,\)") as info:
+        evaluate_checkpoint(path)
+    assert str(path) in str(info.value) and "peg_insertion" in str(info.value)
+    fitting = _checkpoint(tmp_path)
+    with pytest.raises(ValueError, match=r"image \(3, 32, 32\).*image \(3, 48, 48\)"):
+        evaluate_checkpoint(fitting, image_size=48)
+    with pytest.raises(ValueError, match="only task"):
+        evaluate_checkpoint(fitting, {"loss.vis": 0.0})
+    result = evaluate_checkpoint(fitting, {"eval.episodes": 1, "task.max_steps": 3})
+    assert len(result.episodes) == 1 and result.episodes[0].length == 3

@@ -1,0 +1,43 @@
+"""Is the wrist camera's view of the task's target feature blocked? (a ray test, no rendering)
+
+Definition (used by benchmarks/occlusion.py): each task names a target body and a few
+feature points on it (`env.view_targets()`): the mouth of every hole, 1 mm below the socket
+top and inset 0.5 mm from its walls (corners + centre), or the hidden block's top face
+(corners + centre, 0.5 mm above it). A point is visible when the straight ray from the
+camera eye reaches it without hitting anything, or hits the target body itself within
+1 mm of it. The view is occluded when fewer than half of the points are visible.
+A step is near contact when the held object's tip is within 10 mm of the target body.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+
+from wam.sim.bodies import world_sdf
+
+NEAR_CONTACT_M = 0.010
+OCCLUDED_BELOW = 0.5  # visible fraction under which the view counts as occluded
+HIT_TOLERANCE_M = 0.001
+
+
+def visible_fraction(env) -> float:
+    """Fraction (0..1) of the task's feature points the wrist camera can see."""
+    body, points = env.view_targets()
+    eye = env.camera.pose()[0]
+    hits = p.rayTestBatch([eye.tolist()] * len(points), points.tolist(), physicsClientId=env.client)
+    seen = 0
+    for hit, point in zip(hits, points):
+        uid, hit_at = hit[0], np.asarray(hit[3])
+        seen += uid < 0 or (uid == body.uid and np.linalg.norm(hit_at - point) <= HIT_TOLERANCE_M)
+    return seen / len(points)
+
+
+def near_contact(env) -> bool:
+    """True when the held object's tip is within NEAR_CONTACT_M of the target body."""
+    body, _ = env.view_targets()
+    return bool(world_sdf(env.client, body, env.held_pose()[0][None])[0] <= NEAR_CONTACT_M)
+
+
+def occluded(env) -> bool:
+    return bool(visible_fraction(env) < OCCLUDED_BELOW)

@@ -1,0 +1,109 @@
+"""Franka Panda in pybullet: low-poly model, coupled fingers, Cartesian control through IK.
+
+The robot base frame is the world frame (base at the origin). The end effector (EE) is
+the URDF's `panda_grasptarget` link, 0.105 m below the hand, at the middle of the finger
+pads. Gripper opening = sum of the two finger joints, 0 .. 0.08 m.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+ARM_JOINTS = tuple(range(7))
+FINGERS = (9, 10)  # left, right finger links (= their prismatic joints)
+HAND, EE = 8, 11
+ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m, the URDF efforts
+FINGER_FORCE = 20.0  # N per finger, the URDF effort: the grip force on a held object
+REST_POSE = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785)
+DOWN = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # EE z axis pointing down, fingers open along world y
+
+
+def lowpoly_urdf(cache_dir: Path | None = None) -> Path:
+    """Write (once) a copy of pybullet_data's panda.urdf whose visuals use the collision meshes.
+
+    ~3.5k instead of ~100k triangles: the tiny renderer runs several times faster. Cached in
+    `cache_dir` (default $WAM_SIM_CACHE or ~/.cache/wam/sim).
+    """
+    cache = Path(cache_dir or os.environ.get("WAM_SIM_CACHE", Path.home() / ".cache" / "wam" / "sim"))
+    target = cache / "panda_lowpoly.urdf"
+    if target.exists():
+        return target
+    source = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    text = source.read_text().replace("meshes/visual/", "meshes/collision/")
+    text = text.replace("package://meshes/", f"{source.parent}/meshes/")
+    cache.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_text(text)
+    tmp.replace(target)  # atomic: concurrent workers never read a half-written file
+    return target
+
+
+class Panda:
+    """A fixed-base Panda with gear-coupled fingers, driven by Cartesian EE targets."""
+
+    def __init__(self, client: int):
+        self.client = client
+        self.uid = p.loadURDF(str(lowpoly_urdf()), useFixedBase=True, physicsClientId=client)
+        gear = p.createConstraint(
+            self.uid, FINGERS[0], self.uid, FINGERS[1], p.JOINT_GEAR, (1, 0, 0), (0, 0, 0), (0, 0, 0),
+            physicsClientId=client,
+        )
+        p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
+        for link in FINGERS:
+            p.changeDynamics(self.uid, link, lateralFriction=1.0, spinningFriction=0.1, physicsClientId=client)
+        lim = [p.getJointInfo(self.uid, j, physicsClientId=client)[8:10] for j in ARM_JOINTS]
+        self._lower, self._upper = [l for l, _ in lim], [u for _, u in lim]
+
+    def reset(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
+        """Teleport the arm so the EE sits at ee_pos/ee_orn (IK from the rest pose)."""
+        for j, q in zip(ARM_JOINTS, REST_POSE):
+            p.resetJointState(self.uid, j, q, physicsClientId=self.client)
+        for _ in range(3):  # IK from the current state, refined
+            q = self._ik(ee_pos, ee_orn)
+            for j, qj in zip(ARM_JOINTS, q):
+                p.resetJointState(self.uid, j, qj, physicsClientId=self.client)
+        for j in FINGERS:
+            p.resetJointState(self.uid, j, opening / 2, physicsClientId=self.client)
+        self.command(ee_pos, ee_orn, opening)
+
+    def _ik(self, pos: Sequence[float], orn: Sequence[float]) -> list[float]:
+        q = p.calculateInverseKinematics(
+            self.uid, EE, list(pos), list(orn), lowerLimits=self._lower, upperLimits=self._upper,
+            jointRanges=[u - l for l, u in zip(self._lower, self._upper)], restPoses=list(REST_POSE),
+            maxNumIterations=100, residualThreshold=1e-6, physicsClientId=self.client,
+        )
+        return list(q[:7])
+
+    def command(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
+        """Set joint position targets for an EE pose (m, quaternion xyzw) and opening (m)."""
+        q = self._ik(ee_pos, ee_orn)
+        p.setJointMotorControlArray(
+            self.uid, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=q, forces=ARM_FORCES,
+            physicsClientId=self.client,
+        )
+        half = float(np.clip(opening / 2, 0.0, 0.04))
+        p.setJointMotorControlArray(
+            self.uid, FINGERS, p.POSITION_CONTROL, targetPositions=[half, half], forces=[FINGER_FORCE] * 2,
+            physicsClientId=self.client,
+        )
+
+    def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """EE world position (3,) m and quaternion (4,) xyzw."""
+        state = p.getLinkState(self.uid, EE, computeForwardKinematics=1, physicsClientId=self.client)
+        return np.asarray(state[4]), np.asarray(state[5])
+
+    def link_frame(self, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) m and rotation matrix (3, 3) of a link's URDF frame."""
+        state = p.getLinkState(self.uid, link, computeForwardKinematics=1, physicsClientId=self.client)
+        return np.asarray(state[4]), np.asarray(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+
+    def opening(self) -> float:
+        """Gripper opening, m (sum of both finger joints)."""
+        states = p.getJointStates(self.uid, FINGERS, physicsClientId=self.client)
+        return float(states[0][0] + states[1][0])

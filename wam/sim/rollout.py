@@ -1,0 +1,259 @@
+"""One closed-loop episode: any act_fn (observation history -> action chunk) in any TaskEnv.
+
+The simulator knows nothing of policies: an expert, a trained policy and a test stub are all
+an `act_fn(history) -> chunk`:
+
+    history   the last `n_obs` raw env observations (numpy, env units). n_obs = 1: the
+              observation dict itself (image uint8 (3, S, S), tactile_left/right (3, 10, 14) N,
+              proprio (P,)). n_obs = T > 1: the same keys with a time axis (T, ...), oldest
+              first; at the episode start the first observation is repeated — the padding
+              the training sampler uses (wam.data.obs), so `wam.data.obs.env_obs_to_policy`
+              turns either form into the policy input.
+    chunk     (H, A) float actions, H >= execute; the first `execute` are applied, then the
+              act_fn is asked again (receding horizon).
+
+A chunk that cannot be used — act_fn raised, wrong shape, NaN/inf — ends the episode as a
+failure whose `failure` text gives the step and the reason; it never counts as a success.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections import deque
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from wam.sim.video import chw_to_hwc
+
+Obs = Mapping[str, np.ndarray]
+ActFn = Callable[[Obs], Any]
+ACTION_DIM = 7  # delta EE position (3, m), delta rotation axis-angle (3, rad), gripper target (1, m)
+STEP_KEYS = ("image", "tactile_left", "tactile_right", "proprio")
+
+
+@dataclass
+class EpisodeResult:
+    """Outcome of one episode.
+
+    length: control steps executed. failure: None on success, else why it failed.
+    final_proprio: (P,) proprio after the last step (a fingerprint for determinism checks).
+    frames: (S, S, 3) uint8 images, first observation included, when a video was asked for.
+    steps: {image, tactile_left, tactile_right, proprio, action}: (T, ...) arrays of the
+    observation before each executed action and that action, when recording was asked for.
+    """
+
+    seed: int
+    success: bool
+    length: int
+    failure: str | None = None
+    final_proprio: list[float] = field(default_factory=list)
+    frames: list[np.ndarray] | None = None
+    steps: dict[str, np.ndarray] | None = None
+
+
+class ChunkError(ValueError):
+    """An act_fn output that cannot be executed."""
+
+
+class _History:
+    """The last n raw observations, padded at the episode start by repeating the first."""
+
+    def __init__(self, first: Obs, n: int):
+        self.n = n
+        self._frames: deque[Obs] = deque([first] * n, maxlen=n)
+
+    def push(self, obs: Obs) -> None:
+        self._frames.append(obs)
+
+    def view(self) -> Obs:
+        if self.n == 1:
+            return self._frames[-1]
+        return {k: np.stack([f[k] for f in self._frames]) for k in self._frames[-1]}
+
+
+def check_chunk(raw: Any, execute: int, action_dim: int = ACTION_DIM) -> np.ndarray:
+    """act_fn output -> (H, A) float32 array; ChunkError unless H >= execute, A = action_dim, finite."""
+    chunk = np.asarray(raw, dtype=np.float64)
+    if chunk.ndim != 2 or chunk.shape[0] < execute or chunk.shape[1] != action_dim:
+        raise ChunkError(f"act_fn returned an array of shape {chunk.shape}, "
+                         f"expected (H, {action_dim}) with H >= execute = {execute}")
+    if not np.isfinite(chunk).all():
+        raise ChunkError(f"act_fn returned non-finite actions ({int((~np.isfinite(chunk)).sum())} "
+                         "NaN/inf values)")
+    return chunk.astype(np.float32)
+
+
+class _Recorder:
+    """Collects per-step observations/actions and/or video frames of one episode."""
+
+    def __init__(self, first: Obs, video: bool, steps: bool):
+        self.frames = [chw_to_hwc(first["image"])] if video else None
+        self.steps: dict[str, list[np.ndarray]] | None = (
+            {k: [] for k in (*STEP_KEYS, "action")} if steps else None)
+
+    def record(self, obs_before: Obs, action: np.ndarray, obs_after: Obs) -> None:
+        if self.steps is not None:
+            for key in STEP_KEYS:
+                self.steps[key].append(np.asarray(obs_before[key]))
+            self.steps["action"].append(action)
+        if self.frames is not None:
+            self.frames.append(chw_to_hwc(obs_after["image"]))
+
+    def stacked_steps(self) -> dict[str, np.ndarray] | None:
+        if self.steps is None or not self.steps["action"]:
+            return None
+        return {k: np.stack(v) for k, v in self.steps.items()}
+
+
+def rollout(env: Any, act_fn: ActFn, seed: int, execute: int, max_steps: int | None = None,
+            record_video: bool = False, n_obs: int = 1, record_steps: bool = False,
+            action_dim: int = ACTION_DIM) -> EpisodeResult:
+    """Run one episode from env.reset(seed) until success, env done, or max_steps control steps.
+
+    max_steps defaults to env.time_limit. The episode succeeds iff the env reports
+    info["success"]; the first step where it does ends the episode.
+    """
+    max_steps = int(env.time_limit if max_steps is None else max_steps)
+    obs = env.reset(seed)
+    history = _History(obs, n_obs)
+    recorder = _Recorder(obs, record_video, record_steps)
+    t, success, failure = 0, False, None
+    while failure is None and not success:
+        try:
+            chunk = check_chunk(act_fn(history.view()), execute, action_dim)
+        except Exception as exc:  # any act_fn fault is this episode's failure, never a crash
+            failure = f"act_fn failed at step {t}: {type(exc).__name__}: {exc}"
+            break
+        for action in chunk[:execute]:
+            next_obs, info = env.step(action)
+            recorder.record(obs, action, next_obs)
+            obs, t = next_obs, t + 1
+            history.push(obs)
+            success = bool(info["success"])
+            if success:
+                break
+            if info.get("done") or t >= max_steps:
+                failure = _end_reason(info, t, max_steps)
+                break
+    return EpisodeResult(seed=seed, success=success, length=t, failure=failure,
+                         final_proprio=[float(x) for x in obs["proprio"]],
+                         frames=recorder.frames, steps=recorder.stacked_steps())
+
+
+def _end_reason(info: Mapping[str, Any], t: int, max_steps: int) -> str:
+    if info.get("failure"):
+        return str(info["failure"])
+    if t >= max_steps:
+        return f"time limit: no success within {max_steps} steps"
+    return f"env ended the episode at step {t} without success"
+
+
+# ---- many episodes: in this process, or a pool with one env per worker process -----------
+
+ActorFactory = Callable[[Any, int], ActFn]  # (env, seed) -> act_fn for that episode
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """Everything a worker needs to run episodes; picklable (shipped to the worker processes).
+
+    task: TaskConfig as a dict. factory: called once per episode after nothing else has
+    touched the env, so it may build per-episode state (an expert's phase, an RNG).
+    """
+
+    task: dict[str, Any]
+    image_size: int
+    factory: ActorFactory
+    execute: int
+    max_steps: int
+    n_obs: int = 1
+    record_steps: bool = False
+
+    def make_env(self) -> Any:
+        from wam.config import TaskConfig
+        from wam.sim import make_env
+
+        return make_env(TaskConfig.model_validate(self.task), self.image_size)
+
+    def run(self, env: Any, seed: int, record_video: bool = False) -> EpisodeResult:
+        return rollout(env, self.factory(env, seed), seed, self.execute, self.max_steps,
+                       record_video=record_video, n_obs=self.n_obs, record_steps=self.record_steps)
+
+
+_WORKER: dict[str, Any] = {}  # per worker process: its job and its env
+# Workers fork from a forkserver that has imported these once (torch, torchvision, pybullet,
+# wam): a pool then starts in ~0.2 s instead of ~10-15 s of imports per spawned worker on a
+# busy 2-core box. The server starts before any torch thread pool exists, so forking from it
+# is safe. Policy modules not (yet) present are skipped: the forkserver ignores ImportError.
+FORKSERVER_PRELOAD = ("wam.sim", "wam.sim.evaluate", "wam.data.obs", "wam.policies.agile_wam",
+                      "wam.policies.diffusion", "wam.policies.tactile_wam")
+
+
+def _mp_context() -> mp.context.BaseContext:
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
+    return ctx
+
+
+def _worker_init(job: EpisodeJob) -> None:
+    import torch  # already loaded by `import wam`; one intra-op thread per simulator process
+
+    torch.set_num_threads(1)
+    _WORKER.update(job=job, env=job.make_env())
+
+
+def _worker_run(seed: int, record_video: bool) -> EpisodeResult:
+    return _WORKER["job"].run(_WORKER["env"], seed, record_video)
+
+
+class EpisodeRunner:
+    """Runs a job's episodes: in-process for workers = 1, else in `workers` worker processes.
+
+    Use as a context manager; `submit(seed)` returns a Future of an EpisodeResult. Each worker
+    builds one env and reuses it (env.reset(seed) fully determines an episode, so results do
+    not depend on which worker ran which seed). A worker that dies raises, never hangs.
+    """
+
+    def __init__(self, job: EpisodeJob, workers: int = 1):
+        self.job, self.workers = job, max(1, int(workers))
+        self._pool: ProcessPoolExecutor | None = None
+        self._env: Any = None
+
+    def __enter__(self) -> "EpisodeRunner":
+        if self.workers == 1:
+            self._env = self.job.make_env()
+        else:
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(),
+                                             initializer=_worker_init, initargs=(self.job,))
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        if self._env is not None:
+            self._env.close()
+
+    def submit(self, seed: int, record_video: bool = False) -> Future:
+        if self._pool is not None:
+            return self._pool.submit(_worker_run, seed, record_video)
+        future: Future = Future()
+        future.set_result(self.job.run(self._env, seed, record_video))
+        return future
+
+    @staticmethod
+    def result(future: Future) -> EpisodeResult:
+        """future.result(); a dead worker (its traceback is on stderr) becomes a RuntimeError."""
+        try:
+            return future.result()
+        except BrokenProcessPool as exc:
+            raise RuntimeError(f"an episode worker process died ({exc}); its error is printed "
+                               "above — rerun with workers=1 to see it in this process") from None
+
+    def map(self, seeds: list[int], video_first: bool = False) -> list[EpisodeResult]:
+        """EpisodeResults in the order of `seeds`; the first episode recorded as video if asked."""
+        futures = [self.submit(s, video_first and i == 0) for i, s in enumerate(seeds)]
+        return [self.result(f) for f in futures]

@@ -1,0 +1,45 @@
+"""Gear assembly: slide a held gear (a 30 x 30 x 10 mm square ring) onto a fixed 10 x 10 mm
+shaft standing 25 mm on a base; clearance (bore - shaft width) 0.5-1.5 mm; success when the
+gear's bottom is >= 8 mm below the shaft top, centred on it within the clearance.
+
+The inverse of the peg: the hole is in the held part. The plug frame is the gear's bottom
+centre, the socket frame the shaft's top centre, so the insertion success test and expert
+apply unchanged (see insertion.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wam.sim.bodies import Box, BoxBody, body_pose, plate_with_holes
+from wam.sim.tasks.insertion import InsertionTask
+
+GEAR, THICK, SHAFT, SHAFT_H, BASE_H = 0.03, 0.01, 0.01, 0.025, 0.01
+
+
+class GearAssembly(InsertionTask):
+    name = "gear_assembly"
+    grip_z = THICK / 2
+    clearance_mm = (0.5, 1.5)
+    required_depth = 0.008
+    plug_mass = 0.06
+
+    @property
+    def socket_top_z(self) -> float:
+        return BASE_H + SHAFT_H
+
+    def _plug_boxes(self) -> tuple[Box, ...]:
+        bore = SHAFT + self.clearance
+        return tuple(plate_with_holes((GEAR, GEAR), THICK, [(0.0, 0.0, bore, bore)], 0.0))
+
+    def _make_socket(self, centre: np.ndarray) -> BoxBody:
+        shaft = Box((SHAFT / 2, SHAFT / 2, SHAFT_H / 2), (0.0, 0.0, -SHAFT_H / 2))
+        base = Box((0.03, 0.03, BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
+        return self.add_body((shaft, base), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1))
+
+    def view_targets(self) -> tuple[BoxBody, np.ndarray]:
+        """The shaft and its top face (5, 3) world m: corners inset 0.5 mm + centre, 0.5 mm above."""
+        h = SHAFT / 2 - 0.0005
+        local = np.array([(sx * h, sy * h, 0.0005) for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0))])
+        origin, rot = body_pose(self.client, self.socket.uid)
+        return self.socket, origin + local @ rot.T

@@ -1,0 +1,105 @@
+"""Shared insertion task: a grasped plug with one or more prongs, a socket with matching holes.
+
+Geometry (subclasses fill the class attributes): the plug frame's origin is the bottom
+centre of its prong group (its tip); prongs are (centre x, centre y, width x, width y,
+length) m, the housing is boxes above them; the grip centre (placed at the EE, between the
+pads) is at `grip_z` on the plug axis. The socket's holes are the prongs' cross sections
+widened by the clearance (hole width - prong width, sampled per episode from
+`clearance_mm` unless task.clearance_mm is set). The socket frame's origin is the centre of
+its top face.
+
+Randomised per seed: socket position (+-20 mm), clearance, EE start (+-15 mm, tip 35-45 mm
+above the socket) and the "coarse estimate" of the socket position a vision system would
+give: off by task.offset_mm (2-4 mm) in a random direction — more than the clearance, so
+an expert that trusts it touches the rim and has to correct by touch.
+
+Success (all at once, at the end of a control step): tip depth below the socket top >=
+`required_depth`; tip within clearance/2 + 0.3 mm of the hole axis on both axes; plug
+axis within 10 deg of the socket axis; interpenetration of plug and socket during the step
+<= 1.5 mm. A plug forced through a rim is laterally off by more than the clearance.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from wam.sim.bodies import Box, BoxBody, body_pose, plate_with_holes
+from wam.sim.env import Scene, TaskEnv
+
+SOCKET_CENTRE = np.array([0.55, 0.0])  # m, world xy of the nominal socket position
+LATERAL_SLACK = 0.0003  # m, added to clearance/2 in the lateral success test
+MAX_TILT_COS = np.cos(np.radians(10.0))
+MAX_PENETRATION = 0.0015  # m
+
+
+class InsertionTask(TaskEnv):
+    expert_kind = "insertion"
+    prongs: ClassVar[tuple[tuple[float, float, float, float, float], ...]]
+    housing: ClassVar[tuple[Box, ...]] = ()
+    grip_z: ClassVar[float]
+    clearance_mm: ClassVar[tuple[float, float]]
+    hole_depth: ClassVar[float]
+    required_depth: ClassVar[float]
+    socket_size: ClassVar[tuple[float, float]] = (0.06, 0.06)
+    socket_floor: ClassVar[float] = 0.01
+    plug_mass: ClassVar[float] = 0.05
+
+    def _build(self, rng: np.random.Generator) -> Scene:
+        lo, hi = self.clearance_mm
+        clearance_mm = self.config.clearance_mm or rng.uniform(lo, hi)
+        self.clearance = clearance_mm / 1000.0
+        centre = SOCKET_CENTRE + rng.uniform(-0.02, 0.02, 2)
+        self.socket = self._make_socket(centre)
+        angle, radius = rng.uniform(0, 2 * np.pi), rng.uniform(*self.config.offset_mm) / 1000.0
+        self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array([np.cos(angle), np.sin(angle), 0])
+        boxes = self._plug_boxes()
+        plug = self.add_body(boxes, (0, 0, 1), mass=self.plug_mass, rgba=(0.2, 0.4, 0.8, 1), friction=1.0)
+        start = np.array([*(centre + rng.uniform(-0.015, 0.015, 2)), self.socket_top_z + rng.uniform(0.035, 0.045) + self.grip_z])
+        low = np.array([*(centre - 0.08), 0.0])
+        width = self._grip_width(boxes)
+        return Scene(plug, (0, 0, self.grip_z), width, start, (self.socket.uid,), (low, low + np.array([0.16, 0.16, 0.3])))
+
+    def _grip_width(self, boxes: tuple[Box, ...]) -> float:
+        """Width (m, along world y) of the plug at the grip height: what the pads close on."""
+        at_grip = [b for b in boxes if abs(b.centre[2] - self.grip_z) <= b.half[2]]
+        return 2 * max(abs(b.centre[1]) + b.half[1] for b in at_grip)
+
+    @property
+    def socket_top_z(self) -> float:
+        return self.hole_depth + self.socket_floor
+
+    def _plug_boxes(self) -> tuple[Box, ...]:
+        prongs = tuple(Box((wx / 2, wy / 2, length / 2), (cx, cy, length / 2)) for cx, cy, wx, wy, length in self.prongs)
+        return prongs + self.housing
+
+    def _make_socket(self, centre: np.ndarray):
+        holes = [(cx, cy, wx + self.clearance, wy + self.clearance) for cx, cy, wx, wy, _ in self.prongs]
+        boxes = plate_with_holes(self.socket_size, self.hole_depth, holes, -self.hole_depth)
+        floor = Box((self.socket_size[0] / 2, self.socket_size[1] / 2, self.socket_floor / 2), (0, 0, -self.hole_depth - self.socket_floor / 2))
+        return self.add_body((*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1))
+
+    def tip_in_socket(self) -> tuple[np.ndarray, float]:
+        """Plug tip in the socket frame (3,) m, and cos of the angle between their axes."""
+        tip, rot = self.held_pose()
+        origin, srot = body_pose(self.client, self.socket.uid)
+        return (tip - origin) @ srot, float(rot[:, 2] @ srot[:, 2])
+
+    def socket_position(self) -> np.ndarray:
+        """True world position (3,) m of the socket's top-face centre (privileged)."""
+        return body_pose(self.client, self.socket.uid)[0]
+
+    def view_targets(self) -> tuple[BoxBody, np.ndarray]:
+        """The socket and its holes' mouths (K, 3) world m: corners inset 0.5 mm + centre, 1 mm deep."""
+        origin, rot = body_pose(self.client, self.socket.uid)
+        local = []
+        for cx, cy, wx, wy, _ in self.prongs:
+            hx, hy = (wx + self.clearance) / 2 - 0.0005, (wy + self.clearance) / 2 - 0.0005
+            local += [(cx + sx * hx, cy + sy * hy, -0.001) for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0))]
+        return self.socket, origin + np.asarray(local) @ rot.T
+
+    def _success(self, penetration: float) -> bool:
+        rel, cos_tilt = self.tip_in_socket()
+        lateral_ok = np.all(np.abs(rel[:2]) <= self.clearance / 2 + LATERAL_SLACK)
+        return bool(-rel[2] >= self.required_depth and lateral_ok and cos_tilt >= MAX_TILT_COS and penetration <= MAX_PENETRATION)
