@@ -14,7 +14,7 @@ def test_defaults_are_the_paper_setting():
     assert load_config("paper") == config.model_copy(update={"meta": config.meta})
 
 
-def test_cpu_preset_and_dotted_overrides(tmp_path):
+def test_cpu_preset_and_dotted_overrides():
     config = load_config("cpu_small", ["loss.vis=0.25", "horizon.tac=2", "obs.tactile=false"])
     assert config.meta.preset == "cpu_small"
     assert config.obs.image_size == 64

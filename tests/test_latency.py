@@ -6,19 +6,14 @@ import pytest
 import torch
 from click.testing import CliRunner
 
+from tests.tiny import TINY_MODEL
 from wam.config import load_tree
 from wam.latency import Case, default_cases, latency_command, measure_cases
-
-TINY = (
-    "model.velocity_width=64", "model.velocity_hidden=128", "model.velocity_blocks=2",
-    "model.action_latent_dim=16", "model.vis_latent_dim=8", "model.tac_latent_dim=8",
-    "model.action_ae_hidden=32", "model.tactile_encoder=small_cnn",
-)
 
 
 def test_measure_cases_times_every_case_and_floors():
     torch.set_num_threads(1)
-    tree, _ = load_tree("cpu_small", TINY)
+    tree, _ = load_tree("cpu_small", TINY_MODEL)
     cases = default_cases(("agile_wam", "vita"), (32,), floors=True) + [Case("flow@32", "agile_wam", 32, "flow")]
     results = measure_cases(cases, tree, n_runs=3, warmup=1, device=torch.device("cpu"))
     assert [r.label for r in results] == [c.label for c in cases]
@@ -29,7 +24,7 @@ def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     args = ["--config", "cpu_small", "--policies", "vita", "--image-size", "32", "--n-runs", "2",
             "--warmup", "1", "--no-floors", "--experiment", "lat"]
-    for item in TINY:
+    for item in TINY_MODEL:
         args += ["--set", item]
     result = CliRunner().invoke(latency_command, args)
     assert result.exit_code == 0, result.output

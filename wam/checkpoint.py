@@ -40,24 +40,34 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such checkpoint file")
-    checkpoint = torch.load(path, map_location=map_location, weights_only=True)
+    try:
+        checkpoint = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # truncated or foreign files fail with many exception types
+        raise ValueError(f"{path}: cannot read as a weights-only torch checkpoint ({exc})") from exc
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} checkpoint")
     return checkpoint
 
 
 def checkpoint_config(checkpoint: dict[str, Any], path: Path) -> Config:
+    """The validated config stored in a checkpoint dict; errors name `path`."""
     return build_config(checkpoint["config"], source=f"{path} (config)")
 
 
 def load_policy(checkpoint: Path, map_location: str | torch.device = "cpu") -> Policy:
     """The deployable policy (EMA weights, normaliser stats) of a checkpoint, in eval mode."""
     ckpt = read_checkpoint(checkpoint, map_location)
+    missing = [k for k in ("config", "policy") if k not in ckpt]
+    if missing:
+        raise ValueError(f"{checkpoint}: checkpoint lacks {missing} (keys: {sorted(ckpt)})")
     config = checkpoint_config(ckpt, Path(checkpoint))
     # The checkpoint carries every weight: do not re-read the pretrained file it started from.
     config = config.model_copy(update={"model": config.model.model_copy(update={"visual_pretrained": None})})
     policy = make_policy(config)
-    policy.load_state_dict(ckpt["policy"])
+    try:
+        policy.load_state_dict(ckpt["policy"])
+    except RuntimeError as exc:  # missing / unexpected keys or shape mismatches, listed by torch
+        raise ValueError(f"{checkpoint}: 'policy' weights do not fit policy.name={config.policy.name}: {exc}") from exc
     return policy.to(map_location).eval()
 
 
@@ -76,6 +86,7 @@ def rng_state() -> dict[str, Any]:
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
+    """Restore what `rng_state` saved (CUDA states only where CUDA is available)."""
     random.setstate(_as_tuple(state["python"]))
     n = state["numpy"]
     np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached"]))

@@ -39,6 +39,7 @@ from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.policies import Policy, make_policy
+from wam.policies.base import OBS_KEYS
 
 __all__ = ["Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial", "train_command"]
 
@@ -81,6 +82,7 @@ class Ema:
 
     @torch.no_grad()
     def update(self, model: torch.nn.Module) -> None:
+        """One EMA step towards `model` (same architecture); integer buffers are copied."""
         self.updates += 1
         decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
         for ema, live in zip(self.module.state_dict().values(), model.state_dict().values()):
@@ -151,6 +153,7 @@ def build_optimizer(policy: Policy, config: Config):
 
 
 def build_trainer(config: Config, store: EpisodeStore, train_episodes: list[int], workdir: Path) -> Trainer:
+    """A fresh policy (normaliser fitted on `train_episodes`), its EMA, optimiser and schedule."""
     device = resolve_device(config.train.device)
     policy = make_policy(config)
     policy.set_normalizer(compute_stats(store, config, train_episodes))
@@ -173,6 +176,7 @@ def build_loaders(trainer: Trainer, store: EpisodeStore, train_eps: list[int], v
 
 # ---- checkpoints ------------------------------------------------------------------------
 def save_last(trainer: Trainer) -> Path:
+    """checkpoints/last.pt: the EMA policy plus everything `resume` restores."""
     return save_checkpoint(trainer.checkpoints / "last.pt", {
         "config": trainer.config.to_dict(), "step": trainer.step,
         "policy": trainer.ema.module.state_dict(),
@@ -183,6 +187,7 @@ def save_last(trainer: Trainer) -> Path:
 
 
 def save_best(trainer: Trainer) -> Path:
+    """checkpoints/best.pt: config, step and the EMA policy (deployable on its own)."""
     return save_checkpoint(trainer.checkpoints / "best.pt", {
         "config": trainer.config.to_dict(), "step": trainer.step, "policy": trainer.ema.module.state_dict()})
 
@@ -248,7 +253,7 @@ def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
     """Mean |predicted chunk - ground truth| over non-padded steps, physical units."""
     was_training = policy.training
     policy.eval()
-    pred = policy.predict_action_chunk({k: batch[k] for k in ("image", "tactile", "proprio")})
+    pred = policy.predict_action_chunk({k: batch[k] for k in OBS_KEYS})
     policy.train(was_training)
     valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
     return float(((pred - batch["action"]).abs() * valid).sum() / (valid.sum() * pred.shape[-1]))
@@ -296,6 +301,7 @@ def emit(trainer: Trainer, callback: Callback, metrics: dict[str, float]) -> Non
 
 def log_train_metrics(trainer: Trainer, window: MetricWindow, batch: dict[str, torch.Tensor],
                       val_loader, callback: Callback) -> None:
+    """Emit the window's means plus train/lr, train/action_l1 on `batch` and val/loss."""
     metrics, start = window.flush(), time.perf_counter()
     metrics["train/lr"] = trainer.scheduler.get_last_lr()[0]
     metrics["train/action_l1"] = action_l1(trainer.policy, batch)
@@ -346,6 +352,7 @@ def progress_bar(trainer: Trainer) -> tqdm:
 
 
 def final_result(trainer: Trainer, callback: Callback) -> TrialResult:
+    """Emit success_rate_best / success_rate_final (tasks with eval) and build the TrialResult."""
     best = trainer.checkpoints / "best.pt"
     final_sr = trainer.latest.get("eval/success_rate") if evaluation_enabled(trainer.config) else None
     best_sr = trainer.best_success if final_sr is not None else None

@@ -4,19 +4,10 @@ from __future__ import annotations
 
 import torch
 
+from tests.tiny import TINY_MODEL
 from wam.config import Config, load_config
 
-TINY = (
-    "obs.image_size=32",
-    "model.velocity_width=64",
-    "model.velocity_hidden=128",
-    "model.velocity_blocks=2",
-    "model.action_latent_dim=16",
-    "model.vis_latent_dim=8",
-    "model.tac_latent_dim=8",
-    "model.action_ae_hidden=32",
-    "model.tactile_encoder=small_cnn",
-)
+TINY = ("obs.image_size=32", *TINY_MODEL)
 
 
 def tiny_config(name: str = "agile_wam", *overrides: str) -> Config:

@@ -6,18 +6,10 @@ from __future__ import annotations
 import pytest
 import torch
 
+from tests.tiny import TINY_MODEL
 from wam.config import Config, load_config
 
-TINY_POLICY = (
-    "model.velocity_width=64",
-    "model.velocity_hidden=128",
-    "model.velocity_blocks=2",
-    "model.action_latent_dim=16",
-    "model.vis_latent_dim=8",
-    "model.tac_latent_dim=8",
-    "model.action_ae_hidden=32",
-    "model.tactile_encoder=small_cnn",
-)
+TINY_POLICY = TINY_MODEL  # narrow policy nets (tests/tiny.py)
 
 
 def tiny_config(*overrides: str) -> Config:

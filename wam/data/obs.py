@@ -83,6 +83,7 @@ class ObsHistory:
         self._frames.clear()
 
     def push(self, obs_np: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Add one env observation (unbatched) -> policy input of the last horizon.obs steps (batch 1)."""
         if not self._frames:
             self._frames.extend([obs_np] * self.config.horizon.obs)
         else:

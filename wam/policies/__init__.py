@@ -24,10 +24,12 @@ PLANNED = ("dp", "dp_vt", "tactile_wam")
 
 
 def registered_policies() -> tuple[str, ...]:
+    """The `policy.name` values make_policy can build."""
     return tuple(_BUILDERS)
 
 
 def make_policy(config: Config) -> Policy:
+    """The untrained policy `policy.name` names; NotImplementedError for a planned one."""
     name = config.policy.name
     if name in PLANNED:
         raise NotImplementedError(

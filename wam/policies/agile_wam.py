@@ -15,10 +15,13 @@ segments): the same class under the presets in wam.config.POLICY_PRESETS.
     total = sum_i loss.<i> * L_i; a weight of 0 skips the term's computation (logged as 0);
     with loss.act = loss.vis = loss.tac = 0 the unroll is skipped.
 
-Actions are compared in normalised units ([-1, 1] per dimension), padded steps
-(`action_is_pad`) excluded. A future segment with weight 0 (the "enlarged latent without
-world-model losses" ablation) stays in z1: model.unsupervised_future = "zeros" makes its
-FM target zero (capacity only), "future" keeps the future latent as FM target.
+Norms are means over batch and elements (the paper's sums divided by the element count, a
+scale the λ weights absorb). Actions are compared in normalised units ([-1, 1] per
+dimension), padded steps (`action_is_pad`) excluded; a future target past the episode end
+is the last frame (the sampler's `future_*_is_pad` flags do not mask L_vis / L_tac).
+A future segment with weight 0 (the "enlarged latent without world-model losses"
+ablation) stays in z1: model.unsupervised_future = "zeros" makes its FM target zero
+(capacity only), "future" keeps the future latent as FM target.
 """
 
 from __future__ import annotations
@@ -124,6 +127,10 @@ class AgileWAM(Policy):
 
     # -- training -----------------------------------------------------------------------
     def compute_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(total (), {fm, ae, act, vis, tac: () unweighted}) for a training batch (wam.policies.base).
+
+        Terms whose weight is 0 are not computed and come back as a zero tensor.
+        """
         w = self.weights
         action = self.normalizer.normalize_action(batch["action"])  # (B, H, A) in [-1, 1]
         is_pad = batch.get("action_is_pad")

@@ -22,8 +22,7 @@ from torch import nn
 
 from wam.config import Config
 
-OBS_KEYS = ("image", "tactile", "proprio")
-TACTILE_SHAPE = (3, 10, 14)
+OBS_KEYS = ("image", "tactile", "proprio")  # what predict_action_chunk reads
 
 
 class Policy(nn.Module, ABC):

@@ -87,6 +87,7 @@ def _write_figure(report: Report, stem: str, title: str, fig, caption: str) -> N
 
 
 def success_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
+    """One success-rate table (mean ± std over seeds) per metric in METRICS."""
     rows = main_rows(runs.trials, d)
     for metric in METRICS:
         table, csv = tables.success_table(rows, metric, d.order(rows["variant"]), d.labels)
@@ -94,6 +95,7 @@ def success_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, format
 
 
 def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> None:
+    """The ablation bar chart (best success rate), or a note when the sweep has no study."""
     studies = ablation_studies(runs.trials, d)
     if not studies:
         report.notes.append(f"Ablation figure: no ablation study (every trial's `wam.study` is empty or "
@@ -111,6 +113,7 @@ def curve_histories(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFra
 
 
 def curve_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: ReportDefinition) -> None:
+    """Learning curves of eval/success_rate and train/loss over training steps, per variant."""
     variants = d.order(runs.trials["variant"])
     histories = curve_histories(runs.trials, histories)
     for key in ("eval/success_rate", "train/loss"):
