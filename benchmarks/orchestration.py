@@ -1,0 +1,127 @@
+"""Orchestration overhead: N identical short trials through `wam sweep` (Ray Tune + MLflow)
+vs. the same trials back to back in a plain Python loop, both on 2 cores.
+
+    .venv/bin/python benchmarks/orchestration.py            # 8 trials x 50 steps
+    .venv/bin/python benchmarks/orchestration.py --quick    # 2 trials x 10 steps (smoke)
+
+Reports wall times, speed-up, parallel efficiency (speed-up / 2 cores), the per-trial
+overhead of the sweep in core-seconds ((2 * T_sweep - T_loop) / N), and the peak resident
+memory of the driver, of the Ray processes (descendants of the driver) and the on-disk
+size of the MLflow store. Prints a summary and writes benchmarks/results/orchestration[_quick].json.
+Trials differ only in train.seed (identical cost, distinct config hashes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import yaml
+
+TINY = {"obs.image_size": 32, "model.velocity_width": 64, "model.velocity_hidden": 128, "model.velocity_blocks": 1,
+        "model.tactile_encoder": "small_cnn", "model.action_latent_dim": 16, "model.vis_latent_dim": 8,
+        "model.tac_latent_dim": 8, "train.batch_size": 4, "train.log_every": 5, "train.warmup_steps": 2,
+        "train.threads": 1}
+RESULTS = Path(__file__).parent / "results"
+
+
+class MemorySampler(threading.Thread):
+    """Peak RSS (MiB) of this process and of its descendants, sampled every 0.5 s."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.me = psutil.Process()
+        self.peak_driver = self.peak_children = 0.0
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.wait(0.5):
+            self.peak_driver = max(self.peak_driver, self.me.memory_info().rss / 2**20)
+            total = 0
+            for child in self.me.children(recursive=True):
+                try:
+                    total += child.memory_info().rss
+                except psutil.Error:
+                    continue
+            self.peak_children = max(self.peak_children, total / 2**20)
+
+
+def write_sweep(folder: Path, n: int, steps: int) -> Path:
+    spec = {"name": "bench", "base": "cpu_small", "overrides": {**TINY, "train.checkpoint_every": steps},
+            "tasks": ["synthetic"], "seeds": list(range(n)), "budget": {"steps": steps, "eval_every": 0},
+            "resources": {"cpu": 1}, "concurrency": 2}
+    path = folder / "bench.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def time_loop(sweep_path: Path, folder: Path) -> float:
+    from wam.sweep import expand, load_sweep
+    from wam.train import run_trial
+
+    trials = expand(load_sweep(sweep_path))
+    start = time.perf_counter()
+    for trial in trials:
+        run_trial(trial.config, folder / "loop" / trial.trial_id)
+    return time.perf_counter() - start
+
+
+def time_sweep(sweep_path: Path, folder: Path) -> tuple[float, MemorySampler]:
+    from wam.sweep import load_sweep
+    from wam.sweep.runner import run_sweep
+
+    sampler = MemorySampler()
+    sampler.start()
+    start = time.perf_counter()
+    outcome = run_sweep(load_sweep(sweep_path), tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
+    elapsed = time.perf_counter() - start
+    sampler.stop.set()
+    assert outcome.failed == 0 and outcome.finished == outcome.started, outcome
+    return elapsed, sampler
+
+
+def folder_mib(path: Path) -> float:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 2**20 if path.exists() else 0.0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 trials x 10 steps (smoke test)")
+    args = parser.parse_args()
+    n, steps = (2, 10) if args.quick else (8, 50)
+    os.environ.setdefault("WAM_NO_PROGRESS", "1")
+    with tempfile.TemporaryDirectory(prefix="wam-bench-") as tmp:
+        folder = Path(tmp)
+        sweep_path = write_sweep(folder, n, steps)
+        # The sweep first, so the driver's memory is the sweep driver's alone (the loop would
+        # leave its models and allocator arenas in this process).
+        t_sweep, memory = time_sweep(sweep_path, folder)
+        t_loop = time_loop(sweep_path, folder)
+        store_mib = (folder / "mlflow.db").stat().st_size / 2**20
+        artifacts_mib = folder_mib(folder / "mlartifacts")
+    speedup = t_loop / t_sweep
+    result = {
+        "trials": n, "steps": steps, "cores": 2, "cpu_count": os.cpu_count(), "machine": platform.node(),
+        "loop_wall_s": round(t_loop, 2), "sweep_wall_s": round(t_sweep, 2), "speedup": round(speedup, 3),
+        "parallel_efficiency": round(speedup / 2, 3),
+        "overhead_core_s_per_trial": round((2 * t_sweep - t_loop) / n, 2),
+        "peak_rss_driver_mib": round(memory.peak_driver, 1), "peak_rss_ray_mib": round(memory.peak_children, 1),
+        "mlflow_db_mib": round(store_mib, 2), "mlflow_artifacts_mib": round(artifacts_mib, 1),
+        "note": "the sweep's driver embeds the MLflow sqlite store, so its memory is inside peak_rss_driver_mib",
+    }
+    print(json.dumps(result, indent=2))
+    RESULTS.mkdir(exist_ok=True)
+    out = RESULTS / ("orchestration_quick.json" if args.quick else "orchestration.json")
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(f"written {out}")
+
+
+if __name__ == "__main__":
+    main()

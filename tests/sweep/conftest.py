@@ -1,0 +1,56 @@
+"""Shared pieces of the sweep tests: tiny trial configs, sweep files, MLflow readers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from mlflow.tracking import MlflowClient
+
+# A trial that trains in seconds on one CPU core: synthetic task, 32 px, narrow nets.
+TINY = {
+    "obs.image_size": 32, "model.velocity_width": 64, "model.velocity_hidden": 128,
+    "model.velocity_blocks": 1, "model.tactile_encoder": "small_cnn", "model.action_latent_dim": 16,
+    "model.vis_latent_dim": 8, "model.tac_latent_dim": 8, "train.batch_size": 4, "train.log_every": 5,
+    "train.checkpoint_every": 20, "train.warmup_steps": 2, "train.threads": 1, "data.demos": 4,
+}
+
+
+def write_sweep(folder: Path, name: str = "t", **fields: Any) -> Path:
+    """A sweep file with a tiny synthetic budget; `fields` replace top-level keys."""
+    spec = {"name": name, "base": "cpu_small", "overrides": dict(TINY), "tasks": ["synthetic"], "seeds": [0],
+            "budget": {"steps": 20, "eval_every": 0}, "concurrency": 2, "max_failures": 0, **fields}
+    path = folder / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def runs(uri: str, experiment: str, role: str | None = None) -> list:
+    """Every run of an experiment (optionally one wam.role), oldest first."""
+    client = MlflowClient(uri)
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        return []
+    found = client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"], max_results=1000)
+    return [r for r in found if role is None or r.data.tags.get("wam.role") == role]
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> str:
+    """A fresh embedded MLflow store in the test's folder."""
+    return f"sqlite:///{tmp_path / 'mlflow.db'}"
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray (2 CPUs, loopback) for a test module; run_sweep reuses it."""
+    import os
+
+    import ray
+
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield
+    ray.shutdown()

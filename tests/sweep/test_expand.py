@@ -1,0 +1,110 @@
+"""Sweep expansion is pure: variants x tasks x seeds x grid -> exactly resolved configs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from wam.config import load_config
+from wam.sweep import SweepError, config_hash, expand, load_sweep
+from wam.sweep.expand import search_trial, base_tree
+
+from .conftest import write_sweep
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_trials_are_the_product_in_nesting_order(tmp_path):
+    path = write_sweep(tmp_path, variants=[{"name": "a", "delta": {"loss.vis": 0.5}},
+                                           {"name": "b", "delta": {"loss.vis": 2.0}}],
+                       tasks=["synthetic", "peg_insertion"], seeds=[0, 1], grid={"train.lr": [1e-4, 3e-4]})
+    trials = expand(load_sweep(path))
+    assert len(trials) == 2 * 2 * 2 * 2
+    assert trials[0].trial_id == "a.synthetic.s0.g0"
+    assert trials[1].trial_id == "a.synthetic.s0.g1"
+    assert trials[-1].trial_id == "b.peg_insertion.s1.g1"
+    assert len({t.trial_id for t in trials}) == len({t.config_hash for t in trials}) == 16
+    for t in trials:
+        assert (t.config.task.name, t.config.train.seed) == (t.task, t.seed)
+        assert t.config.train.lr == t.grid["train.lr"]
+        assert t.config.loss.vis == {"a": 0.5, "b": 2.0}[t.variant]
+
+
+def test_override_order_later_layers_win(tmp_path):
+    """defaults < base < overrides < variant delta < grid point < task/seed/budget."""
+    path = write_sweep(
+        tmp_path, overrides={"train.lr": 1e-3, "train.steps": 999, "loss.tac": 0.25, "loss.vis": 0.1},
+        variants=[{"name": "v", "delta": {"loss.tac": 0.75, "loss.vis": 0.2, "train.seed": 77}}],
+        grid={"loss.vis": [0.3]}, seeds=[5], budget={"steps": 12, "eval_every": 0, "eval_episodes": 3},
+    )
+    (trial,) = expand(load_sweep(path))
+    base = load_config("cpu_small")
+    assert trial.config.obs.image_size == base.obs.image_size == 64  # base over defaults
+    assert trial.config.train.lr == 1e-3  # overrides over base (cpu_small has 3e-4)
+    assert trial.config.loss.tac == 0.75  # variant over overrides
+    assert trial.config.loss.vis == 0.3  # grid over variant
+    assert trial.config.train.seed == 5 and trial.config.train.steps == 12  # seed/budget over all
+    assert (trial.config.eval.every, trial.config.eval.episodes) == (0, 3)
+    assert trial.config.model.velocity_blocks == 4  # defaults where nobody set a value
+
+
+def test_policy_presets_follow_the_final_policy_name(tmp_path):
+    path = write_sweep(tmp_path, variants=[{"name": "vita", "delta": {"policy.name": "vita"}}])
+    (trial,) = expand(load_sweep(path))
+    assert not trial.config.obs.tactile and not trial.config.predict.vis and trial.config.loss.vis == 0.0
+    assert trial.plan_entry()["policy"] == "vita"
+
+
+def test_a_variant_naming_an_unknown_key_fails_with_file_variant_and_line(tmp_path):
+    path = write_sweep(tmp_path, variants=[{"name": "ok", "delta": {}},
+                                           {"name": "typo", "delta": {"predict.vision": False}}])
+    with pytest.raises(SweepError) as err:
+        expand(load_sweep(path))
+    text = str(err.value)
+    assert str(path) in text and "'typo'" in text and "predict.vision" in text and " line " in text
+
+
+def test_config_hash_ignores_pacing_keys_only():
+    a = load_config("cpu_small")
+    assert config_hash(a) == config_hash(load_config("cpu_small", ["train.log_every=7", "meta.preset=x"]))
+    assert config_hash(a) != config_hash(load_config("cpu_small", ["train.lr=0.001"]))
+    assert config_hash(a) != config_hash(load_config("cpu_small", ["train.seed=1"]))
+
+
+def test_from_pulls_all_or_only_named_ablation_variants(tmp_path):
+    ablation = REPO / "ablations" / "world_modeling.yaml"
+    all_of = expand(load_sweep(write_sweep(tmp_path, name="all", variants=[{"from": str(ablation)}])))
+    assert [t.variant for t in all_of] == ["agile_wam", "no_prediction", "enlarged_latent_no_wm"]
+    assert {t.study for t in all_of} == {"world_modeling"} and all(t.hypothesis for t in all_of)
+    some = expand(load_sweep(write_sweep(tmp_path, name="some",
+                                         variants=[{"from": str(ablation), "only": ["enlarged_latent_no_wm"]}])))
+    (trial,) = some
+    assert trial.config.predict.vis and trial.config.loss.vis == 0.0 and trial.config.loss.tac == 0.0
+
+
+@pytest.mark.parametrize("ablation", sorted((REPO / "ablations").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_ablation_file_builds_valid_distinct_configs(tmp_path, ablation):
+    trials = expand(load_sweep(write_sweep(tmp_path, variants=[{"from": str(ablation)}])))
+    assert len(trials) >= 3
+    assert len({t.config_hash for t in trials}) == len(trials), "two variants of one study are the same config"
+
+
+def test_shipped_sweeps_expand():
+    quick = expand(load_sweep(REPO / "sweeps" / "quickstart.yaml"))
+    assert {(t.variant, t.seed) for t in quick} == {("agile_wam", 0), ("agile_wam", 1), ("vita_vt", 0), ("vita_vt", 1)}
+    assert all(t.config.meta.preset == "cpu_small" and t.task == "peg_insertion" for t in quick)
+    paper_sweep = load_sweep(REPO / "sweeps" / "paper_table1.yaml")
+    paper = expand(paper_sweep)
+    assert len(paper) == len(paper_sweep.spec.tasks) * 3 * 3 and {t.config.train.steps for t in paper} == {40_000}
+    assert {t.variant for t in paper} == {"agile_wam", "vita", "vita_vt"}
+
+
+def test_search_points_resolve_like_grid_points(tmp_path):
+    path = write_sweep(tmp_path, search={"n_trials": 3, "metric": "train/loss", "direction": "minimize",
+                                         "space": {"loss.vis": {"type": "float", "low": 0.0, "high": 2.0}}})
+    sweep = load_sweep(path)
+    (template,) = expand(sweep)
+    trial = search_trial(sweep, {"loss.vis": 1.25}, base_tree(sweep)[0])
+    assert trial.config.loss.vis == 1.25 and trial.grid == {"loss.vis": 1.25}
+    assert trial.trial_id.endswith(trial.config_hash[:8]) and trial.config_hash != template.config_hash

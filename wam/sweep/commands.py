@@ -1,0 +1,133 @@
+"""`wam sweep plan|run|status FILE`: expand, execute and inspect a YAML sweep."""
+
+from __future__ import annotations
+
+import os
+import statistics
+import sys
+from collections import Counter
+
+import click
+
+from wam.config import ConfigError
+from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, make_plan, run_sweep
+from wam.sweep.spec import Sweep, load_sweep
+from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, latest_by_hash
+from wam.sweep.yamlfile import SweepError
+
+NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
+STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
+TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
+
+
+def _uri(tracking_uri: str | None) -> str:
+    return tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+
+
+def _load(file: str) -> Sweep:
+    try:
+        return load_sweep(file)
+    except (SweepError, ConfigError) as exc:
+        _fail(exc)
+
+
+def _fail(exc: Exception):
+    click.echo(f"error: {exc}", err=True)
+    sys.exit(2)
+
+
+@click.group()
+def sweep() -> None:
+    """Plan, run and inspect a YAML sweep (Ray Tune executes, MLflow records)."""
+
+
+def _seconds_per_step(tracker: Tracker) -> tuple[float, str]:
+    """Median measured s/step over this experiment's finished trials, else the nominal value."""
+    rates = []
+    for run in tracker.trial_runs():
+        if run.status == "FINISHED":
+            value = tracker.client.get_run(run.run_id).data.metrics.get("train/steps_per_s")
+            if value:
+                rates.append(1.0 / value)
+    if rates:
+        return statistics.median(rates), f"measured over {len(rates)} finished trial(s)"
+    return NOMINAL_S_PER_STEP, "nominal, nothing measured yet"
+
+
+def _print_plan(plan: Plan, tracker: Tracker) -> None:
+    spec = plan.sweep.spec
+    rows = [("trial", "variant", "task", "seed", "grid", "hash", "state")]
+    for t in plan.trials:
+        state = ("duplicate of " + plan.duplicates[t.trial_id]) if t.trial_id in plan.duplicates else (
+            "finished" if t.config_hash in plan.finished else "will run")
+        rows.append((t.trial_id, t.variant, t.task, str(t.seed), str(t.grid or ""), t.config_hash[:10], state))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for row in rows:
+        click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+    s_per_step, basis = _seconds_per_step(tracker)
+    steps = sum(t.config.train.steps for t in plan.todo)
+    hours = steps * s_per_step / spec.concurrency / 3600
+    click.echo(f"\n{len(plan.trials)} planned, {len(plan.trials) - len(plan.todo) - len(plan.duplicates)} already "
+               f"FINISHED in MLflow, {len(plan.todo)} will run.")
+    click.echo(f"rough cost: {steps} training steps x {s_per_step:.2f} s/step ({basis}) / concurrency "
+               f"{spec.concurrency} = {hours:.2f} h (evaluation and demo collection not included)")
+    if spec.search is not None:
+        click.echo(f"search: {spec.search.n_trials} Optuna trials ({spec.search.sampler}, seed {spec.search.seed}) "
+                   f"{spec.search.direction} {spec.search.metric} over {', '.join(spec.search.space)}")
+
+
+@sweep.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+def plan(file: str, tracking_uri: str | None) -> None:
+    """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
+    loaded = _load(file)
+    tracker = Tracker(_uri(tracking_uri), loaded)
+    try:
+        _print_plan(make_plan(loaded, tracker), tracker)
+    except (SweepError, ConfigError) as exc:
+        _fail(exc)
+
+
+@sweep.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--address", default=None, help="Ray cluster address (HEAD:6379); default $RAY_ADDRESS, else local Ray.")
+@click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+@click.option("--storage", default=None,
+              help="Ray Tune storage for trial checkpoints (shared folder or s3://...); must be reachable "
+                   "from every node of a cluster. Default: wam_sweeps/<name>/tune beside the store.")
+@click.option("--trial-fn", default=DEFAULT_TRIAL_FN, show_default=True,
+              help="module:function that trains one trial (config, workdir, callback).")
+def run(file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str) -> None:
+    """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
+    loaded = _load(file)
+    try:
+        outcome = run_sweep(loaded, address, _uri(tracking_uri), trial_fn, storage)
+    except (SweepError, ConfigError) as exc:
+        _fail(exc)
+    click.echo(f"started {outcome.started}, finished {outcome.finished}, failed {outcome.failed}")
+    sys.exit(1 if outcome.failed else 0)
+
+
+@sweep.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+def status(file: str, tracking_uri: str | None) -> None:
+    """Done / running / failed / missing trials of FILE, with failure reasons, from MLflow."""
+    loaded = _load(file)
+    tracker = Tracker(_uri(tracking_uri), loaded)
+    try:
+        runs = latest_by_hash(tracker.trial_runs())
+        trials = make_plan(loaded, None).trials
+    except (SweepError, ConfigError) as exc:
+        _fail(exc)
+    # A search has no fixed trial list: its trials are the runs recorded so far.
+    rows = ([(r.trial_id, r) for r in runs.values()] if loaded.spec.search is not None
+            else [(t.trial_id, runs.get(t.config_hash)) for t in trials])
+    counts: Counter[str] = Counter()
+    for trial_id, run_info in rows:
+        state = STATE_NAMES.get(run_info.status, run_info.status.lower()) if run_info else "missing"
+        counts[state] += 1
+        reason = f"  {run_info.failure}" if run_info and state == "failed" and run_info.failure else ""
+        click.echo(f"{state:8s} {trial_id}{reason}")
+    click.echo(", ".join(f"{counts[k]} {k}" for k in ("done", "running", "failed", "missing")))

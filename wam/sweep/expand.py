@@ -1,0 +1,156 @@
+"""Sweep -> trials: a pure function (no Ray, no MLflow, no files written).
+
+Override order, later wins:
+
+    defaults (wam.config classes)
+      < base (a preset name or a config file, relative to the sweep file)
+      < sweep `overrides`
+      < the variant's `delta`
+      < the grid point (one value per `grid` axis)
+      < task / seed / budget: task.name, train.seed, train.steps, eval.every, eval.episodes
+
+Policy presets (policy.name: vita ...) are applied last by `wam.config.build_config`, and
+contradict nothing the user set, or the trial fails to build. A search point (Optuna)
+takes the place of the grid point.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from wam.config import Config, ConfigError, apply_delta, build_config, load_tree
+from wam.sweep.spec import Sweep, Variant
+from wam.sweep.yamlfile import SweepError
+
+# Keys that label or pace a run but do not change what it learns: left out of config_hash.
+HASH_IGNORED = ("meta.preset", "train.log_every", "train.checkpoint_every", "eval.workers", "eval.video")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One training run of a sweep: a fully resolved config and where it came from."""
+
+    trial_id: str
+    variant: str
+    study: str
+    hypothesis: str
+    task: str
+    seed: int
+    grid: dict[str, Any]
+    config: Config = field(repr=False)
+    config_hash: str = ""
+
+    def plan_entry(self) -> dict[str, Any]:
+        """The plan.json record (contracts.md, MLflow schema)."""
+        return {
+            "trial_id": self.trial_id, "variant": self.variant, "study": self.study,
+            "hypothesis": self.hypothesis, "task": self.task, "seed": self.seed,
+            "grid": self.grid, "config_hash": self.config_hash, "policy": self.config.policy.name,
+        }
+
+
+def config_hash(config: Config) -> str:
+    """sha256 of the canonical JSON of the resolved config, minus HASH_IGNORED keys."""
+    flat = {k: v for k, v in config.flat().items() if k not in HASH_IGNORED}
+    text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def base_tree(sweep: Sweep) -> tuple[dict[str, Any], str]:
+    """defaults < base < sweep overrides, as a raw (unvalidated) tree."""
+    base = sweep.spec.base
+    local = sweep.path.parent / base
+    try:
+        tree, source = load_tree(local if local.is_file() else base)
+    except ConfigError as exc:
+        raise SweepError(f"{sweep.where(('base',))}: key 'base': {exc}") from None
+    apply_delta(tree, sweep.spec.overrides, f"{sweep.path} overrides")
+    return tree, source
+
+
+def _trial_tree(template: Mapping[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any],
+                task: str, seed: int) -> dict[str, Any]:
+    tree = copy.deepcopy(dict(template))
+    apply_delta(tree, variant.delta)
+    apply_delta(tree, point)
+    budget = sweep.spec.budget
+    last = {"task.name": task, "train.seed": seed, "train.steps": budget.steps,
+            "eval.every": budget.eval_every, "eval.episodes": budget.eval_episodes}
+    apply_delta(tree, {k: v for k, v in last.items() if v is not None})
+    return tree
+
+
+def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any],
+           point_where: str) -> Config:
+    """Validate a trial tree; a bad key is blamed on the variant or the grid/search point."""
+    try:
+        return build_config(tree, "<trial>")
+    except ConfigError as exc:
+        reason = "; ".join(line.replace("<trial>: ", "") for line in str(exc).splitlines())
+        keys = list(variant.delta) + list(point)
+        culprit = next((k for k in keys if f"'{k}'" in reason), None) or next((k for k in keys if k in reason), None)
+        if culprit in variant.delta:
+            origin = f"{variant.origin}: variant '{variant.name}', delta key '{culprit}'"
+        elif culprit is not None:
+            origin = f"{point_where}: key '{culprit}'"
+        else:
+            origin = f"{sweep.path}: variant '{variant.name}'"
+        hint = " Delta keys must be dotted config keys such as loss.vis or train.lr." if "unknown key" in reason else ""
+        raise SweepError(f"{origin}: the resolved config is invalid: {reason}.{hint}") from None
+
+
+def make_trial(sweep: Sweep, template: Mapping[str, Any], variant: Variant, task: str, seed: int,
+               point: Mapping[str, Any], trial_id: str, point_where: str = "") -> Trial:
+    """Resolve one (variant, task, seed, point) into a Trial."""
+    tree = _trial_tree(template, sweep, variant, point, task, seed)
+    config = _build(tree, sweep, variant, point, point_where or str(sweep.path))
+    return Trial(trial_id, variant.name, variant.study, variant.hypothesis, task, seed,
+                 dict(point), config, config_hash(config))
+
+
+def grid_points(grid: Mapping[str, list[Any]]) -> list[dict[str, Any]]:
+    """The product of the grid axes in file order ([{}] without a grid)."""
+    keys = list(grid)
+    return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
+
+
+def expand(sweep: Sweep) -> list[Trial]:
+    """Every planned trial: variants x tasks x seeds x grid points, in that nesting order.
+
+    Trial ids read `<variant>.<task>.s<seed>` plus `.g<k>` (k-th grid point) with a grid.
+    A search sweep expands to its single template trial (the search adds points at run time).
+    """
+    template, _ = base_tree(sweep)
+    points = grid_points(sweep.spec.grid)
+    trials = []
+    for variant, task, seed, (k, point) in itertools.product(
+        sweep.variants, sweep.spec.tasks, sweep.spec.seeds, enumerate(points)
+    ):
+        suffix = f".g{k}" if sweep.spec.grid else ""
+        trial_id = f"{variant.name}.{task}.s{seed}{suffix}"
+        trials.append(make_trial(sweep, template, variant, task, seed, point, trial_id, sweep.where(("grid",))))
+    if sweep.spec.search is not None:
+        _check_space(sweep, template)
+    return trials
+
+
+def _check_space(sweep: Sweep, template: Mapping[str, Any]) -> None:
+    """Build the config at the low end of every search dimension so bad keys fail at plan time."""
+    point = {key: (dim.choices[0] if dim.type == "categorical" else (int(dim.low) if dim.type == "int" else dim.low))
+             for key, dim in sweep.spec.search.space.items()}
+    make_trial(sweep, template, sweep.variants[0], sweep.spec.tasks[0], sweep.spec.seeds[0], point,
+               "search-check", sweep.where(("search", "space")))
+
+
+def search_trial(sweep: Sweep, point: Mapping[str, Any], template: Mapping[str, Any]) -> Trial:
+    """The trial for one search point; its id carries a short hash of the resolved config."""
+    variant, task, seed = sweep.variants[0], sweep.spec.tasks[0], sweep.spec.seeds[0]
+    trial = make_trial(sweep, template, variant, task, seed, point, "pending", sweep.where(("search", "space")))
+    trial_id = f"{variant.name}.{task}.s{seed}.q{trial.config_hash[:8]}"
+    return Trial(trial_id, trial.variant, trial.study, trial.hypothesis, task, seed,
+                 trial.grid, trial.config, trial.config_hash)

@@ -1,0 +1,168 @@
+"""Driver-side Tune callback: the single MLflow writer of a sweep, and its progress line.
+
+on_trial_start creates the child run (a retry of the same trial reuses it), on_trial_result
+logs metrics with their training step (steps already logged before a retry are skipped),
+on_trial_complete uploads the best checkpoint and ends the run FINISHED, on_trial_error
+ends it FAILED with a `wam.failure` reason.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from ray import cloudpickle, tune
+from ray.tune.result import AUTO_RESULT_KEYS
+
+from wam.sweep.expand import Trial
+from wam.sweep.tracking import Tracker
+from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY, Resolver
+
+SKIP_KEYS = set(AUTO_RESULT_KEYS) | {STEP_KEY, FINAL_KEY, OBJECTIVE_KEY, "done", "trial_id", "experiment_id", "experiment_tag",
+                                     "should_checkpoint", "timesteps_this_iter", "episodes_this_iter"}
+
+
+def result_metrics(result: dict[str, Any]) -> dict[str, float]:
+    """The wam metrics of a Tune result (Tune's own bookkeeping keys left out)."""
+    out = {}
+    for key, value in result.items():
+        if key in SKIP_KEYS or isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        out[key] = float(value)
+    return out
+
+
+def failure_reason(error: BaseException | None) -> str:
+    """'non_finite_loss: ...', 'worker_died: ...' or 'exception: Type: ...' (one line)."""
+    if error is None:
+        return "exception: unknown error (no error recorded by Ray Tune)"
+    cause = getattr(error, "cause", None) or error
+    names = {cls.__name__ for cls in type(cause).__mro__} | {cls.__name__ for cls in type(error).__mro__}
+    text = str(cause).strip().splitlines()
+    message = text[-1] if text else ""
+    if "NonFiniteLossError" in names:
+        kind = "non_finite_loss"
+    elif names & {"RayActorError", "ActorDiedError", "NodeDiedError", "WorkerCrashedError",
+                  "ActorUnavailableError", "OutOfMemoryError"}:
+        kind = "worker_died"
+    else:
+        kind = "exception"
+    return f"{kind}: {type(cause).__name__}: {message}"[:2000]
+
+
+def trial_error(trial) -> BaseException | None:
+    """The latest exception of a Tune trial.
+
+    Read from the driver's staging folder first: `Trial.get_pickled_error` reads the storage
+    path, which Tune syncs later, so it is still empty when on_trial_recover runs.
+    """
+    name = trial.run_metadata.pickled_error_filename
+    if name and trial.local_path and (Path(trial.local_path) / name).is_file():
+        with open(Path(trial.local_path) / name, "rb") as f:
+            return cloudpickle.load(f)
+    return trial.get_pickled_error()
+
+
+class Progress:
+    """done / running / failed and a step-rate ETA, printed at most every `every_s` seconds."""
+
+    def __init__(self, total: int, steps_per_trial: int, every_s: float = 15.0):
+        self.total, self.steps_per_trial, self.every_s = total, steps_per_trial, every_s
+        self.start = time.monotonic()
+        self.last_print = 0.0
+        self.steps: dict[str, int] = {}
+        self.done = self.failed = 0
+        self.running: set[str] = set()
+
+    def eta_s(self) -> float:
+        done_steps = sum(self.steps.values())
+        elapsed = time.monotonic() - self.start
+        if done_steps == 0 or elapsed <= 0:
+            return math.nan
+        remaining = self.total * self.steps_per_trial - done_steps
+        return max(remaining, 0) * elapsed / done_steps
+
+    def show(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if not force and now - self.last_print < self.every_s:
+            return
+        self.last_print = now
+        eta = self.eta_s()
+        eta_text = "?" if math.isnan(eta) else f"{eta / 60:.1f} min"
+        print(f"[wam sweep] {self.done}/{self.total} done, {len(self.running)} running, {self.failed} failed, "
+              f"elapsed {(now - self.start) / 60:.1f} min, ETA {eta_text}", file=sys.stderr, flush=True)
+
+
+class MlflowRecorder(tune.Callback):
+    """Records every Tune trial of one sweep run as an MLflow child run of `parent_id`."""
+
+    def __init__(self, tracker: Tracker, parent_id: str, resolver: Resolver, progress: Progress):
+        self.tracker, self.parent_id, self.resolver, self.progress = tracker, parent_id, resolver, progress
+        self.runs: dict[str, str] = {}  # Tune trial id -> MLflow run id
+        self.logged_step: dict[str, int] = {}
+        self.trials: dict[str, Trial] = {}
+        self.retries: dict[str, int] = {}
+        self.ended: set[str] = set()
+
+    def _trial(self, tune_trial) -> Trial:
+        if tune_trial.trial_id not in self.trials:
+            self.trials[tune_trial.trial_id] = self.resolver(tune_trial.config)
+        return self.trials[tune_trial.trial_id]
+
+    def on_trial_start(self, iteration, trials, trial, **info):
+        if trial.trial_id not in self.runs:
+            self.runs[trial.trial_id] = self.tracker.start_trial(self.parent_id, self._trial(trial))
+        self.progress.running.add(trial.trial_id)
+        self.progress.show(force=True)
+
+    def on_trial_result(self, iteration, trials, trial, result, **info):
+        step = int(result.get(STEP_KEY, -1))
+        metrics = result_metrics(result)
+        # The final result repeats the last values; steps seen before a retry are not logged twice.
+        if metrics and not result.get(FINAL_KEY) and step > self.logged_step.get(trial.trial_id, -1):
+            self.tracker.log_metrics(self.runs[trial.trial_id], step, metrics)
+            self.logged_step[trial.trial_id] = step
+        self.progress.steps[trial.trial_id] = max(step, self.progress.steps.get(trial.trial_id, 0))
+        self.progress.show()
+
+    def on_trial_recover(self, iteration, trials, trial, **info):
+        self.retries[trial.trial_id] = self.retries.get(trial.trial_id, 0) + 1
+        self.tracker.set_tags(self.runs[trial.trial_id], {
+            "wam.retries": str(self.retries[trial.trial_id]),
+            "wam.last_error": failure_reason(trial_error(trial))})
+
+    def on_trial_complete(self, iteration, trials, trial, **info):
+        run_id = self.runs[trial.trial_id]
+        if trial.checkpoint is not None:
+            with trial.checkpoint.as_directory() as folder:
+                self._upload(run_id, Path(folder))
+        self.tracker.end(run_id, "FINISHED")
+        self._settle(trial, failed=False)
+
+    def on_trial_error(self, iteration, trials, trial, **info):
+        run_id = self.runs.get(trial.trial_id) or self.tracker.start_trial(self.parent_id, self._trial(trial))
+        self.tracker.end(run_id, "FAILED", failure_reason(trial_error(trial)))
+        self._settle(trial, failed=True)
+
+    def _upload(self, run_id: str, folder: Path) -> None:
+        """The final Tune checkpoint holds best.pt (or final.pt without evaluation) and videos."""
+        self.tracker.upload(run_id, sorted(folder.glob("*.pt")), "checkpoints")
+        self.tracker.upload(run_id, sorted((folder / "videos").glob("*")), "videos")
+
+    def kill_open(self, reason: str) -> None:
+        """End every child run still open (the driver stopped early) as KILLED."""
+        for tune_id, run_id in self.runs.items():
+            if tune_id not in self.ended:
+                self.tracker.end(run_id, "KILLED", reason)
+                self.ended.add(tune_id)
+
+    def _settle(self, trial, failed: bool) -> None:
+        self.ended.add(trial.trial_id)
+        self.progress.running.discard(trial.trial_id)
+        self.progress.failed += failed
+        self.progress.done += not failed
+        self.progress.steps[trial.trial_id] = self.progress.steps_per_trial
+        self.progress.show(force=True)

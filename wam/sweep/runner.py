@@ -1,0 +1,176 @@
+"""Plan and run a sweep: dedup against MLflow, then Ray Tune executes what is missing.
+
+Local by default (`ray.init(num_cpus=...)`, embedded `sqlite:///mlflow.db` in the cwd);
+on a cluster with `address` (or RAY_ADDRESS) and an `mlflow server` tracking URI. The
+driver is the only MLflow writer (wam.sweep.recorder); workers only call tune.report.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+from wam.sweep.expand import Trial, base_tree, expand
+from wam.sweep.spec import Sweep
+from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, store_dir
+
+DEFAULT_TRIAL_FN = "wam.train:run_trial"
+
+
+@dataclass
+class Plan:
+    """What `wam sweep plan` shows and `run` executes."""
+
+    sweep: Sweep
+    trials: list[Trial]
+    finished: set[str]
+    todo: list[Trial] = field(default_factory=list)
+    duplicates: dict[str, str] = field(default_factory=dict)  # trial id -> id of the same config
+
+
+def make_plan(sweep: Sweep, tracker: Tracker | None) -> Plan:
+    """Expand, then drop trials whose config already FINISHED (and in-sweep duplicates)."""
+    trials = expand(sweep)
+    finished = tracker.finished_hashes() if tracker is not None else set()
+    plan = Plan(sweep, trials, finished)
+    first: dict[str, str] = {}
+    for trial in trials:
+        if trial.config_hash in first:
+            plan.duplicates[trial.trial_id] = first[trial.config_hash]
+        elif trial.config_hash not in finished:
+            plan.todo.append(trial)
+        first.setdefault(trial.config_hash, trial.trial_id)
+    return plan
+
+
+def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
+    """Connect to a cluster (address / RAY_ADDRESS) or start a local Ray bound to loopback.
+
+    Returns whether Ray was started here (False: an already initialised Ray is reused).
+    """
+    import ray
+
+    if ray.is_initialized():
+        return False
+    runtime_env = {"env_vars": {"MLFLOW_TRACKING_URI": tracking_uri}}
+    address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        ray.init(address=address, runtime_env=runtime_env)
+        return True
+    # Single node: keep every Ray process on 127.0.0.1 (see notes/orchestration.md).
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env)
+    return True
+
+
+@dataclass
+class Outcome:
+    parent_run_id: str | None
+    started: int
+    finished: int
+    failed: int
+
+
+def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None = None,
+              trial_fn: str = DEFAULT_TRIAL_FN, storage: str | None = None) -> Outcome:
+    """Run every missing trial (grid) or the remaining search trials; return the counts.
+
+    `storage`: Ray Tune's storage_path for trial checkpoints (a shared folder or s3://...;
+    on a multi-node cluster every node must reach it). Default: wam_sweeps/<name>/tune
+    beside the sqlite store, or in the cwd with a tracking server.
+    """
+    uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    tracker = Tracker(uri, sweep)
+    plan = make_plan(sweep, tracker)
+    remaining, n_existing = len(plan.todo), 0
+    if sweep.spec.search is not None:
+        from wam.sweep.search import prepare_study, storage_url
+
+        remaining, n_existing = prepare_study(sweep.spec.search, sweep.spec.name, storage_url(store_dir(uri)))
+    print(f"[wam sweep] {sweep.spec.name}: {len(plan.trials)} planned, {remaining} to run "
+          f"(experiment {sweep.experiment!r}, tracking {uri})", file=sys.stderr, flush=True)
+    if remaining == 0:
+        return Outcome(None, 0, 0, 0)
+    parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
+    try:
+        progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), address, uri, trial_fn, storage)
+    except BaseException:
+        tracker.end(parent, "KILLED")
+        raise
+    tracker.set_tags(parent, {"wam.n_finished": str(progress.done), "wam.n_failed": str(progress.failed)})
+    tracker.end(parent, "FINISHED")
+    return Outcome(parent, remaining, progress.done, progress.failed)
+
+
+def _search_tags(sweep: Sweep) -> dict[str, str]:
+    if sweep.spec.search is None:
+        return {}
+    import optuna
+
+    return {"wam.optuna_version": optuna.__version__, "wam.search": sweep.spec.search.model_dump_json()}
+
+
+def _execute(sweep: Sweep, plan: Plan, tracker: Tracker, parent: str, counts: tuple[int, int],
+             address: str | None, uri: str, trial_fn: str, storage: str | None):
+    """Run `counts[0]` trials on Ray Tune (`counts[1]`: trials already in the Optuna study)."""
+    from ray import tune
+
+    from wam.sweep.recorder import MlflowRecorder, Progress
+    from wam.sweep.trainable import Resolver, run_one
+
+    spec, (remaining, n_existing) = sweep.spec, counts
+    root = store_dir(uri) / "wam_sweeps" / spec.name
+    os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
+    started = init_ray(address, max(1, math.ceil(spec.concurrency * spec.resources.cpu)), uri)
+    resolver = Resolver(sweep, base_tree(sweep)[0], {t.trial_id: t for t in plan.todo})
+    steps = plan.trials[0].config.train.steps
+    progress = Progress(remaining, steps)
+    recorder = MlflowRecorder(tracker, parent, resolver, progress)
+    trainable = tune.with_resources(
+        tune.with_parameters(run_one, resolver=resolver, trials_dir=str(root / "trials"), trial_fn=trial_fn,
+                             objective=spec.search.metric if spec.search else None),
+        {"cpu": spec.resources.cpu, "gpu": spec.resources.gpu},
+    )
+    tuner = tune.Tuner(
+        trainable,
+        param_space=_param_space(plan),
+        tune_config=_tune_config(sweep, remaining, n_existing, uri),
+        run_config=tune.RunConfig(
+            name=f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}", storage_path=storage or str(root / "tune"),
+            failure_config=tune.FailureConfig(max_failures=spec.max_failures),
+            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+            callbacks=[recorder], verbose=0,
+        ),
+    )
+    try:
+        tuner.fit()
+    finally:
+        recorder.kill_open("interrupted: the sweep driver stopped before the trial ended; re-run to resume it")
+        if started:
+            import ray
+
+            ray.shutdown()
+    return progress
+
+
+def _param_space(plan: Plan) -> dict:
+    from ray import tune
+
+    if plan.sweep.spec.search is not None:
+        return {}
+    return {"trial_id": tune.grid_search([t.trial_id for t in plan.todo])}
+
+
+def _tune_config(sweep: Sweep, remaining: int, n_existing: int, uri: str):
+    from ray import tune
+
+    if sweep.spec.search is None:
+        return tune.TuneConfig(max_concurrent_trials=sweep.spec.concurrency, num_samples=1)
+    from wam.sweep.search import searcher, storage_url
+
+    search_alg = searcher(sweep.spec.search, sweep.spec.name, storage_url(store_dir(uri)), n_existing)
+    return tune.TuneConfig(search_alg=search_alg, num_samples=remaining,
+                           max_concurrent_trials=sweep.spec.concurrency)

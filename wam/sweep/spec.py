@@ -1,0 +1,305 @@
+"""The sweep and ablation YAML schemas (pydantic, unknown keys forbidden) and their loaders.
+
+A sweep file names a base config, named variants (inline or pulled from ablations/*.yaml),
+tasks, seeds, an optional grid and an optional Optuna search, a training budget and the
+resources of one trial. `load_sweep(path) -> Sweep`; every problem is a `SweepError` that
+names the file, the key path, what was expected and the line.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from wam.sweep.yamlfile import KeyPath, SweepError, read_yaml_lines, where
+
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+class VariantEntry(_Strict):
+    """Either an inline variant (`name`, `hypothesis`, `delta`) or `from: FILE` (+ `only`)."""
+
+    name: str | None = Field(None, pattern=NAME_PATTERN)
+    hypothesis: str = ""
+    delta: dict[str, Any] = {}
+    from_: str | None = Field(None, alias="from")
+    only: list[str] | None = Field(None, min_length=1)
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> "VariantEntry":
+        if (self.name is None) == (self.from_ is None):
+            raise ValueError("a variant needs exactly one of 'name' (inline) or 'from' (an ablation file)")
+        if self.from_ is None and self.only is not None:
+            raise ValueError("'only' selects variants of a 'from' file; an inline variant cannot have it")
+        if self.from_ is not None and (self.delta or self.hypothesis):
+            raise ValueError("a 'from' entry takes only 'only'; put 'delta'/'hypothesis' in the ablation file")
+        return self
+
+
+class SpaceDim(_Strict):
+    """One search dimension: float/int in [low, high] (log scale optional) or categorical."""
+
+    type: Literal["float", "int", "categorical"]
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    choices: list[Any] | None = Field(None, min_length=1)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> "SpaceDim":
+        if self.type == "categorical":
+            if self.choices is None or self.low is not None or self.high is not None:
+                raise ValueError("a categorical dimension needs 'choices' (a non-empty list) and no low/high")
+            return self
+        if self.low is None or self.high is None or self.choices is not None:
+            raise ValueError(f"a {self.type} dimension needs 'low' and 'high' and no 'choices'")
+        if not self.low < self.high:
+            raise ValueError(f"low ({self.low}) must be < high ({self.high})")
+        if self.log and self.low <= 0:
+            raise ValueError(f"log: true needs low > 0 (got {self.low})")
+        return self
+
+
+class SearchSpec(_Strict):
+    sampler: Literal["tpe", "random"] = "tpe"
+    metric: str = "success_rate_best"
+    direction: Literal["maximize", "minimize"] = "maximize"
+    n_trials: int = Field(ge=1)
+    seed: int = 0
+    space: dict[str, SpaceDim] = Field(min_length=1)
+
+
+class BudgetSpec(_Strict):
+    steps: int | None = Field(None, ge=1)  # -> train.steps
+    eval_every: int | None = Field(None, ge=0)  # -> eval.every (0 = never)
+    eval_episodes: int | None = Field(None, ge=0)  # -> eval.episodes
+
+
+class ResourcesSpec(_Strict):
+    cpu: float = Field(1.0, gt=0)  # Ray CPUs per trial
+    gpu: float = Field(0.0, ge=0)  # Ray GPUs per trial (fractions share a GPU)
+
+
+class SweepSpec(_Strict):
+    name: str = Field(pattern=NAME_PATTERN)
+    experiment: str | None = None
+    base: str = "paper"
+    overrides: dict[str, Any] = {}
+    variants: list[VariantEntry] = []
+    tasks: list[str] = Field(["peg_insertion"], min_length=1)
+    seeds: list[int] = Field([0], min_length=1)
+    grid: dict[str, list[Any]] = {}
+    search: SearchSpec | None = None
+    budget: BudgetSpec = BudgetSpec()
+    resources: ResourcesSpec = ResourcesSpec()
+    concurrency: int = Field(1, ge=1)
+    max_failures: int = Field(0, ge=0)
+
+    @field_validator("grid")
+    @classmethod
+    def _axes_not_empty(cls, grid: dict[str, list[Any]]) -> dict[str, list[Any]]:
+        for key, values in grid.items():
+            if not values:
+                raise ValueError(f"grid axis '{key}' is empty; give at least one value")
+        return grid
+
+    @field_validator("tasks", "seeds")
+    @classmethod
+    def _unique(cls, values: list[Any]) -> list[Any]:
+        duplicates = sorted({str(v) for v in values if values.count(v) > 1})
+        if duplicates:
+            raise ValueError(f"duplicate entries: {', '.join(duplicates)}")
+        return values
+
+
+class AblationVariant(_Strict):
+    hypothesis: str = Field(min_length=1)
+    delta: dict[str, Any] = {}
+
+
+class AblationSpec(_Strict):
+    study: str = Field(pattern=NAME_PATTERN)
+    title: str = ""
+    variants: dict[str, AblationVariant] = Field(min_length=1)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A resolved variant; `origin` is where its delta was written (for error messages)."""
+
+    name: str
+    hypothesis: str
+    delta: dict[str, Any]
+    study: str = ""
+    origin: str = ""
+
+
+@dataclass
+class Sweep:
+    """A loaded sweep file: the validated spec, its path, its variants and key lines."""
+
+    spec: SweepSpec
+    path: Path
+    variants: list[Variant]
+    lines: dict[KeyPath, int] = field(default_factory=dict)
+
+    @property
+    def experiment(self) -> str:
+        return self.spec.experiment or self.spec.name
+
+    def where(self, key: KeyPath) -> str:
+        return where(self.path, self.lines, key)
+
+
+def _validate(model: type[BaseModel], data: Any, path: Path, lines: dict[KeyPath, int]) -> Any:
+    """model.model_validate(data), turning the first error into a located SweepError."""
+    if not isinstance(data, dict):
+        raise SweepError(f"{path}: expected a mapping at the top level, got {type(data).__name__}.")
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith("function-")))
+        key = ".".join(str(p) for p in loc) or "<top level>"
+        if err["type"] == "extra_forbidden":
+            allowed = _allowed_keys(model, loc[:-1])
+            msg = f"unknown key '{loc[-1]}'" + (f"; expected one of: {', '.join(allowed)}" if allowed else "")
+        elif err["type"] == "missing":
+            msg = "this required key is missing"
+        else:
+            got = err.get("input")
+            shown = "" if isinstance(got, (dict, list)) else f" (got {got!r})"
+            msg = f"{err['msg'].removeprefix('Value error, ')}{shown}"
+        more = f" ({len(exc.errors()) - 1} more problem(s) after this one.)" if len(exc.errors()) > 1 else ""
+        raise SweepError(f"{where(path, lines, loc)}: key '{key}': {msg}.{more}") from None
+
+
+def _allowed_keys(model: type[BaseModel], loc: KeyPath) -> list[str]:
+    """Field names (YAML spelling) of the model reached by `loc` (ints and dict keys skipped)."""
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int) or current is None:
+            continue
+        info = current.model_fields.get(part) if hasattr(current, "model_fields") else None
+        if info is None:
+            continue
+        current = _model_in(info.annotation)
+    if current is None or not hasattr(current, "model_fields"):
+        return []
+    return [info.alias or name for name, info in current.model_fields.items()]
+
+
+def _model_in(annotation: Any) -> Any:
+    """The BaseModel class inside an annotation such as `list[X]`, `X | None`, `dict[str, X]`."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()):
+        found = _model_in(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def load_ablation(path: Path) -> tuple[AblationSpec, dict[KeyPath, int]]:
+    data, lines = read_yaml_lines(path)
+    return _validate(AblationSpec, data, path, lines), lines
+
+
+def _variants_from(entry: VariantEntry, index: int, sweep_path: Path, lines: dict[KeyPath, int]) -> list[Variant]:
+    file = (sweep_path.parent / entry.from_).resolve()
+    if not file.exists():
+        raise SweepError(
+            f"{where(sweep_path, lines, ('variants', index, 'from'))}: key 'variants.{index}.from': "
+            f"no ablation file at {file} (paths are relative to the sweep file)."
+        )
+    ablation, ab_lines = load_ablation(file)
+    names = entry.only or list(ablation.variants)
+    unknown = [n for n in names if n not in ablation.variants]
+    if unknown:
+        raise SweepError(
+            f"{where(sweep_path, lines, ('variants', index, 'only'))}: key 'variants.{index}.only': "
+            f"unknown variant(s) {', '.join(unknown)} in {file}; it defines: {', '.join(ablation.variants)}."
+        )
+    return [
+        Variant(n, ablation.variants[n].hypothesis, dict(ablation.variants[n].delta), ablation.study,
+                where(file, ab_lines, ("variants", n, "delta")))
+        for n in names
+    ]
+
+
+def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) -> list[Variant]:
+    if not spec.variants:
+        return [Variant("base", "the base config unchanged", {}, "", str(path))]
+    variants: list[Variant] = []
+    for i, entry in enumerate(spec.variants):
+        if entry.from_ is not None:
+            variants.extend(_variants_from(entry, i, path, lines))
+        else:
+            origin = where(path, lines, ("variants", i, "delta"))
+            variants.append(Variant(entry.name, entry.hypothesis, dict(entry.delta), "", origin))
+    seen: set[str] = set()
+    for v in variants:
+        if v.name in seen:
+            raise SweepError(f"{path}: key 'variants': the variant name '{v.name}' appears twice; names must be unique.")
+        seen.add(v.name)
+    return variants
+
+
+def known_tasks() -> set[str] | None:
+    """Task names the simulator offers plus 'synthetic'; None when wam.sim cannot be imported."""
+    try:
+        from wam.sim import TASKS
+    except ImportError:
+        return None
+    return set(TASKS) | {"synthetic"}
+
+
+def _check_tasks(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) -> None:
+    tasks = known_tasks()
+    if tasks is None:
+        return
+    for i, task in enumerate(spec.tasks):
+        if task not in tasks:
+            raise SweepError(
+                f"{where(path, lines, ('tasks', i))}: key 'tasks.{i}': unknown task {task!r}; "
+                f"expected one of: {', '.join(sorted(tasks))}."
+            )
+
+
+def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: dict[KeyPath, int]) -> None:
+    if spec.search is None:
+        return
+    many = [what for what, n in (("variants", len(variants)), ("tasks", len(spec.tasks)),
+                                 ("seeds", len(spec.seeds))) if n > 1]
+    if many or spec.grid:
+        axes = many + (["grid"] if spec.grid else [])
+        raise SweepError(
+            f"{where(path, lines, ('search',))}: key 'search': a search runs over one variant, one task and "
+            f"one seed without a grid, but this sweep has several {', '.join(axes)}; "
+            f"split it into one sweep per search."
+        )
+    if re.match(r"^(train|eval)/", spec.search.metric) is None and spec.search.metric not in (
+        "success_rate_best", "success_rate_final"):
+        raise SweepError(
+            f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {spec.search.metric!r} is not a "
+            f"reported metric; expected success_rate_best, success_rate_final or a train/... or eval/... name."
+        )
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep file (resolved configs are checked later, by `expand`)."""
+    path = Path(path)
+    data, lines = read_yaml_lines(path)
+    spec: SweepSpec = _validate(SweepSpec, data, path, lines)
+    variants = _resolve_variants(spec, path, lines)
+    _check_tasks(spec, path, lines)
+    _check_search(spec, variants, path, lines)
+    return Sweep(spec, path, variants, lines)

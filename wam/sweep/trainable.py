@@ -1,0 +1,136 @@
+"""What runs inside a Ray worker: one trial through `wam.train.run_trial`.
+
+The worker never talks to MLflow. It reports metrics and checkpoints through
+`ray.tune.report`; the driver (wam.sweep.recorder) records them. Resuming: the last
+checkpoint Tune holds for this trial is copied into the trial's workdir, from which
+run_trial resumes (`workdir/checkpoints/last.pt`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from ray import tune
+
+from wam.sweep.expand import Trial, search_trial
+from wam.sweep.spec import Sweep
+
+STEP_KEY = "wam_step"  # result key: the training step of the metrics in this result
+FINAL_KEY = "wam_final"  # result key: set on the last result of a trial
+OBJECTIVE_KEY = "wam_objective"  # result key: the search metric's latest value (searches only)
+CHECKPOINT_FILES = ("last.pt", "best.pt")
+
+
+@dataclass
+class Resolver:
+    """Turns Tune's per-trial config into a Trial, on the driver and on every worker.
+
+    Grid sweeps put {"trial_id": ...} in Tune's config; searches put the sampled point
+    ({"loss.vis": 0.3, ...}). The template is the already-read base tree, so workers need
+    neither the sweep file nor its base file.
+    """
+
+    sweep: Sweep
+    template: dict[str, Any]
+    trials: dict[str, Trial] = field(default_factory=dict)
+
+    def __call__(self, params: Mapping[str, Any]) -> Trial:
+        if "trial_id" in params:
+            return self.trials[params["trial_id"]]
+        return search_trial(self.sweep, dict(params), self.template)
+
+
+def load_function(spec: str) -> Callable[..., Any]:
+    """'package.module:function' -> the function (the trial function is injectable)."""
+    module, _, attr = spec.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _reporter(workdir: Path, objective: str | None):
+    from wam.train import Callback  # imported in the worker only: keeps the driver light
+
+    class TuneReporter(Callback):
+        """wam.train callback -> tune.report (metrics) and Tune checkpoints (files).
+
+        With a search, every result also carries OBJECTIVE_KEY = the latest value of the
+        search metric (NaN until first seen): Ray's OptunaSearch reads it from each result.
+        """
+
+        def __init__(self) -> None:
+            self.latest: dict[str, float] = {}
+
+        def report(self, step: int, metrics: dict[str, float], checkpoint: tune.Checkpoint | None = None) -> None:
+            self.latest.update(metrics)
+            extra = {OBJECTIVE_KEY: float(self.latest.get(objective, math.nan))} if objective else {}
+            tune.report({**metrics, **extra, STEP_KEY: int(step)}, checkpoint=checkpoint)
+
+        def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
+            self.report(step, metrics)
+
+        def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
+            with tempfile.TemporaryDirectory() as tmp:
+                _collect(workdir / "checkpoints", Path(path), Path(tmp))
+                self.report(step, {}, tune.Checkpoint.from_directory(tmp))
+
+    return TuneReporter()
+
+
+def _collect(checkpoints: Path, path: Path, into: Path) -> None:
+    """Copy last.pt / best.pt (and `path` if named otherwise) into `into`."""
+    for name in CHECKPOINT_FILES:
+        if (checkpoints / name).is_file():
+            shutil.copy2(checkpoints / name, into / name)
+    if path.is_file() and not (into / path.name).exists():
+        shutil.copy2(path, into / path.name)
+
+
+def _restore(workdir: Path) -> None:
+    """Seed workdir/checkpoints from Tune's checkpoint unless the workdir already has one.
+
+    A local last.pt is never older than Tune's copy (Tune's is copied from it), so it wins.
+    """
+    checkpoint = tune.get_checkpoint()
+    target = workdir / "checkpoints"
+    if checkpoint is None or (target / "last.pt").exists():
+        return
+    target.mkdir(parents=True, exist_ok=True)
+    with checkpoint.as_directory() as src:
+        for name in CHECKPOINT_FILES:
+            if (Path(src) / name).is_file():
+                shutil.copy2(Path(src) / name, target / name)
+
+
+def run_one(params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_fn: str,
+            objective: str | None = None) -> None:
+    """The Tune function trainable (bound with tune.with_parameters)."""
+    trial = resolver(params)
+    # Keyed by the config too: a re-run resumes an interrupted trial, an edited one starts afresh.
+    workdir = Path(trials_dir) / f"{trial.trial_id}-{trial.config_hash[:10]}"
+    workdir.mkdir(parents=True, exist_ok=True)
+    _restore(workdir)
+    reporter = _reporter(workdir, objective)
+    result = load_function(trial_fn)(trial.config, workdir, reporter)
+    # The final result repeats the last value of every metric (the driver does not log it again).
+    last = {k: float(v) for k, v in result.metrics.items() if v is not None}
+    with tempfile.TemporaryDirectory() as tmp:
+        _deployable(result, Path(tmp))
+        if (workdir / "videos").is_dir():
+            shutil.copytree(workdir / "videos", Path(tmp) / "videos")
+        reporter.report(int(result.steps), {**last, FINAL_KEY: 1}, tune.Checkpoint.from_directory(tmp))
+
+
+def _deployable(result: Any, into: Path) -> None:
+    """best.pt; without evaluation (no best) final.pt = last.pt minus the training state."""
+    if result.best_checkpoint is not None:
+        shutil.copy2(result.best_checkpoint, into / "best.pt")
+        return
+    from wam.checkpoint import read_checkpoint, save_checkpoint
+
+    payload = read_checkpoint(Path(result.last_checkpoint))
+    save_checkpoint(into / "final.pt", {k: v for k, v in payload.items() if k not in ("train", "format")})
