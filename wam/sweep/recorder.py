@@ -102,7 +102,7 @@ class MlflowRecorder(tune.Callback):
     def __init__(self, tracker: Tracker, parent_id: str, resolver: Resolver, progress: Progress):
         self.tracker, self.parent_id, self.resolver, self.progress = tracker, parent_id, resolver, progress
         self.runs: dict[str, str] = {}  # Tune trial id -> MLflow run id
-        self.logged_step: dict[str, int] = {}
+        self.logged_step: dict[str, dict[str, int]] = {}  # trial -> metric -> last logged step
         self.trials: dict[str, Trial] = {}
         self.retries: dict[str, int] = {}
         self.ended: set[str] = set()
@@ -121,10 +121,14 @@ class MlflowRecorder(tune.Callback):
     def on_trial_result(self, iteration, trials, trial, result, **info):
         step = int(result.get(STEP_KEY, -1))
         metrics = result_metrics(result)
-        # The final result repeats the last values; steps seen before a retry are not logged twice.
-        if metrics and not result.get(FINAL_KEY) and step > self.logged_step.get(trial.trial_id, -1):
-            self.tracker.log_metrics(self.runs[trial.trial_id], step, metrics)
-            self.logged_step[trial.trial_id] = step
+        # The final result repeats the last values, and a retry repeats the steps before its
+        # checkpoint: log a metric only at a step later than the last one logged for it.
+        # (Several results may share a step: the final eval and success_rate_best do.)
+        logged = self.logged_step.setdefault(trial.trial_id, {})
+        fresh = {k: v for k, v in metrics.items() if step > logged.get(k, -1)}
+        if fresh and not result.get(FINAL_KEY):
+            self.tracker.log_metrics(self.runs[trial.trial_id], step, fresh)
+            logged.update(dict.fromkeys(fresh, step))
         self.progress.steps[trial.trial_id] = max(step, self.progress.steps.get(trial.trial_id, 0))
         self.progress.show()
 

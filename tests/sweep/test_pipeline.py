@@ -1,0 +1,70 @@
+"""The README's main job in miniature: demos -> train -> closed-loop eval -> MLflow -> report.
+
+A real pybullet task (peg insertion), real Ray, a real MLflow store, the real report.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from mlflow.tracking import MlflowClient
+
+from wam.report.commands import report as report_cli
+from wam.sweep import load_sweep
+from wam.sweep.runner import run_sweep
+
+from .conftest import TINY, runs, write_sweep
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
+
+ABLATION = Path(__file__).resolve().parents[2] / "ablations" / "world_modeling.yaml"
+
+
+@pytest.fixture(scope="module")
+def ray_with_demo_cache(tmp_path_factory):
+    """Local Ray whose workers collect demonstrations into a fresh cache."""
+    import ray
+
+    cache = tmp_path_factory.mktemp("demo_cache")
+    previous = os.environ.get("WAM_DEMO_CACHE")
+    os.environ["WAM_DEMO_CACHE"] = str(cache)
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield cache
+    ray.shutdown()
+    if previous is None:
+        os.environ.pop("WAM_DEMO_CACHE")
+    else:
+        os.environ["WAM_DEMO_CACHE"] = previous
+
+
+def test_sim_sweep_logs_success_metrics_and_reports_them(tmp_path, store, ray_with_demo_cache):
+    overrides = {**TINY, "data.demos": 2, "task.max_steps": 40, "train.log_every": 2}
+    path = write_sweep(tmp_path, name="pipeline", overrides=overrides, tasks=["peg_insertion"],
+                       variants=[{"from": str(ABLATION), "only": ["agile_wam", "no_prediction"]}],
+                       budget={"steps": 4, "eval_every": 2, "eval_episodes": 1})
+    outcome = run_sweep(load_sweep(path), tracking_uri=store)
+    assert (outcome.started, outcome.finished, outcome.failed) == (2, 2, 0)
+    assert any(ray_with_demo_cache.glob("peg_insertion_*.zarr")), "demonstrations were collected"
+
+    client = MlflowClient(store)
+    for child in runs(store, "pipeline", "trial"):
+        metrics = child.data.metrics
+        assert 0.0 <= metrics["success_rate_best"] <= 1.0 and 0.0 <= metrics["success_rate_final"] <= 1.0
+        assert metrics["success_rate_best"] >= metrics["success_rate_final"]
+        assert [m.step for m in client.get_metric_history(child.info.run_id, "eval/success_rate")] == [2, 4]
+        assert [m.step for m in client.get_metric_history(child.info.run_id, "success_rate_best")] == [4]
+        checkpoints = [a.path for a in client.list_artifacts(child.info.run_id, "checkpoints")]
+        assert checkpoints == ["checkpoints/best.pt"]
+
+    out = tmp_path / "report"
+    result = CliRunner().invoke(report_cli, [str(path), "--tracking-uri", store, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    index = (out / "index.md").read_text()
+    assert "2 planned; 2 finished, 0 failed, 0 running, 0 missing" in index
+    success = (out / "success_best.md").read_text()
+    assert "Peg Insertion" in success and "—" not in success.split("\n\n")[1]
+    assert (out / "ablation.png").stat().st_size > 0
