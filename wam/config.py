@@ -228,6 +228,14 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, yaml.safe_load(raw) if raw.strip() else None
 
 
+def describe_yaml_error(exc: yaml.YAMLError) -> str:
+    """' line 3, column 7: invalid YAML (...)' from a PyYAML error, for messages after a path."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark else ""
+    problem = getattr(exc, "problem", None) or str(exc)
+    return f"{where} invalid YAML ({problem})"
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     """Safe-load a YAML mapping; parse errors name the file and the line."""
     try:
@@ -237,10 +245,7 @@ def read_yaml(path: Path) -> dict[str, Any]:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise ConfigError(f"{path}:{where}: invalid YAML: {problem}") from exc
+        raise ConfigError(f"{path}:{describe_yaml_error(exc)}") from exc
     if data is None:
         return {}
     if not isinstance(data, dict):

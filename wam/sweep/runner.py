@@ -165,12 +165,14 @@ def _param_space(plan: Plan) -> dict:
 
 
 def _tune_config(sweep: Sweep, remaining: int, n_existing: int, uri: str):
+    """Grid or search. Workers are reused across trials: a new trial then skips the process
+    start and the torch/pybullet imports (seconds per trial on 2 cores)."""
     from ray import tune
 
+    common = {"max_concurrent_trials": sweep.spec.concurrency, "reuse_actors": True}
     if sweep.spec.search is None:
-        return tune.TuneConfig(max_concurrent_trials=sweep.spec.concurrency, num_samples=1)
+        return tune.TuneConfig(num_samples=1, **common)
     from wam.sweep.search import searcher, storage_url
 
     search_alg = searcher(sweep.spec.search, sweep.spec.name, storage_url(store_dir(uri)), n_existing)
-    return tune.TuneConfig(search_alg=search_alg, num_samples=remaining,
-                           max_concurrent_trials=sweep.spec.concurrency)
+    return tune.TuneConfig(search_alg=search_alg, num_samples=remaining, **common)

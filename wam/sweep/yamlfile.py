@@ -12,6 +12,8 @@ from typing import Any
 
 import yaml
 
+from wam.config import describe_yaml_error
+
 KeyPath = tuple[Any, ...]
 
 
@@ -29,10 +31,7 @@ def read_yaml_lines(path: Path) -> tuple[Any, dict[KeyPath, int]]:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc)
-        raise SweepError(f"{path}:{where} invalid YAML ({problem}).") from None
+        raise SweepError(f"{path}:{describe_yaml_error(exc)}.") from None
     lines: dict[KeyPath, int] = {}
     if node is not None:
         _walk(node, (), lines)
