@@ -5,7 +5,9 @@ vs. the same trials back to back in a plain Python loop, both on 2 cores.
     .venv/bin/python benchmarks/orchestration.py --quick    # 2 trials x 10 steps (smoke)
 
 Reports wall times, speed-up, parallel efficiency (speed-up / 2 cores), the per-trial
-overhead of the sweep in core-seconds ((2 * T_sweep - T_loop) / N), and the peak resident
+overhead of the sweep in core-seconds ((2 * T_sweep - T_loop) / N); and, to tell the
+framework's cost from the hardware's, the same trials in two plain processes side by side:
+hardware efficiency (T_loop / T_two / 2) and framework efficiency (T_two / T_sweep), and the peak resident
 memory of the driver, of the Ray processes (descendants of the driver) and the on-disk
 size of the MLflow store. Prints a summary and writes benchmarks/results/orchestration[_quick].json.
 Trials differ only in train.seed (identical cost, distinct config hashes).
@@ -73,6 +75,24 @@ def time_loop(sweep_path: Path, folder: Path) -> float:
     return time.perf_counter() - start
 
 
+def time_two_loops(sweep_path: Path, folder: Path) -> float:
+    """The same trials split over two plain Python processes side by side (no Ray, no MLflow):
+    the ceiling the hardware allows, so contention between two trials is not counted as
+    framework overhead."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from pathlib import Path; from wam.sweep import expand, load_sweep; "
+            "from wam.train import run_trial; half = int(sys.argv[1]); "
+            "trials = expand(load_sweep(Path(sys.argv[2])))[half::2]; "
+            "[run_trial(t.config, Path(sys.argv[3]) / t.trial_id) for t in trials]")
+    start = time.perf_counter()
+    workers = [subprocess.Popen([sys.executable, "-c", code, str(half), str(sweep_path), str(folder / "two_loops")])
+               for half in (0, 1)]
+    assert all(w.wait() == 0 for w in workers), "a plain loop process failed"
+    return time.perf_counter() - start
+
+
 def time_sweep(sweep_path: Path, folder: Path) -> tuple[float, MemorySampler]:
     from wam.sweep import load_sweep
     from wam.sweep.runner import run_sweep
@@ -104,6 +124,7 @@ def main() -> None:
         # leave its models and allocator arenas in this process).
         t_sweep, memory = time_sweep(sweep_path, folder)
         t_loop = time_loop(sweep_path, folder)
+        t_two_loops = time_two_loops(sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
     speedup = t_loop / t_sweep
@@ -112,6 +133,10 @@ def main() -> None:
         "loop_wall_s": round(t_loop, 2), "sweep_wall_s": round(t_sweep, 2), "speedup": round(speedup, 3),
         "parallel_efficiency": round(speedup / 2, 3),
         "overhead_core_s_per_trial": round((2 * t_sweep - t_loop) / n, 2),
+        "two_plain_processes_wall_s": round(t_two_loops, 2),
+        "hardware_efficiency": round(t_loop / t_two_loops / 2, 3),
+        "framework_efficiency": round(t_two_loops / t_sweep, 3),
+        "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
         "peak_rss_driver_mib": round(memory.peak_driver, 1), "peak_rss_ray_mib": round(memory.peak_children, 1),
         "mlflow_db_mib": round(store_mib, 2), "mlflow_artifacts_mib": round(artifacts_mib, 1),
         "note": "the sweep's driver embeds the MLflow sqlite store, so its memory is inside peak_rss_driver_mib",
