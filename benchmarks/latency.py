@@ -21,7 +21,8 @@ from pathlib import Path
 import torch
 
 from wam.config import load_tree
-from wam.latency import Case, format_table, measure_cases, resolve_device
+from wam.device import resolve_device
+from wam.latency import Case, format_table, measure_cases
 
 RESULTS = Path(__file__).parent / "results"
 VARIANTS = {  # label suffix -> overrides for the tactile policies
@@ -68,7 +69,7 @@ def main() -> None:
     sizes = args.sizes or ([96] if args.quick else [96, 256])
     n_runs = args.n_runs or (5 if args.quick else 50)
     warmup = args.warmup if args.warmup is not None else (3 if args.quick else 10)
-    device = resolve_device(args.device)
+    device = resolve_device(args.device, "--device")
     tree, _ = load_tree(args.config)
     cases = [case for size in sizes for case in cases_for(size)]
     results = measure_cases(cases, tree, n_runs, warmup, device)

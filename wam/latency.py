@@ -21,6 +21,7 @@ import click
 import torch
 
 from wam.config import Config, ConfigError, apply_delta, build_config, load_tree, parse_override
+from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import make_policy
 
@@ -176,14 +177,6 @@ def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: tor
             )
 
 
-def resolve_device(name: str) -> torch.device:
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda: no CUDA device is available")
-    return torch.device(name)
-
-
 @click.command("latency")
 @click.option("--config", "config_path", default="paper", show_default=True, help="YAML file or preset name.")
 @click.option("--set", "overrides", multiple=True, help="Dotted override, e.g. model.parallel_encoders=true.")
@@ -202,7 +195,7 @@ def latency_command(config_path, overrides, policies, image_sizes, n_runs, warmu
             torch.set_num_threads(threads)
         tree, _ = load_tree(config_path, overrides)
         sizes = image_sizes or (build_config(tree).obs.image_size,)
-        dev = resolve_device(device)
+        dev = resolve_device(device, "--device")
         results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
     except (ConfigError, ValueError, NotImplementedError) as exc:
         click.echo(f"wam latency: {exc}", err=True)

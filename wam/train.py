@@ -38,6 +38,7 @@ from wam.data.loader import make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
+from wam.device import resolve_device
 from wam.policies import Policy, make_policy
 from wam.policies.base import OBS_KEYS
 
@@ -115,14 +116,6 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def resolve_device(name: str) -> torch.device:
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("train.device=cuda, but no CUDA device is available")
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    return torch.device(name)
-
-
 def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
     """data.path, else the synthetic store (task synthetic), else the task's demo cache."""
     if config.data.path:
@@ -154,7 +147,7 @@ def build_optimizer(policy: Policy, config: Config):
 
 def build_trainer(config: Config, store: EpisodeStore, train_episodes: list[int], workdir: Path) -> Trainer:
     """A fresh policy (normaliser fitted on `train_episodes`), its EMA, optimiser and schedule."""
-    device = resolve_device(config.train.device)
+    device = resolve_device(config.train.device, "train.device")
     policy = make_policy(config)
     policy.set_normalizer(compute_stats(store, config, train_episodes))
     policy.to(device)
