@@ -8,11 +8,17 @@ from wam.checkpoint import load_policy, read_checkpoint, save_checkpoint
 from wam.policies import make_policy
 
 
-def test_a_truncated_file_is_a_clear_error(tmp_path):
+@pytest.mark.parametrize("content, message", [
+    (b"", "broken.pt: the file is empty"),
+    (b"model: agile_wam\nsteps: 10\n", "broken.pt: not a torch checkpoint"),
+    (b"PK\x03\x04truncated zip", "broken.pt: cannot read as a weights-only torch checkpoint"),
+])
+def test_empty_text_or_truncated_files_are_one_line_errors(tmp_path, content, message):
     path = tmp_path / "broken.pt"
-    path.write_bytes(b"not a torch file")
-    with pytest.raises(ValueError, match="broken.pt: cannot read"):
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=message) as info:
         read_checkpoint(path)
+    assert "\n" not in str(info.value)
 
 
 def test_a_checkpoint_without_policy_weights_is_refused(tmp_path):

@@ -2,7 +2,8 @@
 
 import pytest
 
-from wam.config import POLICY_PRESETS, Config, ConfigError, build_config, load_config, load_tree
+from wam.config import ConfigError, build_config, load_config, load_tree
+from wam.policies import FAMILIES, family_of, registered_policies
 
 
 def test_defaults_are_the_paper_setting():
@@ -11,14 +12,20 @@ def test_defaults_are_the_paper_setting():
     assert (config.horizon.vis, config.horizon.tac) == (8, 1)
     assert config.obs.image_size == 256
     assert config.model.flow_steps == 6
+    assert config.data.val_fraction > 0  # every preset holds episodes out
     assert load_config("paper") == config.model_copy(update={"meta": config.meta})
 
 
 def test_cpu_preset_and_dotted_overrides():
-    config = load_config("cpu_small", ["loss.vis=0.25", "horizon.tac=2", "obs.tactile=false"])
+    config = load_config("cpu_small", ["loss.vis=0.25", "horizon.tac=2", "obs.tactile_pad=right"])
     assert config.meta.preset == "cpu_small"
-    assert config.obs.image_size == 64
-    assert config.loss.vis == 0.25 and config.horizon.tac == 2 and config.obs.tactile is False
+    assert config.obs.image_size == 64 and config.model.velocity_width == 256  # the flow family's cpu_small
+    assert config.loss.vis == 0.25 and config.horizon.tac == 2 and config.obs.tactile_pad == "right"
+
+
+def test_a_family_rule_runs_when_the_config_is_built():
+    with pytest.raises(ConfigError, match=r"cpu_small\.yaml.*predict\.tac=true needs obs\.tactile=true"):
+        load_config("cpu_small", ["obs.tactile=false"])
 
 
 def test_yaml_file_then_overrides_win(tmp_path):
@@ -66,11 +73,28 @@ def test_unknown_preset_lists_the_known_ones():
         load_config("no_such_preset")
 
 
-@pytest.mark.parametrize("name", sorted(POLICY_PRESETS))
+@pytest.mark.parametrize("name", registered_policies())
 def test_policy_presets_are_applied(name):
     config = load_config(None, [f"policy.name={name}"])
-    for key, value in POLICY_PRESETS[name].items():
+    assert isinstance(config, family_of(name).config)
+    for key, value in family_of(name).policies[name].items():
         assert config.flat()[key] == value
+
+
+@pytest.mark.parametrize("family", FAMILIES, ids=lambda f: f.name)
+@pytest.mark.parametrize("preset", ["paper", "cpu_small", "tiny"])
+def test_every_family_builds_every_size_preset(family, preset):
+    for name in family.policies:
+        config = load_config(None, [f"policy.name={name}", f"meta.preset={preset}"])
+        for key, value in family.presets.get(preset, {}).items():
+            got = config.flat()[key]
+            assert (list(got) if isinstance(got, tuple) else got) == value, key
+
+
+def test_a_family_key_is_unknown_to_another_family():
+    load_config(None, ["policy.name=agile_wam", "model.velocity_width=128"])
+    with pytest.raises(ConfigError, match=r"unknown key 'model.velocity_width'"):
+        load_config(None, ["policy.name=dp", "model.velocity_width=128"])
 
 
 def test_contradicting_a_policy_preset_is_an_error():
@@ -86,7 +110,8 @@ def test_presets_follow_the_final_policy_name():
 
 
 def test_flat_round_trip():
-    config = Config()
+    config = load_config()
+    assert build_config(config.to_dict()) == config
     flat = config.flat()
     assert flat["loss.fm"] == 1.0 and flat["horizon.action"] == 16
     assert all("." in key for key in flat)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -16,8 +17,10 @@ from wam.config import load_config
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
+from wam import schema
 from wam.train import (Callback, Ema, NonFiniteLossError, build_optimizer, build_trainer, load_policy,
-                       run_trial, save_last, to_device, train_command, train_step)
+                       run_trial, save_last, to_device, train_step)
+from wam.train_cli import train_command
 
 TINY = {
     "task": {"name": "synthetic"},
@@ -25,7 +28,7 @@ TINY = {
     "horizon": {"action": 8, "execute": 4, "vis": 4, "tac": 1},
     "model": {"velocity_width": 32, "velocity_hidden": 64, "action_latent_dim": 16, "vis_latent_dim": 8,
               "tac_latent_dim": 8, "action_ae_hidden": 32, "tactile_encoder": "small_cnn"},
-    "data": {"synthetic_episodes": 6, "synthetic_steps": 20},
+    "data": {"synthetic_episodes": 6, "synthetic_steps": 20, "val_fraction": 0.0},
     "train": {"steps": 24, "batch_size": 8, "lr": 1e-3, "warmup_steps": 3, "log_every": 4,
               "checkpoint_every": 10, "threads": 1, "device": "cpu"},
 }
@@ -74,7 +77,7 @@ def test_loss_decreases(trained):
 def test_metric_names_and_steps(trained):
     result, recorder, _ = trained
     expected = {"train/loss", "train/lr", "train/grad_norm", "train/action_l1", "train/steps_per_s",
-                *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac"))}
+                *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac", "consistency"))}
     assert [s for s, _ in recorder.metrics] == [4, 8, 12, 16, 20, 24]
     for _, metrics in recorder.metrics:
         assert set(metrics) == expected  # synthetic: no eval, so no success metrics at all
@@ -86,9 +89,18 @@ def test_checkpoints_every_n_and_at_the_end(trained):
     result, recorder, workdir = trained
     assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(10, "last.pt", False), (20, "last.pt", False),
                                                                    (24, "last.pt", False)]
-    assert result.last_checkpoint == workdir / "checkpoints" / "last.pt" and result.best_checkpoint is None
-    checkpoint = read_checkpoint(result.last_checkpoint)
-    assert checkpoint["step"] == 24 and checkpoint["config"]["train"]["steps"] == 24
+    assert result.deployable == workdir / "checkpoints" / "final.pt" and result.best_checkpoint is None
+    assert not (workdir / "checkpoints" / "last.pt").exists()  # the resume state goes once the trial is done
+    checkpoint = read_checkpoint(result.deployable)
+    assert checkpoint["step"] == 24 and checkpoint["config"]["train"]["steps"] == 24 and "train" not in checkpoint
+    assert not any(k.startswith("targets.") for k in checkpoint["policy"])  # inference weights only
+
+
+def test_metrics_file_has_one_line_per_logged_step(trained):
+    _, recorder, workdir = trained
+    lines = [json.loads(line) for line in (workdir / "metrics.jsonl").read_text().splitlines()]
+    assert [line["step"] for line in lines] == [s for s, _ in recorder.metrics]
+    assert lines[-1]["train/loss"] == recorder.metrics[-1][1]["train/loss"]
 
 
 def test_schedule_warms_up_then_decays_to_zero():
@@ -143,13 +155,14 @@ def test_non_finite_loss_names_step_and_terms(tmp_path):
 
 def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
     torch.set_num_threads(1)
-    config = tiny_config(steps=8, batch_size=4, log_every=2, checkpoint_every=4)
+    config = tiny_config("train.keep_last=true", steps=8, batch_size=4, log_every=2, checkpoint_every=4)
     run_trial(config, tmp_path / "a")
     with pytest.raises(KeyboardInterrupt):
         run_trial(config, tmp_path / "b", Recorder(stop_at=4))
     resumed = Recorder()
     run_trial(config, tmp_path / "b", resumed)
     assert [s for s, _ in resumed.metrics] == [6, 8]
+    assert [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()] == [2, 4, 6, 8]
     a, b = (read_checkpoint(tmp_path / d / "checkpoints" / "last.pt") for d in ("a", "b"))
     for name, tensor in a["train"]["model"].items():
         assert torch.equal(tensor, b["train"]["model"][name]), name
@@ -172,7 +185,7 @@ def test_cli_trains_a_config_file(tmp_path):
     result = CliRunner().invoke(train_command, [str(config_file), "train.steps=2", "train.batch_size=2",
                                                 "--workdir", str(tmp_path / "run")])
     assert result.exit_code == 0, result.output
-    assert (tmp_path / "run" / "checkpoints" / "last.pt").exists() and (tmp_path / "run" / "config.yaml").exists()
+    assert (tmp_path / "run" / "checkpoints" / "final.pt").exists() and (tmp_path / "run" / "config.yaml").exists()
     assert "trained 2 steps" in result.output and "train/loss = " in result.output
 
 
@@ -185,11 +198,14 @@ def test_cli_bad_config_exits_2_with_a_clear_message(tmp_path):
     assert "Traceback" not in result.output
 
 
-def test_held_out_episodes_give_val_loss(tmp_path):
+def test_held_out_episodes_give_val_loss_offline_metrics_and_references(tmp_path):
     recorder = Recorder()
     run_trial(tiny_config("data.val_fraction=0.34", steps=2, batch_size=2, log_every=2), tmp_path, recorder)
-    (step, metrics), = recorder.metrics
-    assert step == 2 and math.isfinite(metrics["val/loss"]) and metrics["val/loss"] > 0
+    (ref_step, refs), (step, train), (eval_step, held_out) = recorder.metrics
+    assert ref_step == 0 and {schema.ref_metric(p, "pos_mm_h") for p in ("const", "nn")} <= set(refs)
+    assert step == 2 and math.isfinite(train["val/loss"]) and train["val/loss"] > 0
+    assert eval_step == 2 and held_out[schema.val_metric("pos_mm_h")] > 0
+    assert {schema.val_metric(n) for n in ("latent_vis_mse", "latent_vis_mse_persist", "latent_tac_mse")} <= set(held_out)
 
 
 def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
@@ -205,7 +221,8 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
     result = run_trial(config, tmp_path / "run", recorder)
     assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(2, "best.pt", True), (2, "last.pt", False)]
     evals = [m for _, m in recorder.metrics if "eval/success_rate" in m]
-    assert len(evals) == 1 and set(evals[0]) == {"eval/success_rate", "eval/episode_length", "eval/success_rate_best"}
+    assert len(evals) == 1 and set(evals[0]) == {"eval/success_rate", "eval/episode_length", "eval/episodes",
+                                                 "eval/success_rate_best"}
     assert recorder.metrics[-1] == (2, {"success_rate_best": result.success_rate_best,
                                         "success_rate_final": result.success_rate_final})
     assert 0.0 <= result.success_rate_final <= 1.0 and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"

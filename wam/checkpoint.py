@@ -3,7 +3,8 @@
     {"format": "wam-checkpoint/1",
      "config": resolved config dict,
      "step":   training steps done,
-     "policy": state dict of the deployable (EMA) policy, normaliser buffers included,
+     "policy": state dict of the deployable (EMA) policy, normaliser buffers included (in
+               best.pt / final.pt only what inference needs: Policy.inference_state_dict),
      "train":  (last.pt only) {"model", "optimizer", "scheduler", "ema_updates",
                                "best_success", "metrics" (latest values), "rng"}}
 
@@ -21,7 +22,8 @@ import numpy as np
 import torch
 
 from wam.config import Config, build_config
-from wam.policies import Policy, make_policy
+from wam.policies import make_policy
+from wam.policies.base import Policy
 
 FORMAT = "wam-checkpoint/1"
 
@@ -36,14 +38,22 @@ def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
 
 
 def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
-    """The checkpoint dict; a clear error for a missing or foreign file."""
+    """The checkpoint dict; a one-line ValueError for a missing, empty or foreign file."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such checkpoint file")
+    with path.open("rb") as f:
+        head = f.read(4)
+    if not head:
+        raise ValueError(f"{path}: the file is empty (0 bytes), not a checkpoint")
+    if head != b"PK\x03\x04":  # torch.save writes a zip archive
+        raise ValueError(f"{path}: not a torch checkpoint (torch.save writes a zip archive; this file "
+                         f"starts with {head!r})")
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # truncated or foreign files fail with many exception types
-        raise ValueError(f"{path}: cannot read as a weights-only torch checkpoint ({exc})") from exc
+        raise ValueError(f"{path}: cannot read as a weights-only torch checkpoint ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} checkpoint")
     return checkpoint
@@ -65,7 +75,7 @@ def load_policy(checkpoint: Path, map_location: str | torch.device = "cpu") -> P
     config = config.model_copy(update={"model": config.model.model_copy(update={"visual_pretrained": None})})
     policy = make_policy(config)
     try:
-        policy.load_state_dict(ckpt["policy"])
+        policy.load_inference_state_dict(ckpt["policy"])
     except RuntimeError as exc:  # missing / unexpected keys or shape mismatches, listed by torch
         raise ValueError(f"{checkpoint}: 'policy' weights do not fit policy.name={config.policy.name}: {exc}") from exc
     return policy.to(map_location).eval()

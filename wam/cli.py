@@ -13,8 +13,8 @@ import click
 # name -> "module:attribute" of a click command or group
 SUBCOMMANDS = {
     "demos": "wam.sim.commands:demos",
-    "train": "wam.train:train_command",
-    "eval": "wam.sim.commands:eval_command",
+    "train": "wam.train_cli:train_command",
+    "eval": "wam.evaluate.commands:eval_command",
     "sweep": "wam.sweep.commands:sweep",
     "report": "wam.report.commands:report",
     "latency": "wam.latency:latency_command",

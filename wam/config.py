@@ -1,7 +1,12 @@
 """Typed, validated configuration: one place for every default.
 
-One config path: defaults (the classes below) <- preset or YAML file <- dotted overrides.
-Unknown keys and wrong types fail with the key path and the file in the message.
+One config path: defaults (the classes below and the policy family's) <- preset or YAML
+file <- dotted overrides. Unknown keys and wrong types fail with the key path and the file.
+
+The shared sections live here (meta, policy, obs, action, horizon, data, task, train,
+eval). `policy.name` selects a policy family (wam.policies.registry); the family adds its
+own sections (the flow family: predict, loss, model) and its cross-field rules, which run
+when the config is built, so `wam sweep plan` rejects what a worker could not train.
 
 Horizons (declared once, here; everything else derives from them). With t the step of
 the current observation:
@@ -25,39 +30,47 @@ from typing import Any, Literal, Mapping, Sequence
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-PRESET_DIR = Path(__file__).parent / "presets"
+from wam.yamlio import YamlFileError, read_mapping
 
-PolicyName = Literal["agile_wam", "vita", "vita_vt", "dp", "dp_vt", "tactile_wam"]
+PRESET_DIR = Path(__file__).parent / "presets"
+# Keys that label or pace a run, or choose where it runs, but do not change what it learns:
+# left out of the sweep's config hash (dedup) and free to change when a trial resumes.
+RESULT_NEUTRAL_KEYS = frozenset({
+    "meta.preset", "train.log_every", "train.checkpoint_every", "train.keep_last", "train.device",
+    "train.threads", "train.num_workers", "eval.workers", "eval.video",
+})
 
 
 class ConfigError(ValueError):
     """A config that cannot be used. The message names the file and the key path."""
 
 
-class _Section(BaseModel):
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, assignments are validated."""
+
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
-class MetaConfig(_Section):
+class MetaConfig(Section):
     preset: str = "paper"  # the named preset these values came from; reports print it
 
 
-class PolicyConfig(_Section):
-    name: PolicyName = "agile_wam"
+class PolicyConfig(Section):
+    name: str = "agile_wam"  # a registered policy (wam.policies.registry.policy_names())
 
 
-class ObsConfig(_Section):
+class ObsConfig(Section):
     image_size: int = Field(256, gt=0)  # square wrist image side, px
     proprio_dim: int = Field(10, gt=0)  # q_t: EE position (3), EE rotation 6D (6), gripper width (1)
     tactile: bool = True  # use the force field as an input
     tactile_pad: Literal["left", "right"] = "left"  # which gripper pad feeds `tactile`
 
 
-class ActionConfig(_Section):
+class ActionConfig(Section):
     dim: int = Field(7, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
 
 
-class HorizonConfig(_Section):
+class HorizonConfig(Section):
     obs: int = Field(1, ge=1)
     action: int = Field(16, ge=1)
     execute: int = Field(8, ge=1)
@@ -73,52 +86,25 @@ class HorizonConfig(_Section):
         return self
 
 
-class PredictConfig(_Section):
-    vis: bool = True  # the flow target carries a future visual latent segment
-    tac: bool = True  # the flow target carries a future tactile latent segment
+class EncoderConfig(Section):
+    """The observation-encoder keys every family's `model` section starts with."""
 
-
-class LossConfig(_Section):
-    """The λ weights. A weight of 0 skips computing that term (it is logged as 0)."""
-
-    fm: float = Field(1.0, ge=0)
-    ae: float = Field(0.5, ge=0)
-    act: float = Field(0.5, ge=0)
-    vis: float = Field(1.0, ge=0)
-    tac: float = Field(1.0, ge=0)
-
-
-class ModelConfig(_Section):
-    """Sizes and the decisions the paper leaves open (see README, "Design decisions")."""
-
+    visual_encoder: Literal["resnet18", "small_cnn"] = "resnet18"  # small_cnn: laptop presets
     visual_pretrained: str | None = None  # path to torchvision ResNet-18 weights (.pth)
     tactile_encoder: Literal["resnet18", "small_cnn"] = "resnet18"
-    action_latent_dim: int = Field(128, gt=0)  # dim(z_a)
-    vis_latent_dim: int = Field(64, gt=0)  # dim(z_vis)
-    tac_latent_dim: int = Field(32, gt=0)  # dim(z_tac)
-    velocity_width: int = Field(512, gt=0)
-    velocity_hidden: int = Field(2048, gt=0)
-    velocity_blocks: int = Field(4, ge=1)
-    flow_steps: int = Field(6, ge=1)  # explicit Euler steps at training unroll and inference
-    target_encoder: Literal["ema", "stop_grad"] = "ema"  # how future targets are encoded
-    target_ema_decay: float = Field(0.995, ge=0, lt=1)
-    unsupervised_future: Literal["zeros", "future"] = "zeros"  # predict.* on, λ = 0
-    pairing: Literal["linear", "minibatch_ot"] = "linear"
-    detach_action_target: bool = True  # FM target z_a = sg(E_a(a)); only L_AE trains E_a
-    action_ae_hidden: int = Field(256, gt=0)  # width of the action autoencoder
-    parallel_encoders: bool = False  # run visual and tactile encoders in two threads
 
 
-class DataConfig(_Section):
+class DataConfig(Section):
     path: str | None = None  # episode store (zarr); None: the task's demo cache
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty
-    val_fraction: float = Field(0.0, ge=0, lt=1)
+    val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out episodes (the last ones of the store)
     synthetic_episodes: int = Field(32, ge=1)  # task "synthetic": episodes generated
     synthetic_steps: int = Field(40, ge=2)  # task "synthetic": steps per episode
 
 
-class TaskConfig(_Section):
+class TaskConfig(Section):
     name: str = "peg_insertion"
+    setting: str = "standard"  # the named task setting these values came from (wam.sim.settings)
     control_hz: float = Field(10.0, gt=0)
     max_steps: int = Field(150, ge=1)  # time limit of one episode, control steps
     physics_hz: float = Field(240.0, gt=0)  # physics step rate; substeps = physics_hz / control_hz
@@ -127,10 +113,12 @@ class TaskConfig(_Section):
     max_delta_rad: float = Field(0.1, gt=0)  # per-step clip of the EE rotation delta norm, rad
     clearance_mm: float | None = Field(None, gt=0)  # hole minus plug width; None: the task's range
     offset_mm: tuple[float, float] = (2.0, 4.0)  # the expert's coarse hole estimate is off by this much
+    target_spread_mm: float = Field(20.0, ge=0)  # socket / cover placed within +- this (xy) of its nominal place
+    start_spread_mm: float | None = Field(None, ge=0)  # EE start within +- this (xy); None: the task's own
     tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
 
 
-class TrainConfig(_Section):
+class TrainConfig(Section):
     steps: int = Field(40_000, ge=1)
     batch_size: int = Field(64, ge=1)
     lr: float = Field(1e-4, gt=0)
@@ -142,27 +130,29 @@ class TrainConfig(_Section):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     log_every: int = Field(50, ge=1)
     checkpoint_every: int = Field(500, ge=1)
+    keep_last: bool = False  # keep checkpoints/last.pt (the resume state) after the trial finished
     num_workers: int = Field(0, ge=0)
     threads: int = Field(0, ge=0)  # torch intra-op threads; 0 leaves torch's default
 
 
-class EvalConfig(_Section):
+class EvalConfig(Section):
     every: int = Field(500, ge=0)  # training steps between closed-loop evaluations; 0 = never
     episodes: int = Field(50, ge=0)
     seed: int = 100_000  # episode i starts from seed + i, the same for every policy
     workers: int = Field(1, ge=1)
     video: bool = False
+    offline_windows: int = Field(512, ge=1)  # held-out windows scored at each evaluation (at most)
 
 
-class Config(_Section):
+class Config(Section):
+    """The shared sections. A built config is an instance of its policy family's subclass,
+    which adds the family's sections (e.g. `model`, `loss`)."""
+
     meta: MetaConfig = MetaConfig()
     policy: PolicyConfig = PolicyConfig()
     obs: ObsConfig = ObsConfig()
     action: ActionConfig = ActionConfig()
     horizon: HorizonConfig = HorizonConfig()
-    predict: PredictConfig = PredictConfig()
-    loss: LossConfig = LossConfig()
-    model: ModelConfig = ModelConfig()
     data: DataConfig = DataConfig()
     task: TaskConfig = TaskConfig()
     train: TrainConfig = TrainConfig()
@@ -174,23 +164,6 @@ class Config(_Section):
     def flat(self) -> dict[str, Any]:
         """Dotted-path view, e.g. {"loss.vis": 1.0, ...}."""
         return flatten(self.to_dict())
-
-
-# Policy presets: what a policy name implies. A user value that contradicts one is an error.
-POLICY_PRESETS: dict[str, dict[str, Any]] = {
-    "agile_wam": {},
-    "vita": {
-        "obs.tactile": False,
-        "predict.vis": False,
-        "predict.tac": False,
-        "loss.vis": 0.0,
-        "loss.tac": 0.0,
-    },
-    "vita_vt": {"predict.vis": False, "predict.tac": False, "loss.vis": 0.0, "loss.tac": 0.0},
-    "dp": {"obs.tactile": False, "horizon.obs": 2},
-    "dp_vt": {"horizon.obs": 2},
-    "tactile_wam": {"horizon.obs": 2},
-}
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -225,32 +198,18 @@ def parse_override(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not key:
         raise ConfigError(f"override '{text}': empty key")
-    return key, yaml.safe_load(raw) if raw.strip() else None
-
-
-def describe_yaml_error(exc: yaml.YAMLError) -> str:
-    """' line 3, column 7: invalid YAML (...)' from a PyYAML error, for messages after a path."""
-    mark = getattr(exc, "problem_mark", None)
-    where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark else ""
-    problem = getattr(exc, "problem", None) or str(exc)
-    return f"{where} invalid YAML ({problem})"
-
-
-def read_yaml(path: Path) -> dict[str, Any]:
-    """Safe-load a YAML mapping; parse errors name the file and the line."""
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
+        return key, yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}:{describe_yaml_error(exc)}") from exc
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of config sections, got {type(data).__name__}")
-    return data
+        raise ConfigError(f"override '{text}': the value is not a YAML scalar or list ({exc})") from None
+
+
+def read_config_file(path: Path) -> dict[str, Any]:
+    """A config YAML as a raw tree (wam.yamlio refuses what cannot be read safely)."""
+    try:
+        return read_mapping(path, "a mapping of config sections")[0]
+    except YamlFileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def resolve_config_path(path: str | Path) -> Path:
@@ -266,24 +225,46 @@ def resolve_config_path(path: str | Path) -> Path:
 
 
 def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
-    """Validate a nested dict into a Config, applying the policy-name preset.
+    """Validate a nested dict into its policy family's config class.
 
-    Preset values fill keys the user did not set; a user value that contradicts the preset
-    (e.g. policy.name=vita with obs.tactile=true) is an error.
+    Layers, later wins: the section defaults < the family's defaults < the family's values for
+    `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
+    user's tree. Then the
+    policy-name preset (e.g. policy.name=vita implies obs.tactile=false) fills what the user
+    did not set; a user value that contradicts it is an error. The family's rules run last.
     """
+    from wam.policies.registry import family_of
+    from wam.sim.settings import setting_values
+
     tree = copy.deepcopy(dict(tree))
     user = flatten(tree)
     name = user.get("policy.name", PolicyConfig().name)
-    for key, value in POLICY_PRESETS.get(name, {}).items():
+    family = family_of(name, source)
+    implied = family.policies[name]
+    for key, value in implied.items():
         if key in user and user[key] != value:
             raise ConfigError(
                 f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set"
             )
-        set_dotted(tree, key, value, source)
+    preset = user.get("meta.preset", MetaConfig().preset)
+    defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source, setting_values)}
+    for key, value in {**defaults, **implied}.items():
+        if key not in user:
+            set_dotted(tree, key, value, source)
     try:
-        return Config.model_validate(tree)
+        return family.config.model_validate(tree)
     except ValidationError as exc:
         raise ConfigError(_describe_validation_error(exc, source)) from None
+
+
+def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[str, Any]:
+    """The dotted task.* values of the named task setting (`task.setting`) for `task.name`."""
+    task = user.get("task.name", TaskConfig().name)
+    setting = user.get("task.setting", TaskConfig().setting)
+    try:
+        return setting_values(str(task), str(setting))
+    except ValueError as exc:
+        raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
 
 
 def _describe_validation_error(exc: ValidationError, source: str) -> str:
@@ -292,6 +273,8 @@ def _describe_validation_error(exc: ValidationError, source: str) -> str:
         key = ".".join(str(p) for p in err["loc"]) or "<root>"
         if err["type"] == "extra_forbidden":
             lines.append(f"{source}: unknown key '{key}'")
+        elif key == "<root>":
+            lines.append(f"{source}: {err['msg'].removeprefix('Value error, ')}")
         else:
             got = err.get("input")
             got_text = "" if isinstance(got, dict) else f" (got {got!r})"
@@ -311,7 +294,7 @@ def load_tree(path: str | Path | None = None, overrides: Sequence[str] = ()) -> 
     if path is not None:
         file = resolve_config_path(path)
         source = str(file)
-        tree = read_yaml(file)
+        tree = read_config_file(file)
     apply_delta(tree, dict(parse_override(text) for text in overrides), "<overrides>")
     if overrides:
         source = f"{source} + overrides"
@@ -327,4 +310,11 @@ def apply_delta(tree: dict[str, Any], delta: Mapping[str, Any], source: str = "<
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:
     """Defaults <- YAML file or preset name <- dotted overrides ("loss.vis=0.5")."""
     tree, source = load_tree(path, overrides)
+    return build_config(tree, source)
+
+
+def with_values(config: Config, delta: Mapping[str, Any], source: str = "<delta>") -> Config:
+    """A copy of `config` with dotted values replaced, validated again (rules included)."""
+    tree = config.to_dict()
+    apply_delta(tree, delta, source)
     return build_config(tree, source)

@@ -11,6 +11,7 @@ and image size (tags wam.role=latency, wam.policy, wam.device).
 from __future__ import annotations
 
 import copy
+import os
 import statistics
 import sys
 import time
@@ -20,12 +21,13 @@ from typing import Callable, Sequence
 import click
 import torch
 
+from wam import schema
 from wam.config import Config, ConfigError, apply_delta, build_config, load_tree, parse_override
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
-from wam.policies import make_policy
+from wam.policies import family_of, make_policy, registered_policies
 
-DEFAULT_POLICIES = ("agile_wam", "vita", "vita_vt")
+DEFAULT_POLICIES = registered_policies()
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,7 @@ class LatencyResult:
     n_runs: int
     warmup: int
     device_name: str
+    inference: str  # the family's inference settings, e.g. "6 Euler steps", "100 denoising steps"
     latency_ms_median: float
     latency_ms_mean: float
     latency_ms_std: float
@@ -81,10 +84,10 @@ def case_callable(case: Case, config: Config, device: torch.device) -> Callable[
     policy = make_policy(config).to(device).eval()
     obs = dummy_obs(config, device)
     if case.kind == "policy":
-        return lambda: policy.predict_action_chunk(obs)
+        return lambda: (policy.reset(), policy.predict_action_chunk(obs))
     encoder = getattr(policy, "obs_encoder", None)
     if encoder is None:
-        raise ValueError(f"{case.label}: encoder floors need a flow policy (agile_wam, vita, vita_vt)")
+        raise ValueError(f"{case.label}: encoder floors and the flow unroll are cases of the flow family only")
     if case.kind == "visual":
         return lambda: encoder.visual(obs["image"])
     if case.kind == "visual+tactile":
@@ -121,7 +124,8 @@ def measure_cases(
     """Warm every case up on its own shape, then time all cases round-robin."""
     if n_runs < 1 or warmup < 0:
         raise ValueError(f"n_runs must be >= 1 and warmup >= 0, got {n_runs}, {warmup}")
-    fns = [case_callable(case, case_config(base_tree, case), device) for case in cases]
+    configs = [case_config(base_tree, case) for case in cases]
+    fns = [case_callable(case, config, device) for case, config in zip(cases, configs)]
     for fn in fns:
         for _ in range(warmup):
             _timed(fn, device)
@@ -133,14 +137,14 @@ def measure_cases(
     return [
         LatencyResult(
             c.label, c.policy, c.kind, c.image_size, n_runs, warmup, name,
-            statistics.median(t), statistics.fmean(t), statistics.pstdev(t),
+            family_of(c.policy).latency(config), statistics.median(t), statistics.fmean(t), statistics.pstdev(t),
         )
-        for c, t in zip(cases, times)
+        for c, config, t in zip(cases, configs, times)
     ]
 
 
 def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: bool) -> list[Case]:
-    """Each policy at each size, plus the encoder floors of the tactile flow policy."""
+    """Each policy at each size, plus the encoder floors of the flow family (visual; visual + tactile)."""
     cases = [Case(f"{p}@{s}", p, s) for s in image_sizes for p in policies]
     if floors:
         for s in image_sizes:
@@ -152,29 +156,31 @@ def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: b
 
 
 def format_table(results: Sequence[LatencyResult]) -> str:
-    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s}"]
-    lines += [f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f}" for r in results]
+    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s}  inference"]
+    lines += [f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f}  "
+              f"{r.inference if r.kind == 'policy' else r.kind}" for r in results]
     return "\n".join(lines)
 
 
-def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: torch.device) -> None:
-    """One MLflow run per policy case, in the latency schema of the contracts."""
-    import mlflow
+def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: torch.device,
+                  tracking_uri: str | None = None) -> None:
+    """One MLflow run per policy case, in the latency schema of wam.schema."""
+    from wam.mlflow_store import DEFAULT_TRACKING_URI
+    from wam.sweep.tracking import Runs
 
-    mlflow.set_experiment(experiment)
+    runs = Runs(tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI, experiment)
     for r in results:
         if r.kind != "policy":
             continue
-        with mlflow.start_run(run_name=f"latency-{r.label}"):
-            mlflow.set_tags({"wam.role": "latency", "wam.policy": r.policy, "wam.device": device.type})
-            mlflow.log_params(
-                {"precision": "fp32", "batch_size": 1, "image_size": r.image_size, "n_runs": r.n_runs,
-                 "warmup": r.warmup, "device_name": r.device_name}
-            )
-            mlflow.log_metrics(
-                {"latency_ms_mean": r.latency_ms_mean, "latency_ms_std": r.latency_ms_std,
-                 "latency_ms_median": r.latency_ms_median}
-            )
+        run = runs.client.create_run(runs.experiment_id, tags={
+            **runs.common_tags(), schema.RUN_NAME: f"latency-{r.label}", schema.ROLE: schema.ROLE_LATENCY,
+            schema.POLICY: r.policy, schema.DEVICE: device.type}).info.run_id
+        values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
+        for key, value in zip(schema.LATENCY_PARAMS, values):
+            runs.client.log_param(run, key, value)
+        runs.log_metrics(run, 0, dict(zip(schema.LATENCY_METRICS, (r.latency_ms_mean, r.latency_ms_std,
+                                                                    r.latency_ms_median))))
+        runs.end(run, "FINISHED")
 
 
 @click.command("latency")

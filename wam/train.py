@@ -1,7 +1,8 @@
-"""One training trial: data -> policy -> AdamW steps -> periodic eval and checkpoints.
+"""One training trial: data -> policy -> AdamW steps -> periodic evaluation and checkpoints.
 
 `run_trial` orchestrates small pieces; everything a run reports goes through a Callback
-(the sweep subclasses it for Ray Tune + MLflow). This module imports neither.
+(the sweep's reports to Ray Tune, `wam train`'s prints lines and can log to MLflow). This
+module imports neither Ray nor MLflow.
 
 - Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip).
 - Schedule: linear warm-up over train.warmup_steps from lr / (warmup + 1) to lr, then
@@ -10,43 +11,44 @@
   n updates) is the policy that is evaluated, checkpointed and deployed.
 - Determinism: train.seed seeds python/numpy/torch; batches are a function of the step
   (wam.data.loader), so resuming from last.pt gives the run an uninterrupted one gives.
-- Checkpoints in workdir/checkpoints: last.pt every train.checkpoint_every steps and at
-  the end (resume state included); best.pt at each new best eval success rate.
-  workdir/config.yaml is the resolved config; the synthetic store is cached in workdir/data.
+- Evaluation every eval.every steps and at the end (wam.evaluate.trial): held-out chunk
+  errors (and the reference predictors' once, at step 0) and, on simulated tasks, the
+  closed-loop success rate.
+- Files in the workdir: config.yaml (the resolved config); metrics.jsonl (one JSON line per
+  logged step); checkpoints/last.pt (resume state, every train.checkpoint_every steps,
+  deleted at the end unless train.keep_last); checkpoints/best.pt (deployable, at each new
+  best success rate) or, without closed-loop evaluation, checkpoints/final.pt; result.json
+  (the summary of a finished trial: re-running a finished workdir trains nothing).
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import math
-import os
 import random
-import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import click
 import numpy as np
 import torch
 import yaml
-from tqdm import tqdm
 
+from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import Config, ConfigError, flatten, load_config
+from wam.config import RESULT_NEUTRAL_KEYS, Config, flatten
 from wam.data.loader import make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.device import resolve_device
-from wam.policies import Policy, make_policy
-from wam.policies.base import OBS_KEYS
+from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
+from wam.policies import make_policy
+from wam.policies.base import OBS_KEYS, Policy
 
-__all__ = ["Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial", "train_command"]
+__all__ = ["Both", "Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial"]
 
-# Keys that may change between a run and its resumption (they do not change the result).
-RESUMABLE_CHANGES = {"train.device", "train.threads", "train.num_workers", "train.log_every",
-                     "train.checkpoint_every", "eval.workers", "eval.video"}
 VAL_BATCHES = 4  # held-out batches averaged into val/loss at each log step
 
 
@@ -70,8 +72,18 @@ class TrialResult:
     success_rate_best: float | None  # None when the task has no closed-loop eval
     success_rate_final: float | None
     best_checkpoint: Path | None
-    last_checkpoint: Path
+    deployable: Path  # best.pt, or final.pt without closed-loop evaluation
     metrics: dict[str, float] = field(default_factory=dict)  # the latest value of every metric
+
+    def to_json(self) -> str:
+        return json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in asdict(self).items()}, indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> "TrialResult":
+        data = json.loads(text)
+        best = data["best_checkpoint"]
+        return cls(data["steps"], data["success_rate_best"], data["success_rate_final"],
+                   Path(best) if best else None, Path(data["deployable"]), data["metrics"])
 
 
 class Ema:
@@ -117,7 +129,8 @@ def seed_everything(seed: int) -> None:
 
 
 def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
-    """data.path, else the synthetic store (task synthetic), else the task's demo cache."""
+    """data.path, else the synthetic store (task synthetic), else the task's demo cache;
+    checked against the config and for non-finite values before anything trains."""
     if config.data.path:
         store = EpisodeStore.open(config.data.path, mode="r")
     elif config.task.name == "synthetic":
@@ -129,10 +142,11 @@ def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
 
         store = EpisodeStore.open(ensure_demos(config), mode="r")  # cache: $WAM_DEMO_CACHE or ~/.cache/wam/demos
     store.validate_for(config)
+    store.check_finite()
     return store
 
 
-def build_optimizer(policy: Policy, config: Config):
+def build_optimizer(policy: torch.nn.Module, config: Config):
     """AdamW + linear warm-up + cosine decay (see the module docstring)."""
     t = config.train
     optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad],
@@ -179,10 +193,11 @@ def save_last(trainer: Trainer) -> Path:
     })
 
 
-def save_best(trainer: Trainer) -> Path:
-    """checkpoints/best.pt: config, step and the EMA policy (deployable on its own)."""
-    return save_checkpoint(trainer.checkpoints / "best.pt", {
-        "config": trainer.config.to_dict(), "step": trainer.step, "policy": trainer.ema.module.state_dict()})
+def save_deployable(trainer: Trainer, name: str) -> Path:
+    """checkpoints/<name>: config, step and the EMA policy's inference weights (deployable alone)."""
+    return save_checkpoint(trainer.checkpoints / name, {
+        "config": trainer.config.to_dict(), "step": trainer.step,
+        "policy": trainer.ema.module.inference_state_dict()})
 
 
 def resume(trainer: Trainer) -> None:
@@ -191,11 +206,7 @@ def resume(trainer: Trainer) -> None:
     if not path.exists():
         return
     ckpt = read_checkpoint(path, trainer.device)
-    saved, current = flatten(ckpt["config"]), trainer.config.flat()
-    changed = sorted(k for k in current if saved.get(k) != current[k] and k not in RESUMABLE_CHANGES)
-    if changed:
-        diffs = ", ".join(f"{k}: {saved.get(k)!r} -> {current[k]!r}" for k in changed)
-        raise ValueError(f"{path}: cannot resume, the config changed ({diffs}); use a new --workdir")
+    check_same_config(ckpt["config"], trainer.config, path)
     state = ckpt["train"]
     trainer.policy.load_state_dict(state["model"])
     trainer.ema.module.load_state_dict(ckpt["policy"])
@@ -205,6 +216,15 @@ def resume(trainer: Trainer) -> None:
     trainer.latest = dict(state["metrics"])
     trainer.step = ckpt["step"]
     set_rng_state(state["rng"])
+
+
+def check_same_config(saved: dict, config: Config, path: Path) -> None:
+    """ValueError naming every changed key, unless only RESULT_NEUTRAL_KEYS differ."""
+    saved_flat, current = flatten(saved), config.flat()
+    changed = sorted(k for k in current if saved_flat.get(k) != current[k] and k not in RESULT_NEUTRAL_KEYS)
+    if changed:
+        diffs = ", ".join(f"{k}: {saved_flat.get(k)!r} -> {current[k]!r}" for k in changed)
+        raise ValueError(f"{path}: cannot resume, the config changed ({diffs}); use a new --workdir")
 
 
 # ---- one step ---------------------------------------------------------------------------
@@ -237,8 +257,8 @@ def train_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, fl
     policy.on_train_step_end()
     trainer.ema.update(policy)
     trainer.step += 1
-    scalars = {"train/loss": float(total.detach()), "train/grad_norm": float(grad_norm)}
-    return scalars | {f"train/loss_{k}": float(terms[k].detach()) for k in policy.loss_names}
+    scalars = {schema.TRAIN_LOSS: float(total.detach()), schema.GRAD_NORM: float(grad_norm)}
+    return scalars | {schema.loss_metric(k): float(terms[k].detach()) for k in policy.loss_names}
 
 
 @torch.no_grad()
@@ -246,6 +266,7 @@ def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
     """Mean |predicted chunk - ground truth| over non-padded steps, physical units."""
     was_training = policy.training
     policy.eval()
+    policy.reset()
     pred = policy.predict_action_chunk({k: batch[k] for k in OBS_KEYS})
     policy.train(was_training)
     valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
@@ -282,9 +303,39 @@ class MetricWindow:
     def flush(self) -> dict[str, float]:
         now = time.perf_counter()
         out = {k: v / self.count for k, v in self.sums.items()}
-        out["train/steps_per_s"] = self.count / max(now - self.since, 1e-9)
+        out[schema.STEPS_PER_S] = self.count / max(now - self.since, 1e-9)
         self.sums, self.count, self.since = {}, 0, now
         return out
+
+
+class MetricsFile(Callback):
+    """workdir/metrics.jsonl: one JSON line {"step": s, metric: value, ...} per emission; on
+    resume, lines after the resumed step are dropped (they are logged again)."""
+
+    def __init__(self, path: Path, start_step: int):
+        self.path = path
+        if path.exists():
+            kept = [line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= start_step]
+            path.write_text("".join(f"{line}\n" for line in kept))
+
+    def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
+        with self.path.open("a") as f:
+            f.write(json.dumps({"step": step, **metrics}, allow_nan=True) + "\n")
+
+
+class Both(Callback):
+    """Sends every event to two callbacks, in order."""
+
+    def __init__(self, first: Callback, second: Callback):
+        self.first, self.second = first, second
+
+    def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
+        self.first.on_metrics(step, metrics)
+        self.second.on_metrics(step, metrics)
+
+    def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
+        self.first.on_checkpoint(step, path, is_best)
+        self.second.on_checkpoint(step, path, is_best)
 
 
 def emit(trainer: Trainer, callback: Callback, metrics: dict[str, float]) -> None:
@@ -296,63 +347,69 @@ def log_train_metrics(trainer: Trainer, window: MetricWindow, batch: dict[str, t
                       val_loader, callback: Callback) -> None:
     """Emit the window's means plus train/lr, train/action_l1 on `batch` and val/loss."""
     metrics, start = window.flush(), time.perf_counter()
-    metrics["train/lr"] = trainer.scheduler.get_last_lr()[0]
-    metrics["train/action_l1"] = action_l1(trainer.policy, batch)
+    metrics[schema.LR] = trainer.scheduler.get_last_lr()[0]
+    metrics[schema.TRAIN_ACTION_L1] = action_l1(trainer.policy, batch)
     if val_loader is not None:
-        metrics["val/loss"] = validation_loss(trainer.ema.module, val_loader, trainer.device)
+        metrics[schema.VAL_LOSS] = validation_loss(trainer.ema.module, val_loader, trainer.device)
     emit(trainer, callback, metrics)
     window.exclude(time.perf_counter() - start)
 
 
-def evaluation_enabled(config: Config) -> bool:
-    return config.eval.every > 0 and config.eval.episodes > 0 and config.task.name != "synthetic"
-
-
-def evaluate(trainer: Trainer, callback: Callback) -> None:
-    """Closed-loop eval of the EMA policy; a new best writes best.pt."""
-    from wam.sim.evaluate import evaluate_policy
-
+def evaluate(trainer: Trainer, evaluator: TrialEvaluator, callback: Callback) -> None:
+    """Held-out and closed-loop evaluation of the EMA policy; a new best success writes best.pt."""
     video = None
-    if trainer.config.eval.video:
+    if trainer.config.eval.video and evaluator.closed_loop is not None:
         video = trainer.checkpoints.parent / "videos" / f"eval_{trainer.step:06d}.gif"
         video.parent.mkdir(parents=True, exist_ok=True)
-    result = evaluate_policy(trainer.ema.module, trainer.config, trainer.step, video_path=video)
+    metrics, result = evaluator.evaluate(trainer.ema.module, trainer.step, video)
+    if result is None:
+        emit(trainer, callback, metrics)
+        return
     improved = result.success_rate > trainer.best_success
     trainer.best_success = max(trainer.best_success, result.success_rate)
-    emit(trainer, callback, {"eval/success_rate": result.success_rate, "eval/episode_length": result.mean_length,
-                             "eval/success_rate_best": trainer.best_success})
+    emit(trainer, callback, metrics | {schema.SUCCESS_RATE_BEST: trainer.best_success})
     if improved:
-        callback.on_checkpoint(trainer.step, save_best(trainer), True)
+        callback.on_checkpoint(trainer.step, save_deployable(trainer, "best.pt"), True)
 
 
-def after_step(trainer: Trainer, callback: Callback) -> float:
-    """Periodic eval and last.pt (eval first, so last.pt records the best success so far).
+def after_step(trainer: Trainer, evaluator: TrialEvaluator, callback: Callback) -> float:
+    """Periodic evaluation and last.pt (evaluation first, so last.pt records the best so far).
 
     Returns the seconds it took (kept out of train/steps_per_s)."""
     start, step, config = time.perf_counter(), trainer.step, trainer.config
-    final = step == config.train.steps
-    if evaluation_enabled(config) and (step % config.eval.every == 0 or final):
-        evaluate(trainer, callback)
-    if step % config.train.checkpoint_every == 0 or final:
+    if evaluator.active and evaluation_due(config, step):
+        evaluate(trainer, evaluator, callback)
+    if step % config.train.checkpoint_every == 0 or step == config.train.steps:
         callback.on_checkpoint(step, save_last(trainer), False)
     return time.perf_counter() - start
 
 
-def progress_bar(trainer: Trainer) -> tqdm:
-    hidden = os.environ.get("WAM_NO_PROGRESS") == "1" or not sys.stderr.isatty()
-    return tqdm(total=trainer.config.train.steps, initial=trainer.step, desc="train", unit="step",
-                disable=hidden, dynamic_ncols=True)
-
-
-def final_result(trainer: Trainer, callback: Callback) -> TrialResult:
-    """Emit success_rate_best / success_rate_final (tasks with eval) and build the TrialResult."""
-    best = trainer.checkpoints / "best.pt"
-    final_sr = trainer.latest.get("eval/success_rate") if evaluation_enabled(trainer.config) else None
+def finish(trainer: Trainer, callback: Callback, workdir: Path) -> TrialResult:
+    """success_rate_best / _final (closed-loop tasks), the deployable checkpoint, result.json;
+    last.pt is removed unless train.keep_last."""
+    closed_loop = closed_loop_enabled(trainer.config)
+    final_sr = trainer.latest.get(schema.SUCCESS_RATE) if closed_loop else None
     best_sr = trainer.best_success if final_sr is not None else None
     if final_sr is not None:
-        emit(trainer, callback, {"success_rate_best": best_sr, "success_rate_final": final_sr})
-    return TrialResult(trainer.step, best_sr, final_sr, best if best.exists() else None,
-                       trainer.checkpoints / "last.pt", dict(trainer.latest))
+        emit(trainer, callback, {schema.SUCCESS_BEST: best_sr, schema.SUCCESS_FINAL: final_sr})
+    best = trainer.checkpoints / "best.pt"
+    deployable = best if best.exists() else save_deployable(trainer, "final.pt")
+    result = TrialResult(trainer.step, best_sr, final_sr, best if best.exists() else None, deployable,
+                         dict(trainer.latest))
+    (workdir / "result.json").write_text(result.to_json())
+    if not trainer.config.train.keep_last:
+        (trainer.checkpoints / "last.pt").unlink(missing_ok=True)
+    return result
+
+
+def finished_result(config: Config, workdir: Path) -> TrialResult | None:
+    """The stored result of a trial that already finished in `workdir` with this config."""
+    path = workdir / "result.json"
+    if not path.exists():
+        return None
+    saved = yaml.safe_load((workdir / "config.yaml").read_text())
+    check_same_config(saved, config, workdir / "config.yaml")
+    return TrialResult.from_json(path.read_text())
 
 
 # ---- the trial --------------------------------------------------------------------------
@@ -360,6 +417,9 @@ def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -
     """Train `config` in `workdir` (resuming from workdir/checkpoints/last.pt if present)."""
     workdir, callback, t = Path(workdir), callback or Callback(), config.train
     workdir.mkdir(parents=True, exist_ok=True)
+    done = finished_result(config, workdir)
+    if done is not None:
+        return done
     if t.threads:
         torch.set_num_threads(t.threads)
     seed_everything(t.seed)
@@ -369,39 +429,14 @@ def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -
     resume(trainer)
     (workdir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
     loader, val_loader = build_loaders(trainer, store, train_eps, val_eps)
-    window = MetricWindow()
-    with progress_bar(trainer) as bar:
+    window, callback = MetricWindow(), Both(MetricsFile(workdir / "metrics.jsonl", trainer.step), callback)
+    with TrialEvaluator(config, store, train_eps, val_eps) as evaluator:
+        references = evaluator.references() if trainer.step == 0 else {}
+        if references:
+            emit(trainer, callback, references)
         for batch in loader:
-            batch = to_device(batch, trainer.device)
-            window.add(train_step(trainer, batch))
+            window.add(train_step(trainer, to_device(batch, trainer.device)))
             if trainer.step % t.log_every == 0 or trainer.step == t.steps:
-                log_train_metrics(trainer, window, batch, val_loader, callback)
-                bar.set_postfix(loss=f"{trainer.latest['train/loss']:.4f}")
-            window.exclude(after_step(trainer, callback))
-            bar.update(1)
-    return final_result(trainer, callback)
-
-
-# ---- command line -----------------------------------------------------------------------
-@click.command("train")
-@click.argument("config_path", metavar="CONFIG")
-@click.argument("overrides", nargs=-1, metavar="[KEY=VALUE]...")
-@click.option("--workdir", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Run directory: checkpoints/, data/ (synthetic), config.yaml. Re-running resumes.")
-def train_command(config_path: str, overrides: tuple[str, ...], workdir: Path) -> None:
-    """Train one trial from CONFIG (a YAML file or preset name) plus dotted KEY=VALUE overrides.
-
-    Example: wam train cpu_small task.name=synthetic train.steps=50 --workdir runs/smoke
-    """
-    try:
-        result = run_trial(load_config(config_path, overrides), workdir)
-    except (ConfigError, ValueError) as exc:
-        click.echo(f"wam train: {exc}", err=True)
-        sys.exit(2)
-    except NonFiniteLossError as exc:
-        click.echo(f"wam train: {exc}", err=True)
-        sys.exit(1)
-    click.echo(f"trained {result.steps} steps; last checkpoint {result.last_checkpoint}")
-    for name in ("train/loss", "train/action_l1", "success_rate_best", "success_rate_final"):
-        if name in result.metrics:
-            click.echo(f"  {name} = {result.metrics[name]:.4g}")
+                log_train_metrics(trainer, window, to_device(batch, trainer.device), val_loader, callback)
+            window.exclude(after_step(trainer, evaluator, callback))
+    return finish(trainer, callback, workdir)

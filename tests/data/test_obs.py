@@ -29,7 +29,7 @@ def test_single_step_conversion_and_pad_choice():
 
 
 def test_history_repeats_first_frame_then_slides():
-    config = load_config(overrides=["obs.image_size=8", "horizon.obs=3"])
+    config = load_config(overrides=["policy.name=dp", "obs.image_size=8", "horizon.obs=3"])
     history = ObsHistory(config)
     first = history.push(env_obs(1))
     assert first["proprio"].shape == (1, 3, 10) and first["proprio"][0, :, 0].tolist() == [1, 1, 1]
@@ -42,7 +42,7 @@ def test_history_repeats_first_frame_then_slides():
 
 
 def test_history_needed_message():
-    config = load_config(overrides=["obs.image_size=8", "horizon.obs=2"])
+    config = load_config(overrides=["policy.name=dp", "obs.image_size=8", "horizon.obs=2"])
     with pytest.raises(ValueError, match="ObsHistory"):
         env_obs_to_policy(env_obs(0), config)
     with pytest.raises(ValueError, match="uint8"):

@@ -89,7 +89,7 @@ def test_single_frame_observation_has_no_time_axis(store):
 
 @pytest.mark.parametrize("n_obs", [2, 3, 7])
 def test_history_repeats_first_frame_at_episode_start(store, n_obs):
-    data, _ = windows(store, f"horizon.obs={n_obs}", "obs.tactile_pad=right")
+    data, _ = windows(store, "policy.name=dp_vt", f"horizon.obs={n_obs}", "obs.tactile_pad=right")
     i = 0
     for length in LENGTHS:
         for k in range(length):
@@ -103,7 +103,7 @@ def test_history_repeats_first_frame_at_episode_start(store, n_obs):
 
 
 def test_windows_collate_into_a_batch(store):
-    data, config = windows(store, "horizon.obs=2")
+    data, config = windows(store, "policy.name=dp", "horizon.obs=2")
     batch = torch.utils.data.default_collate([data[i] for i in range(4)])
     assert batch["image"].shape == (4, 2, 3, 4, 4)
     assert batch["action"].shape == (4, config.horizon.action, 7)

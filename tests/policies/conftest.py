@@ -20,10 +20,12 @@ def make_batch(config: Config, batch: int = 4, seed: int = 0) -> dict[str, torch
     S, H, A, P = config.obs.image_size, config.horizon.action, config.action.dim, config.obs.proprio_dim
     is_pad = torch.zeros(batch, H, dtype=torch.bool)
     is_pad[0, -3:] = True
+    T = config.horizon.obs
+    frames = (T,) if T > 1 else ()  # observation keys gain a time axis with horizon.obs > 1
     return {
-        "image": torch.rand(batch, 3, S, S, generator=g),
-        "tactile": torch.randn(batch, 3, 10, 14, generator=g) * 2.0,
-        "proprio": torch.randn(batch, P, generator=g),
+        "image": torch.rand(batch, *frames, 3, S, S, generator=g),
+        "tactile": torch.randn(batch, *frames, 3, 10, 14, generator=g) * 2.0,
+        "proprio": torch.randn(batch, *frames, P, generator=g),
         "action": torch.randn(batch, H, A, generator=g) * 0.02,
         "action_is_pad": is_pad,
         "future_image": torch.rand(batch, 3, S, S, generator=g),
@@ -35,8 +37,8 @@ def stats_for(batch: dict[str, torch.Tensor]) -> dict[str, dict[str, torch.Tenso
     """Normalizer stats (wam.nn.normalizer format) computed from a batch."""
     return {
         "action": {"min": batch["action"].amin(dim=(0, 1)), "max": batch["action"].amax(dim=(0, 1))},
-        "proprio": {"min": batch["proprio"].amin(0), "max": batch["proprio"].amax(0)},
-        "tactile": {"mean": batch["tactile"].mean(dim=(0, 2, 3)), "std": batch["tactile"].std(dim=(0, 2, 3))},
+        "proprio": {"min": batch["proprio"].flatten(0, -2).amin(0), "max": batch["proprio"].flatten(0, -2).amax(0)},
+        "tactile": {"mean": batch["future_tactile"].mean(dim=(0, 2, 3)), "std": batch["future_tactile"].std(dim=(0, 2, 3))},
     }
 
 

@@ -132,7 +132,7 @@ def test_inconsistent_configs_are_rejected(overrides, match):
 
 def test_overfits_a_tiny_fixed_batch():
     torch.set_num_threads(1)
-    policy, batch = _policy("agile_wam", "obs.image_size=16", "model.target_ema_decay=0.9")
+    policy, batch = _policy("agile_wam", "obs.image_size=16", "model.target_ema_decay=0.9", "model.visual_encoder=resnet18")
     optimiser = torch.optim.Adam(policy.parameters(), lr=1e-3, fused=True)
     physical_error = lambda: (policy.predict_action_chunk(_obs(batch)) - batch["action"]).abs().mean().item()
     first_loss, first_error = policy.compute_loss(batch)[0].item(), physical_error()

@@ -1,10 +1,14 @@
-"""Every registered policy honours the wam.policies.base interface."""
+"""Every registered policy honours the wam.policies.base interface (parametrised over the
+registry, so a new family is tested without being listed here)."""
 
 import pytest
 import torch
 
-from wam.policies import make_policy, registered_policies
 from tests.policies.conftest import make_batch, stats_for, tiny_config
+from wam.checkpoint import load_policy, save_checkpoint
+from wam.config import load_config
+from wam.policies import family_of, make_policy, registered_policies
+from wam.policies.base import OBS_KEYS
 
 
 @pytest.fixture(params=registered_policies())
@@ -15,6 +19,12 @@ def setup(request):
     batch = make_batch(config)
     policy.set_normalizer(stats_for(batch))
     return config, policy, batch
+
+
+def seeded_chunk(policy, obs, seed=0):
+    """predict_action_chunk with the global RNG seeded (diffusion policies sample noise)."""
+    torch.manual_seed(seed)
+    return policy.predict_action_chunk(obs)
 
 
 def test_loss_is_the_weighted_sum_of_named_terms(setup):
@@ -29,13 +39,43 @@ def test_loss_is_the_weighted_sum_of_named_terms(setup):
     policy.on_train_step_end()
 
 
-def test_predicts_a_physical_chunk_and_survives_a_state_dict_round_trip(setup):
+def test_a_few_training_steps_lower_the_loss(setup):
+    _, policy, batch = setup
+    optimiser = torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=1e-3)
+
+    def loss(seed=0):
+        torch.manual_seed(seed)  # the same noise and diffusion steps for the before / after comparison
+        return policy.compute_loss(batch)[0]
+
+    before = loss().item()
+    for step in range(40):
+        total = loss(step + 1)
+        optimiser.zero_grad()
+        total.backward()
+        optimiser.step()
+        policy.on_train_step_end()
+    assert loss().item() < 0.85 * before
+
+
+def test_predicts_a_physical_chunk_and_survives_a_checkpoint_round_trip(setup, tmp_path):
     config, policy, batch = setup
     policy.eval()
-    obs = {k: batch[k] for k in ("image", "tactile", "proprio")}
-    chunk = policy.predict_action_chunk(obs)
+    obs = {k: batch[k] for k in OBS_KEYS}
+    chunk = seeded_chunk(policy, obs)
     assert chunk.shape == (4, config.horizon.action, config.action.dim) and torch.isfinite(chunk).all()
-    clone = make_policy(config)
-    clone.load_state_dict(policy.state_dict())
-    clone.eval()
-    assert torch.allclose(clone.predict_action_chunk(obs), chunk, atol=1e-6)
+    assert chunk.abs().max() < 10 * batch["action"].abs().max()  # physical units, not normalised ones
+    assert torch.equal(seeded_chunk(policy, obs), chunk)  # a fixed RNG gives a fixed chunk
+    path = save_checkpoint(tmp_path / "best.pt", {"config": config.to_dict(), "step": 0,
+                                                  "policy": policy.inference_state_dict()})
+    clone = load_policy(path)
+    assert not clone.training and type(clone) is type(policy)
+    assert torch.allclose(seeded_chunk(clone, obs), chunk, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", registered_policies())
+def test_selectable_from_yaml(name, tmp_path):
+    path = tmp_path / "policy.yaml"
+    path.write_text(f"policy:\n  name: {name}\nmeta:\n  preset: tiny\nobs:\n  image_size: 32\n")
+    config = load_config(path)
+    assert isinstance(config, family_of(name).config) and config.policy.name == name
+    assert type(make_policy(config)).__name__ == family_of(name).model.split(":")[1]

@@ -31,7 +31,7 @@ def test_resumed_collection_equals_an_uninterrupted_one(tmp_path):
 
 
 def test_store_windows_have_the_training_layout(tmp_path):
-    config = tiny_config("horizon.obs=2")
+    config = tiny_config("policy.name=dp", "horizon.obs=2")
     collect_demos(config, tmp_path / "d.zarr", 1, progress=False)
     store = EpisodeStore.open(tmp_path / "d.zarr", "r")
     store.validate_for(config)

@@ -1,4 +1,5 @@
-"""Closed-loop evaluation on the real peg_insertion env (32 px, a few short episodes)."""
+"""Closed-loop evaluation of actors (no policy: act_fn stubs, the expert, the zero policy) on
+the real peg_insertion env (32 px, a few short episodes)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,12 @@ import numpy as np
 import pytest
 import torch
 
-from wam import make_policy
-from wam.checkpoint import save_checkpoint
 from wam.data.obs import ObsHistory, env_obs_to_policy
 from wam.sim import make_env
-from wam.sim.evaluate import (ExpertPolicy, ZeroPolicy, evaluate_callable, evaluate_checkpoint,
-                              evaluate_policy)
+from wam.sim.evaluate import ExpertPolicy, ZeroPolicy, evaluate_callable
 from wam.sim.rollout import rollout
 
-from .conftest import TINY_POLICY, tiny_config
+from .conftest import tiny_config
 
 
 class BreaksAfter:
@@ -65,23 +63,8 @@ def test_expert_parallel_equals_serial():
     assert serial.success_rate >= 2 / 3, serial.summary()
 
 
-def test_policy_shipped_to_workers_acts_like_the_original():
-    config = tiny_config(*TINY_POLICY, "task.max_steps=6", "horizon.execute=3")
-    torch.manual_seed(0)
-    policy = make_policy(config)
-    serial = evaluate_policy(policy, config, step=7)
-    parallel = evaluate_policy(policy, config.model_copy(
-        update={"eval": config.eval.model_copy(update={"workers": 2})}), step=7)
-    assert serial.step == 7 and policy.training  # evaluation restores the training mode
-    for a, b in zip(serial.episodes, parallel.episodes):
-        assert (a.length, a.failure) == (b.length, b.failure)
-        np.testing.assert_allclose(a.final_proprio, b.final_proprio, atol=1e-5)
-    # different seeds start differently, so the comparison above is not trivially equal
-    assert serial.episodes[0].final_proprio != serial.episodes[1].final_proprio
-
-
 def test_observation_history_matches_training():
-    config = tiny_config("horizon.obs=3")
+    config = tiny_config("policy.name=dp", "horizon.obs=3")
     env = make_env(config.task, config.obs.image_size)
     try:
         seen = []
@@ -112,25 +95,3 @@ def test_video_of_the_first_episode(tmp_path):
     assert result.episodes[1].frames is None
     with pytest.raises(ValueError, match="imageio-ffmpeg|unknown format"):
         evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.avi")
-
-
-def _checkpoint(tmp_path, *overrides):
-    config = tiny_config(*TINY_POLICY, *overrides)
-    path = tmp_path / "best.pt"
-    save_checkpoint(path, {"config": config.to_dict(), "step": 0,
-                           "policy": make_policy(config).state_dict()})
-    return path
-
-
-def test_checkpoint_that_does_not_fit_the_task(tmp_path):
-    path = _checkpoint(tmp_path, "obs.proprio_dim=12")
-    with pytest.raises(ValueError, match=r"proprio \(12,\).*proprio \(10,\)") as info:
-        evaluate_checkpoint(path)
-    assert str(path) in str(info.value) and "peg_insertion" in str(info.value)
-    fitting = _checkpoint(tmp_path)
-    with pytest.raises(ValueError, match=r"image \(3, 32, 32\).*image \(3, 48, 48\)"):
-        evaluate_checkpoint(fitting, image_size=48)
-    with pytest.raises(ValueError, match="only task"):
-        evaluate_checkpoint(fitting, {"loss.vis": 0.0})
-    result = evaluate_checkpoint(fitting, {"eval.episodes": 1, "task.max_steps": 3})
-    assert len(result.episodes) == 1 and result.episodes[0].length == 3

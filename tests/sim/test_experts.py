@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
-from wam.sim.experts import CONTACT_N, contact_signal
+from wam.sim.signals import CONTACT_N, contact_signal
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 

@@ -9,11 +9,9 @@ import pytest
 import yaml
 from mlflow.tracking import MlflowClient
 
-# A trial that trains in seconds on one CPU core: synthetic task, 32 px, narrow nets.
+# A trial that trains in seconds on one CPU core: synthetic task, 32 px, every family's tiny nets.
 TINY = {
-    "obs.image_size": 32, "model.velocity_width": 64, "model.velocity_hidden": 128,
-    "model.velocity_blocks": 1, "model.tactile_encoder": "small_cnn", "model.action_latent_dim": 16,
-    "model.vis_latent_dim": 8, "model.tac_latent_dim": 8, "train.batch_size": 4, "train.log_every": 5,
+    "meta.preset": "tiny", "obs.image_size": 32, "train.batch_size": 4, "train.log_every": 5,
     "train.checkpoint_every": 20, "train.warmup_steps": 2, "train.threads": 1, "data.demos": 4,
 }
 

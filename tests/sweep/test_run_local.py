@@ -76,7 +76,7 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
 
 def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path, store, local_ray):
     variants = [{"name": "ok", "delta": {}},
-                {"name": "not_implemented", "delta": {"policy.name": "dp"}},
+                {"name": "missing_store", "delta": {"data.path": str(tmp_path / "no_such_store.zarr")}},
                 {"name": "nan", "delta": {"train.lr": 1.0e30}}]
     path = write_sweep(tmp_path, name="faults", variants=variants, max_failures=1)
     outcome = run_sweep(load_sweep(path), tracking_uri=store)
@@ -85,8 +85,8 @@ def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path
     children = {r.data.tags["wam.variant"]: r for r in runs(store, "faults", "trial")}
     assert len(runs(store, "faults", "trial")) == 3, "a retry must reuse the trial's run"
     assert children["ok"].info.status == "FINISHED" and "wam.failure" not in children["ok"].data.tags
-    assert children["not_implemented"].info.status == "FAILED"
-    assert children["not_implemented"].data.tags["wam.failure"].startswith("exception: NotImplementedError")
+    assert children["missing_store"].info.status == "FAILED"
+    assert children["missing_store"].data.tags["wam.failure"].startswith("exception: StoreError")
     assert children["nan"].info.status == "FAILED"
     assert children["nan"].data.tags["wam.failure"].startswith("non_finite_loss: NonFiniteLossError")
     assert children["nan"].data.tags["wam.retries"] == "1"
@@ -94,7 +94,7 @@ def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path
     status = CliRunner().invoke(sweep_cli, ["status", str(path), "--tracking-uri", store])
     assert status.exit_code == 0, status.output
     assert "1 done, 0 running, 2 failed, 0 missing" in status.output
-    assert "non_finite_loss" in status.output and "NotImplementedError" in status.output
+    assert "non_finite_loss" in status.output and "StoreError" in status.output
 
 
 def test_search_is_seeded_persistent_and_resumes(tmp_path, store, local_ray):

@@ -73,6 +73,11 @@ class EpisodeWindows(Dataset):
     def __len__(self) -> int:
         return len(self._steps)
 
+    @property
+    def start_steps(self) -> np.ndarray:
+        """(N,) int64 store step index of each window's current step t."""
+        return self._steps.copy()
+
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         t, lo, last = int(self._steps[i]), int(self._lo[i]), int(self._last[i])
         item = self._observation(t, lo, last)

@@ -58,12 +58,33 @@ class EpisodeStore:
     def __init__(self, path: Path, group: zarr.Group):
         self.path = Path(path)
         self._group = group
-        self._ends = np.asarray(group["meta/episode_ends"][:], dtype=np.int64)
-        seeds = np.asarray(group["meta/episode_seeds"][:], dtype=np.int64)
+        self._ends = np.asarray(self._read("meta/episode_ends"), dtype=np.int64)
+        seeds = np.asarray(self._read("meta/episode_seeds"), dtype=np.int64)
+        self._check_ends()
         if len(seeds) < len(self._ends):
             raise StoreError(f"{self.path}: meta/episode_seeds has {len(seeds)} entries, "
                              f"expected at least {len(self._ends)} (one per episode)")
         self._seeds = seeds[: len(self._ends)]
+
+    def _read(self, name: str, stop: int | None = None) -> np.ndarray:
+        """Array `name` (rows :stop); StoreError naming the store and the array if it cannot be read."""
+        try:
+            array = self._group[name]
+            return np.asarray(array[:stop] if stop is not None else array[:])
+        except Exception as exc:  # zarr/numcodecs raise many types for corrupt chunks
+            raise StoreError(f"{self.path}: cannot read array '{name}' ({type(exc).__name__}: {exc}); "
+                             "the store is damaged: collect it again or restore it") from None
+
+    def _check_ends(self) -> None:
+        ends = self._ends
+        if ends.ndim != 1:
+            raise StoreError(f"{self.path}: 'meta/episode_ends' must be 1-D, has shape {ends.shape}")
+        steps = np.diff(np.concatenate([[0], ends]))
+        if len(ends) and (steps <= 0).any():
+            i = int(np.argmax(steps <= 0))
+            raise StoreError(f"{self.path}: 'meta/episode_ends' must increase strictly from > 0 "
+                             f"(exclusive cumulative ends), but entry {i} is {int(ends[i])} after "
+                             f"{int(ends[i - 1]) if i else 0}")
 
     # ---- construction -------------------------------------------------------------
     @classmethod
@@ -137,12 +158,22 @@ class EpisodeStore:
     def episode(self, i: int) -> dict[str, np.ndarray]:
         """Episode i as {key: (T, ...) array}."""
         start, end = self.episode_bounds(i)
-        return {k: np.asarray(self._group[f"data/{k}"][start:end]) for k in self.keys}
+        return {k: self._read(f"data/{k}", end)[start:] for k in self.keys}
 
     def load(self, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
         """Every committed step of the chosen keys in memory: {key: (N, ...) array}."""
         n = self.n_steps
-        return {k: np.asarray(self._group[f"data/{k}"][:n]) for k in (keys or self.keys)}
+        return {k: self._read(f"data/{k}", n) for k in (keys or self.keys)}
+
+    def check_finite(self, keys: tuple[str, ...] = ("tactile_left", "tactile_right", "proprio", "action")) -> None:
+        """StoreError naming the array, the episode and the step of the first NaN / inf value."""
+        for key, values in self.load(keys).items():
+            bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+            if bad.any():
+                row = int(np.argmax(bad))
+                episode = int(np.searchsorted(self._ends, row, side="right"))
+                raise StoreError(f"{self.path}: 'data/{key}' holds NaN or inf at step {row} (episode {episode}, "
+                                 f"{int(bad.sum())} bad steps in all); training on it would give NaN losses")
 
     # ---- writing ------------------------------------------------------------------
     def append_episode(self, arrays: Mapping[str, np.ndarray], seed: int) -> None:

@@ -1,7 +1,9 @@
-"""Observation encoders: wrist image -> (B, 512), force field -> (B, F).
+"""Observation encoders: wrist image -> (B, F_vis), force field -> (B, F_tac). Each has `.out_dim`.
 
-Visual: torchvision ResNet-18 (fc removed), ImageNet input normalisation inside, optional
-pretrained weights from a local torchvision state_dict (nothing is ever downloaded).
+Visual (`model.visual_encoder`): torchvision ResNet-18 (fc removed, 512 features), ImageNet
+input normalisation inside, optional pretrained weights from a local torchvision state_dict
+(nothing is ever downloaded); or `small_cnn`, a 4-layer CNN for laptop presets whose
+spatial-softmax keypoints keep where things are in the image (global pooling loses it).
 Tactile: the 3x10x14 force field (channels normal, shear x, shear y; standardised by the
 Normalizer before it gets here) through either a from-scratch ResNet-18 with a 3x3 stride-1
 stem and no max-pool (10x14 -> 10x14 -> 5x7 -> 3x4 -> 2x2), or a small 3-layer CNN.
@@ -19,8 +21,18 @@ from wam.config import ConfigError
 
 RESNET_FEATURES = 512
 SMALL_CNN_FEATURES = 128
+KEYPOINTS = 32
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
 _IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+def group_norm(channels: int) -> nn.GroupNorm:
+    """GroupNorm with 16 channels per group: Diffusion Policy's BatchNorm replacement (the
+    statistics of a batch of noisy samples are not those of one observation at inference)."""
+    return nn.GroupNorm(max(1, channels // 16), channels)
+
+
+NORMS = {"batch": None, "group": group_norm}  # ResNet-18 norm layers; None: torchvision's BatchNorm2d
 
 
 class VisualEncoder(nn.Module):
@@ -28,9 +40,9 @@ class VisualEncoder(nn.Module):
 
     out_dim = RESNET_FEATURES
 
-    def __init__(self, pretrained: str | None = None):
+    def __init__(self, pretrained: str | None = None, norm: str = "batch"):
         super().__init__()
-        self.backbone = resnet18(weights=None)
+        self.backbone = resnet18(weights=None, norm_layer=NORMS[norm])
         self.backbone.fc = nn.Identity()
         self.register_buffer("mean", torch.tensor(_IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(_IMAGENET_STD).view(1, 3, 1, 1))
@@ -70,9 +82,9 @@ class TactileResNet18(nn.Module):
 
     out_dim = RESNET_FEATURES
 
-    def __init__(self):
+    def __init__(self, norm: str = "batch"):
         super().__init__()
-        self.backbone = resnet18(weights=None)
+        self.backbone = resnet18(weights=None, norm_layer=NORMS[norm])
         self.backbone.conv1 = nn.Conv2d(3, 64, kernel_size=3, stride=1, padding=1, bias=False)
         self.backbone.maxpool = nn.Identity()
         self.backbone.fc = nn.Identity()
@@ -99,9 +111,57 @@ class SmallTactileCNN(nn.Module):
         return self.net(tactile)
 
 
-def build_tactile_encoder(name: str) -> nn.Module:
-    """`model.tactile_encoder` -> module with `.out_dim`."""
-    builders = {"resnet18": TactileResNet18, "small_cnn": SmallTactileCNN}
-    if name not in builders:
-        raise ConfigError(f"model.tactile_encoder={name!r}: expected one of {sorted(builders)}")
-    return builders[name]()
+class SpatialSoftmax(nn.Module):
+    """(B, C, h, w) feature maps -> (B, 2C): the expected (x, y) position in [-1, 1] of each
+    channel's softmax over the image (one soft keypoint per channel; x values first)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, c, h, w = x.shape
+        attention = torch.softmax(x.flatten(2), dim=-1).view(b, c, h, w)
+        xs = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype)
+        ys = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype)
+        return torch.cat([(attention.sum(2) * xs).sum(-1), (attention.sum(3) * ys).sum(-1)], dim=-1)
+
+
+class SmallVisualCNN(nn.Module):
+    """(B, 3, S, S) in [0, 1] -> (B, 128): four 3x3 conv layers with GroupNorm (S -> S/4), then
+    32 spatial-softmax keypoints (64 coordinates) beside the globally pooled features (64)."""
+
+    out_dim = SMALL_CNN_FEATURES
+
+    def __init__(self):
+        super().__init__()
+        layers: list[nn.Module] = []
+        for c_in, c_out, stride in ((3, 16, 2), (16, 32, 2), (32, 64, 1), (64, 64, 1)):
+            layers += [nn.Conv2d(c_in, c_out, 3, stride, 1), nn.GroupNorm(8, c_out), nn.GELU()]
+        self.trunk = nn.Sequential(*layers)
+        self.keypoints = nn.Sequential(nn.Conv2d(64, KEYPOINTS, 1), SpatialSoftmax())
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        assert image.dim() == 4 and image.shape[1] == 3, f"image must be (B, 3, S, S), got {tuple(image.shape)}"
+        features = self.trunk(image * 2.0 - 1.0)  # (B, 64, S/4, S/4)
+        return torch.cat([self.keypoints(features), features.mean((2, 3))], dim=-1)
+
+
+def build_visual_encoder(name: str, pretrained: str | None = None, norm: str = "batch") -> nn.Module:
+    """`model.visual_encoder` (+ `model.visual_pretrained` for resnet18) -> module with `.out_dim`.
+
+    norm: "batch" (torchvision's BatchNorm) or "group" (GroupNorm, the diffusion families') for
+    the ResNet; the small CNN always uses GroupNorm."""
+    if name == "resnet18":
+        return VisualEncoder(pretrained, norm)
+    if pretrained is not None:
+        raise ConfigError(f"model.visual_pretrained is set but model.visual_encoder={name!r}: "
+                          "pretrained weights exist only for resnet18")
+    if name == "small_cnn":
+        return SmallVisualCNN()
+    raise ConfigError(f"model.visual_encoder={name!r}: expected 'resnet18' or 'small_cnn'")
+
+
+def build_tactile_encoder(name: str, norm: str = "batch") -> nn.Module:
+    """`model.tactile_encoder` -> module with `.out_dim` (norm as for build_visual_encoder)."""
+    if name == "resnet18":
+        return TactileResNet18(norm)
+    if name == "small_cnn":
+        return SmallTactileCNN()
+    raise ConfigError(f"model.tactile_encoder={name!r}: expected 'resnet18' or 'small_cnn'")

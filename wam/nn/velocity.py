@@ -11,21 +11,11 @@ the flow's starting point.
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import nn
 
+from wam.nn.embedding import sinusoidal_embedding
 from wam.nn.flow import euler_times
-
-
-def sinusoidal_embedding(tau: torch.Tensor, dim: int, max_period: float = 10_000.0) -> torch.Tensor:
-    """(B,) flow time in [0, 1] -> (B, dim) [cos, sin] features of 1000 * tau (DiT convention)."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=tau.device, dtype=torch.float32) / half)
-    angles = 1000.0 * tau.float()[:, None] * freqs[None]
-    emb = torch.cat([torch.cos(angles), torch.sin(angles)], dim=-1)
-    return nn.functional.pad(emb, (0, dim - 2 * half))
 
 
 class AdaLNBlock(nn.Module):
@@ -62,7 +52,7 @@ class VelocityNet(nn.Module):
 
     def time_conditioning(self, tau: torch.Tensor) -> list[torch.Tensor]:
         """(K,) times -> the tau-dependent part: [(K, 3W) per block] + [(K, 2W) final]."""
-        emb = nn.functional.silu(self.time(sinusoidal_embedding(tau, self.width)))
+        emb = nn.functional.silu(self.time(sinusoidal_embedding(1000.0 * tau, self.width)))  # DiT scaling
         return [block.modulation(emb) for block in self.blocks] + [self.final_modulation(emb)]
 
     def forward(self, z: torch.Tensor, tau: torch.Tensor, conditioning: list[torch.Tensor] | None = None) -> torch.Tensor:

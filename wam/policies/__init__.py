@@ -1,42 +1,36 @@
-"""Policy registry: `make_policy(config)` builds the policy named by `policy.name`."""
+"""Policies: `make_policy(config)` builds the policy `policy.name` names (wam.policies.registry).
+
+Importing this package loads no torch: the registry and the families' configs are pure
+pydantic; a family's model module is imported when a policy of it is first built.
+"""
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING, Any
 
-from wam.config import Config
-from wam.policies.base import Policy
+from wam.policies.registry import FAMILIES, family_of, model_modules, policy_names
 
-
-def _agile_wam(config: Config) -> Policy:
-    from wam.policies.agile_wam import AgileWAM
-
-    return AgileWAM(config)
-
-
-# VITA and VITA-VT are presets of the Agile-WAM class (see wam.config.POLICY_PRESETS).
-_BUILDERS: dict[str, Callable[[Config], Policy]] = {
-    "agile_wam": _agile_wam,
-    "vita": _agile_wam,
-    "vita_vt": _agile_wam,
-}
-PLANNED = ("dp", "dp_vt", "tactile_wam")
+if TYPE_CHECKING:
+    from wam.config import Config
+    from wam.policies.base import Policy
 
 
 def registered_policies() -> tuple[str, ...]:
-    """The `policy.name` values make_policy can build."""
-    return tuple(_BUILDERS)
+    """The `policy.name` values make_policy can build (every family's, registry order)."""
+    return policy_names()
 
 
-def make_policy(config: Config) -> Policy:
-    """The untrained policy `policy.name` names; NotImplementedError for a planned one."""
-    name = config.policy.name
-    if name in PLANNED:
-        raise NotImplementedError(
-            f"policy.name={name!r} is declared but not implemented yet; "
-            f"available: {', '.join(_BUILDERS)}"
-        )
-    return _BUILDERS[name](config)
+def make_policy(config: "Config") -> "Policy":
+    """The untrained policy `policy.name` names (a torch.nn.Module)."""
+    return family_of(config.policy.name).build(config)
 
 
-__all__ = ["Policy", "make_policy", "registered_policies"]
+def __getattr__(name: str) -> Any:
+    if name == "Policy":
+        from wam.policies.base import Policy
+
+        return Policy
+    raise AttributeError(f"module 'wam.policies' has no attribute {name!r}")
+
+
+__all__ = ["FAMILIES", "Policy", "family_of", "make_policy", "model_modules", "registered_policies"]

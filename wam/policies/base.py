@@ -30,6 +30,8 @@ class Policy(nn.Module, ABC):
 
     #: Names of the loss terms `compute_loss` returns, in logging order.
     loss_names: tuple[str, ...] = ()
+    #: state_dict key prefixes that training needs and inference does not (e.g. target encoders).
+    training_only: tuple[str, ...] = ()
 
     def __init__(self, config: Config):
         super().__init__()
@@ -50,3 +52,32 @@ class Policy(nn.Module, ABC):
 
     def on_train_step_end(self) -> None:
         """Hook after each optimiser step (e.g. to update an EMA target encoder)."""
+
+    def inference_state_dict(self) -> dict[str, torch.Tensor]:
+        """The state_dict without the `training_only` entries: what a deployable checkpoint holds."""
+        return {k: v for k, v in self.state_dict().items() if not k.startswith(self.training_only)}
+
+    def load_inference_state_dict(self, state: dict[str, torch.Tensor]) -> None:
+        """Load a state_dict with or without the `training_only` entries; RuntimeError (listing
+        the keys) for anything else that is missing or unexpected, or for a shape mismatch."""
+        missing, unexpected = self.load_state_dict(state, strict=False)
+        missing = [k for k in missing if not k.startswith(self.training_only)] if self.training_only else missing
+        if missing or unexpected:
+            raise RuntimeError(f"missing keys {missing[:8]}{' ...' if len(missing) > 8 else ''}, "
+                               f"unexpected keys {unexpected[:8]}{' ...' if len(unexpected) > 8 else ''}")
+
+    def reset(self) -> None:
+        """Called at the start of every closed-loop episode (policies with per-episode state)."""
+
+    def offline_metrics(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """Family-specific held-out metrics on a training-layout batch (eval mode, no grad)."""
+        return {}
+
+
+def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
+    """Mean |pred - target| over (B, H, A), skipping steps where is_pad (B, H) is True."""
+    err = (pred - target).abs()
+    if is_pad is None:
+        return err.mean()
+    valid = (~is_pad).unsqueeze(-1).to(err.dtype)
+    return (err * valid).sum() / (valid.sum() * err.shape[-1]).clamp_min(1.0)

@@ -1,15 +1,10 @@
-# Laptop-scale preset for 2 CPU cores: small images, a narrower velocity net, a short
-# training budget. Reports state that they were produced with this preset.
+# Laptop-scale preset for 2 CPU cores: small images, a short training budget. Each policy
+# family adds its own narrower nets for this preset (the `PRESETS` table in its config
+# module). Reports state that they were produced with this preset.
 meta:
   preset: cpu_small
 obs:
   image_size: 64
-model:
-  velocity_width: 256
-  velocity_hidden: 1024
-  action_latent_dim: 64
-  vis_latent_dim: 32
-  tac_latent_dim: 16
 data:
   demos: 20
 train:

@@ -25,11 +25,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-import yaml
 from mlflow import MlflowClient
 from mlflow.entities import Run, ViewType
 
+from wam import schema
 from wam.report.errors import ReportError
+from wam.yamlio import YamlFileError, read_yaml
 
 TRIAL_COLUMNS = (
     "trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash",
@@ -79,9 +80,9 @@ def resolve_sweep(arg: str, experiment: str | None = None) -> SweepRef:
 
 def _ref_from_file(path: Path, experiment: str | None) -> SweepRef:
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise ReportError(f"sweep file {path}: not valid YAML ({err})") from None
+        data = read_yaml(path)[0]
+    except YamlFileError as err:
+        raise ReportError(f"sweep file {err}") from None
     name = data.get("name") if isinstance(data, dict) else None
     if not isinstance(name, str) or not name:
         raise ReportError(f"sweep file {path}: key 'name' must be a non-empty string")
@@ -274,8 +275,7 @@ def add_last_step(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFrame
     return trials.assign(last_step=trials["trial_id"].map(last).astype("Int64"))
 
 
-LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name")
-LATENCY_METRICS = ("latency_ms_mean", "latency_ms_std", "latency_ms_median")
+LATENCY_PARAMS, LATENCY_METRICS = schema.LATENCY_PARAMS, schema.LATENCY_METRICS
 
 
 def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:

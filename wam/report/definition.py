@@ -5,9 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from wam.report.errors import ReportError
+from wam.yamlio import YamlFileError, read_mapping
 
 OUTPUTS = ("success_table", "ablation_figure", "learning_curves", "latency_table", "statistics")
 _KEYS = {"outputs", "main_study", "reference_variant", "latency_reference", "bootstrap", "method_order", "labels"}
@@ -38,9 +37,10 @@ def load_definition(path: Path | None) -> ReportDefinition:
     path = Path(path)
     if not path.is_file():
         raise ReportError(f"report definition {path} does not exist")
-    data = yaml.safe_load(path.read_text()) or {}
-    if not isinstance(data, dict):
-        raise ReportError(f"report definition {path}: expected a mapping at the top level")
+    try:
+        data = read_mapping(path, "a mapping of report settings")[0]
+    except YamlFileError as exc:
+        raise ReportError(f"report definition {exc}") from None
     unknown = set(data) - _KEYS
     if unknown:
         raise ReportError(f"report definition {path}: unknown key(s) {sorted(unknown)}; "

@@ -31,9 +31,9 @@ from wam.config import TaskConfig
 from wam.sim.bodies import Box, BoxBody, create_body
 from wam.sim.camera import WristCamera
 from wam.sim.robot import DOWN, Panda
+from wam.sim.signals import ACTION_DIM
 from wam.sim.tactile import TactileSensor
 
-ACTION_DIM = 7
 MAX_LEAD = 0.02  # m: the commanded EE target never runs further than this ahead of the EE
 PAD_GAP = 0.003  # m: opening minus the gap between the pad faces (2 x 1.05 mm), plus 0.9 mm
 SETTLE_S = 0.3  # s of physics after the grasp closes, before the sensors are tared
@@ -65,6 +65,7 @@ class TaskEnv:
 
     name: ClassVar[str] = ""
     expert_kind: ClassVar[str] = ""  # key of wam.sim.experts.EXPERTS
+    start_spread_mm: ClassVar[float] = 15.0  # the task's own EE start spread (task.start_spread_mm=None)
 
     def __init__(self, task_config: TaskConfig, image_size: int, seed_offset: int = 0):
         self.config, self.image_size, self.seed_offset = task_config, int(image_size), int(seed_offset)
@@ -136,6 +137,16 @@ class TaskEnv:
         body = create_body(self.client, boxes, position, mass, rgba, friction)
         self.bodies[body.uid] = body
         return body
+
+    @staticmethod
+    def spread(rng: np.random.Generator, half_width_mm: float) -> np.ndarray:
+        """(2,) m: an xy offset uniform in +-half_width_mm (the same draws whatever the width)."""
+        return rng.uniform(-1.0, 1.0, 2) * half_width_mm / 1000.0
+
+    def start_spread(self) -> float:
+        """task.start_spread_mm, or the task's own when it is None (mm)."""
+        spread = self.config.start_spread_mm
+        return self.start_spread_mm if spread is None else spread
 
     @property
     def target(self) -> np.ndarray:

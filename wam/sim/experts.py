@@ -24,8 +24,8 @@ from __future__ import annotations
 import numpy as np
 
 from wam.sim.env import TaskEnv
+from wam.sim.signals import CONTACT_N, contact_signal
 
-CONTACT_N = 3.0  # N: sum of |tared field| over both pads that counts as contact
 GAIN = 0.8  # fraction of the remaining tip error commanded per step
 DESCEND = 0.002  # m per step near contact
 HOVER = 0.006  # m above the socket top before the final descent
@@ -43,11 +43,6 @@ def upright(axis: np.ndarray) -> np.ndarray:
     if norm < np.sin(np.radians(UPRIGHT_DEG)):
         return np.zeros(3)
     return GAIN * np.arcsin(min(norm, 1.0)) * cross / norm
-
-
-def contact_signal(obs: dict) -> float:
-    """Total |force| (N) over both pads' tared fields."""
-    return float(np.abs(obs["tactile_left"]).sum() + np.abs(obs["tactile_right"]).sum())
 
 
 class Expert:

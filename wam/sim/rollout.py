@@ -19,6 +19,7 @@ failure whose `failure` text gives the step and the reason; it never counts as a
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 from collections import deque
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -27,11 +28,11 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from wam.sim.signals import ACTION_DIM
 from wam.sim.video import chw_to_hwc
 
 Obs = Mapping[str, np.ndarray]
 ActFn = Callable[[Obs], Any]
-ACTION_DIM = 7  # delta EE position (3, m), delta rotation axis-angle (3, rad), gripper target (1, m)
 STEP_KEYS = ("image", "tactile_left", "tactile_right", "proprio")
 
 
@@ -162,12 +163,13 @@ class EpisodeJob:
     """Everything a worker needs to run episodes; picklable (shipped to the worker processes).
 
     task: TaskConfig as a dict. factory: called once per episode after nothing else has
-    touched the env, so it may build per-episode state (an expert's phase, an RNG).
+    touched the env, so it may build per-episode state (an expert's phase, an RNG); None when
+    every submission brings its own (EpisodeRunner.submit(..., factory=...)).
     """
 
     task: dict[str, Any]
     image_size: int
-    factory: ActorFactory
+    factory: ActorFactory | None
     execute: int
     max_steps: int
     n_obs: int = 1
@@ -179,35 +181,41 @@ class EpisodeJob:
 
         return make_env(TaskConfig.model_validate(self.task), self.image_size)
 
-    def run(self, env: Any, seed: int, record_video: bool = False) -> EpisodeResult:
-        return rollout(env, self.factory(env, seed), seed, self.execute, self.max_steps,
+    def run(self, env: Any, seed: int, record_video: bool = False,
+            factory: ActorFactory | None = None) -> EpisodeResult:
+        """One episode from env.reset(seed) with `factory`'s actor (default: the job's)."""
+        factory = factory or self.factory
+        if factory is None:
+            raise ValueError("EpisodeJob.run: no actor factory (the job has none and none was given)")
+        actor = factory(env, seed)
+        return rollout(env, actor, seed, self.execute, self.max_steps,
                        record_video=record_video, n_obs=self.n_obs, record_steps=self.record_steps)
 
 
 _WORKER: dict[str, Any] = {}  # per worker process: its job and its env
-# Workers fork from a forkserver that has imported these once (torch, torchvision, pybullet,
-# wam): a pool then starts in ~0.2 s instead of ~10-15 s of imports per spawned worker on a
-# busy 2-core box. The server starts before any torch thread pool exists, so forking from it
-# is safe. Policy modules not (yet) present are skipped: the forkserver ignores ImportError.
-FORKSERVER_PRELOAD = ("wam.sim", "wam.sim.evaluate", "wam.data.obs", "wam.policies.agile_wam",
-                      "wam.policies.diffusion", "wam.policies.tactile_wam")
+# Workers fork from a forkserver that has imported these once (pybullet, numpy, and what the
+# caller adds, e.g. torch and the policy modules): a pool then starts in ~0.2 s instead of
+# ~10-15 s of imports per spawned worker on a busy 2-core box. The server starts before any
+# torch thread pool exists, so forking from it is safe. It is started once per process, with
+# the preload list of the first pool.
+SIM_PRELOAD = ("wam.sim", "wam.sim.tasks", "wam.sim.evaluate")
 
 
-def _mp_context() -> mp.context.BaseContext:
+def _mp_context(preload: tuple[str, ...]) -> mp.context.BaseContext:
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(list(FORKSERVER_PRELOAD))
+    ctx.set_forkserver_preload(list(dict.fromkeys(SIM_PRELOAD + preload)))
     return ctx
 
 
 def _worker_init(job: EpisodeJob) -> None:
-    import torch  # already loaded by `import wam`; one intra-op thread per simulator process
-
-    torch.set_num_threads(1)
+    torch = sys.modules.get("torch")  # preloaded by callers that run torch policies
+    if torch is not None:
+        torch.set_num_threads(1)  # one intra-op thread per simulator process
     _WORKER.update(job=job, env=job.make_env())
 
 
-def _worker_run(seed: int, record_video: bool) -> EpisodeResult:
-    return _WORKER["job"].run(_WORKER["env"], seed, record_video)
+def _worker_run(seed: int, record_video: bool, factory: ActorFactory | None) -> EpisodeResult:
+    return _WORKER["job"].run(_WORKER["env"], seed, record_video, factory)
 
 
 class EpisodeRunner:
@@ -215,11 +223,14 @@ class EpisodeRunner:
 
     Use as a context manager; `submit(seed)` returns a Future of an EpisodeResult. Each worker
     builds one env and reuses it (env.reset(seed) fully determines an episode, so results do
-    not depend on which worker ran which seed). A worker that dies raises, never hangs.
+    not depend on which worker ran which seed); the pool stays up until the runner closes, so
+    one runner can serve many evaluations, each with its own (small, picklable) actor factory.
+    A worker that dies raises, never hangs. `preload`: modules the worker processes import
+    before they fork (e.g. the policy modules).
     """
 
-    def __init__(self, job: EpisodeJob, workers: int = 1):
-        self.job, self.workers = job, max(1, int(workers))
+    def __init__(self, job: EpisodeJob, workers: int = 1, preload: tuple[str, ...] = ()):
+        self.job, self.workers, self.preload = job, max(1, int(workers)), tuple(preload)
         self._pool: ProcessPoolExecutor | None = None
         self._env: Any = None
 
@@ -227,7 +238,7 @@ class EpisodeRunner:
         if self.workers == 1:
             self._env = self.job.make_env()
         else:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(),
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(self.preload),
                                              initializer=_worker_init, initargs=(self.job,))
         return self
 
@@ -237,11 +248,11 @@ class EpisodeRunner:
         if self._env is not None:
             self._env.close()
 
-    def submit(self, seed: int, record_video: bool = False) -> Future:
+    def submit(self, seed: int, record_video: bool = False, factory: ActorFactory | None = None) -> Future:
         if self._pool is not None:
-            return self._pool.submit(_worker_run, seed, record_video)
+            return self._pool.submit(_worker_run, seed, record_video, factory)
         future: Future = Future()
-        future.set_result(self.job.run(self._env, seed, record_video))
+        future.set_result(self.job.run(self._env, seed, record_video, factory))
         return future
 
     @staticmethod
@@ -253,7 +264,8 @@ class EpisodeRunner:
             raise RuntimeError(f"an episode worker process died ({exc}); its error is printed "
                                "above — rerun with workers=1 to see it in this process") from None
 
-    def map(self, seeds: list[int], video_first: bool = False) -> list[EpisodeResult]:
+    def map(self, seeds: list[int], video_first: bool = False,
+            factory: ActorFactory | None = None) -> list[EpisodeResult]:
         """EpisodeResults in the order of `seeds`; the first episode recorded as video if asked."""
-        futures = [self.submit(s, video_first and i == 0) for i, s in enumerate(seeds)]
+        futures = [self.submit(s, video_first and i == 0, factory) for i, s in enumerate(seeds)]
         return [self.result(f) for f in futures]

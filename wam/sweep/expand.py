@@ -23,12 +23,10 @@ import json
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from wam.config import Config, ConfigError, apply_delta, build_config, load_tree
+from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
 from wam.sweep.spec import Sweep, Variant
 from wam.sweep.yamlfile import SweepError
 
-# Keys that label or pace a run but do not change what it learns: left out of config_hash.
-HASH_IGNORED = ("meta.preset", "train.log_every", "train.checkpoint_every", "eval.workers", "eval.video")
 
 
 @dataclass(frozen=True)
@@ -55,8 +53,8 @@ class Trial:
 
 
 def config_hash(config: Config) -> str:
-    """sha256 of the canonical JSON of the resolved config, minus HASH_IGNORED keys."""
-    flat = {k: v for k, v in config.flat().items() if k not in HASH_IGNORED}
+    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS."""
+    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
     text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -1,13 +1,17 @@
-"""MLflow records of a sweep (contracts.md, "MLflow schema"). Only the driver writes.
+"""MLflow records of trials and sweeps, in the schema of wam.schema. Only the driver writes.
 
 One process writing is what keeps an embedded `sqlite:///mlflow.db` store safe with many
-parallel trials; the same code writes to an `mlflow server` on a cluster.
+parallel trials; the same code writes to an `mlflow server` on a cluster. `Runs` is one
+experiment's runs (used for stand-alone `wam train --tracking-uri` runs too); `Tracker` adds
+a sweep's parent run and its child runs.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import socket
 import subprocess
 import tempfile
 import time
@@ -20,10 +24,13 @@ from mlflow.entities import Metric, Param, RunTag
 from mlflow.tracking import MlflowClient
 
 import wam
+from wam import schema
+from wam.config import Config
+from wam.mlflow_store import DEFAULT_TRACKING_URI, connect, exists, sqlite_path, store_dir
 from wam.sweep.expand import Trial
 from wam.sweep.spec import Sweep
 
-DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+__all__ = ["DEFAULT_TRACKING_URI", "RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
 BATCH = 100  # MLflow accepts at most 100 params / tags per batch (1000 metrics)
 
 
@@ -35,19 +42,17 @@ def git_commit(where: Path) -> str:
     return out.stdout.strip() if out.returncode == 0 else "unknown"
 
 
-def store_dir(tracking_uri: str) -> Path:
-    """Folder of a sqlite tracking store (optuna.db, wam_sweeps/, mlartifacts/ go there); else the cwd."""
-    if tracking_uri.startswith("sqlite:///"):
-        return Path(tracking_uri[len("sqlite:///"):]).resolve().parent
-    return Path.cwd()
-
-
 def artifact_location(tracking_uri: str) -> str | None:
     """Artifacts of an embedded sqlite store go beside the database (MLflow's default is
     ./mlruns in whatever the cwd is); a tracking server decides for itself (None)."""
-    if not tracking_uri.startswith("sqlite:///"):
+    if sqlite_path(tracking_uri) is None:
         return None
     return (store_dir(tracking_uri) / "mlartifacts").as_uri()
+
+
+def driver_id() -> str:
+    """host:pid of this process, recorded on the runs it writes (who is driving a sweep)."""
+    return f"{socket.gethostname()}:{os.getpid()}"
 
 
 @dataclass(frozen=True)
@@ -58,15 +63,15 @@ class RunInfo:
     trial_id: str
     failure: str
     start_time: int
+    driver: str = ""
 
 
-class Tracker:
-    """The MLflow side of one sweep: experiment, parent run, one child run per trial."""
+class Runs:
+    """The runs of one MLflow experiment: create runs, log to them, read trial runs back."""
 
-    def __init__(self, tracking_uri: str, sweep: Sweep):
-        self.uri = tracking_uri
+    def __init__(self, tracking_uri: str, experiment: str):
+        self.uri, self.experiment = tracking_uri, experiment
         self._client: MlflowClient | None = None
-        self.sweep = sweep
         self.commit = git_commit(Path(wam.__file__).resolve().parent)  # the code that trains
         self._experiment_id: str | None = None
 
@@ -77,60 +82,42 @@ class Tracker:
     def client(self) -> MlflowClient:
         """Opened on first use, so a sweep that fails validation never creates a store."""
         if self._client is None:
-            self._client = MlflowClient(tracking_uri=self.uri)
+            self._client = connect(self.uri)
         return self._client
 
     @property
     def experiment_id(self) -> str:
         if self._experiment_id is None:
-            exp = self.client.get_experiment_by_name(self.sweep.experiment)
+            exp = self.client.get_experiment_by_name(self.experiment)
             self._experiment_id = exp.experiment_id if exp else self.client.create_experiment(
-                self.sweep.experiment, artifact_location=artifact_location(self.uri))
+                self.experiment, artifact_location=artifact_location(self.uri))
         return self._experiment_id
 
     def trial_runs(self) -> list[RunInfo]:
         """Every trial run in the experiment (any sweep run), newest first."""
-        if self.uri.startswith("sqlite:///") and not Path(self.uri[len("sqlite:///"):]).exists():
+        if not exists(self.uri):
             return []  # reading must not create an empty store
-        if self.client.get_experiment_by_name(self.sweep.experiment) is None:
+        if self.client.get_experiment_by_name(self.experiment) is None:
             return []
-        runs = self.client.search_runs(
-            [self.experiment_id], "tags.`wam.role` = 'trial'", max_results=50_000, order_by=["attributes.start_time DESC"]
-        )
-        return [RunInfo(r.info.run_id, r.info.status, r.data.tags.get("wam.config_hash", ""),
-                        r.data.tags.get("wam.trial_id", ""), r.data.tags.get("wam.failure", ""),
-                        r.info.start_time or 0) for r in runs]
+        runs = self.client.search_runs([self.experiment_id], f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'",
+                                       max_results=50_000, order_by=["attributes.start_time DESC"])
+        return [RunInfo(r.info.run_id, r.info.status, r.data.tags.get(schema.CONFIG_HASH, ""),
+                        r.data.tags.get(schema.TRIAL_ID, ""), r.data.tags.get(schema.FAILURE, ""),
+                        r.info.start_time or 0, r.data.tags.get(schema.DRIVER, "")) for r in runs]
 
     def finished_hashes(self) -> set[str]:
         return {r.config_hash for r in self.trial_runs() if r.status == "FINISHED"}
 
-    def _common_tags(self) -> dict[str, str]:
-        return {"wam.sweep": self.sweep.spec.name, "wam.version": wam.__version__,
-                "wam.git_commit": self.commit, "wam.preset": self.sweep.spec.base}
+    def common_tags(self) -> dict[str, str]:
+        return {schema.VERSION: wam.__version__, schema.GIT_COMMIT: self.commit, schema.DRIVER: driver_id()}
 
-    def start_sweep(self, trials: list[Trial], extra_tags: dict[str, str] | None = None) -> str:
-        """The parent run with plan.json (every planned trial, done or not)."""
-        tags = {**self._common_tags(), "wam.role": "sweep", "wam.sweep_file": str(self.sweep.path),
-                "mlflow.runName": f"sweep:{self.sweep.spec.name}", **(extra_tags or {})}
-        run = self.client.create_run(self.experiment_id, tags=tags)
-        self._artifact_json(run.info.run_id, "plan.json", [t.plan_entry() for t in trials])
-        return run.info.run_id
-
-    def start_trial(self, parent_id: str, trial: Trial) -> str:
-        """A RUNNING child run with tags, params (config.flat()) and config.yaml."""
-        preset = trial.config.meta.preset
-        tags = {**self._common_tags(), "mlflow.parentRunId": parent_id, "mlflow.runName": trial.trial_id,
-                "wam.role": "trial", "wam.trial_id": trial.trial_id, "wam.variant": trial.variant,
-                "wam.study": trial.study, "wam.hypothesis": trial.hypothesis, "wam.task": trial.task,
-                "wam.seed": str(trial.seed), "wam.config_hash": trial.config_hash,
-                "wam.policy": trial.config.policy.name, "wam.grid": json.dumps(trial.grid, sort_keys=True),
-                "wam.preset": preset}
-        run_id = self.client.create_run(self.experiment_id, tags=tags).info.run_id
-        params = [Param(k, str(v)[:6000]) for k, v in sorted(trial.config.flat().items())]
+    def start_run(self, tags: dict[str, str], config: Config) -> str:
+        """A RUNNING run in the experiment with `tags`, params = config.flat() and config.yaml."""
+        run_id = self.client.create_run(self.experiment_id, tags={**self.common_tags(), **tags}).info.run_id
+        params = [Param(k, str(v)[:6000]) for k, v in sorted(config.flat().items())]
         for i in range(0, len(params), BATCH):
             self.client.log_batch(run_id, params=params[i: i + BATCH])
-        text = yaml.safe_dump(trial.config.to_dict(), sort_keys=False)
-        self._artifact_text(run_id, "config.yaml", text)
+        self._artifact_text(run_id, schema.CONFIG_ARTIFACT, yaml.safe_dump(config.to_dict(), sort_keys=False))
         return run_id
 
     def log_metrics(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
@@ -144,7 +131,7 @@ class Tracker:
 
     def end(self, run_id: str, status: str, failure: str | None = None) -> None:
         if failure is not None:
-            self.set_tags(run_id, {"wam.failure": failure})
+            self.set_tags(run_id, {schema.FAILURE: failure})
         self.client.set_terminated(run_id, status)
 
     def upload(self, run_id: str, files: Iterable[Path], artifact_path: str) -> None:
@@ -161,10 +148,46 @@ class Tracker:
         self._artifact_text(run_id, name, json.dumps(data, indent=2, sort_keys=True, default=_json_default))
 
 
+class Tracker(Runs):
+    """The MLflow side of one sweep: its experiment, a parent run, one child run per trial."""
+
+    def __init__(self, tracking_uri: str, sweep: Sweep):
+        super().__init__(tracking_uri, sweep.experiment)
+        self.sweep = sweep
+
+    def common_tags(self) -> dict[str, str]:
+        return {**super().common_tags(), schema.SWEEP: self.sweep.spec.name, schema.PRESET: self.sweep.spec.base}
+
+    def start_sweep(self, trials: list[Trial], extra_tags: dict[str, str] | None = None) -> str:
+        """The parent run with plan.json (every planned trial, done or not)."""
+        tags = {**self.common_tags(), schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP_FILE: str(self.sweep.path),
+                schema.RUN_NAME: f"sweep:{self.sweep.spec.name}", **(extra_tags or {})}
+        run = self.client.create_run(self.experiment_id, tags=tags)
+        self._artifact_json(run.info.run_id, schema.PLAN_ARTIFACT, [t.plan_entry() for t in trials])
+        return run.info.run_id
+
+    def start_trial(self, parent_id: str, trial: Trial) -> str:
+        """A RUNNING child run with tags, params (config.flat()) and config.yaml."""
+        tags = {schema.PARENT_RUN: parent_id, schema.RUN_NAME: trial.trial_id,
+                **trial_tags(trial.config, trial.trial_id, trial.variant, trial.study, trial.hypothesis,
+                             trial.config_hash, json.dumps(trial.grid, sort_keys=True))}
+        return self.start_run(tags, trial.config)
+
+
 def _json_default(value: Any) -> Any:
     if isinstance(value, float) and math.isnan(value):
         return None
     return str(value)
+
+
+def trial_tags(config: Config, trial_id: str, variant: str, study: str, hypothesis: str,
+               config_hash: str, grid: str = "{}") -> dict[str, str]:
+    """The tags of a trial run (wam.schema), from its resolved config and its identity."""
+    return {schema.ROLE: schema.ROLE_TRIAL, schema.TRIAL_ID: trial_id, schema.VARIANT: variant,
+            schema.STUDY: study, schema.HYPOTHESIS: hypothesis, schema.TASK: config.task.name,
+            schema.TASK_SETTING: config.task.setting, schema.SEED: str(config.train.seed),
+            schema.CONFIG_HASH: config_hash, schema.POLICY: config.policy.name, schema.GRID: grid,
+            schema.PRESET: config.meta.preset}
 
 
 def latest_by_hash(runs: list[RunInfo]) -> dict[str, RunInfo]:

@@ -119,18 +119,7 @@ def run_one(params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_f
     # The final result repeats the last value of every metric (the driver does not log it again).
     last = {k: float(v) for k, v in result.metrics.items() if v is not None}
     with tempfile.TemporaryDirectory() as tmp:
-        _deployable(result, Path(tmp))
+        shutil.copy2(result.deployable, Path(tmp) / Path(result.deployable).name)
         if (workdir / "videos").is_dir():
             shutil.copytree(workdir / "videos", Path(tmp) / "videos")
         reporter.report(int(result.steps), {**last, FINAL_KEY: 1}, tune.Checkpoint.from_directory(tmp))
-
-
-def _deployable(result: Any, into: Path) -> None:
-    """best.pt; without evaluation (no best) final.pt = last.pt minus the training state."""
-    if result.best_checkpoint is not None:
-        shutil.copy2(result.best_checkpoint, into / "best.pt")
-        return
-    from wam.checkpoint import read_checkpoint, save_checkpoint
-
-    payload = read_checkpoint(Path(result.last_checkpoint))
-    save_checkpoint(into / "final.pt", {k: v for k, v in payload.items() if k not in ("train", "format")})

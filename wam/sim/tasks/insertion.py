@@ -8,8 +8,8 @@ widened by the clearance (hole width - prong width, sampled per episode from
 `clearance_mm` unless task.clearance_mm is set). The socket frame's origin is the centre of
 its top face.
 
-Randomised per seed: socket position (+-20 mm), clearance, EE start (+-15 mm, tip 35-45 mm
-above the socket) and the "coarse estimate" of the socket position a vision system would
+Randomised per seed: socket position (+-task.target_spread_mm, 20 mm), clearance, EE start
+(+-task.start_spread_mm, 15 mm by default, tip 35-45 mm above the socket) and the "coarse estimate" of the socket position a vision system would
 give: off by task.offset_mm (2-4 mm) in a random direction — more than the clearance, so
 an expert that trusts it touches the rim and has to correct by touch.
 
@@ -45,18 +45,19 @@ class InsertionTask(TaskEnv):
     socket_size: ClassVar[tuple[float, float]] = (0.06, 0.06)
     socket_floor: ClassVar[float] = 0.01
     plug_mass: ClassVar[float] = 0.05
+    start_spread_mm: ClassVar[float] = 15.0
 
     def _build(self, rng: np.random.Generator) -> Scene:
         lo, hi = self.clearance_mm
         clearance_mm = self.config.clearance_mm or rng.uniform(lo, hi)
         self.clearance = clearance_mm / 1000.0
-        centre = SOCKET_CENTRE + rng.uniform(-0.02, 0.02, 2)
+        centre = SOCKET_CENTRE + self.spread(rng, self.config.target_spread_mm)
         self.socket = self._make_socket(centre)
         angle, radius = rng.uniform(0, 2 * np.pi), rng.uniform(*self.config.offset_mm) / 1000.0
         self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array([np.cos(angle), np.sin(angle), 0])
         boxes = self._plug_boxes()
         plug = self.add_body(boxes, (0, 0, 1), mass=self.plug_mass, rgba=(0.2, 0.4, 0.8, 1), friction=1.0)
-        start = np.array([*(centre + rng.uniform(-0.015, 0.015, 2)), self.socket_top_z + rng.uniform(0.035, 0.045) + self.grip_z])
+        start = np.array([*(centre + self.spread(rng, self.start_spread())), self.socket_top_z + rng.uniform(0.035, 0.045) + self.grip_z])
         low = np.array([*(centre - 0.08), 0.0])
         width = self._grip_width(boxes)
         return Scene(plug, (0, 0, self.grip_z), width, start, (self.socket.uid,), (low, low + np.array([0.16, 0.16, 0.3])))

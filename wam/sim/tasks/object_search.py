@@ -42,16 +42,17 @@ def cover_boxes() -> list[Box]:
 class ObjectSearch(TaskEnv):
     name = "object_search"
     expert_kind = "search"
+    start_spread_mm = 10.0
 
     def _build(self, rng: np.random.Generator) -> Scene:
-        centre = np.array([0.55, 0.0]) + rng.uniform(-0.02, 0.02, 2)
+        centre = np.array([0.55, 0.0]) + self.spread(rng, self.config.target_spread_mm)
         self.cover = self.add_body(cover_boxes(), (*centre, 0.0), rgba=(0.45, 0.5, 0.55, 1))
         block_at = np.array([centre[0] + rng.uniform(-0.05, 0.05), centre[1] + rng.uniform(-0.003, 0.003), BLOCK_HALF[2]])
         self.block = self.add_body((Box(BLOCK_HALF),), block_at, mass=0.3, rgba=(0.8, 0.3, 0.2, 1), friction=0.6)
         self.block_start = block_at
         probe = self.add_body((Box(PROBE_HALF, (0, 0, PROBE_HALF[2])),), (0, 0, 1), mass=0.05, rgba=(0.2, 0.4, 0.8, 1), friction=1.0)
         self.slot = (np.array([centre[0] - 0.07, centre[1], TIP_Z]), np.array([centre[0] + 0.07, centre[1], TIP_Z]))
-        start = np.array([*(self.slot[0][:2] + rng.uniform(-0.01, 0.01, 2)), COVER[2] + 0.015 + PROBE_GRIP])
+        start = np.array([*(self.slot[0][:2] + self.spread(rng, self.start_spread())), COVER[2] + 0.015 + PROBE_GRIP])
         self.touched, self.ee_history = False, []
         low = np.array([centre[0] - 0.1, centre[1] - 0.04, 0.0])
         return Scene(probe, (0, 0, PROBE_GRIP), 2 * PROBE_HALF[0], start, (self.cover.uid, self.block.uid),

@@ -1,7 +1,7 @@
 """Agile-WAM: observation-to-[action, future vision, future touch] flow matching.
 
 Also VITA (obs.tactile=false, no future segments) and VITA-VT (tactile input, no future
-segments): the same class under the presets in wam.config.POLICY_PRESETS.
+segments): the same class under the presets in wam.policies.flow.config.POLICIES.
 
     z0 = Fusion(f_vis(image), f_tac(tactile), q)                   (B, D)
     z1 = [z_a, z_vis, z_tac]                                       (B, D) = (B, d_a + d_vis + d_tac)
@@ -12,8 +12,9 @@ segments): the same class under the presets in wam.config.POLICY_PRESETS.
     z_hat = Euler(v, z0, model.flow_steps)    (differentiable unroll, shared by the next three)
     L_AE  = |a - D_a(E_a(a))|_1,  L_act = |a - D_a(z_hat_a)|_1
     L_vis = ||z_hat_vis - z_vis||^2,  L_tac = ||z_hat_tac - z_tac||^2
+    L_consistency = ||z_hat_a - sg(z_a)||^2      (VITA's latent consistency term; weight 0 by default)
     total = sum_i loss.<i> * L_i; a weight of 0 skips the term's computation (logged as 0);
-    with loss.act = loss.vis = loss.tac = 0 the unroll is skipped.
+    with loss.act = loss.vis = loss.tac = loss.consistency = 0 the unroll is skipped.
 
 Norms are means over batch and elements (the paper's sums divided by the element count, a
 scale the λ weights absorb). Actions are compared in normalised units ([-1, 1] per
@@ -28,54 +29,29 @@ from __future__ import annotations
 
 import torch
 
-from wam.config import Config, ConfigError
+from wam.config import Config
 from wam.nn.action_ae import ActionAutoencoder
-from wam.nn.encoders import VisualEncoder, build_tactile_encoder
+from wam.nn.encoders import build_tactile_encoder, build_visual_encoder
 from wam.nn.flow import euler_integrate, fm_loss, minibatch_ot_permutation, sample_tau
 from wam.nn.fusion import ObservationEncoder
 from wam.nn.normalizer import Normalizer
 from wam.nn.targets import FutureTargetEncoder
 from wam.nn.velocity import VelocityNet
-from wam.policies.base import Policy
+from wam.policies.base import Policy, masked_l1
+from wam.policies.flow.config import LOSS_NAMES
 
 # future latent segment -> the batch key of the observation it encodes
 _FUTURE_KEYS = {"vis": "future_image", "tac": "future_tactile"}
 
 
-def validate_agile_wam_config(config: Config) -> None:
-    """Cross-field rules of this policy family; ConfigError names the keys."""
-    where = f"policy.name={config.policy.name}"
-    if config.horizon.obs != 1:
-        raise ConfigError(f"{where} uses one observation frame: horizon.obs must be 1, got {config.horizon.obs}")
-    if config.predict.tac and not config.obs.tactile:
-        raise ConfigError(
-            f"{where}: predict.tac=true needs obs.tactile=true (the tactile target encoder copies the input encoder)"
-        )
-    for seg in ("vis", "tac"):
-        weight = getattr(config.loss, seg)
-        if weight > 0 and not getattr(config.predict, seg):
-            raise ConfigError(f"{where}: loss.{seg}={weight} needs predict.{seg}=true (or set loss.{seg}=0)")
-    if not any(getattr(config.loss, n) > 0 for n in AgileWAM.loss_names):
-        raise ConfigError(f"{where}: every loss weight is 0; nothing would be trained")
-
-
-def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
-    """Mean |pred - target| over (B, H, A), skipping steps where is_pad (B, H) is True."""
-    err = (pred - target).abs()
-    if is_pad is None:
-        return err.mean()
-    valid = (~is_pad).unsqueeze(-1).to(err.dtype)
-    return (err * valid).sum() / (valid.sum() * err.shape[-1]).clamp_min(1.0)
-
-
 class AgileWAM(Policy):
     """See the module docstring. Observation and batch keys: wam.policies.base."""
 
-    loss_names = ("fm", "ae", "act", "vis", "tac")
+    loss_names = LOSS_NAMES
+    training_only = ("targets.",)  # the future-target encoders only make training targets
 
     def __init__(self, config: Config):
         super().__init__(config)
-        validate_agile_wam_config(config)
         m, H, A, P = config.model, config.horizon.action, config.action.dim, config.obs.proprio_dim
         self.weights = {n: float(getattr(config.loss, n)) for n in self.loss_names}
         self.segments = {"a": m.action_latent_dim}
@@ -85,10 +61,11 @@ class AgileWAM(Policy):
             self.segments["tac"] = m.tac_latent_dim
         latent_dim = sum(self.segments.values())
         self.normalizer = Normalizer(A, P)
-        visual = VisualEncoder(m.visual_pretrained)
+        visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained)
         tactile = build_tactile_encoder(m.tactile_encoder) if config.obs.tactile else None
         self.obs_encoder = ObservationEncoder(visual, tactile, P, latent_dim, parallel=m.parallel_encoders)
-        self.action_ae = ActionAutoencoder(H, A, m.action_latent_dim, m.action_ae_hidden)
+        self.action_ae = ActionAutoencoder(H, A, m.action_latent_dim, m.action_ae_hidden, m.action_encoder_layers,
+                                           m.action_encoder_kernel, m.action_encoder_stride, m.action_decoder_layers)
         self.velocity = VelocityNet(latent_dim, m.velocity_width, m.velocity_hidden, m.velocity_blocks)
         self.targets = torch.nn.ModuleDict(
             {
@@ -127,7 +104,7 @@ class AgileWAM(Policy):
 
     # -- training -----------------------------------------------------------------------
     def compute_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """(total (), {fm, ae, act, vis, tac: () unweighted}) for a training batch (wam.policies.base).
+        """(total (), {fm, ae, act, vis, tac, consistency: () unweighted}) for a training batch.
 
         Terms whose weight is 0 are not computed and come back as a zero tensor.
         """
@@ -137,15 +114,17 @@ class AgileWAM(Policy):
         z0 = self.encode(batch)
         terms = {n: z0.new_zeros(()) for n in self.loss_names}
         futures = {seg: self.future_target(seg, batch) for seg in self.targets if self._needs_target(seg)}
-        z_a = self.action_ae.encode(action) if w["fm"] or w["ae"] else None
+        z_a = self.action_ae.encode(action) if w["fm"] or w["ae"] or w["consistency"] else None
         if w["ae"]:
             terms["ae"] = masked_l1(self.action_ae.decode(z_a), action, is_pad)
         if w["fm"]:
             terms["fm"] = self._fm_term(z0, z_a, futures)
-        if w["act"] or w["vis"] or w["tac"]:
+        if w["act"] or w["vis"] or w["tac"] or w["consistency"]:
             z_hat = self.split(self._unroll(z0))
             if w["act"]:
                 terms["act"] = masked_l1(self.action_ae.decode(z_hat["a"]), action, is_pad)
+            if w["consistency"]:
+                terms["consistency"] = torch.mean((z_hat["a"] - z_a.detach()) ** 2)
             for seg in ("vis", "tac"):
                 if w[seg]:
                     terms[seg] = torch.mean((z_hat[seg] - futures[seg]) ** 2)
@@ -185,6 +164,22 @@ class AgileWAM(Policy):
         """
         z_hat = self._unroll(self.encode(obs))
         return self.normalizer.unnormalize_action(self.action_ae.decode(self.split(z_hat)["a"]))
+
+    @torch.no_grad()
+    def offline_metrics(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """latent_<seg>_mse: mean squared error of the predicted future latent of each predicted
+        segment against its target; latent_<seg>_mse_persist: the same for a persistence
+        predictor (the target encoding of the current observation) — prediction beats it only
+        if it anticipates change."""
+        z_hat = self.split(self._unroll(self.encode(batch)))
+        current = {"vis": "image", "tac": "tactile"}
+        out = {}
+        for seg, target_encoder in self.targets.items():
+            target = self.future_target(seg, batch)
+            now = target_encoder(self._prepare(seg, _current(batch[current[seg]], 4)), self._online_encoder(seg))
+            out[f"latent_{seg}_mse"] = float(torch.mean((z_hat[seg] - target) ** 2))
+            out[f"latent_{seg}_mse_persist"] = float(torch.mean((now - target) ** 2))
+        return out
 
     def set_normalizer(self, stats: dict[str, dict[str, torch.Tensor]]) -> None:
         self.normalizer.load_stats(stats)

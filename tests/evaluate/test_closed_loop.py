@@ -1,0 +1,76 @@
+"""Closed-loop evaluation of trained policies (wam.evaluate.closed_loop) on the real
+peg_insertion env: shipped to worker processes, reused across evaluations, from checkpoints."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tests.sim.conftest import TINY_POLICY, tiny_config
+from wam import make_policy
+from wam.checkpoint import save_checkpoint
+from wam.evaluate.closed_loop import PolicyEvaluator, evaluate_checkpoint, evaluate_policy
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def test_policy_shipped_to_workers_acts_like_the_original():
+    config = tiny_config(*TINY_POLICY, "task.max_steps=6", "horizon.execute=3")
+    torch.manual_seed(0)
+    policy = make_policy(config)
+    serial = evaluate_policy(policy, config, step=7)
+    parallel = evaluate_policy(policy, config.model_copy(
+        update={"eval": config.eval.model_copy(update={"workers": 2})}), step=7)
+    assert serial.step == 7 and policy.training  # evaluation restores the training mode
+    for a, b in zip(serial.episodes, parallel.episodes):
+        assert (a.length, a.failure) == (b.length, b.failure)
+        np.testing.assert_allclose(a.final_proprio, b.final_proprio, atol=1e-5)
+    # different seeds start differently, so the comparison above is not trivially equal
+    assert serial.episodes[0].final_proprio != serial.episodes[1].final_proprio
+
+
+def test_one_worker_pool_serves_every_evaluation_of_a_trial():
+    config = tiny_config(*TINY_POLICY, "task.max_steps=4", "horizon.execute=2", "eval.workers=2")
+    torch.manual_seed(0)
+    policy = make_policy(config)
+    with PolicyEvaluator(config) as evaluator:
+        pool = evaluator.closed_loop.runner._pool
+        first = evaluator.evaluate(policy, step=1)
+        with torch.no_grad():
+            for p in policy.parameters():
+                p.add_(0.5 * torch.randn_like(p))  # new weights: the workers must use them
+        second = evaluator.evaluate(policy, step=2)
+        assert evaluator.closed_loop.runner._pool is pool
+    serial = evaluate_policy(policy, config.model_copy(update={"eval": config.eval.model_copy(update={"workers": 1})}))
+    for a, b in zip(second.episodes, serial.episodes):
+        np.testing.assert_allclose(a.final_proprio, b.final_proprio, atol=1e-5)
+    assert [e.final_proprio for e in first.episodes] != [e.final_proprio for e in second.episodes]
+
+
+def _checkpoint(tmp_path, *overrides):
+    config = tiny_config(*TINY_POLICY, *overrides)
+    path = tmp_path / "best.pt"
+    save_checkpoint(path, {"config": config.to_dict(), "step": 0,
+                           "policy": make_policy(config).inference_state_dict()})
+    return path
+
+
+def test_checkpoint_that_does_not_fit_the_task(tmp_path):
+    path = _checkpoint(tmp_path, "obs.proprio_dim=12")
+    with pytest.raises(ValueError, match=r"proprio \(12,\).*proprio \(10,\)") as info:
+        evaluate_checkpoint(path)
+    assert str(path) in str(info.value) and "peg_insertion" in str(info.value)
+    fitting = _checkpoint(tmp_path)
+    with pytest.raises(ValueError, match=r"image \(3, 32, 32\).*image \(3, 48, 48\)"):
+        evaluate_checkpoint(fitting, image_size=48)
+    with pytest.raises(ValueError, match="only task"):
+        evaluate_checkpoint(fitting, {"loss.vis": 0.0})
+    result = evaluate_checkpoint(fitting, {"eval.episodes": 1, "task.max_steps": 3})
+    assert len(result.episodes) == 1 and result.episodes[0].length == 3

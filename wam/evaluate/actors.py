@@ -1,0 +1,69 @@
+"""Trained policies as actor factories for the simulator ((env, seed) -> act_fn).
+
+`LivePolicy` runs a policy object in this process. `ShippedPolicy` carries only the config
+dict and the path of a weights file, so it pickles small and travels to evaluation worker
+processes with every episode; each worker builds the policy once and reloads weights only
+when `version` changes (a training trial ships new weights at every evaluation, ~0.1 s to
+load instead of ~2-3 s to rebuild).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from wam.config import Config, build_config
+from wam.data.obs import env_obs_to_policy
+from wam.policies import make_policy
+
+_BUILT: dict[str, tuple[int, "LivePolicy"]] = {}  # per worker process: state path -> (version, actor)
+
+
+class LivePolicy:
+    """Runs `policy` in this process on its own device; resets it at every episode start."""
+
+    def __init__(self, policy: Any, config: Config):
+        self.policy, self.config = policy, config
+
+    def __call__(self, env: Any, seed: int) -> Any:
+        self.policy.reset()
+        return self.act
+
+    def act(self, history: dict[str, np.ndarray]) -> np.ndarray:
+        """(H, A) physical actions for the observation history."""
+        device = next(self.policy.parameters()).device
+        obs = {k: v.to(device) for k, v in env_obs_to_policy(history, self.config).items()}
+        with torch.inference_mode():
+            chunk = self.policy.predict_action_chunk(obs)  # (1, H, A)
+        return chunk[0].float().cpu().numpy()
+
+
+class ShippedPolicy:
+    """A policy as (config dict, weights file, version); see the module docstring."""
+
+    def __init__(self, config: dict[str, Any], state_path: Path, version: int = 0):
+        self.config, self.state_path, self.version = config, Path(state_path), int(version)
+
+    @classmethod
+    def save(cls, policy: Any, config: Config, path: Path, version: int = 0) -> "ShippedPolicy":
+        """Write `policy`'s weights to `path` (atomically) and return the factory for them."""
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save({k: v.detach().cpu() for k, v in policy.inference_state_dict().items()}, tmp)
+        tmp.replace(path)
+        return cls(config.to_dict(), path, version)
+
+    def __call__(self, env: Any, seed: int) -> Any:
+        key = str(self.state_path)
+        built = _BUILT.get(key)
+        if built is None:
+            config = build_config(self.config, f"<shipped policy {key}>")
+            built = (-1, LivePolicy(make_policy(config).eval(), config))
+        version, actor = built
+        if version != self.version:
+            actor.policy.load_inference_state_dict(torch.load(self.state_path, weights_only=True, mmap=True))
+            _BUILT[key] = (self.version, actor)
+        actor.policy.reset()
+        return actor.act

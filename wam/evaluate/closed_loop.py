@@ -1,0 +1,112 @@
+"""Closed-loop success of trained policies: checkpoint or live policy -> actor -> sim rollouts.
+
+Observation history is handled as in training (horizon.obs frames, the first repeated at the
+episode start; wam.data.obs.env_obs_to_policy converts them). With eval.workers > 1 the
+policy travels to the worker processes as a ShippedPolicy (config + weights file).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from wam.config import Config, ConfigError, TaskConfig, with_values
+from wam.evaluate.actors import LivePolicy, ShippedPolicy
+from wam.policies import model_modules
+from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
+from wam.sim.signals import ACTION_DIM
+
+# Keys `evaluate_checkpoint` may override: where and how long to evaluate, never the policy.
+EVAL_OVERRIDABLE = ("task.", "eval.")
+WORKER_PRELOAD = ("torch", "wam.data.obs", "wam.evaluate.actors", *model_modules())
+
+
+class PolicyEvaluator:
+    """Evaluates a policy again and again (a training trial's evaluations) with one worker
+    pool: each `evaluate(policy)` ships the current weights under a new version."""
+
+    def __init__(self, config: Config):
+        self.config = config
+        self.closed_loop = ClosedLoopEvaluator(config, config.horizon.execute, config.horizon.obs, WORKER_PRELOAD)
+        self._tmp: tempfile.TemporaryDirectory | None = None
+        self._version = 0
+
+    def __enter__(self) -> "PolicyEvaluator":
+        self.closed_loop.__enter__()
+        self._tmp = tempfile.TemporaryDirectory(prefix="wam-eval-")
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.closed_loop.__exit__(*exc)
+        if self._tmp is not None:
+            self._tmp.cleanup()
+
+    def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
+        """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
+        was_training = policy.training
+        policy.eval()
+        try:
+            if self.closed_loop.parallel:
+                self._version += 1
+                path = Path(self._tmp.name) / "policy_state.pt"
+                factory = ShippedPolicy.save(policy, self.config, path, self._version)
+            else:
+                factory = LivePolicy(policy, self.config)
+            return self.closed_loop.evaluate(factory, step, video_path)
+        finally:
+            policy.train(was_training)
+
+
+def evaluate_policy(policy: Any, config: Config, step: int | None = None,
+                    video_path: str | Path | None = None) -> EvalResult:
+    """Success rate of `policy` over eval.episodes episodes (one evaluation)."""
+    with PolicyEvaluator(config) as evaluator:
+        return evaluator.evaluate(policy, step, video_path)
+
+
+def with_eval_overrides(config: Config, overrides: dict[str, Any], source: str) -> Config:
+    """`config` with task.* / eval.* keys replaced; any other key is a ConfigError."""
+    bad = [k for k in overrides if not k.startswith(EVAL_OVERRIDABLE)]
+    if bad:
+        raise ConfigError(f"{source}: cannot override {bad} at evaluation; only task.* and eval.* "
+                          "keys describe the evaluation (the rest is the trained policy)")
+    return with_values(config, overrides, source)
+
+
+def check_policy_fits(config: Config, task: TaskConfig, image_size: int, source: str) -> None:
+    """Raise ValueError naming both sides unless the task's observations/actions fit `config`."""
+    from wam.sim import make_env
+
+    env = make_env(task, image_size)
+    try:
+        obs = env.reset(0)
+        action_dim = int(getattr(env, "action_dim", ACTION_DIM))
+    finally:
+        env.close()
+    wants = {"image": (3, config.obs.image_size, config.obs.image_size),
+             "proprio": (config.obs.proprio_dim,), "action": (config.action.dim,)}
+    gives = {"image": tuple(obs["image"].shape), "proprio": tuple(obs["proprio"].shape),
+             "action": (action_dim,)}
+    if wants != gives:
+        raise ValueError(f"{source} does not fit task '{task.name}': the policy expects "
+                         f"{_shapes(wants)}, the task at image size {image_size} gives {_shapes(gives)}")
+
+
+def _shapes(shapes: dict[str, tuple[int, ...]]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in shapes.items())
+
+
+def evaluate_checkpoint(path: str | Path, overrides: dict[str, Any] | None = None,
+                        image_size: int | None = None,
+                        video_path: str | Path | None = None) -> EvalResult:
+    """`wam eval`: load a checkpoint, apply task.* / eval.* overrides, check shapes, evaluate.
+
+    image_size: the env's image side (default: the checkpoint's obs.image_size).
+    """
+    from wam.checkpoint import load_policy
+
+    policy = load_policy(Path(path))
+    config = with_eval_overrides(policy.config, overrides or {}, f"checkpoint {path}")
+    check_policy_fits(config, config.task, image_size or config.obs.image_size, f"checkpoint {path}")
+    return evaluate_policy(policy, config, video_path=video_path)

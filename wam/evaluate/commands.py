@@ -1,0 +1,67 @@
+"""`wam eval`: closed-loop success rate of a checkpoint, or of the scripted expert / the zero
+policy, on a task. Bad input prints one paragraph and exits with code 2 (wam.cli_support).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from wam.cli_support import build_run_config, check_task, clean_errors, config_option, set_option
+from wam.config import parse_override
+
+
+@click.command("eval")
+@click.argument("checkpoint", required=False, type=click.Path(path_type=Path))
+@click.option("--expert", is_flag=True, help="Evaluate the task's scripted expert instead.")
+@click.option("--policy", "actor", type=click.Choice(["zero"]), default=None,
+              help="Evaluate a trivial policy instead (zero: all-zero actions).")
+@click.option("--task", default=None, help="Task name (default: the checkpoint's/config's).")
+@click.option("--episodes", type=click.IntRange(min=1), default=None, help="Episodes (eval.episodes).")
+@click.option("--workers", type=click.IntRange(min=1), default=None, help="Processes (eval.workers).")
+@click.option("--seed", type=int, default=None, help="First episode seed (eval.seed).")
+@click.option("--max-steps", type=click.IntRange(min=1), default=None, help="Time limit (task.max_steps).")
+@click.option("--image-size", type=click.IntRange(min=8), default=None,
+              help="Env image side, px (default: the checkpoint's / config's).")
+@click.option("--video", type=click.Path(path_type=Path), default=None,
+              help="Write the first episode as .gif (or .mp4 with imageio-ffmpeg).")
+@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+              help="Also write the per-episode results as JSON.")
+@config_option
+@set_option
+@clean_errors
+def eval_command(checkpoint: Path | None, expert: bool, actor: str | None, task: str | None,
+                 episodes: int | None, workers: int | None, seed: int | None,
+                 max_steps: int | None, image_size: int | None, video: Path | None,
+                 json_path: Path | None, config_file: str | None, sets: tuple[str, ...]) -> None:
+    """Closed-loop success rate of CHECKPOINT (or --expert / --policy zero) on a task."""
+    from wam.evaluate.closed_loop import evaluate_checkpoint
+    from wam.sim.evaluate import evaluate_named
+
+    keys = dict(task__name=task, eval__episodes=episodes, eval__workers=workers,
+                eval__seed=seed, task__max_steps=max_steps)
+    if expert and actor:
+        raise ValueError("give either --expert or --policy, not both")
+    if checkpoint is not None and (expert or actor):
+        raise ValueError(f"give either CHECKPOINT ({checkpoint}) or --expert / --policy, not both")
+    if checkpoint is None:
+        if not (expert or actor):
+            raise ValueError("nothing to evaluate: give a CHECKPOINT, --expert or --policy zero")
+        config = build_run_config(config_file, sets, obs__image_size=image_size, **keys)
+        result = evaluate_named("expert" if expert else actor, config, video_path=video)
+        label = f"{'expert' if expert else actor} on {config.task.name}"
+    else:
+        if task is not None:
+            check_task(task)
+        overrides = dict(parse_override(s) for s in sets)
+        overrides.update({k.replace("__", "."): v for k, v in keys.items() if v is not None})
+        result = evaluate_checkpoint(checkpoint, overrides, image_size, video_path=video)
+        label = str(checkpoint)
+    click.echo(f"{label}: {result.summary()}")
+    if result.video_path:
+        click.echo(f"video: {result.video_path}")
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result.to_dict(), indent=2))

@@ -1,0 +1,88 @@
+"""Opening an MLflow tracking store safely: one place for what every reader and writer needs.
+
+- Embedded sqlite stores (`sqlite:///path/mlflow.db`): the first process to open a store
+  creates and migrates its schema while it holds an exclusive file lock on
+  `<db>.lock`; processes that start at the same moment wait for it instead of racing in the
+  migration (MLflow's own behaviour: "database is locked", a half-migrated store).
+- Remote stores (`http(s)://`): bounded retries and timeouts (MLFLOW_HTTP_REQUEST_* unless
+  the user set them), and a reachability probe, so an unreachable server is a one-line
+  TrackingError naming the URI within seconds instead of minutes of silent retries.
+- Reading must not create a store: `exists()` says whether a sqlite file is there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import urllib.error
+import urllib.request
+from pathlib import Path
+from typing import Iterator
+
+from mlflow.tracking import MlflowClient
+
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
+HTTP_ENV = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+            "MLFLOW_HTTP_REQUEST_TIMEOUT": "10"}
+PROBE_TIMEOUT_S = 5.0
+SQLITE = "sqlite:///"
+
+
+class TrackingError(RuntimeError):
+    """The tracking store cannot be used; the message names the URI."""
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of an embedded sqlite store, else None."""
+    return Path(uri[len(SQLITE):]) if uri.startswith(SQLITE) else None
+
+
+def store_dir(uri: str) -> Path:
+    """Folder of a sqlite tracking store (optuna.db, wam_sweeps/, mlartifacts/ go there); else the cwd."""
+    path = sqlite_path(uri)
+    return path.resolve().parent if path is not None else Path.cwd()
+
+
+def exists(uri: str) -> bool:
+    """False only for a sqlite store whose file is not there yet (nothing was ever tracked)."""
+    path = sqlite_path(uri)
+    return path is None or path.exists()
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def probe(uri: str) -> None:
+    """TrackingError unless the tracking server at `uri` answers within PROBE_TIMEOUT_S."""
+    try:
+        with urllib.request.urlopen(uri.rstrip("/") + "/health", timeout=PROBE_TIMEOUT_S) as reply:
+            if reply.status >= 500:
+                raise TrackingError(f"tracking server {uri} answered HTTP {reply.status} to /health")
+    except (urllib.error.URLError, OSError, ValueError) as exc:
+        reason = getattr(exc, "reason", exc)
+        raise TrackingError(f"tracking server {uri} is not reachable ({reason}); start it, or pass "
+                            "another --tracking-uri") from None
+
+
+def connect(uri: str) -> MlflowClient:
+    """An MlflowClient on `uri`; a sqlite store is created/migrated once, under a file lock."""
+    path = sqlite_path(uri)
+    if path is None:
+        if uri.startswith(("http://", "https://")):
+            for key, value in HTTP_ENV.items():
+                os.environ.setdefault(key, value)
+            probe(uri)
+        return MlflowClient(tracking_uri=uri)
+    with _locked(path.with_name(path.name + ".lock")):
+        client = MlflowClient(tracking_uri=uri)
+        client.search_experiments(max_results=1)  # creates and migrates the schema, once
+    return client

@@ -1,0 +1,80 @@
+"""Config sections and rules of the diffusion family: Diffusion Policy (DP) and DP-VT.
+
+The Diffusion Policy / ManiFeel recipe: a 1-D conditional U-Net over the action chunk, FiLM
+conditioning (per-channel scale and bias) on the features of `horizon.obs` observation
+frames plus a sinusoidal diffusion-step embedding; ResNet-18 encoders with BatchNorm
+replaced by GroupNorm, from scratch; DDPM with 100 training and 100 inference steps,
+squared-cosine betas, epsilon prediction, clipped samples. `diffusion` holds the scheduler
+settings (diffusers' DDPMScheduler) and is shared with the tactile_wam family.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from wam.config import Config, EncoderConfig, Section
+
+
+class DiffusionSchedule(Section):
+    train_steps: int = Field(100, ge=1)  # DDPM noise levels (num_train_timesteps)
+    inference_steps: int = Field(100, ge=1)  # denoising steps at inference
+    beta_schedule: Literal["squaredcos_cap_v2", "linear", "scaled_linear"] = "squaredcos_cap_v2"
+    prediction_type: Literal["epsilon", "sample"] = "epsilon"
+    clip_sample: bool = True  # clip the predicted clean chunk to [-1, 1] (normalised units)
+
+
+class DiffusionLossConfig(Section):
+    diffusion: float = Field(1.0, gt=0)  # MSE of the predicted noise (or sample)
+
+
+class UNetConfig(EncoderConfig):
+    """DP's denoiser; the encoders use GroupNorm instead of BatchNorm."""
+
+    down_dims: tuple[int, ...] = Field((512, 1024, 2048), min_length=1)
+    kernel_size: int = Field(5, ge=1)
+    n_groups: int = Field(8, ge=1)
+    step_embed_dim: int = Field(128, ge=2)
+
+
+def check_schedule(config: Config) -> None:
+    """Rules every diffusion-scheduled family shares."""
+    d = config.diffusion
+    if d.inference_steps > d.train_steps:
+        raise ValueError(f"diffusion.inference_steps ({d.inference_steps}) must be <= "
+                         f"diffusion.train_steps ({d.train_steps})")
+    if config.model.visual_pretrained is not None:
+        raise ValueError(f"policy.name={config.policy.name}: model.visual_pretrained cannot be used: this family's "
+                         "ResNet-18 uses GroupNorm and trains from scratch (as Diffusion Policy does), "
+                         "ImageNet weights carry BatchNorm statistics")
+
+
+class DiffusionConfig(Config):
+    model: UNetConfig = UNetConfig()
+    diffusion: DiffusionSchedule = DiffusionSchedule()
+    loss: DiffusionLossConfig = DiffusionLossConfig()
+
+    @model_validator(mode="after")
+    def _rules(self) -> "DiffusionConfig":
+        check_schedule(self)
+        levels = len(self.model.down_dims) - 1
+        if self.horizon.action % 2 ** levels:
+            raise ValueError(f"horizon.action ({self.horizon.action}) must be divisible by 2 ** {levels}: the U-Net "
+                             f"halves the chunk {levels} times (model.down_dims has {levels + 1} levels)")
+        for dim in self.model.down_dims:
+            if dim % self.model.n_groups:
+                raise ValueError(f"model.down_dims: {dim} is not divisible by model.n_groups={self.model.n_groups} "
+                                 "(GroupNorm)")
+        return self
+
+
+POLICIES = {"dp": {"obs.tactile": False}, "dp_vt": {"obs.tactile": True}}
+DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
+
+PRESETS = {
+    "tiny": {"model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
+             "model.down_dims": [16, 32], "model.step_embed_dim": 16, "diffusion.train_steps": 10,
+             "diffusion.inference_steps": 10},
+    "cpu_small": {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64},
+}

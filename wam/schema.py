@@ -1,0 +1,66 @@
+"""The MLflow schema: every tag, metric and artifact name that a writer (sweep tracking,
+`wam train --tracking-uri`, `wam latency`), the reader (wam.report) and the tests share.
+
+Runs
+- sweep parent run: tags ROLE=SWEEP, SWEEP, SWEEP_FILE, GIT_COMMIT, VERSION, PRESET, DRIVER
+  (host:pid of the driving process), and at the end N_FINISHED / N_FAILED; artifact
+  PLAN_ARTIFACT (a JSON list of every planned trial: trial_id, variant, study, hypothesis,
+  task, seed, grid, config_hash, policy).
+- trial run (child of its sweep, or stand-alone from `wam train`): tags ROLE=TRIAL and the
+  TRIAL_TAGS below; params = the flattened resolved config; metrics with their training
+  step; artifacts CONFIG_ARTIFACT, checkpoints/<deployable>.pt, videos/.
+- latency run: tags ROLE=LATENCY, POLICY, DEVICE; params LATENCY_PARAMS; metrics
+  LATENCY_METRICS.
+
+Metrics (all carry the training step)
+- train/...: TRAIN_LOSS, train/loss_<term> (every term of the policy), GRAD_NORM, LR,
+  STEPS_PER_S, TRAIN_ACTION_L1; VAL_LOSS on held-out episodes.
+- closed loop, at each evaluation: SUCCESS_RATE, EPISODE_LENGTH, EPISODES (n rollouts),
+  SUCCESS_RATE_BEST (running best); at the end SUCCESS_BEST and SUCCESS_FINAL.
+- held out, at each evaluation: val/<offline metric> (wam.evaluate.offline.OFFLINE_METRICS);
+  the reference predictors' values once, at step 0: ref/<predictor>/<offline metric>.
+"""
+
+from __future__ import annotations
+
+# ---- tags -------------------------------------------------------------------------------
+ROLE, ROLE_SWEEP, ROLE_TRIAL, ROLE_LATENCY = "wam.role", "sweep", "trial", "latency"
+SWEEP, SWEEP_FILE, DRIVER = "wam.sweep", "wam.sweep_file", "wam.driver"
+TRIAL_ID, VARIANT, STUDY, HYPOTHESIS = "wam.trial_id", "wam.variant", "wam.study", "wam.hypothesis"
+TASK, TASK_SETTING, SEED, GRID = "wam.task", "wam.task_setting", "wam.seed", "wam.grid"
+CONFIG_HASH, POLICY, PRESET = "wam.config_hash", "wam.policy", "wam.preset"
+VERSION, GIT_COMMIT, DEVICE = "wam.version", "wam.git_commit", "wam.device"
+FAILURE, RETRIES, LAST_ERROR = "wam.failure", "wam.retries", "wam.last_error"
+N_FINISHED, N_FAILED = "wam.n_finished", "wam.n_failed"
+SEARCH, OPTUNA_VERSION = "wam.search", "wam.optuna_version"
+PARENT_RUN, RUN_NAME = "mlflow.parentRunId", "mlflow.runName"
+
+# ---- artifacts --------------------------------------------------------------------------
+PLAN_ARTIFACT, CONFIG_ARTIFACT = "plan.json", "config.yaml"
+
+# ---- metrics ----------------------------------------------------------------------------
+TRAIN_LOSS, GRAD_NORM, LR, STEPS_PER_S = "train/loss", "train/grad_norm", "train/lr", "train/steps_per_s"
+TRAIN_ACTION_L1, VAL_LOSS = "train/action_l1", "val/loss"
+SUCCESS_RATE, EPISODE_LENGTH, EPISODES = "eval/success_rate", "eval/episode_length", "eval/episodes"
+SUCCESS_RATE_BEST = "eval/success_rate_best"
+SUCCESS_BEST, SUCCESS_FINAL = "success_rate_best", "success_rate_final"
+SUCCESS_SUMMARIES = (SUCCESS_BEST, SUCCESS_FINAL)
+VAL_PREFIX, REF_PREFIX = "val/", "ref/"
+
+LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference")
+LATENCY_METRICS = ("latency_ms_mean", "latency_ms_std", "latency_ms_median")
+
+
+def loss_metric(term: str) -> str:
+    """train/loss_<term>, the unweighted value of one loss term."""
+    return f"{TRAIN_LOSS}_{term}"
+
+
+def val_metric(name: str) -> str:
+    """val/<name>: an offline metric of the policy on held-out episodes."""
+    return f"{VAL_PREFIX}{name}"
+
+
+def ref_metric(predictor: str, name: str) -> str:
+    """ref/<predictor>/<name>: the same metric of a reference predictor (const, nn, ...)."""
+    return f"{REF_PREFIX}{predictor}/{name}"

@@ -1,0 +1,40 @@
+"""Named task settings: `task.setting` selects a set of task.* values, recorded in every run
+and printed in every report, so a laptop number is never mistaken for the standard one.
+
+- `standard`: each task's own ranges (clearance, the expert's 2-4 mm coarse estimate error,
+  +-20 mm target placement, +-15 mm start spread): the setting the benchmarks describe.
+- `laptop`: an easier setting sized so that a policy trained for minutes on one CPU core
+  learns the task: a wider fixed clearance, a coarse estimate within the clearance (so the
+  demonstrations rarely need a correction), and the target placed within a few mm, so a
+  64 px wrist image and proprioception localise it well enough.
+
+A value the user sets explicitly (e.g. task.clearance_mm) wins over the setting's.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+SETTINGS: dict[str, dict[str, Any]] = {
+    "standard": {},
+    "laptop": {
+        "task.clearance_mm": 3.0,
+        "task.offset_mm": [0.5, 1.0],
+        "task.target_spread_mm": 5.0,
+        "task.start_spread_mm": 5.0,
+    },
+}
+
+# Per task, values that replace the generic ones of a setting.
+TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {}
+
+
+def setting_names() -> tuple[str, ...]:
+    return tuple(SETTINGS)
+
+
+def setting_values(task: str, setting: str) -> dict[str, Any]:
+    """The dotted task.* values of `setting` for `task`; ValueError for an unknown setting."""
+    if setting not in SETTINGS:
+        raise ValueError(f"unknown task setting {setting!r}; expected one of: {', '.join(SETTINGS)}")
+    return {**SETTINGS[setting], **TASK_OVERRIDES.get(task, {}).get(setting, {})}

@@ -1,0 +1,34 @@
+"""What the simulator's action and observation vectors mean (pure numpy, no pybullet).
+
+Action (ACTION_DIM = 7): delta EE position (3, m), delta EE rotation as a world-frame
+axis-angle vector (3, rad), gripper target opening (1, m). ACTION_GROUPS names the parts
+with the unit their errors are reported in (position in mm, rotation in degrees).
+
+Contact: the tared force fields of both pads summed in absolute value; above CONTACT_N the
+gripper is in contact (the scripted experts' trigger, and the phase split of the held-out
+metrics).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+ACTION_DIM = 7
+# name -> (first dim, end dim, factor from the action's unit to the reported unit)
+ACTION_GROUPS: dict[str, tuple[int, int, float]] = {
+    "pos_mm": (0, 3, 1000.0),
+    "rot_deg": (3, 6, 180.0 / math.pi),
+    "grip_mm": (6, 7, 1000.0),
+}
+CONTACT_N = 3.0  # N: sum of |tared field| over both pads that counts as contact
+
+
+def contact_signal(obs: Mapping[str, np.ndarray]) -> np.ndarray | float:
+    """Total |force| (N) over both pads' tared fields: a float for one observation
+    (tactile_left/right (3, 10, 14)), an (N,) array for stacked ones ((N, 3, 10, 14))."""
+    left, right = np.asarray(obs["tactile_left"]), np.asarray(obs["tactile_right"])
+    total = np.abs(left).sum(axis=(-3, -2, -1)) + np.abs(right).sum(axis=(-3, -2, -1))
+    return float(total) if total.ndim == 0 else total
