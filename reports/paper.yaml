@@ -2,6 +2,7 @@
 # Which tables and figures are written, in which order the methods appear, and their labels.
 outputs:
   - success_table      # Table I form: tasks x methods, best-during-training AND final
+  - heldout_table      # held-out chunk error (mm) beside the constant and nearest-neighbour references
   - ablation_figure    # Fig. ablation (a)-(d) form: one panel per `wam.study`
   - learning_curves    # eval/success_rate and train/loss vs step, mean +- std band over seeds
   - latency_table      # Table III form, from runs tagged wam.role=latency

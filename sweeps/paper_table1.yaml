@@ -1,28 +1,18 @@
-# Paper Table 1 (simulation): the 9 tasks (those simulated so far) x policies x 3 seeds at the paper preset.
-# 40k steps, eval every 500 steps with 50 rollouts; the best success rate is reported.
-# Meant for a GPU cluster:  wam sweep run sweeps/paper_table1.yaml --address HEAD:6379 \
-#                                --tracking-uri http://HEAD:5000
+# Paper Table I (simulation): every task in wam.sim.TASKS x the six policies x 3 seeds at the
+# paper preset: 40k steps, evaluation every 500 steps with 50 rollouts, the best success rate
+# reported. Meant for a GPU cluster:
+#   wam sweep run sweeps/paper_table1.yaml --address HEAD:6379 --tracking-uri http://HEAD:5000
+# The paper's ball sorting, bulb screw, nut-bolt threading and peg reorientation are not
+# simulated yet (wam.sim.TASKS lists what is).
 name: paper_table1
 experiment: agile-wam-table1
 base: paper
 variants:
-  - from: ../ablations/policies.yaml          # agile_wam, vita, vita_vt
-  # planned (declared in wam.config, not implemented yet):
-  # - {name: dp, hypothesis: "Diffusion Policy (vision only)", delta: {policy.name: dp}}
-  # - {name: dp_vt, hypothesis: "DP with tactile input", delta: {policy.name: dp_vt}}
-  # - {name: tactile_wam, hypothesis: "TAAM in the tactile DP", delta: {policy.name: tactile_wam}}
-tasks:   # the paper's nine ManiFeel tasks; uncomment each once wam.sim.TASKS has it
-  - peg_insertion
-  - usb_insertion
-  - power_plug_insertion
-  - object_search
-  # - gear_assembly          planned
-  # - ball_sorting           planned
-  # - bulb_screw             planned
-  # - nut_bolt_threading     planned
-  # - peg_reorientation      planned
+  - from: ../ablations/policies.yaml          # agile_wam, vita_vt, vita, tactile_wam, dp_vt, dp
+tasks: [peg_insertion, usb_insertion, power_plug_insertion, gear_assembly, object_search]
 seeds: [0, 1, 2]
 budget: {steps: 40000, eval_every: 500, eval_episodes: 50}
 resources: {cpu: 4, gpu: 1}
 concurrency: 8
 max_failures: 2
+latency: {image_sizes: [256], runs: 50, warmup: 10}

@@ -9,6 +9,7 @@ from click.testing import CliRunner
 from tests.tiny import TINY_MODEL
 from wam.config import load_tree
 from wam.latency import Case, default_cases, latency_command, measure_cases
+from wam.policies import registered_policies
 
 
 def test_measure_cases_times_every_case_and_floors():
@@ -34,6 +35,18 @@ def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
     assert row["tags.wam.role"] == "latency" and row["tags.wam.policy"] == "vita" and row["tags.wam.device"] == "cpu"
     assert row["params.image_size"] == "32" and row["params.precision"] == "fp32" and row["params.batch_size"] == "1"
     assert row["metrics.latency_ms_median"] > 0
+
+
+def test_one_run_times_all_six_policies_in_one_table(tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    args = ["--config", "cpu_small", "--image-size", "32", "--n-runs", "2", "--warmup", "1", "--no-floors",
+            "--set", "meta.preset=tiny", "--experiment", "six"]
+    result = CliRunner().invoke(latency_command, args)
+    assert result.exit_code == 0, result.output
+    rows = [line.split()[0] for line in result.output.splitlines() if "@" in line.split(" ")[0]]
+    assert rows == [f"{p}@32" for p in registered_policies()] and len(rows) == 6
+    assert "Euler steps" in result.output and "denoising steps" in result.output
+    assert len(mlflow.search_runs(experiment_names=["six"])) == 6
 
 
 @pytest.mark.parametrize("args", [["--policies", "nope"], ["--set", "model.bogus=1"], ["--n-runs", "0"]])

@@ -97,6 +97,7 @@ class EncoderConfig(Section):
 class DataConfig(Section):
     path: str | None = None  # episode store (zarr); None: the task's demo cache
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty
+    expert_noise_mm: float = Field(0.0, ge=0)  # std of the noise the expert executes (recorded clean, DART)
     val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out episodes (the last ones of the store)
     synthetic_episodes: int = Field(32, ge=1)  # task "synthetic": episodes generated
     synthetic_steps: int = Field(40, ge=2)  # task "synthetic": steps per episode
@@ -164,6 +165,12 @@ class Config(Section):
     def flat(self) -> dict[str, Any]:
         """Dotted-path view, e.g. {"loss.vis": 1.0, ...}."""
         return flatten(self.to_dict())
+
+
+def rule_violation(key: str, text: str) -> ValueError:
+    """The error a family rule raises: "key 'loss.vis': <text>", so messages (and `wam sweep
+    plan`, which points at the line of the offending delta key) name the key."""
+    return ValueError(f"key '{key}': {text}")
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

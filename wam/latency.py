@@ -61,12 +61,14 @@ class LatencyResult:
 
 
 def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str, torch.Tensor]:
-    """A random batch-1 observation in physical units (wam.policies.base layout)."""
-    S, P = config.obs.image_size, config.obs.proprio_dim
+    """A random batch-1 observation in physical units (wam.policies.base layout, with a time
+    axis of horizon.obs frames when that is > 1)."""
+    S, P, T = config.obs.image_size, config.obs.proprio_dim, config.horizon.obs
+    frames = (T,) if T > 1 else ()
     return {
-        "image": torch.rand(batch, 3, S, S, device=device),
-        "tactile": torch.randn(batch, 3, 10, 14, device=device),
-        "proprio": torch.randn(batch, P, device=device),
+        "image": torch.rand(batch, *frames, 3, S, S, device=device),
+        "tactile": torch.randn(batch, *frames, 3, 10, 14, device=device),
+        "proprio": torch.randn(batch, *frames, P, device=device),
     }
 
 
@@ -119,12 +121,15 @@ def device_name(device: torch.device) -> str:
 
 
 def measure_cases(
-    cases: Sequence[Case], base_tree: dict, n_runs: int, warmup: int, device: torch.device
+    cases: Sequence[Case], base_tree: dict | Sequence[dict], n_runs: int, warmup: int, device: torch.device
 ) -> list[LatencyResult]:
-    """Warm every case up on its own shape, then time all cases round-robin."""
+    """Warm every case up on its own shape, then time all cases round-robin.
+
+    base_tree: one config tree for every case, or one per case (a sweep's resolved configs)."""
     if n_runs < 1 or warmup < 0:
         raise ValueError(f"n_runs must be >= 1 and warmup >= 0, got {n_runs}, {warmup}")
-    configs = [case_config(base_tree, case) for case in cases]
+    trees = [base_tree] * len(cases) if isinstance(base_tree, dict) else list(base_tree)
+    configs = [case_config(tree, case) for tree, case in zip(trees, cases)]
     fns = [case_callable(case, config, device) for case, config in zip(cases, configs)]
     for fn in fns:
         for _ in range(warmup):
@@ -155,16 +160,21 @@ def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: b
     return cases
 
 
-def format_table(results: Sequence[LatencyResult]) -> str:
-    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s}  inference"]
-    lines += [f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f}  "
-              f"{r.inference if r.kind == 'policy' else r.kind}" for r in results]
+def format_table(results: Sequence[LatencyResult], reference: str = "vita") -> str:
+    """Table III form: per case median / mean ± std ms, the ratio to `reference` at the same image
+    size (policy cases), Hz = 1000 / mean, and the inference settings."""
+    ref_ms = {r.image_size: r.latency_ms_mean for r in results if r.kind == "policy" and r.policy == reference}
+    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"]
+    for r in results:
+        ratio = f"{r.latency_ms_mean / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
+        lines.append(f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f} "
+                     f"{ratio:>8s} {1000.0 / r.latency_ms_mean:8.2f}  {r.inference if r.kind == 'policy' else r.kind}")
     return "\n".join(lines)
 
 
 def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: torch.device,
-                  tracking_uri: str | None = None) -> None:
-    """One MLflow run per policy case, in the latency schema of wam.schema."""
+                  tracking_uri: str | None = None, tags: dict[str, str] | None = None) -> None:
+    """One MLflow run per policy case, in the latency schema of wam.schema (plus `tags`)."""
     from wam.mlflow_store import DEFAULT_TRACKING_URI
     from wam.sweep.tracking import Runs
 
@@ -174,7 +184,7 @@ def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: tor
             continue
         run = runs.client.create_run(runs.experiment_id, tags={
             **runs.common_tags(), schema.RUN_NAME: f"latency-{r.label}", schema.ROLE: schema.ROLE_LATENCY,
-            schema.POLICY: r.policy, schema.DEVICE: device.type}).info.run_id
+            schema.POLICY: r.policy, schema.DEVICE: device.type, **(tags or {})}).info.run_id
         values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
         for key, value in zip(schema.LATENCY_PARAMS, values):
             runs.client.log_param(run, key, value)

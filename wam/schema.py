@@ -47,6 +47,14 @@ SUCCESS_BEST, SUCCESS_FINAL = "success_rate_best", "success_rate_final"
 SUCCESS_SUMMARIES = (SUCCESS_BEST, SUCCESS_FINAL)
 VAL_PREFIX, REF_PREFIX = "val/", "ref/"
 
+# Held-out (offline) metrics of wam.evaluate.offline: action groups x spans, the position error
+# split by contact phase; the reference predictors; the one the report leads with.
+OFFLINE_GROUPS, OFFLINE_SPANS, OFFLINE_PHASES = ("pos_mm", "rot_deg"), ("h", "H"), ("free", "contact")
+OFFLINE_METRICS = (tuple(f"{g}_{s}" for g in OFFLINE_GROUPS for s in OFFLINE_SPANS)
+                   + tuple(f"pos_mm_h_{p}" for p in OFFLINE_PHASES))
+REFERENCE_PREDICTORS = ("const", "nn")
+HEADLINE_OFFLINE = "pos_mm_h"
+
 LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference")
 LATENCY_METRICS = ("latency_ms_mean", "latency_ms_std", "latency_ms_median")
 

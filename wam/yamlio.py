@@ -8,9 +8,10 @@ names the file (and the line where there is one), before anything is built from 
 - files that are not UTF-8 text, or larger than MAX_BYTES;
 - syntax errors (line and column);
 - a key that appears twice in one mapping (both lines named);
-- documents with more than MAX_ALIASES aliases: "billion laughs" expansion documents build
-  an exponentially large structure out of a few lines, and nothing we read needs aliases
-  beyond the occasional shared block.
+- documents that would expand to more than MAX_NODES nodes once their aliases are followed
+  (a "billion laughs" document builds an exponentially large structure out of a few lines),
+  or that hold more than MAX_ALIASES aliases; nothing we read needs more than the odd
+  shared block.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import yaml
 KeyPath = tuple[Any, ...]
 MAX_BYTES = 1_000_000
 MAX_ALIASES = 100
+MAX_NODES = 100_000
 
 
 class YamlFileError(ValueError):
@@ -88,6 +90,9 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[KeyPath, int]]:
     loader = _Loader(text)
     try:
         node = loader.get_single_node()
+        if node is not None and expanded_size(node) > MAX_NODES:
+            raise yaml.YAMLError(f"the document expands to more than {MAX_NODES} nodes once its aliases are "
+                                 "followed (an entity-expansion document?)")
         data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         raise YamlFileError(f"{path}:{describe_yaml_error(exc)}") from None
@@ -95,8 +100,20 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[KeyPath, int]]:
         loader.dispose()
     lines: dict[KeyPath, int] = {}
     if node is not None:
-        _walk(node, (), lines)
+        _walk(node, (), lines, set())
     return data, lines
+
+
+def expanded_size(node: yaml.Node, memo: dict[int, int] | None = None) -> int:
+    """Number of nodes of the document tree with every alias expanded (memoised per node)."""
+    memo = {} if memo is None else memo
+    if id(node) in memo:
+        return memo[id(node)]
+    memo[id(node)] = 1  # a cycle counts once
+    children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
+                else node.value if isinstance(node, yaml.SequenceNode) else [])
+    memo[id(node)] = 1 + sum(expanded_size(child, memo) for child in children)
+    return memo[id(node)]
 
 
 def read_mapping(path: str | Path, what: str = "a mapping") -> tuple[dict[str, Any], dict[KeyPath, int]]:
@@ -109,18 +126,20 @@ def read_mapping(path: str | Path, what: str = "a mapping") -> tuple[dict[str, A
     return data, lines
 
 
-def _walk(node: yaml.Node, prefix: KeyPath, lines: dict[KeyPath, int], depth: int = 0) -> None:
+def _walk(node: yaml.Node, prefix: KeyPath, lines: dict[KeyPath, int], seen: set[int]) -> None:
+    """Record the line of every key path; a node reached again through an alias is not re-walked."""
     lines.setdefault(prefix, node.start_mark.line + 1)
-    if depth > 50:  # aliases can make a graph; nothing we read is nested this deep
+    if id(node) in seen:
         return
+    seen.add(id(node))
     if isinstance(node, yaml.MappingNode):
         for key_node, value_node in node.value:
             path = prefix + (key_node.value,)
             lines[path] = key_node.start_mark.line + 1
-            _walk(value_node, path, lines, depth + 1)
+            _walk(value_node, path, lines, seen)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _walk(item, prefix + (i,), lines, depth + 1)
+            _walk(item, prefix + (i,), lines, seen)
 
 
 def line_of(lines: dict[KeyPath, int], path: KeyPath) -> int | None:

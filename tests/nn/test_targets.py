@@ -6,14 +6,31 @@ from wam.nn.encoders import SmallTactileCNN
 from wam.nn.targets import FutureTargetEncoder
 
 
-def test_targets_carry_no_gradient_and_are_layer_normalised():
+def test_targets_carry_no_gradient_and_are_normalised():
     online = SmallTactileCNN()
     for mode in ("ema", "stop_grad"):
-        target = FutureTargetEncoder(online, 16, mode, decay=0.9)
-        z = target(torch.randn(4, 3, 10, 14), online)
+        layer = FutureTargetEncoder(online, 16, mode, decay=0.9, norm="layer")
+        z = layer(torch.randn(4, 3, 10, 14), online)
         assert z.shape == (4, 16) and not z.requires_grad
-        assert torch.allclose(z.mean(-1), torch.zeros(4), atol=1e-5)
-        assert all(not p.requires_grad for p in target.parameters())
+        assert torch.allclose(z.mean(-1), torch.zeros(4), atol=1e-5)  # per sample, over channels
+        batch = FutureTargetEncoder(online, 16, mode, decay=0.9).train()
+        z = batch(torch.randn(8, 3, 10, 14), online)
+        assert torch.allclose(z.mean(0), torch.zeros(16), atol=1e-5)  # per channel, over samples
+        assert torch.allclose(z.std(0, unbiased=False), torch.ones(16), atol=1e-2)
+        assert all(not p.requires_grad for p in list(layer.parameters()) + list(batch.parameters()))
+
+
+def test_batch_norm_targets_keep_running_statistics_for_eval_and_single_samples():
+    online = SmallTactileCNN()
+    target = FutureTargetEncoder(online, 16, "ema", decay=0.9).train()
+    x = torch.randn(16, 3, 10, 14) * 3 + 1
+    for _ in range(300):
+        target(x, online)
+    target.eval()
+    assert torch.allclose(target(x, online).mean(0), torch.zeros(16), atol=0.1)
+    assert torch.allclose(target(x[:1], online), target(x, online)[:1], atol=1e-5)
+    target.train()
+    assert target(x[:1], online).shape == (1, 16)  # no batch statistics of one sample: running ones
 
 
 def test_ema_update_moves_towards_online_and_stop_grad_tracks_it():

@@ -1,4 +1,4 @@
-"""A real MLflow sqlite store, filled exactly per the MLflow schema of notes/contracts.md.
+"""A real MLflow sqlite store, filled exactly per the MLflow schema of wam.schema.
 
 `log_sweep` writes a parent run (tags + plan.json) and one child run per trial (tags,
 params, metrics with steps, terminal status); `log_latency` writes a `wam latency` run.
@@ -15,6 +15,8 @@ import pytest
 from mlflow import MlflowClient
 from mlflow.entities import Metric, Param
 
+from wam import schema
+
 
 @dataclass
 class TrialSpec:
@@ -30,6 +32,9 @@ class TrialSpec:
     status: str = "FINISHED"           # FINISHED / FAILED / RUNNING / KILLED
     failure: str = ""
     curve: list[tuple[int, float]] = field(default_factory=list)   # eval/success_rate (step, value)
+    episodes: int | None = 50          # eval/episodes logged beside each curve point (None: not logged)
+    heldout: list[tuple[int, float]] = field(default_factory=list)  # val/pos_mm_h (step, value)
+    references: dict[str, float] = field(default_factory=dict)      # ref/<name>/pos_mm_h at step 0
     loss: list[tuple[int, float]] = field(default_factory=list)    # train/loss
     run: bool = True                   # False: planned but never started (MISSING)
     policy: str = ""
@@ -56,20 +61,23 @@ def _experiment(client: MlflowClient, name: str, root) -> str:
 def log_trial(client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spec: TrialSpec,
               preset: str, commit: str) -> str:
     entry = spec.plan_entry()
-    tags = {"mlflow.parentRunId": parent_id, "wam.role": "trial", "wam.sweep": sweep,
-            "wam.trial_id": spec.trial_id, "wam.variant": spec.variant, "wam.study": spec.study,
-            "wam.hypothesis": spec.hypothesis, "wam.task": spec.task, "wam.seed": str(spec.seed),
-            "wam.config_hash": entry["config_hash"], "wam.policy": entry["policy"],
-            "wam.grid": json.dumps(entry["grid"]), "wam.preset": preset, "wam.version": "0.1.0",
-            "wam.git_commit": commit}
+    tags = {schema.PARENT_RUN: parent_id, schema.ROLE: schema.ROLE_TRIAL, schema.SWEEP: sweep,
+            schema.TRIAL_ID: spec.trial_id, schema.VARIANT: spec.variant, schema.STUDY: spec.study,
+            schema.HYPOTHESIS: spec.hypothesis, schema.TASK: spec.task, schema.SEED: str(spec.seed),
+            schema.CONFIG_HASH: entry["config_hash"], schema.POLICY: entry["policy"],
+            schema.GRID: json.dumps(entry["grid"]), schema.PRESET: preset, schema.VERSION: "0.1.0",
+            schema.GIT_COMMIT: commit, schema.TASK_SETTING: "laptop"}
     if spec.failure:
-        tags["wam.failure"] = spec.failure
+        tags[schema.FAILURE] = spec.failure
     run = client.create_run(exp_id, tags=tags, run_name=spec.trial_id)
     rid, now = run.info.run_id, int(time.time() * 1000)
-    metrics = [Metric("eval/success_rate", v, now, s) for s, v in spec.curve]
-    metrics += [Metric("train/loss", v, now, s) for s, v in spec.loss]
+    metrics = [Metric(schema.SUCCESS_RATE, v, now, s) for s, v in spec.curve]
+    metrics += [Metric(schema.EPISODES, spec.episodes, now, s) for s, _ in spec.curve if spec.episodes]
+    metrics += [Metric(schema.TRAIN_LOSS, v, now, s) for s, v in spec.loss]
+    metrics += [Metric(schema.val_metric(schema.HEADLINE_OFFLINE), v, now, s) for s, v in spec.heldout]
+    metrics += [Metric(schema.ref_metric(name, schema.HEADLINE_OFFLINE), v, now, 0) for name, v in spec.references.items()]
     last = max([s for s, _ in spec.curve + spec.loss], default=0)
-    for key, value in (("success_rate_best", spec.best), ("success_rate_final", spec.final)):
+    for key, value in ((schema.SUCCESS_BEST, spec.best), (schema.SUCCESS_FINAL, spec.final)):
         if value is not None:
             metrics.append(Metric(key, value, now, last))
     params = [Param("policy.name", entry["policy"]), Param("train.seed", str(spec.seed))]
@@ -84,10 +92,10 @@ def log_sweep(client: MlflowClient, root, experiment: str, name: str, trials: li
     """Parent run with plan.json listing every trial + child runs of the trials with run=True."""
     exp_id = _experiment(client, experiment, root)
     parent = client.create_run(exp_id, run_name=f"sweep-{name}", tags={
-        "wam.role": "sweep", "wam.sweep": name, "wam.sweep_file": f"sweeps/{name}.yaml",
-        "wam.git_commit": commit, "wam.version": "0.1.0", "wam.preset": preset})
+        schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP: name, schema.SWEEP_FILE: f"sweeps/{name}.yaml",
+        schema.GIT_COMMIT: commit, schema.VERSION: "0.1.0", schema.PRESET: preset})
     pid = parent.info.run_id
-    client.log_text(pid, json.dumps([t.plan_entry() for t in trials]), "plan.json")
+    client.log_text(pid, json.dumps([t.plan_entry() for t in trials]), schema.PLAN_ARTIFACT)
     for spec in trials:
         if spec.run:
             log_trial(client, exp_id, name, pid, spec, preset, commit)
@@ -98,13 +106,12 @@ def log_sweep(client: MlflowClient, root, experiment: str, name: str, trials: li
 def log_latency(client: MlflowClient, root, experiment: str, policy: str, mean: float | None,
                 std: float, device: str = "cpu", precision: str = "fp32", image_size: int = 96) -> str:
     exp_id = _experiment(client, experiment, root)
-    run = client.create_run(exp_id, tags={"wam.role": "latency", "wam.policy": policy, "wam.device": device})
-    params = {"precision": precision, "batch_size": "1", "image_size": str(image_size), "n_runs": "50",
-              "warmup": "10", "device_name": f"test-{device}"}
+    run = client.create_run(exp_id, tags={schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy,
+                                          schema.DEVICE: device})
+    params = dict(zip(schema.LATENCY_PARAMS, (precision, "1", str(image_size), "50", "10", f"test-{device}",
+                                               "6 Euler steps")))
     now = int(time.time() * 1000)
-    metrics = [] if mean is None else [Metric("latency_ms_mean", mean, now, 0),
-                                        Metric("latency_ms_std", std, now, 0),
-                                        Metric("latency_ms_median", mean, now, 0)]
+    metrics = [] if mean is None else [Metric(k, v, now, 0) for k, v in zip(schema.LATENCY_METRICS, (mean, std, mean))]
     client.log_batch(run.info.run_id, metrics=metrics, params=[Param(k, v) for k, v in params.items()])
     client.set_terminated(run.info.run_id, status="FINISHED")
     return run.info.run_id
@@ -131,7 +138,9 @@ def _main_specs() -> list[TrialSpec]:
                                    status="FAILED" if failed else "FINISHED",
                                    failure="NonFiniteLossError: loss is nan at step 300" if failed else "",
                                    curve=[] if failed else [(500, b / 2), (1000, b)],
-                                   loss=[(100, 1.0 + seed), (200, 0.5 + seed)]))
+                                   loss=[(100, 1.0 + seed), (200, 0.5 + seed)],
+                                   heldout=[] if failed else [(500, 0.5 - 0.1 * b), (1000, 0.4 - 0.1 * b - 0.01 * seed)],
+                                   references={"const": 0.8, "nn": 0.3}))
     return specs
 
 

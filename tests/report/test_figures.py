@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from matplotlib.collections import PolyCollection
 from matplotlib.container import BarContainer, ErrorbarContainer
@@ -12,6 +13,7 @@ from conftest import TrialSpec, log_sweep
 from wam.report.build import ablation_studies, curve_histories
 from wam.report.collect import collect_sweep, metric_histories, resolve_sweep
 from wam.report.definition import ReportDefinition
+from wam.report.stats import wilson_interval
 from wam.report.figures import ablation_figure, learning_curves, save
 
 
@@ -58,9 +60,10 @@ def test_ablation_bars_and_error_bars(paper, tmp_path):
 
 def test_one_seed_sweep_draws_no_error_bar(store):
     client, uri, root = store
-    specs = [TrialSpec("agile_wam", "peg_insertion", 0, best=0.5, final=0.4, curve=[(10, 0.3), (20, 0.5)])]
+    specs = [TrialSpec("agile_wam", "peg_insertion", 0, best=0.5, final=0.4, curve=[(10, 0.3), (20, 0.5)],
+                       loss=[(10, 1.0), (20, 0.5)])]
     specs += [TrialSpec(v, "peg_insertion", 0, best=b, final=b, study="s", hypothesis=f"{v} hurts",
-                        curve=[(10, b)]) for v, b in (("x", 0.4), ("y", 0.3))]
+                        curve=[(10, b)], loss=[(10, 1.0)]) for v, b in (("x", 0.4), ("y", 0.3))]
     log_sweep(client, root, "exp-one", "one-seed", specs)
     trials, histories = _collect(uri, "one-seed", "exp-one")
     fig, caption = ablation_figure(ablation_studies(trials, ReportDefinition()), "success_rate_best", {})
@@ -68,9 +71,12 @@ def test_one_seed_sweep_draws_no_error_bar(store):
     assert len(ax.patches) == 3 and _errorbars(ax) == []
     assert "One seed, so no error bar: agile_wam, x, y" in caption
     assert fig.get_figwidth() == 3.5
-    curves, cap = learning_curves(histories, "eval/success_rate", ["agile_wam", "x", "y"], {})
+    curves, cap = learning_curves(histories, "train/loss", ["agile_wam", "x", "y"], {})
     assert not [c for c in curves.axes[0].collections if isinstance(c, PolyCollection)]
     assert "Single seed (no band): agile_wam, x, y" in cap
+    success, cap = learning_curves(histories, "eval/success_rate", ["agile_wam", "x", "y"], {})
+    bands = [c for c in success.axes[0].collections if isinstance(c, PolyCollection)]
+    assert len(bands) == 3 and "binomial 95% (Wilson)" in cap  # one seed still has its rollouts' interval
 
 
 def test_learning_curves_mean_and_band(paper):
@@ -81,8 +87,22 @@ def test_learning_curves_mean_and_band(paper):
     assert list(agile.get_xdata()) == [500, 1000]
     assert agile.get_ydata() == pytest.approx([100 * np.mean([0.45, 0.46, 0.48]), 100 * np.mean([0.90, 0.92, 0.96])])
     bands = [c for c in peg.collections if isinstance(c, PolyCollection)]
-    assert len(bands) == 3   # agile, vita, dp: 3 seeds each on peg
+    assert len(bands) == 3   # agile, vita, dp on peg
+    assert "pooled binomial 95% (Wilson) interval" in caption
+    top = bands[0].get_paths()[0].vertices[:, 1].max()  # agile at step 1000: 3 seeds x 50 rollouts pooled
+    successes = 50 * sum([0.90, 0.92, 0.96])
+    assert top == pytest.approx(100 * wilson_interval(successes, 150)[1])
+    loss, caption = learning_curves(histories, "train/loss", ["agile_wam", "vita", "dp"], {})
     assert "band = ± population std" in caption
+
+
+def test_heldout_curves_draw_the_reference_predictors(paper):
+    _, histories = paper
+    fig, caption = learning_curves(histories, "val/pos_mm_h", ["agile_wam", "vita", "dp"], {},
+                                   {"const": pd.Series({"peg_insertion": 0.8}), "nn": pd.Series({"peg_insertion": 0.3})})
+    peg = fig.axes[0]
+    refs = {line.get_label(): line.get_ydata()[0] for line in peg.lines if line.get_label() in ("const", "nn")}
+    assert refs == {"const": 0.8, "nn": 0.3} and "reference predictors" in caption
 
 
 def test_failed_runs_are_left_out_of_curves(paper):

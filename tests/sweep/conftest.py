@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -52,3 +53,21 @@ def local_ray():
     ray.init(num_cpus=2, include_dashboard=False)
     yield
     ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def ray_with_demo_cache(tmp_path_factory):
+    """Local Ray whose workers collect demonstrations into a fresh cache."""
+    import ray
+
+    cache = tmp_path_factory.mktemp("demo_cache")
+    previous = os.environ.get("WAM_DEMO_CACHE")
+    os.environ["WAM_DEMO_CACHE"] = str(cache)
+    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    ray.init(num_cpus=2, include_dashboard=False)
+    yield cache
+    ray.shutdown()
+    if previous is None:
+        os.environ.pop("WAM_DEMO_CACHE")
+    else:
+        os.environ["WAM_DEMO_CACHE"] = previous

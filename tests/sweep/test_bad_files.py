@@ -16,13 +16,26 @@ BAD = sorted((Path(__file__).parent / "fixtures" / "bad").glob("*.yaml"))
 
 
 def expected(path: Path) -> str:
-    first = path.read_text().splitlines()[0]
+    first = path.read_bytes().splitlines()[0].decode("ascii")  # the rest of a fixture may be any bytes
     assert first.startswith("# expect:"), f"{path}: the first line must be '# expect: ...'"
     return first.split("# expect:", 1)[1].strip()
 
 
 def test_there_are_at_least_fifteen_bad_fixtures():
     assert len(BAD) >= 15
+
+
+def test_planning_a_thousand_trials_takes_seconds(tmp_path):
+    import time
+
+    path = tmp_path / "big.yaml"
+    path.write_text("name: big\nbase: cpu_small\ntasks: [synthetic]\nseeds: [0, 1, 2, 3]\n"
+                    "grid: {train.lr: [" + ", ".join(f"{1e-4 * (i + 1):.6f}" for i in range(250)) + "]}\n")
+    start = time.perf_counter()
+    result = CliRunner().invoke(sweep, ["plan", str(path), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
+    elapsed = time.perf_counter() - start
+    assert result.exit_code == 0, result.output
+    assert "1000 planned" in result.output and elapsed < 10, elapsed
 
 
 @pytest.mark.parametrize("path", BAD, ids=lambda p: p.stem)

@@ -91,13 +91,18 @@ def test_every_ablation_file_builds_valid_distinct_configs(tmp_path, ablation):
 
 
 def test_shipped_sweeps_expand():
+    from wam.policies import registered_policies
+    from wam.sim import TASKS
+
     quick = expand(load_sweep(REPO / "sweeps" / "quickstart.yaml"))
-    assert {(t.variant, t.seed) for t in quick} == {("agile_wam", 0), ("agile_wam", 1), ("vita_vt", 0), ("vita_vt", 1)}
-    assert all(t.config.meta.preset == "cpu_small" and t.task == "peg_insertion" for t in quick)
+    assert {(t.variant, t.seed) for t in quick} == {("agile_wam", 0), ("vita_vt", 0)}
+    assert all(t.config.meta.preset == "cpu_study" and t.config.task.setting == "laptop" for t in quick)
     paper_sweep = load_sweep(REPO / "sweeps" / "paper_table1.yaml")
     paper = expand(paper_sweep)
-    assert len(paper) == len(paper_sweep.spec.tasks) * 3 * 3 and {t.config.train.steps for t in paper} == {40_000}
-    assert {t.variant for t in paper} == {"agile_wam", "vita", "vita_vt"}
+    assert set(paper_sweep.spec.tasks) == set(TASKS)  # Table I lists every simulated task ...
+    assert {t.variant for t in paper} == set(registered_policies())  # ... and every policy
+    assert len(paper) == len(TASKS) * 6 * 3 and {t.config.train.steps for t in paper} == {40_000}
+    assert all(t.config.meta.preset == "paper" and t.config.task.setting == "standard" for t in paper)
 
 
 def test_search_points_resolve_like_grid_points(tmp_path):

@@ -5,7 +5,6 @@ A real pybullet task (peg insertion), real Ray, a real MLflow store, the real re
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
@@ -21,24 +20,6 @@ from .conftest import TINY, runs, write_sweep
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
 ABLATION = Path(__file__).resolve().parents[2] / "ablations" / "world_modeling.yaml"
-
-
-@pytest.fixture(scope="module")
-def ray_with_demo_cache(tmp_path_factory):
-    """Local Ray whose workers collect demonstrations into a fresh cache."""
-    import ray
-
-    cache = tmp_path_factory.mktemp("demo_cache")
-    previous = os.environ.get("WAM_DEMO_CACHE")
-    os.environ["WAM_DEMO_CACHE"] = str(cache)
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
-    ray.init(num_cpus=2, include_dashboard=False)
-    yield cache
-    ray.shutdown()
-    if previous is None:
-        os.environ.pop("WAM_DEMO_CACHE")
-    else:
-        os.environ["WAM_DEMO_CACHE"] = previous
 
 
 def test_sim_sweep_logs_success_metrics_and_reports_them(tmp_path, store, ray_with_demo_cache):

@@ -31,6 +31,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
+from wam import schema
 from wam.config import Config
 from wam.data.sampler import EpisodeWindows
 from wam.data.stats import episode_rows
@@ -38,16 +39,8 @@ from wam.data.store import EpisodeStore
 from wam.policies.base import OBS_KEYS, Policy
 from wam.sim.signals import ACTION_GROUPS, CONTACT_N, contact_signal
 
-PHASES = ("free", "contact")
-HEADLINE = ("pos_mm", "rot_deg")  # the action groups scored over h and H
 NN_POOL = 8  # side of the pooled image in the nearest-neighbour features
 Predictor = Callable[[dict[str, torch.Tensor]], torch.Tensor]  # batch -> (N, H, A) physical
-
-
-def offline_metric_names(with_phases: bool = True) -> tuple[str, ...]:
-    """Every metric name `chunk_errors` can return (phases included)."""
-    names = [f"{g}_{span}" for g in HEADLINE for span in ("h", "H")]
-    return tuple(names + ([f"pos_mm_h_{p}" for p in PHASES] if with_phases else []))
 
 
 @dataclass
@@ -90,13 +83,13 @@ def chunk_errors(pred: torch.Tensor, held: HeldOut, execute: int) -> dict[str, f
     target, valid = held.batch["action"], ~held.batch["action_is_pad"]  # (N, H, A), (N, H)
     err = (pred.float() - target.float()).abs()
     out: dict[str, float] = {}
-    for group in HEADLINE:
+    for group in schema.OFFLINE_GROUPS:
         lo, hi, scale = ACTION_GROUPS[group]
         per_step = err[..., lo:hi].mean(-1) * scale  # (N, H)
-        for span, steps in (("h", execute), ("H", per_step.shape[1])):
+        for span, steps in zip(schema.OFFLINE_SPANS, (execute, per_step.shape[1])):
             out[f"{group}_{span}"] = _masked_mean(per_step[:, :steps], valid[:, :steps])
         if group == "pos_mm":
-            for phase, rows in zip(PHASES, (~held.contact, held.contact)):
+            for phase, rows in zip(schema.OFFLINE_PHASES, (~held.contact, held.contact)):
                 if rows.any():
                     rows_t = torch.as_tensor(rows)
                     out[f"pos_mm_h_{phase}"] = _masked_mean(per_step[rows_t, :execute], valid[rows_t, :execute])
@@ -181,7 +174,8 @@ def nearest_neighbour_predictor(store: EpisodeStore, config: Config, train_episo
 def reference_metrics(store: EpisodeStore, config: Config, train_episodes: Sequence[int],
                       held: HeldOut) -> dict[str, dict[str, float]]:
     """{"const": metrics, "nn": metrics} of the two reference predictors on `held`."""
-    predictors = {"const": constant_predictor(store, train_episodes, config.horizon.action),
-                  "nn": nearest_neighbour_predictor(store, config, train_episodes)}
+    predictors = dict(zip(schema.REFERENCE_PREDICTORS,
+                          (constant_predictor(store, train_episodes, config.horizon.action),
+                           nearest_neighbour_predictor(store, config, train_episodes))))
     return {name: chunk_errors(predict(held.batch), held, config.horizon.execute)
             for name, predict in predictors.items()}

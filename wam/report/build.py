@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from wam import schema
 from wam.report import figures, render, tables
 from wam.report.collect import SweepRuns
 from wam.report.definition import ReportDefinition
@@ -112,16 +113,47 @@ def curve_histories(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFra
     return histories[histories["trial_id"].isin(set(live["trial_id"]))]
 
 
+def references(histories: pd.DataFrame, metric: str) -> dict[str, pd.Series]:
+    """{predictor: value per task} of the reference predictors' `metric` (mean over the trials
+    that logged it; they are computed on the same held-out windows)."""
+    out = {}
+    for name in schema.REFERENCE_PREDICTORS:
+        rows = histories[histories["key"] == schema.ref_metric(name, metric)]
+        if not rows.empty:
+            out[name] = rows.groupby("task")["value"].mean()
+    return out
+
+
+CURVE_KEYS = (schema.SUCCESS_RATE, schema.val_metric(schema.HEADLINE_OFFLINE), schema.TRAIN_LOSS)
+
+
 def curve_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: ReportDefinition) -> None:
-    """Learning curves of eval/success_rate and train/loss over training steps, per variant."""
+    """Learning curves over training steps, per variant: closed-loop success (binomial band),
+    the held-out chunk error (with its reference predictors) and the training loss."""
     variants = d.order(runs.trials["variant"])
     histories = curve_histories(runs.trials, histories)
-    for key in ("eval/success_rate", "train/loss"):
+    for key in CURVE_KEYS:
         if histories[histories["key"] == key].empty:
             report.notes.append(f"Learning curves: no run logged `{key}`.")
             continue
-        fig, caption = figures.learning_curves(histories, key, variants, d.labels)
+        refs = references(histories, schema.HEADLINE_OFFLINE) if key.startswith(schema.VAL_PREFIX) else None
+        fig, caption = figures.learning_curves(histories, key, variants, d.labels, refs)
         _write_figure(report, "curves_" + key.replace("/", "_"), f"Learning curves: {key}", fig, caption)
+
+
+def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: ReportDefinition, formats) -> None:
+    """The held-out chunk error of the main comparison at each trial's last evaluation."""
+    key = schema.val_metric(schema.HEADLINE_OFFLINE)
+    rows = main_rows(runs.trials, d)
+    rows = rows[rows["status"] == "FINISHED"]
+    values = histories[(histories["key"] == key) & histories["trial_id"].isin(set(rows["trial_id"]))]
+    if values.empty:
+        report.notes.append(f"Held-out table: no FINISHED trial logged `{key}` (data.val_fraction = 0?).")
+        return
+    last = values.sort_values("step").groupby("trial_id").tail(1)
+    table, csv = tables.heldout_table(last, references(histories, schema.HEADLINE_OFFLINE), key,
+                                      d.order(last["variant"]), d.labels)
+    _write_table(report, "heldout", table, csv, formats)
 
 
 def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
@@ -181,6 +213,7 @@ def build_report(runs: SweepRuns, histories: pd.DataFrame, latency: pd.DataFrame
         "success_table": lambda: success_outputs(report, runs, definition, formats),
         "ablation_figure": lambda: ablation_outputs(report, runs, definition),
         "learning_curves": lambda: curve_outputs(report, histories, runs, definition),
+        "heldout_table": lambda: heldout_outputs(report, histories, runs, definition, formats),
         "latency_table": lambda: latency_outputs(report, latency, definition, formats),
         "statistics": lambda: statistics_outputs(report, runs, definition, formats),
     }

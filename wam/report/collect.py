@@ -1,8 +1,8 @@
 """MLflow runs of a sweep -> tidy pandas tables (one row per planned trial).
 
-Reads exactly the schema of notes/contracts.md ("MLflow schema"): a parent run per sweep
-(tags `wam.role=sweep`, `wam.sweep`, artifact `plan.json`), child runs per trial
-(`wam.role=trial`, `wam.trial_id`, `wam.variant`, ...), latency runs (`wam.role=latency`).
+Reads exactly the schema of wam.schema: a parent run per sweep (tags `wam.role=sweep`,
+`wam.sweep`, artifact `plan.json`), child runs per trial (`wam.role=trial`, `wam.trial_id`,
+`wam.variant`, ...), latency runs (`wam.role=latency`).
 
 How the trial table is built:
 - the plan is the `plan.json` of the LATEST parent run of the sweep (by start time);
@@ -35,9 +35,11 @@ from wam.yamlio import YamlFileError, read_yaml
 TRIAL_COLUMNS = (
     "trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash",
     "policy", "status", "failure", "success_rate_best", "success_rate_final", "last_step",
-    "run_id", "attempts", "planned", "reused_from", "git_commit", "preset",
+    "run_id", "attempts", "planned", "reused_from", "git_commit", "preset", "task_setting",
 )
-HISTORY_KEYS = ("eval/success_rate", "train/loss")
+HISTORY_KEYS = (schema.SUCCESS_RATE, schema.EPISODES, schema.TRAIN_LOSS,
+                *(schema.val_metric(m) for m in schema.OFFLINE_METRICS),
+                *(schema.ref_metric(p, m) for p in schema.REFERENCE_PREDICTORS for m in schema.OFFLINE_METRICS))
 _STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
 _PLAN_KEYS = ("trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash")
 
@@ -121,7 +123,7 @@ def load_plan(client: MlflowClient, parent: Run) -> list[dict]:
     """The parent run's plan.json: a list of planned trials (see the schema)."""
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            local = client.download_artifacts(parent.info.run_id, "plan.json", tmp)
+            local = client.download_artifacts(parent.info.run_id, schema.PLAN_ARTIFACT, tmp)
         except Exception as err:  # MLflow raises several types for an absent artifact
             raise ReportError(f"parent run {parent.info.run_id}: no plan.json artifact ({err})") from None
         plan = json.loads(Path(local).read_text())
@@ -151,15 +153,16 @@ def run_row(run: Run) -> dict:
     """One child run -> one trial row (identity from tags, outcome from status and metrics)."""
     tags, metrics = run.data.tags, run.data.metrics
     return {
-        "trial_id": tags.get("wam.trial_id", run.info.run_id), "variant": tags.get("wam.variant", ""),
-        "study": tags.get("wam.study", ""), "hypothesis": tags.get("wam.hypothesis", ""),
-        "task": tags.get("wam.task", ""), "seed": _int_or_none(tags.get("wam.seed")),
-        "grid": _canonical_grid(tags.get("wam.grid", "{}")), "config_hash": tags.get("wam.config_hash", ""),
-        "policy": tags.get("wam.policy", ""), "status": run.info.status, "sweep": tags.get("wam.sweep", ""),
-        "failure": tags.get("wam.failure", ""),
-        "success_rate_best": metrics.get("success_rate_best"),
-        "success_rate_final": metrics.get("success_rate_final"),
-        "git_commit": tags.get("wam.git_commit"), "preset": tags.get("wam.preset"),
+        "trial_id": tags.get(schema.TRIAL_ID, run.info.run_id), "variant": tags.get(schema.VARIANT, ""),
+        "study": tags.get(schema.STUDY, ""), "hypothesis": tags.get(schema.HYPOTHESIS, ""),
+        "task": tags.get(schema.TASK, ""), "seed": _int_or_none(tags.get(schema.SEED)),
+        "grid": _canonical_grid(tags.get(schema.GRID, "{}")), "config_hash": tags.get(schema.CONFIG_HASH, ""),
+        "policy": tags.get(schema.POLICY, ""), "status": run.info.status, "sweep": tags.get(schema.SWEEP, ""),
+        "failure": tags.get(schema.FAILURE, ""),
+        "success_rate_best": metrics.get(schema.SUCCESS_BEST),
+        "success_rate_final": metrics.get(schema.SUCCESS_FINAL),
+        "git_commit": tags.get(schema.GIT_COMMIT), "preset": tags.get(schema.PRESET),
+        "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
         "last_step": None, "run_id": run.info.run_id, "start_time": run.info.start_time or 0,
     }
 
@@ -214,7 +217,8 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
     if not hit.any():
         return trials
     trials = trials.astype({c: object for c in ("success_rate_best", "success_rate_final")})
-    take = ["status", "failure", "success_rate_best", "success_rate_final", "run_id", "git_commit", "preset"]
+    take = ["status", "failure", "success_rate_best", "success_rate_final", "run_id", "git_commit", "preset",
+            "task_setting"]
     for col in take:
         trials.loc[hit, col] = trials.loc[hit, "config_hash"].map(by_hash[col]).to_numpy()
     trials.loc[hit, "reused_from"] = trials.loc[hit, "config_hash"].map(by_hash["origin"]).to_numpy()
@@ -224,8 +228,8 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
 def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
     """Trials of the sweep `ref` (plan of its latest parent run merged with child runs)."""
     exp_id = experiment_id(client, ref.experiment)
-    parents = search_all(client, exp_id, _tag_filter({"wam.role": "sweep", "wam.sweep": ref.name}))
-    rows = [run_row(r) for r in search_all(client, exp_id, _tag_filter({"wam.role": "trial"}))]
+    parents = search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP: ref.name}))
+    rows = [run_row(r) for r in search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_TRIAL}))]
     own = [r for r in rows if r["sweep"] == ref.name]
     if not parents and not own:
         raise ReportError(f"no runs of sweep {ref.name!r} in MLflow experiment {ref.experiment!r} "
@@ -243,7 +247,7 @@ def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
 def collect_filtered(client: MlflowClient, experiment: str, filter_string: str) -> SweepRuns:
     """Trial runs of an experiment matching an MLflow filter (no plan: MISSING unknown)."""
     exp_id = experiment_id(client, experiment)
-    query = _tag_filter({"wam.role": "trial"}) + (f" and {filter_string}" if filter_string else "")
+    query = _tag_filter({schema.ROLE: schema.ROLE_TRIAL}) + (f" and {filter_string}" if filter_string else "")
     try:
         runs = search_all(client, exp_id, query)
     except Exception as err:  # MlflowException for a malformed filter string
@@ -283,8 +287,8 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         return pd.DataFrame(columns=["policy", "device", *LATENCY_PARAMS, *LATENCY_METRICS])
-    runs = search_all(client, exp.experiment_id, _tag_filter({"wam.role": "latency"}))
-    rows = [{"policy": r.data.tags.get("wam.policy", "?"), "device": r.data.tags.get("wam.device", ""),
+    runs = search_all(client, exp.experiment_id, _tag_filter({schema.ROLE: schema.ROLE_LATENCY}))
+    rows = [{"policy": r.data.tags.get(schema.POLICY, "?"), "device": r.data.tags.get(schema.DEVICE, ""),
              "start_time": r.info.start_time or 0, "run_id": r.info.run_id,
              **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
              **{m: r.data.metrics.get(m) for m in LATENCY_METRICS}}

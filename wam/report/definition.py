@@ -8,7 +8,7 @@ from pathlib import Path
 from wam.report.errors import ReportError
 from wam.yamlio import YamlFileError, read_mapping
 
-OUTPUTS = ("success_table", "ablation_figure", "learning_curves", "latency_table", "statistics")
+OUTPUTS = ("success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics")
 _KEYS = {"outputs", "main_study", "reference_variant", "latency_reference", "bootstrap", "method_order", "labels"}
 
 

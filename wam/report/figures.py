@@ -19,7 +19,8 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from wam.report.stats import summarize  # noqa: E402
+from wam import schema  # noqa: E402
+from wam.report.stats import summarize, wilson_interval  # noqa: E402
 from wam.report.tables import task_label  # noqa: E402
 
 SINGLE, DOUBLE = 3.5, 7.0
@@ -121,40 +122,71 @@ def curve_stats(histories: pd.DataFrame, key: str) -> pd.DataFrame:
     return g.agg(mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size").reset_index()
 
 
-def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labels: dict) -> tuple[Figure, str]:
-    """One panel per task; a line per variant (mean over seeds), band = ± population std (n >= 2)."""
-    stats = curve_stats(histories, key)
+def success_stats(histories: pd.DataFrame) -> pd.DataFrame:
+    """curve_stats of eval/success_rate plus the pooled Wilson 95 % interval (low, high) over all
+    rollouts of all seeds at each step (k = sum of rate x rollouts, n = sum of rollouts)."""
+    rate = histories[histories["key"] == schema.SUCCESS_RATE]
+    episodes = histories[histories["key"] == schema.EPISODES][["trial_id", "step", "value"]]
+    joined = rate.merge(episodes.rename(columns={"value": "episodes"}), on=["trial_id", "step"], how="left")
+    joined["successes"] = joined["value"] * joined["episodes"]
+    pooled = joined.groupby(["task", "variant", "step"])[["successes", "episodes"]].sum(min_count=1).reset_index()
+    bounds = [wilson_interval(k, n) if n == n else (np.nan, np.nan)
+              for k, n in zip(pooled["successes"], pooled["episodes"])]
+    pooled[["low", "high"]] = pd.DataFrame(bounds, index=pooled.index)
+    stats = curve_stats(histories, schema.SUCCESS_RATE)
+    return stats.merge(pooled[["task", "variant", "step", "low", "high", "episodes"]], on=["task", "variant", "step"],
+                       how="left")
+
+
+def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labels: dict,
+                    references: dict[str, pd.Series] | None = None) -> tuple[Figure, str]:
+    """One panel per task; a line per variant (mean over seeds). The band is, for the success
+    rate, the pooled binomial 95 % (Wilson) interval of every rollout at that step, and for any
+    other metric the ± population std over seeds (n >= 2). `references`: {label: value per task},
+    drawn as dotted horizontal lines (the held-out metric's reference predictors)."""
+    success = key == schema.SUCCESS_RATE
+    stats = success_stats(histories) if success else curve_stats(histories, key)
     tasks = list(dict.fromkeys(stats["task"])) or ["(no data)"]
-    scale = 100.0 if key.startswith("eval/success") else 1.0
-    caption = (f"{key} vs training step, FINISHED and RUNNING trials (FAILED ones left out): line = "
-               "mean over seeds, band = ± population std over seeds (only at steps with n >= 2).")
+    scale = 100.0 if success else 1.0
+    band = ("band = pooled binomial 95% (Wilson) interval over all rollouts of all seeds at that step"
+            if success else "band = ± population std over seeds (only at steps with n >= 2)")
+    caption = f"{key} vs training step, FINISHED and RUNNING trials (FAILED ones left out): line = mean over seeds, {band}."
+    if references:
+        caption += " Dotted lines: reference predictors on the same held-out windows (" + ", ".join(references) + ")."
     single = sorted({labels.get(v, v) for (v, n) in zip(stats["variant"], stats["n"]) if n == 1})
-    if single:
+    if single and not success:
         caption += " Single seed (no band): " + ", ".join(single) + "."
     with matplotlib.rc_context(RC):
         fig, axes = _layout(len(tasks), caption)
         for ax, task in zip(axes, tasks):
             for i, variant in enumerate(v for v in variants if v in set(stats["variant"])):
                 _draw_curve(ax, stats[(stats["task"] == task) & (stats["variant"] == variant)], i,
-                            labels.get(variant, variant), scale)
+                            labels.get(variant, variant), scale, success)
+            for j, (name, values) in enumerate((references or {}).items()):
+                if task in values.index and np.isfinite(values[task]):
+                    ax.axhline(values[task] * scale, color="0.3", linestyle=(0, (1, 1 + j)), linewidth=0.8, label=name)
             ax.set_title(task_label(task, labels), loc="left")
             ax.set_xlabel("training step")
-            ax.set_ylabel(f"{key}{' (%)' if scale == 100 else ''}")
+            ax.set_ylabel(f"{key}{' (%)' if success else ''}")
             if ax.lines:
                 ax.legend(frameon=False)
     return fig, caption
 
 
-def _draw_curve(ax, s: pd.DataFrame, i: int, label: str, scale: float) -> None:
+def _draw_curve(ax, s: pd.DataFrame, i: int, label: str, scale: float, binomial: bool) -> None:
     if s.empty:
         return
     grey = GREYS[i % len(GREYS)] if GREYS[i % len(GREYS)] not in ("1.0", "0.95", "0.85") else "0.6"
     ax.plot(s["step"], s["mean"] * scale, color=grey, linestyle=LINESTYLES[i % len(LINESTYLES)],
             linewidth=1.0, marker="o", markersize=2, label=label)
-    band = s[s["n"] >= 2]
+    if binomial:
+        band = s.dropna(subset=["low", "high"])
+        low, high = band["low"], band["high"]
+    else:
+        band = s[s["n"] >= 2]
+        low, high = band["mean"] - band["std"], band["mean"] + band["std"]
     if not band.empty:
-        ax.fill_between(band["step"], (band["mean"] - band["std"]) * scale,
-                        (band["mean"] + band["std"]) * scale, color=grey, alpha=0.2, linewidth=0)
+        ax.fill_between(band["step"], low * scale, high * scale, color=grey, alpha=0.2, linewidth=0)
 
 
 def save(fig: Figure, stem) -> list:

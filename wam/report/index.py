@@ -6,8 +6,10 @@ import datetime as dt
 
 import pandas as pd
 
+from wam import schema
 from wam.report.build import Report
 from wam.report.collect import SweepRuns
+from wam.report.tables import setting_note
 
 _FAILED = ("FAILED", "KILLED")
 
@@ -45,8 +47,9 @@ def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
              f"- Sweep: `{runs.ref.name or '(none: filtered runs)'}` (from {runs.ref.source})",
              f"- MLflow experiment: `{runs.ref.experiment}`",
              f"- Generated: {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M UTC}",
-             f"- Git commit: `{_tag(runs, 'wam.git_commit', 'git_commit')}`",
-             f"- Preset: `{_tag(runs, 'wam.preset', 'preset')}`  (wam version {_tag(runs, 'wam.version')})",
+             f"- Git commit: `{_tag(runs, schema.GIT_COMMIT, 'git_commit')}`",
+             f"- Preset: `{_tag(runs, schema.PRESET, 'preset')}`  (wam version {_tag(runs, schema.VERSION)})",
+             f"- {setting_note(runs.trials)}",
              f"- Trials: {counts['planned']} planned; {counts['finished']} finished, {counts['failed']} "
              f"failed, {counts['running']} running, {counts['missing']} missing"
              + (f"; {counts['unplanned']} runs not in the plan" if counts["unplanned"] else "")]

@@ -7,6 +7,8 @@ Conventions (stated once, used by every table and figure):
 - Bootstrap: stratified by task (seeds are resampled with replacement within each task),
   the statistic is the interquartile mean (IQM) over all task x seed scores, as rliable
   does; percentile interval; a seeded numpy Generator makes it reproducible.
+- One evaluation's success rate is a binomial proportion: its 95 % interval is Wilson's
+  score interval (`wilson_interval`); pooled over seeds, k and n are summed.
 """
 
 from __future__ import annotations
@@ -43,6 +45,21 @@ def summarize(trials: pd.DataFrame, metric: str, by: tuple[str, ...] = ("task", 
     out = groups.merge(stats, on=list(by), how="left")
     out["n"] = out["n"].fillna(0).astype(int)
     return out.reset_index(drop=True)
+
+
+Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+def wilson_interval(successes: float, n: float, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval (low, high) of a binomial proportion successes / n (NaNs for n = 0).
+
+    20 rollouts with 10 successes give (0.30, 0.70): wider than most gaps in the paper's Table I."""
+    if n <= 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
 
 
 def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:

@@ -59,10 +59,20 @@ def success_table(trials: pd.DataFrame, metric: str, variants: list[str],
         rows.append(row)
     header = ["Task"] + [labels.get(v, v) for v in variants]
     title = f"Success rate (%), {METRIC_NAMES.get(metric, metric)}"
-    notes = [_seed_note(ns), "Bold: best mean per task (ties all bold)."]
+    notes = [_seed_note(ns), "Bold: best mean per task (ties all bold).", setting_note(trials)]
     notes += _empty_notes(trials, empty, metric, labels)
     csv = summary.rename(columns={"mean": "mean_pct", "std": "std_pct"}).assign(metric=metric)
     return Table(title, header, rows, notes), csv
+
+
+def setting_note(trials: pd.DataFrame) -> str:
+    """'Task settings: peg insertion: laptop; ...' (wam.sim.settings; `standard` is the benchmark's own)."""
+    if "task_setting" not in trials:
+        return "Task settings: not recorded."
+    per_task = trials.dropna(subset=["task_setting"]).groupby("task", sort=False)["task_setting"].agg(
+        lambda v: ", ".join(sorted(set(map(str, v)))))
+    text = "; ".join(f"{task_label(t, {})}: {v}" for t, v in per_task.items()) or "not recorded"
+    return f"Task settings: {text} (`standard` is each task's own benchmark setting; others are easier, named ones)."
 
 
 def _seed_note(ns: set[int]) -> str:
@@ -82,6 +92,39 @@ def _empty_notes(trials: pd.DataFrame, empty: list, metric: str, labels: dict) -
         parts.append(f"{task_label(task, labels)} / {labels.get(variant, variant)} "
                      f"({_status_counts(cell) or 'not planned'})")
     return [f"a: {EMPTY} no FINISHED trial with metric `{metric}`: " + "; ".join(parts) + "."]
+
+
+def heldout_table(last: pd.DataFrame, references: dict[str, pd.Series], metric: str, variants: list[str],
+                  labels: dict[str, str]) -> tuple[Table, pd.DataFrame]:
+    """Tasks x (variants, then reference predictors): the held-out `metric` of each trial's last
+    evaluation, mean ± population std over seeds; lowest mean per task in bold (lower is better).
+
+    last: one row per trial (task, variant, seed, value); references: {name: value per task}."""
+    stats = last.groupby(["task", "variant"])["value"].agg(
+        mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size").reset_index()
+    tasks = list(dict.fromkeys(last["task"]))
+    rows = []
+    for task in tasks:
+        cells = stats[stats["task"] == task].set_index("variant").reindex(variants)
+        refs = [float(references[name].get(task, np.nan)) for name in references]
+        means = np.concatenate([cells["mean"].to_numpy(dtype=float), refs])
+        shown = np.round(means, 3)
+        best = np.nanmin(shown) if np.isfinite(shown).any() else np.nan
+        row = [Cell(task_label(task, labels))]
+        for stat, value in zip(cells.itertuples(), shown[: len(variants)]):
+            row.append(Cell(EMPTY) if not stat.n > 0 else
+                       Cell(f"{stat.mean:.3f}", pm=f"{stat.std:.3f}" if stat.n > 1 else "", bold=bool(value == best),
+                            suffix=f"n={int(stat.n)}"))
+        row += [Cell(f"{v:.3f}" if np.isfinite(v) else EMPTY, bold=bool(r == best)) for v, r in zip(refs, shown[len(variants):])]
+        rows.append(row)
+    header = ["Task"] + [labels.get(v, v) for v in variants] + [f"ref: {name}" for name in references]
+    notes = [f"`{metric}` on held-out demonstration episodes at each trial's last evaluation: mean absolute "
+             "error of the predicted chunk's position deltas against the demonstration (mm per step, over "
+             "the executed h steps); mean ± population std over seeds (n per cell). Lower is better; bold: "
+             "lowest per task, the references included.",
+             "References on the same windows: const = the mean training action at every step; nn = the chunk "
+             "of the nearest training window (8x8 pooled image + proprio)."]
+    return Table(f"Held-out chunk error ({metric})", header, rows, notes), stats.assign(metric=metric)
 
 
 def latency_table(latency: pd.DataFrame, labels: dict[str, str],

@@ -28,7 +28,8 @@ from wam.data.store import EpisodeStore, StoreError
 from wam.sim.evaluate import ExpertPolicy
 from wam.sim.rollout import EpisodeJob, EpisodeResult, EpisodeRunner
 
-DEMO_FORMAT = 1  # bump when what a demonstration contains changes; it invalidates the cache
+DEMO_FORMAT = 2  # bump when what a demonstration contains changes; it invalidates the cache
+# 2: noisy demonstrations record the expert's clean action (DART)
 FIRST_SEED = 0
 DEFAULT_CACHE = "~/.cache/wam/demos"
 
@@ -135,8 +136,8 @@ def demo_cache_key(config: Config) -> str:
     """File name of the cached store: task, image size, demo count, control rate, format version,
     and a hash of every task setting (max_steps, task parameters) and the shape keys."""
     task = config.task.model_dump(mode="json")
-    blob = json.dumps({"task": task, "proprio_dim": config.obs.proprio_dim,
-                       "action_dim": config.action.dim, "format": DEMO_FORMAT}, sort_keys=True)
+    blob = json.dumps({"task": task, "proprio_dim": config.obs.proprio_dim, "action_dim": config.action.dim,
+                       "noise_mm": config.data.expert_noise_mm, "format": DEMO_FORMAT}, sort_keys=True)
     digest = hashlib.sha256(blob.encode()).hexdigest()[:10]
     return (f"{config.task.name}_{config.obs.image_size}px_{config.data.demos}demos_"
             f"{config.task.control_hz:g}hz_v{DEMO_FORMAT}_{digest}")
@@ -164,5 +165,5 @@ def ensure_demos(config: Config, cache_dir: str | Path | None = None) -> Path:
     (with eval.workers processes) only what the cache lacks."""
     path = demo_cache_dir(cache_dir) / f"{demo_cache_key(config)}.zarr"
     collect_demos(config, path, config.data.demos, workers=config.eval.workers,
-                  progress=sys.stderr.isatty())
+                  noise=config.data.expert_noise_mm / 1000.0, progress=sys.stderr.isatty())
     return path

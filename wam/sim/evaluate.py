@@ -83,16 +83,22 @@ class ExpertPolicy:
 
 
 class _ExpertActor:
+    """One expert action per call; `labels` holds it without the exploration noise (recorded
+    in demonstrations in place of the executed, noisy one)."""
+
     def __init__(self, env: Any, noise: float, rng: np.random.Generator):
         self.env, self.noise, self.rng = env, noise, rng
         self._expert: Any = None
+        self.labels: np.ndarray | None = None
 
     def __call__(self, history: dict[str, np.ndarray]) -> np.ndarray:
         if self._expert is None:  # built at the first call, after env.reset
             from wam.sim import make_expert
 
             self._expert = make_expert(self.env, noise=self.noise, rng=self.rng)
-        return np.asarray(self._expert.act(history), dtype=np.float32)[None]
+        executed = np.asarray(self._expert.act(history), dtype=np.float32)[None]
+        self.labels = self._expert.clean_action[None]
+        return executed
 
 
 # ---- evaluation entry points ------------------------------------------------------------------

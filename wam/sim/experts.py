@@ -15,8 +15,10 @@ All motion is planned for the held object's tip from privileged state, so slip i
 grasp is compensated, and a held object tilted in the grasp (> 1 deg) is turned back
 upright with the rotation action. noise: std (m) of Gaussian noise added to the commanded position
 deltas, drawn from `rng` (default np.random.default_rng(0)); not while object search
-holds still at the found object, which is that task's goal. The expert re-initialises
-itself when it sees the env at step 0.
+holds still at the found object, which is that task's goal. `clean_action` keeps the last
+action without the noise: demonstrations execute the noisy action and record the clean one
+(DART), so they show the expert correcting perturbations, never the perturbation itself.
+The expert re-initialises itself when it sees the env at step 0.
 """
 
 from __future__ import annotations
@@ -54,15 +56,17 @@ class Expert:
         self.env, self.noise = env, float(noise)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.phase, self.mark = "start", None
+        self.clean_action: np.ndarray | None = None
 
     def act(self, obs: dict) -> np.ndarray:
         if self.env.steps == 0 and self.phase != "start":
             self.phase, self.mark = "start", None
         tip, rot = self.env.held_pose()
         delta = np.clip(self._plan(obs, tip), -self.env.config.max_delta_m, self.env.config.max_delta_m)
+        self.clean_action = np.concatenate([delta, upright(rot[:, 2]), [0.0]]).astype(np.float32)
         if self.noise > 0 and self.phase not in self.quiet_phases:
-            delta = delta + self.rng.normal(0.0, self.noise, 3)
-        return np.concatenate([delta, upright(rot[:, 2]), [0.0]]).astype(np.float32)
+            return np.concatenate([delta + self.rng.normal(0.0, self.noise, 3), self.clean_action[3:]]).astype(np.float32)
+        return self.clean_action.copy()
 
     def _toward(self, tip: np.ndarray, goal: np.ndarray) -> np.ndarray:
         return GAIN * (goal - tip)

@@ -10,7 +10,9 @@ an `act_fn(history) -> chunk`:
               the training sampler uses (wam.data.obs), so `wam.data.obs.env_obs_to_policy`
               turns either form into the policy input.
     chunk     (H, A) float actions, H >= execute; the first `execute` are applied, then the
-              act_fn is asked again (receding horizon).
+              act_fn is asked again (receding horizon). An act_fn with a `labels` attribute
+              ((H, A), set at each call) has those recorded as the steps' actions instead of
+              the executed ones (demonstrations executed with noise, labelled clean).
 
 A chunk that cannot be used — act_fn raised, wrong shape, NaN/inf — ends the episode as a
 failure whose `failure` text gives the step and the reason; it never counts as a success.
@@ -129,9 +131,11 @@ def rollout(env: Any, act_fn: ActFn, seed: int, execute: int, max_steps: int | N
         except Exception as exc:  # any act_fn fault is this episode's failure, never a crash
             failure = f"act_fn failed at step {t}: {type(exc).__name__}: {exc}"
             break
-        for action in chunk[:execute]:
+        labels = getattr(act_fn, "labels", None)
+        labels = chunk if labels is None else np.asarray(labels, dtype=np.float32)
+        for action, label in zip(chunk[:execute], labels):
             next_obs, info = env.step(action)
-            recorder.record(obs, action, next_obs)
+            recorder.record(obs, label, next_obs)
             obs, t = next_obs, t + 1
             history.push(obs)
             success = bool(info["success"])

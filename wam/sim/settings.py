@@ -18,10 +18,10 @@ from typing import Any
 SETTINGS: dict[str, dict[str, Any]] = {
     "standard": {},
     "laptop": {
-        "task.clearance_mm": 3.0,
+        "task.clearance_mm": 4.0,
         "task.offset_mm": [0.5, 1.0],
-        "task.target_spread_mm": 5.0,
-        "task.start_spread_mm": 5.0,
+        "task.target_spread_mm": 4.0,
+        "task.start_spread_mm": 4.0,
     },
 }
 

@@ -92,6 +92,10 @@ def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None
         remaining, n_existing = prepare_study(sweep.spec.search, sweep.spec.name, storage_url(store_dir(uri)))
     print(f"[wam sweep] {sweep.spec.name}: {len(plan.trials)} planned, {remaining} to run "
           f"(experiment {sweep.experiment!r}, tracking {uri})", file=sys.stderr, flush=True)
+    if sweep.spec.latency is not None and plan.trials:
+        from wam.sweep.latency_rows import record_latency
+
+        record_latency(tracker, sweep.spec.name, plan.trials, sweep.spec.latency)
     if remaining == 0:
         return Outcome(None, 0, 0, 0)
     parent = tracker.start_sweep(plan.trials, _search_tags(sweep))

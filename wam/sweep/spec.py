@@ -8,6 +8,7 @@ names the file, the key path, what was expected and the line.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -88,6 +89,15 @@ class ResourcesSpec(_Strict):
     gpu: float = Field(0.0, ge=0)  # Ray GPUs per trial (fractions share a GPU)
 
 
+class LatencySpec(_Strict):
+    """Table III rows for the sweep's policies, measured by `wam sweep run` on the driver."""
+
+    image_sizes: list[int] = Field(default_factory=list)  # px; empty: the base config's obs.image_size
+    runs: int = Field(50, ge=1)  # timed calls per policy, batch 1, FP32
+    warmup: int = Field(10, ge=0)  # untimed calls per policy first
+    device: Literal["auto", "cpu", "cuda"] = "cpu"
+
+
 class SweepSpec(_Strict):
     name: str = Field(pattern=NAME_PATTERN)
     experiment: str | None = None
@@ -102,6 +112,8 @@ class SweepSpec(_Strict):
     resources: ResourcesSpec = ResourcesSpec()
     concurrency: int = Field(1, ge=1)
     max_failures: int = Field(0, ge=0)
+    max_trials: int = Field(10_000, ge=1)  # a larger expansion is refused (a typo in a grid, say)
+    latency: LatencySpec | None = None
 
     @field_validator("grid")
     @classmethod
@@ -294,12 +306,24 @@ def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: d
         )
 
 
+def _check_size(spec: SweepSpec, variants: list[Variant], path: Path, lines: dict[KeyPath, int]) -> None:
+    """The number of trials before anything is built: variants x tasks x seeds x grid points."""
+    n = len(variants) * len(spec.tasks) * len(spec.seeds) * math.prod(len(v) for v in spec.grid.values())
+    if n > spec.max_trials:
+        raise SweepError(
+            f"{where(path, lines, ('grid',) if spec.grid else ('variants',))}: this sweep expands to {n} trials, "
+            f"more than the limit of {spec.max_trials} ({len(variants)} variants x {len(spec.tasks)} tasks x "
+            f"{len(spec.seeds)} seeds x {math.prod(len(v) for v in spec.grid.values())} grid points); check the "
+            f"grid, or raise the limit with the top-level key 'max_trials'.")
+
+
 def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file (resolved configs are checked later, by `expand`)."""
     path = Path(path)
     data, lines = read_yaml_lines(path)
     spec: SweepSpec = _validate(SweepSpec, data, path, lines)
     variants = _resolve_variants(spec, path, lines)
+    _check_size(spec, variants, path, lines)
     _check_tasks(spec, path, lines)
     _check_search(spec, variants, path, lines)
     return Sweep(spec, path, variants, lines)

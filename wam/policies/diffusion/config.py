@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section
+from wam.config import Config, EncoderConfig, Section, rule_violation
 
 
 class DiffusionSchedule(Section):
@@ -42,12 +42,12 @@ def check_schedule(config: Config) -> None:
     """Rules every diffusion-scheduled family shares."""
     d = config.diffusion
     if d.inference_steps > d.train_steps:
-        raise ValueError(f"diffusion.inference_steps ({d.inference_steps}) must be <= "
-                         f"diffusion.train_steps ({d.train_steps})")
+        raise rule_violation("diffusion.inference_steps", f"{d.inference_steps} inference steps, but the schedule "
+                             f"has diffusion.train_steps={d.train_steps} noise levels; it must be <= that")
     if config.model.visual_pretrained is not None:
-        raise ValueError(f"policy.name={config.policy.name}: model.visual_pretrained cannot be used: this family's "
-                         "ResNet-18 uses GroupNorm and trains from scratch (as Diffusion Policy does), "
-                         "ImageNet weights carry BatchNorm statistics")
+        raise rule_violation("model.visual_pretrained", f"cannot be used with {config.policy.name}: its ResNet-18 "
+                             "uses GroupNorm and trains from scratch (as Diffusion Policy does), while ImageNet "
+                             "weights carry BatchNorm statistics")
 
 
 class DiffusionConfig(Config):
@@ -60,12 +60,12 @@ class DiffusionConfig(Config):
         check_schedule(self)
         levels = len(self.model.down_dims) - 1
         if self.horizon.action % 2 ** levels:
-            raise ValueError(f"horizon.action ({self.horizon.action}) must be divisible by 2 ** {levels}: the U-Net "
-                             f"halves the chunk {levels} times (model.down_dims has {levels + 1} levels)")
+            raise rule_violation("horizon.action", f"{self.horizon.action} is not divisible by 2 ** {levels}: the "
+                                 f"U-Net halves the chunk {levels} times (model.down_dims has {levels + 1} levels)")
         for dim in self.model.down_dims:
             if dim % self.model.n_groups:
-                raise ValueError(f"model.down_dims: {dim} is not divisible by model.n_groups={self.model.n_groups} "
-                                 "(GroupNorm)")
+                raise rule_violation("model.down_dims", f"{dim} is not divisible by model.n_groups="
+                                     f"{self.model.n_groups} (GroupNorm)")
         return self
 
 

@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section
+from wam.config import Config, EncoderConfig, Section, rule_violation
 
 
 class PredictConfig(Section):
@@ -46,6 +46,7 @@ class FlowModelConfig(EncoderConfig):
     flow_steps: int = Field(6, ge=1)  # explicit Euler steps at training unroll and inference
     target_encoder: Literal["ema", "stop_grad"] = "ema"  # how future targets are encoded
     target_ema_decay: float = Field(0.995, ge=0, lt=1)
+    target_norm: Literal["batch", "layer"] = "batch"  # how target latents are standardised (wam.nn.targets)
     unsupervised_future: Literal["zeros", "future"] = "zeros"  # predict.* on, λ = 0
     pairing: Literal["linear", "minibatch_ot"] = "linear"
     detach_action_target: bool = True  # FM target z_a = sg(E_a(a)); only L_AE trains E_a
@@ -64,19 +65,21 @@ class FlowConfig(Config):
 
     @model_validator(mode="after")
     def _rules(self) -> "FlowConfig":
-        where = f"policy.name={self.policy.name}"
+        who = f"(flow family, policy {self.policy.name})"
         if self.horizon.obs != 1:
-            raise ValueError(f"{where} uses one observation frame: horizon.obs must be 1, got {self.horizon.obs}")
+            raise rule_violation("horizon.obs", f"the flow policies read one observation frame: it must be 1, "
+                                 f"got {self.horizon.obs} {who}")
         if self.predict.tac and not self.obs.tactile:
-            raise ValueError(f"{where}: predict.tac=true needs obs.tactile=true "
-                             "(the tactile target encoder copies the input encoder)")
+            raise rule_violation("predict.tac", f"predict.tac=true needs obs.tactile=true (the tactile target "
+                                 f"encoder copies the input encoder) {who}")
         for seg in ("vis", "tac"):
             weight = getattr(self.loss, seg)
             if weight > 0 and not getattr(self.predict, seg):
-                raise ValueError(f"{where}: loss.{seg}={weight} needs predict.{seg}=true (or set loss.{seg}=0)")
+                raise rule_violation(f"loss.{seg}", f"loss.{seg}={weight} needs predict.{seg}=true "
+                                     f"(or set loss.{seg}=0) {who}")
         if not any(getattr(self.loss, n) > 0 for n in LOSS_NAMES):
-            raise ValueError(f"{where}: every loss weight is 0 (loss.{', loss.'.join(LOSS_NAMES)}); "
-                             "nothing would be trained")
+            raise rule_violation("loss", f"every loss weight is 0 (loss.{', loss.'.join(LOSS_NAMES)}); "
+                                 f"nothing would be trained {who}")
         return self
 
 
@@ -88,7 +91,15 @@ POLICIES = {
     "vita_vt": dict(NO_PREDICTION),
 }
 
+CPU_STUDY = {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoints, narrow nets
+    "model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
+    "model.velocity_width": 256, "model.velocity_hidden": 1024,
+    "model.action_latent_dim": 64, "model.vis_latent_dim": 32, "model.tac_latent_dim": 16,
+    "model.action_ae_hidden": 128,
+}
+
 PRESETS = {
+    "cpu_study": CPU_STUDY,
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
         "model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
         "model.velocity_width": 64, "model.velocity_hidden": 128, "model.velocity_blocks": 2,

@@ -69,7 +69,8 @@ class AgileWAM(Policy):
         self.velocity = VelocityNet(latent_dim, m.velocity_width, m.velocity_hidden, m.velocity_blocks)
         self.targets = torch.nn.ModuleDict(
             {
-                seg: FutureTargetEncoder(self._online_encoder(seg), dim, m.target_encoder, m.target_ema_decay)
+                seg: FutureTargetEncoder(self._online_encoder(seg), dim, m.target_encoder, m.target_ema_decay,
+                                         m.target_norm)
                 for seg, dim in self.segments.items()
                 if seg != "a"
             }

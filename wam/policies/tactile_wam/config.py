@@ -10,9 +10,11 @@ Touch-aware bias on action-query -> tactile-key logits:
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section
+from wam.config import Config, EncoderConfig, Section, rule_violation
 from wam.policies.diffusion.config import DiffusionSchedule, check_schedule
 
 
@@ -24,6 +26,7 @@ class TaamModelConfig(EncoderConfig):
     vis_queries: int = Field(4, ge=1)  # future-visual query tokens (their outputs predict z_vis)
     vis_latent_dim: int = Field(128, gt=0)  # dim of the future visual latent target
     target_ema_decay: float = Field(0.995, ge=0, lt=1)  # EMA target encoder of the future frame
+    target_norm: Literal["batch", "layer"] = "batch"  # as the flow family's model.target_norm
     bias_alpha: float = Field(2.0, ge=0)  # the touch-aware bias: alpha, theta, temperature, b_max
     bias_theta: float = Field(0.1, ge=0)
     bias_temperature: float = Field(0.5, gt=0)
@@ -45,8 +48,8 @@ class TaamConfig(Config):
     def _rules(self) -> "TaamConfig":
         check_schedule(self)
         if self.model.d_model % self.model.heads:
-            raise ValueError(f"model.d_model ({self.model.d_model}) must be divisible by model.heads "
-                             f"({self.model.heads})")
+            raise rule_violation("model.d_model", f"{self.model.d_model} must be divisible by model.heads "
+                                 f"({self.model.heads})")
         return self
 
 

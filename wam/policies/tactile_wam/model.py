@@ -53,7 +53,7 @@ class TactileWAM(DiffusionBase):
         self.step_mlp = nn.Sequential(nn.Linear(D, D), nn.SiLU(), nn.Linear(D, D))
         self.transformer = TAAMTransformer(self.layout, D, m.heads, m.layers, m.ff_ratio)
         self.eps_out, self.vis_out, self.touch_out = nn.Linear(D, A), nn.Linear(D, m.vis_latent_dim), nn.Linear(D, 1)
-        self.target = FutureTargetEncoder(self.visual, m.vis_latent_dim, "ema", m.target_ema_decay)
+        self.target = FutureTargetEncoder(self.visual, m.vis_latent_dim, "ema", m.target_ema_decay, m.target_norm)
 
     # -- pieces -------------------------------------------------------------------------
     def touch_summary(self, tactile: torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,66 @@
+"""Diffusion Policy / DP-VT: the denoiser runs exactly diffusion.inference_steps times per chunk,
+training noise levels span the schedule, touch is used only by DP-VT, rules at build time."""
+
+import pytest
+import torch
+
+from tests.policies.conftest import CallCounter, make_batch, stats_for, tiny_config
+from wam.config import ConfigError
+from wam.policies import make_policy
+
+
+def _policy(name="dp", *overrides):
+    torch.manual_seed(0)
+    config = tiny_config(name, *overrides)
+    policy = make_policy(config)
+    batch = make_batch(config)
+    policy.set_normalizer(stats_for(batch))
+    return policy.eval(), batch
+
+
+def _obs(batch):
+    return {k: batch[k] for k in ("image", "tactile", "proprio")}
+
+
+@pytest.mark.parametrize("steps", [100, 7])
+def test_denoiser_runs_exactly_the_configured_inference_steps(steps):
+    policy, batch = _policy("dp", "diffusion.train_steps=100", f"diffusion.inference_steps={steps}")
+    counter = CallCounter(policy.unet)
+    policy.predict_action_chunk(_obs(batch))
+    assert counter.calls == steps
+
+
+def test_the_paper_schedule_is_ddpm_with_100_steps():
+    config = tiny_config("dp", "meta.preset=paper")
+    policy = make_policy(config)
+    assert type(policy.scheduler).__name__ == "DDPMScheduler"
+    assert policy.scheduler.config.num_train_timesteps == 100 and config.diffusion.inference_steps == 100
+    assert policy.scheduler.config.beta_schedule == "squaredcos_cap_v2"
+    assert policy.scheduler.config.prediction_type == "epsilon" and policy.scheduler.config.clip_sample
+    assert config.model.down_dims == (512, 1024, 2048) and config.model.kernel_size == 5 and config.horizon.obs == 2
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in policy.modules())  # GroupNorm everywhere
+
+
+def test_a_fixed_generator_gives_a_fixed_chunk_and_another_seed_another():
+    policy, batch = _policy("dp")
+    chunks = [policy.predict_action_chunk(_obs(batch), generator=torch.Generator().manual_seed(s)) for s in (1, 1, 2)]
+    assert torch.equal(chunks[0], chunks[1]) and not torch.allclose(chunks[0], chunks[2])
+
+
+@pytest.mark.parametrize("name, sensitive", [("dp", False), ("dp_vt", True)])
+def test_only_dp_vt_reads_the_force_field(name, sensitive):
+    policy, batch = _policy(name)
+    obs = _obs(batch)
+    pressed = dict(obs, tactile=obs["tactile"] + 5.0 * torch.randn_like(obs["tactile"]))
+    same_noise = lambda o: policy.predict_action_chunk(o, generator=torch.Generator().manual_seed(0))  # noqa: E731
+    assert (not torch.allclose(same_noise(obs), same_noise(pressed))) == sensitive
+
+
+@pytest.mark.parametrize("overrides, match", [
+    (("diffusion.inference_steps=200",), "diffusion.inference_steps"),
+    (("horizon.action=14", "model.down_dims=[16,32,64]"), "horizon.action"),
+    (("model.visual_pretrained=weights.pth",), "model.visual_pretrained"),
+])
+def test_impossible_configs_are_rejected_when_built(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        tiny_config("dp", *overrides)

@@ -1,0 +1,64 @@
+"""Tactile-WAM (TAAM): the asymmetric mask keeps touch out of the visual positions and in the
+action ones; the touch-aware bias follows its formula; inference feeds each denoising step's
+touch prediction to the next one."""
+
+import torch
+
+from tests.policies.conftest import CallCounter, make_batch, stats_for, tiny_config
+from wam.nn.taam import TokenLayout, attention_mask, touch_bias
+from wam.policies import make_policy
+
+
+def _policy(*overrides):
+    torch.manual_seed(0)
+    config = tiny_config("tactile_wam", *overrides)
+    policy = make_policy(config)
+    batch = make_batch(config)
+    policy.set_normalizer(stats_for(batch))
+    return policy.eval(), batch
+
+
+def test_perturbing_touch_changes_actions_but_not_the_visual_positions():
+    policy, batch = _policy()
+    noisy = torch.randn(4, policy.config.horizon.action, policy.config.action.dim)
+    steps, bias = torch.full((4,), 3), torch.zeros(4)
+    pressed = dict(batch, tactile=batch["tactile"] + 5.0 * torch.randn_like(batch["tactile"]))
+    with torch.no_grad():
+        plain = policy.run(policy.context(batch), noisy, steps, bias)
+        touched = policy.run(policy.context(pressed), noisy, steps, bias)
+    vis = policy.layout.vis_slice
+    assert torch.equal(plain["tokens"][:, vis], touched["tokens"][:, vis])
+    assert torch.equal(plain["z_vis"], touched["z_vis"])
+    assert not torch.allclose(plain["eps"], touched["eps"])
+
+
+def test_the_mask_and_the_bias_follow_the_published_shape():
+    layout = TokenLayout(vis=3, tac=2, act=4)
+    mask = attention_mask(layout, torch.tensor([0.0, 1.5]))
+    assert mask.shape == (2, 1, 9, 9)
+    assert torch.isinf(mask[:, :, :3, 3:]).all() and (mask[:, :, :3, :3] == 0).all()  # vis reads vis only
+    assert (mask[1, :, 5:, 3:5] == 1.5).all() and (mask[1, :, 5:, :3] == 0).all()  # bias on act -> tac only
+    assert (mask[:, :, 3:5, :] == 0).all()  # tactile queries read everything
+    delta = torch.tensor([0.0, 0.1, 0.3, 5.0])
+    b = touch_bias(delta, alpha=2.0, theta=0.1, temperature=0.5, b_max=1.5)
+    expected = (2.0 * torch.tanh(torch.relu(delta - 0.1) / 0.5)).clamp(0, 1.5)
+    assert torch.allclose(b, expected) and b[0] == 0 and b[1] == 0 and b[3] == 1.5
+
+
+def test_inference_biases_every_step_but_the_first_by_the_previous_touch_prediction():
+    policy, batch = _policy()
+    seen = []
+    original = policy.run
+
+    def recording_run(context, noisy, step, bias):
+        seen.append((bias.clone(), None if context["touch_hat"] is None else context["touch_hat"].clone()))
+        return original(context, noisy, step, bias)
+
+    policy.run = recording_run
+    counter = CallCounter(policy.transformer)
+    policy.predict_action_chunk({k: batch[k] for k in ("image", "tactile", "proprio")})
+    assert counter.calls == policy.config.diffusion.inference_steps == len(seen)
+    assert (seen[0][0] == 0).all() and seen[0][1] is None
+    for bias, previous in seen[1:]:
+        now = policy.touch_summary(batch["tactile"][:, -1])
+        assert torch.allclose(bias, policy.bias(previous - now))
