@@ -1,12 +1,15 @@
-"""CPU (or GPU) batch-1 FP32 latency: Agile-WAM vs VITA vs VITA-VT vs their encoders, side by side.
+"""CPU (or GPU) batch-1 FP32 latency: the paper's Table III (all six policies) and the flow
+family's variants and encoder floors, side by side.
 
     .venv/bin/python benchmarks/latency.py            # 96 and 256 px, 50 runs, 10 warm-up per case
     .venv/bin/python benchmarks/latency.py --quick    # smoke: 96 px, 5 runs
+    .venv/bin/python benchmarks/latency.py --slow-runs 10   # fewer timed runs for DP / DP-VT / TAAM
 
-Cases per image size: the three policies as configured (sequential encoders, tactile
-ResNet-18); Agile-WAM and VITA-VT with model.parallel_encoders=true and with
-model.tactile_encoder=small_cnn; the encoder floors (visual; visual + tactile in each
-variant); the flow unroll alone. Prints the table and the ratios Agile-WAM / VITA and
+Cases per image size: every registered policy at the paper preset (6 Euler steps, 100
+denoising steps); Agile-WAM and VITA-VT with model.parallel_encoders=true and with
+model.tactile_encoder=small_cnn; the encoder floors (visual; visual + tactile in each variant);
+the flow unroll alone. The diffusion-sampled policies (seconds per call on a CPU) are timed as
+their own round-robin group with --slow-runs. Prints the table and the ratios to VITA and
 Agile-WAM / its encoders (targets: <= 1.05 and <= 1.25), saves JSON to benchmarks/results/.
 """
 
@@ -23,6 +26,7 @@ import torch
 from wam.config import load_tree
 from wam.device import resolve_device
 from wam.latency import Case, format_table, measure_cases
+from wam.policies import family_of, registered_policies
 
 RESULTS = Path(__file__).parent / "results"
 VARIANTS = {  # label suffix -> overrides for the tactile policies
@@ -30,6 +34,10 @@ VARIANTS = {  # label suffix -> overrides for the tactile policies
     "+parallel": ("model.parallel_encoders=true",),
     "+small_cnn": ("model.tactile_encoder=small_cnn",),
 }
+
+
+FLOW = set(family_of("agile_wam").policies)
+SLOW = [p for p in registered_policies() if p not in FLOW]  # 100 denoising steps per chunk
 
 
 def cases_for(size: int) -> list[Case]:
@@ -61,6 +69,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=None)
     parser.add_argument("--n-runs", type=int, default=None)
     parser.add_argument("--warmup", type=int, default=None)
+    parser.add_argument("--slow-runs", type=int, default=None, help="timed runs of DP / DP-VT / TAAM (default: --n-runs)")
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
     args = parser.parse_args()
@@ -73,15 +82,19 @@ def main() -> None:
     tree, _ = load_tree(args.config)
     cases = [case for size in sizes for case in cases_for(size)]
     results = measure_cases(cases, tree, n_runs, warmup, device)
+    slow = [Case(f"{p}@{size}", p, size) for size in sizes for p in SLOW]
+    slow_runs = args.slow_runs or n_runs
+    results += measure_cases(slow, tree, slow_runs, min(warmup, 3), device)
     print(format_table(results))
     medians = {r.label: r.latency_ms_median for r in results}
     ratio = {k: v for size in sizes for k, v in ratios(medians, size).items()}
+    ratio.update({f"{c.label}/vita": medians[c.label] / medians[f"vita@{c.image_size}"] for c in slow})
     for key, value in ratio.items():
         print(f"{key:44s} {value:6.3f}")
     report = {
         "config": args.config, "quick": args.quick, "device": str(device), "threads": torch.get_num_threads(),
         "torch": torch.__version__, "machine": platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "results": [r.as_dict() for r in results], "ratios": ratio,
+        "results": [r.as_dict() for r in results], "ratios": ratio, "slow_runs": slow_runs,
     }
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"latency{'_quick' if args.quick else ''}_{device.type}.json"

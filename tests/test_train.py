@@ -227,3 +227,27 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
                                         "success_rate_final": result.success_rate_final})
     assert 0.0 <= result.success_rate_final <= 1.0 and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
     assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"
+
+
+def test_cli_prints_evaluation_lines_and_logs_to_mlflow(tmp_path):
+    """Stand-alone `wam train`: evaluation lines on stderr (not a terminal here), metrics.jsonl,
+    and with --tracking-uri a FINISHED trial run holding the metrics and the deployable checkpoint."""
+    from mlflow.tracking import MlflowClient
+
+    config_file = tmp_path / "tiny.yaml"
+    config_file.write_text(yaml.safe_dump(TINY))
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    result = CliRunner().invoke(train_command, [str(config_file), "train.steps=4", "train.batch_size=2",
+                                                "data.val_fraction=0.34", "eval.every=2", "--workdir",
+                                                str(tmp_path / "run"), "--tracking-uri", store, "--experiment", "solo"])
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("step ")]
+    assert [line.split(":")[0] for line in lines] == ["step 0", "step 2", "step 4"]  # references, then evaluations
+    assert "ref/const/pos_mm_h=" in lines[0] and "val/pos_mm_h=" in lines[1]
+    logged = [json.loads(line)["step"] for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert logged == [0, 2, 4, 4]  # references, evaluation, training metrics, evaluation
+    client = MlflowClient(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("solo").experiment_id])
+    assert run.info.status == "FINISHED" and run.data.tags[schema.ROLE] == schema.ROLE_TRIAL
+    assert [m.step for m in client.get_metric_history(run.info.run_id, schema.val_metric("pos_mm_h"))] == [2, 4]
+    assert [a.path for a in client.list_artifacts(run.info.run_id, "checkpoints")] == ["checkpoints/final.pt"]
