@@ -32,15 +32,20 @@ def run_report(sweep: str | None, experiment: str | None, filter_string: str | N
                tracking_uri: str | None, out: Path | None, formats: tuple[str, ...],
                latency_experiment: str | None, definition: Path | None) -> Path:
     """Collect, write every output and the index; returns the index path."""
-    from mlflow import MlflowClient
-
+    from wam.mlflow_store import DEFAULT_TRACKING_URI, TrackingError, connect, exists
     from wam.report import collect
     from wam.report.build import build_report
     from wam.report.definition import load_definition
     from wam.report.index import write_index
 
     d = load_definition(definition)
-    client = MlflowClient(tracking_uri=tracking_uri)
+    uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    if not exists(uri):
+        raise ReportError(f"no MLflow store at {uri} (nothing was tracked there; pass --tracking-uri)")
+    try:
+        client = connect(uri)
+    except TrackingError as exc:
+        raise ReportError(str(exc)) from None
     if sweep:
         runs = collect.collect_sweep(client, collect.resolve_sweep(sweep, experiment))
     elif experiment:

@@ -10,9 +10,10 @@ from collections import Counter
 import click
 
 from wam.config import ConfigError
-from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, make_plan, run_sweep
+from wam.mlflow_store import TrackingError
+from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
 from wam.sweep.spec import Sweep, load_sweep
-from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, latest_by_hash
+from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, driver_state, latest_by_hash
 from wam.sweep.yamlfile import SweepError
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
@@ -103,8 +104,11 @@ def run(file: str, address: str | None, tracking_uri: str | None, storage: str |
     loaded = _load(file)
     try:
         outcome = run_sweep(loaded, address, _uri(tracking_uri), trial_fn, storage)
-    except (SweepError, ConfigError) as exc:
+    except (SweepError, ConfigError, TrackingError) as exc:
         _fail(exc)
+    except (SweepInterrupted, KeyboardInterrupt) as exc:
+        click.echo(f"error: {exc or 'interrupted'}", err=True)
+        sys.exit(130)
     click.echo(f"started {outcome.started}, finished {outcome.finished}, failed {outcome.failed}")
     sys.exit(1 if outcome.failed else 0)
 
@@ -119,7 +123,7 @@ def status(file: str, tracking_uri: str | None) -> None:
     try:
         runs = latest_by_hash(tracker.trial_runs())
         trials = make_plan(loaded, None).trials
-    except (SweepError, ConfigError) as exc:
+    except (SweepError, ConfigError, TrackingError) as exc:
         _fail(exc)
     # A search has no fixed trial list: its trials are the runs recorded so far.
     rows = ([(r.trial_id, r) for r in runs.values()] if loaded.spec.search is not None
@@ -127,7 +131,10 @@ def status(file: str, tracking_uri: str | None) -> None:
     counts: Counter[str] = Counter()
     for trial_id, run_info in rows:
         state = STATE_NAMES.get(run_info.status, run_info.status.lower()) if run_info else "missing"
-        counts[state] += 1
         reason = f"  {run_info.failure}" if run_info and state == "failed" and run_info.failure else ""
+        if state == "running" and driver_state(run_info.driver) == "dead":
+            state, reason = "stale", f"  its driver {run_info.driver} is gone; `wam sweep run` closes and resumes it"
+        counts[state] += 1
         click.echo(f"{state:8s} {trial_id}{reason}")
-    click.echo(", ".join(f"{counts[k]} {k}" for k in ("done", "running", "failed", "missing")))
+    kinds = ("done", "running", "stale", "failed", "missing")
+    click.echo(", ".join(f"{counts[k]} {k}" for k in kinds if k != "stale" or counts[k]))

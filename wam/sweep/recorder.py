@@ -106,6 +106,7 @@ class MlflowRecorder(tune.Callback):
         self.trials: dict[str, Trial] = {}
         self.retries: dict[str, int] = {}
         self.ended: set[str] = set()
+        self.final: set[str] = set()  # trials whose last result (FINAL_KEY) arrived
 
     def _trial(self, tune_trial) -> Trial:
         if tune_trial.trial_id not in self.trials:
@@ -129,6 +130,8 @@ class MlflowRecorder(tune.Callback):
         if fresh and not result.get(FINAL_KEY):
             self.tracker.log_metrics(self.runs[trial.trial_id], step, fresh)
             logged.update(dict.fromkeys(fresh, step))
+        if result.get(FINAL_KEY):
+            self.final.add(trial.trial_id)
         self.progress.steps[trial.trial_id] = max(step, self.progress.steps.get(trial.trial_id, 0))
         self.progress.show()
 
@@ -140,6 +143,8 @@ class MlflowRecorder(tune.Callback):
 
     def on_trial_complete(self, iteration, trials, trial, **info):
         run_id = self.runs[trial.trial_id]
+        if trial.trial_id not in self.final:  # Tune stopped it (Ctrl-C) before its last step
+            return
         if trial.checkpoint is not None:
             with trial.checkpoint.as_directory() as folder:
                 self._upload(run_id, Path(folder))

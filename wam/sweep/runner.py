@@ -13,9 +13,11 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from wam import schema
+from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog
 from wam.sweep.expand import Trial, base_tree, expand
 from wam.sweep.spec import Sweep
-from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, store_dir
+from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, driver_id, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
 
@@ -46,22 +48,23 @@ def make_plan(sweep: Sweep, tracker: Tracker | None) -> Plan:
     return plan
 
 
-def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
-    """Connect to a cluster (address / RAY_ADDRESS) or start a local Ray bound to loopback.
+class SweepInterrupted(RuntimeError):
+    """The driver stopped (Ctrl-C) before every trial ended; finished trials are kept."""
 
-    Returns whether Ray was started here (False: an already initialised Ray is reused).
-    """
+
+def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
+    """Connect to a cluster (address) or start a local Ray on loopback only, token-protected,
+    watched (wam.sweep.driver). Returns whether Ray was started here (False: an already
+    initialised Ray is reused)."""
     import ray
 
     if ray.is_initialized():
         return False
     runtime_env = {"env_vars": {"MLFLOW_TRACKING_URI": tracking_uri}}
-    address = address or os.environ.get("RAY_ADDRESS")
     if address:
         ray.init(address=address, runtime_env=runtime_env)
         return True
-    # Single node: keep every Ray process on 127.0.0.1 (see notes/orchestration.md).
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    start_watchdog()
     ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env)
     return True
 
@@ -83,7 +86,22 @@ def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None
     beside the sqlite store, or in the cwd with a tracking server.
     """
     uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    address = address or os.environ.get("RAY_ADDRESS")
+    if not address:
+        local_ray_environment()  # before anything imports ray
     tracker = Tracker(uri, sweep)
+    with driver_lock(store_dir(uri) / "wam_sweeps" / sweep.spec.name, sweep.spec.name, driver_id()):
+        return _run_locked(sweep, tracker, address, uri, trial_fn, storage)
+
+
+def _run_locked(sweep: Sweep, tracker: Tracker, address: str | None, uri: str, trial_fn: str,
+                storage: str | None) -> Outcome:
+    for run in tracker.close_stale():
+        print(f"[wam sweep] closed {run.trial_id or 'the parent run'} {run.run_id[:8]} as KILLED: its driver "
+              f"{run.driver} is gone", file=sys.stderr, flush=True)
+    for run in tracker.foreign_running():
+        print(f"[wam sweep] warning: {run.trial_id or 'a parent run'} is RUNNING under driver {run.driver} on "
+              "another host; if that driver is gone, its trial will run again here", file=sys.stderr, flush=True)
     plan = make_plan(sweep, tracker)
     remaining, n_existing = len(plan.todo), 0
     if sweep.spec.search is not None:
@@ -101,10 +119,15 @@ def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None
     parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
     try:
         progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), address, uri, trial_fn, storage)
-    except BaseException:
-        tracker.end(parent, "KILLED")
+    except BaseException as exc:
+        tracker.end(parent, "KILLED", f"interrupted: {type(exc).__name__} in the driver; re-run to resume")
         raise
-    tracker.set_tags(parent, {"wam.n_finished": str(progress.done), "wam.n_failed": str(progress.failed)})
+    tracker.set_tags(parent, {schema.N_FINISHED: str(progress.done), schema.N_FAILED: str(progress.failed)})
+    ended = progress.done + progress.failed
+    if ended < remaining:  # Tune stops gracefully on Ctrl-C and returns
+        tracker.end(parent, "KILLED", f"interrupted: {ended} of {remaining} trials ended; re-run to resume")
+        raise SweepInterrupted(f"sweep '{sweep.spec.name}' interrupted: {progress.done} finished, "
+                               f"{progress.failed} failed, {remaining - ended} not ended; re-run to resume them")
     tracker.end(parent, "FINISHED")
     return Outcome(parent, remaining, progress.done, progress.failed)
 
@@ -114,7 +137,7 @@ def _search_tags(sweep: Sweep) -> dict[str, str]:
         return {}
     import optuna
 
-    return {"wam.optuna_version": optuna.__version__, "wam.search": sweep.spec.search.model_dump_json()}
+    return {schema.OPTUNA_VERSION: optuna.__version__, schema.SEARCH: sweep.spec.search.model_dump_json()}
 
 
 def _execute(sweep: Sweep, plan: Plan, tracker: Tracker, parent: str, counts: tuple[int, int],

@@ -55,6 +55,16 @@ def driver_id() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
+def driver_state(driver: str) -> str:
+    """'alive', 'dead' (a process of this host that is gone) or 'unknown' (another host / untagged)."""
+    host, _, pid = driver.rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return "unknown"
+    import psutil
+
+    return "alive" if psutil.pid_exists(int(pid)) else "dead"
+
+
 @dataclass(frozen=True)
 class RunInfo:
     run_id: str
@@ -165,6 +175,31 @@ class Tracker(Runs):
         run = self.client.create_run(self.experiment_id, tags=tags)
         self._artifact_json(run.info.run_id, schema.PLAN_ARTIFACT, [t.plan_entry() for t in trials])
         return run.info.run_id
+
+    def close_stale(self) -> list[RunInfo]:
+        """End as KILLED every RUNNING run of this sweep whose driver was a process of this host
+        (the caller holds the sweep's driver lock, so no live local driver owns them). Runs of
+        drivers on other hosts are left alone (returned by `foreign_running`)."""
+        if not exists(self.uri) or self.client.get_experiment_by_name(self.experiment) is None:
+            return []
+        stale = [r for r in self._running() if driver_state(r.driver) == "dead"]
+        for run in stale:
+            self.end(run.run_id, "KILLED", f"interrupted: its driver {run.driver} stopped without ending it "
+                                           f"(killed?); closed by the next driver {driver_id()}")
+        return stale
+
+    def foreign_running(self) -> list[RunInfo]:
+        """RUNNING runs of this sweep driven from other hosts (their drivers cannot be checked)."""
+        if not exists(self.uri) or self.client.get_experiment_by_name(self.experiment) is None:
+            return []
+        return [r for r in self._running() if driver_state(r.driver) == "unknown"]
+
+    def _running(self) -> list[RunInfo]:
+        found = self.client.search_runs([self.experiment_id], f"tags.`{schema.SWEEP}` = '{self.sweep.spec.name}' "
+                                        "and attributes.status = 'RUNNING'", max_results=50_000)
+        return [RunInfo(r.info.run_id, r.info.status, r.data.tags.get(schema.CONFIG_HASH, ""),
+                        r.data.tags.get(schema.TRIAL_ID, ""), "", r.info.start_time or 0,
+                        r.data.tags.get(schema.DRIVER, "")) for r in found]
 
     def start_trial(self, parent_id: str, trial: Trial) -> str:
         """A RUNNING child run with tags, params (config.flat()) and config.yaml."""
