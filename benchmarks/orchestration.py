@@ -1,15 +1,18 @@
 """Orchestration overhead: N identical short trials through `wam sweep` (Ray Tune + MLflow)
 vs. the same trials back to back in a plain Python loop, both on 2 cores.
 
-    .venv/bin/python benchmarks/orchestration.py            # 8 trials x 50 steps
-    .venv/bin/python benchmarks/orchestration.py --quick    # 2 trials x 10 steps (smoke)
+    .venv/bin/python benchmarks/orchestration.py              # 8 trials x 50 steps
+    .venv/bin/python benchmarks/orchestration.py --repeat 3   # three repetitions, each measured alike
+    .venv/bin/python benchmarks/orchestration.py --quick      # 2 trials x 10 steps (smoke)
 
 Reports wall times, speed-up, parallel efficiency (speed-up / 2 cores), the per-trial
 overhead of the sweep in core-seconds ((2 * T_sweep - T_loop) / N); and, to tell the
 framework's cost from the hardware's, the same trials in two plain processes side by side:
 hardware efficiency (T_loop / T_two / 2) and framework efficiency (T_two / T_sweep), and the peak resident
-memory of the driver, of the Ray processes (descendants of the driver) and the on-disk
-size of the MLflow store. Prints a summary and writes benchmarks/results/orchestration[_quick].json.
+memory of the driver, of the Ray processes (descendants of the driver), the on-disk size of
+the MLflow store, and the bytes a finished sweep leaves per trial (trial folders, Tune storage,
+MLflow artifacts) against the size of one deployable checkpoint. Prints a summary and writes
+benchmarks/results/orchestration[_quick].json.
 Trials differ only in train.seed (identical cost, distinct config hashes).
 """
 
@@ -27,10 +30,8 @@ from pathlib import Path
 import psutil
 import yaml
 
-TINY = {"obs.image_size": 32, "model.velocity_width": 64, "model.velocity_hidden": 128, "model.velocity_blocks": 1,
-        "model.tactile_encoder": "small_cnn", "model.action_latent_dim": 16, "model.vis_latent_dim": 8,
-        "model.tac_latent_dim": 8, "train.batch_size": 4, "train.log_every": 5, "train.warmup_steps": 2,
-        "train.threads": 1}
+TINY = {"meta.preset": "tiny", "obs.image_size": 32, "train.batch_size": 4, "train.log_every": 5,
+        "train.warmup_steps": 2, "train.threads": 1}
 RESULTS = Path(__file__).parent / "results"
 
 
@@ -111,24 +112,32 @@ def folder_mib(path: Path) -> float:
     return sum(f.stat().st_size for f in path.rglob("*") if f.is_file()) / 2**20 if path.exists() else 0.0
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="2 trials x 10 steps (smoke test)")
-    args = parser.parse_args()
-    n, steps = (2, 10) if args.quick else (8, 50)
-    os.environ.setdefault("WAM_NO_PROGRESS", "1")
+def disk_per_trial(folder: Path, n: int) -> dict[str, float]:
+    """MiB a finished sweep leaves per trial in each place, and one deployable checkpoint's size."""
+    deployables = [f for f in (folder / "mlartifacts").rglob("*.pt")]
+    places = {"trial_folders": folder / "wam_sweeps" / "bench" / "trials", "tune_storage": folder / "wam_sweeps" / "bench" / "tune",
+              "mlflow_artifacts": folder / "mlartifacts"}
+    out = {f"{name}_mib_per_trial": round(folder_mib(path) / n, 2) for name, path in places.items()}
+    out["deployable_mib"] = round(sum(f.stat().st_size for f in deployables) / max(1, len(deployables)) / 2**20, 2)
+    total = sum(v for k, v in out.items() if k.endswith("_per_trial"))
+    out["bytes_per_trial_over_deployable"] = round(total / out["deployable_mib"], 3) if out["deployable_mib"] else None
+    return out
+
+
+def measure(n: int, steps: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="wam-bench-") as tmp:
         folder = Path(tmp)
         sweep_path = write_sweep(folder, n, steps)
         # The sweep first, so the driver's memory is the sweep driver's alone (the loop would
         # leave its models and allocator arenas in this process).
         t_sweep, memory = time_sweep(sweep_path, folder)
+        disk = disk_per_trial(folder, n)
         t_loop = time_loop(sweep_path, folder)
         t_two_loops = time_two_loops(sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
     speedup = t_loop / t_sweep
-    result = {
+    return {
         "trials": n, "steps": steps, "cores": 2, "cpu_count": os.cpu_count(), "machine": platform.node(),
         "loop_wall_s": round(t_loop, 2), "sweep_wall_s": round(t_sweep, 2), "speedup": round(speedup, 3),
         "parallel_efficiency": round(speedup / 2, 3),
@@ -138,9 +147,23 @@ def main() -> None:
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
         "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
         "peak_rss_driver_mib": round(memory.peak_driver, 1), "peak_rss_ray_mib": round(memory.peak_children, 1),
-        "mlflow_db_mib": round(store_mib, 2), "mlflow_artifacts_mib": round(artifacts_mib, 1),
+        "mlflow_db_mib": round(store_mib, 2), "mlflow_artifacts_mib": round(artifacts_mib, 1), **disk,
         "note": "the sweep's driver embeds the MLflow sqlite store, so its memory is inside peak_rss_driver_mib",
     }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2 trials x 10 steps (smoke test)")
+    parser.add_argument("--repeat", type=int, default=1, help="repetitions (each a full measurement)")
+    args = parser.parse_args()
+    n, steps = (2, 10) if args.quick else (8, 50)
+    os.environ.setdefault("WAM_NO_PROGRESS", "1")
+    runs = [measure(n, steps) for _ in range(args.repeat)]
+    result = {"repetitions": runs, **{f"median_{k}": sorted(r[k] for r in runs)[len(runs) // 2]
+                                      for k in ("parallel_efficiency", "framework_efficiency",
+                                                "framework_overhead_core_s_per_trial", "bytes_per_trial_over_deployable")
+                                      if all(r.get(k) is not None for r in runs)}}
     print(json.dumps(result, indent=2))
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("orchestration_quick.json" if args.quick else "orchestration.json")

@@ -403,13 +403,19 @@ def finish(trainer: Trainer, callback: Callback, workdir: Path) -> TrialResult:
 
 
 def finished_result(config: Config, workdir: Path) -> TrialResult | None:
-    """The stored result of a trial that already finished in `workdir` with this config."""
+    """The stored result of a trial that already finished in `workdir` with this config. A
+    result whose deployable checkpoint is gone (a sweep moved it to MLflow, and the driver
+    stopped before recording it there) is discarded: the trial trains again."""
     path = workdir / "result.json"
     if not path.exists():
         return None
     saved = yaml.safe_load((workdir / "config.yaml").read_text())
     check_same_config(saved, config, workdir / "config.yaml")
-    return TrialResult.from_json(path.read_text())
+    result = TrialResult.from_json(path.read_text())
+    if not result.deployable.exists():
+        path.unlink()
+        return None
+    return result
 
 
 # ---- the trial --------------------------------------------------------------------------

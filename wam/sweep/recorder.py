@@ -66,6 +66,14 @@ def trial_error(trial) -> BaseException | None:
     return trial.get_pickled_error()
 
 
+def drop_checkpoint(checkpoint: tune.Checkpoint) -> None:
+    """Delete a Tune checkpoint from its storage (local folder or S3), ignoring one already gone."""
+    try:
+        checkpoint.filesystem.delete_dir(checkpoint.path)
+    except (FileNotFoundError, OSError):
+        pass
+
+
 class Progress:
     """done / running / failed and a step-rate ETA, printed at most every `every_s` seconds."""
 
@@ -148,6 +156,7 @@ class MlflowRecorder(tune.Callback):
         if trial.checkpoint is not None:
             with trial.checkpoint.as_directory() as folder:
                 self._upload(run_id, Path(folder))
+            drop_checkpoint(trial.checkpoint)  # MLflow holds the deployable now: one copy per trial
         self.tracker.end(run_id, "FINISHED")
         self._settle(trial, failed=False)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -129,6 +130,8 @@ def _run_locked(sweep: Sweep, tracker: Tracker, address: str | None, uri: str, t
         raise SweepInterrupted(f"sweep '{sweep.spec.name}' interrupted: {progress.done} finished, "
                                f"{progress.failed} failed, {remaining - ended} not ended; re-run to resume them")
     tracker.end(parent, "FINISHED")
+    if storage is None and progress.failed == 0:  # every trial is in MLflow: no attempt needs Tune's folders
+        shutil.rmtree(store_dir(uri) / "wam_sweeps" / sweep.spec.name / "tune", ignore_errors=True)
     return Outcome(parent, remaining, progress.done, progress.failed)
 
 

@@ -3,7 +3,8 @@
 The worker never talks to MLflow. It reports metrics and checkpoints through
 `ray.tune.report`; the driver (wam.sweep.recorder) records them. Resuming: the last
 checkpoint Tune holds for this trial is copied into the trial's workdir, from which
-run_trial resumes (`workdir/checkpoints/last.pt`).
+run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the deployable
+checkpoint) is reported, the worker deletes its local checkpoint files.
 """
 
 from __future__ import annotations
@@ -123,3 +124,7 @@ def run_one(params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_f
         if (workdir / "videos").is_dir():
             shutil.copytree(workdir / "videos", Path(tmp) / "videos")
         reporter.report(int(result.steps), {**last, FINAL_KEY: 1}, tune.Checkpoint.from_directory(tmp))
+    # Tune holds the deployable now; the driver moves it to MLflow and drops Tune's copy, so a
+    # finished trial keeps one copy of its weights (in MLflow) and only small files here.
+    for checkpoint in (workdir / "checkpoints").glob("*.pt"):
+        checkpoint.unlink()
