@@ -1,12 +1,13 @@
-"""Training steps per second on CPU (cpu_small preset, synthetic data), 1 vs 2 threads.
+"""Training steps per second and peak memory on CPU, per policy (synthetic data), 1 vs 2 threads.
 
-    .venv/bin/python benchmarks/train_speed.py            # the measurement (batch 16, 64 px)
-    .venv/bin/python benchmarks/train_speed.py --quick    # a smoke run (tiny, seconds)
+    .venv/bin/python benchmarks/train_speed.py                       # every policy, cpu_small, batch 16, 64 px
+    .venv/bin/python benchmarks/train_speed.py --preset cpu_study --batch 32 --threads 1   # the laptop study's setting
+    .venv/bin/python benchmarks/train_speed.py --quick               # a smoke run (tiny, seconds)
 
-Each thread count runs in its own process (so torch's thread pool and the peak RSS are
-its own): build the synthetic store and the policy, run --warmup steps, then time
---steps optimiser steps (data loading included, num_workers 0). Prints a table and writes
-benchmarks/results/train_speed.json (or train_speed_quick.json).
+Each (policy, thread count) runs in its own process (so torch's thread pool and the peak RSS
+are its own): build the synthetic store and the policy, run --warmup steps, then time --steps
+optimiser steps (data loading included, num_workers 0). Prints a table and writes
+benchmarks/results/train_speed[_<preset>].json (or train_speed_quick.json).
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from wam.policies import registered_policies
+
 RESULTS = Path(__file__).parent / "results"
 
 
@@ -36,8 +39,9 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
 
     torch.set_num_threads(args.threads)
     overrides = ["task.name=synthetic", f"obs.image_size={args.image_size}", f"train.batch_size={args.batch}",
-                 f"train.threads={args.threads}", "train.device=cpu", f"train.steps={args.warmup + args.steps}"]
-    config = load_config("cpu_small", overrides)
+                 f"train.threads={args.threads}", "train.device=cpu", f"train.steps={args.warmup + args.steps}",
+                 f"policy.name={args.policy}", f"meta.preset={args.preset}", "data.val_fraction=0"]
+    config = load_config(args.preset if args.preset != "tiny" else "cpu_small", overrides)
     with tempfile.TemporaryDirectory() as tmp:
         store = open_training_store(config, Path(tmp))
         episodes = list(range(store.n_episodes))
@@ -49,14 +53,15 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
         for _ in range(args.steps):
             train_step(trainer, to_device(next(loader), trainer.device))
         seconds = time.perf_counter() - start
-    return {"threads": args.threads, "steps": args.steps, "seconds": round(seconds, 3),
+    return {"policy": args.policy, "threads": args.threads, "steps": args.steps, "seconds": round(seconds, 3),
             "steps_per_s": round(args.steps / seconds, 3), "samples_per_s": round(args.steps * args.batch / seconds, 2),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
 
 
-def run_child(args: argparse.Namespace, threads: int) -> dict[str, Any]:
+def run_child(args: argparse.Namespace, policy: str, threads: int) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--child", "--threads", str(threads), "--steps", str(args.steps),
-           "--warmup", str(args.warmup), "--batch", str(args.batch), "--image-size", str(args.image_size)]
+           "--warmup", str(args.warmup), "--batch", str(args.batch), "--image-size", str(args.image_size),
+           "--policies", policy, "--preset", args.preset]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -69,26 +74,29 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--image-size", type=int, default=64)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--policies", default=",".join(registered_policies()), help="comma-separated policy names")
+    parser.add_argument("--preset", default="cpu_small", help="meta.preset whose family sizes are used")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        args.threads = args.threads[0]
+        args.threads, args.policy = args.threads[0], args.policies
         print(json.dumps(measure_one(args)))
         return
     if args.quick:
-        args.steps, args.warmup, args.batch, args.image_size, args.threads = 2, 1, 4, 32, [1]
-    rows = [run_child(args, n) for n in args.threads]
-    print(f"{'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
+        args.steps, args.warmup, args.batch, args.image_size, args.threads, args.preset = 2, 1, 4, 32, [1], "tiny"
+    rows = [run_child(args, p, n) for p in args.policies.split(",") for n in args.threads]
+    print(f"{'policy':>12} {'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
     for r in rows:
-        print(f"{r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} {r['peak_rss_mb']:>12.0f}")
+        print(f"{r['policy']:>12} {r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} "
+              f"{r['peak_rss_mb']:>12.0f}")
     import torch
 
-    record = {"benchmark": "train_speed", "preset": "cpu_small", "task": "synthetic", "batch": args.batch,
+    record = {"benchmark": "train_speed", "preset": args.preset, "task": "synthetic", "batch": args.batch,
               "image_size": args.image_size, "quick": args.quick, "torch": torch.__version__,
               "machine": platform.processor() or platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
               "results": rows}
     RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / ("train_speed_quick.json" if args.quick else "train_speed.json")
+    out = RESULTS / ("train_speed_quick.json" if args.quick else f"train_speed_{args.preset}.json")
     out.write_text(json.dumps(record, indent=2))
     print(f"wrote {out}")
 

@@ -12,15 +12,13 @@
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import os
 import urllib.error
 import urllib.request
 from pathlib import Path
-from typing import Iterator
-
 from mlflow.tracking import MlflowClient
+
+from wam.locks import exclusive
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 HTTP_ENV = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
@@ -50,17 +48,6 @@ def exists(uri: str) -> bool:
     return path is None or path.exists()
 
 
-@contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def probe(uri: str) -> None:
     """TrackingError unless the tracking server at `uri` answers within PROBE_TIMEOUT_S."""
     try:
@@ -82,7 +69,7 @@ def connect(uri: str) -> MlflowClient:
                 os.environ.setdefault(key, value)
             probe(uri)
         return MlflowClient(tracking_uri=uri)
-    with _locked(path.with_name(path.name + ".lock")):
+    with exclusive(path.with_name(path.name + ".lock")):
         client = MlflowClient(tracking_uri=uri)
         client.search_experiments(max_results=1)  # creates and migrates the schema, once
     return client

@@ -9,16 +9,10 @@ import torch
 
 from tests.sim.conftest import TINY_POLICY, tiny_config
 from wam import make_policy
-from wam.checkpoint import save_checkpoint
+from wam.checkpoint import load_policy, save_checkpoint
 from wam.evaluate.closed_loop import PolicyEvaluator, evaluate_checkpoint, evaluate_policy
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+from wam.policies import registered_policies
+from wam.train import run_trial
 
 
 def test_policy_shipped_to_workers_acts_like_the_original():
@@ -74,3 +68,16 @@ def test_checkpoint_that_does_not_fit_the_task(tmp_path):
         evaluate_checkpoint(fitting, {"loss.vis": 0.0})
     result = evaluate_checkpoint(fitting, {"eval.episodes": 1, "task.max_steps": 3})
     assert len(result.episodes) == 1 and result.episodes[0].length == 3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", registered_policies())
+def test_every_policy_trains_and_evaluates_closed_loop_on_peg_insertion(name, tmp_path, monkeypatch):
+    """The closed-loop smoke of each family: demos -> a few steps -> a real pybullet evaluation."""
+    monkeypatch.setenv("WAM_DEMO_CACHE", str(tmp_path.parent / "smoke_demos"))
+    config = tiny_config(*TINY_POLICY, f"policy.name={name}", "data.demos=2", "task.max_steps=30",
+                         "train.steps=2", "train.batch_size=4", "eval.every=2", "eval.episodes=1")
+    result = run_trial(config, tmp_path / "run")
+    assert result.steps == 2 and 0.0 <= result.success_rate_final <= 1.0
+    assert result.metrics["eval/episodes"] == 1 and result.deployable.exists()
+    assert load_policy(result.deployable).config.policy.name == name

@@ -14,6 +14,23 @@ def tiny_config(name: str = "agile_wam", *overrides: str) -> Config:
     return load_config("cpu_small", (f"policy.name={name}", *TINY, *overrides))
 
 
+def built_policy(name: str, *overrides: str):
+    """(tiny policy `name` with normaliser stats of its batch, that batch); seeded, train mode."""
+    from wam.policies import make_policy
+
+    torch.manual_seed(0)
+    config = tiny_config(name, *overrides)
+    policy = make_policy(config)
+    batch = make_batch(config)
+    policy.set_normalizer(stats_for(batch))
+    return policy, batch
+
+
+def observation(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The observation keys of a training batch."""
+    return {k: batch[k] for k in ("image", "tactile", "proprio")}
+
+
 def make_batch(config: Config, batch: int = 4, seed: int = 0) -> dict[str, torch.Tensor]:
     """A random training batch in physical units with every key of wam.policies.base."""
     g = torch.Generator().manual_seed(seed)

@@ -7,22 +7,17 @@ import torch
 
 from wam.config import ConfigError
 from wam.policies import make_policy
-from tests.policies.conftest import CallCounter, make_batch, stats_for, tiny_config
+from tests.policies.conftest import CallCounter, built_policy, observation, tiny_config
 
 NAMES = ("fm", "ae", "act", "vis", "tac")
 
 
 def _policy(name="agile_wam", *overrides):
-    torch.manual_seed(0)
-    config = tiny_config(name, *overrides)
-    policy = make_policy(config)
-    batch = make_batch(config)
-    policy.set_normalizer(stats_for(batch))
-    return policy, batch
+    return built_policy(name, *overrides)
 
 
 def _obs(batch):
-    return {k: batch[k] for k in ("image", "tactile", "proprio")}
+    return observation(batch)
 
 
 @pytest.mark.parametrize("zeroed", NAMES)

@@ -4,22 +4,18 @@ training noise levels span the schedule, touch is used only by DP-VT, rules at b
 import pytest
 import torch
 
-from tests.policies.conftest import CallCounter, make_batch, stats_for, tiny_config
+from tests.policies.conftest import CallCounter, built_policy, observation, tiny_config
 from wam.config import ConfigError
 from wam.policies import make_policy
 
 
 def _policy(name="dp", *overrides):
-    torch.manual_seed(0)
-    config = tiny_config(name, *overrides)
-    policy = make_policy(config)
-    batch = make_batch(config)
-    policy.set_normalizer(stats_for(batch))
+    policy, batch = built_policy(name, *overrides)
     return policy.eval(), batch
 
 
 def _obs(batch):
-    return {k: batch[k] for k in ("image", "tactile", "proprio")}
+    return observation(batch)
 
 
 @pytest.mark.parametrize("steps", [100, 7])

@@ -4,17 +4,12 @@ touch prediction to the next one."""
 
 import torch
 
-from tests.policies.conftest import CallCounter, make_batch, stats_for, tiny_config
+from tests.policies.conftest import CallCounter, built_policy
 from wam.nn.taam import TokenLayout, attention_mask, touch_bias
-from wam.policies import make_policy
 
 
 def _policy(*overrides):
-    torch.manual_seed(0)
-    config = tiny_config("tactile_wam", *overrides)
-    policy = make_policy(config)
-    batch = make_batch(config)
-    policy.set_normalizer(stats_for(batch))
+    policy, batch = built_policy("tactile_wam", *overrides)
     return policy.eval(), batch
 
 

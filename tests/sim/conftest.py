@@ -3,9 +3,6 @@ peg insertion at 32 px, 2 evaluation episodes, narrow policy nets. (Owner: sim-h
 
 from __future__ import annotations
 
-import pytest
-import torch
-
 from tests.tiny import TINY_MODEL
 from wam.config import Config, load_config
 
@@ -16,12 +13,3 @@ def tiny_config(*overrides: str) -> Config:
     """peg_insertion at 32 px, 2 evaluation episodes, one worker unless overridden."""
     return load_config("cpu_small", ("task.name=peg_insertion", "obs.image_size=32",
                                      "eval.episodes=2", "eval.workers=1", *overrides))
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """The machine is shared: one torch thread per test process."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)

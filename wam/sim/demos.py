@@ -10,8 +10,6 @@ missing, and an interrupted-then-resumed store equals an uninterrupted one.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import os
@@ -25,6 +23,7 @@ from tqdm import tqdm
 
 from wam.config import Config
 from wam.data.store import EpisodeStore, StoreError
+from wam.locks import exclusive
 from wam.sim.evaluate import ExpertPolicy
 from wam.sim.rollout import EpisodeJob, EpisodeResult, EpisodeRunner
 
@@ -96,7 +95,7 @@ def collect_demos(config: Config, out_path: str | Path, n: int, workers: int = 1
     RuntimeError that says how many succeeded (the store keeps them, a re-run continues).
     """
     path = Path(out_path)
-    with _exclusive(path.with_name(path.name + ".lock")):
+    with exclusive(path.with_name(path.name + ".lock")):
         return _collect(config, path, n, workers, noise, progress, max_attempts)
 
 
@@ -146,18 +145,6 @@ def demo_cache_key(config: Config) -> str:
 def demo_cache_dir(cache_dir: str | Path | None = None) -> Path:
     """cache_dir, else $WAM_DEMO_CACHE, else ~/.cache/wam/demos."""
     return Path(cache_dir or os.environ.get("WAM_DEMO_CACHE") or DEFAULT_CACHE).expanduser()
-
-
-@contextlib.contextmanager
-def _exclusive(lock_path: Path) -> Iterator[None]:
-    """Hold an exclusive flock on lock_path (local filesystems; not across NFS clients)."""
-    lock_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock_path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def ensure_demos(config: Config, cache_dir: str | Path | None = None) -> Path:
