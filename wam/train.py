@@ -45,7 +45,7 @@ from wam.data.store import EpisodeStore
 from wam.device import resolve_device
 from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
 from wam.policies import make_policy
-from wam.policies.base import OBS_KEYS, Policy
+from wam.policies.base import OBS_KEYS, Policy, eval_mode
 
 __all__ = ["Both", "Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial"]
 
@@ -264,11 +264,9 @@ def train_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, fl
 @torch.no_grad()
 def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
     """Mean |predicted chunk - ground truth| over non-padded steps, physical units."""
-    was_training = policy.training
-    policy.eval()
-    policy.reset()
-    pred = policy.predict_action_chunk({k: batch[k] for k in OBS_KEYS})
-    policy.train(was_training)
+    with eval_mode(policy, seed=0):
+        policy.reset()
+        pred = policy.predict_action_chunk({k: batch[k] for k in OBS_KEYS})
     valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
     return float(((pred - batch["action"]).abs() * valid).sum() / (valid.sum() * pred.shape[-1]))
 

@@ -14,6 +14,7 @@ from typing import Any
 from wam.config import Config, ConfigError, TaskConfig, with_values
 from wam.evaluate.actors import LivePolicy, ShippedPolicy
 from wam.policies import model_modules
+from wam.policies.base import eval_mode
 from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
 from wam.sim.signals import ACTION_DIM
 
@@ -44,9 +45,7 @@ class PolicyEvaluator:
 
     def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
         """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
-        was_training = policy.training
-        policy.eval()
-        try:
+        with eval_mode(policy):
             if self.closed_loop.parallel:
                 self._version += 1
                 path = Path(self._tmp.name) / "policy_state.pt"
@@ -54,8 +53,6 @@ class PolicyEvaluator:
             else:
                 factory = LivePolicy(policy, self.config)
             return self.closed_loop.evaluate(factory, step, video_path)
-        finally:
-            policy.train(was_training)
 
 
 def evaluate_policy(policy: Any, config: Config, step: int | None = None,

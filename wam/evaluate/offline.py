@@ -36,7 +36,7 @@ from wam.config import Config
 from wam.data.sampler import EpisodeWindows
 from wam.data.stats import episode_rows
 from wam.data.store import EpisodeStore
-from wam.policies.base import OBS_KEYS, Policy
+from wam.policies.base import OBS_KEYS, Policy, eval_mode
 from wam.sim.signals import ACTION_GROUPS, CONTACT_N, contact_signal
 
 NN_POOL = 8  # side of the pooled image in the nearest-neighbour features
@@ -103,19 +103,18 @@ def _masked_mean(values: torch.Tensor, valid: torch.Tensor) -> float:
 
 @torch.no_grad()
 def predict_chunks(policy: Policy, held: HeldOut, batch_size: int = 64) -> torch.Tensor:
-    """(N, H, A) physical predictions of `policy` (put in eval mode) on the held-out windows."""
+    """(N, H, A) physical predictions of `policy` (eval mode, a fixed RNG) on the held-out windows."""
     device = next(policy.parameters()).device
-    was_training = policy.training
-    policy.eval()
     chunks = []
-    try:
+    with eval_mode(policy, seed=0):
         for start in range(0, len(held), batch_size):
             obs = {k: held.batch[k][start:start + batch_size].to(device) for k in OBS_KEYS}
             policy.reset()
             chunks.append(policy.predict_action_chunk(obs).float().cpu())
-    finally:
-        policy.train(was_training)
     return torch.cat(chunks)
+
+
+FAMILY_WINDOWS = 256  # held-out windows the family's own metrics (Policy.offline_metrics) use
 
 
 @torch.no_grad()
@@ -123,13 +122,8 @@ def policy_metrics(policy: Policy, held: HeldOut, config: Config) -> dict[str, f
     """Chunk errors of `policy` plus its family's own offline metrics, on the held-out windows."""
     out = chunk_errors(predict_chunks(policy, held), held, config.horizon.execute)
     device = next(policy.parameters()).device
-    was_training = policy.training
-    policy.eval()
-    try:
-        batch = {k: v[:256].to(device) for k, v in held.batch.items()}
-        out.update(policy.offline_metrics(batch))
-    finally:
-        policy.train(was_training)
+    with eval_mode(policy, seed=0):
+        out.update(policy.offline_metrics({k: v[:FAMILY_WINDOWS].to(device) for k, v in held.batch.items()}))
     return out
 
 

@@ -15,7 +15,9 @@ A training batch adds
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
+from typing import Iterator
 
 import torch
 from torch import nn
@@ -81,3 +83,21 @@ def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | N
         return err.mean()
     valid = (~is_pad).unsqueeze(-1).to(err.dtype)
     return (err * valid).sum() / (valid.sum() * err.shape[-1]).clamp_min(1.0)
+
+
+@contextlib.contextmanager
+def eval_mode(policy: nn.Module, seed: int | None = None) -> Iterator[None]:
+    """The policy in eval mode (and, with `seed`, torch's RNG forked and seeded, so sampling
+    policies give the same chunks every time and the caller's RNG stream is untouched);
+    the training mode and the RNG are restored on exit."""
+    was_training = policy.training
+    policy.eval()
+    try:
+        with contextlib.ExitStack() as stack:
+            if seed is not None:
+                device = next(policy.parameters()).device
+                stack.enter_context(torch.random.fork_rng(devices=[device] if device.type == "cuda" else []))
+                torch.manual_seed(seed)
+            yield
+    finally:
+        policy.train(was_training)
