@@ -126,8 +126,8 @@ def test_ema_warms_up_and_tracks():
     assert float(ema.module.weight) == pytest.approx(1 - 2 / 11)
 
 
-def small_trainer(tmp_path):
-    config = tiny_config(steps=3)
+def small_trainer(tmp_path, **train):
+    config = tiny_config(steps=3, **train)
     store = ensure_synthetic_store(config, tmp_path / "data")
     trainer = build_trainer(config, store, list(range(store.n_episodes)), tmp_path)
     batch = torch.utils.data.default_collate([EpisodeWindows(store, config)[i] for i in range(0, 40, 10)])
@@ -227,3 +227,23 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
                                         "success_rate_final": result.success_rate_final})
     assert 0.0 <= result.success_rate_final <= 1.0 and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
     assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"
+
+
+def test_grad_clip_bounds_the_step_the_weights_take(tmp_path):
+    """One step on the same batch with train.grad_clip=1e-9 and with the default 1.0.
+    AdamW divides by the gradient's own scale, so a clipped gradient still steps ~lr unless
+    it is clipped below Adam's eps (1e-8): then the step is only a small fraction of lr.
+    Checks: clipped to 1e-9 no trainable weight moves by lr/10, at 1.0 some move by about
+    lr, and train/grad_norm reports the norm before clipping (far above 1e-9)."""
+    torch.set_num_threads(1)
+    largest, grad_norm = {}, {}
+    for clip in (1e-9, 1.0):
+        torch.manual_seed(0)  # the same initial weights
+        trainer, batch = small_trainer(tmp_path / f"clip{clip}", grad_clip=clip)
+        lr = trainer.optimizer.param_groups[0]["lr"]
+        weights = [p for p in trainer.policy.parameters() if p.requires_grad]
+        before = [w.detach().clone() for w in weights]
+        grad_norm[clip] = train_step(trainer, batch)[schema.GRAD_NORM]
+        largest[clip] = max(float((w - b).abs().max()) for w, b in zip(weights, before))
+    assert largest[1e-9] < 0.1 * lr < 0.5 * lr < largest[1.0], (largest, lr)
+    assert grad_norm[1e-9] == pytest.approx(grad_norm[1.0]) and grad_norm[1e-9] > 1e-3
