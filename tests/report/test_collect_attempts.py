@@ -28,7 +28,8 @@ def test_a_worse_later_attempt_does_not_replace_a_better_earlier_one(store, earl
     log_sweep(client, root, name, name, [attempt(earlier, 0.7 if earlier == "FINISHED" else None)])
     time.sleep(0.01)  # the later attempt starts strictly later
     log_sweep(client, root, name, name, [attempt(later, None)])
-    row = collect_sweep(client, resolve_sweep(name, name)).trials.set_index("trial_id").loc["main-vita-peg_insertion-s0"]
+    trials = collect_sweep(client, resolve_sweep(name, name)).trials.set_index("trial_id")
+    row = trials.loc["main-vita-peg_insertion-s0"]
     assert (row["status"], row["attempts"]) == (earlier, 2)
     if earlier == "FINISHED":
         assert row["success_rate_best"] == pytest.approx(0.7)
