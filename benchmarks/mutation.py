@@ -1,0 +1,524 @@
+"""Mutation testing of the core modules: plant one small bug at a time, run the module's
+mirrored tests, count the bugs they catch (killed) and the ones they miss (survived).
+
+    .venv/bin/python benchmarks/mutation.py                         # the full campaign (every module of TESTS)
+    .venv/bin/python benchmarks/mutation.py wam/report/stats.py     # only these files or folders
+    .venv/bin/python benchmarks/mutation.py wam/sim --list          # count the mutants, run nothing
+    .venv/bin/python benchmarks/mutation.py --estimate --jobs 2     # baselines only: the campaign's worst-case time
+    .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
+    options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
+             --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
+             --resume, --with-slow
+
+Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
+and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
+mutant as it finishes; --resume skips those already there). Mutants: benchmarks/_mutants.py.
+
+How a mutant runs: the repository's files (git ls-files: tracked and untracked, not ignored)
+are copied to a scratch folder once per job; the mutated file is written there, never in the
+checkout. A parent process that has imported the heavy libraries (torch, pybullet, MLflow,
+pandas, ...) but no `wam` code forks one child per mutant; the child imports `wam` from the
+scratch copy and runs pytest on the selected tests (-x: the first failure kills the mutant).
+Test selection: once per test set, a baseline run records which tests execute each line
+(coverage.py, one context per test). A mutant inside a function runs the tests that execute
+its line; a mutant in module- or class-level code (constants, defaults, decorators), which
+runs at import, runs every test of its module's set; a line no test executes in-process is
+`no_tests` (counted as survived, not run; code that only runs in Ray or evaluation worker
+processes lands here). Timeout per mutant: min(--timeout, factor x the selected tests'
+baseline seconds + 30 s); a timed-out mutant counts as detected, as in Stryker and mutmut.
+Score = (killed + timed_out) / generated.
+
+Why not mutmut 3 (3.8.1 was tried here, on wam/report/stats.py): it mutates only inside
+functions (through trampolines), so module- and class-level constants, where this code keeps
+its thresholds and tables (MAX_PENETRATION, _STATUS_RANK, _FUTURE_KEYS), are never mutated:
+two of the seven blind spots of issue 12 could not even be generated. It has no per-module
+test mapping (one test selection per run) and no choice of operators: 330 mutants for the
+118 lines of stats.py (74 here), at that rate about 20k for the core, days on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import shutil
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _mutants import Mutant, mutants, planted  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "benchmarks" / "results"
+# source file or folder -> its mirrored tests (the longest matching prefix wins)
+TESTS = {
+    "wam/nn": ("tests/nn",),
+    "wam/policies": ("tests/policies",),
+    "wam/data": ("tests/data",),
+    "wam/sim": ("tests/sim",),
+    "wam/sweep": ("tests/sweep",),
+    "wam/report": ("tests/report",),
+    "wam/train.py": ("tests/test_train.py",),
+}
+CHILD_START_S = 2.0  # a forked child's pytest start and collection, s (for --estimate)
+MARKERS = "not cluster and not slow"  # --with-slow: "not cluster" (the cluster tests need unshare)
+# The seven blind spots of issue 12 (nine forms), planted by hand: --planted checks they are killed.
+PLANTED = [
+    ("wam/policies/flow/model.py", '_FUTURE_KEYS = {"vis": "future_image"', '_FUTURE_KEYS = {"vis": "image"',
+     "1 vis target from the current image (key)"),
+    ("wam/policies/flow/model.py", "futures = {seg: self.future_target(seg, batch) for",
+     'futures = {seg: self.future_target(seg, {**batch, "future_image": batch["image"]}) for',
+     "1 vis target from the current image (compute_loss)"),
+    ("wam/sim/env.py", "bool(self._success(step_penetration))", "bool(self._success(0.0))",
+     "2 step penetration not passed to _success"),
+    ("wam/sim/tasks/insertion.py", " and penetration <= MAX_PENETRATION)", ")", "2 success ignores penetration"),
+    ("wam/sim/env.py", "np.clip(a[:3], -step, step), rot", "a[:3], rot", "3 position delta not clipped"),
+    ("wam/train.py", "clip_grad_norm_(policy.parameters(), trainer.config.train.grad_clip)",
+     'clip_grad_norm_(policy.parameters(), float("inf"))', "4 gradient clipping disabled"),
+    ("wam/report/collect.py", '"SCHEDULED": 2, "FAILED": 3', '"SCHEDULED": 2, "FAILED": 0',
+     "5 FAILED ranked like FINISHED"),
+    ("wam/report/stats.py", "cut = int(0.25 * n)", "cut = round(0.25 * n)", "6 IQM cut rounded"),
+    ("wam/sweep/tracking.py", 'self.trial_runs() if r.status == "FINISHED"}', "self.trial_runs()}",
+     "7 finished set counts any status"),
+]
+HEAVY = ("numpy", "torch", "torchvision", "pandas", "scipy.stats", "pydantic", "yaml", "click", "zarr",
+         "pybullet", "pybullet_data", "imageio", "mlflow", "mlflow.tracking", "optuna", "matplotlib.pyplot",
+         "psutil", "ray", "ray.tune", "pytest", "coverage")
+
+
+@dataclass
+class Outcome:
+    mutant: Mutant
+    status: str  # killed / survived / timed_out / no_tests / error
+    seconds: float = 0.0
+    tests: int = 0
+
+
+@dataclass
+class Job:
+    """One scratch copy of the repository and the mutant running in it."""
+
+    copy: Path
+    pid: int = 0
+    mutant: Mutant | None = None
+    deadline: float = 0.0
+    started: float = 0.0
+    tests: int = 0
+
+
+@dataclass
+class Baseline:
+    order: list[str]                      # test ids in pytest's order (failing ones left out)
+    seconds: dict[str, float]
+    lines: dict[str, dict[int, set[str]]] = field(default_factory=dict)  # file -> executed line -> test ids
+    file_seconds: dict[str, float] = field(default_factory=dict)  # test file -> median seconds of its tests
+
+
+# ---- scratch copies and children ------------------------------------------------------
+def repository_files() -> list[str]:
+    out = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout
+    return [f for f in out.splitlines() if (ROOT / f).is_file()]
+
+
+def make_copy(where: Path) -> Path:
+    for rel in repository_files():
+        target = where / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, target)
+    return where
+
+
+def tests_for(path: str) -> tuple[str, ...]:
+    keys = [k for k in TESTS if path == k or path.startswith(k.rstrip("/") + "/")]
+    if not keys:
+        raise SystemExit(f"{path}: not under any module of TESTS ({', '.join(TESTS)})")
+    return TESTS[max(keys, key=len)]
+
+
+def _child(copy: Path, log: Path, run) -> int:
+    """Fork a child in its own session, in `copy`, output to `log`; it calls run(scratch) and exits.
+    scratch: an empty folder beside the copy for the child's caches and pytest's tmp_path."""
+    scratch = copy.parent / "env"
+    shutil.rmtree(scratch, ignore_errors=True)
+    scratch.mkdir()
+    pid = os.fork()
+    if pid:
+        return pid
+    code = 3
+    try:
+        os.setsid()
+        fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.chdir(copy)
+        sys.path.insert(0, str(copy))
+        os.environ.update(PYTHONPATH=str(copy), WAM_DEMO_CACHE=str(scratch / "demos"),
+                          WAM_SIM_CACHE=str(scratch / "sim"), WAM_NO_PROGRESS="1", MPLBACKEND="Agg")
+        code = run(scratch)
+    except BaseException as exc:  # noqa: BLE001  (the child must never return into the parent's loop)
+        print(f"mutation child: {exc!r}", file=sys.stderr)
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _pytest(tests: list[str], scratch: Path, markers: str, plugins=()) -> int:
+    args = ["-x", "-q", "--no-header", "--tb=short", "-p", "no:cacheprovider", "-o", "addopts=", "-W", "ignore",
+            f"--basetemp={scratch / 'pytest'}", "-m", markers, *tests]
+    return int(pytest.main(args, plugins=list(plugins)))
+
+
+# ---- baseline: which tests run which lines ---------------------------------------------
+class _PerTest:
+    """pytest plugin: one coverage context per test, durations and failures per test id."""
+
+    def __init__(self, cov):
+        self.cov, self.order, self.seconds, self.failed = cov, [], {}, set()
+
+    @pytest.hookimpl(tryfirst=True)
+    def pytest_runtest_protocol(self, item, nextitem):
+        self.cov.switch_context(item.nodeid)
+        self.order.append(item.nodeid)
+
+    def pytest_runtest_logreport(self, report):
+        self.seconds[report.nodeid] = self.seconds.get(report.nodeid, 0.0) + report.duration
+        if report.failed:
+            self.failed.add(report.nodeid)
+
+
+def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
+    out = job.copy.parent / f"baseline-{os.getpid()}.json"
+
+    def run(scratch: Path) -> int:
+        import coverage
+
+        cov = coverage.Coverage(data_file=None, source=[str(job.copy / "wam")], config_file=False)
+        plugin = _PerTest(cov)
+        cov.start()
+        code = _pytest(list(tests), scratch, markers, [plugin])
+        cov.stop()
+        data = cov.get_data()
+        lines = {}
+        for f in data.measured_files():
+            by_line = data.contexts_by_lineno(f)
+            lines[os.path.relpath(f, job.copy)] = {n: sorted(c for c in ctx if c) for n, ctx in by_line.items()}
+        out.write_text(json.dumps({"order": plugin.order, "seconds": plugin.seconds,
+                                   "failed": sorted(plugin.failed), "lines": lines, "code": code}))
+        return 0
+
+    t0 = time.time()
+    pid = _child(job.copy, job.copy.parent / "baseline.log", run)
+    _, status = os.waitpid(pid, 0)
+    if not out.exists():
+        raise SystemExit(f"baseline of {' '.join(tests)} crashed (status {status}): "
+                         f"see {job.copy.parent / 'baseline.log'}")
+    raw = json.loads(out.read_text())
+    failed = set(raw["failed"])
+    if raw["code"] not in (0, 1) or (raw["code"] == 1 and not failed):
+        raise SystemExit(f"baseline of {' '.join(tests)}: pytest exit code {raw['code']}: "
+                         f"see {job.copy.parent / 'baseline.log'}")
+    if failed:
+        print(f"  baseline: {len(failed)} test(s) fail without any mutant and are left out: {sorted(failed)}")
+    order = [t for t in raw["order"] if t not in failed]
+    lines = {f: {int(n): set(ctx) - failed for n, ctx in by.items()} for f, by in raw["lines"].items()}
+    print(f"  baseline of {' '.join(tests)}: {len(order)} tests, {sum(raw['seconds'].values()):.0f} s of tests, "
+          f"{time.time() - t0:.0f} s with coverage")
+    by_file: dict[str, list[float]] = {}
+    for t in order:
+        by_file.setdefault(t.split("::")[0], []).append(raw["seconds"].get(t, 0.0))
+    return Baseline(order, raw["seconds"], lines, {f: statistics.median(v) for f, v in by_file.items()})
+
+
+def select(mutant: Mutant, base: Baseline, top_level: set[int]) -> list[str] | None:
+    """The tests to run for a mutant; None when no test executes its line.
+
+    A line that runs at import (top level), or ran only while the tests were being imported
+    (a function called at import), gets every test of the set. Order: test files with the
+    quickest tests first (a killed mutant stops at its first failure), pytest's order within
+    a file (module fixtures are set up once)."""
+    executed = base.lines.get(mutant.path)
+    if executed is None:
+        return None  # no test imports the file
+    line = mutant.statement_line
+    if line in top_level or executed.get(line) == set():
+        chosen = list(base.order)
+    else:
+        ids = executed.get(line) or set()
+        chosen = [t for t in base.order if t in ids]
+    if not chosen:
+        return None
+    rank = {f: i for i, f in enumerate(dict.fromkeys(t.split("::")[0] for t in chosen))}
+    return sorted(chosen, key=lambda t: (base.file_seconds[t.split("::")[0]], rank[t.split("::")[0]]))
+
+
+def top_level_lines(text: str) -> set[int]:
+    """Lines that run at import: outside every function body (defs, defaults and decorators included)."""
+    import ast
+
+    inside: set[int] = set()
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            inside.update(range(node.body[0].lineno, node.end_lineno + 1))
+    return set(range(1, text.count("\n") + 2)) - inside
+
+
+# ---- the campaign ---------------------------------------------------------------------
+class Campaign:
+    def __init__(self, args, label: str):
+        self.args, self.label = args, label
+        self.markers = "not cluster" if args.with_slow else MARKERS
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        self.log_path = RESULTS / f"mutation-{label}.jsonl"
+        self.done: dict[str, dict] = {}
+        if args.resume and self.log_path.exists():
+            self.done = {r["id"]: r for r in map(json.loads, self.log_path.read_text().splitlines())}
+        elif self.log_path.exists():
+            self.log_path.unlink()
+        self.tmp = Path(tempfile.mkdtemp(prefix="wam-mutation-"))
+        self.jobs = [Job(make_copy(self.tmp / f"job{i}" / "repo")) for i in range(args.jobs)]
+        self.outcomes: list[Outcome] = []
+        self.total, self.t0, self.estimate_s = 0, time.time(), 0.0
+
+    def run(self, by_file: dict[str, list[Mutant]]) -> list[Outcome]:
+        groups: dict[tuple[str, ...], list[str]] = {}
+        for path in by_file:
+            groups.setdefault(tests_for(path), []).append(path)
+        self.total = sum(map(len, by_file.values()))
+        try:
+            for tests, paths in groups.items():
+                todo = [m for p in paths for m in by_file[p] if m.id not in self.done]
+                self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
+                if not todo:
+                    continue
+                print(f"{', '.join(paths)}: {len(todo)} mutants, tests {' '.join(tests)}")
+                base = baseline(self.jobs[0], tests, self.markers)
+                top = {p: top_level_lines((ROOT / p).read_text()) for p in paths}
+                if self.args.estimate:
+                    self._estimate(todo, base, top)
+                else:
+                    self._run_group(todo, base, top)
+        finally:
+            for job in self.jobs:
+                if job.pid:
+                    _kill(job.pid)
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        return self.outcomes
+
+    def _estimate(self, todo: list[Mutant], base: Baseline, top: dict[str, set[int]]) -> None:
+        """Print the worst case (every mutant runs all its tests: survived) of this group."""
+        chosen = [select(m, base, top[m.path]) for m in todo]
+        worst = sum(min(self.args.timeout, sum(base.seconds.get(t, 0.0) for t in c) + CHILD_START_S)
+                    for c in chosen if c)
+        self.estimate_s += worst
+        print(f"  {sum(c is None for c in chosen)} without tests; at most {worst / 3600:.1f} h on one job "
+              f"(all survive; a killed mutant stops at its first failing test); running total "
+              f"{self.estimate_s / 3600 / self.args.jobs:.1f} h with --jobs {self.args.jobs}")
+
+    def _resumed(self, m: Mutant) -> Outcome:
+        r = self.done[m.id]
+        return Outcome(m, r["status"], r["seconds"], r["tests"])
+
+    def _run_group(self, todo: list[Mutant], base: Baseline, top: dict[str, set[int]]) -> None:
+        queue = list(todo)
+        while queue or any(j.pid for j in self.jobs):
+            for job in self.jobs:
+                if not job.pid and queue:
+                    mutant = queue.pop(0)
+                    tests = select(mutant, base, top[mutant.path])
+                    if tests is None:
+                        self._record(Outcome(mutant, "no_tests"))
+                    else:
+                        self._start(job, mutant, tests, base)
+            for job in self.jobs:
+                if job.pid:
+                    self._poll(job)
+            time.sleep(0.02)
+
+    def _start(self, job: Job, mutant: Mutant, tests: list[str], base: Baseline) -> None:
+        target = job.copy / mutant.path
+        target.write_text(mutant.apply((ROOT / mutant.path).read_text()))
+        budget = self.args.timeout_factor * sum(base.seconds.get(t, 1.0) for t in tests) + 30.0
+        job.mutant, job.tests, job.started = mutant, len(tests), time.time()
+        job.deadline = job.started + min(self.args.timeout, budget)
+        job.pid = _child(job.copy, job.copy.parent / "mutant.log",
+                         lambda scratch: _pytest(tests, scratch, self.markers))
+
+    def _poll(self, job: Job) -> None:
+        pid, status = os.waitpid(job.pid, os.WNOHANG)
+        if pid == 0 and time.time() < job.deadline:
+            return
+        if pid == 0:
+            _kill(job.pid)
+            verdict = "timed_out"
+        else:
+            code = os.waitstatus_to_exitcode(status)
+            # 1: a test failed; 2-4: collection, internal or conftest import error; < 0: a crash.
+            # 5 (no test collected) cannot come from the baseline's test ids: look at the log.
+            verdict = {0: "survived", 5: "error"}.get(code, "killed")
+        try:
+            os.killpg(job.pid, signal.SIGKILL)  # whatever the tests left running in the child's session
+        except ProcessLookupError:
+            pass
+        (job.copy / job.mutant.path).write_text((ROOT / job.mutant.path).read_text())
+        self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests))
+        if verdict == "error":
+            kept = RESULTS / f"mutation-{self.label}-error{len(self.outcomes)}.log"
+            shutil.copy2(job.copy.parent / "mutant.log", kept)
+            print(f"    pytest collected none of this mutant's tests: see {kept}")
+        job.pid, job.mutant = 0, None
+
+    def _record(self, outcome: Outcome) -> None:
+        self.outcomes.append(outcome)
+        m = outcome.mutant
+        with self.log_path.open("a") as log:
+            log.write(json.dumps({"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2),
+                                  "tests": outcome.tests}) + "\n")
+        n = len(self.outcomes)
+        rate = (time.time() - self.t0) / max(1, n - len(self.done))
+        print(f"[{n}/{self.total}] {m.path}:{m.line} {m.operator:9s} {outcome.status:9s} "
+              f"{outcome.seconds:6.1f} s {outcome.tests:4d} tests  (eta {rate * (self.total - n) / 60:.0f} min)",
+              flush=True)
+
+
+def _kill(pid: int) -> None:
+    try:
+        os.killpg(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    os.waitpid(pid, 0)
+
+
+# ---- summary ----------------------------------------------------------------------------
+def summarize(outcomes: list[Outcome]) -> dict:
+    def counts(items: list[Outcome]) -> dict:
+        c = Counter(o.status for o in items)
+        generated = len(items)
+        detected = c["killed"] + c["timed_out"]
+        return {"generated": generated, "killed": c["killed"], "survived": c["survived"] + c["no_tests"],
+                "of_which_no_tests": c["no_tests"], "timed_out": c["timed_out"], "errors": c["error"],
+                "score": round(detected / generated, 4) if generated else None}
+
+    per_file: dict[str, list[Outcome]] = {}
+    for o in outcomes:
+        per_file.setdefault(o.mutant.path, []).append(o)
+    return {"total": counts(outcomes), "per_file": {p: counts(v) for p, v in sorted(per_file.items())}}
+
+
+def listing(outcomes: list[Outcome], status: str) -> list[dict]:
+    rows = []
+    for o in outcomes:
+        if o.status == status:
+            m = o.mutant
+            rows.append({"id": m.id, "file": m.path, "line": m.line, "operator": m.operator,
+                         "diff": m.diff((ROOT / m.path).read_text()), "tests_run": o.tests})
+    return rows
+
+
+def write_results(label: str, args, outcomes: list[Outcome], seconds: float) -> Path:
+    path = RESULTS / f"mutation-{label}.json"
+    report = {"modules": args.modules or sorted(TESTS), "markers": "not cluster" if args.with_slow else MARKERS,
+              "seconds": round(seconds), "jobs": args.jobs, "sample": args.sample, **summarize(outcomes),
+              "survivors": listing(outcomes, "survived") + listing(outcomes, "no_tests"),
+              "timed_out": listing(outcomes, "timed_out"), "errors": listing(outcomes, "error")}
+    path.write_text(json.dumps(report, indent=2))
+    return path
+
+
+def print_summary(summary: dict) -> None:
+    head = f"{'file':42s}{'generated':>10s}{'killed':>8s}{'survived':>9s}{'no tests':>9s}{'timeout':>8s}{'score':>7s}"
+    print(head)
+    for path, c in [*summary["per_file"].items(), ("total", summary["total"])]:
+        score = "-" if c["score"] is None else f"{100 * c['score']:.0f}%"
+        print(f"{path:42s}{c['generated']:10d}{c['killed']:8d}{c['survived']:9d}{c['of_which_no_tests']:9d}"
+              f"{c['timed_out']:8d}{score:>7s}")
+
+
+# ---- command line -----------------------------------------------------------------------
+def collect(args) -> dict[str, list[Mutant]]:
+    if args.planted:
+        wanted = [p for p in PLANTED if not args.modules or any(p[0].startswith(m) for m in args.modules)]
+        by_file: dict[str, list[Mutant]] = {}
+        for path, old, new, name in wanted:
+            by_file.setdefault(path, []).append(planted(path, (ROOT / path).read_text(), old, new, name))
+        return by_file
+    roots = args.modules or list(TESTS)
+    files = sorted({str(f.relative_to(ROOT)) for r in roots
+                    for f in ([ROOT / r] if (ROOT / r).is_file() else (ROOT / r).rglob("*.py"))})
+    rng = random.Random(args.seed)
+    by_file = {}
+    for path in files:
+        tests_for(path)  # fail early on a file without tests
+        found = [m for m in mutants(path, (ROOT / path).read_text())
+                 if not args.operators or m.operator in args.operators]
+        if args.sample and len(found) > args.sample:
+            found = sorted(rng.sample(found, args.sample), key=lambda m: m.start)
+        by_file[path] = found
+    return by_file
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("modules", nargs="*", help="files or folders under wam/ (default: every module of TESTS)")
+    parser.add_argument("--list", action="store_true", help="print the mutants per file and operator; run nothing")
+    parser.add_argument("--estimate", action="store_true",
+                        help="run only the baselines and print how long the mutants would take at most")
+    parser.add_argument("--planted", action="store_true", help="run the hand-planted bugs of issue 12 instead")
+    parser.add_argument("--timeout", type=float, default=600.0, help="cap on one mutant's test run, s")
+    parser.add_argument("--timeout-factor", type=float, default=3.0, help="x the selected tests' baseline time")
+    parser.add_argument("--jobs", type=int, default=1, help="mutants run at once (one scratch copy each)")
+    parser.add_argument("--sample", type=int, default=0, help="at most this many mutants per file (0: all)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    parser.add_argument("--operators", type=lambda v: set(v.split(",")), default=None,
+                        help="only these operators, e.g. compare,boolop,binop (default: all of _mutants.py)")
+    parser.add_argument("--resume", action="store_true", help="skip mutants already in the .jsonl log")
+    parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
+    return parser.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    by_file = collect(args)
+    if args.list:
+        for path, found in by_file.items():
+            ops = Counter(m.operator for m in found)
+            print(f"{path:42s}{len(found):6d}  " + " ".join(f"{k}={v}" for k, v in sorted(ops.items())))
+        print(f"{'total':42s}{sum(map(len, by_file.values())):6d}")
+        return 0
+    label = "-".join(m.strip("/").removesuffix(".py").replace("/", "_") for m in args.modules) or "all"
+    label = "planted-" + label if args.planted else label
+    os.environ.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg")
+    sys.dont_write_bytecode = True
+    for name in HEAVY:  # imported once here, inherited by every forked child
+        try:
+            __import__(name)
+        except ImportError:
+            pass
+    t0 = time.time()
+    outcomes = Campaign(args, label).run(by_file)
+    if args.estimate:
+        return 0
+    path = write_results(label, args, outcomes, time.time() - t0)
+    summary = summarize(outcomes)
+    print_summary(summary)
+    if args.planted:
+        for o in outcomes:
+            print(f"{o.status:9s} {o.mutant.operator}")
+    print(f"{time.time() - t0:.0f} s; saved {path}")
+    return 1 if args.planted and any(o.status not in ("killed", "timed_out") for o in outcomes) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
