@@ -1,18 +1,18 @@
-"""Box bodies: the signed distance field and the plate-with-holes tiling (pure numpy)."""
+"""Bodies: the signed distance field and the plate-with-holes tiling (pure numpy)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.bodies import Box, boxes_sdf, plate_with_holes
+from wam.sim.bodies import Box, shapes_sdf, plate_with_holes
 
 
 def test_box_sdf_outside_inside_and_union():
     box = Box((0.01, 0.02, 0.03), (0.1, 0.0, 0.0))
     points = np.array([[0.1, 0.0, 0.0], [0.13, 0.0, 0.0], [0.1, 0.0, 0.04], [0.12, 0.03, 0.0]])
-    np.testing.assert_allclose(boxes_sdf(points, [box]), [-0.01, 0.02, 0.01, np.hypot(0.01, 0.01)], atol=1e-12)
+    np.testing.assert_allclose(shapes_sdf(points, [box]), [-0.01, 0.02, 0.01, np.hypot(0.01, 0.01)], atol=1e-12)
     other = Box((0.01, 0.01, 0.01), (0.15, 0.0, 0.0))
-    np.testing.assert_allclose(boxes_sdf(points[1:2], [box, other]), [0.01], atol=1e-12)  # nearer box wins
+    np.testing.assert_allclose(shapes_sdf(points[1:2], [box, other]), [0.01], atol=1e-12)  # nearer box wins
 
 
 def test_plate_tiles_everything_but_the_holes():
@@ -21,9 +21,9 @@ def test_plate_tiles_everything_but_the_holes():
     area = sum(4 * b.half[0] * b.half[1] for b in boxes)
     np.testing.assert_allclose(area, 0.06 * 0.05 - 2 * 0.002 * 0.006, rtol=1e-9)
     grid = np.stack(np.meshgrid(np.linspace(-0.029, 0.029, 59), np.linspace(-0.024, 0.024, 49), [-0.005]), -1).reshape(-1, 3)
-    inside = boxes_sdf(grid, boxes) < 0
+    inside = shapes_sdf(grid, boxes) < 0
     in_hole = np.zeros(len(grid), bool)
     for cx, cy, wx, wy in holes:
         in_hole |= (np.abs(grid[:, 0] - cx) < wx / 2) & (np.abs(grid[:, 1] - cy) < wy / 2)
-    on_edge = np.isclose(boxes_sdf(grid, boxes), 0, atol=1e-9)
+    on_edge = np.isclose(shapes_sdf(grid, boxes), 0, atol=1e-9)
     assert np.all(inside[~in_hole & ~on_edge]) and not np.any(inside[in_hole])

@@ -1,8 +1,13 @@
-"""TacFF sensor: quiet in free air, structured on a rim, shear that follows the push."""
+"""TacFF sensor: quiet in free air, alive at contact (every task), structured on a rim, shear
+that follows the push, no friction left locked in the grasp after a knock."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
+
+from wam.sim import TASKS
+from wam.sim.signals import CONTACT_N, contact_signal
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -11,12 +16,35 @@ def _both(obs) -> np.ndarray:
     return np.stack([obs["tactile_left"], obs["tactile_right"]])  # (2, 3, 10, 14) N
 
 
-def test_free_air_grasp_reads_about_zero(env_factory):
-    env = env_factory("peg_insertion")
-    obs = env.reset(seed=0)
-    assert np.abs(_both(obs)).max() < 0.05
-    obs, _ = move_tip(env, env.held_pose()[0] + np.array([0.02, -0.01, 0.01]), 5)  # moving, touching nothing
-    assert np.abs(_both(obs)).sum() < 1.0
+def _move_ee(env, delta: np.ndarray, steps: int):
+    """Drive the EE by delta (m, world) over `steps` steps, the gripper closed on the held
+    object; returns the last obs."""
+    goal = env.robot.ee_pose()[0] + delta
+    for _ in range(steps):
+        obs, _ = env.step(np.r_[np.clip(goal - env.robot.ee_pose()[0], -0.01, 0.01), 0, 0, 0, 0.0])
+    return obs
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_free_air_reads_about_zero(env_factory, name):
+    env = env_factory(name)
+    for seed in (0, 1):
+        obs = env.reset(seed)
+        assert np.abs(_both(obs)).max() < 0.05
+        obs = _move_ee(env, np.array([0.01, -0.01, 0.02]), 5)  # moving, touching nothing new
+        assert contact_signal(obs) < 1.0, (name, seed, contact_signal(obs))
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_touch_registers_at_contact(env_factory, name):
+    """Straight down: the pads feel the first thing the held object meets."""
+    env = env_factory(name)
+    obs = env.reset(2)
+    for step in range(30):
+        obs, _ = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
+        if contact_signal(obs) > CONTACT_N:
+            break
+    assert contact_signal(obs) > CONTACT_N, (name, contact_signal(obs))
 
 
 def test_pressing_on_the_rim_gives_a_strong_structured_field(env_factory):
@@ -29,6 +57,18 @@ def test_pressing_on_the_rim_gives_a_strong_structured_field(env_factory):
     per_column = np.abs(field).sum(axis=(0, 1, 2))  # (14,) the 12 mm peg covers only part of the 17.4 mm pad
     assert per_column.min() < 0.05 * per_column.max()
     assert per_column.max() > 0.5
+
+
+def test_a_knock_leaves_no_shear_behind(env_factory):
+    """After pressing on the rim and lifting clear, the tared shear is back near 0: the
+    solver's equal-and-opposite squeeze is not read as shear (tactile.py)."""
+    env = env_factory("peg_insertion")
+    env.reset(seed=1)
+    move_tip(env, env.socket_position() + np.array([0.004, 0.0, 0.003]), 6)
+    pressed, _ = move_tip(env, env.socket_position() + np.array([0.004, 0.0, -0.004]), 2)
+    lifted, _ = move_tip(env, env.socket_position() + np.array([0.004, 0.0, 0.02]), 4)
+    assert np.abs(_both(pressed)[:, 1:]).sum() > 5.0  # the knock was felt as shear
+    assert np.abs(_both(lifted)[:, 1:]).sum() < 0.5
 
 
 def _shear_x_after_push(env, seed: int, direction: float) -> float:

@@ -1,14 +1,14 @@
-"""Rigid bodies built from axis-aligned boxes, with an exact signed distance field.
+"""Rigid bodies built from boxes, spheres and z-axis cylinders, with an exact signed distance field.
 
-Every non-robot body in the scenes (floor, sockets, plugs, covers) is a union of boxes
-given in the body frame, so the tactile sensor can ask for exact per-taxel distances with
-numpy instead of one collision query per taxel. Units: metres, kilograms.
+Every non-robot body in the scenes (floor, sockets, plugs, covers, balls) is a union of these
+shapes given in the body frame, so the tactile sensor can ask for exact per-taxel distances
+with numpy instead of one collision query per taxel. Units: metres, kilograms.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Sequence, Union
 
 import numpy as np
 import pybullet as p
@@ -21,40 +21,89 @@ class Box:
     half: tuple[float, float, float]
     centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
+    def sdf(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (N,) m from body-frame points (N, 3); negative inside."""
+        q = np.abs(points - np.asarray(self.centre)) - np.asarray(self.half)
+        return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+    def geometry(self) -> dict:
+        return {"shapeType": p.GEOM_BOX, "halfExtents": list(self.half)}
+
 
 @dataclass(frozen=True)
-class BoxBody:
-    """A pybullet body id and the boxes it is made of (body frame)."""
+class Sphere:
+    """A sphere in a body frame: radius and centre, m."""
+
+    radius: float
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def sdf(self, points: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(points - np.asarray(self.centre), axis=1) - self.radius
+
+    def geometry(self) -> dict:
+        return {"shapeType": p.GEOM_SPHERE, "radius": self.radius}
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """A cylinder along the body z axis: radius, half height and centre, m."""
+
+    radius: float
+    half_height: float
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def sdf(self, points: np.ndarray) -> np.ndarray:
+        rel = points - np.asarray(self.centre)
+        q = np.stack([np.linalg.norm(rel[:, :2], axis=1) - self.radius, np.abs(rel[:, 2]) - self.half_height], axis=1)
+        return np.linalg.norm(np.maximum(q, 0.0), axis=1) + np.minimum(q.max(axis=1), 0.0)
+
+    def geometry(self) -> dict:
+        return {"shapeType": p.GEOM_CYLINDER, "radius": self.radius, "length": 2 * self.half_height}
+
+
+Shape = Union[Box, Sphere, Cylinder]
+
+
+@dataclass(frozen=True)
+class Body:
+    """A pybullet body id, the shapes it is made of (body frame), and its skin: how far (m)
+    its surface gives under a finger pad beyond the pad's own compliance (tactile.py); 0 for
+    rigid parts."""
 
     uid: int
-    boxes: tuple[Box, ...]
+    shapes: tuple[Shape, ...]
+    skin: float = 0.0
+
+
+def _shape_arrays(shapes: Sequence[Shape]) -> dict[str, list]:
+    """createCollisionShapeArray / createVisualShapeArray keyword lists for `shapes`."""
+    geometry = [s.geometry() for s in shapes]
+    return {"shapeTypes": [g["shapeType"] for g in geometry],
+            "radii": [g.get("radius", 0.0) for g in geometry],
+            "halfExtents": [g.get("halfExtents", [0.0, 0.0, 0.0]) for g in geometry],
+            "lengths": [g.get("length", 0.0) for g in geometry]}
 
 
 def create_body(
     client: int,
-    boxes: Sequence[Box],
+    shapes: Sequence[Shape],
     position: Sequence[float],
     mass: float = 0.0,
     rgba: Sequence[float] = (0.6, 0.6, 0.6, 1.0),
     friction: float = 0.5,
-) -> BoxBody:
-    """One pybullet body (static when mass == 0) made of `boxes`, placed at `position`."""
-    halves = [list(b.half) for b in boxes]
-    centres = [list(b.centre) for b in boxes]
-    n = len(boxes)
-    col = p.createCollisionShapeArray(
-        [p.GEOM_BOX] * n, halfExtents=halves, collisionFramePositions=centres, physicsClientId=client
-    )
-    vis = p.createVisualShapeArray(
-        [p.GEOM_BOX] * n,
-        halfExtents=halves,
-        visualFramePositions=centres,
-        rgbaColors=[list(rgba)] * n,
-        physicsClientId=client,
-    )
-    uid = p.createMultiBody(mass, col, vis, list(position), physicsClientId=client)
+    orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+    skin: float = 0.0,
+) -> Body:
+    """One pybullet body (static when mass == 0) made of `shapes`, placed at `position` (m)
+    with `orientation` (quaternion xyzw)."""
+    arrays = _shape_arrays(shapes)
+    centres = [list(s.centre) for s in shapes]
+    col = p.createCollisionShapeArray(**arrays, collisionFramePositions=centres, physicsClientId=client)
+    vis = p.createVisualShapeArray(**arrays, visualFramePositions=centres, rgbaColors=[list(rgba)] * len(shapes),
+                                   physicsClientId=client)
+    uid = p.createMultiBody(mass, col, vis, list(position), list(orientation), physicsClientId=client)
     p.changeDynamics(uid, -1, lateralFriction=friction, physicsClientId=client)
-    return BoxBody(uid, tuple(boxes))
+    return Body(uid, tuple(shapes), skin)
 
 
 def body_pose(client: int, uid: int) -> tuple[np.ndarray, np.ndarray]:
@@ -63,25 +112,22 @@ def body_pose(client: int, uid: int) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(pos), np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
 
 
-def boxes_sdf(points: np.ndarray, boxes: Sequence[Box]) -> np.ndarray:
-    """Signed distance (N,) m from points (N, 3) in the body frame to the union of boxes.
+def shapes_sdf(points: np.ndarray, shapes: Sequence[Shape]) -> np.ndarray:
+    """Signed distance (N,) m from points (N, 3) in the body frame to the union of shapes.
 
-    Negative inside. The union's distance is the minimum over boxes (exact outside,
+    Negative inside. The union's distance is the minimum over shapes (exact outside,
     a lower bound of the depth inside, which is all the sensor needs).
     """
     best = np.full(len(points), np.inf)
-    for box in boxes:
-        q = np.abs(points - np.asarray(box.centre)) - np.asarray(box.half)
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-        inside = np.minimum(q.max(axis=1), 0.0)
-        best = np.minimum(best, outside + inside)
+    for shape in shapes:
+        best = np.minimum(best, shape.sdf(points))
     return best
 
 
-def world_sdf(client: int, body: BoxBody, points_world: np.ndarray) -> np.ndarray:
-    """Signed distance (N,) m from world points (N, 3) to a box body at its current pose."""
+def world_sdf(client: int, body: Body, points_world: np.ndarray) -> np.ndarray:
+    """Signed distance (N,) m from world points (N, 3) to a body at its current pose."""
     pos, rot = body_pose(client, body.uid)
-    return boxes_sdf((points_world - pos) @ rot, body.boxes)
+    return shapes_sdf((points_world - pos) @ rot, body.shapes)
 
 
 def plate_with_holes(
@@ -113,3 +159,13 @@ def plate_with_holes(
                 boxes.append(Box(((xe - run_start) / 2, (y1 - y0) / 2, hz), ((xe + run_start) / 2, (y0 + y1) / 2, zc)))
                 run_start = None
     return boxes
+
+
+def walls(outer: tuple[float, float], wall: float, z0: float, z1: float) -> list[Box]:
+    """Four walls of thickness `wall` around a rectangle of outer size (x, y) m, centred at the
+    origin, spanning z0 .. z1 m."""
+    sx, sy = outer
+    hz, zc = (z1 - z0) / 2, (z0 + z1) / 2
+    return [Box((wall / 2, sy / 2, hz), (s * (sx - wall) / 2, 0.0, zc)) for s in (-1, 1)] + [
+        Box((sx / 2 - wall, wall / 2, hz), (0.0, s * (sy - wall) / 2, zc)) for s in (-1, 1)]
+

@@ -28,8 +28,9 @@ from wam.data.store import EpisodeStore, StoreError
 from wam.sim.evaluate import ExpertPolicy
 from wam.sim.rollout import EpisodeJob, EpisodeResult, EpisodeRunner
 
-DEMO_FORMAT = 2  # bump when what a demonstration contains changes; it invalidates the cache
+DEMO_FORMAT = 3  # bump when what a demonstration contains changes; it invalidates the cache
 # 2: noisy demonstrations record the expert's clean action (DART)
+# 3: TacFF shear split equally between the pads, pressure spread by the indentation alone
 FIRST_SEED = 0
 DEFAULT_CACHE = "~/.cache/wam/demos"
 

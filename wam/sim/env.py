@@ -28,7 +28,7 @@ import numpy as np
 import pybullet as p
 
 from wam.config import TaskConfig
-from wam.sim.bodies import Box, BoxBody, create_body
+from wam.sim.bodies import Body, Box, create_body
 from wam.sim.camera import WristCamera
 from wam.sim.robot import DOWN, Panda
 from wam.sim.signals import ACTION_DIM
@@ -51,7 +51,7 @@ class Scene:
     high (3,)) bounds of the EE target; ee_orn: EE start orientation (quaternion xyzw).
     """
 
-    held: BoxBody
+    held: Body
     grip: tuple[float, float, float]
     grip_width: float
     ee_start: np.ndarray
@@ -73,7 +73,7 @@ class TaskEnv:
         self.substeps = max(1, round(task_config.physics_hz / task_config.control_hz))
         self.client = p.connect(p.DIRECT)
         self.rng = np.random.default_rng(seed_offset)
-        self.bodies: dict[int, BoxBody] = {}
+        self.bodies: dict[int, Body] = {}
 
     # ---- the episode ------------------------------------------------------------------
     def reset(self, seed: int) -> dict[str, np.ndarray]:
@@ -132,9 +132,9 @@ class TaskEnv:
         self.client = None
 
     # ---- helpers for tasks and experts --------------------------------------------------
-    def add_body(self, boxes, position, mass: float = 0.0, rgba=(0.6, 0.6, 0.6, 1), friction: float = 0.5) -> BoxBody:
-        """Create a box body and register it with the tactile sensors."""
-        body = create_body(self.client, boxes, position, mass, rgba, friction)
+    def add_body(self, shapes, position, mass: float = 0.0, rgba=(0.6, 0.6, 0.6, 1), friction: float = 0.5) -> Body:
+        """Create a body (bodies.create_body) and register it with the tactile sensors."""
+        body = create_body(self.client, shapes, position, mass, rgba, friction)
         self.bodies[body.uid] = body
         return body
 

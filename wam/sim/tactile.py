@@ -3,16 +3,28 @@
 Model (measured facts behind it in notes/pybullet.md):
 - Footprint: 140 taxel points on the pad's inner face (finger frame x in [-8.7, 8.7] mm,
   14 columns; z in [36.2, 53.7] mm, 10 rows; the face sits 1.05 mm inside the finger
-  frame's y = 0 plane). Each taxel's indentation is `COMPLIANCE - sdf`, clipped to
-  [0, COMPLIANCE], where sdf is the exact signed distance to the touching box bodies.
-- Normal channel: the pad's total solver normal force F_n, spread over the footprint by a
-  linear pressure law whose centre of pressure matches the solver's contact points
-  (so a moment on the grasp shows up as a pressure gradient).
+  frame's y = 0 plane). Each taxel's indentation is `COMPLIANCE + skin - sdf`, clipped to
+  [0, COMPLIANCE + skin], where sdf is the exact signed distance to a touching body and
+  skin that body's own give (bodies.Body.skin: 0 for rigid parts; a soft ball spreads the
+  same force over a wider, flatter patch).
+- Normal channel: the pad's total solver normal force F_n, spread over the footprint in
+  proportion to the indentation. The solver's contact points do not place a centre of
+  pressure: what they carry is statically indeterminate in a two-finger grasp, and for an
+  object wider than the pad (gear, nut, plug housing) pybullet keeps a single point at a
+  corner of the pad's hull, later up to four clustered at one edge; a pressure law fitted to
+  them moved 15-25 N of tared pressure around a plug held still in free air. The price: a
+  moment on the grasp shows only through the footprint and the two pads' totals, not as a
+  pressure gradient.
 - Shear channels (pad x, pad z): the pad's total friction force, projected on the pad axes,
-  spread over the footprint like the pressure.
-- Tare: `tare()` stores the current reading; later reads subtract it (shear always — raw
-  solver friction in a static grasp is internal squeeze, not shear; normal only when
-  `tare_normal`). A static grasp in free air then reads ~0 on the tared channels.
+  spread over the footprint like the pressure. For a body both pads touch (the held
+  object), the two pads' friction on it is split equally between them: how a rigid
+  two-finger grasp shares a load is statically indeterminate, and the solver fills the
+  indeterminate, equal-and-opposite part with internal squeeze that drifts with every
+  twist or knock (+-2-15 N per pad after a 30 deg turn or a rim contact, locked in
+  afterwards). The net load on the object, which is what the pads can know, is kept.
+- Tare: `tare()` stores the current reading; later reads subtract it (shear always — the
+  held object's weight and the squeeze of closing; normal only when `tare_normal`). A
+  static grasp in free air then reads ~0 on the tared channels.
 Output (3, 10, 14) float32: [normal, shear along pad x, shear along pad z], N per taxel.
 """
 
@@ -23,7 +35,7 @@ from typing import Mapping
 import numpy as np
 import pybullet as p
 
-from wam.sim.bodies import BoxBody, world_sdf
+from wam.sim.bodies import Body, world_sdf
 from wam.sim.robot import FINGERS, Panda
 
 ROWS, COLS = 10, 14
@@ -43,11 +55,11 @@ def taxel_grid(side: int) -> np.ndarray:
 class TactileSensor:
     """One finger pad. `read()` -> (3, 10, 14) float32 N; `tare()` zeroes it."""
 
-    def __init__(self, robot: Panda, finger: int, bodies: Mapping[int, BoxBody], tare_normal: bool = True):
-        self.robot, self.link = robot, FINGERS[finger]
+    def __init__(self, robot: Panda, finger: int, bodies: Mapping[int, Body], tare_normal: bool = True):
+        self.robot, self.link, self.other = robot, FINGERS[finger], FINGERS[1 - finger]
         self.side = 1 if finger == 0 else -1
         self.points = taxel_grid(self.side)
-        self.bodies = bodies  # uid -> BoxBody: the bodies the pad can feel
+        self.bodies = bodies  # uid -> Body: the bodies the pad can feel
         self.tare_normal = tare_normal
         self._offset = np.zeros((3, ROWS, COLS), np.float32)
 
@@ -62,41 +74,45 @@ class TactileSensor:
     def read(self) -> np.ndarray:
         """(3, 10, 14) float32: normal, shear x, shear z per taxel, N, minus the tare."""
         origin, rot = self.robot.link_frame(self.link)
-        contacts = [
-            c for c in p.getContactPoints(bodyA=self.robot.uid, linkIndexA=self.link, physicsClientId=self.robot.client)
-            if c[2] in self.bodies
-        ]
+        contacts = self._contacts(self.link)
         field = np.zeros((3, ROWS, COLS), np.float32)
         weights = self._footprint(origin, rot, {c[2] for c in contacts})
         if contacts and weights.sum() > 0:
-            normal = np.array([c[9] for c in contacts])
-            where = (np.array([c[5] for c in contacts]) - origin) @ rot  # contact points, finger frame
-            friction = sum(c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13]) for c in contacts) @ rot
-            pressure = self._pressure(weights, normal.sum(), where, normal)
-            share = pressure / max(pressure.sum(), 1e-9)
-            field[0] = pressure.reshape(ROWS, COLS)
+            share = weights / weights.sum()
+            friction = self._friction(contacts) @ rot
+            field[0] = (sum(c[9] for c in contacts) * share).reshape(ROWS, COLS)
             field[1] = (friction[0] * share).reshape(ROWS, COLS)
             field[2] = (friction[2] * share).reshape(ROWS, COLS)
         return field - self._offset
+
+    def _contacts(self, link: int) -> list[tuple]:
+        """pybullet contact points of a finger link with the bodies the pads can feel."""
+        points = p.getContactPoints(bodyA=self.robot.uid, linkIndexA=link, physicsClientId=self.robot.client)
+        return [c for c in points if c[2] in self.bodies]
+
+    def _friction(self, contacts: list[tuple]) -> np.ndarray:
+        """World friction force (3,) N on this pad: per touched body its own, or the mean of
+        both pads' when the other pad touches that body too."""
+        other = self._contacts(self.other)
+        total = np.zeros(3)
+        for uid in {c[2] for c in contacts}:
+            own = _friction_sum([c for c in contacts if c[2] == uid])
+            shared = [c for c in other if c[2] == uid]
+            total += (own + _friction_sum(shared)) / 2 if shared else own
+        return total
 
     def _footprint(self, origin: np.ndarray, rot: np.ndarray, touching: set[int]) -> np.ndarray:
         """Indentation (140,) m of each taxel by the touching bodies."""
         world = origin + self.points @ rot.T
         depth = np.zeros(len(self.points))
         for uid in touching:
-            sdf = world_sdf(self.robot.client, self.bodies[uid], world)
-            depth = np.maximum(depth, np.clip(COMPLIANCE - sdf, 0.0, COMPLIANCE))
+            body = self.bodies[uid]
+            give = COMPLIANCE + body.skin
+            depth = np.maximum(depth, np.clip(give - world_sdf(self.robot.client, body, world), 0.0, give))
         return depth
 
-    def _pressure(self, weights: np.ndarray, total: float, where: np.ndarray, forces: np.ndarray) -> np.ndarray:
-        """Per-taxel normal force (140,) N: linear law on the footprint, total and CoP matched."""
-        cop = (where * forces[:, None]).sum(0) / max(forces.sum(), 1e-9)
-        pressure = np.full(len(weights), total / weights.sum()) * weights
-        for axis in (0, 2):  # pad x and pad z
-            u = self.points[:, axis]
-            mean = (weights * u).sum() / weights.sum()
-            var = (weights * (u - mean) ** 2).sum()
-            if var > 1e-12:
-                pressure += weights * total * (cop[axis] - mean) * (u - mean) / var
-        pressure = np.clip(pressure, 0.0, None)
-        return pressure * total / max(pressure.sum(), 1e-9)
+
+def _friction_sum(contacts: list[tuple]) -> np.ndarray:
+    """Total world friction force (3,) N of pybullet contact points (both lateral directions)."""
+    return sum((c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13]) for c in contacts), np.zeros(3))
+

@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from wam.sim.bodies import Box, BoxBody, body_pose, plate_with_holes
+from wam.sim.bodies import Body, Box, body_pose, plate_with_holes
 from wam.sim.env import Scene, TaskEnv
 
 SOCKET_CENTRE = np.array([0.55, 0.0])  # m, world xy of the nominal socket position
@@ -91,7 +91,7 @@ class InsertionTask(TaskEnv):
         """True world position (3,) m of the socket's top-face centre (privileged)."""
         return body_pose(self.client, self.socket.uid)[0]
 
-    def view_targets(self) -> tuple[BoxBody, np.ndarray]:
+    def view_targets(self) -> tuple[Body, np.ndarray]:
         """The socket and its holes' mouths (K, 3) world m: corners inset 0.5 mm + centre, 1 mm deep."""
         origin, rot = body_pose(self.client, self.socket.uid)
         local = []
