@@ -44,6 +44,7 @@ def test_yaml_file_then_overrides_win(tmp_path):
         (["train.steps=abc"], "train.steps"),
         (["policy.name=vitaa"], "policy.name"),
         (["obs.image_size=0"], "obs.image_size"),
+        (["task.socket_yaw_deg=-5"], "task.socket_yaw_deg"),
     ],
 )
 def test_bad_values_name_the_key_and_the_file(overrides, key):
@@ -115,3 +116,11 @@ def test_flat_round_trip():
     flat = config.flat()
     assert flat["loss.fm"] == 1.0 and flat["horizon.action"] == 16
     assert all("." in key for key in flat)
+
+
+def test_task_settings_fill_what_the_user_left_open():
+    standard, laptop = load_config("cpu_small"), load_config("cpu_small", ["task.setting=laptop"])
+    assert standard.task.socket_yaw_deg == 30.0 and laptop.task.socket_yaw_deg == 0.0  # laptop: sockets never turned
+    assert laptop.task.clearance_mm == 4.0
+    mine = load_config("cpu_small", ["task.setting=laptop", "task.socket_yaw_deg=10"])
+    assert mine.task.socket_yaw_deg == 10.0  # an explicit value wins over the setting's

@@ -116,6 +116,7 @@ class TaskConfig(Section):
     offset_mm: tuple[float, float] = (2.0, 4.0)  # the expert's coarse hole estimate is off by this much
     target_spread_mm: float = Field(20.0, ge=0)  # socket / cover placed within +- this (xy) of its nominal place
     start_spread_mm: float | None = Field(None, ge=0)  # EE start within +- this (xy); None: the task's own
+    socket_yaw_deg: float = Field(30.0, ge=0, le=180)  # socket (hole, shaft, bolt, holder) yaw uniform in +- this per seed; 0 = off
     tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
 
 

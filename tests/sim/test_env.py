@@ -1,4 +1,5 @@
-"""TaskEnv contract: registry, observation layout, bad actions, determinism, solid rims."""
+"""TaskEnv contract, for every task in TASKS: registry, observation layout, bad actions,
+determinism, no success without the task's skill; solid rims and the socket yaw."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 
 from wam.config import TaskConfig
 from wam.sim import TASKS, make_env, make_expert
+from wam.sim.bodies import body_pose
 from wam.sim.tasks.insertion import InsertionTask
 
 from .simtools import IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
@@ -32,15 +34,15 @@ def test_observation_layout(env_factory, name):
     assert env.time_limit == TaskConfig().max_steps and env.substeps == 24
 
 
-@pytest.mark.parametrize("bad, match", [
-    (np.zeros(6), r"shape \(7,\)"), (np.zeros((1, 7)), r"shape \(7,\)"), (np.r_[np.nan, np.zeros(6)], "NaN"),
-    (np.r_[np.zeros(6), np.inf], "NaN or inf"),
-])
-def test_bad_actions_are_value_errors(env_factory, bad, match):
-    env = env_factory("peg_insertion")
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_bad_actions_are_value_errors(env_factory, name):
+    env = env_factory(name)
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=match):
-        env.step(bad)
+    for bad, match in ((np.zeros(6), r"shape \(7,\)"), (np.zeros((1, 7)), r"shape \(7,\)"),
+                       (np.r_[np.nan, np.zeros(6)], "NaN"), (np.r_[np.zeros(6), np.inf], "NaN or inf")):
+        with pytest.raises(ValueError, match=match):
+            env.step(bad)
+    assert env.steps == 0  # nothing was executed
 
 
 def _expert_run(env, seed: int, steps: int):
@@ -54,8 +56,9 @@ def _expert_run(env, seed: int, steps: int):
     return first, np.array(trace)
 
 
-def test_same_seed_same_start_and_same_expert_trajectory(env_factory):
-    env, other = env_factory("peg_insertion"), env_factory("peg_insertion")
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_same_seed_same_start_and_same_expert_trajectory(env_factory, name):
+    env, other = env_factory(name), env_factory(name)
     first_a, trace_a = _expert_run(env, 7, 12)
     first_b, trace_b = _expert_run(other, 7, 12)
     for key in first_a:
@@ -65,10 +68,19 @@ def test_same_seed_same_start_and_same_expert_trajectory(env_factory):
     assert not np.array_equal(first_a["proprio"], first_c["proprio"])
 
 
-INSERTION = sorted(name for name, cls in TASKS.items() if issubclass(cls, InsertionTask))
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_holding_still_or_pushing_blindly_down_never_succeeds(env_factory, name):
+    env = env_factory(name)
+    env.reset(seed=4)
+    for action in [np.zeros(7)] * 15 + [np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0]] * 25:
+        _, info = env.step(action)
+        assert not info["success"], (name, info)
 
 
-@pytest.mark.parametrize("name", INSERTION)
+SOCKETS = sorted(name for name, cls in TASKS.items() if issubclass(cls, InsertionTask))
+
+
+@pytest.mark.parametrize("name", SOCKETS)
 def test_plug_on_the_rim_with_3mm_offset_never_counts_as_inserted(env_factory, name):
     env = env_factory(name, clearance_mm=max(TASKS[name].clearance_mm))  # the widest hole: easiest to cheat into
     env.reset(seed=3)
@@ -81,3 +93,20 @@ def test_plug_on_the_rim_with_3mm_offset_never_counts_as_inserted(env_factory, n
         deepest = max(deepest, info["penetration_m"])
     rel, _ = env.tip_in_socket()
     assert -rel[2] < 0.003 and deepest < 0.003, (rel, deepest)  # it stayed on the rim
+
+
+@pytest.mark.parametrize("name", SOCKETS)
+def test_socket_yaw_is_drawn_per_seed_and_zero_turns_it_off(env_factory, name):
+    turned, straight = env_factory(name), env_factory(name, socket_yaw_deg=0.0)
+    yaws = []
+    for seed in range(5):
+        turned.reset(seed)
+        straight.reset(seed)
+        yaws.append(turned.socket_yaw)
+        yaw = np.arctan2(*body_pose(turned.client, turned.socket.uid)[1][[1, 0], 0])
+        assert np.isclose(yaw, turned.socket_yaw, atol=1e-6)
+        assert straight.socket_yaw == 0.0 and np.allclose(body_pose(straight.client, straight.socket.uid)[1], np.eye(3))
+        # every other draw of the seed is the same with the yaw off
+        np.testing.assert_allclose(turned.socket_position(), straight.socket_position(), atol=1e-9)
+        np.testing.assert_allclose(turned.scene.ee_start, straight.scene.ee_start, atol=1e-9)
+    assert max(np.abs(yaws)) <= np.radians(30.0) and len(set(yaws)) == 5 and max(np.abs(yaws)) > np.radians(10.0)

@@ -6,29 +6,30 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
-from wam.sim.signals import CONTACT_N, contact_signal
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 
 
 def _episode(env, seed: int, expert):
     obs = env.reset(seed)
-    contacts = 0
+    phases = set()
     for _ in range(env.time_limit):
         obs, info = env.step(expert.act(obs))
-        contacts += contact_signal(obs) > CONTACT_N
+        phases.add(expert.phase)
         if info["done"]:
             break
-    return info, contacts
+    return info, phases
 
 
 @pytest.mark.parametrize("name", sorted(TASKS))
 def test_expert_succeeds_after_touching(env_factory, name):
+    """On seeds the experts were not tuned on (tuning used 200-215)."""
     env = env_factory(name)
     for seed in (11, 12):
-        info, contacts = _episode(env, seed, make_expert(env))
+        expert = make_expert(env)
+        info, phases = _episode(env, seed, expert)
         assert info["success"], (name, seed, info)
-        assert contacts >= 1  # the demonstration holds a contact (then the correction)
+        assert phases & expert.correction_phases  # it felt a contact and acted on it
         assert env.penetration < 0.0015
 
 
@@ -58,3 +59,4 @@ def test_a_blind_sweep_does_not_find_the_hidden_object(env_factory):
     for _ in range(40):  # keep sweeping, never stop on contact
         obs, info = env.step(np.r_[0.004 * direction, 0, 0, 0, 0.0])
         assert not info["success"]
+

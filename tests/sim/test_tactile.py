@@ -17,11 +17,11 @@ def _both(obs) -> np.ndarray:
 
 
 def _move_ee(env, delta: np.ndarray, steps: int):
-    """Drive the EE by delta (m, world) over `steps` steps, the gripper closed on the held
-    object; returns the last obs."""
-    goal = env.robot.ee_pose()[0] + delta
+    """Drive the EE by delta (m, world) over `steps` steps, gripper target unchanged from its
+    start (closed on the held object, open when the hand starts open); returns the last obs."""
+    goal, grip = env.robot.ee_pose()[0] + delta, 0.0 if env.scene.grasped else 0.08
     for _ in range(steps):
-        obs, _ = env.step(np.r_[np.clip(goal - env.robot.ee_pose()[0], -0.01, 0.01), 0, 0, 0, 0.0])
+        obs, _ = env.step(np.r_[np.clip(goal - env.robot.ee_pose()[0], -0.01, 0.01), 0, 0, 0, grip])
     return obs
 
 
@@ -37,7 +37,8 @@ def test_free_air_reads_about_zero(env_factory, name):
 
 @pytest.mark.parametrize("name", sorted(TASKS))
 def test_touch_registers_at_contact(env_factory, name):
-    """Straight down: the pads feel the first thing the held object meets."""
+    """Straight down with the gripper closing: the pads feel the first thing the held object
+    (or, for ball sorting, the closing hand) meets."""
     env = env_factory(name)
     obs = env.reset(2)
     for step in range(30):
@@ -48,7 +49,7 @@ def test_touch_registers_at_contact(env_factory, name):
 
 
 def test_pressing_on_the_rim_gives_a_strong_structured_field(env_factory):
-    env = env_factory("peg_insertion")
+    env = env_factory("peg_insertion", socket_yaw_deg=0.0)
     env.reset(seed=1)
     move_tip(env, env.socket_position() + np.array([0.004, 0.0, 0.003]), 6)
     obs, _ = move_tip(env, env.socket_position() + np.array([0.004, 0.0, -0.004]), 2)
@@ -62,7 +63,7 @@ def test_pressing_on_the_rim_gives_a_strong_structured_field(env_factory):
 def test_a_knock_leaves_no_shear_behind(env_factory):
     """After pressing on the rim and lifting clear, the tared shear is back near 0: the
     solver's equal-and-opposite squeeze is not read as shear (tactile.py)."""
-    env = env_factory("peg_insertion")
+    env = env_factory("peg_insertion", socket_yaw_deg=0.0)
     env.reset(seed=1)
     move_tip(env, env.socket_position() + np.array([0.004, 0.0, 0.003]), 6)
     pressed, _ = move_tip(env, env.socket_position() + np.array([0.004, 0.0, -0.004]), 2)
@@ -81,7 +82,7 @@ def _shear_x_after_push(env, seed: int, direction: float) -> float:
 
 
 def test_shear_flips_with_the_push_direction(env_factory):
-    env = env_factory("peg_insertion", clearance_mm=1.0)
+    env = env_factory("peg_insertion", clearance_mm=1.0, socket_yaw_deg=0.0)
     plus, minus = _shear_x_after_push(env, 2, +1.0), _shear_x_after_push(env, 2, -1.0)
     assert abs(plus) > 1.0 and abs(minus) > 1.0, (plus, minus)
     assert np.sign(plus) == -np.sign(minus), (plus, minus)

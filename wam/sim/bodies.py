@@ -130,6 +130,16 @@ def world_sdf(client: int, body: Body, points_world: np.ndarray) -> np.ndarray:
     return shapes_sdf((points_world - pos) @ rot, body.shapes)
 
 
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """Quaternion (xyzw) of a rotation by `yaw` rad about the world z axis."""
+    return tuple(p.getQuaternionFromEuler((0.0, 0.0, float(yaw))))
+
+
+def yaw_of(rot: np.ndarray) -> float:
+    """Rotation (rad) about z of the x axis of a frame with rotation matrix rot (3, 3)."""
+    return float(np.arctan2(rot[1, 0], rot[0, 0]))
+
+
 def plate_with_holes(
     size: tuple[float, float], thickness: float, holes: Sequence[tuple[float, float, float, float]], z0: float
 ) -> list[Box]:

@@ -1,12 +1,13 @@
 """TaskEnv: the shared simulator loop (physics, Cartesian control, observations).
 
-Every task starts with an object already grasped (the peg, plug, gear or probe is placed
-between the pads at reset, squeezed with the 20 N finger force for 0.3 s, then the
-sensors are tared). Physics: task.physics_hz (240 Hz), task.solver_iterations (150),
-substeps per control step = physics_hz / control_hz (24 at 10 Hz). The commanded EE target
+Every task starts with its object between the pads (the peg, plug, gear, nut, bulb or probe
+is placed there at reset and squeezed with the 20 N finger force for 0.3 s; ball sorting's
+ball rests on its stand between the open pads), then the sensors are tared. Physics:
+task.physics_hz (240 Hz), task.solver_iterations (150), substeps per control step = physics_hz / control_hz (24 at 10 Hz). The commanded EE target
 integrates the action deltas but is kept within MAX_LEAD of the measured EE (no wind-up
 when blocked) and inside the task's workspace; IK maps it to joint position targets. A task subclass builds its scene,
-says where the held object sits, and decides success.
+says where the held object sits, decides success, and may act after every physics substep
+(`_after_substep`, e.g. a thread) or end an episode that can no longer succeed (`_failure`).
 
 Observation (numpy):
     image          uint8 (3, S, S) wrist camera RGB
@@ -28,7 +29,7 @@ import numpy as np
 import pybullet as p
 
 from wam.config import TaskConfig
-from wam.sim.bodies import Body, Box, create_body
+from wam.sim.bodies import Body, Box, Shape, create_body
 from wam.sim.camera import WristCamera
 from wam.sim.robot import DOWN, Panda
 from wam.sim.signals import ACTION_DIM
@@ -36,8 +37,10 @@ from wam.sim.tactile import TactileSensor
 
 MAX_LEAD = 0.02  # m: the commanded EE target never runs further than this ahead of the EE
 PAD_GAP = 0.003  # m: opening minus the gap between the pad faces (2 x 1.05 mm), plus 0.9 mm
+OPEN_MARGIN = 0.01  # m: extra opening of a hand that starts open around its object
 SETTLE_S = 0.3  # s of physics after the grasp closes, before the sensors are tared
 FLOOR = (Box((0.6, 0.6, 0.01), (0.5, 0.0, -0.01)),)  # table top at z = 0, x in -0.1 .. 1.1 m
+WORK_POINT = np.array([0.55, 0.0])  # m, world xy: where a task's target (socket, cover, stand) stands nominally
 
 
 @dataclass
@@ -45,10 +48,12 @@ class Scene:
     """What a task builds at reset.
 
     held: the grasped body; grip: the grip centre in the held body's frame (m), placed at
-    the EE (the held body keeps the world axes); grip_width: the held body's width between
-    the pads (m); ee_start: EE start position (3,) m; contact_bodies: uids whose
-    interpenetration and contact force with the held body are tracked; workspace: (low (3,),
-    high (3,)) bounds of the EE target; ee_orn: EE start orientation (quaternion xyzw).
+    the EE; grip_width: the held body's width between the pads (m); ee_start: EE start
+    position (3,) m; contact_bodies: uids whose interpenetration and contact force with the
+    held body are tracked; workspace: (low (3,), high (3,)) bounds of the EE target; ee_orn:
+    EE start orientation (quaternion xyzw); held_orn: the held body's start orientation
+    (quaternion xyzw, world frame); grasped: False when the hand starts open around the
+    object (OPEN_MARGIN wider than it) instead of squeezing it.
     """
 
     held: Body
@@ -58,6 +63,8 @@ class Scene:
     contact_bodies: tuple[int, ...]
     workspace: tuple[np.ndarray, np.ndarray]
     ee_orn: tuple[float, float, float, float] = DOWN
+    held_orn: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    grasped: bool = True
 
 
 class TaskEnv:
@@ -96,11 +103,11 @@ class TaskEnv:
         self.camera = WristCamera(self.robot, self.image_size)
         self.steps, self.penetration = 0, 0.0
         self._target, self._orn = self.robot.ee_pose()
-        self._opening = 0.0
         return self._observe()
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Apply one control action for 1/control_hz s. info: success, done, step, penetration_m.
+        """Apply one control action for 1/control_hz s. info: success, done, step, penetration_m,
+        and failure (why the episode ended early) when the task says it can no longer succeed.
 
         penetration_m: deepest held-body interpenetration during the step; `step_forces`
         keeps the largest contact normal force (N) per tracked body during the step."""
@@ -111,19 +118,22 @@ class TaskEnv:
         if np.any(delta_rot):
             turn = p.getQuaternionFromAxisAngle(delta_rot / np.linalg.norm(delta_rot), float(np.linalg.norm(delta_rot)))
             self._orn = np.asarray(p.multiplyTransforms((0, 0, 0), turn, (0, 0, 0), self._orn)[1])
-        self._opening = opening
         self.robot.command(self._target, self._orn, opening)
         step_penetration, self.step_forces = 0.0, dict.fromkeys(self.scene.contact_bodies, 0.0)
         for _ in range(self.substeps):
             p.stepSimulation(physicsClientId=self.client)
             depth, forces = self.held_contacts()
+            self._after_substep(forces)
             step_penetration = max(step_penetration, depth)
             self.step_forces = {uid: max(f, forces[uid]) for uid, f in self.step_forces.items()}
         self.penetration = max(self.penetration, step_penetration)
         self.steps += 1
         success = bool(self._success(step_penetration))
-        done = success or self.steps >= self.time_limit
+        failure = None if success else self._failure()
+        done = success or failure is not None or self.steps >= self.time_limit
         info = {"success": success, "done": done, "step": self.steps, "penetration_m": step_penetration}
+        if failure is not None:
+            info["failure"] = failure
         return self._observe(), info
 
     def close(self) -> None:
@@ -132,9 +142,10 @@ class TaskEnv:
         self.client = None
 
     # ---- helpers for tasks and experts --------------------------------------------------
-    def add_body(self, shapes, position, mass: float = 0.0, rgba=(0.6, 0.6, 0.6, 1), friction: float = 0.5) -> Body:
+    def add_body(self, shapes: tuple[Shape, ...], position, mass: float = 0.0, rgba=(0.6, 0.6, 0.6, 1),
+                 friction: float = 0.5, orientation=(0.0, 0.0, 0.0, 1.0), skin: float = 0.0) -> Body:
         """Create a body (bodies.create_body) and register it with the tactile sensors."""
-        body = create_body(self.client, shapes, position, mass, rgba, friction)
+        body = create_body(self.client, shapes, position, mass, rgba, friction, orientation, skin)
         self.bodies[body.uid] = body
         return body
 
@@ -142,6 +153,10 @@ class TaskEnv:
     def spread(rng: np.random.Generator, half_width_mm: float) -> np.ndarray:
         """(2,) m: an xy offset uniform in +-half_width_mm (the same draws whatever the width)."""
         return rng.uniform(-1.0, 1.0, 2) * half_width_mm / 1000.0
+
+    def target_xy(self, rng: np.random.Generator) -> np.ndarray:
+        """(2,) m: this seed's place of the task's target, WORK_POINT +- task.target_spread_mm."""
+        return WORK_POINT + self.spread(rng, self.config.target_spread_mm)
 
     def start_spread(self) -> float:
         """task.start_spread_mm, or the task's own when it is None (mm)."""
@@ -170,12 +185,15 @@ class TaskEnv:
 
     # ---- internals ----------------------------------------------------------------------
     def _grasp(self) -> None:
-        """Put the held body between the open pads, close the gripper, let it settle."""
-        ee = self.scene.ee_start
-        pos = ee - np.asarray(self.scene.grip)
-        p.resetBasePositionAndOrientation(self.scene.held.uid, pos.tolist(), (0, 0, 0, 1), physicsClientId=self.client)
-        self.robot.reset(ee, self.scene.ee_orn, opening=self.scene.grip_width + PAD_GAP)
-        self.robot.command(ee, self.scene.ee_orn, opening=0.0)
+        """Put the held body between the open pads, close the gripper (unless the scene starts
+        with an open hand), let it settle."""
+        scene, ee = self.scene, self.scene.ee_start
+        rot = np.asarray(p.getMatrixFromQuaternion(scene.held_orn)).reshape(3, 3)
+        pos = ee - rot @ np.asarray(scene.grip)
+        p.resetBasePositionAndOrientation(scene.held.uid, pos.tolist(), scene.held_orn, physicsClientId=self.client)
+        opening = scene.grip_width + PAD_GAP + (0.0 if scene.grasped else OPEN_MARGIN)
+        self.robot.reset(ee, scene.ee_orn, opening=opening)
+        self.robot.command(ee, scene.ee_orn, opening=0.0 if scene.grasped else opening)
         for _ in range(round(SETTLE_S * self.config.physics_hz)):
             p.stepSimulation(physicsClientId=self.client)
 
@@ -208,3 +226,11 @@ class TaskEnv:
 
     def _success(self, penetration: float) -> bool:
         raise NotImplementedError
+
+    def _after_substep(self, forces: dict[int, float]) -> None:
+        """Called after every physics substep with the held body's contact normal force (N)
+        per tracked body; a task with extra mechanics (a thread) updates them here."""
+
+    def _failure(self) -> str | None:
+        """Why the episode can no longer succeed (it then ends), or None."""
+        return None

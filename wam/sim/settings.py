@@ -4,9 +4,9 @@ and printed in every report, so a laptop number is never mistaken for the standa
 - `standard`: each task's own ranges (clearance, the expert's 2-4 mm coarse estimate error,
   +-20 mm target placement, +-15 mm start spread): the setting the benchmarks describe.
 - `laptop`: an easier setting sized so that a policy trained for minutes on one CPU core
-  learns the task: a wider fixed clearance, a coarse estimate within the clearance (so the
-  demonstrations rarely need a correction), and the target placed within a few mm, so a
-  64 px wrist image and proprioception localise it well enough.
+  learns the task: a wider fixed clearance, a coarse estimate within the clearance (so the demonstrations rarely need a correction),
+  the target placed within a few mm, so a 64 px wrist image and proprioception localise it
+  well enough, and sockets never turned (task.socket_yaw_deg = 0).
 
 A value the user sets explicitly (e.g. task.clearance_mm) wins over the setting's.
 """
@@ -22,6 +22,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
         "task.offset_mm": [0.5, 1.0],
         "task.target_spread_mm": 4.0,
         "task.start_spread_mm": 4.0,
+        "task.socket_yaw_deg": 0.0,
     },
 }
 

@@ -9,14 +9,19 @@ widened by the clearance (hole width - prong width, sampled per episode from
 its top face.
 
 Randomised per seed: socket position (+-task.target_spread_mm, 20 mm), clearance, EE start
-(+-task.start_spread_mm, 15 mm by default, tip 35-45 mm above the socket) and the "coarse estimate" of the socket position a vision system would
-give: off by task.offset_mm (2-4 mm) in a random direction — more than the clearance, so
-an expert that trusts it touches the rim and has to correct by touch.
+(+-task.start_spread_mm, 15 mm by default, tip 35-45 mm above the socket), the "coarse
+estimate" of the socket position a vision system would give: off by task.offset_mm (2-4 mm)
+in a random direction — more than the clearance, so an expert that trusts it touches the
+rim and has to correct by touch — and the socket's yaw about the vertical, uniform in
++-task.socket_yaw_deg (30 deg; 0 = never turned), drawn after everything else so that
+turning it off leaves every other draw of a seed unchanged. The plug starts unturned: it
+has to be turned to the socket (modulo its symmetry, `yaw_period_deg`).
 
 Success (all at once, at the end of a control step): tip depth below the socket top >=
-`required_depth`; tip within clearance/2 + 0.3 mm of the hole axis on both axes; plug
-axis within 10 deg of the socket axis; interpenetration of plug and socket during the step
-<= 1.5 mm. A plug forced through a rim is laterally off by more than the clearance.
+`required_depth`; tip within clearance/2 + 0.3 mm of the hole axis on both socket axes;
+plug axis within 10 deg of the socket axis; interpenetration of plug and socket during the
+step <= 1.5 mm. A plug forced through a rim is laterally off by more than the clearance;
+a plug turned against the socket's yaw cannot enter without that interpenetration.
 """
 
 from __future__ import annotations
@@ -25,10 +30,10 @@ from typing import ClassVar
 
 import numpy as np
 
-from wam.sim.bodies import Body, Box, body_pose, plate_with_holes
+from wam.sim.bodies import Body, Box, Shape, body_pose, plate_with_holes, yaw_quaternion
 from wam.sim.env import Scene, TaskEnv
+from wam.sim.robot import DOWN
 
-SOCKET_CENTRE = np.array([0.55, 0.0])  # m, world xy of the nominal socket position
 LATERAL_SLACK = 0.0003  # m, added to clearance/2 in the lateral success test
 MAX_TILT_COS = np.cos(np.radians(10.0))
 MAX_PENETRATION = 0.0015  # m
@@ -45,25 +50,31 @@ class InsertionTask(TaskEnv):
     socket_size: ClassVar[tuple[float, float]] = (0.06, 0.06)
     socket_floor: ClassVar[float] = 0.01
     plug_mass: ClassVar[float] = 0.05
+    plug_rgba: ClassVar[tuple[float, float, float, float]] = (0.2, 0.4, 0.8, 1)
     start_spread_mm: ClassVar[float] = 15.0
+    yaw_period_deg: ClassVar[float | None] = 90.0  # the plug's symmetry about its axis; None: round
+    ee_orn: ClassVar[tuple[float, float, float, float]] = DOWN  # EE start orientation
 
     def _build(self, rng: np.random.Generator) -> Scene:
         lo, hi = self.clearance_mm
         clearance_mm = self.config.clearance_mm or rng.uniform(lo, hi)
         self.clearance = clearance_mm / 1000.0
-        centre = SOCKET_CENTRE + self.spread(rng, self.config.target_spread_mm)
-        self.socket = self._make_socket(centre)
+        centre = self.target_xy(rng)
         angle, radius = rng.uniform(0, 2 * np.pi), rng.uniform(*self.config.offset_mm) / 1000.0
+        start_xy, lift = centre + self.spread(rng, self.start_spread()), rng.uniform(0.035, 0.045)
+        self.socket_yaw = float(np.radians(rng.uniform(-1.0, 1.0) * self.config.socket_yaw_deg))
+        self.socket = self._make_socket(centre, yaw_quaternion(self.socket_yaw))
         self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array([np.cos(angle), np.sin(angle), 0])
-        boxes = self._plug_boxes()
-        plug = self.add_body(boxes, (0, 0, 1), mass=self.plug_mass, rgba=(0.2, 0.4, 0.8, 1), friction=1.0)
-        start = np.array([*(centre + self.spread(rng, self.start_spread())), self.socket_top_z + rng.uniform(0.035, 0.045) + self.grip_z])
+        shapes = self._plug_shapes()
+        plug = self.add_body(shapes, (0, 0, 1), mass=self.plug_mass, rgba=self.plug_rgba, friction=1.0)
+        start = np.array([*start_xy, self.socket_top_z + lift + self.grip_z])
         low = np.array([*(centre - 0.08), 0.0])
-        width = self._grip_width(boxes)
-        return Scene(plug, (0, 0, self.grip_z), width, start, (self.socket.uid,), (low, low + np.array([0.16, 0.16, 0.3])))
+        width = self._grip_width(shapes)
+        return Scene(plug, (0, 0, self.grip_z), width, start, (self.socket.uid,),
+                     (low, low + np.array([0.16, 0.16, 0.3])), self.ee_orn)
 
-    def _grip_width(self, boxes: tuple[Box, ...]) -> float:
-        """Width (m, along world y) of the plug at the grip height: what the pads close on."""
+    def _grip_width(self, boxes: tuple[Shape, ...]) -> float:
+        """Width (m, along world y) of the plug's boxes at the grip height: what the pads close on."""
         at_grip = [b for b in boxes if abs(b.centre[2] - self.grip_z) <= b.half[2]]
         return 2 * max(abs(b.centre[1]) + b.half[1] for b in at_grip)
 
@@ -71,15 +82,16 @@ class InsertionTask(TaskEnv):
     def socket_top_z(self) -> float:
         return self.hole_depth + self.socket_floor
 
-    def _plug_boxes(self) -> tuple[Box, ...]:
+    def _plug_shapes(self) -> tuple[Shape, ...]:
         prongs = tuple(Box((wx / 2, wy / 2, length / 2), (cx, cy, length / 2)) for cx, cy, wx, wy, length in self.prongs)
         return prongs + self.housing
 
-    def _make_socket(self, centre: np.ndarray):
+    def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
+        """The socket body, its top-face centre at (centre, socket_top_z), turned by `orientation`."""
         holes = [(cx, cy, wx + self.clearance, wy + self.clearance) for cx, cy, wx, wy, _ in self.prongs]
         boxes = plate_with_holes(self.socket_size, self.hole_depth, holes, -self.hole_depth)
         floor = Box((self.socket_size[0] / 2, self.socket_size[1] / 2, self.socket_floor / 2), (0, 0, -self.hole_depth - self.socket_floor / 2))
-        return self.add_body((*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1))
+        return self.add_body((*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation)
 
     def tip_in_socket(self) -> tuple[np.ndarray, float]:
         """Plug tip in the socket frame (3,) m, and cos of the angle between their axes."""

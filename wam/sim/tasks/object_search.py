@@ -42,7 +42,7 @@ class ObjectSearch(TaskEnv):
     start_spread_mm = 10.0
 
     def _build(self, rng: np.random.Generator) -> Scene:
-        centre = np.array([0.55, 0.0]) + self.spread(rng, self.config.target_spread_mm)
+        centre = self.target_xy(rng)
         self.cover = self.add_body(cover_boxes(), (*centre, 0.0), rgba=(0.45, 0.5, 0.55, 1))
         block_at = np.array([centre[0] + rng.uniform(-0.05, 0.05), centre[1] + rng.uniform(-0.003, 0.003), BLOCK_HALF[2]])
         self.block = self.add_body((Box(BLOCK_HALF),), block_at, mass=0.3, rgba=(0.8, 0.3, 0.2, 1), friction=BLOCK_FRICTION)

@@ -18,3 +18,4 @@ class PowerPlugInsertion(InsertionTask):
     required_depth = 0.008
     socket_size = (0.06, 0.05)
     plug_mass = 0.08
+    yaw_period_deg = 180.0

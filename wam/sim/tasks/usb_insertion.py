@@ -16,3 +16,4 @@ class UsbInsertion(InsertionTask):
     hole_depth = 0.012
     required_depth = 0.008
     socket_size = (0.05, 0.04)
+    yaw_period_deg = 180.0

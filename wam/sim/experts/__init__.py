@@ -1,0 +1,23 @@
+"""Scripted experts with privileged state. `make_expert(env, noise, rng)` -> expert.act(obs) -> (7,).
+
+One module per kind of task (the task's `expert_kind` picks it): insertion (insertion.py),
+object search (search.py). The shared action layout, noise and rotation helpers are in
+base.py. Every expert touches before it corrects: a coarse estimate ends on a rim, the sweep
+stops at the hidden block.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wam.sim.env import TaskEnv
+from wam.sim.experts.base import Expert
+from wam.sim.experts.insertion import InsertionExpert
+from wam.sim.experts.search import SearchExpert
+
+EXPERTS: dict[str, type[Expert]] = {"insertion": InsertionExpert, "search": SearchExpert}
+
+
+def make_expert(env: TaskEnv, noise: float = 0.0, rng: np.random.Generator | None = None) -> Expert:
+    """The scripted expert for env's task (chosen by the task's `expert_kind`)."""
+    return EXPERTS[env.expert_kind](env, noise, rng)
