@@ -7,7 +7,8 @@ experiment: agile-wam-table1
 base: paper
 variants:
   - from: ../ablations/modalities.yaml
-tasks: [peg_insertion, usb_insertion, power_plug_insertion, gear_assembly, object_search]
+tasks: [peg_insertion, usb_insertion, power_plug_insertion, gear_assembly, object_search,
+        bulb_screw, nut_bolt_threading, peg_reorientation, ball_sorting]
 seeds: [0, 1, 2]
 budget: {steps: 40000, eval_every: 500, eval_episodes: 50}
 resources: {cpu: 4, gpu: 1}

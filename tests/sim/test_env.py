@@ -10,6 +10,7 @@ from wam.config import TaskConfig
 from wam.sim import TASKS, make_env, make_expert
 from wam.sim.bodies import body_pose
 from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.threading import ThreadTask
 
 from .simtools import IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -78,9 +79,10 @@ def test_holding_still_or_pushing_blindly_down_never_succeeds(env_factory, name)
 
 
 SOCKETS = sorted(name for name, cls in TASKS.items() if issubclass(cls, InsertionTask))
+HOLES = [name for name in SOCKETS if not issubclass(TASKS[name], ThreadTask)]  # thread: tests/sim/test_thread.py
 
 
-@pytest.mark.parametrize("name", SOCKETS)
+@pytest.mark.parametrize("name", HOLES)
 def test_plug_on_the_rim_with_3mm_offset_never_counts_as_inserted(env_factory, name):
     env = env_factory(name, clearance_mm=max(TASKS[name].clearance_mm))  # the widest hole: easiest to cheat into
     env.reset(seed=3)

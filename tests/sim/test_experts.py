@@ -60,3 +60,17 @@ def test_a_blind_sweep_does_not_find_the_hidden_object(env_factory):
         obs, info = env.step(np.r_[0.004 * direction, 0, 0, 0, 0.0])
         assert not info["success"]
 
+
+def test_the_reoriented_peg_turns_in_the_grasp_while_the_hand_stays_upright(env_factory):
+    """Peg reorientation: the wall turns the peg 40-60 deg relative to the hand, the hand
+    never tilts by more than the success allows."""
+    env = env_factory("peg_reorientation")
+    obs = env.reset(13)
+    expert, start_tilt, hand_ok = make_expert(env), np.degrees(np.arccos(env.held_pose()[1][2, 2])), True
+    for _ in range(env.time_limit):
+        obs, info = env.step(expert.act(obs))
+        hand_ok &= env.hand_upright()
+        if info["done"]:
+            break
+    assert info["success"] and hand_ok and start_tilt > 35.0
+    assert np.degrees(np.arccos(env.held_pose()[1][2, 2])) < 10.0

@@ -179,3 +179,9 @@ def walls(outer: tuple[float, float], wall: float, z0: float, z1: float) -> list
     return [Box((wall / 2, sy / 2, hz), (s * (sx - wall) / 2, 0.0, zc)) for s in (-1, 1)] + [
         Box((sx / 2 - wall, wall / 2, hz), (0.0, s * (sy - wall) / 2, zc)) for s in (-1, 1)]
 
+
+def tray(inner: tuple[float, float], wall: float, height: float) -> list[Box]:
+    """An open box (floor + four walls) with inner size (x, y) m, wall and floor thickness
+    `wall` and total height m; origin at the floor's bottom centre."""
+    outer = (inner[0] + 2 * wall, inner[1] + 2 * wall)
+    return [Box((outer[0] / 2, outer[1] / 2, wall / 2), (0.0, 0.0, wall / 2)), *walls(outer, wall, wall, height)]

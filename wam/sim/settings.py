@@ -4,7 +4,8 @@ and printed in every report, so a laptop number is never mistaken for the standa
 - `standard`: each task's own ranges (clearance, the expert's 2-4 mm coarse estimate error,
   +-20 mm target placement, +-15 mm start spread): the setting the benchmarks describe.
 - `laptop`: an easier setting sized so that a policy trained for minutes on one CPU core
-  learns the task: a wider fixed clearance, a coarse estimate within the clearance (so the demonstrations rarely need a correction),
+  learns the task: a wider fixed clearance (for the threads: the engagement tolerance), a
+  coarse estimate within the clearance (so the demonstrations rarely need a correction),
   the target placed within a few mm, so a 64 px wrist image and proprioception localise it
   well enough, and sockets never turned (task.socket_yaw_deg = 0).
 

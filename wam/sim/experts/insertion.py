@@ -1,4 +1,4 @@
-"""Insertion expert ("oracle correction", 48/48 in the pybullet notes).
+"""Insertion and threading experts ("oracle correction", 48/48 in the pybullet notes).
 
 Insertion: turn the plug to the socket's yaw (privileged, modulo the plug's symmetry) while
 approaching the socket's coarse estimate (off by 2-4 mm, more than the clearance), descend
@@ -6,6 +6,12 @@ until the pads feel contact, lift 3 mm, move to the true hole axis (privileged),
 into it. While descending the EE target is kept DESCEND below the EE (privileged:
 env.target), so a jammed plug is pushed with a bounded force instead of the wound-up 2 cm
 lead. Every demonstration therefore holds a contact followed by a correction.
+
+Threading: the same approach, contact and correction onto the bolt's or socket's axis;
+once the thread has engaged (the part pressed onto it while aligned, wam/sim/thread.py)
+the expert keeps the part on the axis, turns it clockwise seen from above at the full
+rotation step (task.max_delta_rad) and lowers the hand by what that turn advances the thread
+(privileged pitch): pushing harder only slides the grasp down the held part.
 """
 
 from __future__ import annotations
@@ -63,3 +69,17 @@ class InsertionExpert(Expert):
         """z delta that puts the EE target `lead` (m) below the EE: a bounded push, no wind-up."""
         return float(obs["proprio"][2] - lead - self.env.target[2])
 
+
+class ThreadExpert(InsertionExpert):
+    def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
+        env = self.env
+        if env.thread.engaged:
+            self.phase = "screw"
+            feed = env.pitch * env.config.max_delta_rad / (2 * np.pi)
+            return np.r_[GAIN * (env.socket_position()[:2] - tip[:2]), -feed]
+        return super()._plan(obs, tip)
+
+    def _turn(self, rot: np.ndarray) -> np.ndarray:
+        if self.phase != "screw":
+            return super()._turn(rot)
+        return upright(rot[:, 2]) + np.array([0.0, 0.0, -self.env.config.max_delta_rad])

@@ -1,0 +1,90 @@
+"""Ball sorting: the two classes look identical to the camera and are told apart by touch;
+a ball in the other class's bin ends the episode as a failure."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wam.sim import make_expert
+from wam.sim.tasks.ball_sorting import BallSorting
+
+from .simtools import env_factory  # noqa: F401  (fixture)
+
+HARD, SOFT = 0, 1
+
+
+@pytest.fixture
+def sorting_env(env_factory, monkeypatch):
+    """reset(seed, ball_class) -> a ball_sorting env at that seed with the class forced."""
+    env = env_factory("ball_sorting")
+
+    def reset(seed: int, ball_class: int):
+        monkeypatch.setattr(BallSorting, "_draw_class", staticmethod(lambda rng: ball_class))
+        return env.reset(seed)
+
+    return env, reset
+
+
+def _loaded_taxels(obs) -> int:
+    """Taxels of both pads that carry normal force: the footprint of the grasp."""
+    return int(sum((obs[pad][0] > 1e-4).sum() for pad in ("tactile_left", "tactile_right")))
+
+
+def test_the_classes_render_identically_and_feel_different(env_factory, sorting_env):
+    hard_env, reset_hard = sorting_env
+    soft_env = env_factory("ball_sorting")
+    for seed in (3, 4):
+        obs_hard = reset_hard(seed, HARD)
+        BallSorting._draw_class = staticmethod(lambda rng: SOFT)  # restored by monkeypatch
+        obs_soft = soft_env.reset(seed)
+        assert (hard_env.ball_class, soft_env.ball_class) == (HARD, SOFT)
+        expert, felt = make_expert(hard_env), []
+        for _ in range(hard_env.time_limit):  # the hard ball's episode, replayed on the soft ball
+            action = expert.act(obs_hard)
+            (obs_hard, info), (obs_soft, _) = hard_env.step(action), soft_env.step(action)
+            np.testing.assert_array_equal(obs_hard["image"], obs_soft["image"])
+            np.testing.assert_array_equal(obs_hard["proprio"], obs_soft["proprio"])
+            felt.append((_loaded_taxels(obs_hard), _loaded_taxels(obs_soft)))
+            if info["done"]:
+                break
+        assert info["success"]
+        grasped = [f for f in felt if f[0] > 0]
+        assert grasped and all(soft > hard + 20 for hard, soft in grasped)  # the soft ball's patch is wider
+
+
+def test_touch_tells_the_class_on_every_seed(sorting_env):
+    env, reset = sorting_env
+    footprints = {HARD: [], SOFT: []}
+    for seed in range(6):
+        for ball_class in (HARD, SOFT):
+            reset(seed, ball_class)
+            for _ in range(3):  # close the hand
+                obs, _ = env.step(np.zeros(7))
+            footprints[ball_class].append(_loaded_taxels(obs))
+    assert max(footprints[HARD]) < min(footprints[SOFT]), footprints  # one threshold separates them
+
+
+class _WrongBin:
+    """The env as an expert sees it, except that it names the other class's bin."""
+
+    def __init__(self, env):
+        self._env = env
+
+    def __getattr__(self, name):
+        return getattr(self._env, name)
+
+    def target_bin(self):
+        return self._env.bins[1 - self._env.ball_class]
+
+
+def test_the_other_bin_is_a_failure(sorting_env):
+    env, reset = sorting_env
+    obs = reset(5, HARD)
+    expert = make_expert(_WrongBin(env))
+    for _ in range(env.time_limit):
+        obs, info = env.step(expert.act(obs))
+        if info["done"]:
+            break
+    assert not info["success"] and "other class's bin" in info["failure"]
+    assert info["step"] < env.time_limit

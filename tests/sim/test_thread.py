@@ -1,0 +1,70 @@
+"""The thread model (wam/sim/thread.py) on both threading tasks: an aligned part pressed on
+and turned advances by the pitch; a misaligned one does not engage and does not advance;
+pressing alone does not advance; unscrewing stops at the thread start."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
+
+THREADS = ("bulb_screw", "nut_bolt_threading")
+TURN = -0.1  # rad per step about world z: clockwise seen from above, tightening
+
+
+def _press_on(env, offset: float):
+    """Bring the part's tip `offset` (m, along world x) from the axis onto the thread start and press."""
+    start = env.socket_position()
+    move_tip(env, start + np.array([offset, 0.0, 0.004]), 8)
+    for _ in range(3):  # down to it, then the EE target 1 mm into it: a light push
+        env.step(np.r_[0.0, 0.0, -0.003, 0, 0, 0, 0.0])
+
+
+def _turn(env, steps: int, rate: float = TURN) -> None:
+    for _ in range(steps):
+        env.step(np.r_[0.0, 0.0, 0.0, 0, 0, rate, 0.0])
+
+
+def _depth(env) -> float:
+    """How far (m) the part's tip is below the thread start, measured."""
+    return float(-env.thread.part_in_socket()[0][2])
+
+
+@pytest.mark.parametrize("name", THREADS)
+def test_turning_an_aligned_part_advances_it_by_the_pitch(env_factory, name):
+    env = env_factory(name, socket_yaw_deg=0.0)
+    env.reset(seed=2)
+    _press_on(env, 0.0)
+    assert env.thread.engaged and _depth(env) < 0.0005
+    _turn(env, 20)
+    assert 1.7 < env.thread.turned < 2.1  # most of the 2 rad commanded
+    expected = env.pitch * env.thread.turned / (2 * np.pi)
+    assert abs(_depth(env) - expected) < 0.0003 and expected > 0.0005, (_depth(env), expected)
+    _turn(env, 30, rate=-TURN)  # unscrew further than it went in
+    assert env.thread.turned == 0.0 and abs(_depth(env)) < 0.0003
+
+
+@pytest.mark.parametrize("name", THREADS)
+def test_turning_a_misaligned_part_does_not_advance_it(env_factory, name):
+    env = env_factory(name, socket_yaw_deg=0.0)
+    env.reset(seed=2)
+    _press_on(env, 0.0025)  # more than the engagement tolerance, still on the socket's end
+    assert env.step_forces[env.socket.uid] > 0  # it rests on the socket
+    _turn(env, 20)
+    assert not env.thread.engaged and env.thread.turned == 0.0
+    assert _depth(env) < 0.001, _depth(env)
+
+
+@pytest.mark.parametrize("name", THREADS)
+def test_pressing_an_engaged_part_without_turning_does_not_advance_it(env_factory, name):
+    """Shoving (the EE target up to 2 cm into the part) only strains the thread's constraints,
+    by about a millimetre; the thread does not advance."""
+    env = env_factory(name, socket_yaw_deg=0.0)
+    env.reset(seed=3)
+    _press_on(env, 0.0)
+    for _ in range(10):
+        _, info = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
+        assert not info["success"]
+    assert env.thread.engaged and env.thread.turned < 0.05 and env.thread.advance < 0.00002
+    assert _depth(env) < 0.0015, _depth(env)
