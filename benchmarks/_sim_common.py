@@ -31,9 +31,10 @@ def n_episodes(args: argparse.Namespace) -> int:
 
 
 def expert_episode(env, seed: int, on_step: Callable[[Any, dict], None] | None = None) -> dict[str, Any]:
-    """One expert episode; on_step(env, info) after every step. Returns its summary."""
+    """One expert episode; on_step(env, info) after every step. Returns its summary (wall and
+    this process's CPU seconds per step: on a shared machine the wall time includes waiting)."""
     obs = env.reset(seed)
-    expert, phases, start = make_expert(env), set(), time.perf_counter()
+    expert, phases, start, cpu = make_expert(env), set(), time.perf_counter(), time.process_time()
     info = {"success": False, "step": 0}
     for _ in range(env.time_limit):
         obs, info = env.step(expert.act(obs))
@@ -44,7 +45,9 @@ def expert_episode(env, seed: int, on_step: Callable[[Any, dict], None] | None =
             break
     return {"seed": seed, "success": bool(info["success"]), "length": int(info["step"]),
             "max_penetration_mm": round(1000 * env.penetration, 3), "phases": sorted(phases),
-            "step_seconds": (time.perf_counter() - start) / max(info["step"], 1)}
+            "corrected": bool(phases & expert.correction_phases),
+            "step_seconds": (time.perf_counter() - start) / max(info["step"], 1),
+            "step_cpu_seconds": (time.process_time() - cpu) / max(info["step"], 1)}
 
 
 def make_task_env(name: str, image_size: int):
@@ -52,9 +55,9 @@ def make_task_env(name: str, image_size: int):
 
 
 def write(name: str, args: argparse.Namespace, per_task: dict[str, Any]) -> Path:
-    """Write benchmarks/results/<name>[_quick].json with the machine and the arguments."""
+    """Write benchmarks/results/<name>[_quick]_<S>px.json with the machine and the arguments."""
     RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}{'_quick' if args.quick else ''}.json"
+    path = RESULTS / f"{name}{'_quick' if args.quick else ''}_{args.image_size}px.json"
     payload = {"machine": platform.platform(), "processor": platform.processor(), "args": vars(args),
                "tasks": per_task}
     path.write_text(json.dumps(payload, indent=2))

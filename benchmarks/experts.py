@@ -3,9 +3,11 @@
     .venv/bin/python benchmarks/experts.py            # 50 starts per task (minutes)
     .venv/bin/python benchmarks/experts.py --quick    # 2 starts per task (smoke)
 
-Seeds seed .. seed + episodes - 1. "corrected" counts the insertion episodes in which
-the expert felt contact and went through its lift-and-correct phase (object search:
-its back-off after touching). Writes benchmarks/results/experts[_quick].json.
+Seeds seed .. seed + episodes - 1 (the experts were tuned on seeds 200-215). "corrected"
+counts the episodes in which the expert felt a contact and acted on it (its
+`correction_phases`: lift-and-correct for insertion and threads, the back-off for object
+search, the pivot for peg reorientation, the carry to the felt class's bin for ball
+sorting). Writes benchmarks/results/experts[_quick]_<S>px.json.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ def main() -> None:
         env = make_task_env(name, args.image_size)
         episodes = [expert_episode(env, args.seed + i) for i in range(n_episodes(args))]
         env.close()
-        corrected = sum(bool({"lift", "back_off", "hold"} & set(e["phases"])) for e in episodes)
+        corrected = sum(e["corrected"] for e in episodes)
         results[name] = {
             "episodes": len(episodes), "success_rate": float(np.mean([e["success"] for e in episodes])),
             "mean_length": float(np.mean([e["length"] for e in episodes])), "corrected": corrected,

@@ -3,12 +3,14 @@
     .venv/bin/python benchmarks/occlusion.py            # 20 expert episodes per task
     .venv/bin/python benchmarks/occlusion.py --quick    # 2 per task (smoke)
 
-Definition (wam/sim/occlusion.py): the target feature is the hole mouths (insertion) or
-the hidden block's top face (object search), sampled at 5 points per feature; a point is
+Definition (wam/sim/occlusion.py): the target feature is the hole mouths (insertion, the
+holder of peg reorientation), the thread start (bulb screw, nut-bolt threading), the hidden
+block's top face (object search) or the target bin's floor (ball sorting), sampled at 5
+points per feature; a point is
 visible when the ray from the camera eye reaches it unobstructed. A step is occluded when
-fewer than half the points are visible, and near contact when the held object's tip is
-within 10 mm of the target body. Reported: occluded fraction of near-contact steps, and of
-all steps. Writes benchmarks/results/occlusion[_quick].json.
+fewer than half the points are visible, and near contact when the held object is within
+10 mm of the target body. Reported: occluded fraction of near-contact steps, and of
+all steps. Writes benchmarks/results/occlusion[_quick]_<S>px.json.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ its centre, 0.5 mm above the bolt's or lamp socket's top); the hidden block's to
 (corners + centre, 0.5 mm above it); or the target bin's floor (corners inset 5 mm + centre). A point is visible when the straight ray from the
 camera eye reaches it without hitting anything, or hits the target body itself within
 1 mm of it. The view is occluded when fewer than half of the points are visible.
-A step is near contact when the held object's tip is within 10 mm of the target body.
+A step is near contact when the held object is within 10 mm of the target body.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from wam.sim.bodies import world_sdf
 
 NEAR_CONTACT_M = 0.010
 OCCLUDED_BELOW = 0.5  # visible fraction under which the view counts as occluded
@@ -35,9 +34,9 @@ def visible_fraction(env) -> float:
 
 
 def near_contact(env) -> bool:
-    """True when the held object's tip is within NEAR_CONTACT_M of the target body."""
+    """True when the held object is within NEAR_CONTACT_M of the target body (closest points)."""
     body, _ = env.view_targets()
-    return bool(world_sdf(env.client, body, env.held_pose()[0][None])[0] <= NEAR_CONTACT_M)
+    return bool(p.getClosestPoints(env.scene.held.uid, body.uid, NEAR_CONTACT_M, physicsClientId=env.client))
 
 
 def occluded(env) -> bool:

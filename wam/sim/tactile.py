@@ -12,7 +12,7 @@ Model (measured facts behind it in notes/pybullet.md):
   pressure: what they carry is statically indeterminate in a two-finger grasp, and for an
   object wider than the pad (gear, nut, plug housing) pybullet keeps a single point at a
   corner of the pad's hull, later up to four clustered at one edge; a pressure law fitted to
-  them moved 15-25 N of tared pressure around a plug held still in free air. The price: a
+  them moved 15-30 N of tared pressure around a plug carried through free air. The price: a
   moment on the grasp shows only through the footprint and the two pads' totals, not as a
   pressure gradient.
 - Shear channels (pad x, pad z): the pad's total friction force, projected on the pad axes,
