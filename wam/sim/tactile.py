@@ -1,6 +1,6 @@
 """TacFF sensor on a Panda finger pad: a 10 x 14 field of normal and shear force, N.
 
-Model (measured facts behind it in notes/pybullet.md):
+Model:
 - Footprint: 140 taxel points on the pad's inner face (finger frame x in [-8.7, 8.7] mm,
   14 columns; z in [36.2, 53.7] mm, 10 rows; the face sits 1.05 mm inside the finger
   frame's y = 0 plane). Each taxel's indentation is `COMPLIANCE + skin - sdf`, clipped to

@@ -1,4 +1,4 @@
-"""Insertion and threading experts ("oracle correction", 48/48 in the pybullet notes).
+"""Insertion and threading experts ("oracle correction": on a felt contact, go to the true target).
 
 Insertion: turn the plug to the socket's yaw (privileged, modulo the plug's symmetry) while
 approaching the socket's coarse estimate (off by 2-4 mm, more than the clearance), descend
