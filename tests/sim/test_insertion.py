@@ -22,7 +22,7 @@ def test_a_peg_shoved_into_a_soft_hole_floor_is_not_a_success(env_factory):
     down a 2 mm-clearance hole reaches the floor and sinks 3-4 mm into it, still deep,
     centred and upright. Checks: the clean steps before that count as inserted, and no step
     whose penetration exceeded 1.5 mm does, although its geometry alone would pass."""
-    env = env_factory("peg_insertion", clearance_mm=2.0, solver_iterations=20)
+    env = env_factory("peg_insertion", clearance_mm=2.0, solver_iterations=20, socket_yaw_deg=0.0)
     env.reset(seed=0)
     move_tip(env, env.socket_position() + np.array([0.0, 0.0, 0.004]), 8)
     clean, sunk = [], []
