@@ -29,12 +29,40 @@ import io
 import tokenize
 from dataclasses import dataclass
 
-COMPARE = {ast.Eq: "!=", ast.NotEq: "==", ast.Lt: "<=", ast.LtE: "<", ast.Gt: ">=", ast.GtE: ">",
-           ast.In: "not in", ast.NotIn: "in", ast.Is: "is not", ast.IsNot: "is"}
-COMPARE_TOKENS = {ast.Eq: "==", ast.NotEq: "!=", ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=",
-                  ast.In: "in", ast.NotIn: "not in", ast.Is: "is", ast.IsNot: "is not"}
-BINOP = {ast.Add: ("+", "-"), ast.Sub: ("-", "+"), ast.Mult: ("*", "/"), ast.Div: ("/", "*"),
-         ast.FloorDiv: ("//", "/"), ast.Pow: ("**", "*"), ast.BitAnd: ("&", "|"), ast.BitOr: ("|", "&")}
+COMPARE = {
+    ast.Eq: "!=",
+    ast.NotEq: "==",
+    ast.Lt: "<=",
+    ast.LtE: "<",
+    ast.Gt: ">=",
+    ast.GtE: ">",
+    ast.In: "not in",
+    ast.NotIn: "in",
+    ast.Is: "is not",
+    ast.IsNot: "is",
+}
+COMPARE_TOKENS = {
+    ast.Eq: "==",
+    ast.NotEq: "!=",
+    ast.Lt: "<",
+    ast.LtE: "<=",
+    ast.Gt: ">",
+    ast.GtE: ">=",
+    ast.In: "in",
+    ast.NotIn: "not in",
+    ast.Is: "is",
+    ast.IsNot: "is not",
+}
+BINOP = {
+    ast.Add: ("+", "-"),
+    ast.Sub: ("-", "+"),
+    ast.Mult: ("*", "/"),
+    ast.Div: ("/", "*"),
+    ast.FloorDiv: ("//", "/"),
+    ast.Pow: ("**", "*"),
+    ast.BitAnd: ("&", "|"),
+    ast.BitOr: ("|", "&"),
+}
 BOOLOP = {ast.And: ("and", "or"), ast.Or: ("or", "and")}
 CALLS = {"max": "min", "min": "max", "any": "all", "all": "any", "int": "round", "round": "int"}
 METHODS = {"max": "min", "min": "max", "amax": "amin", "amin": "amax", "argmax": "argmin", "argmin": "argmax"}
@@ -60,7 +88,7 @@ class Mutant:
         return f"{self.path}:{self.line}:{self.start}:{self.operator}"
 
     def apply(self, source: str) -> str:
-        return source[: self.start] + self.replacement + source[self.end:]
+        return source[: self.start] + self.replacement + source[self.end :]
 
     def diff(self, source: str) -> str:
         """A unified diff of the mutated lines (one line of context)."""
@@ -77,9 +105,11 @@ class _Source:
         self.line_starts = [0]
         for line in self.lines:
             self.line_starts.append(self.line_starts[-1] + len(line))
-        self.tokens = [(self.offset_chars(*t.start), self.offset_chars(*t.end), t.string)
-                       for t in tokenize.generate_tokens(io.StringIO(text).readline)
-                       if t.type in (tokenize.OP, tokenize.NAME)]
+        self.tokens = [
+            (self.offset_chars(*t.start), self.offset_chars(*t.end), t.string)
+            for t in tokenize.generate_tokens(io.StringIO(text).readline)
+            if t.type in (tokenize.OP, tokenize.NAME)
+        ]
         self.token_starts = [t[0] for t in self.tokens]
 
     def offset_chars(self, line: int, col: int) -> int:
@@ -98,7 +128,7 @@ class _Source:
         want = words.split()
         i = bisect.bisect_left(self.token_starts, lo)
         while i + len(want) <= len(self.tokens) and self.tokens[i][0] < hi:
-            if [t[2] for t in self.tokens[i: i + len(want)]] == want:
+            if [t[2] for t in self.tokens[i : i + len(want)]] == want:
                 return self.tokens[i][0], self.tokens[i + len(want) - 1][1]
             i += 1
         return None
@@ -114,18 +144,35 @@ def _skipped_nodes(tree: ast.Module) -> set[int]:
         if isinstance(node, (ast.JoinedStr, ast.Import, ast.ImportFrom)):
             skip.append(node)
         elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            skip += [a.annotation for a in (*node.args.args, *node.args.kwonlyargs, *node.args.posonlyargs,
-                                            node.args.vararg, node.args.kwarg) if a is not None and a.annotation]
+            skip += [
+                a.annotation
+                for a in (
+                    *node.args.args,
+                    *node.args.kwonlyargs,
+                    *node.args.posonlyargs,
+                    node.args.vararg,
+                    node.args.kwarg,
+                )
+                if a is not None and a.annotation
+            ]
             skip += [node.returns] if node.returns else []
         elif isinstance(node, ast.AnnAssign):
             skip.append(node.annotation)
         elif isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
             skip.append(node)
-        elif isinstance(node, ast.If) and isinstance(node.test, ast.Compare) and \
-                isinstance(node.test.left, ast.Name) and node.test.left.id == "__name__":
+        elif (
+            isinstance(node, ast.If)
+            and isinstance(node.test, ast.Compare)
+            and isinstance(node.test.left, ast.Name)
+            and node.test.left.id == "__name__"
+        ):
             skip.append(node)
-        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body and \
-                isinstance(node.body[0], ast.Expr) and isinstance(node.body[0].value, ast.Constant):
+        if (
+            isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+            and node.body
+            and isinstance(node.body[0], ast.Expr)
+            and isinstance(node.body[0].value, ast.Constant)
+        ):
             skip.append(node.body[0])
     return {id(n) for s in skip for n in ast.walk(s)}
 
@@ -160,8 +207,11 @@ class _Finder(ast.NodeVisitor):
     def _Compare(self, node: ast.Compare) -> None:
         operands = [node.left, *node.comparators]
         for i, op in enumerate(node.ops):
-            self.add("compare", self.src.find(COMPARE_TOKENS[type(op)], *self._between(operands[i], operands[i + 1])),
-                     COMPARE[type(op)])
+            self.add(
+                "compare",
+                self.src.find(COMPARE_TOKENS[type(op)], *self._between(operands[i], operands[i + 1])),
+                COMPARE[type(op)],
+            )
         for operand in operands:
             if isinstance(operand, ast.Constant) and isinstance(operand.value, str):
                 self.add("string", self.src.span(operand), repr("XX" + operand.value + "XX"))
@@ -187,7 +237,9 @@ class _Finder(ast.NodeVisitor):
             start, operand = self.src.span(node)[0], self.src.span(node.operand)[0]
             span = self.src.find(token, start, operand)
             if span is not None:
-                end = span[1] + (len(self.src.text[span[1]:operand]) - len(self.src.text[span[1]:operand].lstrip(" ")))
+                end = span[1] + (
+                    len(self.src.text[span[1] : operand]) - len(self.src.text[span[1] : operand].lstrip(" "))
+                )
                 self.add("unary", (span[0], end), "")
 
     def _Constant(self, node: ast.Constant) -> None:
@@ -258,5 +310,6 @@ def planted(path: str, text: str, old: str, new: str, name: str) -> Mutant:
     if start < 0 or text.find(old, start + 1) >= 0:
         raise ValueError(f"{path}: {old!r} must occur exactly once (planted mutant {name!r})")
     src = _Source(text)
-    return Mutant(path, src.line_of(start), name, start, start + len(old), new,
-                  _statement_line(ast.parse(text), src)(start))
+    return Mutant(
+        path, src.line_of(start), name, start, start + len(old), new, _statement_line(ast.parse(text), src)(start)
+    )

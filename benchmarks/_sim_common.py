@@ -6,8 +6,9 @@ import argparse
 import json
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from wam.config import TaskConfig
 from wam.sim import TASKS, make_env, make_expert
@@ -43,11 +44,16 @@ def expert_episode(env, seed: int, on_step: Callable[[Any, dict], None] | None =
             on_step(env, info)
         if info["done"]:
             break
-    return {"seed": seed, "success": bool(info["success"]), "length": int(info["step"]),
-            "max_penetration_mm": round(1000 * env.penetration, 3), "phases": sorted(phases),
-            "corrected": bool(phases & expert.correction_phases),
-            "step_seconds": (time.perf_counter() - start) / max(info["step"], 1),
-            "step_cpu_seconds": (time.process_time() - cpu) / max(info["step"], 1)}
+    return {
+        "seed": seed,
+        "success": bool(info["success"]),
+        "length": int(info["step"]),
+        "max_penetration_mm": round(1000 * env.penetration, 3),
+        "phases": sorted(phases),
+        "corrected": bool(phases & expert.correction_phases),
+        "step_seconds": (time.perf_counter() - start) / max(info["step"], 1),
+        "step_cpu_seconds": (time.process_time() - cpu) / max(info["step"], 1),
+    }
 
 
 def make_task_env(name: str, image_size: int):
@@ -58,8 +64,7 @@ def write(name: str, args: argparse.Namespace, per_task: dict[str, Any]) -> Path
     """Write benchmarks/results/<name>[_quick]_<S>px.json with the machine and the arguments."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}{'_quick' if args.quick else ''}_{args.image_size}px.json"
-    payload = {"machine": platform.platform(), "processor": platform.processor(), "args": vars(args),
-               "tasks": per_task}
+    payload = {"machine": platform.platform(), "processor": platform.processor(), "args": vars(args), "tasks": per_task}
     path.write_text(json.dumps(payload, indent=2))
     print(f"wrote {path}")
     return path

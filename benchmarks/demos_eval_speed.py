@@ -5,7 +5,8 @@
 
 Rates are wall-clock over whole calls, so they include starting the worker processes
 (fork from the forkserver + env build + policy rebuild), which is what every training-time
-evaluation pays; the one-off forkserver start (imports) is measured first, separately. Prints a table and writes benchmarks/results/demos_eval_speed.json.
+evaluation pays; the one-off forkserver start (imports) is measured first, separately. Prints a
+table and writes benchmarks/results/demos_eval_speed.json.
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ import os
 import platform
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import torch
 
@@ -36,23 +38,31 @@ def per_minute(count: int, fn: Callable[[], Any]) -> dict[str, float]:
 
 
 def measure(args: argparse.Namespace) -> dict[str, Any]:
-    overrides = [f"task.name={args.task}", f"obs.image_size={args.image_size}",
-                 f"task.max_steps={args.max_steps}", f"eval.episodes={args.episodes}"]
+    overrides = [
+        f"task.name={args.task}",
+        f"obs.image_size={args.image_size}",
+        f"task.max_steps={args.max_steps}",
+        f"eval.episodes={args.episodes}",
+    ]
     config = load_config("cpu_small", overrides)
     policy = make_policy(config)
     warm = config.model_copy(update={"eval": config.eval.model_copy(update={"workers": 2, "episodes": 2})})
-    rows: dict[str, Any] = {"forkserver_warmup": per_minute(  # first pool: starts the forkserver
-        2, lambda: evaluate_callable(ExpertPolicy(), warm, execute=1, n_obs=1))}
+    rows: dict[str, Any] = {
+        "forkserver_warmup": per_minute(  # first pool: starts the forkserver
+            2, lambda: evaluate_callable(ExpertPolicy(), warm, execute=1, n_obs=1)
+        )
+    }
     with tempfile.TemporaryDirectory() as tmp:
         for workers in args.workers:
             run = config.model_copy(update={"eval": config.eval.model_copy(update={"workers": workers})})
             out = Path(tmp) / f"demos_w{workers}.zarr"
             rows[f"demos_w{workers}"] = per_minute(
-                args.demos, lambda: collect_demos(run, out, args.demos, workers, progress=False))
+                args.demos, lambda: collect_demos(run, out, args.demos, workers, progress=False)
+            )
             rows[f"eval_expert_w{workers}"] = per_minute(
-                args.episodes, lambda: evaluate_callable(ExpertPolicy(), run, execute=1, n_obs=1))
-            rows[f"eval_policy_w{workers}"] = per_minute(
-                args.episodes, lambda: evaluate_policy(policy, run))
+                args.episodes, lambda: evaluate_callable(ExpertPolicy(), run, execute=1, n_obs=1)
+            )
+            rows[f"eval_policy_w{workers}"] = per_minute(args.episodes, lambda: evaluate_policy(policy, run))
     return rows
 
 
@@ -65,7 +75,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=8)
     parser.add_argument("--max-steps", type=int, default=150)
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--out", type=Path, default=None, help="JSON path (default: benchmarks/results/demos_eval_speed[_quick].json)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="JSON path (default: benchmarks/results/demos_eval_speed[_quick].json)"
+    )
     args = parser.parse_args()
     if args.quick:
         args.image_size, args.demos, args.episodes, args.max_steps = 32, 2, 2, 60
@@ -73,11 +85,18 @@ def main() -> None:
     rows = measure(args)
     for name, row in rows.items():
         print(f"{name:20s} {row['per_minute']:8.2f} /min  ({row['count']} in {row['seconds']} s)")
-    record = {"benchmark": "demos_eval_speed", "quick": args.quick, "task": args.task,
-              "image_size": args.image_size, "max_steps": args.max_steps,
-              "cpu_count": os.cpu_count(), "platform": platform.platform(),
-              "torch": torch.__version__, "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-              "results": rows}
+    record = {
+        "benchmark": "demos_eval_speed",
+        "quick": args.quick,
+        "task": args.task,
+        "image_size": args.image_size,
+        "max_steps": args.max_steps,
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+        "torch": torch.__version__,
+        "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "results": rows,
+    }
     out = args.out or RESULTS / f"demos_eval_speed{'_quick' if args.quick else ''}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(record, indent=2))

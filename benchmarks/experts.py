@@ -13,7 +13,6 @@ sorting). Writes benchmarks/results/experts[_quick]_<S>px.json.
 from __future__ import annotations
 
 import numpy as np
-
 from _sim_common import expert_episode, make_task_env, n_episodes, parser, write
 
 
@@ -26,14 +25,18 @@ def main() -> None:
         env.close()
         corrected = sum(e["corrected"] for e in episodes)
         results[name] = {
-            "episodes": len(episodes), "success_rate": float(np.mean([e["success"] for e in episodes])),
-            "mean_length": float(np.mean([e["length"] for e in episodes])), "corrected": corrected,
+            "episodes": len(episodes),
+            "success_rate": float(np.mean([e["success"] for e in episodes])),
+            "mean_length": float(np.mean([e["length"] for e in episodes])),
+            "corrected": corrected,
             "max_penetration_mm": max(e["max_penetration_mm"] for e in episodes),
             "failed_seeds": [e["seed"] for e in episodes if not e["success"]],
         }
         r = results[name]
-        print(f"{name:22s} success {r['success_rate']:.2f} ({len(episodes)} starts)  mean length {r['mean_length']:.1f}"
-              f"  corrected {corrected}  max penetration {r['max_penetration_mm']:.2f} mm  failed {r['failed_seeds']}")
+        print(
+            f"{name:22s} success {r['success_rate']:.2f} ({len(episodes)} starts)  mean length {r['mean_length']:.1f}"
+            f"  corrected {corrected}  max penetration {r['max_penetration_mm']:.2f} mm  failed {r['failed_seeds']}"
+        )
     write("experts", args, results)
 
 

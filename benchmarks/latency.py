@@ -69,7 +69,9 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=None)
     parser.add_argument("--n-runs", type=int, default=None)
     parser.add_argument("--warmup", type=int, default=None)
-    parser.add_argument("--slow-runs", type=int, default=None, help="timed runs of DP / DP-VT / TAAM (default: --n-runs)")
+    parser.add_argument(
+        "--slow-runs", type=int, default=None, help="timed runs of DP / DP-VT / TAAM (default: --n-runs)"
+    )
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
     args = parser.parse_args()
@@ -92,9 +94,16 @@ def main() -> None:
     for key, value in ratio.items():
         print(f"{key:44s} {value:6.3f}")
     report = {
-        "config": args.config, "quick": args.quick, "device": str(device), "threads": torch.get_num_threads(),
-        "torch": torch.__version__, "machine": platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "results": [r.as_dict() for r in results], "ratios": ratio, "slow_runs": slow_runs,
+        "config": args.config,
+        "quick": args.quick,
+        "device": str(device),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+        "machine": platform.machine(),
+        "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "results": [r.as_dict() for r in results],
+        "ratios": ratio,
+        "slow_runs": slow_runs,
     }
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"latency{'_quick' if args.quick else ''}_{device.type}.json"

@@ -44,22 +44,43 @@ def trial(name: str, overrides: list[str], workdir: Path, base: str) -> dict:
     result = run_trial(config, workdir / name)
     seconds = time.perf_counter() - start
     m = result.metrics
-    row = {"rung": name, "overrides": overrides, "wall_s": round(seconds, 1), "steps": result.steps,
-           "heldout_pos_mm_h": m.get(schema.val_metric("pos_mm_h")),
-           **{f"ref_{p}_pos_mm_h": m.get(schema.ref_metric(p, "pos_mm_h")) for p in schema.REFERENCE_PREDICTORS}}
+    row = {
+        "rung": name,
+        "overrides": overrides,
+        "wall_s": round(seconds, 1),
+        "steps": result.steps,
+        "heldout_pos_mm_h": m.get(schema.val_metric("pos_mm_h")),
+        **{f"ref_{p}_pos_mm_h": m.get(schema.ref_metric(p, "pos_mm_h")) for p in schema.REFERENCE_PREDICTORS},
+    }
     if result.success_rate_best is not None:
         episodes = config.eval.episodes
-        row.update(success_best=result.success_rate_best, success_final=result.success_rate_final,
-                   final_95ci=wilson(result.success_rate_final * episodes, episodes), episodes=episodes)
+        row.update(
+            success_best=result.success_rate_best,
+            success_final=result.success_rate_final,
+            final_95ci=wilson(result.success_rate_final * episodes, episodes),
+            episodes=episodes,
+        )
     return row
 
 
 def rungs(policy: str, task: str) -> dict[str, tuple[str, list[str]]]:
     common = [f"policy.name={policy}", "train.threads=1"]
     return {
-        "1_synthetic": ("cpu_small", [*common, "task.name=synthetic", "meta.preset=tiny", "obs.image_size=32",
-                                      "data.synthetic_episodes=40", "data.val_fraction=0.2", "train.steps=3000",
-                                      "train.batch_size=32", "train.lr=1e-3", "eval.every=1000"]),
+        "1_synthetic": (
+            "cpu_small",
+            [
+                *common,
+                "task.name=synthetic",
+                "meta.preset=tiny",
+                "obs.image_size=32",
+                "data.synthetic_episodes=40",
+                "data.val_fraction=0.2",
+                "train.steps=3000",
+                "train.batch_size=32",
+                "train.lr=1e-3",
+                "eval.every=1000",
+            ],
+        ),
         "2_laptop": ("cpu_study", [*common, f"task.name={task}", "task.setting=laptop"]),
         "3_standard": ("cpu_study", [*common, f"task.name={task}", "task.setting=standard"]),
     }
@@ -76,14 +97,22 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="wam-ladder-") as tmp:
         workdir = args.workdir or Path(tmp)
         os.environ.setdefault("WAM_DEMO_CACHE", str(workdir / "demos"))
-        rows = [trial(name, overrides, workdir, base) for name, (base, overrides) in rungs(args.policy, args.task).items()
-                if name.split("_")[0] in args.rungs]
+        rows = [
+            trial(name, overrides, workdir, base)
+            for name, (base, overrides) in rungs(args.policy, args.task).items()
+            if name.split("_")[0] in args.rungs
+        ]
     for row in rows:
         refs = ", ".join(f"{k[4:-9]} {row[k]:.3f}" for k in row if k.startswith("ref_") and row[k] is not None)
-        success = (f"; success best {row['success_best']:.2f}, final {row['success_final']:.2f} "
-                   f"[{row['final_95ci'][0]:.2f}, {row['final_95ci'][1]:.2f}] of {row['episodes']}"
-                   if "success_best" in row else "")
-        print(f"{row['rung']}: held-out {row['heldout_pos_mm_h']:.3f} mm (refs: {refs}){success}; {row['wall_s']:.0f} s")
+        success = (
+            f"; success best {row['success_best']:.2f}, final {row['success_final']:.2f} "
+            f"[{row['final_95ci'][0]:.2f}, {row['final_95ci'][1]:.2f}] of {row['episodes']}"
+            if "success_best" in row
+            else ""
+        )
+        print(
+            f"{row['rung']}: held-out {row['heldout_pos_mm_h']:.3f} mm (refs: {refs}){success}; {row['wall_s']:.0f} s"
+        )
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / "learning_ladder.json"
     out.write_text(json.dumps({"policy": args.policy, "task": args.task, "rows": rows}, indent=2))

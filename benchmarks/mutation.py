@@ -74,26 +74,69 @@ CHILD_START_S = 2.0  # a forked child's pytest start and collection, s (for --es
 MARKERS = "not cluster and not slow"  # --with-slow: "not cluster" (the cluster tests need unshare)
 # The seven blind spots of issue 12 (nine forms), planted by hand: --planted checks they are killed.
 PLANTED = [
-    ("wam/policies/flow/model.py", '_FUTURE_KEYS = {"vis": "future_image"', '_FUTURE_KEYS = {"vis": "image"',
-     "1 vis target from the current image (key)"),
-    ("wam/policies/flow/model.py", "futures = {seg: self.future_target(seg, batch) for",
-     'futures = {seg: self.future_target(seg, {**batch, "future_image": batch["image"]}) for',
-     "1 vis target from the current image (compute_loss)"),
-    ("wam/sim/env.py", "bool(self._success(step_penetration))", "bool(self._success(0.0))",
-     "2 step penetration not passed to _success"),
+    (
+        "wam/policies/flow/model.py",
+        '_FUTURE_KEYS = {"vis": "future_image"',
+        '_FUTURE_KEYS = {"vis": "image"',
+        "1 vis target from the current image (key)",
+    ),
+    (
+        "wam/policies/flow/model.py",
+        "futures = {seg: self.future_target(seg, batch) for",
+        'futures = {seg: self.future_target(seg, {**batch, "future_image": batch["image"]}) for',
+        "1 vis target from the current image (compute_loss)",
+    ),
+    (
+        "wam/sim/env.py",
+        "bool(self._success(step_penetration))",
+        "bool(self._success(0.0))",
+        "2 step penetration not passed to _success",
+    ),
     ("wam/sim/tasks/insertion.py", " and penetration <= MAX_PENETRATION)", ")", "2 success ignores penetration"),
     ("wam/sim/env.py", "np.clip(a[:3], -step, step), rot", "a[:3], rot", "3 position delta not clipped"),
-    ("wam/train.py", "clip_grad_norm_(policy.parameters(), trainer.config.train.grad_clip)",
-     'clip_grad_norm_(policy.parameters(), float("inf"))', "4 gradient clipping disabled"),
-    ("wam/report/collect.py", '"SCHEDULED": 2, "FAILED": 3', '"SCHEDULED": 2, "FAILED": 0',
-     "5 FAILED ranked like FINISHED"),
+    (
+        "wam/train.py",
+        "clip_grad_norm_(policy.parameters(), trainer.config.train.grad_clip)",
+        'clip_grad_norm_(policy.parameters(), float("inf"))',
+        "4 gradient clipping disabled",
+    ),
+    (
+        "wam/report/collect.py",
+        '"SCHEDULED": 2, "FAILED": 3',
+        '"SCHEDULED": 2, "FAILED": 0',
+        "5 FAILED ranked like FINISHED",
+    ),
     ("wam/report/stats.py", "cut = int(0.25 * n)", "cut = round(0.25 * n)", "6 IQM cut rounded"),
-    ("wam/sweep/tracking.py", 'self.trial_runs() if r.status == "FINISHED"}', "self.trial_runs()}",
-     "7 finished set counts any status"),
+    (
+        "wam/sweep/tracking.py",
+        'self.trial_runs() if r.status == "FINISHED"}',
+        "self.trial_runs()}",
+        "7 finished set counts any status",
+    ),
 ]
-HEAVY = ("numpy", "torch", "torchvision", "pandas", "scipy.stats", "pydantic", "yaml", "click", "zarr",
-         "pybullet", "pybullet_data", "imageio", "mlflow", "mlflow.tracking", "optuna", "matplotlib.pyplot",
-         "psutil", "ray", "ray.tune", "pytest", "coverage")
+HEAVY = (
+    "numpy",
+    "torch",
+    "torchvision",
+    "pandas",
+    "scipy.stats",
+    "pydantic",
+    "yaml",
+    "click",
+    "zarr",
+    "pybullet",
+    "pybullet_data",
+    "imageio",
+    "mlflow",
+    "mlflow.tracking",
+    "optuna",
+    "matplotlib.pyplot",
+    "psutil",
+    "ray",
+    "ray.tune",
+    "pytest",
+    "coverage",
+)
 
 
 @dataclass
@@ -118,7 +161,7 @@ class Job:
 
 @dataclass
 class Baseline:
-    order: list[str]                      # test ids in pytest's order (failing ones left out)
+    order: list[str]  # test ids in pytest's order (failing ones left out)
     seconds: dict[str, float]
     lines: dict[str, dict[int, set[str]]] = field(default_factory=dict)  # file -> executed line -> test ids
     file_seconds: dict[str, float] = field(default_factory=dict)  # test file -> median seconds of its tests
@@ -126,8 +169,9 @@ class Baseline:
 
 # ---- scratch copies and children ------------------------------------------------------
 def repository_files() -> list[str]:
-    out = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, check=True,
-                         capture_output=True, text=True).stdout
+    out = subprocess.run(
+        ["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, check=True, capture_output=True, text=True
+    ).stdout
     return [f for f in out.splitlines() if (ROOT / f).is_file()]
 
 
@@ -163,8 +207,13 @@ def _child(copy: Path, log: Path, run) -> int:
         os.dup2(fd, 2)
         os.chdir(copy)
         sys.path.insert(0, str(copy))
-        os.environ.update(PYTHONPATH=str(copy), WAM_DEMO_CACHE=str(scratch / "demos"),
-                          WAM_SIM_CACHE=str(scratch / "sim"), WAM_NO_PROGRESS="1", MPLBACKEND="Agg")
+        os.environ.update(
+            PYTHONPATH=str(copy),
+            WAM_DEMO_CACHE=str(scratch / "demos"),
+            WAM_SIM_CACHE=str(scratch / "sim"),
+            WAM_NO_PROGRESS="1",
+            MPLBACKEND="Agg",
+        )
         code = run(scratch)
     except BaseException as exc:  # noqa: BLE001  (the child must never return into the parent's loop)
         print(f"mutation child: {exc!r}", file=sys.stderr)
@@ -175,8 +224,22 @@ def _child(copy: Path, log: Path, run) -> int:
 
 
 def _pytest(tests: list[str], scratch: Path, markers: str, plugins=()) -> int:
-    args = ["-x", "-q", "--no-header", "--tb=short", "-p", "no:cacheprovider", "-o", "addopts=", "-W", "ignore",
-            f"--basetemp={scratch / 'pytest'}", "-m", markers, *tests]
+    args = [
+        "-x",
+        "-q",
+        "--no-header",
+        "--tb=short",
+        "-p",
+        "no:cacheprovider",
+        "-o",
+        "addopts=",
+        "-W",
+        "ignore",
+        f"--basetemp={scratch / 'pytest'}",
+        "-m",
+        markers,
+        *tests,
+    ]
     return int(pytest.main(args, plugins=list(plugins)))
 
 
@@ -214,27 +277,40 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
         for f in data.measured_files():
             by_line = data.contexts_by_lineno(f)
             lines[os.path.relpath(f, job.copy)] = {n: sorted(c for c in ctx if c) for n, ctx in by_line.items()}
-        out.write_text(json.dumps({"order": plugin.order, "seconds": plugin.seconds,
-                                   "failed": sorted(plugin.failed), "lines": lines, "code": code}))
+        out.write_text(
+            json.dumps(
+                {
+                    "order": plugin.order,
+                    "seconds": plugin.seconds,
+                    "failed": sorted(plugin.failed),
+                    "lines": lines,
+                    "code": code,
+                }
+            )
+        )
         return 0
 
     t0 = time.time()
     pid = _child(job.copy, job.copy.parent / "baseline.log", run)
     _, status = os.waitpid(pid, 0)
     if not out.exists():
-        raise SystemExit(f"baseline of {' '.join(tests)} crashed (status {status}): "
-                         f"see {job.copy.parent / 'baseline.log'}")
+        raise SystemExit(
+            f"baseline of {' '.join(tests)} crashed (status {status}): see {job.copy.parent / 'baseline.log'}"
+        )
     raw = json.loads(out.read_text())
     failed = set(raw["failed"])
     if raw["code"] not in (0, 1) or (raw["code"] == 1 and not failed):
-        raise SystemExit(f"baseline of {' '.join(tests)}: pytest exit code {raw['code']}: "
-                         f"see {job.copy.parent / 'baseline.log'}")
+        raise SystemExit(
+            f"baseline of {' '.join(tests)}: pytest exit code {raw['code']}: see {job.copy.parent / 'baseline.log'}"
+        )
     if failed:
         print(f"  baseline: {len(failed)} test(s) fail without any mutant and are left out: {sorted(failed)}")
     order = [t for t in raw["order"] if t not in failed]
     lines = {f: {int(n): set(ctx) - failed for n, ctx in by.items()} for f, by in raw["lines"].items()}
-    print(f"  baseline of {' '.join(tests)}: {len(order)} tests, {sum(raw['seconds'].values()):.0f} s of tests, "
-          f"{time.time() - t0:.0f} s with coverage")
+    print(
+        f"  baseline of {' '.join(tests)}: {len(order)} tests, {sum(raw['seconds'].values()):.0f} s of tests, "
+        f"{time.time() - t0:.0f} s with coverage"
+    )
     by_file: dict[str, list[float]] = {}
     for t in order:
         by_file.setdefault(t.split("::")[0], []).append(raw["seconds"].get(t, 0.0))
@@ -319,12 +395,15 @@ class Campaign:
     def _estimate(self, todo: list[Mutant], base: Baseline, top: dict[str, set[int]]) -> None:
         """Print the worst case (every mutant runs all its tests: survived) of this group."""
         chosen = [select(m, base, top[m.path]) for m in todo]
-        worst = sum(min(self.args.timeout, sum(base.seconds.get(t, 0.0) for t in c) + CHILD_START_S)
-                    for c in chosen if c)
+        worst = sum(
+            min(self.args.timeout, sum(base.seconds.get(t, 0.0) for t in c) + CHILD_START_S) for c in chosen if c
+        )
         self.estimate_s += worst
-        print(f"  {sum(c is None for c in chosen)} without tests; at most {worst / 3600:.1f} h on one job "
-              f"(all survive; a killed mutant stops at its first failing test); running total "
-              f"{self.estimate_s / 3600 / self.args.jobs:.1f} h with --jobs {self.args.jobs}")
+        print(
+            f"  {sum(c is None for c in chosen)} without tests; at most {worst / 3600:.1f} h on one job "
+            f"(all survive; a killed mutant stops at its first failing test); running total "
+            f"{self.estimate_s / 3600 / self.args.jobs:.1f} h with --jobs {self.args.jobs}"
+        )
 
     def _resumed(self, m: Mutant) -> Outcome:
         r = self.done[m.id]
@@ -352,8 +431,9 @@ class Campaign:
         budget = self.args.timeout_factor * sum(base.seconds.get(t, 1.0) for t in tests) + 30.0
         job.mutant, job.tests, job.started = mutant, len(tests), time.time()
         job.deadline = job.started + min(self.args.timeout, budget)
-        job.pid = _child(job.copy, job.copy.parent / "mutant.log",
-                         lambda scratch: _pytest(tests, scratch, self.markers))
+        job.pid = _child(
+            job.copy, job.copy.parent / "mutant.log", lambda scratch: _pytest(tests, scratch, self.markers)
+        )
 
     def _poll(self, job: Job) -> None:
         pid, status = os.waitpid(job.pid, os.WNOHANG)
@@ -383,13 +463,19 @@ class Campaign:
         self.outcomes.append(outcome)
         m = outcome.mutant
         with self.log_path.open("a") as log:
-            log.write(json.dumps({"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2),
-                                  "tests": outcome.tests}) + "\n")
+            log.write(
+                json.dumps(
+                    {"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2), "tests": outcome.tests}
+                )
+                + "\n"
+            )
         n = len(self.outcomes)
         rate = (time.time() - self.t0) / max(1, n - len(self.done))
-        print(f"[{n}/{self.total}] {m.path}:{m.line} {m.operator:9s} {outcome.status:9s} "
-              f"{outcome.seconds:6.1f} s {outcome.tests:4d} tests  (eta {rate * (self.total - n) / 60:.0f} min)",
-              flush=True)
+        print(
+            f"[{n}/{self.total}] {m.path}:{m.line} {m.operator:9s} {outcome.status:9s} "
+            f"{outcome.seconds:6.1f} s {outcome.tests:4d} tests  (eta {rate * (self.total - n) / 60:.0f} min)",
+            flush=True,
+        )
 
 
 def _kill(pid: int) -> None:
@@ -406,9 +492,15 @@ def summarize(outcomes: list[Outcome]) -> dict:
         c = Counter(o.status for o in items)
         generated = len(items)
         detected = c["killed"] + c["timed_out"]
-        return {"generated": generated, "killed": c["killed"], "survived": c["survived"] + c["no_tests"],
-                "of_which_no_tests": c["no_tests"], "timed_out": c["timed_out"], "errors": c["error"],
-                "score": round(detected / generated, 4) if generated else None}
+        return {
+            "generated": generated,
+            "killed": c["killed"],
+            "survived": c["survived"] + c["no_tests"],
+            "of_which_no_tests": c["no_tests"],
+            "timed_out": c["timed_out"],
+            "errors": c["error"],
+            "score": round(detected / generated, 4) if generated else None,
+        }
 
     per_file: dict[str, list[Outcome]] = {}
     for o in outcomes:
@@ -421,17 +513,32 @@ def listing(outcomes: list[Outcome], status: str) -> list[dict]:
     for o in outcomes:
         if o.status == status:
             m = o.mutant
-            rows.append({"id": m.id, "file": m.path, "line": m.line, "operator": m.operator,
-                         "diff": m.diff((ROOT / m.path).read_text()), "tests_run": o.tests})
+            rows.append(
+                {
+                    "id": m.id,
+                    "file": m.path,
+                    "line": m.line,
+                    "operator": m.operator,
+                    "diff": m.diff((ROOT / m.path).read_text()),
+                    "tests_run": o.tests,
+                }
+            )
     return rows
 
 
 def write_results(label: str, args, outcomes: list[Outcome], seconds: float) -> Path:
     path = RESULTS / f"mutation-{label}.json"
-    report = {"modules": args.modules or sorted(TESTS), "markers": "not cluster" if args.with_slow else MARKERS,
-              "seconds": round(seconds), "jobs": args.jobs, "sample": args.sample, **summarize(outcomes),
-              "survivors": listing(outcomes, "survived") + listing(outcomes, "no_tests"),
-              "timed_out": listing(outcomes, "timed_out"), "errors": listing(outcomes, "error")}
+    report = {
+        "modules": args.modules or sorted(TESTS),
+        "markers": "not cluster" if args.with_slow else MARKERS,
+        "seconds": round(seconds),
+        "jobs": args.jobs,
+        "sample": args.sample,
+        **summarize(outcomes),
+        "survivors": listing(outcomes, "survived") + listing(outcomes, "no_tests"),
+        "timed_out": listing(outcomes, "timed_out"),
+        "errors": listing(outcomes, "error"),
+    }
     path.write_text(json.dumps(report, indent=2))
     return path
 
@@ -441,8 +548,10 @@ def print_summary(summary: dict) -> None:
     print(head)
     for path, c in [*summary["per_file"].items(), ("total", summary["total"])]:
         score = "-" if c["score"] is None else f"{100 * c['score']:.0f}%"
-        print(f"{path:42s}{c['generated']:10d}{c['killed']:8d}{c['survived']:9d}{c['of_which_no_tests']:9d}"
-              f"{c['timed_out']:8d}{score:>7s}")
+        print(
+            f"{path:42s}{c['generated']:10d}{c['killed']:8d}{c['survived']:9d}{c['of_which_no_tests']:9d}"
+            f"{c['timed_out']:8d}{score:>7s}"
+        )
 
 
 # ---- command line -----------------------------------------------------------------------
@@ -454,14 +563,20 @@ def collect(args) -> dict[str, list[Mutant]]:
             by_file.setdefault(path, []).append(planted(path, (ROOT / path).read_text(), old, new, name))
         return by_file
     roots = args.modules or list(TESTS)
-    files = sorted({str(f.relative_to(ROOT)) for r in roots
-                    for f in ([ROOT / r] if (ROOT / r).is_file() else (ROOT / r).rglob("*.py"))})
+    files = sorted(
+        {
+            str(f.relative_to(ROOT))
+            for r in roots
+            for f in ([ROOT / r] if (ROOT / r).is_file() else (ROOT / r).rglob("*.py"))
+        }
+    )
     rng = random.Random(args.seed)
     by_file = {}
     for path in files:
         tests_for(path)  # fail early on a file without tests
-        found = [m for m in mutants(path, (ROOT / path).read_text())
-                 if not args.operators or m.operator in args.operators]
+        found = [
+            m for m in mutants(path, (ROOT / path).read_text()) if not args.operators or m.operator in args.operators
+        ]
         if args.sample and len(found) > args.sample:
             found = sorted(rng.sample(found, args.sample), key=lambda m: m.start)
         by_file[path] = found
@@ -469,20 +584,28 @@ def collect(args) -> dict[str, list[Mutant]]:
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("modules", nargs="*", help="files or folders under wam/ (default: every module of TESTS)")
     parser.add_argument("--list", action="store_true", help="print the mutants per file and operator; run nothing")
-    parser.add_argument("--estimate", action="store_true",
-                        help="run only the baselines and print how long the mutants would take at most")
+    parser.add_argument(
+        "--estimate",
+        action="store_true",
+        help="run only the baselines and print how long the mutants would take at most",
+    )
     parser.add_argument("--planted", action="store_true", help="run the hand-planted bugs of issue 12 instead")
     parser.add_argument("--timeout", type=float, default=600.0, help="cap on one mutant's test run, s")
     parser.add_argument("--timeout-factor", type=float, default=3.0, help="x the selected tests' baseline time")
     parser.add_argument("--jobs", type=int, default=1, help="mutants run at once (one scratch copy each)")
     parser.add_argument("--sample", type=int, default=0, help="at most this many mutants per file (0: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    parser.add_argument("--operators", type=lambda v: set(v.split(",")), default=None,
-                        help="only these operators, e.g. compare,boolop,binop (default: all of _mutants.py)")
+    parser.add_argument(
+        "--operators",
+        type=lambda v: set(v.split(",")),
+        default=None,
+        help="only these operators, e.g. compare,boolop,binop (default: all of _mutants.py)",
+    )
     parser.add_argument("--resume", action="store_true", help="skip mutants already in the .jsonl log")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
     return parser.parse_args(argv)

@@ -37,11 +37,16 @@ def main() -> None:
         for i in range(n_episodes(args)):
             expert_episode(env, args.seed + i, on_step)
         env.close()
-        results[name] = {**counts, "near_contact_occluded_fraction": counts["near_occluded"] / max(counts["near"], 1),
-                         "all_steps_occluded_fraction": counts["occluded"] / max(counts["steps"], 1)}
+        results[name] = {
+            **counts,
+            "near_contact_occluded_fraction": counts["near_occluded"] / max(counts["near"], 1),
+            "all_steps_occluded_fraction": counts["occluded"] / max(counts["steps"], 1),
+        }
         r = results[name]
-        print(f"{name:22s} occluded near contact {r['near_contact_occluded_fraction']:.2f} ({counts['near']} steps)"
-              f"  occluded overall {r['all_steps_occluded_fraction']:.2f} ({counts['steps']} steps)")
+        print(
+            f"{name:22s} occluded near contact {r['near_contact_occluded_fraction']:.2f} ({counts['near']} steps)"
+            f"  occluded overall {r['all_steps_occluded_fraction']:.2f} ({counts['steps']} steps)"
+        )
     write("occlusion", args, results)
 
 

@@ -30,8 +30,14 @@ from pathlib import Path
 import psutil
 import yaml
 
-TINY = {"meta.preset": "tiny", "obs.image_size": 32, "train.batch_size": 4, "train.log_every": 5,
-        "train.warmup_steps": 2, "train.threads": 1}
+TINY = {
+    "meta.preset": "tiny",
+    "obs.image_size": 32,
+    "train.batch_size": 4,
+    "train.log_every": 5,
+    "train.warmup_steps": 2,
+    "train.threads": 1,
+}
 RESULTS = Path(__file__).parent / "results"
 
 
@@ -57,9 +63,16 @@ class MemorySampler(threading.Thread):
 
 
 def write_sweep(folder: Path, n: int, steps: int) -> Path:
-    spec = {"name": "bench", "base": "cpu_small", "overrides": {**TINY, "train.checkpoint_every": steps},
-            "tasks": ["synthetic"], "seeds": list(range(n)), "budget": {"steps": steps, "eval_every": 0},
-            "resources": {"cpu": 1}, "concurrency": 2}
+    spec = {
+        "name": "bench",
+        "base": "cpu_small",
+        "overrides": {**TINY, "train.checkpoint_every": steps},
+        "tasks": ["synthetic"],
+        "seeds": list(range(n)),
+        "budget": {"steps": steps, "eval_every": 0},
+        "resources": {"cpu": 1},
+        "concurrency": 2,
+    }
     path = folder / "bench.yaml"
     path.write_text(yaml.safe_dump(spec))
     return path
@@ -83,13 +96,17 @@ def time_two_loops(sweep_path: Path, folder: Path) -> float:
     import subprocess
     import sys
 
-    code = ("import sys; from pathlib import Path; from wam.sweep import expand, load_sweep; "
-            "from wam.train import run_trial; half = int(sys.argv[1]); "
-            "trials = expand(load_sweep(Path(sys.argv[2])))[half::2]; "
-            "[run_trial(t.config, Path(sys.argv[3]) / t.trial_id) for t in trials]")
+    code = (
+        "import sys; from pathlib import Path; from wam.sweep import expand, load_sweep; "
+        "from wam.train import run_trial; half = int(sys.argv[1]); "
+        "trials = expand(load_sweep(Path(sys.argv[2])))[half::2]; "
+        "[run_trial(t.config, Path(sys.argv[3]) / t.trial_id) for t in trials]"
+    )
     start = time.perf_counter()
-    workers = [subprocess.Popen([sys.executable, "-c", code, str(half), str(sweep_path), str(folder / "two_loops")])
-               for half in (0, 1)]
+    workers = [
+        subprocess.Popen([sys.executable, "-c", code, str(half), str(sweep_path), str(folder / "two_loops")])
+        for half in (0, 1)
+    ]
     assert all(w.wait() == 0 for w in workers), "a plain loop process failed"
     return time.perf_counter() - start
 
@@ -115,8 +132,11 @@ def folder_mib(path: Path) -> float:
 def disk_per_trial(folder: Path, n: int) -> dict[str, float]:
     """MiB a finished sweep leaves per trial in each place, and one deployable checkpoint's size."""
     deployables = [f for f in (folder / "mlartifacts").rglob("*.pt")]
-    places = {"trial_folders": folder / "wam_sweeps" / "bench" / "trials", "tune_storage": folder / "wam_sweeps" / "bench" / "tune",
-              "mlflow_artifacts": folder / "mlartifacts"}
+    places = {
+        "trial_folders": folder / "wam_sweeps" / "bench" / "trials",
+        "tune_storage": folder / "wam_sweeps" / "bench" / "tune",
+        "mlflow_artifacts": folder / "mlartifacts",
+    }
     out = {f"{name}_mib_per_trial": round(folder_mib(path) / n, 2) for name, path in places.items()}
     out["deployable_mib"] = round(sum(f.stat().st_size for f in deployables) / max(1, len(deployables)) / 2**20, 2)
     total = sum(v for k, v in out.items() if k.endswith("_per_trial"))
@@ -138,16 +158,25 @@ def measure(n: int, steps: int) -> dict:
         artifacts_mib = folder_mib(folder / "mlartifacts")
     speedup = t_loop / t_sweep
     return {
-        "trials": n, "steps": steps, "cores": 2, "cpu_count": os.cpu_count(), "machine": platform.node(),
-        "loop_wall_s": round(t_loop, 2), "sweep_wall_s": round(t_sweep, 2), "speedup": round(speedup, 3),
+        "trials": n,
+        "steps": steps,
+        "cores": 2,
+        "cpu_count": os.cpu_count(),
+        "machine": platform.node(),
+        "loop_wall_s": round(t_loop, 2),
+        "sweep_wall_s": round(t_sweep, 2),
+        "speedup": round(speedup, 3),
         "parallel_efficiency": round(speedup / 2, 3),
         "overhead_core_s_per_trial": round((2 * t_sweep - t_loop) / n, 2),
         "two_plain_processes_wall_s": round(t_two_loops, 2),
         "hardware_efficiency": round(t_loop / t_two_loops / 2, 3),
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
         "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
-        "peak_rss_driver_mib": round(memory.peak_driver, 1), "peak_rss_ray_mib": round(memory.peak_children, 1),
-        "mlflow_db_mib": round(store_mib, 2), "mlflow_artifacts_mib": round(artifacts_mib, 1), **disk,
+        "peak_rss_driver_mib": round(memory.peak_driver, 1),
+        "peak_rss_ray_mib": round(memory.peak_children, 1),
+        "mlflow_db_mib": round(store_mib, 2),
+        "mlflow_artifacts_mib": round(artifacts_mib, 1),
+        **disk,
         "note": "the sweep's driver embeds the MLflow sqlite store, so its memory is inside peak_rss_driver_mib",
     }
 
@@ -160,10 +189,19 @@ def main() -> None:
     n, steps = (2, 10) if args.quick else (8, 50)
     os.environ.setdefault("WAM_NO_PROGRESS", "1")
     runs = [measure(n, steps) for _ in range(args.repeat)]
-    result = {"repetitions": runs, **{f"median_{k}": sorted(r[k] for r in runs)[len(runs) // 2]
-                                      for k in ("parallel_efficiency", "framework_efficiency",
-                                                "framework_overhead_core_s_per_trial", "bytes_per_trial_over_deployable")
-                                      if all(r.get(k) is not None for r in runs)}}
+    result = {
+        "repetitions": runs,
+        **{
+            f"median_{k}": sorted(r[k] for r in runs)[len(runs) // 2]
+            for k in (
+                "parallel_efficiency",
+                "framework_efficiency",
+                "framework_overhead_core_s_per_trial",
+                "bytes_per_trial_over_deployable",
+            )
+            if all(r.get(k) is not None for r in runs)
+        },
+    }
     print(json.dumps(result, indent=2))
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("orchestration_quick.json" if args.quick else "orchestration.json")

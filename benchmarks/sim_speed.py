@@ -6,7 +6,8 @@
 One process = one core (the notes measured that one simulator per core scales). Steps are
 the expert's own episodes (free motion, contact and insertion mixed); the rate counts the
 episode loop (env.step and the expert's action), per wall second and per CPU second of this
-process — on a machine whose cores are shared the second is the per-core rate. The components are timed separately on the start state: one
+process — on a machine whose cores are shared the second is the per-core rate. The components are
+timed separately on the start state: one
 wrist render, one read of both pads, and one reset. Writes benchmarks/results/sim_speed[_quick]_<S>px.json.
 """
 
@@ -15,7 +16,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-
 from _sim_common import expert_episode, make_task_env, n_episodes, parser, write
 
 
@@ -39,16 +39,26 @@ def main() -> None:
         steps = sum(e["length"] for e in episodes)
         seconds = sum(e["step_seconds"] * e["length"] for e in episodes)
         cpu_seconds = sum(e["step_cpu_seconds"] * e["length"] for e in episodes)
-        results[name] = {"steps": steps, "steps_per_s": steps / seconds, "steps_per_cpu_s": steps / cpu_seconds,
-                         "reset_ms": reset_ms,
-                         "render_ms": render_ms, "tactile_both_pads_ms": tactile_ms,
-                         "substeps": env.substeps, "solver_iterations": env.config.solver_iterations}
+        results[name] = {
+            "steps": steps,
+            "steps_per_s": steps / seconds,
+            "steps_per_cpu_s": steps / cpu_seconds,
+            "reset_ms": reset_ms,
+            "render_ms": render_ms,
+            "tactile_both_pads_ms": tactile_ms,
+            "substeps": env.substeps,
+            "solver_iterations": env.config.solver_iterations,
+        }
         r = results[name]
-        print(f"{name:22s} {r['steps_per_s']:6.1f} steps/s wall  {r['steps_per_cpu_s']:6.1f} per CPU s  ({steps} steps)"
-              f"  reset {reset_ms:.0f} ms"
-              f"  render {render_ms:.1f} ms  tactile {tactile_ms:.2f} ms  @ {args.image_size}px")
-    print(f"mean over tasks: {np.mean([r['steps_per_s'] for r in results.values()]):.1f} steps/s wall, "
-          f"{np.mean([r['steps_per_cpu_s'] for r in results.values()]):.1f} per CPU s")
+        print(
+            f"{name:22s} {r['steps_per_s']:6.1f} steps/s wall  {r['steps_per_cpu_s']:6.1f} per CPU s  ({steps} steps)"
+            f"  reset {reset_ms:.0f} ms"
+            f"  render {render_ms:.1f} ms  tactile {tactile_ms:.2f} ms  @ {args.image_size}px"
+        )
+    print(
+        f"mean over tasks: {np.mean([r['steps_per_s'] for r in results.values()]):.1f} steps/s wall, "
+        f"{np.mean([r['steps_per_cpu_s'] for r in results.values()]):.1f} per CPU s"
+    )
     write("sim_speed", args, results)
 
 

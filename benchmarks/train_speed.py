@@ -38,9 +38,17 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
     from wam.train import build_trainer, open_training_store, to_device, train_step
 
     torch.set_num_threads(args.threads)
-    overrides = ["task.name=synthetic", f"obs.image_size={args.image_size}", f"train.batch_size={args.batch}",
-                 f"train.threads={args.threads}", "train.device=cpu", f"train.steps={args.warmup + args.steps}",
-                 f"policy.name={args.policy}", f"meta.preset={args.preset}", "data.val_fraction=0"]
+    overrides = [
+        "task.name=synthetic",
+        f"obs.image_size={args.image_size}",
+        f"train.batch_size={args.batch}",
+        f"train.threads={args.threads}",
+        "train.device=cpu",
+        f"train.steps={args.warmup + args.steps}",
+        f"policy.name={args.policy}",
+        f"meta.preset={args.preset}",
+        "data.val_fraction=0",
+    ]
     config = load_config(args.preset if args.preset != "tiny" else "cpu_small", overrides)
     with tempfile.TemporaryDirectory() as tmp:
         store = open_training_store(config, Path(tmp))
@@ -53,15 +61,37 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
         for _ in range(args.steps):
             train_step(trainer, to_device(next(loader), trainer.device))
         seconds = time.perf_counter() - start
-    return {"policy": args.policy, "threads": args.threads, "steps": args.steps, "seconds": round(seconds, 3),
-            "steps_per_s": round(args.steps / seconds, 3), "samples_per_s": round(args.steps * args.batch / seconds, 2),
-            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+    return {
+        "policy": args.policy,
+        "threads": args.threads,
+        "steps": args.steps,
+        "seconds": round(seconds, 3),
+        "steps_per_s": round(args.steps / seconds, 3),
+        "samples_per_s": round(args.steps * args.batch / seconds, 2),
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+    }
 
 
 def run_child(args: argparse.Namespace, policy: str, threads: int) -> dict[str, Any]:
-    cmd = [sys.executable, __file__, "--child", "--threads", str(threads), "--steps", str(args.steps),
-           "--warmup", str(args.warmup), "--batch", str(args.batch), "--image-size", str(args.image_size),
-           "--policies", policy, "--preset", args.preset]
+    cmd = [
+        sys.executable,
+        __file__,
+        "--child",
+        "--threads",
+        str(threads),
+        "--steps",
+        str(args.steps),
+        "--warmup",
+        str(args.warmup),
+        "--batch",
+        str(args.batch),
+        "--image-size",
+        str(args.image_size),
+        "--policies",
+        policy,
+        "--preset",
+        args.preset,
+    ]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -87,14 +117,24 @@ def main() -> None:
     rows = [run_child(args, p, n) for p in args.policies.split(",") for n in args.threads]
     print(f"{'policy':>12} {'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
     for r in rows:
-        print(f"{r['policy']:>12} {r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} "
-              f"{r['peak_rss_mb']:>12.0f}")
+        print(
+            f"{r['policy']:>12} {r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} "
+            f"{r['peak_rss_mb']:>12.0f}"
+        )
     import torch
 
-    record = {"benchmark": "train_speed", "preset": args.preset, "task": "synthetic", "batch": args.batch,
-              "image_size": args.image_size, "quick": args.quick, "torch": torch.__version__,
-              "machine": platform.processor() or platform.machine(), "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
-              "results": rows}
+    record = {
+        "benchmark": "train_speed",
+        "preset": args.preset,
+        "task": "synthetic",
+        "batch": args.batch,
+        "image_size": args.image_size,
+        "quick": args.quick,
+        "torch": torch.__version__,
+        "machine": platform.processor() or platform.machine(),
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "results": rows,
+    }
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("train_speed_quick.json" if args.quick else f"train_speed_{args.preset}.json")
     out.write_text(json.dumps(record, indent=2))

@@ -8,11 +8,14 @@ from wam.checkpoint import load_policy, read_checkpoint, save_checkpoint
 from wam.policies import make_policy
 
 
-@pytest.mark.parametrize("content, message", [
-    (b"", "broken.pt: the file is empty"),
-    (b"model: agile_wam\nsteps: 10\n", "broken.pt: not a torch checkpoint"),
-    (b"PK\x03\x04truncated zip", "broken.pt: cannot read as a weights-only torch checkpoint"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"", "broken.pt: the file is empty"),
+        (b"model: agile_wam\nsteps: 10\n", "broken.pt: not a torch checkpoint"),
+        (b"PK\x03\x04truncated zip", "broken.pt: cannot read as a weights-only torch checkpoint"),
+    ],
+)
 def test_empty_text_or_truncated_files_are_one_line_errors(tmp_path, content, message):
     path = tmp_path / "broken.pt"
     path.write_bytes(content)

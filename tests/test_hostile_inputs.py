@@ -18,9 +18,11 @@ from wam.config import load_config
 from wam.data.synthetic import ensure_synthetic_store
 
 BAD_YAML = {
-    "entity_expansion": ("name: x\na0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"
-                         + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 10)),
-                         "expands to more than"),
+    "entity_expansion": (
+        "name: x\na0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n"
+        + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 10)),
+        "expands to more than",
+    ),
     "not_utf8": (b"train:\n  steps: 5 # caf\xe9\n", "not UTF-8"),
     "duplicate_key": ("train:\n  steps: 5\ntrain:\n  steps: 6\n", "duplicate key 'train' on lines 1 and 3"),
 }
@@ -68,16 +70,27 @@ def test_hostile_ablation_files(tmp_path, kind):
 def test_hostile_report_definitions(tmp_path, kind):
     content, expected = BAD_YAML[kind]
     definition = write(tmp_path / f"{kind}_report.yaml", content)
-    result, elapsed = invoke(["report", "--experiment", "e", "--definition", str(definition),
-                              "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
+    result, elapsed = invoke(
+        [
+            "report",
+            "--experiment",
+            "e",
+            "--definition",
+            str(definition),
+            "--tracking-uri",
+            f"sqlite:///{tmp_path / 'm.db'}",
+        ]
+    )
     assert result.exit_code != 0 and definition.name in result.output and expected in result.output
     assert "Traceback" not in result.output and elapsed < 10
 
 
 @pytest.fixture(scope="module")
 def clean_store(tmp_path_factory) -> Path:
-    config = load_config("cpu_small", ["task.name=synthetic", "obs.image_size=16", "data.synthetic_episodes=6",
-                                       "data.synthetic_steps=20"])
+    config = load_config(
+        "cpu_small",
+        ["task.name=synthetic", "obs.image_size=16", "data.synthetic_episodes=6", "data.synthetic_steps=20"],
+    )
     return Path(ensure_synthetic_store(config, tmp_path_factory.mktemp("data")).path)
 
 
@@ -112,28 +125,40 @@ def nan_in_held_out_episode(path: Path) -> str:
     return "data/action"
 
 
-@pytest.mark.parametrize("damage", [corrupt_chunk, shuffle_ends, nan_in_held_out_episode],
-                         ids=lambda f: f.__name__)
+@pytest.mark.parametrize("damage", [corrupt_chunk, shuffle_ends, nan_in_held_out_episode], ids=lambda f: f.__name__)
 def test_damaged_stores_are_refused_before_training(tmp_path, clean_store, damage):
     path = store_copy(clean_store, tmp_path)
     array = damage(path)
-    result, elapsed = invoke(["train", "cpu_small", "task.name=synthetic", "obs.image_size=16", "meta.preset=tiny",
-                              f"data.path={path}", "data.val_fraction=0.2", "train.steps=2", "--workdir",
-                              str(tmp_path / "run")])
+    result, elapsed = invoke(
+        [
+            "train",
+            "cpu_small",
+            "task.name=synthetic",
+            "obs.image_size=16",
+            "meta.preset=tiny",
+            f"data.path={path}",
+            "data.val_fraction=0.2",
+            "train.steps=2",
+            "--workdir",
+            str(tmp_path / "run"),
+        ]
+    )
     one_clear_paragraph(result, elapsed, str(path), array)
     assert not (tmp_path / "run" / "checkpoints").exists()
 
 
 def test_an_unwritable_demo_store_path_is_one_line(tmp_path):
     target = Path("/proc/wam/demos.zarr")  # a folder nobody can create, root included
-    result, elapsed = invoke(["demos", "collect", "--task", "peg_insertion", "--episodes", "1", "--out", str(target),
-                              "--no-progress"])
+    result, elapsed = invoke(
+        ["demos", "collect", "--task", "peg_insertion", "--episodes", "1", "--out", str(target), "--no-progress"]
+    )
     one_clear_paragraph(result, elapsed, "/proc/wam")
     assert len(result.output.strip().splitlines()) == 1
 
 
-@pytest.mark.parametrize("content, expected", [(b"", "is empty"), (b"not a checkpoint\n", "not a torch checkpoint")],
-                         ids=["empty", "text"])
+@pytest.mark.parametrize(
+    "content, expected", [(b"", "is empty"), (b"not a checkpoint\n", "not a torch checkpoint")], ids=["empty", "text"]
+)
 def test_files_that_are_not_checkpoints(tmp_path, content, expected):
     path = write(tmp_path / "best.pt", content)
     result, elapsed = invoke(["eval", str(path), "--episodes", "1"])

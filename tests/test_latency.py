@@ -23,8 +23,21 @@ def test_measure_cases_times_every_case_and_floors():
 
 def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    args = ["--config", "cpu_small", "--policies", "vita", "--image-size", "32", "--n-runs", "2",
-            "--warmup", "1", "--no-floors", "--experiment", "lat"]
+    args = [
+        "--config",
+        "cpu_small",
+        "--policies",
+        "vita",
+        "--image-size",
+        "32",
+        "--n-runs",
+        "2",
+        "--warmup",
+        "1",
+        "--no-floors",
+        "--experiment",
+        "lat",
+    ]
     for item in TINY_MODEL:
         args += ["--set", item]
     result = CliRunner().invoke(latency_command, args)
@@ -39,8 +52,21 @@ def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
 
 def test_one_run_times_all_six_policies_in_one_table(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    args = ["--config", "cpu_small", "--image-size", "32", "--n-runs", "2", "--warmup", "1", "--no-floors",
-            "--set", "meta.preset=tiny", "--experiment", "six"]
+    args = [
+        "--config",
+        "cpu_small",
+        "--image-size",
+        "32",
+        "--n-runs",
+        "2",
+        "--warmup",
+        "1",
+        "--no-floors",
+        "--set",
+        "meta.preset=tiny",
+        "--experiment",
+        "six",
+    ]
     result = CliRunner().invoke(latency_command, args)
     assert result.exit_code == 0, result.output
     rows = [line.split()[0] for line in result.output.splitlines() if "@" in line.split(" ")[0]]

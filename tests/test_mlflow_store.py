@@ -16,11 +16,15 @@ DEAD = "http://127.0.0.1:9"  # the discard port: nothing listens there
 SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "quickstart.yaml"
 
 
-@pytest.mark.parametrize("args", [
-    ["report", str(SWEEP), "--tracking-uri", DEAD],
-    ["sweep", "status", str(SWEEP), "--tracking-uri", DEAD],
-    ["sweep", "run", str(SWEEP), "--tracking-uri", DEAD],
-], ids=["report", "status", "run"])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["report", str(SWEEP), "--tracking-uri", DEAD],
+        ["sweep", "status", str(SWEEP), "--tracking-uri", DEAD],
+        ["sweep", "run", str(SWEEP), "--tracking-uri", DEAD],
+    ],
+    ids=["report", "status", "run"],
+)
 def test_an_unreachable_tracking_server_fails_fast_naming_it(args, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     start = time.monotonic()

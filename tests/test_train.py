@@ -12,25 +12,50 @@ import torch
 import yaml
 from click.testing import CliRunner
 
+from wam import schema
 from wam.checkpoint import read_checkpoint
 from wam.config import load_config
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
-from wam import schema
-from wam.train import (Callback, Ema, NonFiniteLossError, build_optimizer, build_trainer, load_policy,
-                       run_trial, save_last, to_device, train_step)
+from wam.train import (
+    Callback,
+    Ema,
+    NonFiniteLossError,
+    build_optimizer,
+    build_trainer,
+    load_policy,
+    run_trial,
+    save_last,
+    to_device,
+    train_step,
+)
 from wam.train_cli import train_command
 
 TINY = {
     "task": {"name": "synthetic"},
     "obs": {"image_size": 32},
     "horizon": {"action": 8, "execute": 4, "vis": 4, "tac": 1},
-    "model": {"velocity_width": 32, "velocity_hidden": 64, "action_latent_dim": 16, "vis_latent_dim": 8,
-              "tac_latent_dim": 8, "action_ae_hidden": 32, "tactile_encoder": "small_cnn"},
+    "model": {
+        "velocity_width": 32,
+        "velocity_hidden": 64,
+        "action_latent_dim": 16,
+        "vis_latent_dim": 8,
+        "tac_latent_dim": 8,
+        "action_ae_hidden": 32,
+        "tactile_encoder": "small_cnn",
+    },
     "data": {"synthetic_episodes": 6, "synthetic_steps": 20, "val_fraction": 0.0},
-    "train": {"steps": 24, "batch_size": 8, "lr": 1e-3, "warmup_steps": 3, "log_every": 4,
-              "checkpoint_every": 10, "threads": 1, "device": "cpu"},
+    "train": {
+        "steps": 24,
+        "batch_size": 8,
+        "lr": 1e-3,
+        "warmup_steps": 3,
+        "log_every": 4,
+        "checkpoint_every": 10,
+        "threads": 1,
+        "device": "cpu",
+    },
 }
 
 
@@ -76,8 +101,14 @@ def test_loss_decreases(trained):
 
 def test_metric_names_and_steps(trained):
     result, recorder, _ = trained
-    expected = {"train/loss", "train/lr", "train/grad_norm", "train/action_l1", "train/steps_per_s",
-                *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac", "consistency"))}
+    expected = {
+        "train/loss",
+        "train/lr",
+        "train/grad_norm",
+        "train/action_l1",
+        "train/steps_per_s",
+        *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac", "consistency")),
+    }
     assert [s for s, _ in recorder.metrics] == [4, 8, 12, 16, 20, 24]
     for _, metrics in recorder.metrics:
         assert set(metrics) == expected  # synthetic: no eval, so no success metrics at all
@@ -87,8 +118,11 @@ def test_metric_names_and_steps(trained):
 
 def test_checkpoints_every_n_and_at_the_end(trained):
     result, recorder, workdir = trained
-    assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(10, "last.pt", False), (20, "last.pt", False),
-                                                                   (24, "last.pt", False)]
+    assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [
+        (10, "last.pt", False),
+        (20, "last.pt", False),
+        (24, "last.pt", False),
+    ]
     assert result.deployable == workdir / "checkpoints" / "final.pt" and result.best_checkpoint is None
     assert not (workdir / "checkpoints" / "last.pt").exists()  # the resume state goes once the trial is done
     checkpoint = read_checkpoint(result.deployable)
@@ -162,7 +196,12 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
     resumed = Recorder()
     run_trial(config, tmp_path / "b", resumed)
     assert [s for s, _ in resumed.metrics] == [6, 8]
-    assert [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()] == [2, 4, 6, 8]
+    assert [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()] == [
+        2,
+        4,
+        6,
+        8,
+    ]
     a, b = (read_checkpoint(tmp_path / d / "checkpoints" / "last.pt") for d in ("a", "b"))
     for name, tensor in a["train"]["model"].items():
         assert torch.equal(tensor, b["train"]["model"][name]), name
@@ -170,7 +209,11 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
         assert torch.equal(tensor, b["policy"][name]), name
     finished = Recorder()
     again = run_trial(config, tmp_path / "a", finished)  # nothing left to do
-    assert again.steps == 8 and finished.metrics == [] and again.metrics["train/loss"] == resumed.metrics[-1][1]["train/loss"]
+    assert (
+        again.steps == 8
+        and finished.metrics == []
+        and again.metrics["train/loss"] == resumed.metrics[-1][1]["train/loss"]
+    )
 
 
 def test_resume_refuses_a_changed_config(tmp_path):
@@ -182,8 +225,9 @@ def test_resume_refuses_a_changed_config(tmp_path):
 def test_cli_trains_a_config_file(tmp_path):
     config_file = tmp_path / "tiny.yaml"
     config_file.write_text(yaml.safe_dump(TINY))
-    result = CliRunner().invoke(train_command, [str(config_file), "train.steps=2", "train.batch_size=2",
-                                                "--workdir", str(tmp_path / "run")])
+    result = CliRunner().invoke(
+        train_command, [str(config_file), "train.steps=2", "train.batch_size=2", "--workdir", str(tmp_path / "run")]
+    )
     assert result.exit_code == 0, result.output
     assert (tmp_path / "run" / "checkpoints" / "final.pt").exists() and (tmp_path / "run" / "config.yaml").exists()
     assert "trained 2 steps" in result.output and "train/loss = " in result.output
@@ -205,15 +249,25 @@ def test_held_out_episodes_give_val_loss_offline_metrics_and_references(tmp_path
     assert ref_step == 0 and {schema.ref_metric(p, "pos_mm_h") for p in ("const", "nn")} <= set(refs)
     assert step == 2 and math.isfinite(train["val/loss"]) and train["val/loss"] > 0
     assert eval_step == 2 and held_out[schema.val_metric("pos_mm_h")] > 0
-    assert {schema.val_metric(n) for n in ("latent_vis_mse", "latent_vis_mse_persist", "latent_tac_mse")} <= set(held_out)
+    assert {schema.val_metric(n) for n in ("latent_vis_mse", "latent_vis_mse_persist", "latent_tac_mse")} <= set(
+        held_out
+    )
 
 
 def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
     """Real pybullet evaluation (1 short episode) of a policy trained on a relabelled store."""
     torch.set_num_threads(1)
     store_path = tmp_path / "store.zarr"
-    config = tiny_config("task.name=peg_insertion", "eval.every=2", "eval.episodes=1", "task.max_steps=3",
-                         f"data.path={store_path}", steps=2, batch_size=2, log_every=1)
+    config = tiny_config(
+        "task.name=peg_insertion",
+        "eval.every=2",
+        "eval.episodes=1",
+        "task.max_steps=3",
+        f"data.path={store_path}",
+        steps=2,
+        batch_size=2,
+        log_every=1,
+    )
     store = EpisodeStore.create(store_path, {**synthetic_attrs(config), "task": "peg_insertion"})
     for seed in range(2):
         store.append_episode(synthetic_episode(np.random.default_rng(seed), 10, 32), seed=seed)
@@ -221,11 +275,20 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
     result = run_trial(config, tmp_path / "run", recorder)
     assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(2, "best.pt", True), (2, "last.pt", False)]
     evals = [m for _, m in recorder.metrics if "eval/success_rate" in m]
-    assert len(evals) == 1 and set(evals[0]) == {"eval/success_rate", "eval/episode_length", "eval/episodes",
-                                                 "eval/success_rate_best"}
-    assert recorder.metrics[-1] == (2, {"success_rate_best": result.success_rate_best,
-                                        "success_rate_final": result.success_rate_final})
-    assert 0.0 <= result.success_rate_final <= 1.0 and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
+    assert len(evals) == 1 and set(evals[0]) == {
+        "eval/success_rate",
+        "eval/episode_length",
+        "eval/episodes",
+        "eval/success_rate_best",
+    }
+    assert recorder.metrics[-1] == (
+        2,
+        {"success_rate_best": result.success_rate_best, "success_rate_final": result.success_rate_final},
+    )
+    assert (
+        0.0 <= result.success_rate_final <= 1.0
+        and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
+    )
     assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"
 
 
@@ -237,9 +300,22 @@ def test_cli_prints_evaluation_lines_and_logs_to_mlflow(tmp_path):
     config_file = tmp_path / "tiny.yaml"
     config_file.write_text(yaml.safe_dump(TINY))
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    result = CliRunner().invoke(train_command, [str(config_file), "train.steps=4", "train.batch_size=2",
-                                                "data.val_fraction=0.34", "eval.every=2", "--workdir",
-                                                str(tmp_path / "run"), "--tracking-uri", store, "--experiment", "solo"])
+    result = CliRunner().invoke(
+        train_command,
+        [
+            str(config_file),
+            "train.steps=4",
+            "train.batch_size=2",
+            "data.val_fraction=0.34",
+            "eval.every=2",
+            "--workdir",
+            str(tmp_path / "run"),
+            "--tracking-uri",
+            store,
+            "--experiment",
+            "solo",
+        ],
+    )
     assert result.exit_code == 0, result.output
     lines = [line for line in result.output.splitlines() if line.startswith("step ")]
     assert [line.split(":")[0] for line in lines] == ["step 0", "step 2", "step 4"]  # references, then evaluations

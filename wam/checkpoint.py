@@ -47,13 +47,16 @@ def read_checkpoint(path: Path, map_location: str | torch.device = "cpu") -> dic
     if not head:
         raise ValueError(f"{path}: the file is empty (0 bytes), not a checkpoint")
     if head != b"PK\x03\x04":  # torch.save writes a zip archive
-        raise ValueError(f"{path}: not a torch checkpoint (torch.save writes a zip archive; this file "
-                         f"starts with {head!r})")
+        raise ValueError(
+            f"{path}: not a torch checkpoint (torch.save writes a zip archive; this file starts with {head!r})"
+        )
     try:
         checkpoint = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # truncated or foreign files fail with many exception types
-        raise ValueError(f"{path}: cannot read as a weights-only torch checkpoint ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+        raise ValueError(
+            f"{path}: cannot read as a weights-only torch checkpoint ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
     if not isinstance(checkpoint, dict) or checkpoint.get("format") != FORMAT:
         raise ValueError(f"{path}: not a {FORMAT} checkpoint")
     return checkpoint
@@ -86,8 +89,13 @@ def rng_state() -> dict[str, Any]:
     kind, keys, pos, has_gauss, cached = np.random.get_state()
     state = {
         "python": random.getstate(),
-        "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
-                  "has_gauss": int(has_gauss), "cached": float(cached)},
+        "numpy": {
+            "kind": kind,
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached": float(cached),
+        },
         "torch": torch.get_rng_state(),
     }
     if torch.cuda.is_available():

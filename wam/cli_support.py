@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import functools
 import sys
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import click
 
@@ -60,9 +61,13 @@ def build_run_config(config_file: str | None, sets: Sequence[str], **keys: Any) 
     return config
 
 
-config_option = click.option("--config", "config_file", default=None,
-                              help="YAML config file or preset name (default: built-in defaults).")
-set_option = click.option("--set", "sets", multiple=True, metavar="KEY=VALUE",
-                           help="Dotted config override, repeatable (e.g. task.max_steps=100).")
-
-
+config_option = click.option(
+    "--config", "config_file", default=None, help="YAML config file or preset name (default: built-in defaults)."
+)
+set_option = click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Dotted config override, repeatable (e.g. task.max_steps=100).",
+)

@@ -24,8 +24,9 @@ frequencies in Hz.
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal, Mapping, Sequence
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -35,10 +36,19 @@ from wam.yamlio import YamlFileError, read_mapping
 PRESET_DIR = Path(__file__).parent / "presets"
 # Keys that label or pace a run, or choose where it runs, but do not change what it learns:
 # left out of the sweep's config hash (dedup) and free to change when a trial resumes.
-RESULT_NEUTRAL_KEYS = frozenset({
-    "meta.preset", "train.log_every", "train.checkpoint_every", "train.keep_last", "train.device",
-    "train.threads", "train.num_workers", "eval.workers", "eval.video",
-})
+RESULT_NEUTRAL_KEYS = frozenset(
+    {
+        "meta.preset",
+        "train.log_every",
+        "train.checkpoint_every",
+        "train.keep_last",
+        "train.device",
+        "train.threads",
+        "train.num_workers",
+        "eval.workers",
+        "eval.video",
+    }
+)
 
 
 class ConfigError(ValueError):
@@ -78,11 +88,9 @@ class HorizonConfig(Section):
     tac: int = Field(1, ge=0)
 
     @model_validator(mode="after")
-    def _execute_within_chunk(self) -> "HorizonConfig":
+    def _execute_within_chunk(self) -> HorizonConfig:
         if self.execute > self.action:
-            raise ValueError(
-                f"horizon.execute ({self.execute}) must be <= horizon.action ({self.action})"
-            )
+            raise ValueError(f"horizon.execute ({self.execute}) must be <= horizon.action ({self.action})")
         return self
 
 
@@ -116,7 +124,9 @@ class TaskConfig(Section):
     offset_mm: tuple[float, float] = (2.0, 4.0)  # the expert's coarse hole estimate is off by this much
     target_spread_mm: float = Field(20.0, ge=0)  # socket / cover placed within +- this (xy) of its nominal place
     start_spread_mm: float | None = Field(None, ge=0)  # EE start within +- this (xy); None: the task's own
-    socket_yaw_deg: float = Field(30.0, ge=0, le=180)  # socket (hole, shaft, bolt, holder) yaw uniform in +- this per seed; 0 = off
+    socket_yaw_deg: float = Field(
+        30.0, ge=0, le=180
+    )  # socket (hole, shaft, bolt, holder) yaw uniform in +- this per seed; 0 = off
     tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
 
 
@@ -251,9 +261,7 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
     implied = family.policies[name]
     for key, value in implied.items():
         if key in user and user[key] != value:
-            raise ConfigError(
-                f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set"
-            )
+            raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
     preset = user.get("meta.preset", MetaConfig().preset)
     defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source, setting_values)}
     for key, value in {**defaults, **implied}.items():

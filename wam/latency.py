@@ -15,8 +15,8 @@ import os
 import statistics
 import sys
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import Callable, Sequence
 
 import click
 import torch
@@ -141,8 +141,17 @@ def measure_cases(
     name = device_name(device)
     return [
         LatencyResult(
-            c.label, c.policy, c.kind, c.image_size, n_runs, warmup, name,
-            family_of(c.policy).latency(config), statistics.median(t), statistics.fmean(t), statistics.pstdev(t),
+            c.label,
+            c.policy,
+            c.kind,
+            c.image_size,
+            n_runs,
+            warmup,
+            name,
+            family_of(c.policy).latency(config),
+            statistics.median(t),
+            statistics.fmean(t),
+            statistics.pstdev(t),
         )
         for c, config, t in zip(cases, configs, times)
     ]
@@ -164,16 +173,25 @@ def format_table(results: Sequence[LatencyResult], reference: str = "vita") -> s
     """Table III form: per case median / mean ± std ms, the ratio to `reference` at the same image
     size (policy cases), Hz = 1000 / mean, and the inference settings."""
     ref_ms = {r.image_size: r.latency_ms_mean for r in results if r.kind == "policy" and r.policy == reference}
-    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"]
+    lines = [
+        f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"
+    ]
     for r in results:
         ratio = f"{r.latency_ms_mean / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
-        lines.append(f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f} "
-                     f"{ratio:>8s} {1000.0 / r.latency_ms_mean:8.2f}  {r.inference if r.kind == 'policy' else r.kind}")
+        lines.append(
+            f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f} "
+            f"{ratio:>8s} {1000.0 / r.latency_ms_mean:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
+        )
     return "\n".join(lines)
 
 
-def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: torch.device,
-                  tracking_uri: str | None = None, tags: dict[str, str] | None = None) -> None:
+def log_to_mlflow(
+    results: Sequence[LatencyResult],
+    experiment: str,
+    device: torch.device,
+    tracking_uri: str | None = None,
+    tags: dict[str, str] | None = None,
+) -> None:
     """One MLflow run per policy case, in the latency schema of wam.schema (plus `tags`)."""
     from wam.mlflow_store import DEFAULT_TRACKING_URI
     from wam.sweep.tracking import Runs
@@ -182,14 +200,23 @@ def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: tor
     for r in results:
         if r.kind != "policy":
             continue
-        run = runs.client.create_run(runs.experiment_id, tags={
-            **runs.common_tags(), schema.RUN_NAME: f"latency-{r.label}", schema.ROLE: schema.ROLE_LATENCY,
-            schema.POLICY: r.policy, schema.DEVICE: device.type, **(tags or {})}).info.run_id
+        run = runs.client.create_run(
+            runs.experiment_id,
+            tags={
+                **runs.common_tags(),
+                schema.RUN_NAME: f"latency-{r.label}",
+                schema.ROLE: schema.ROLE_LATENCY,
+                schema.POLICY: r.policy,
+                schema.DEVICE: device.type,
+                **(tags or {}),
+            },
+        ).info.run_id
         values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
         for key, value in zip(schema.LATENCY_PARAMS, values):
             runs.client.log_param(run, key, value)
-        runs.log_metrics(run, 0, dict(zip(schema.LATENCY_METRICS, (r.latency_ms_mean, r.latency_ms_std,
-                                                                    r.latency_ms_median))))
+        runs.log_metrics(
+            run, 0, dict(zip(schema.LATENCY_METRICS, (r.latency_ms_mean, r.latency_ms_std, r.latency_ms_median)))
+        )
         runs.end(run, "FINISHED")
 
 
@@ -197,7 +224,9 @@ def log_to_mlflow(results: Sequence[LatencyResult], experiment: str, device: tor
 @click.option("--config", "config_path", default="paper", show_default=True, help="YAML file or preset name.")
 @click.option("--set", "overrides", multiple=True, help="Dotted override, e.g. model.parallel_encoders=true.")
 @click.option("--policies", default=",".join(DEFAULT_POLICIES), show_default=True, help="Comma-separated policy names.")
-@click.option("--image-size", "image_sizes", type=int, multiple=True, help="Image side(s) in px; default: the config's.")
+@click.option(
+    "--image-size", "image_sizes", type=int, multiple=True, help="Image side(s) in px; default: the config's."
+)
 @click.option("--n-runs", type=int, default=50, show_default=True)
 @click.option("--warmup", type=int, default=10, show_default=True, help="Warm-up calls per case (each shape).")
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="cpu", show_default=True)

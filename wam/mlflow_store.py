@@ -16,13 +16,17 @@ import os
 import urllib.error
 import urllib.request
 from pathlib import Path
+
 from mlflow.tracking import MlflowClient
 
 from wam.locks import exclusive
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
-HTTP_ENV = {"MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2", "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
-            "MLFLOW_HTTP_REQUEST_TIMEOUT": "10"}
+HTTP_ENV = {
+    "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+    "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1",
+    "MLFLOW_HTTP_REQUEST_TIMEOUT": "10",
+}
 PROBE_TIMEOUT_S = 5.0
 SQLITE = "sqlite:///"
 
@@ -33,7 +37,7 @@ class TrackingError(RuntimeError):
 
 def sqlite_path(uri: str) -> Path | None:
     """The database file of an embedded sqlite store, else None."""
-    return Path(uri[len(SQLITE):]) if uri.startswith(SQLITE) else None
+    return Path(uri[len(SQLITE) :]) if uri.startswith(SQLITE) else None
 
 
 def store_dir(uri: str) -> Path:
@@ -56,8 +60,9 @@ def probe(uri: str) -> None:
                 raise TrackingError(f"tracking server {uri} answered HTTP {reply.status} to /health")
     except (urllib.error.URLError, OSError, ValueError) as exc:
         reason = getattr(exc, "reason", exc)
-        raise TrackingError(f"tracking server {uri} is not reachable ({reason}); start it, or pass "
-                            "another --tracking-uri") from None
+        raise TrackingError(
+            f"tracking server {uri} is not reachable ({reason}); start it, or pass another --tracking-uri"
+        ) from None
 
 
 def connect(uri: str) -> MlflowClient:

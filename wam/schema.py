@@ -50,8 +50,9 @@ VAL_PREFIX, REF_PREFIX = "val/", "ref/"
 # Held-out (offline) metrics of wam.evaluate.offline: action groups x spans, the position error
 # split by contact phase; the reference predictors; the one the report leads with.
 OFFLINE_GROUPS, OFFLINE_SPANS, OFFLINE_PHASES = ("pos_mm", "rot_deg"), ("h", "H"), ("free", "contact")
-OFFLINE_METRICS = (tuple(f"{g}_{s}" for g in OFFLINE_GROUPS for s in OFFLINE_SPANS)
-                   + tuple(f"pos_mm_h_{p}" for p in OFFLINE_PHASES))
+OFFLINE_METRICS = tuple(f"{g}_{s}" for g in OFFLINE_GROUPS for s in OFFLINE_SPANS) + tuple(
+    f"pos_mm_h_{p}" for p in OFFLINE_PHASES
+)
 REFERENCE_PREDICTORS = ("const", "nn")
 HEADLINE_OFFLINE = "pos_mm_h"
 

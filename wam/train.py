@@ -79,11 +79,17 @@ class TrialResult:
         return json.dumps({k: str(v) if isinstance(v, Path) else v for k, v in asdict(self).items()}, indent=2)
 
     @classmethod
-    def from_json(cls, text: str) -> "TrialResult":
+    def from_json(cls, text: str) -> TrialResult:
         data = json.loads(text)
         best = data["best_checkpoint"]
-        return cls(data["steps"], data["success_rate_best"], data["success_rate_final"],
-                   Path(best) if best else None, Path(data["deployable"]), data["metrics"])
+        return cls(
+            data["steps"],
+            data["success_rate_best"],
+            data["success_rate_final"],
+            Path(best) if best else None,
+            Path(data["deployable"]),
+            data["metrics"],
+        )
 
 
 class Ema:
@@ -149,8 +155,9 @@ def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
 def build_optimizer(policy: torch.nn.Module, config: Config):
     """AdamW + linear warm-up + cosine decay (see the module docstring)."""
     t = config.train
-    optimizer = torch.optim.AdamW([p for p in policy.parameters() if p.requires_grad],
-                                  lr=t.lr, weight_decay=t.weight_decay)
+    optimizer = torch.optim.AdamW(
+        [p for p in policy.parameters() if p.requires_grad], lr=t.lr, weight_decay=t.weight_decay
+    )
     warmup = min(t.warmup_steps, t.steps - 1)
     cosine = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(1, t.steps - warmup))
     if warmup == 0:
@@ -166,16 +173,18 @@ def build_trainer(config: Config, store: EpisodeStore, train_episodes: list[int]
     policy.set_normalizer(compute_stats(store, config, train_episodes))
     policy.to(device)
     optimizer, scheduler = build_optimizer(policy, config)
-    return Trainer(config, policy, Ema(policy, config.train.ema_decay), optimizer, scheduler, device,
-                   workdir / "checkpoints")
+    return Trainer(
+        config, policy, Ema(policy, config.train.ema_decay), optimizer, scheduler, device, workdir / "checkpoints"
+    )
 
 
 def build_loaders(trainer: Trainer, store: EpisodeStore, train_eps: list[int], val_eps: list[int]):
     """(training batches from the trainer's step on, held-out batches or None)."""
     config, t = trainer.config, trainer.config.train
     pin = trainer.device.type == "cuda"
-    loader = make_loader(EpisodeWindows(store, config, train_eps), t.batch_size, t.seed, trainer.step,
-                         t.steps, t.num_workers, pin)
+    loader = make_loader(
+        EpisodeWindows(store, config, train_eps), t.batch_size, t.seed, trainer.step, t.steps, t.num_workers, pin
+    )
     if not val_eps:
         return loader, None
     return loader, make_loader(EpisodeWindows(store, config, val_eps), t.batch_size, t.seed + 1, 0, VAL_BATCHES)
@@ -184,20 +193,31 @@ def build_loaders(trainer: Trainer, store: EpisodeStore, train_eps: list[int], v
 # ---- checkpoints ------------------------------------------------------------------------
 def save_last(trainer: Trainer) -> Path:
     """checkpoints/last.pt: the EMA policy plus everything `resume` restores."""
-    return save_checkpoint(trainer.checkpoints / "last.pt", {
-        "config": trainer.config.to_dict(), "step": trainer.step,
-        "policy": trainer.ema.module.state_dict(),
-        "train": {"model": trainer.policy.state_dict(), "optimizer": trainer.optimizer.state_dict(),
-                  "scheduler": trainer.scheduler.state_dict(), "ema_updates": trainer.ema.updates,
-                  "best_success": trainer.best_success, "metrics": trainer.latest, "rng": rng_state()},
-    })
+    return save_checkpoint(
+        trainer.checkpoints / "last.pt",
+        {
+            "config": trainer.config.to_dict(),
+            "step": trainer.step,
+            "policy": trainer.ema.module.state_dict(),
+            "train": {
+                "model": trainer.policy.state_dict(),
+                "optimizer": trainer.optimizer.state_dict(),
+                "scheduler": trainer.scheduler.state_dict(),
+                "ema_updates": trainer.ema.updates,
+                "best_success": trainer.best_success,
+                "metrics": trainer.latest,
+                "rng": rng_state(),
+            },
+        },
+    )
 
 
 def save_deployable(trainer: Trainer, name: str) -> Path:
     """checkpoints/<name>: config, step and the EMA policy's inference weights (deployable alone)."""
-    return save_checkpoint(trainer.checkpoints / name, {
-        "config": trainer.config.to_dict(), "step": trainer.step,
-        "policy": trainer.ema.module.inference_state_dict()})
+    return save_checkpoint(
+        trainer.checkpoints / name,
+        {"config": trainer.config.to_dict(), "step": trainer.step, "policy": trainer.ema.module.inference_state_dict()},
+    )
 
 
 def resume(trainer: Trainer) -> None:
@@ -236,8 +256,10 @@ def check_finite(step: int, total: torch.Tensor, terms: dict[str, torch.Tensor])
     if torch.isfinite(total):
         return
     bad = {k: float(v.detach()) for k, v in terms.items() if not torch.isfinite(v)}
-    raise NonFiniteLossError(f"training step {step}: the loss is {float(total.detach())}; "
-                             f"non-finite terms: {bad or 'none (the weighted sum overflowed)'}")
+    raise NonFiniteLossError(
+        f"training step {step}: the loss is {float(total.detach())}; "
+        f"non-finite terms: {bad or 'none (the weighted sum overflowed)'}"
+    )
 
 
 def train_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, float]:
@@ -250,8 +272,10 @@ def train_step(trainer: Trainer, batch: dict[str, torch.Tensor]) -> dict[str, fl
     total.backward()
     grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), trainer.config.train.grad_clip)
     if not torch.isfinite(grad_norm):
-        raise NonFiniteLossError(f"training step {trainer.step + 1}: the loss is finite but the gradient "
-                                 f"norm is {float(grad_norm)} (terms: {sorted(terms)})")
+        raise NonFiniteLossError(
+            f"training step {trainer.step + 1}: the loss is finite but the gradient "
+            f"norm is {float(grad_norm)} (terms: {sorted(terms)})"
+        )
     trainer.optimizer.step()
     trainer.scheduler.step()
     policy.on_train_step_end()
@@ -341,8 +365,9 @@ def emit(trainer: Trainer, callback: Callback, metrics: dict[str, float]) -> Non
     callback.on_metrics(trainer.step, metrics)
 
 
-def log_train_metrics(trainer: Trainer, window: MetricWindow, batch: dict[str, torch.Tensor],
-                      val_loader, callback: Callback) -> None:
+def log_train_metrics(
+    trainer: Trainer, window: MetricWindow, batch: dict[str, torch.Tensor], val_loader, callback: Callback
+) -> None:
     """Emit the window's means plus train/lr, train/action_l1 on `batch` and val/loss."""
     metrics, start = window.flush(), time.perf_counter()
     metrics[schema.LR] = trainer.scheduler.get_last_lr()[0]
@@ -392,8 +417,9 @@ def finish(trainer: Trainer, callback: Callback, workdir: Path) -> TrialResult:
         emit(trainer, callback, {schema.SUCCESS_BEST: best_sr, schema.SUCCESS_FINAL: final_sr})
     best = trainer.checkpoints / "best.pt"
     deployable = best if best.exists() else save_deployable(trainer, "final.pt")
-    result = TrialResult(trainer.step, best_sr, final_sr, best if best.exists() else None, deployable,
-                         dict(trainer.latest))
+    result = TrialResult(
+        trainer.step, best_sr, final_sr, best if best.exists() else None, deployable, dict(trainer.latest)
+    )
     (workdir / "result.json").write_text(result.to_json())
     if not trainer.config.train.keep_last:
         (trainer.checkpoints / "last.pt").unlink(missing_ok=True)

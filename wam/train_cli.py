@@ -19,9 +19,16 @@ from wam.cli_support import clean_errors
 from wam.config import load_config
 from wam.train import Both, Callback, run_trial
 
-LINE_KEYS = (schema.SUCCESS_RATE, schema.EPISODES, schema.val_metric("pos_mm_h"), schema.val_metric("pos_mm_H"),
-             schema.ref_metric("const", "pos_mm_h"), schema.ref_metric("nn", "pos_mm_h"), schema.TRAIN_LOSS,
-             schema.VAL_LOSS)
+LINE_KEYS = (
+    schema.SUCCESS_RATE,
+    schema.EPISODES,
+    schema.val_metric("pos_mm_h"),
+    schema.val_metric("pos_mm_H"),
+    schema.ref_metric("const", "pos_mm_h"),
+    schema.ref_metric("nn", "pos_mm_h"),
+    schema.TRAIN_LOSS,
+    schema.VAL_LOSS,
+)
 
 
 def format_line(step: int, metrics: dict[str, float]) -> str:
@@ -55,14 +62,24 @@ class Console(Callback):
 @click.command("train")
 @click.argument("config_path", metavar="CONFIG")
 @click.argument("overrides", nargs=-1, metavar="[KEY=VALUE]...")
-@click.option("--workdir", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Run directory: checkpoints/, metrics.jsonl, config.yaml. Re-running resumes.")
-@click.option("--tracking-uri", default=None, help="Also log the trial to this MLflow store (e.g. sqlite:///mlflow.db).")
-@click.option("--experiment", default=None, help="MLflow experiment (default: wam-train; implies --tracking-uri "
-                                                 "sqlite:///mlflow.db when that is not given).")
+@click.option(
+    "--workdir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Run directory: checkpoints/, metrics.jsonl, config.yaml. Re-running resumes.",
+)
+@click.option(
+    "--tracking-uri", default=None, help="Also log the trial to this MLflow store (e.g. sqlite:///mlflow.db)."
+)
+@click.option(
+    "--experiment",
+    default=None,
+    help="MLflow experiment (default: wam-train; implies --tracking-uri sqlite:///mlflow.db when that is not given).",
+)
 @clean_errors
-def train_command(config_path: str, overrides: tuple[str, ...], workdir: Path, tracking_uri: str | None,
-                  experiment: str | None) -> None:
+def train_command(
+    config_path: str, overrides: tuple[str, ...], workdir: Path, tracking_uri: str | None, experiment: str | None
+) -> None:
     """Train one trial from CONFIG (a YAML file or preset name) plus dotted KEY=VALUE overrides.
 
     Example: wam train cpu_small task.name=synthetic train.steps=50 --workdir runs/smoke
@@ -74,8 +91,9 @@ def train_command(config_path: str, overrides: tuple[str, ...], workdir: Path, t
         from wam.mlflow_store import DEFAULT_TRACKING_URI
         from wam.sweep.standalone import MlflowTrialLogger
 
-        logger = MlflowTrialLogger(tracking_uri or DEFAULT_TRACKING_URI, experiment or "wam-train", config,
-                                   workdir.name)
+        logger = MlflowTrialLogger(
+            tracking_uri or DEFAULT_TRACKING_URI, experiment or "wam-train", config, workdir.name
+        )
     result = None
     try:
         result = run_trial(config, workdir, Both(console, logger) if logger else console)
@@ -88,7 +106,12 @@ def train_command(config_path: str, overrides: tuple[str, ...], workdir: Path, t
     if logger is not None:
         logger.close(result)
     click.echo(f"trained {result.steps} steps; deployable checkpoint {result.deployable}")
-    for name in (schema.TRAIN_LOSS, schema.TRAIN_ACTION_L1, schema.val_metric("pos_mm_h"), schema.SUCCESS_BEST,
-                 schema.SUCCESS_FINAL):
+    for name in (
+        schema.TRAIN_LOSS,
+        schema.TRAIN_ACTION_L1,
+        schema.val_metric("pos_mm_h"),
+        schema.SUCCESS_BEST,
+        schema.SUCCESS_FINAL,
+    ):
         if name in result.metrics:
             click.echo(f"  {name} = {result.metrics[name]:.4g}")

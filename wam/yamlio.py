@@ -43,8 +43,9 @@ class _Loader(yaml.SafeLoader):
             self.aliases += 1
             if self.aliases > MAX_ALIASES:
                 mark = self.peek_event().start_mark
-                raise yaml.YAMLError(f"line {mark.line + 1}: more than {MAX_ALIASES} aliases "
-                                     "(an entity-expansion document?)")
+                raise yaml.YAMLError(
+                    f"line {mark.line + 1}: more than {MAX_ALIASES} aliases (an entity-expansion document?)"
+                )
         return super().compose_node(parent, index)
 
     def construct_mapping(self, node, deep=False):  # noqa: ANN001 - PyYAML's signature
@@ -79,8 +80,9 @@ def read_text(path: Path) -> str:
     try:
         return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise YamlFileError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
-                            "save it as UTF-8") from None
+        raise YamlFileError(
+            f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); save it as UTF-8"
+        ) from None
 
 
 def read_yaml(path: str | Path) -> tuple[Any, dict[KeyPath, int]]:
@@ -91,8 +93,10 @@ def read_yaml(path: str | Path) -> tuple[Any, dict[KeyPath, int]]:
     try:
         node = loader.get_single_node()
         if node is not None and expanded_size(node) > MAX_NODES:
-            raise yaml.YAMLError(f"the document expands to more than {MAX_NODES} nodes once its aliases are "
-                                 "followed (an entity-expansion document?)")
+            raise yaml.YAMLError(
+                f"the document expands to more than {MAX_NODES} nodes once its aliases are "
+                "followed (an entity-expansion document?)"
+            )
         data = loader.construct_document(node) if node is not None else None
     except yaml.YAMLError as exc:
         raise YamlFileError(f"{path}:{describe_yaml_error(exc)}") from None
@@ -110,8 +114,13 @@ def expanded_size(node: yaml.Node, memo: dict[int, int] | None = None) -> int:
     if id(node) in memo:
         return memo[id(node)]
     memo[id(node)] = 1  # a cycle counts once
-    children = ([n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode)
-                else node.value if isinstance(node, yaml.SequenceNode) else [])
+    children = (
+        [n for pair in node.value for n in pair]
+        if isinstance(node, yaml.MappingNode)
+        else node.value
+        if isinstance(node, yaml.SequenceNode)
+        else []
+    )
     memo[id(node)] = 1 + sum(expanded_size(child, memo) for child in children)
     return memo[id(node)]
 

@@ -46,5 +46,6 @@ def test_history_needed_message():
     with pytest.raises(ValueError, match="ObsHistory"):
         env_obs_to_policy(env_obs(0), config)
     with pytest.raises(ValueError, match="uint8"):
-        env_obs_to_policy({**env_obs(0), "image": np.zeros((3, 8, 8), np.float32)},
-                          load_config(overrides=["obs.image_size=8"]))
+        env_obs_to_policy(
+            {**env_obs(0), "image": np.zeros((3, 8, 8), np.float32)}, load_config(overrides=["obs.image_size=8"])
+        )

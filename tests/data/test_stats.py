@@ -12,8 +12,15 @@ from wam.nn.normalizer import Normalizer
 
 
 def test_stats_match_numpy_and_load_into_the_normalizer(tmp_path):
-    config = load_config(overrides=["task.name=synthetic", "obs.image_size=8", "obs.tactile_pad=right",
-                                    "data.synthetic_episodes=3", "data.synthetic_steps=30"])
+    config = load_config(
+        overrides=[
+            "task.name=synthetic",
+            "obs.image_size=8",
+            "obs.tactile_pad=right",
+            "data.synthetic_episodes=3",
+            "data.synthetic_steps=30",
+        ]
+    )
     store = ensure_synthetic_store(config, tmp_path)
     stats = compute_stats(store, config, episodes=[0, 2])
     first, last = store.episode(0), store.episode(2)

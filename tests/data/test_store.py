@@ -94,12 +94,15 @@ def test_validate_for_accepts_matching_config(tmp_path, config):
     store.validate_for(config)
 
 
-@pytest.mark.parametrize("override, message", [
-    ("task.name=usb_insertion", "attrs.task is 'peg_insertion', config expects 'usb_insertion'"),
-    ("obs.image_size=16", "attrs.image_size is 8, config expects 16"),
-    ("obs.proprio_dim=9", "attrs.proprio_dim is 10, config expects 9"),
-    ("action.dim=6", "attrs.action_dim is 7, config expects 6"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("task.name=usb_insertion", "attrs.task is 'peg_insertion', config expects 'usb_insertion'"),
+        ("obs.image_size=16", "attrs.image_size is 8, config expects 16"),
+        ("obs.proprio_dim=9", "attrs.proprio_dim is 10, config expects 9"),
+        ("action.dim=6", "attrs.action_dim is 7, config expects 6"),
+    ],
+)
 def test_validate_for_names_path_and_mismatch(tmp_path, override, message):
     store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
     store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)

@@ -33,7 +33,7 @@ def test_contact_force_rises_and_gripper_closes(episode):
     normal = episode["tactile_left"][:, 0].sum(axis=(1, 2))
     contact = np.flatnonzero(normal > 0)
     assert 3 < contact[0] < 30, "the EE first descends in free space, then touches"
-    assert np.all(normal[: contact[0]] == 0) and np.all(normal[contact[0]:] > 0)
+    assert np.all(normal[: contact[0]] == 0) and np.all(normal[contact[0] :] > 0)
     assert normal[-1] > normal[contact[0]]
     assert episode["action"][0, 6] == GRIPPER_OPEN and episode["action"][-1, 6] == 0.0
     np.testing.assert_allclose(episode["tactile_left"][:, 1], -episode["tactile_right"][:, 1])  # mirrored shear x
@@ -47,8 +47,9 @@ def test_image_follows_the_motion(episode):
 
 
 def test_store_is_cached_and_valid(tmp_path):
-    config = load_config(overrides=["task.name=synthetic", "obs.image_size=16",
-                                    "data.synthetic_episodes=3", "data.synthetic_steps=5"])
+    config = load_config(
+        overrides=["task.name=synthetic", "obs.image_size=16", "data.synthetic_episodes=3", "data.synthetic_steps=5"]
+    )
     store = ensure_synthetic_store(config, tmp_path)
     store.validate_for(config)
     assert store.n_episodes == 3 and store.n_steps == 15 and store.seeds.tolist() == [0, 1, 2]

@@ -20,8 +20,9 @@ def test_policy_shipped_to_workers_acts_like_the_original():
     torch.manual_seed(0)
     policy = make_policy(config)
     serial = evaluate_policy(policy, config, step=7)
-    parallel = evaluate_policy(policy, config.model_copy(
-        update={"eval": config.eval.model_copy(update={"workers": 2})}), step=7)
+    parallel = evaluate_policy(
+        policy, config.model_copy(update={"eval": config.eval.model_copy(update={"workers": 2})}), step=7
+    )
     assert serial.step == 7 and policy.training  # evaluation restores the training mode
     for a, b in zip(serial.episodes, parallel.episodes):
         assert (a.length, a.failure) == (b.length, b.failure)
@@ -51,8 +52,7 @@ def test_one_worker_pool_serves_every_evaluation_of_a_trial():
 def _checkpoint(tmp_path, *overrides):
     config = tiny_config(*TINY_POLICY, *overrides)
     path = tmp_path / "best.pt"
-    save_checkpoint(path, {"config": config.to_dict(), "step": 0,
-                           "policy": make_policy(config).inference_state_dict()})
+    save_checkpoint(path, {"config": config.to_dict(), "step": 0, "policy": make_policy(config).inference_state_dict()})
     return path
 
 
@@ -75,8 +75,16 @@ def test_checkpoint_that_does_not_fit_the_task(tmp_path):
 def test_every_policy_trains_and_evaluates_closed_loop_on_peg_insertion(name, tmp_path, monkeypatch):
     """The closed-loop smoke of each family: demos -> a few steps -> a real pybullet evaluation."""
     monkeypatch.setenv("WAM_DEMO_CACHE", str(tmp_path.parent / "smoke_demos"))
-    config = tiny_config(*TINY_POLICY, f"policy.name={name}", "data.demos=2", "task.max_steps=30",
-                         "train.steps=2", "train.batch_size=4", "eval.every=2", "eval.episodes=1")
+    config = tiny_config(
+        *TINY_POLICY,
+        f"policy.name={name}",
+        "data.demos=2",
+        "task.max_steps=30",
+        "train.steps=2",
+        "train.batch_size=4",
+        "eval.every=2",
+        "eval.episodes=1",
+    )
     result = run_trial(config, tmp_path / "run")
     assert result.steps == 2 and 0.0 <= result.success_rate_final <= 1.0
     assert result.metrics["eval/episodes"] == 1 and result.deployable.exists()

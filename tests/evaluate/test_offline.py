@@ -16,10 +16,22 @@ from wam.evaluate.offline import chunk_errors, held_out_windows, reference_metri
 from wam.sim.signals import CONTACT_N
 from wam.train import run_trial
 
-TINY = ["task.name=synthetic", "meta.preset=tiny", "obs.image_size=16", "data.synthetic_episodes=10",
-        "data.synthetic_steps=30", "data.val_fraction=0.3", "train.batch_size=16", "train.lr=1e-3",
-        "train.warmup_steps=5", "train.log_every=50", "train.checkpoint_every=1000", "train.threads=1",
-        "train.device=cpu", "train.ema_decay=0.9"]
+TINY = [
+    "task.name=synthetic",
+    "meta.preset=tiny",
+    "obs.image_size=16",
+    "data.synthetic_episodes=10",
+    "data.synthetic_steps=30",
+    "data.val_fraction=0.3",
+    "train.batch_size=16",
+    "train.lr=1e-3",
+    "train.warmup_steps=5",
+    "train.log_every=50",
+    "train.checkpoint_every=1000",
+    "train.threads=1",
+    "train.device=cpu",
+    "train.ema_decay=0.9",
+]
 
 
 @pytest.fixture(scope="module")
@@ -80,8 +92,9 @@ def _store_with(tmp_path, shuffle: bool) -> str:
 @pytest.mark.parametrize("shuffle", [False, True], ids=["demonstrations", "shuffled_actions"])
 def test_a_briefly_trained_policy_beats_the_constant_predictor_only_when_it_can(tmp_path, shuffle):
     torch.manual_seed(0)
-    config = load_config("cpu_small", [*TINY, f"data.path={_store_with(tmp_path, shuffle)}", "train.steps=300",
-                                       "eval.every=300"])
+    config = load_config(
+        "cpu_small", [*TINY, f"data.path={_store_with(tmp_path, shuffle)}", "train.steps=300", "eval.every=300"]
+    )
     result = run_trial(config, tmp_path / "run")
     policy = result.metrics[schema.val_metric("pos_mm_h")]
     constant = result.metrics[schema.ref_metric("const", "pos_mm_h")]

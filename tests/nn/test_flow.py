@@ -42,7 +42,9 @@ def test_fm_loss_is_zero_for_the_true_velocity_and_positive_otherwise(pair):
     z0, z1 = pair
     tau = torch.rand(5)
     assert fm_loss(lambda z, t: z1 - z0, z0, z1, tau).item() == pytest.approx(0.0, abs=1e-10)
-    assert fm_loss(lambda z, t: torch.zeros_like(z), z0, z1, tau).item() == pytest.approx(((z1 - z0) ** 2).mean().item())
+    assert fm_loss(lambda z, t: torch.zeros_like(z), z0, z1, tau).item() == pytest.approx(
+        ((z1 - z0) ** 2).mean().item()
+    )
 
 
 def test_minibatch_ot_recovers_a_shuffled_pairing():

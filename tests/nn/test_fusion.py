@@ -8,7 +8,11 @@ from wam.nn.fusion import ObservationEncoder
 
 def _inputs():
     g = torch.Generator().manual_seed(0)
-    return torch.rand(2, 3, 32, 32, generator=g), torch.randn(2, 3, 10, 14, generator=g), torch.randn(2, 10, generator=g)
+    return (
+        torch.rand(2, 3, 32, 32, generator=g),
+        torch.randn(2, 3, 10, 14, generator=g),
+        torch.randn(2, 10, generator=g),
+    )
 
 
 def test_fusion_is_one_linear_layer_to_the_latent_dim():

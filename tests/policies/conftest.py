@@ -55,7 +55,10 @@ def stats_for(batch: dict[str, torch.Tensor]) -> dict[str, dict[str, torch.Tenso
     return {
         "action": {"min": batch["action"].amin(dim=(0, 1)), "max": batch["action"].amax(dim=(0, 1))},
         "proprio": {"min": batch["proprio"].flatten(0, -2).amin(0), "max": batch["proprio"].flatten(0, -2).amax(0)},
-        "tactile": {"mean": batch["future_tactile"].mean(dim=(0, 2, 3)), "std": batch["future_tactile"].std(dim=(0, 2, 3))},
+        "tactile": {
+            "mean": batch["future_tactile"].mean(dim=(0, 2, 3)),
+            "std": batch["future_tactile"].std(dim=(0, 2, 3)),
+        },
     }
 
 

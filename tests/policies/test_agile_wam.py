@@ -5,9 +5,9 @@ overfitting a tiny batch."""
 import pytest
 import torch
 
+from tests.policies.conftest import CallCounter, built_policy, observation, tiny_config
 from wam.config import ConfigError
 from wam.policies import make_policy
-from tests.policies.conftest import CallCounter, built_policy, observation, tiny_config
 
 NAMES = ("fm", "ae", "act", "vis", "tac")
 
@@ -75,7 +75,9 @@ def test_fm_target_action_latent_is_detached_by_default():
     policy, batch = _policy("agile_wam", "loss.ae=0", "loss.act=0", "loss.vis=0", "loss.tac=0")
     policy.compute_loss(batch)[0].backward()
     assert all(p.grad is None for p in policy.action_ae.encoder.parameters())
-    policy, batch = _policy("agile_wam", "loss.ae=0", "loss.act=0", "loss.vis=0", "loss.tac=0", "model.detach_action_target=false")
+    policy, batch = _policy(
+        "agile_wam", "loss.ae=0", "loss.act=0", "loss.vis=0", "loss.tac=0", "model.detach_action_target=false"
+    )
     policy.compute_loss(batch)[0].backward()
     assert policy.action_ae.encoder.out.weight.grad.abs().sum() > 0
 
@@ -127,7 +129,9 @@ def test_inconsistent_configs_are_rejected(overrides, match):
 
 def test_overfits_a_tiny_fixed_batch():
     torch.set_num_threads(1)
-    policy, batch = _policy("agile_wam", "obs.image_size=16", "model.target_ema_decay=0.9", "model.visual_encoder=resnet18")
+    policy, batch = _policy(
+        "agile_wam", "obs.image_size=16", "model.target_ema_decay=0.9", "model.visual_encoder=resnet18"
+    )
     optimiser = torch.optim.Adam(policy.parameters(), lr=1e-3, fused=True)
     physical_error = lambda: (policy.predict_action_chunk(_obs(batch)) - batch["action"]).abs().mean().item()
     first_loss, first_error = policy.compute_loss(batch)[0].item(), physical_error()

@@ -65,8 +65,9 @@ def test_predicts_a_physical_chunk_and_survives_a_checkpoint_round_trip(setup, t
     assert chunk.shape == (4, config.horizon.action, config.action.dim) and torch.isfinite(chunk).all()
     assert chunk.abs().max() < 10 * batch["action"].abs().max()  # physical units, not normalised ones
     assert torch.equal(seeded_chunk(policy, obs), chunk)  # a fixed RNG gives a fixed chunk
-    path = save_checkpoint(tmp_path / "best.pt", {"config": config.to_dict(), "step": 0,
-                                                  "policy": policy.inference_state_dict()})
+    path = save_checkpoint(
+        tmp_path / "best.pt", {"config": config.to_dict(), "step": 0, "policy": policy.inference_state_dict()}
+    )
     clone = load_policy(path)
     assert not clone.training and type(clone) is type(policy)
     assert torch.allclose(seeded_chunk(clone, obs), chunk, atol=1e-6)

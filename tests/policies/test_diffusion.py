@@ -52,11 +52,14 @@ def test_only_dp_vt_reads_the_force_field(name, sensitive):
     assert (not torch.allclose(same_noise(obs), same_noise(pressed))) == sensitive
 
 
-@pytest.mark.parametrize("overrides, match", [
-    (("diffusion.inference_steps=200",), "diffusion.inference_steps"),
-    (("horizon.action=14", "model.down_dims=[16,32,64]"), "horizon.action"),
-    (("model.visual_pretrained=weights.pth",), "model.visual_pretrained"),
-])
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (("diffusion.inference_steps=200",), "diffusion.inference_steps"),
+        (("horizon.action=14", "model.down_dims=[16,32,64]"), "horizon.action"),
+        (("model.visual_pretrained=weights.pth",), "model.visual_pretrained"),
+    ],
+)
 def test_impossible_configs_are_rejected_when_built(overrides, match):
     with pytest.raises(ConfigError, match=match):
         tiny_config("dp", *overrides)

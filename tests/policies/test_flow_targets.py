@@ -7,8 +7,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from wam.policies import make_policy
 from tests.policies.conftest import make_batch, stats_for, tiny_config
+from wam.policies import make_policy
 
 
 def _terms(policy, batch):
@@ -16,8 +16,9 @@ def _terms(policy, batch):
     return policy.compute_loss(batch)[1]
 
 
-@pytest.mark.parametrize("seg, future, current", [("vis", "future_image", "image"),
-                                                   ("tac", "future_tactile", "tactile")])
+@pytest.mark.parametrize(
+    "seg, future, current", [("vis", "future_image", "image"), ("tac", "future_tactile", "tactile")]
+)
 def test_only_the_future_frame_moves_the_world_model_loss(seg, future, current):
     """Same observations, two different future frames: the segment's loss changes and the
     action terms do not. Same future frame, a different current observation: the target
@@ -28,8 +29,8 @@ def test_only_the_future_frame_moves_the_world_model_loss(seg, future, current):
     policy = make_policy(config)
     batch = make_batch(config)
     policy.set_normalizer(stats_for(batch))
-    still = {**batch, future: batch[current].clone()}           # the world does not move
-    moved = {**batch, future: batch[current].roll(1, dims=0)}   # each window sees another frame
+    still = {**batch, future: batch[current].clone()}  # the world does not move
+    moved = {**batch, future: batch[current].roll(1, dims=0)}  # each window sees another frame
     a, b = _terms(policy, still), _terms(policy, moved)
     assert not torch.isclose(a[seg], b[seg], rtol=1e-3), (a[seg], b[seg])
     for name in ("ae", "act"):

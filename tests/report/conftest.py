@@ -25,20 +25,20 @@ class TrialSpec:
     variant: str
     task: str
     seed: int
-    best: float | None = None          # success_rate_best, 0..1 (None: not logged)
-    final: float | None = None         # success_rate_final
+    best: float | None = None  # success_rate_best, 0..1 (None: not logged)
+    final: float | None = None  # success_rate_final
     study: str = ""
     hypothesis: str = ""
-    status: str = "FINISHED"           # FINISHED / FAILED / RUNNING / KILLED
+    status: str = "FINISHED"  # FINISHED / FAILED / RUNNING / KILLED
     failure: str = ""
-    curve: list[tuple[int, float]] = field(default_factory=list)   # eval/success_rate (step, value)
-    episodes: int | None = 50          # eval/episodes logged beside each curve point (None: not logged)
+    curve: list[tuple[int, float]] = field(default_factory=list)  # eval/success_rate (step, value)
+    episodes: int | None = 50  # eval/episodes logged beside each curve point (None: not logged)
     heldout: list[tuple[int, float]] = field(default_factory=list)  # val/pos_mm_h (step, value)
-    references: dict[str, float] = field(default_factory=dict)      # ref/<name>/pos_mm_h at step 0
-    loss: list[tuple[int, float]] = field(default_factory=list)    # train/loss
-    run: bool = True                   # False: planned but never started (MISSING)
+    references: dict[str, float] = field(default_factory=dict)  # ref/<name>/pos_mm_h at step 0
+    loss: list[tuple[int, float]] = field(default_factory=list)  # train/loss
+    run: bool = True  # False: planned but never started (MISSING)
     policy: str = ""
-    config_hash: str = ""              # default: derived from the trial id (distinct configs)
+    config_hash: str = ""  # default: derived from the trial id (distinct configs)
 
     @property
     def trial_id(self) -> str:
@@ -46,9 +46,17 @@ class TrialSpec:
 
     def plan_entry(self) -> dict:
         grid = {"policy.name": self.policy or self.variant, "seed": self.seed}
-        return {"trial_id": self.trial_id, "variant": self.variant, "study": self.study,
-                "hypothesis": self.hypothesis, "task": self.task, "seed": self.seed, "grid": grid,
-                "config_hash": self.config_hash or hashlib.sha1(self.trial_id.encode()).hexdigest()[:12], "policy": self.policy or self.variant}
+        return {
+            "trial_id": self.trial_id,
+            "variant": self.variant,
+            "study": self.study,
+            "hypothesis": self.hypothesis,
+            "task": self.task,
+            "seed": self.seed,
+            "grid": grid,
+            "config_hash": self.config_hash or hashlib.sha1(self.trial_id.encode()).hexdigest()[:12],
+            "policy": self.policy or self.variant,
+        }
 
 
 def _experiment(client: MlflowClient, name: str, root) -> str:
@@ -58,15 +66,28 @@ def _experiment(client: MlflowClient, name: str, root) -> str:
     return client.create_experiment(name, artifact_location=(root / name).as_uri())
 
 
-def log_trial(client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spec: TrialSpec,
-              preset: str, commit: str) -> str:
+def log_trial(
+    client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spec: TrialSpec, preset: str, commit: str
+) -> str:
     entry = spec.plan_entry()
-    tags = {schema.PARENT_RUN: parent_id, schema.ROLE: schema.ROLE_TRIAL, schema.SWEEP: sweep,
-            schema.TRIAL_ID: spec.trial_id, schema.VARIANT: spec.variant, schema.STUDY: spec.study,
-            schema.HYPOTHESIS: spec.hypothesis, schema.TASK: spec.task, schema.SEED: str(spec.seed),
-            schema.CONFIG_HASH: entry["config_hash"], schema.POLICY: entry["policy"],
-            schema.GRID: json.dumps(entry["grid"]), schema.PRESET: preset, schema.VERSION: "0.1.0",
-            schema.GIT_COMMIT: commit, schema.TASK_SETTING: "laptop"}
+    tags = {
+        schema.PARENT_RUN: parent_id,
+        schema.ROLE: schema.ROLE_TRIAL,
+        schema.SWEEP: sweep,
+        schema.TRIAL_ID: spec.trial_id,
+        schema.VARIANT: spec.variant,
+        schema.STUDY: spec.study,
+        schema.HYPOTHESIS: spec.hypothesis,
+        schema.TASK: spec.task,
+        schema.SEED: str(spec.seed),
+        schema.CONFIG_HASH: entry["config_hash"],
+        schema.POLICY: entry["policy"],
+        schema.GRID: json.dumps(entry["grid"]),
+        schema.PRESET: preset,
+        schema.VERSION: "0.1.0",
+        schema.GIT_COMMIT: commit,
+        schema.TASK_SETTING: "laptop",
+    }
     if spec.failure:
         tags[schema.FAILURE] = spec.failure
     run = client.create_run(exp_id, tags=tags, run_name=spec.trial_id)
@@ -75,7 +96,9 @@ def log_trial(client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spe
     metrics += [Metric(schema.EPISODES, spec.episodes, now, s) for s, _ in spec.curve if spec.episodes]
     metrics += [Metric(schema.TRAIN_LOSS, v, now, s) for s, v in spec.loss]
     metrics += [Metric(schema.val_metric(schema.HEADLINE_OFFLINE), v, now, s) for s, v in spec.heldout]
-    metrics += [Metric(schema.ref_metric(name, schema.HEADLINE_OFFLINE), v, now, 0) for name, v in spec.references.items()]
+    metrics += [
+        Metric(schema.ref_metric(name, schema.HEADLINE_OFFLINE), v, now, 0) for name, v in spec.references.items()
+    ]
     last = max([s for s, _ in spec.curve + spec.loss], default=0)
     for key, value in ((schema.SUCCESS_BEST, spec.best), (schema.SUCCESS_FINAL, spec.final)):
         if value is not None:
@@ -87,13 +110,29 @@ def log_trial(client: MlflowClient, exp_id: str, sweep: str, parent_id: str, spe
     return rid
 
 
-def log_sweep(client: MlflowClient, root, experiment: str, name: str, trials: list[TrialSpec],
-              preset: str = "cpu_small", commit: str = "0123abc") -> str:
+def log_sweep(
+    client: MlflowClient,
+    root,
+    experiment: str,
+    name: str,
+    trials: list[TrialSpec],
+    preset: str = "cpu_small",
+    commit: str = "0123abc",
+) -> str:
     """Parent run with plan.json listing every trial + child runs of the trials with run=True."""
     exp_id = _experiment(client, experiment, root)
-    parent = client.create_run(exp_id, run_name=f"sweep-{name}", tags={
-        schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP: name, schema.SWEEP_FILE: f"sweeps/{name}.yaml",
-        schema.GIT_COMMIT: commit, schema.VERSION: "0.1.0", schema.PRESET: preset})
+    parent = client.create_run(
+        exp_id,
+        run_name=f"sweep-{name}",
+        tags={
+            schema.ROLE: schema.ROLE_SWEEP,
+            schema.SWEEP: name,
+            schema.SWEEP_FILE: f"sweeps/{name}.yaml",
+            schema.GIT_COMMIT: commit,
+            schema.VERSION: "0.1.0",
+            schema.PRESET: preset,
+        },
+    )
     pid = parent.info.run_id
     client.log_text(pid, json.dumps([t.plan_entry() for t in trials]), schema.PLAN_ARTIFACT)
     for spec in trials:
@@ -103,13 +142,24 @@ def log_sweep(client: MlflowClient, root, experiment: str, name: str, trials: li
     return pid
 
 
-def log_latency(client: MlflowClient, root, experiment: str, policy: str, mean: float | None,
-                std: float, device: str = "cpu", precision: str = "fp32", image_size: int = 96) -> str:
+def log_latency(
+    client: MlflowClient,
+    root,
+    experiment: str,
+    policy: str,
+    mean: float | None,
+    std: float,
+    device: str = "cpu",
+    precision: str = "fp32",
+    image_size: int = 96,
+) -> str:
     exp_id = _experiment(client, experiment, root)
-    run = client.create_run(exp_id, tags={schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy,
-                                          schema.DEVICE: device})
-    params = dict(zip(schema.LATENCY_PARAMS, (precision, "1", str(image_size), "50", "10", f"test-{device}",
-                                               "6 Euler steps")))
+    run = client.create_run(
+        exp_id, tags={schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy, schema.DEVICE: device}
+    )
+    params = dict(
+        zip(schema.LATENCY_PARAMS, (precision, "1", str(image_size), "50", "10", f"test-{device}", "6 Euler steps"))
+    )
     now = int(time.time() * 1000)
     metrics = [] if mean is None else [Metric(k, v, now, 0) for k, v in zip(schema.LATENCY_METRICS, (mean, std, mean))]
     client.log_batch(run.info.run_id, metrics=metrics, params=[Param(k, v) for k, v in params.items()])
@@ -127,35 +177,73 @@ def store(tmp_path_factory):
 
 def _main_specs() -> list[TrialSpec]:
     """Main comparison on two tasks; usb/dp seed 2 FAILED (so that cell has n=2)."""
-    best = {("peg_insertion", "agile_wam"): (0.90, 0.92, 0.96), ("peg_insertion", "vita"): (0.70, 0.72, 0.72),
-            ("peg_insertion", "dp"): (0.04, 0.06, 0.06), ("usb_insertion", "agile_wam"): (0.60, 0.62, 0.64),
-            ("usb_insertion", "vita"): (0.66, 0.60, 0.62), ("usb_insertion", "dp"): (0.40, 0.44, None)}
+    best = {
+        ("peg_insertion", "agile_wam"): (0.90, 0.92, 0.96),
+        ("peg_insertion", "vita"): (0.70, 0.72, 0.72),
+        ("peg_insertion", "dp"): (0.04, 0.06, 0.06),
+        ("usb_insertion", "agile_wam"): (0.60, 0.62, 0.64),
+        ("usb_insertion", "vita"): (0.66, 0.60, 0.62),
+        ("usb_insertion", "dp"): (0.40, 0.44, None),
+    }
     specs = []
     for (task, variant), values in best.items():
         for seed, b in enumerate(values):
             failed = b is None
-            specs.append(TrialSpec(variant, task, seed, best=b, final=None if failed else b - 0.02 * seed,
-                                   status="FAILED" if failed else "FINISHED",
-                                   failure="NonFiniteLossError: loss is nan at step 300" if failed else "",
-                                   curve=[] if failed else [(500, b / 2), (1000, b)],
-                                   loss=[(100, 1.0 + seed), (200, 0.5 + seed)],
-                                   heldout=[] if failed else [(500, 0.5 - 0.1 * b), (1000, 0.4 - 0.1 * b - 0.01 * seed)],
-                                   references={"const": 0.8, "nn": 0.3}))
+            specs.append(
+                TrialSpec(
+                    variant,
+                    task,
+                    seed,
+                    best=b,
+                    final=None if failed else b - 0.02 * seed,
+                    status="FAILED" if failed else "FINISHED",
+                    failure="NonFiniteLossError: loss is nan at step 300" if failed else "",
+                    curve=[] if failed else [(500, b / 2), (1000, b)],
+                    loss=[(100, 1.0 + seed), (200, 0.5 + seed)],
+                    heldout=[] if failed else [(500, 0.5 - 0.1 * b), (1000, 0.4 - 0.1 * b - 0.01 * seed)],
+                    references={"const": 0.8, "nn": 0.3},
+                )
+            )
     return specs
 
 
 def _ablation_specs() -> list[TrialSpec]:
     """world_model: no_wm with seed 2 MISSING, vis_only RUNNING; horizon: same_h one seed."""
-    hyp = {"no_wm": "Without L_vis and L_tac the enlarged latent is capacity only",
-           "vis_only": "Predicting only the visual future gives incomplete supervision",
-           "same_h": "The same horizon for vision and touch degrades performance"}
-    specs = [TrialSpec("no_wm", "peg_insertion", s, best=b, final=b, study="world_model",
-                       hypothesis=hyp["no_wm"], curve=[(500, b)]) for s, b in ((0, 0.80), (1, 0.84))]
+    hyp = {
+        "no_wm": "Without L_vis and L_tac the enlarged latent is capacity only",
+        "vis_only": "Predicting only the visual future gives incomplete supervision",
+        "same_h": "The same horizon for vision and touch degrades performance",
+    }
+    specs = [
+        TrialSpec(
+            "no_wm", "peg_insertion", s, best=b, final=b, study="world_model", hypothesis=hyp["no_wm"], curve=[(500, b)]
+        )
+        for s, b in ((0, 0.80), (1, 0.84))
+    ]
     specs.append(TrialSpec("no_wm", "peg_insertion", 2, study="world_model", hypothesis=hyp["no_wm"], run=False))
-    specs.append(TrialSpec("vis_only", "peg_insertion", 0, study="world_model", hypothesis=hyp["vis_only"],
-                           status="RUNNING", curve=[(500, 0.5)]))
-    specs.append(TrialSpec("same_h", "peg_insertion", 0, best=0.86, final=0.8, study="horizon",
-                           hypothesis=hyp["same_h"], curve=[(500, 0.86)]))
+    specs.append(
+        TrialSpec(
+            "vis_only",
+            "peg_insertion",
+            0,
+            study="world_model",
+            hypothesis=hyp["vis_only"],
+            status="RUNNING",
+            curve=[(500, 0.5)],
+        )
+    )
+    specs.append(
+        TrialSpec(
+            "same_h",
+            "peg_insertion",
+            0,
+            best=0.86,
+            final=0.8,
+            study="horizon",
+            hypothesis=hyp["same_h"],
+            curve=[(500, 0.86)],
+        )
+    )
     return specs
 
 

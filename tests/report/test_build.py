@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-
-
 from conftest import TrialSpec, log_sweep
+
 from wam.report.build import ablation_studies, delta_lines, main_rows
 from wam.report.collect import collect_sweep, resolve_sweep
 from wam.report.definition import ReportDefinition, load_definition
@@ -18,14 +17,35 @@ from wam.report.tables import success_table
 def test_reference_listed_in_several_studies_counts_once(store):
     client, uri, root = store
     values = {"agile_wam": (0.6, 0.7, 0.8), "vita": (0.5, 0.5, 0.5), "no_pred": (0.4, 0.6, 0.5)}
-    specs = [TrialSpec(v, "peg_insertion", s, best=values[v][s], final=0.0, study="policies",
-                       hypothesis=f"{v} hyp") for v in ("agile_wam", "vita") for s in range(3)]
+    specs = [
+        TrialSpec(v, "peg_insertion", s, best=values[v][s], final=0.0, study="policies", hypothesis=f"{v} hyp")
+        for v in ("agile_wam", "vita")
+        for s in range(3)
+    ]
     # the same configs again under the ablation study; the sweep runs each config once, so the
     # world_modeling copy of agile_wam has no run of its own -> it reuses the policies run
-    specs += [TrialSpec("agile_wam", "peg_insertion", s, study="world_modeling", run=False,
-                        config_hash=specs[s].plan_entry()["config_hash"]) for s in range(3)]
-    specs += [TrialSpec("no_pred", "peg_insertion", s, best=values["no_pred"][s], study="world_modeling",
-                        hypothesis="no prediction hurts") for s in range(3)]
+    specs += [
+        TrialSpec(
+            "agile_wam",
+            "peg_insertion",
+            s,
+            study="world_modeling",
+            run=False,
+            config_hash=specs[s].plan_entry()["config_hash"],
+        )
+        for s in range(3)
+    ]
+    specs += [
+        TrialSpec(
+            "no_pred",
+            "peg_insertion",
+            s,
+            best=values["no_pred"][s],
+            study="world_modeling",
+            hypothesis="no prediction hurts",
+        )
+        for s in range(3)
+    ]
     log_sweep(client, root, "exp-layout", "layout", specs)
     trials = collect_sweep(client, resolve_sweep("layout", "exp-layout")).trials
     assert (trials["reused_from"] != "").sum() == 3 and (trials["status"] == "FINISHED").all()
@@ -34,7 +54,7 @@ def test_reference_listed_in_several_studies_counts_once(store):
     assert sorted(set(rows["variant"])) == ["agile_wam", "vita"] and len(rows) == 6
     table, _ = success_table(rows, "success_rate_best", ["agile_wam", "vita"], {})
     assert [(c.text, c.pm) for c in table.rows[0][1:]] == [("70.00", "8.16"), ("50.00", "0.00")]
-    (study, variants, srows), = ablation_studies(trials, d)
+    ((study, variants, srows),) = ablation_studies(trials, d)
     assert (study, variants) == ("world_modeling", ["agile_wam", "no_pred"]) and len(srows) == 6
     assert delta_lines(trials, d)[0].startswith("world_modeling: no_pred vs agile_wam: Δ = -20.0 pp [95% CI")
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from conftest import TrialSpec, log_sweep, log_trial
 from mlflow import MlflowClient
 
-from conftest import TrialSpec, log_sweep, log_trial
 from wam.report.collect import collect_filtered, collect_sweep, resolve_sweep
 from wam.report.errors import ReportError
 from wam.report.index import status_counts
@@ -16,9 +16,15 @@ def test_plan_merged_with_runs(paper_sweep):
     runs = collect_sweep(MlflowClient(uri), resolve_sweep("paper", "exp-paper"))
     t = runs.trials.set_index("trial_id")
     assert runs.has_plan and len(t) == len(specs)
-    assert list(t.index) == [s.trial_id for s in specs]       # plan order kept
-    assert status_counts(runs.trials) == {"planned": 23, "finished": 20, "failed": 1, "running": 1,
-                                          "missing": 1, "unplanned": 0}
+    assert list(t.index) == [s.trial_id for s in specs]  # plan order kept
+    assert status_counts(runs.trials) == {
+        "planned": 23,
+        "finished": 20,
+        "failed": 1,
+        "running": 1,
+        "missing": 1,
+        "unplanned": 0,
+    }
     failed = t.loc["main-dp-usb_insertion-s2"]
     assert failed["status"] == "FAILED" and "NonFiniteLossError" in failed["failure"]
     missing = t.loc["world_model-no_wm-peg_insertion-s2"]
@@ -32,13 +38,20 @@ def test_retry_counts_best_attempt_and_keeps_unplanned(store):
     client, uri, root = store
     first = TrialSpec("vita", "peg_insertion", 0, status="FAILED", failure="OOM")
     log_sweep(client, root, "exp-retry", "retry", [first, TrialSpec("vita", "peg_insertion", 1, run=False)])
-    pid = log_sweep(client, root, "exp-retry", "retry",
-                    [TrialSpec("vita", "peg_insertion", 0, best=0.7, final=0.6),
-                     TrialSpec("vita", "peg_insertion", 1, run=False)])
+    pid = log_sweep(
+        client,
+        root,
+        "exp-retry",
+        "retry",
+        [TrialSpec("vita", "peg_insertion", 0, best=0.7, final=0.6), TrialSpec("vita", "peg_insertion", 1, run=False)],
+    )
     exp_id = client.get_experiment_by_name("exp-retry").experiment_id
     log_trial(client, exp_id, "retry", pid, TrialSpec("dp", "peg_insertion", 9, best=0.1), "cpu_small", "x")
     t = collect_sweep(client, resolve_sweep("retry", "exp-retry")).trials.set_index("trial_id")
-    assert (t.loc["main-vita-peg_insertion-s0", "status"], t.loc["main-vita-peg_insertion-s0", "attempts"]) == ("FINISHED", 2)
+    assert (t.loc["main-vita-peg_insertion-s0", "status"], t.loc["main-vita-peg_insertion-s0", "attempts"]) == (
+        "FINISHED",
+        2,
+    )
     assert t.loc["main-vita-peg_insertion-s1", "status"] == "MISSING"
     assert not t.loc["main-dp-peg_insertion-s9", "planned"]
 
@@ -75,8 +88,17 @@ def test_identical_config_of_another_sweep_is_reused_not_missing(store):
     client, uri, root = store
     done = TrialSpec("vita", "gear_assembly", 0, best=0.5, final=0.5)
     log_sweep(client, root, "exp-reuse", "first", [done])
-    log_sweep(client, root, "exp-reuse", "second", [TrialSpec("vita", "gear_assembly", 0, run=False),
-                                                   TrialSpec("vita", "gear_assembly", 1, run=False)])
+    log_sweep(
+        client,
+        root,
+        "exp-reuse",
+        "second",
+        [TrialSpec("vita", "gear_assembly", 0, run=False), TrialSpec("vita", "gear_assembly", 1, run=False)],
+    )
     t = collect_sweep(client, resolve_sweep("second", "exp-reuse")).trials.set_index("seed")
-    assert (t.loc[0, "status"], t.loc[0, "reused_from"], t.loc[0, "success_rate_best"]) == ("FINISHED", "first:main-vita-gear_assembly-s0", 0.5)
+    assert (t.loc[0, "status"], t.loc[0, "reused_from"], t.loc[0, "success_rate_best"]) == (
+        "FINISHED",
+        "first:main-vita-gear_assembly-s0",
+        0.5,
+    )
     assert (t.loc[1, "status"], t.loc[1, "reused_from"]) == ("MISSING", "")

@@ -6,14 +6,14 @@ from __future__ import annotations
 import time
 
 import pytest
-from mlflow import MlflowClient
-
 from conftest import TrialSpec, log_sweep
+
 from wam.report.collect import collect_sweep, resolve_sweep
 
 
-@pytest.mark.parametrize("earlier, later", [("FINISHED", "FAILED"), ("FINISHED", "KILLED"),
-                                            ("FINISHED", "RUNNING"), ("RUNNING", "FAILED")])
+@pytest.mark.parametrize(
+    "earlier, later", [("FINISHED", "FAILED"), ("FINISHED", "KILLED"), ("FINISHED", "RUNNING"), ("RUNNING", "FAILED")]
+)
 def test_a_worse_later_attempt_does_not_replace_a_better_earlier_one(store, earlier, later):
     """The trial ran once (`earlier`), then a second sweep run attempted it again and ended
     `later`. Checks: the report's trial row has the earlier attempt's status and success
@@ -22,8 +22,15 @@ def test_a_worse_later_attempt_does_not_replace_a_better_earlier_one(store, earl
     name = f"again-{earlier}-{later}".lower()
 
     def attempt(status: str, best: float | None) -> TrialSpec:
-        return TrialSpec("vita", "peg_insertion", 0, best=best, final=best, status=status,
-                         failure="ray worker died" if status in ("FAILED", "KILLED") else "")
+        return TrialSpec(
+            "vita",
+            "peg_insertion",
+            0,
+            best=best,
+            final=best,
+            status=status,
+            failure="ray worker died" if status in ("FAILED", "KILLED") else "",
+        )
 
     log_sweep(client, root, name, name, [attempt(earlier, 0.7 if earlier == "FINISHED" else None)])
     time.sleep(0.01)  # the later attempt starts strictly later

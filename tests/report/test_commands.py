@@ -6,10 +6,9 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
-
 from conftest import TrialSpec, log_latency, log_sweep
-from wam.report.commands import report
 
+from wam.report.commands import report
 
 PAPER_DEFINITION = Path(__file__).resolve().parents[2] / "reports" / "paper.yaml"
 
@@ -54,20 +53,23 @@ def test_index_lists_provenance_and_every_unfinished_trial(written):
 
 def test_statistics_lines(written):
     text = (written / "statistics.md").read_text()
-    assert "world_model: no_wm vs Agile-WAM: Δ = -9.0 pp [95% CI" in text   # (80-90, 84-92)/2 = -9
+    assert "world_model: no_wm vs Agile-WAM: Δ = -9.0 pp [95% CI" in text  # (80-90, 84-92)/2 = -9
     assert "horizon: same_h vs Agile-WAM: Δ = -4.0 pp (1 pair, no CI)" in text
     assert "vis_only vs Agile-WAM: no (task, seed) pair where both finished" in text
 
 
-@pytest.mark.parametrize("args, message", [
-    (["nope", "--experiment", "exp-paper"], "no runs of sweep 'nope'"),
-    (["nope"], "MLflow experiment 'nope' not found"),
-    (["missing.yaml"], "sweep file missing.yaml does not exist"),
-    (["paper", "--experiment", "exp-paper", "--format", "md,docx"], "--format 'md,docx'"),
-    (["--experiment", "exp-paper", "--filter", "tags.`wam.task` = 'no_such_task'"], "no trial runs"),
-    (["--experiment", "exp-paper", "--filter", "this is not a filter"], "bad --filter"),
-    ([], "give a sweep file or name"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["nope", "--experiment", "exp-paper"], "no runs of sweep 'nope'"),
+        (["nope"], "MLflow experiment 'nope' not found"),
+        (["missing.yaml"], "sweep file missing.yaml does not exist"),
+        (["paper", "--experiment", "exp-paper", "--format", "md,docx"], "--format 'md,docx'"),
+        (["--experiment", "exp-paper", "--filter", "tags.`wam.task` = 'no_such_task'"], "no trial runs"),
+        (["--experiment", "exp-paper", "--filter", "this is not a filter"], "bad --filter"),
+        ([], "give a sweep file or name"),
+    ],
+)
 def test_bad_input_is_one_clear_message(paper_sweep, tmp_path, args, message):
     result = _run(*args, "--tracking-uri", paper_sweep[1], "--out", str(tmp_path))
     assert result.exit_code == 2, result.output
@@ -83,10 +85,16 @@ def test_experiment_without_runs(store, tmp_path):
 
 def test_runs_without_the_metric_give_marked_cells(store, tmp_path):
     client, uri, root = store
-    log_sweep(client, root, "exp-nometric", "nometric",
-              [TrialSpec("vita", "peg_insertion", 0), TrialSpec("dp", "peg_insertion", 0, best=0.3)])
-    result = _run("nometric", "--experiment", "exp-nometric", "--tracking-uri", uri, "--out", str(tmp_path),
-                  "--format", "md")
+    log_sweep(
+        client,
+        root,
+        "exp-nometric",
+        "nometric",
+        [TrialSpec("vita", "peg_insertion", 0), TrialSpec("dp", "peg_insertion", 0, best=0.3)],
+    )
+    result = _run(
+        "nometric", "--experiment", "exp-nometric", "--tracking-uri", uri, "--out", str(tmp_path), "--format", "md"
+    )
     assert result.exit_code == 0, result.output
     table = (tmp_path / "success_best.md").read_text()
     assert "| Peg Insertion | — <sup>a</sup> | **30.00** |" in table
@@ -103,18 +111,29 @@ def test_latency_tables_per_image_size(store, tmp_path):
     for size, scale in ((96, 1.0), (256, 3.0)):
         for policy, ms in (("vita", 10.0), ("agile_wam", 12.0)):
             log_latency(client, root, "exp-lat-sizes", policy, ms * scale, 0.1, image_size=size)
-    result = _run("latsizes", "--experiment", "exp-lat-sizes", "--tracking-uri", uri, "--out", str(tmp_path),
-                  "--format", "md")
+    result = _run(
+        "latsizes", "--experiment", "exp-lat-sizes", "--tracking-uri", uri, "--out", str(tmp_path), "--format", "md"
+    )
     assert result.exit_code == 0, result.output
     for size in (96, 256):
         text = (tmp_path / f"latency_test_cpu_{size}px.md").read_text()
         assert f"test-cpu, {size} px images" in text
-        assert "| Agile-WAM | " in text and "1.20×" in text and "0.83×" in text   # 12/10 at both sizes
+        assert "| Agile-WAM | " in text and "1.20×" in text and "0.83×" in text  # 12/10 at both sizes
 
 
 def test_filter_mode_report_says_missing_is_unknown(paper_sweep, tmp_path):
-    result = _run("--experiment", "exp-paper", "--filter", "tags.`wam.task` = 'usb_insertion'",
-                  "--tracking-uri", paper_sweep[1], "--out", str(tmp_path), "--format", "csv")
+    result = _run(
+        "--experiment",
+        "exp-paper",
+        "--filter",
+        "tags.`wam.task` = 'usb_insertion'",
+        "--tracking-uri",
+        paper_sweep[1],
+        "--out",
+        str(tmp_path),
+        "--format",
+        "csv",
+    )
     assert result.exit_code == 0, result.output
     index = (tmp_path / "index.md").read_text()
     assert "No plan.json (parent run) found: MISSING trials cannot be determined." in index

@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import TrialSpec, log_sweep
 from matplotlib.collections import PolyCollection
 from matplotlib.container import BarContainer, ErrorbarContainer
 from mlflow import MlflowClient
 
-from conftest import TrialSpec, log_sweep
 from wam.report.build import ablation_studies, curve_histories
 from wam.report.collect import collect_sweep, metric_histories, resolve_sweep
 from wam.report.definition import ReportDefinition
-from wam.report.stats import wilson_interval
 from wam.report.figures import ablation_figure, learning_curves, save
+from wam.report.stats import wilson_interval
 
 
 def _collect(uri: str, name: str, experiment: str):
@@ -35,9 +35,11 @@ def _errorbars(ax) -> list[ErrorbarContainer]:
 def test_ablation_bars_and_error_bars(paper, tmp_path):
     trials, _ = paper
     studies = ablation_studies(trials, ReportDefinition())
-    assert [s[:2] for s in studies] == [("world_model", ["agile_wam", "no_wm", "vis_only"]),
-                                        ("horizon", ["agile_wam", "same_h"])]
-    assert set(studies[0][2]["task"]) == {"peg_insertion"}   # the reference only on the study's tasks
+    assert [s[:2] for s in studies] == [
+        ("world_model", ["agile_wam", "no_wm", "vis_only"]),
+        ("horizon", ["agile_wam", "same_h"]),
+    ]
+    assert set(studies[0][2]["task"]) == {"peg_insertion"}  # the reference only on the study's tasks
     fig, caption = ablation_figure(studies, "success_rate_best", {})
     wm, hz = fig.axes
     # world_model: agile (3 seeds) and no_wm (2 finished, 1 missing) drawn, vis_only still RUNNING
@@ -45,7 +47,7 @@ def test_ablation_bars_and_error_bars(paper, tmp_path):
     assert sorted(p.get_height() for p in wm.patches) == pytest.approx([82.0, 92.6667], abs=1e-3)
     assert len(_errorbars(wm)) == 2
     seg = _errorbars(wm)[0].lines[2][0].get_segments()[0]
-    assert abs(seg[1][1] - seg[0][1]) / 2 == pytest.approx(np.std([90, 92, 96]))   # ± population std
+    assert abs(seg[1][1] - seg[0][1]) / 2 == pytest.approx(np.std([90, 92, 96]))  # ± population std
     assert [t.get_text() for t in wm.get_legend().get_texts()] == ["agile_wam", "no_wm", "vis_only"]
     # horizon: same_h has one seed -> its bar is drawn without an error bar
     assert len(hz.patches) == 2 and len(_errorbars(hz)) == 1
@@ -60,10 +62,31 @@ def test_ablation_bars_and_error_bars(paper, tmp_path):
 
 def test_one_seed_sweep_draws_no_error_bar(store):
     client, uri, root = store
-    specs = [TrialSpec("agile_wam", "peg_insertion", 0, best=0.5, final=0.4, curve=[(10, 0.3), (20, 0.5)],
-                       loss=[(10, 1.0), (20, 0.5)])]
-    specs += [TrialSpec(v, "peg_insertion", 0, best=b, final=b, study="s", hypothesis=f"{v} hurts",
-                        curve=[(10, b)], loss=[(10, 1.0)]) for v, b in (("x", 0.4), ("y", 0.3))]
+    specs = [
+        TrialSpec(
+            "agile_wam",
+            "peg_insertion",
+            0,
+            best=0.5,
+            final=0.4,
+            curve=[(10, 0.3), (20, 0.5)],
+            loss=[(10, 1.0), (20, 0.5)],
+        )
+    ]
+    specs += [
+        TrialSpec(
+            v,
+            "peg_insertion",
+            0,
+            best=b,
+            final=b,
+            study="s",
+            hypothesis=f"{v} hurts",
+            curve=[(10, b)],
+            loss=[(10, 1.0)],
+        )
+        for v, b in (("x", 0.4), ("y", 0.3))
+    ]
     log_sweep(client, root, "exp-one", "one-seed", specs)
     trials, histories = _collect(uri, "one-seed", "exp-one")
     fig, caption = ablation_figure(ablation_studies(trials, ReportDefinition()), "success_rate_best", {})
@@ -87,7 +110,7 @@ def test_learning_curves_mean_and_band(paper):
     assert list(agile.get_xdata()) == [500, 1000]
     assert agile.get_ydata() == pytest.approx([100 * np.mean([0.45, 0.46, 0.48]), 100 * np.mean([0.90, 0.92, 0.96])])
     bands = [c for c in peg.collections if isinstance(c, PolyCollection)]
-    assert len(bands) == 3   # agile, vita, dp on peg
+    assert len(bands) == 3  # agile, vita, dp on peg
     assert "pooled binomial 95% (Wilson) interval" in caption
     top = bands[0].get_paths()[0].vertices[:, 1].max()  # agile at step 1000: 3 seeds x 50 rollouts pooled
     successes = 50 * sum([0.90, 0.92, 0.96])
@@ -98,8 +121,13 @@ def test_learning_curves_mean_and_band(paper):
 
 def test_heldout_curves_draw_the_reference_predictors(paper):
     _, histories = paper
-    fig, caption = learning_curves(histories, "val/pos_mm_h", ["agile_wam", "vita", "dp"], {},
-                                   {"const": pd.Series({"peg_insertion": 0.8}), "nn": pd.Series({"peg_insertion": 0.3})})
+    fig, caption = learning_curves(
+        histories,
+        "val/pos_mm_h",
+        ["agile_wam", "vita", "dp"],
+        {},
+        {"const": pd.Series({"peg_insertion": 0.8}), "nn": pd.Series({"peg_insertion": 0.3})},
+    )
     peg = fig.axes[0]
     refs = {line.get_label(): line.get_ydata()[0] for line in peg.lines if line.get_label() in ("const", "nn")}
     assert refs == {"const": 0.8, "nn": 0.3} and "reference predictors" in caption
@@ -108,7 +136,7 @@ def test_heldout_curves_draw_the_reference_predictors(paper):
 def test_failed_runs_are_left_out_of_curves(paper):
     trials, histories = paper
     failed = "main-dp-usb_insertion-s2"
-    assert failed in set(histories["trial_id"])          # it logged train/loss before failing
+    assert failed in set(histories["trial_id"])  # it logged train/loss before failing
     kept = curve_histories(trials, histories)
     assert failed not in set(kept["trial_id"])
-    assert "world_model-vis_only-peg_insertion-s0" in set(kept["trial_id"])   # RUNNING stays
+    assert "world_model-vis_only-peg_insertion-s0" in set(kept["trial_id"])  # RUNNING stays

@@ -10,8 +10,8 @@ from wam.report.stats import iqm, paired_delta, stratified_bootstrap, summarize
 
 
 def test_iqm_hand_values():
-    assert iqm(np.array([0.0, 1.0, 2.0, 100.0])) == pytest.approx(1.5)   # middle two of four
-    assert iqm(np.array([5.0, 1.0, 3.0])) == pytest.approx(3.0)          # n=3: int(0.75)=0 cut
+    assert iqm(np.array([0.0, 1.0, 2.0, 100.0])) == pytest.approx(1.5)  # middle two of four
+    assert iqm(np.array([5.0, 1.0, 3.0])) == pytest.approx(3.0)  # n=3: int(0.75)=0 cut
     assert iqm(np.arange(8.0)) == pytest.approx(3.5)
 
 
@@ -34,18 +34,30 @@ def test_bootstrap_resamples_within_tasks_only():
 
 
 def test_paired_delta_pairs_by_task_and_seed():
-    rows = [{"variant": v, "task": t, "seed": s, "status": "FINISHED", "success_rate_best": x}
-            for v, t, s, x in [("ref", "a", 0, 0.5), ("ref", "a", 1, 0.7), ("ref", "b", 0, 0.9),
-                               ("x", "a", 0, 0.4), ("x", "a", 1, 0.6), ("x", "b", 1, 0.1)]]
+    rows = [
+        {"variant": v, "task": t, "seed": s, "status": "FINISHED", "success_rate_best": x}
+        for v, t, s, x in [
+            ("ref", "a", 0, 0.5),
+            ("ref", "a", 1, 0.7),
+            ("ref", "b", 0, 0.9),
+            ("x", "a", 0, 0.4),
+            ("x", "a", 1, 0.6),
+            ("x", "b", 1, 0.1),
+        ]
+    ]
     r = paired_delta(pd.DataFrame(rows), "success_rate_best", "x", "ref", n_boot=500)
-    assert r["n_pairs"] == 2                     # (b, 1) has no reference, (b, 0) no variant
+    assert r["n_pairs"] == 2  # (b, 1) has no reference, (b, 0) no variant
     assert r["delta"] == pytest.approx(-0.1)
     assert r["low"] == pytest.approx(-0.1) and r["high"] == pytest.approx(-0.1)
 
 
 def test_summarize_keeps_groups_without_finished_runs():
-    rows = pd.DataFrame([{"variant": "v", "task": "t", "seed": 0, "status": "MISSING", "m": np.nan},
-                         {"variant": "w", "task": "t", "seed": 0, "status": "FINISHED", "m": 0.25}])
+    rows = pd.DataFrame(
+        [
+            {"variant": "v", "task": "t", "seed": 0, "status": "MISSING", "m": np.nan},
+            {"variant": "w", "task": "t", "seed": 0, "status": "FINISHED", "m": 0.25},
+        ]
+    )
     s = summarize(rows, "m").set_index("variant")
     assert s.loc["v", "n"] == 0 and np.isnan(s.loc["v", "mean"])
     assert s.loc["w", "n"] == 1 and s.loc["w", "std"] == 0.0

@@ -33,8 +33,9 @@ def test_bootstrap_interval_of_a_mean_spans_the_normal_quantiles(confidence):
     share (e.g. 10 % or 1.7 % per side for a 95 % interval) is 17 % narrower or 8 % wider."""
     scores = np.linspace(0.0, 1.0, 40)
     kwargs = {} if confidence is None else {"confidence": confidence}
-    point, low, high = stratified_bootstrap([scores], statistic=lambda x, axis=-1: np.mean(x, axis=axis),
-                                            n_boot=20000, seed=0, **kwargs)
+    point, low, high = stratified_bootstrap(
+        [scores], statistic=lambda x, axis=-1: np.mean(x, axis=axis), n_boot=20000, seed=0, **kwargs
+    )
     z = norm.ppf(0.5 + (confidence or 0.95) / 2)
     assert high - low == pytest.approx(2 * z * scores.std() / np.sqrt(len(scores)), rel=0.03)
     assert low < point < high and point == pytest.approx(0.5)

@@ -12,14 +12,23 @@ from wam.report.stats import unique_runs
 
 def _run(study: str, status: str) -> dict:
     best = 0.9 if status == "FINISHED" else None
-    return {"variant": "agile_wam", "task": "peg_insertion", "seed": 0, "study": study, "status": status,
-            "success_rate_best": best}
+    return {
+        "variant": "agile_wam",
+        "task": "peg_insertion",
+        "seed": 0,
+        "study": study,
+        "status": status,
+        "success_rate_best": best,
+    }
 
 
-@pytest.mark.parametrize("runs, kept", [
-    ([("world_model", "FINISHED"), ("policies", "FAILED")], ("policies", "FAILED")),   # the study wins
-    ([("world_model", "FAILED"), ("horizons", "FINISHED")], ("horizons", "FINISHED")),  # then FINISHED
-])
+@pytest.mark.parametrize(
+    "runs, kept",
+    [
+        ([("world_model", "FINISHED"), ("policies", "FAILED")], ("policies", "FAILED")),  # the study wins
+        ([("world_model", "FAILED"), ("horizons", "FINISHED")], ("horizons", "FINISHED")),  # then FINISHED
+    ],
+)
 def test_one_run_per_variant_task_seed_preferring_the_study_then_finished(runs, kept):
     """Two runs of the same (variant, task, seed), prefer_study="policies". Checks: one row is
     left, the preferred study's run if there is one, otherwise the FINISHED one."""

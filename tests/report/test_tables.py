@@ -6,9 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from mlflow import MlflowClient
-
 from conftest import log_latency
+from mlflow import MlflowClient
 
 from wam.report.collect import collect_latency, collect_sweep, resolve_sweep
 from wam.report.render import EMPTY, to_latex, to_markdown
@@ -29,8 +28,11 @@ def _expected(specs, metric: str) -> dict:
     out = {}
     for task in TASKS:
         for variant in VARIANTS:
-            vals = [getattr(s, metric) for s in specs if s.task == task and s.variant == variant
-                    and s.study == "" and s.status == "FINISHED"]
+            vals = [
+                getattr(s, metric)
+                for s in specs
+                if s.task == task and s.variant == variant and s.study == "" and s.status == "FINISHED"
+            ]
             vals = 100 * np.array(vals)
             out[task, variant] = (vals.mean(), np.sqrt(((vals - vals.mean()) ** 2).mean()), len(vals))
     return out
@@ -45,7 +47,7 @@ def test_success_cells_equal_hand_computed(trials, paper_sweep, metric):
         for cell, variant in zip(row[1:], VARIANTS):
             mean, std, n = expected[task, variant]
             assert cell.text == f"{mean:.2f}" and cell.pm == f"{std:.2f}"
-            assert cell.suffix == f"n={n}"   # n differs between cells (usb/dp lost a seed)
+            assert cell.suffix == f"n={n}"  # n differs between cells (usb/dp lost a seed)
             row_csv = csv[(csv["task"] == task) & (csv["variant"] == variant)].iloc[0]
             assert row_csv["mean_pct"] == pytest.approx(mean) and row_csv["n"] == n
 
@@ -62,8 +64,11 @@ def test_bold_is_the_real_maximum(trials, paper_sweep):
 
 
 def test_ties_are_all_bold():
-    rows = [{"variant": v, "task": "t", "seed": s, "status": "FINISHED", "success_rate_best": x}
-            for v in ("a", "b", "c") for s, x in enumerate((0.5, 0.7) if v != "c" else (0.1, 0.2))]
+    rows = [
+        {"variant": v, "task": "t", "seed": s, "status": "FINISHED", "success_rate_best": x}
+        for v in ("a", "b", "c")
+        for s, x in enumerate((0.5, 0.7) if v != "c" else (0.1, 0.2))
+    ]
     table, _ = success_table(pd.DataFrame(rows), "success_rate_best", ["a", "b", "c"], {})
     assert [c.bold for c in table.rows[0][1:]] == [True, True, False]
     assert all(c.suffix == "" for c in table.rows[0][1:])  # same n everywhere: n in the note
@@ -72,18 +77,22 @@ def test_ties_are_all_bold():
 
 def test_paper_std_convention_is_population_std():
     """Table I: 92.67 ± 2.49 and 71.33 ± 0.94 from three 50-rollout seeds are ddof=0 numbers."""
-    rows = [{"variant": "m", "task": t, "seed": s, "status": "FINISHED", "success_rate_best": x}
-            for t, xs in (("bulb", (0.90, 0.92, 0.96)), ("gear", (0.70, 0.72, 0.72)))
-            for s, x in enumerate(xs)]
+    rows = [
+        {"variant": "m", "task": t, "seed": s, "status": "FINISHED", "success_rate_best": x}
+        for t, xs in (("bulb", (0.90, 0.92, 0.96)), ("gear", (0.70, 0.72, 0.72)))
+        for s, x in enumerate(xs)
+    ]
     table, _ = success_table(pd.DataFrame(rows), "success_rate_best", ["m"], {})
     assert [(r[1].text, r[1].pm) for r in table.rows] == [("92.67", "2.49"), ("71.33", "0.94")]
     assert np.std([90, 92, 96], ddof=1) == pytest.approx(3.06, abs=0.01)  # what ddof=1 would print
 
 
 def test_missing_metric_gives_marked_empty_cell():
-    rows = [{"variant": "a", "task": "t", "seed": 0, "status": "FINISHED", "success_rate_best": 0.5},
-            {"variant": "b", "task": "t", "seed": 0, "status": "FINISHED", "success_rate_best": np.nan},
-            {"variant": "b", "task": "t", "seed": 1, "status": "FAILED", "success_rate_best": np.nan}]
+    rows = [
+        {"variant": "a", "task": "t", "seed": 0, "status": "FINISHED", "success_rate_best": 0.5},
+        {"variant": "b", "task": "t", "seed": 0, "status": "FINISHED", "success_rate_best": np.nan},
+        {"variant": "b", "task": "t", "seed": 1, "status": "FAILED", "success_rate_best": np.nan},
+    ]
     table, _ = success_table(pd.DataFrame(rows), "success_rate_best", ["a", "b"], {"b": "B"})
     cell = table.rows[0][2]
     assert (cell.text, cell.suffix) == (EMPTY, "a")
@@ -101,8 +110,12 @@ def test_latency_cells_equal_hand_computed(paper_sweep):
     for row, policy in zip(table.rows, df["policy"]):
         rel = ms[policy] / ms["vita"]
         hz = 1000 / ms[policy]
-        assert [c.text for c in row[1:]] == [f"{ms[policy]:.2f}", f"{rel:.2f}×", f"{hz:.2f}",
-                                              f"{hz / (1000 / ms['vita']):.2f}×"]
+        assert [c.text for c in row[1:]] == [
+            f"{ms[policy]:.2f}",
+            f"{rel:.2f}×",
+            f"{hz:.2f}",
+            f"{hz / (1000 / ms['vita']):.2f}×",
+        ]
     by_policy = {r[0].text: r for r in table.rows}
     assert by_policy["VITA"][2].text == "1.00×"
     assert [c.text for c in by_policy["agile_wam"][1:]] == ["10.35", "1.07×", "96.62", "0.94×"]  # paper's row
@@ -132,10 +145,20 @@ def test_latency_run_without_metric_is_marked(store):
 
 
 def test_latency_note_names_mixed_settings():
-    df = pd.DataFrame({"policy": ["a", "b"], "device": ["cuda", "cuda"], "device_name": ["H100", "H100"],
-                       "precision": ["fp32", "bf16"], "batch_size": ["1", "1"], "image_size": ["96", "96"],
-                       "n_runs": ["50", ""], "warmup": ["10", "10"],
-                       "latency_ms_mean": [1.0, 2.0], "latency_ms_std": [0.1, 0.2]})
+    df = pd.DataFrame(
+        {
+            "policy": ["a", "b"],
+            "device": ["cuda", "cuda"],
+            "device_name": ["H100", "H100"],
+            "precision": ["fp32", "bf16"],
+            "batch_size": ["1", "1"],
+            "image_size": ["96", "96"],
+            "n_runs": ["50", ""],
+            "warmup": ["10", "10"],
+            "latency_ms_mean": [1.0, 2.0],
+            "latency_ms_std": [0.1, 0.2],
+        }
+    )
     note = latency_table(df, {}, reference="a")[0].notes[1]
     assert "device: H100" in note and "precision: mixed: fp32 (a), bf16 (b)" in note
     assert "timed runs: 50" in note and "batch size: 1" in note

@@ -11,5 +11,6 @@ TINY_POLICY = TINY_MODEL  # narrow policy nets (tests/tiny.py)
 
 def tiny_config(*overrides: str) -> Config:
     """peg_insertion at 32 px, 2 evaluation episodes, one worker unless overridden."""
-    return load_config("cpu_small", ("task.name=peg_insertion", "obs.image_size=32",
-                                     "eval.episodes=2", "eval.workers=1", *overrides))
+    return load_config(
+        "cpu_small", ("task.name=peg_insertion", "obs.image_size=32", "eval.episodes=2", "eval.workers=1", *overrides)
+    )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.bodies import Box, shapes_sdf, plate_with_holes
+from wam.sim.bodies import Box, plate_with_holes, shapes_sdf
 
 
 def test_box_sdf_outside_inside_and_union():
@@ -20,7 +20,9 @@ def test_plate_tiles_everything_but_the_holes():
     boxes = plate_with_holes((0.06, 0.05), 0.01, holes, -0.01)
     area = sum(4 * b.half[0] * b.half[1] for b in boxes)
     np.testing.assert_allclose(area, 0.06 * 0.05 - 2 * 0.002 * 0.006, rtol=1e-9)
-    grid = np.stack(np.meshgrid(np.linspace(-0.029, 0.029, 59), np.linspace(-0.024, 0.024, 49), [-0.005]), -1).reshape(-1, 3)
+    grid = np.stack(np.meshgrid(np.linspace(-0.029, 0.029, 59), np.linspace(-0.024, 0.024, 49), [-0.005]), -1).reshape(
+        -1, 3
+    )
     inside = shapes_sdf(grid, boxes) < 0
     in_hole = np.zeros(len(grid), bool)
     for cx, cy, wx, wy in holes:

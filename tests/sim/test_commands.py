@@ -7,9 +7,9 @@ import json
 import numpy as np
 from click.testing import CliRunner
 
+from wam import make_policy
 from wam.checkpoint import save_checkpoint
 from wam.cli import main
-from wam import make_policy
 from wam.data.store import EpisodeStore, data_layout
 from wam.sim.demos import store_attrs
 
@@ -34,8 +34,21 @@ def test_zero_policy_fails_and_expert_succeeds(tmp_path):
 
 def test_collect_writes_a_store(tmp_path):
     out = tmp_path / "demos.zarr"
-    result = wam("demos", "collect", "--task", "peg_insertion", "--episodes", "1", "--out", out,
-                 "--workers", "1", "--image-size", "32", "--no-progress")
+    result = wam(
+        "demos",
+        "collect",
+        "--task",
+        "peg_insertion",
+        "--episodes",
+        "1",
+        "--out",
+        out,
+        "--workers",
+        "1",
+        "--image-size",
+        "32",
+        "--no-progress",
+    )
     assert result.exit_code == 0, result.output
     assert "1 episodes (1 new)" in result.output and "discarded" in result.output
     assert EpisodeStore.open(out, "r").attrs["image_size"] == 32
@@ -47,12 +60,24 @@ def test_bad_input_is_one_paragraph_and_exit_2(tmp_path):
     attrs = {**store_attrs(tiny_config(), 0.0), "task": "usb"}
     store = EpisodeStore.create(tmp_path / "usb.zarr", attrs)
     store.append_episode({k: np.zeros((2, *s), d) for k, (s, d) in data_layout(attrs).items()}, seed=0)
-    foreign = wam("demos", "collect", "--task", "peg_insertion", "--episodes", "2", "--image-size", "32",
-                  "--out", tmp_path / "usb.zarr", "--no-progress")
+    foreign = wam(
+        "demos",
+        "collect",
+        "--task",
+        "peg_insertion",
+        "--episodes",
+        "2",
+        "--image-size",
+        "32",
+        "--out",
+        tmp_path / "usb.zarr",
+        "--no-progress",
+    )
     assert foreign.exit_code == 2 and "usb.zarr" in foreign.stderr and "task" in foreign.stderr
     config = tiny_config(*TINY_POLICY, "action.dim=6")
-    save_checkpoint(tmp_path / "a6.pt", {"config": config.to_dict(), "step": 0,
-                                         "policy": make_policy(config).state_dict()})
+    save_checkpoint(
+        tmp_path / "a6.pt", {"config": config.to_dict(), "step": 0, "policy": make_policy(config).state_dict()}
+    )
     mismatch = wam("eval", tmp_path / "a6.pt", "--episodes", "1")
     assert mismatch.exit_code == 2 and "action (6,)" in mismatch.stderr and "action (7,)" in mismatch.stderr
     missing = wam("eval", tmp_path / "nothing.pt")

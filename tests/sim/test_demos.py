@@ -49,8 +49,7 @@ def test_store_windows_have_the_training_layout(tmp_path):
 
 def _one_episode_store(path, attrs):
     store = EpisodeStore.create(path, attrs)
-    store.append_episode({k: np.zeros((3, *shape), dtype) for k, (shape, dtype)
-                          in data_layout(attrs).items()}, seed=0)
+    store.append_episode({k: np.zeros((3, *shape), dtype) for k, (shape, dtype) in data_layout(attrs).items()}, seed=0)
     return path
 
 

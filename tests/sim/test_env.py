@@ -39,8 +39,12 @@ def test_observation_layout(env_factory, name):
 def test_bad_actions_are_value_errors(env_factory, name):
     env = env_factory(name)
     env.reset(seed=0)
-    for bad, match in ((np.zeros(6), r"shape \(7,\)"), (np.zeros((1, 7)), r"shape \(7,\)"),
-                       (np.r_[np.nan, np.zeros(6)], "NaN"), (np.r_[np.zeros(6), np.inf], "NaN or inf")):
+    for bad, match in (
+        (np.zeros(6), r"shape \(7,\)"),
+        (np.zeros((1, 7)), r"shape \(7,\)"),
+        (np.r_[np.nan, np.zeros(6)], "NaN"),
+        (np.r_[np.zeros(6), np.inf], "NaN or inf"),
+    ):
         with pytest.raises(ValueError, match=match):
             env.step(bad)
     assert env.steps == 0  # nothing was executed

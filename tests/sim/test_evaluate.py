@@ -39,8 +39,9 @@ class BreaksAfter:
         return act
 
 
-@pytest.mark.parametrize("bad, reason", [("nan", "non-finite"), ("shape", r"shape \(4, 6\)"),
-                                         ("raise", "RuntimeError: policy exploded")])
+@pytest.mark.parametrize(
+    "bad, reason", [("nan", "non-finite"), ("shape", r"shape \(4, 6\)"), ("raise", "RuntimeError: policy exploded")]
+)
 def test_broken_act_fn_is_a_recorded_failure(bad, reason):
     config = tiny_config("eval.episodes=1", "task.max_steps=20", "horizon.execute=2")
     result = evaluate_callable(BreaksAfter(2, bad), config)
@@ -54,8 +55,12 @@ def test_broken_act_fn_is_a_recorded_failure(bad, reason):
 def test_expert_parallel_equals_serial():
     config = tiny_config("eval.episodes=3")
     serial = evaluate_callable(ExpertPolicy(), config, execute=1, n_obs=1)
-    parallel = evaluate_callable(ExpertPolicy(), config.model_copy(
-        update={"eval": config.eval.model_copy(update={"workers": 2})}), execute=1, n_obs=1)
+    parallel = evaluate_callable(
+        ExpertPolicy(),
+        config.model_copy(update={"eval": config.eval.model_copy(update={"workers": 2})}),
+        execute=1,
+        n_obs=1,
+    )
     assert [e.seed for e in serial.episodes] == [100_000, 100_001, 100_002]
     for a, b in zip(serial.episodes, parallel.episodes):
         assert (a.seed, a.success, a.length, a.failure) == (b.seed, b.success, b.length, b.failure)

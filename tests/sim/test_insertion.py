@@ -30,6 +30,6 @@ def test_a_peg_shoved_into_a_soft_hole_floor_is_not_a_success(env_factory):
         _, info = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
         if _geometry_ok(env):
             (sunk if info["penetration_m"] > MAX_PENETRATION_M else clean).append(info["success"])
-    assert clean and all(clean), clean      # a real insertion is a success
+    assert clean and all(clean), clean  # a real insertion is a success
     assert sunk, "the peg never sank into the floor: the scenario did not happen"
-    assert not any(sunk), sunk              # through the floor: never a success
+    assert not any(sunk), sunk  # through the floor: never a success

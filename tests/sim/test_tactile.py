@@ -41,7 +41,7 @@ def test_touch_registers_at_contact(env_factory, name):
     (or, for ball sorting, the closing hand) meets."""
     env = env_factory(name)
     obs = env.reset(2)
-    for step in range(30):
+    for _ in range(30):
         obs, _ = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
         if contact_signal(obs) > CONTACT_N:
             break

@@ -34,18 +34,39 @@ def sh(*args: str, cwd: Path | None = None) -> None:
 
 def start_cluster(temp_dir: str) -> None:
     common = ["--num-cpus=1", "--node-ip-address=127.0.0.1", "--disable-usage-stats"]
-    sh(BIN / "ray", "start", "--head", f"--port={HEAD_PORT}", "--include-dashboard=false",
-       f"--temp-dir={temp_dir}", *common)
+    sh(
+        BIN / "ray",
+        "start",
+        "--head",
+        f"--port={HEAD_PORT}",
+        "--include-dashboard=false",
+        f"--temp-dir={temp_dir}",
+        *common,
+    )
     sh(BIN / "ray", "start", f"--address=127.0.0.1:{HEAD_PORT}", f"--node-manager-port={WORKER_NM_PORT}", *common)
 
 
 def start_mlflow(workdir: Path) -> subprocess.Popen:
     log = open(workdir / "mlflow_server.log", "w")
     server = subprocess.Popen(
-        [BIN / "mlflow", "server", "--host", "127.0.0.1", "--port", str(MLFLOW_PORT), "--workers", "1",
-         "--backend-store-uri", f"sqlite:///{workdir / 'mlflow.db'}",
-         "--artifacts-destination", str(workdir / "mlartifacts")],
-        stdout=log, stderr=subprocess.STDOUT, cwd=workdir)
+        [
+            BIN / "mlflow",
+            "server",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(MLFLOW_PORT),
+            "--workers",
+            "1",
+            "--backend-store-uri",
+            f"sqlite:///{workdir / 'mlflow.db'}",
+            "--artifacts-destination",
+            str(workdir / "mlartifacts"),
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        cwd=workdir,
+    )
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
         try:
@@ -94,21 +115,39 @@ def main() -> None:
     temp_dir = tempfile.mkdtemp(prefix="wamray", dir="/tmp")  # short: Ray's socket paths must fit
     start_cluster(temp_dir)
     server = start_mlflow(args.workdir)
-    nodes = subprocess.run([BIN / "ray", "status", f"--address=127.0.0.1:{HEAD_PORT}"], capture_output=True,
-                           text=True, timeout=60).stdout
+    nodes = subprocess.run(
+        [BIN / "ray", "status", f"--address=127.0.0.1:{HEAD_PORT}"], capture_output=True, text=True, timeout=60
+    ).stdout
     with open(args.workdir / "driver.log", "w") as log:
         driver = subprocess.Popen(
-            [sys.executable, "-m", "wam.cli", "sweep", "run", args.sweep, "--address", f"127.0.0.1:{HEAD_PORT}",
-             "--tracking-uri", f"http://127.0.0.1:{MLFLOW_PORT}", "--storage", str(args.workdir / "shared")],
-            stdout=log, stderr=subprocess.STDOUT, cwd=args.workdir, env={**os.environ, "WAM_NO_PROGRESS": "1"})
+            [
+                sys.executable,
+                "-m",
+                "wam.cli",
+                "sweep",
+                "run",
+                args.sweep,
+                "--address",
+                f"127.0.0.1:{HEAD_PORT}",
+                "--tracking-uri",
+                f"http://127.0.0.1:{MLFLOW_PORT}",
+                "--storage",
+                str(args.workdir / "shared"),
+            ],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=args.workdir,
+            env={**os.environ, "WAM_NO_PROGRESS": "1"},
+        )
         if args.kill_worker:
             wait_for_checkpoints(args.workdir, driver)
             kill_worker_node()
         rc = driver.wait(timeout=420)
     server.terminate()
     server.wait(timeout=30)
-    (args.workdir / "harness.json").write_text(json.dumps({"driver_rc": rc, "killed": args.kill_worker,
-                                                           "nodes": nodes, "ray_temp_dir": temp_dir}))
+    (args.workdir / "harness.json").write_text(
+        json.dumps({"driver_rc": rc, "killed": args.kill_worker, "nodes": nodes, "ray_temp_dir": temp_dir})
+    )
 
 
 if __name__ == "__main__":

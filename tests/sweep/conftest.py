@@ -12,15 +12,30 @@ from mlflow.tracking import MlflowClient
 
 # A trial that trains in seconds on one CPU core: synthetic task, 32 px, every family's tiny nets.
 TINY = {
-    "meta.preset": "tiny", "obs.image_size": 32, "train.batch_size": 4, "train.log_every": 5,
-    "train.checkpoint_every": 20, "train.warmup_steps": 2, "train.threads": 1, "data.demos": 4,
+    "meta.preset": "tiny",
+    "obs.image_size": 32,
+    "train.batch_size": 4,
+    "train.log_every": 5,
+    "train.checkpoint_every": 20,
+    "train.warmup_steps": 2,
+    "train.threads": 1,
+    "data.demos": 4,
 }
 
 
 def write_sweep(folder: Path, name: str = "t", **fields: Any) -> Path:
     """A sweep file with a tiny synthetic budget; `fields` replace top-level keys."""
-    spec = {"name": name, "base": "cpu_small", "overrides": dict(TINY), "tasks": ["synthetic"], "seeds": [0],
-            "budget": {"steps": 20, "eval_every": 0}, "concurrency": 2, "max_failures": 0, **fields}
+    spec = {
+        "name": name,
+        "base": "cpu_small",
+        "overrides": dict(TINY),
+        "tasks": ["synthetic"],
+        "seeds": [0],
+        "budget": {"steps": 20, "eval_every": 0},
+        "concurrency": 2,
+        "max_failures": 0,
+        **fields,
+    }
     path = folder / f"{name}.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path

@@ -29,8 +29,10 @@ def test_planning_a_thousand_trials_takes_seconds(tmp_path):
     import time
 
     path = tmp_path / "big.yaml"
-    path.write_text("name: big\nbase: cpu_small\ntasks: [synthetic]\nseeds: [0, 1, 2, 3]\n"
-                    "grid: {train.lr: [" + ", ".join(f"{1e-4 * (i + 1):.6f}" for i in range(250)) + "]}\n")
+    path.write_text(
+        "name: big\nbase: cpu_small\ntasks: [synthetic]\nseeds: [0, 1, 2, 3]\n"
+        "grid: {train.lr: [" + ", ".join(f"{1e-4 * (i + 1):.6f}" for i in range(250)) + "]}\n"
+    )
     start = time.perf_counter()
     result = CliRunner().invoke(sweep, ["plan", str(path), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
     elapsed = time.perf_counter() - start

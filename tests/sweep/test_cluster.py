@@ -31,14 +31,39 @@ def can_unshare() -> bool:
 @pytest.mark.skipif(not can_unshare(), reason="needs root and unshare (network + PID namespaces)")
 def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
     variants = [{"name": f"v{i}", "delta": {"loss.vis": 0.5 * i}} for i in range(3)]
-    path = write_sweep(tmp_path, name="cluster", variants=variants, max_failures=2,
-                       overrides={**TINY, "train.checkpoint_every": 5}, budget={"steps": 40, "eval_every": 0})
-    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    path = write_sweep(
+        tmp_path,
+        name="cluster",
+        variants=variants,
+        max_failures=2,
+        overrides={**TINY, "train.checkpoint_every": 5},
+        budget={"steps": 40, "eval_every": 0},
+    )
+    env = {
+        **os.environ,
+        "RAY_AUTH_MODE": "token",
+        "RAY_AUTH_TOKEN": secrets.token_hex(32),
+        "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
+    }
     env.pop("RAY_ADDRESS", None)
-    done = subprocess.run(["unshare", "--net", "--pid", "--fork", "--mount-proc", sys.executable, str(HARNESS),
-                           str(path), str(tmp_path), "--kill-worker"], env=env, timeout=560,
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [
+            "unshare",
+            "--net",
+            "--pid",
+            "--fork",
+            "--mount-proc",
+            sys.executable,
+            str(HARNESS),
+            str(path),
+            str(tmp_path),
+            "--kill-worker",
+        ],
+        env=env,
+        timeout=560,
+        capture_output=True,
+        text=True,
+    )
     log = (tmp_path / "driver.log").read_text() if (tmp_path / "driver.log").exists() else ""
     assert done.returncode == 0, done.stderr[-3000:] + log[-3000:]
     result = json.loads((tmp_path / "harness.json").read_text())
@@ -49,12 +74,16 @@ def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     children = runs(store, "cluster", "trial")
     assert sorted(c.data.tags["wam.trial_id"] for c in children) == [
-        "v0.synthetic.s0", "v1.synthetic.s0", "v2.synthetic.s0"], "one run per trial, none duplicated"
+        "v0.synthetic.s0",
+        "v1.synthetic.s0",
+        "v2.synthetic.s0",
+    ], "one run per trial, none duplicated"
     assert all(c.info.status == "FINISHED" for c in children)
     retried = [c for c in children if "wam.retries" in c.data.tags]
     assert retried, "the trial on the killed node must have been retried"
     assert all(c.data.tags["wam.last_error"].startswith("worker_died") for c in retried), [
-        c.data.tags["wam.last_error"] for c in retried]
+        c.data.tags["wam.last_error"] for c in retried
+    ]
     client = MlflowClient(store)
     for child in children:
         steps = [m.step for m in client.get_metric_history(child.info.run_id, "train/loss")]

@@ -28,9 +28,26 @@ def sweep_process(path: Path, store: str, gate: Path, *extra: str) -> subprocess
     """`wam sweep run PATH` in a child process with the gated trial function."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "WAM_TEST"))}
     env.update(WAM_TEST_GATE=str(gate), PYTHONPATH=str(REPO), WAM_NO_PROGRESS="1")
-    return subprocess.Popen([sys.executable, "-m", "wam.cli", "sweep", "run", str(path), "--tracking-uri", store,
-                             "--trial-fn", "tests.sweep.gated_trial:run", *extra], cwd=path.parent, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "wam.cli",
+            "sweep",
+            "run",
+            str(path),
+            "--tracking-uri",
+            store,
+            "--trial-fn",
+            "tests.sweep.gated_trial:run",
+            *extra,
+        ],
+        cwd=path.parent,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def wait_for(predicate, timeout: float = 120.0, what: str = "the condition"):
@@ -52,8 +69,11 @@ def listening(root: psutil.Process) -> list[tuple[str, str, int]]:
     out = []
     for process in [root, *root.children(recursive=True)]:
         try:
-            out += [(process.name(), c.laddr.ip, c.laddr.port) for c in process.net_connections(kind="inet")
-                    if c.status == psutil.CONN_LISTEN]
+            out += [
+                (process.name(), c.laddr.ip, c.laddr.port)
+                for c in process.net_connections(kind="inet")
+                if c.status == psutil.CONN_LISTEN
+            ]
         except psutil.Error:
             continue
     return out
@@ -76,8 +96,13 @@ def test_local_ray_listens_on_loopback_only_and_refuses_a_client_without_its_tok
         # A client on this machine that dials loopback but holds no token (or another one):
         env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
         env.update(RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0", RAY_AUTH_TOKEN_PATH=str(tmp_path / "no_token"))
-        client = subprocess.run([sys.executable, "-c", f"import ray; ray.init(address='127.0.0.1:{gcs_port}')"],
-                                env=env, capture_output=True, text=True, timeout=120)
+        client = subprocess.run(
+            [sys.executable, "-c", f"import ray; ray.init(address='127.0.0.1:{gcs_port}')"],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert client.returncode != 0 and "token" in (client.stdout + client.stderr).lower()
     finally:
         (gate / "release").touch()
@@ -92,8 +117,13 @@ def test_the_same_sweep_twice_refuses_and_two_sweeps_share_a_fresh_store(tmp_pat
     other = sweep_process(tiny_sweep(tmp_path, "two", seeds=(0,)), store, gate)  # both migrate the new store
     try:
         wait_for(lambda: started(gate, 2), what="both sweeps' trials to start")
-        again = subprocess.run([sys.executable, "-m", "wam.cli", "sweep", "run", str(tmp_path / "one.yaml"),
-                                "--tracking-uri", store], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        again = subprocess.run(
+            [sys.executable, "-m", "wam.cli", "sweep", "run", str(tmp_path / "one.yaml"), "--tracking-uri", store],
+            cwd=tmp_path,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert again.returncode == 2 and "already being run by driver" in again.stderr, again.stderr
         assert f":{first.pid}" in again.stderr  # names the running driver
     finally:
@@ -116,8 +146,11 @@ def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path
     driver.send_signal(sig)
     driver.communicate(timeout=120)
     assert driver.returncode != 0
-    wait_for(lambda: not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE], timeout=10,
-             what="every Ray process of the driver to end")
+    wait_for(
+        lambda: not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE],
+        timeout=10,
+        what="every Ray process of the driver to end",
+    )
     (gate / "release").touch()
     rerun = sweep_process(path, store, gate)
     output = rerun.communicate(timeout=300)[0]

@@ -8,7 +8,7 @@ import pytest
 
 from wam.config import load_config
 from wam.sweep import SweepError, config_hash, expand, load_sweep
-from wam.sweep.expand import search_trial, base_tree
+from wam.sweep.expand import base_tree, search_trial
 
 from .conftest import write_sweep
 
@@ -16,9 +16,13 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_trials_are_the_product_in_nesting_order(tmp_path):
-    path = write_sweep(tmp_path, variants=[{"name": "a", "delta": {"loss.vis": 0.5}},
-                                           {"name": "b", "delta": {"loss.vis": 2.0}}],
-                       tasks=["synthetic", "peg_insertion"], seeds=[0, 1], grid={"train.lr": [1e-4, 3e-4]})
+    path = write_sweep(
+        tmp_path,
+        variants=[{"name": "a", "delta": {"loss.vis": 0.5}}, {"name": "b", "delta": {"loss.vis": 2.0}}],
+        tasks=["synthetic", "peg_insertion"],
+        seeds=[0, 1],
+        grid={"train.lr": [1e-4, 3e-4]},
+    )
     trials = expand(load_sweep(path))
     assert len(trials) == 2 * 2 * 2 * 2
     assert trials[0].trial_id == "a.synthetic.s0.g0"
@@ -34,9 +38,12 @@ def test_trials_are_the_product_in_nesting_order(tmp_path):
 def test_override_order_later_layers_win(tmp_path):
     """defaults < base < overrides < variant delta < grid point < task/seed/budget."""
     path = write_sweep(
-        tmp_path, overrides={"train.lr": 1e-3, "train.steps": 999, "loss.tac": 0.25, "loss.vis": 0.1},
+        tmp_path,
+        overrides={"train.lr": 1e-3, "train.steps": 999, "loss.tac": 0.25, "loss.vis": 0.1},
         variants=[{"name": "v", "delta": {"loss.tac": 0.75, "loss.vis": 0.2, "train.seed": 77}}],
-        grid={"loss.vis": [0.3]}, seeds=[5], budget={"steps": 12, "eval_every": 0, "eval_episodes": 3},
+        grid={"loss.vis": [0.3]},
+        seeds=[5],
+        budget={"steps": 12, "eval_every": 0, "eval_episodes": 3},
     )
     (trial,) = expand(load_sweep(path))
     base = load_config("cpu_small")
@@ -57,8 +64,9 @@ def test_policy_presets_follow_the_final_policy_name(tmp_path):
 
 
 def test_a_variant_naming_an_unknown_key_fails_with_file_variant_and_line(tmp_path):
-    path = write_sweep(tmp_path, variants=[{"name": "ok", "delta": {}},
-                                           {"name": "typo", "delta": {"predict.vision": False}}])
+    path = write_sweep(
+        tmp_path, variants=[{"name": "ok", "delta": {}}, {"name": "typo", "delta": {"predict.vision": False}}]
+    )
     with pytest.raises(SweepError) as err:
         expand(load_sweep(path))
     text = str(err.value)
@@ -77,8 +85,11 @@ def test_from_pulls_all_or_only_named_ablation_variants(tmp_path):
     all_of = expand(load_sweep(write_sweep(tmp_path, name="all", variants=[{"from": str(ablation)}])))
     assert [t.variant for t in all_of] == ["agile_wam", "no_prediction", "enlarged_latent_no_wm"]
     assert {t.study for t in all_of} == {"world_modeling"} and all(t.hypothesis for t in all_of)
-    some = expand(load_sweep(write_sweep(tmp_path, name="some",
-                                         variants=[{"from": str(ablation), "only": ["enlarged_latent_no_wm"]}])))
+    some = expand(
+        load_sweep(
+            write_sweep(tmp_path, name="some", variants=[{"from": str(ablation), "only": ["enlarged_latent_no_wm"]}])
+        )
+    )
     (trial,) = some
     assert trial.config.predict.vis and trial.config.loss.vis == 0.0 and trial.config.loss.tac == 0.0
 
@@ -106,8 +117,15 @@ def test_shipped_sweeps_expand():
 
 
 def test_search_points_resolve_like_grid_points(tmp_path):
-    path = write_sweep(tmp_path, search={"n_trials": 3, "metric": "train/loss", "direction": "minimize",
-                                         "space": {"loss.vis": {"type": "float", "low": 0.0, "high": 2.0}}})
+    path = write_sweep(
+        tmp_path,
+        search={
+            "n_trials": 3,
+            "metric": "train/loss",
+            "direction": "minimize",
+            "space": {"loss.vis": {"type": "float", "low": 0.0, "high": 2.0}},
+        },
+    )
     sweep = load_sweep(path)
     (template,) = expand(sweep)
     trial = search_trial(sweep, {"loss.vis": 1.25}, base_tree(sweep)[0])

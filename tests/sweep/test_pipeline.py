@@ -24,9 +24,14 @@ ABLATION = Path(__file__).resolve().parents[2] / "ablations" / "world_modeling.y
 
 def test_sim_sweep_logs_success_metrics_and_reports_them(tmp_path, store, ray_with_demo_cache):
     overrides = {**TINY, "data.demos": 2, "task.max_steps": 40, "train.log_every": 2}
-    path = write_sweep(tmp_path, name="pipeline", overrides=overrides, tasks=["peg_insertion"],
-                       variants=[{"from": str(ABLATION), "only": ["agile_wam", "no_prediction"]}],
-                       budget={"steps": 4, "eval_every": 2, "eval_episodes": 1})
+    path = write_sweep(
+        tmp_path,
+        name="pipeline",
+        overrides=overrides,
+        tasks=["peg_insertion"],
+        variants=[{"from": str(ABLATION), "only": ["agile_wam", "no_prediction"]}],
+        budget={"steps": 4, "eval_every": 2, "eval_episodes": 1},
+    )
     outcome = run_sweep(load_sweep(path), tracking_uri=store)
     assert (outcome.started, outcome.finished, outcome.failed) == (2, 2, 0)
     assert any(ray_with_demo_cache.glob("peg_insertion_*.zarr")), "demonstrations were collected"

@@ -18,13 +18,15 @@ from .conftest import runs, write_sweep
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 
-TWO_VARIANTS = [{"name": "vis_half", "hypothesis": "h1", "delta": {"loss.vis": 0.5}},
-                {"name": "vita_vt", "hypothesis": "h2", "delta": {"policy.name": "vita_vt"}}]
+TWO_VARIANTS = [
+    {"name": "vis_half", "hypothesis": "h1", "delta": {"loss.vis": 0.5}},
+    {"name": "vita_vt", "hypothesis": "h2", "delta": {"policy.name": "vita_vt"}},
+]
 
 
 def overlapping(trial_runs) -> bool:
     spans = [(r.info.start_time, r.info.end_time) for r in trial_runs]
-    return any(a[0] < b[1] and b[0] < a[1] for i, a in enumerate(spans) for b in spans[i + 1:])
+    return any(a[0] < b[1] and b[0] < a[1] for i, a in enumerate(spans) for b in spans[i + 1 :])
 
 
 def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, store, local_ray):
@@ -37,8 +39,10 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
     assert {c.info.status for c in children} == {"FINISHED"}
     assert overlapping(children), "2 trials should have run in parallel"
     client = MlflowClient(store)
-    plan = json.loads(client.download_artifacts(parents[0].info.run_id, "plan.json", str(tmp_path)) and
-                      (tmp_path / "plan.json").read_text())
+    plan = json.loads(
+        client.download_artifacts(parents[0].info.run_id, "plan.json", str(tmp_path))
+        and (tmp_path / "plan.json").read_text()
+    )
     assert sorted(p["trial_id"] for p in plan) == sorted(c.data.tags["wam.trial_id"] for c in children)
 
     planned = {t.trial_id: t for t in expand(load_sweep(path))}
@@ -71,13 +75,17 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
     assert (more.started, more.finished) == (2, 2)
     new = runs(store, "e2e", "trial")[4:]
     assert sorted((r.data.tags["wam.variant"], r.data.tags["wam.seed"]) for r in new) == [
-        ("vis_half", "2"), ("vita_vt", "2")]
+        ("vis_half", "2"),
+        ("vita_vt", "2"),
+    ]
 
 
 def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path, store, local_ray):
-    variants = [{"name": "ok", "delta": {}},
-                {"name": "missing_store", "delta": {"data.path": str(tmp_path / "no_such_store.zarr")}},
-                {"name": "nan", "delta": {"train.lr": 1.0e30}}]
+    variants = [
+        {"name": "ok", "delta": {}},
+        {"name": "missing_store", "delta": {"data.path": str(tmp_path / "no_such_store.zarr")}},
+        {"name": "nan", "delta": {"train.lr": 1.0e30}},
+    ]
     path = write_sweep(tmp_path, name="faults", variants=variants, max_failures=1)
     outcome = run_sweep(load_sweep(path), tracking_uri=store)
     assert (outcome.started, outcome.finished, outcome.failed) == (3, 1, 2)
@@ -100,8 +108,14 @@ def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path
 def test_search_is_seeded_persistent_and_resumes(tmp_path, store, local_ray):
     import optuna
 
-    search = {"sampler": "random", "seed": 3, "metric": "train/loss", "direction": "minimize", "n_trials": 2,
-              "space": {"loss.vis": {"type": "float", "low": 0.0, "high": 2.0}}}
+    search = {
+        "sampler": "random",
+        "seed": 3,
+        "metric": "train/loss",
+        "direction": "minimize",
+        "n_trials": 2,
+        "space": {"loss.vis": {"type": "float", "low": 0.0, "high": 2.0}},
+    }
     path = write_sweep(tmp_path, name="search", search=search, budget={"steps": 10, "eval_every": 0})
     first = run_sweep(load_sweep(path), tracking_uri=store)
     assert (first.started, first.finished) == (2, 2)

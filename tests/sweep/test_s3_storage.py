@@ -37,8 +37,11 @@ def s3(monkeypatch, tmp_path):
     for key, value in CREDENTIALS.items():
         monkeypatch.setenv(key, value)
     port = free_port()
-    server = subprocess.Popen([str(Path(sys.executable).parent / "moto_server"), "-H", "127.0.0.1", "-p", str(port)],
-                              stdout=open(tmp_path / "moto.log", "w"), stderr=subprocess.STDOUT)
+    server = subprocess.Popen(
+        [str(Path(sys.executable).parent / "moto_server"), "-H", "127.0.0.1", "-p", str(port)],
+        stdout=open(tmp_path / "moto.log", "w"),
+        stderr=subprocess.STDOUT,
+    )
     client = boto3.client("s3", endpoint_url=f"http://127.0.0.1:{port}")
     deadline = time.monotonic() + 30
     while True:
@@ -56,10 +59,16 @@ def s3(monkeypatch, tmp_path):
 
 def test_a_lost_trial_resumes_from_s3_storage(tmp_path, store, s3):
     storage, client = s3  # the sweep starts its own local Ray, so its workers see the credentials
-    path = write_sweep(tmp_path, name="s3", budget={"steps": 16, "eval_every": 0}, max_failures=1,
-                       overrides={**TINY, "train.checkpoint_every": 8})
-    outcome = run_sweep(load_sweep(path), tracking_uri=store, trial_fn="tests.sweep.crashing_trial:run",
-                        storage=storage)
+    path = write_sweep(
+        tmp_path,
+        name="s3",
+        budget={"steps": 16, "eval_every": 0},
+        max_failures=1,
+        overrides={**TINY, "train.checkpoint_every": 8},
+    )
+    outcome = run_sweep(
+        load_sweep(path), tracking_uri=store, trial_fn="tests.sweep.crashing_trial:run", storage=storage
+    )
     assert (outcome.started, outcome.finished, outcome.failed) == (1, 1, 0)
     (trial,) = runs(store, "s3", "trial")
     assert trial.info.status == "FINISHED" and trial.data.tags[schema.RETRIES] == "1"

@@ -29,10 +29,20 @@ def test_cpu_study_runs_end_to_end_at_a_tiny_budget(tmp_path, ray_with_demo_cach
     spec = yaml.safe_load((REPO / "sweeps" / "cpu_study.yaml").read_text())
     for entry in spec["variants"]:
         entry["from"] = str(REPO / "sweeps" / entry["from"])
-    spec.update(seeds=[0], budget={"steps": 2, "eval_every": 2, "eval_episodes": 1},
-                overrides={"meta.preset": "tiny", "data.demos": 3, "task.max_steps": 40, "train.batch_size": 4,
-                           "train.log_every": 1, "train.warmup_steps": 0, "eval.offline_windows": 8},
-                latency={"image_sizes": [64], "runs": 2, "warmup": 1})
+    spec.update(
+        seeds=[0],
+        budget={"steps": 2, "eval_every": 2, "eval_episodes": 1},
+        overrides={
+            "meta.preset": "tiny",
+            "data.demos": 3,
+            "task.max_steps": 40,
+            "train.batch_size": 4,
+            "train.log_every": 1,
+            "train.warmup_steps": 0,
+            "eval.offline_windows": 8,
+        },
+        latency={"image_sizes": [64], "runs": 2, "warmup": 1},
+    )
     path = tmp_path / "cpu_study.yaml"
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -45,8 +55,15 @@ def test_cpu_study_runs_end_to_end_at_a_tiny_budget(tmp_path, ray_with_demo_cach
     assert report.exit_code == 0, report.output
     index = (out / "index.md").read_text()
     assert "10 planned; 10 finished" in index and "Peg Insertion: laptop" in index
-    for name in ("success_best.md", "heldout.md", "statistics.md", "latency.md", "ablation.png",
-                 "curves_eval_success_rate.png", "curves_val_pos_mm_h.png"):
+    for name in (
+        "success_best.md",
+        "heldout.md",
+        "statistics.md",
+        "latency.md",
+        "ablation.png",
+        "curves_eval_success_rate.png",
+        "curves_val_pos_mm_h.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     assert "ref: nn" in (out / "heldout.md").read_text()
     assert "VITA-VT" in (out / "latency.md").read_text()

@@ -8,7 +8,7 @@ positions s * B .. s * B + B - 1. Nothing here touches the global torch RNG.
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
@@ -43,9 +43,22 @@ class StepBatchSampler(Sampler[list[int]]):
             yield self.batch(step)
 
 
-def make_loader(dataset: Dataset, batch_size: int, seed: int, start_step: int, total_steps: int,
-                num_workers: int = 0, pin_memory: bool = False) -> DataLoader:
+def make_loader(
+    dataset: Dataset,
+    batch_size: int,
+    seed: int,
+    start_step: int,
+    total_steps: int,
+    num_workers: int = 0,
+    pin_memory: bool = False,
+) -> DataLoader:
     """A DataLoader yielding one batch per step from start_step; workers seeded from `seed`."""
     sampler = StepBatchSampler(len(dataset), batch_size, seed, start_step, total_steps)
-    return DataLoader(dataset, batch_sampler=sampler, num_workers=num_workers, pin_memory=pin_memory,
-                      generator=torch.Generator().manual_seed(seed), persistent_workers=False)
+    return DataLoader(
+        dataset,
+        batch_sampler=sampler,
+        num_workers=num_workers,
+        pin_memory=pin_memory,
+        generator=torch.Generator().manual_seed(seed),
+        persistent_workers=False,
+    )

@@ -11,7 +11,7 @@ frames before the episode start repeat the first frame (see ObsHistory and the s
 from __future__ import annotations
 
 from collections import deque
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import torch

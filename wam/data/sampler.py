@@ -15,8 +15,8 @@ With horizon.obs = 1 the observation keys have no time axis and there is no obs_
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -37,7 +37,7 @@ class WindowOffsets:
     tac: int
 
     @classmethod
-    def from_config(cls, config: Config) -> "WindowOffsets":
+    def from_config(cls, config: Config) -> WindowOffsets:
         h = config.horizon
         return cls(obs=np.arange(-h.obs + 1, 1), action=np.arange(h.action), vis=h.vis, tac=h.tac)
 

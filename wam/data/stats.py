@@ -10,7 +10,7 @@ from the pad that feeds the policy (obs.tactile_pad). Values are float32 torch t
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -27,8 +27,9 @@ def episode_rows(store: EpisodeStore, episodes: Sequence[int] | None) -> np.ndar
     return np.concatenate([np.arange(*store.episode_bounds(i)) for i in episodes])
 
 
-def compute_stats(store: EpisodeStore, config: Config,
-                  episodes: Sequence[int] | None = None) -> dict[str, dict[str, torch.Tensor]]:
+def compute_stats(
+    store: EpisodeStore, config: Config, episodes: Sequence[int] | None = None
+) -> dict[str, dict[str, torch.Tensor]]:
     """Stats over the chosen episodes of `store` (see module docstring for the format)."""
     key = tactile_key(config)
     data = store.load(("action", "proprio", key))

@@ -17,8 +17,9 @@ a trailing seed) is ignored on open and overwritten by the next append.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import zarr
@@ -62,8 +63,10 @@ class EpisodeStore:
         seeds = np.asarray(self._read("meta/episode_seeds"), dtype=np.int64)
         self._check_ends()
         if len(seeds) < len(self._ends):
-            raise StoreError(f"{self.path}: meta/episode_seeds has {len(seeds)} entries, "
-                             f"expected at least {len(self._ends)} (one per episode)")
+            raise StoreError(
+                f"{self.path}: meta/episode_seeds has {len(seeds)} entries, "
+                f"expected at least {len(self._ends)} (one per episode)"
+            )
         self._seeds = seeds[: len(self._ends)]
 
     def _read(self, name: str, stop: int | None = None) -> np.ndarray:
@@ -72,8 +75,10 @@ class EpisodeStore:
             array = self._group[name]
             return np.asarray(array[:stop] if stop is not None else array[:])
         except Exception as exc:  # zarr/numcodecs raise many types for corrupt chunks
-            raise StoreError(f"{self.path}: cannot read array '{name}' ({type(exc).__name__}: {exc}); "
-                             "the store is damaged: collect it again or restore it") from None
+            raise StoreError(
+                f"{self.path}: cannot read array '{name}' ({type(exc).__name__}: {exc}); "
+                "the store is damaged: collect it again or restore it"
+            ) from None
 
     def _check_ends(self) -> None:
         ends = self._ends
@@ -82,13 +87,15 @@ class EpisodeStore:
         steps = np.diff(np.concatenate([[0], ends]))
         if len(ends) and (steps <= 0).any():
             i = int(np.argmax(steps <= 0))
-            raise StoreError(f"{self.path}: 'meta/episode_ends' must increase strictly from > 0 "
-                             f"(exclusive cumulative ends), but entry {i} is {int(ends[i])} after "
-                             f"{int(ends[i - 1]) if i else 0}")
+            raise StoreError(
+                f"{self.path}: 'meta/episode_ends' must increase strictly from > 0 "
+                f"(exclusive cumulative ends), but entry {i} is {int(ends[i])} after "
+                f"{int(ends[i - 1]) if i else 0}"
+            )
 
     # ---- construction -------------------------------------------------------------
     @classmethod
-    def create(cls, path: str | Path, attrs: Mapping[str, Any]) -> "EpisodeStore":
+    def create(cls, path: str | Path, attrs: Mapping[str, Any]) -> EpisodeStore:
         """A new empty store at `path` (which must not exist)."""
         path = Path(path)
         missing = [k for k in REQUIRED_ATTRS if k not in attrs]
@@ -99,14 +106,15 @@ class EpisodeStore:
         group = zarr.open_group(str(path), mode="w-", zarr_format=3)
         group.attrs.update({"format": FORMAT, **dict(attrs)})
         for key, (shape, dtype) in data_layout(attrs).items():
-            group.create_array(f"data/{key}", shape=(0, *shape), dtype=dtype,
-                               chunks=(_time_chunk(shape, dtype), *shape))
+            group.create_array(
+                f"data/{key}", shape=(0, *shape), dtype=dtype, chunks=(_time_chunk(shape, dtype), *shape)
+            )
         for key in ("episode_ends", "episode_seeds"):
             group.create_array(f"meta/{key}", shape=(0,), dtype=np.int64, chunks=(4096,))
         return cls(path, group)
 
     @classmethod
-    def open(cls, path: str | Path, mode: str = "r+") -> "EpisodeStore":
+    def open(cls, path: str | Path, mode: str = "r+") -> EpisodeStore:
         """An existing store; `mode="r"` for read-only access."""
         path = Path(path)
         if not path.exists():
@@ -172,8 +180,10 @@ class EpisodeStore:
             if bad.any():
                 row = int(np.argmax(bad))
                 episode = int(np.searchsorted(self._ends, row, side="right"))
-                raise StoreError(f"{self.path}: 'data/{key}' holds NaN or inf at step {row} (episode {episode}, "
-                                 f"{int(bad.sum())} bad steps in all); training on it would give NaN losses")
+                raise StoreError(
+                    f"{self.path}: 'data/{key}' holds NaN or inf at step {row} (episode {episode}, "
+                    f"{int(bad.sum())} bad steps in all); training on it would give NaN losses"
+                )
 
     # ---- writing ------------------------------------------------------------------
     def append_episode(self, arrays: Mapping[str, np.ndarray], seed: int) -> None:
@@ -205,8 +215,9 @@ class EpisodeStore:
             raise StoreError(f"{self.path}: episode arrays need one non-zero length T, got {lengths}")
         for key, (shape, _) in layout.items():
             if tuple(np.shape(arrays[key])[1:]) != shape:
-                raise StoreError(f"{self.path}: '{key}' steps have shape "
-                                 f"{tuple(np.shape(arrays[key])[1:])}, expected {shape}")
+                raise StoreError(
+                    f"{self.path}: '{key}' steps have shape {tuple(np.shape(arrays[key])[1:])}, expected {shape}"
+                )
         return next(iter(lengths.values()))
 
     # ---- checks -------------------------------------------------------------------
@@ -220,8 +231,9 @@ class EpisodeStore:
             "action_dim": config.action.dim,
             "control_hz": config.task.control_hz,
         }
-        problems = [f"attrs.{k} is {attrs.get(k)!r}, config expects {v!r}"
-                    for k, v in expected.items() if attrs.get(k) != v]
+        problems = [
+            f"attrs.{k} is {attrs.get(k)!r}, config expects {v!r}" for k, v in expected.items() if attrs.get(k) != v
+        ]
         for key, (shape, dtype) in data_layout({**attrs, **expected}).items():
             problems += self._array_problems(key, shape, dtype)
         if self.n_episodes == 0:

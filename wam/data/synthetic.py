@@ -77,8 +77,9 @@ def tactile_field(p: np.ndarray, velocity: np.ndarray, goal: np.ndarray, mirror:
     return np.concatenate([pressure[None], shear]).astype(np.float32)
 
 
-def expert_action(p: np.ndarray, yaw: float, goal: np.ndarray, approach: np.ndarray,
-                  rng: np.random.Generator) -> np.ndarray:
+def expert_action(
+    p: np.ndarray, yaw: float, goal: np.ndarray, approach: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
     """(7,) scripted action: descend onto `approach` (m) until contact, then slide to the goal."""
     touching = _normal_force(p[2] - goal[2]) > 1.0
     if touching:  # press gently (4 mm below the surface) and slide towards the goal
@@ -112,15 +113,22 @@ def synthetic_episode(rng: np.random.Generator, steps: int, image_size: int) -> 
 
 
 def synthetic_attrs(config: Config) -> dict:
-    return {"task": TASK, "image_size": config.obs.image_size, "control_hz": config.task.control_hz,
-            "proprio_dim": 10, "action_dim": 7}
+    return {
+        "task": TASK,
+        "image_size": config.obs.image_size,
+        "control_hz": config.task.control_hz,
+        "proprio_dim": 10,
+        "action_dim": 7,
+    }
 
 
 def ensure_synthetic_store(config: Config, cache_dir: Path) -> EpisodeStore:
     """The synthetic store for `config` under cache_dir, generated once (episode i: seed i)."""
     if config.obs.proprio_dim != 10 or config.action.dim != 7:
-        raise ValueError(f"task synthetic needs obs.proprio_dim=10 and action.dim=7, "
-                         f"got {config.obs.proprio_dim} and {config.action.dim}")
+        raise ValueError(
+            f"task synthetic needs obs.proprio_dim=10 and action.dim=7, "
+            f"got {config.obs.proprio_dim} and {config.action.dim}"
+        )
     d = config.data
     path = Path(cache_dir) / f"synthetic_s{config.obs.image_size}_e{d.synthetic_episodes}_t{d.synthetic_steps}.zarr"
     if not path.exists():

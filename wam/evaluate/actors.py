@@ -19,7 +19,7 @@ from wam.config import Config, build_config
 from wam.data.obs import env_obs_to_policy
 from wam.policies import make_policy
 
-_BUILT: dict[str, tuple[int, "LivePolicy"]] = {}  # per worker process: state path -> (version, actor)
+_BUILT: dict[str, tuple[int, LivePolicy]] = {}  # per worker process: state path -> (version, actor)
 
 
 class LivePolicy:
@@ -48,7 +48,7 @@ class ShippedPolicy:
         self.config, self.state_path, self.version = config, Path(state_path), int(version)
 
     @classmethod
-    def save(cls, policy: Any, config: Config, path: Path, version: int = 0) -> "ShippedPolicy":
+    def save(cls, policy: Any, config: Config, path: Path, version: int = 0) -> ShippedPolicy:
         """Write `policy`'s weights to `path` (atomically) and return the factory for them."""
         tmp = path.with_name(path.name + ".tmp")
         torch.save({k: v.detach().cpu() for k, v in policy.inference_state_dict().items()}, tmp)

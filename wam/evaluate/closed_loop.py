@@ -33,7 +33,7 @@ class PolicyEvaluator:
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._version = 0
 
-    def __enter__(self) -> "PolicyEvaluator":
+    def __enter__(self) -> PolicyEvaluator:
         self.closed_loop.__enter__()
         self._tmp = tempfile.TemporaryDirectory(prefix="wam-eval-")
         return self
@@ -55,8 +55,9 @@ class PolicyEvaluator:
             return self.closed_loop.evaluate(factory, step, video_path)
 
 
-def evaluate_policy(policy: Any, config: Config, step: int | None = None,
-                    video_path: str | Path | None = None) -> EvalResult:
+def evaluate_policy(
+    policy: Any, config: Config, step: int | None = None, video_path: str | Path | None = None
+) -> EvalResult:
     """Success rate of `policy` over eval.episodes episodes (one evaluation)."""
     with PolicyEvaluator(config) as evaluator:
         return evaluator.evaluate(policy, step, video_path)
@@ -66,8 +67,10 @@ def with_eval_overrides(config: Config, overrides: dict[str, Any], source: str) 
     """`config` with task.* / eval.* keys replaced; any other key is a ConfigError."""
     bad = [k for k in overrides if not k.startswith(EVAL_OVERRIDABLE)]
     if bad:
-        raise ConfigError(f"{source}: cannot override {bad} at evaluation; only task.* and eval.* "
-                          "keys describe the evaluation (the rest is the trained policy)")
+        raise ConfigError(
+            f"{source}: cannot override {bad} at evaluation; only task.* and eval.* "
+            "keys describe the evaluation (the rest is the trained policy)"
+        )
     return with_values(config, overrides, source)
 
 
@@ -81,22 +84,29 @@ def check_policy_fits(config: Config, task: TaskConfig, image_size: int, source:
         action_dim = int(getattr(env, "action_dim", ACTION_DIM))
     finally:
         env.close()
-    wants = {"image": (3, config.obs.image_size, config.obs.image_size),
-             "proprio": (config.obs.proprio_dim,), "action": (config.action.dim,)}
-    gives = {"image": tuple(obs["image"].shape), "proprio": tuple(obs["proprio"].shape),
-             "action": (action_dim,)}
+    wants = {
+        "image": (3, config.obs.image_size, config.obs.image_size),
+        "proprio": (config.obs.proprio_dim,),
+        "action": (config.action.dim,),
+    }
+    gives = {"image": tuple(obs["image"].shape), "proprio": tuple(obs["proprio"].shape), "action": (action_dim,)}
     if wants != gives:
-        raise ValueError(f"{source} does not fit task '{task.name}': the policy expects "
-                         f"{_shapes(wants)}, the task at image size {image_size} gives {_shapes(gives)}")
+        raise ValueError(
+            f"{source} does not fit task '{task.name}': the policy expects "
+            f"{_shapes(wants)}, the task at image size {image_size} gives {_shapes(gives)}"
+        )
 
 
 def _shapes(shapes: dict[str, tuple[int, ...]]) -> str:
     return ", ".join(f"{k} {v}" for k, v in shapes.items())
 
 
-def evaluate_checkpoint(path: str | Path, overrides: dict[str, Any] | None = None,
-                        image_size: int | None = None,
-                        video_path: str | Path | None = None) -> EvalResult:
+def evaluate_checkpoint(
+    path: str | Path,
+    overrides: dict[str, Any] | None = None,
+    image_size: int | None = None,
+    video_path: str | Path | None = None,
+) -> EvalResult:
     """`wam eval`: load a checkpoint, apply task.* / eval.* overrides, check shapes, evaluate.
 
     image_size: the env's image side (default: the checkpoint's obs.image_size).

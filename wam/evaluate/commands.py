@@ -16,32 +16,62 @@ from wam.config import parse_override
 @click.command("eval")
 @click.argument("checkpoint", required=False, type=click.Path(path_type=Path))
 @click.option("--expert", is_flag=True, help="Evaluate the task's scripted expert instead.")
-@click.option("--policy", "actor", type=click.Choice(["zero"]), default=None,
-              help="Evaluate a trivial policy instead (zero: all-zero actions).")
+@click.option(
+    "--policy",
+    "actor",
+    type=click.Choice(["zero"]),
+    default=None,
+    help="Evaluate a trivial policy instead (zero: all-zero actions).",
+)
 @click.option("--task", default=None, help="Task name (default: the checkpoint's/config's).")
 @click.option("--episodes", type=click.IntRange(min=1), default=None, help="Episodes (eval.episodes).")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Processes (eval.workers).")
 @click.option("--seed", type=int, default=None, help="First episode seed (eval.seed).")
 @click.option("--max-steps", type=click.IntRange(min=1), default=None, help="Time limit (task.max_steps).")
-@click.option("--image-size", type=click.IntRange(min=8), default=None,
-              help="Env image side, px (default: the checkpoint's / config's).")
-@click.option("--video", type=click.Path(path_type=Path), default=None,
-              help="Write the first episode as .gif (or .mp4 with imageio-ffmpeg).")
-@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
-              help="Also write the per-episode results as JSON.")
+@click.option(
+    "--image-size",
+    type=click.IntRange(min=8),
+    default=None,
+    help="Env image side, px (default: the checkpoint's / config's).",
+)
+@click.option(
+    "--video",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Write the first episode as .gif (or .mp4 with imageio-ffmpeg).",
+)
+@click.option(
+    "--json",
+    "json_path",
+    type=click.Path(path_type=Path),
+    default=None,
+    help="Also write the per-episode results as JSON.",
+)
 @config_option
 @set_option
 @clean_errors
-def eval_command(checkpoint: Path | None, expert: bool, actor: str | None, task: str | None,
-                 episodes: int | None, workers: int | None, seed: int | None,
-                 max_steps: int | None, image_size: int | None, video: Path | None,
-                 json_path: Path | None, config_file: str | None, sets: tuple[str, ...]) -> None:
+def eval_command(
+    checkpoint: Path | None,
+    expert: bool,
+    actor: str | None,
+    task: str | None,
+    episodes: int | None,
+    workers: int | None,
+    seed: int | None,
+    max_steps: int | None,
+    image_size: int | None,
+    video: Path | None,
+    json_path: Path | None,
+    config_file: str | None,
+    sets: tuple[str, ...],
+) -> None:
     """Closed-loop success rate of CHECKPOINT (or --expert / --policy zero) on a task."""
     from wam.evaluate.closed_loop import evaluate_checkpoint
     from wam.sim.evaluate import evaluate_named
 
-    keys = dict(task__name=task, eval__episodes=episodes, eval__workers=workers,
-                eval__seed=seed, task__max_steps=max_steps)
+    keys = dict(
+        task__name=task, eval__episodes=episodes, eval__workers=workers, eval__seed=seed, task__max_steps=max_steps
+    )
     if expert and actor:
         raise ValueError("give either --expert or --policy, not both")
     if checkpoint is not None and (expert or actor):

@@ -25,8 +25,8 @@ predicted future latents against the targets and against a persistence predictor
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -108,7 +108,7 @@ def predict_chunks(policy: Policy, held: HeldOut, batch_size: int = 64) -> torch
     chunks = []
     with eval_mode(policy, seed=0):
         for start in range(0, len(held), batch_size):
-            obs = {k: held.batch[k][start:start + batch_size].to(device) for k in OBS_KEYS}
+            obs = {k: held.batch[k][start : start + batch_size].to(device) for k in OBS_KEYS}
             policy.reset()
             chunks.append(policy.predict_action_chunk(obs).float().cpu())
     return torch.cat(chunks)
@@ -128,6 +128,7 @@ def policy_metrics(policy: Policy, held: HeldOut, config: Config) -> dict[str, f
 
 
 # ---- reference predictors ----------------------------------------------------------------
+
 
 def constant_predictor(store: EpisodeStore, train_episodes: Sequence[int], horizon: int) -> Predictor:
     """Predicts the mean training action at every step of every chunk."""
@@ -154,8 +155,12 @@ def nearest_neighbour_predictor(store: EpisodeStore, config: Config, train_episo
     data = store.load(("image", "proprio"))
     proprio = torch.as_tensor(data["proprio"][steps])
     lo, hi = proprio.amin(0), proprio.amax(0)
-    keys = torch.cat([nn_features(torch.as_tensor(data["image"][steps[i:i + 1024]]) / 255.0,
-                                  proprio[i:i + 1024], lo, hi) for i in range(0, len(steps), 1024)])
+    keys = torch.cat(
+        [
+            nn_features(torch.as_tensor(data["image"][steps[i : i + 1024]]) / 255.0, proprio[i : i + 1024], lo, hi)
+            for i in range(0, len(steps), 1024)
+        ]
+    )
 
     def predict(batch: dict[str, torch.Tensor]) -> torch.Tensor:
         query = nn_features(_current(batch["image"], 3), _current(batch["proprio"], 1), lo, hi)
@@ -165,11 +170,19 @@ def nearest_neighbour_predictor(store: EpisodeStore, config: Config, train_episo
     return predict
 
 
-def reference_metrics(store: EpisodeStore, config: Config, train_episodes: Sequence[int],
-                      held: HeldOut) -> dict[str, dict[str, float]]:
+def reference_metrics(
+    store: EpisodeStore, config: Config, train_episodes: Sequence[int], held: HeldOut
+) -> dict[str, dict[str, float]]:
     """{"const": metrics, "nn": metrics} of the two reference predictors on `held`."""
-    predictors = dict(zip(schema.REFERENCE_PREDICTORS,
-                          (constant_predictor(store, train_episodes, config.horizon.action),
-                           nearest_neighbour_predictor(store, config, train_episodes))))
-    return {name: chunk_errors(predict(held.batch), held, config.horizon.execute)
-            for name, predict in predictors.items()}
+    predictors = dict(
+        zip(
+            schema.REFERENCE_PREDICTORS,
+            (
+                constant_predictor(store, train_episodes, config.horizon.action),
+                nearest_neighbour_predictor(store, config, train_episodes),
+            ),
+        )
+    )
+    return {
+        name: chunk_errors(predict(held.batch), held, config.horizon.execute) for name, predict in predictors.items()
+    }

@@ -10,8 +10,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 from wam import schema
 from wam.config import Config
@@ -35,8 +36,7 @@ class TrialEvaluator:
     """Context manager over a trial: `references()` once, `evaluate(policy, step)` at each
     evaluation step -> (metrics, EvalResult or None)."""
 
-    def __init__(self, config: Config, store: EpisodeStore, train_episodes: Sequence[int],
-                 val_episodes: Sequence[int]):
+    def __init__(self, config: Config, store: EpisodeStore, train_episodes: Sequence[int], val_episodes: Sequence[int]):
         self.config, self.store, self.train_episodes = config, store, list(train_episodes)
         self.held_out = offline.held_out_windows(store, config, val_episodes)
         self.closed_loop = PolicyEvaluator(config) if closed_loop_enabled(config) else None
@@ -46,7 +46,7 @@ class TrialEvaluator:
         """Whether an evaluation step measures anything (held-out episodes or a simulator)."""
         return self.held_out is not None or self.closed_loop is not None
 
-    def __enter__(self) -> "TrialEvaluator":
+    def __enter__(self) -> TrialEvaluator:
         if self.closed_loop is not None:
             self.closed_loop.__enter__()
         return self
@@ -62,7 +62,9 @@ class TrialEvaluator:
         refs = offline.reference_metrics(self.store, self.config, self.train_episodes, self.held_out)
         return {schema.ref_metric(name, k): v for name, metrics in refs.items() for k, v in metrics.items()}
 
-    def evaluate(self, policy: Any, step: int, video_path: Path | None = None) -> tuple[dict[str, float], EvalResult | None]:
+    def evaluate(
+        self, policy: Any, step: int, video_path: Path | None = None
+    ) -> tuple[dict[str, float], EvalResult | None]:
         """Held-out and closed-loop metrics of `policy` at training step `step`."""
         metrics: dict[str, float] = {}
         if self.held_out is not None:
@@ -71,6 +73,11 @@ class TrialEvaluator:
         result = None
         if self.closed_loop is not None:
             result = self.closed_loop.evaluate(policy, step, video_path)
-            metrics.update({schema.SUCCESS_RATE: result.success_rate, schema.EPISODE_LENGTH: result.mean_length,
-                            schema.EPISODES: float(len(result.episodes))})
+            metrics.update(
+                {
+                    schema.SUCCESS_RATE: result.success_rate,
+                    schema.EPISODE_LENGTH: result.mean_length,
+                    schema.EPISODES: float(len(result.episodes)),
+                }
+            )
         return metrics, result

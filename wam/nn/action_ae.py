@@ -25,8 +25,16 @@ def conv_length(length: int, kernel: int, stride: int, layers: int) -> int:
 class ActionEncoder(nn.Module):
     """(B, H, A) -> (B, d_a)."""
 
-    def __init__(self, horizon: int, action_dim: int, latent_dim: int, hidden: int,
-                 layers: int = 3, kernel: int = 5, stride: int = 2):
+    def __init__(
+        self,
+        horizon: int,
+        action_dim: int,
+        latent_dim: int,
+        hidden: int,
+        layers: int = 3,
+        kernel: int = 5,
+        stride: int = 2,
+    ):
         super().__init__()
         self.horizon, self.action_dim = horizon, action_dim
         convs: list[nn.Module] = []
@@ -37,7 +45,9 @@ class ActionEncoder(nn.Module):
 
     def forward(self, action: torch.Tensor) -> torch.Tensor:
         expected = (self.horizon, self.action_dim)
-        assert action.shape[1:] == expected, f"action must be (B, {expected[0]}, {expected[1]}), got {tuple(action.shape)}"
+        assert action.shape[1:] == expected, (
+            f"action must be (B, {expected[0]}, {expected[1]}), got {tuple(action.shape)}"
+        )
         h = self.conv(action.transpose(1, 2))  # (B, hidden, L)
         return self.out(h.flatten(1))
 
@@ -61,8 +71,17 @@ class ActionDecoder(nn.Module):
 class ActionAutoencoder(nn.Module):
     """E_a and D_a together; `forward` reconstructs (B, H, A) -> (B, H, A)."""
 
-    def __init__(self, horizon: int, action_dim: int, latent_dim: int, hidden: int, encoder_layers: int = 3,
-                 kernel: int = 5, stride: int = 2, decoder_layers: int = 4):
+    def __init__(
+        self,
+        horizon: int,
+        action_dim: int,
+        latent_dim: int,
+        hidden: int,
+        encoder_layers: int = 3,
+        kernel: int = 5,
+        stride: int = 2,
+        decoder_layers: int = 4,
+    ):
         super().__init__()
         self.encoder = ActionEncoder(horizon, action_dim, latent_dim, hidden, encoder_layers, kernel, stride)
         self.decoder = ActionDecoder(horizon, action_dim, latent_dim, hidden, decoder_layers)

@@ -151,8 +151,10 @@ def build_visual_encoder(name: str, pretrained: str | None = None, norm: str = "
     if name == "resnet18":
         return VisualEncoder(pretrained, norm)
     if pretrained is not None:
-        raise ConfigError(f"model.visual_pretrained is set but model.visual_encoder={name!r}: "
-                          "pretrained weights exist only for resnet18")
+        raise ConfigError(
+            f"model.visual_pretrained is set but model.visual_encoder={name!r}: "
+            "pretrained weights exist only for resnet18"
+        )
     if name == "small_cnn":
         return SmallVisualCNN()
     raise ConfigError(f"model.visual_encoder={name!r}: expected 'resnet18' or 'small_cnn'")

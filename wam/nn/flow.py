@@ -10,14 +10,16 @@ All tensors are (B, D) latents; tau is (B,).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import torch
 
 VelocityFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
 
 
-def sample_tau(batch: int, device: torch.device | str = "cpu", generator: torch.Generator | None = None) -> torch.Tensor:
+def sample_tau(
+    batch: int, device: torch.device | str = "cpu", generator: torch.Generator | None = None
+) -> torch.Tensor:
     """(B,) flow times drawn from U(0, 1)."""
     return torch.rand(batch, device=device, generator=generator)
 

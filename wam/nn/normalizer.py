@@ -17,7 +17,8 @@ Before `load_stats` the module is the identity (`fitted` is False).
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import torch
 from torch import nn
@@ -67,8 +68,7 @@ class Normalizer(nn.Module):
         value = torch.as_tensor(stats[key][field], dtype=torch.float32).reshape(-1)
         if value.shape != target.shape:
             raise ValueError(
-                f"normalizer stats: '{key}.{field}' has shape {tuple(value.shape)}, "
-                f"expected {tuple(target.shape)}"
+                f"normalizer stats: '{key}.{field}' has shape {tuple(value.shape)}, expected {tuple(target.shape)}"
             )
         if not torch.isfinite(value).all():
             raise ValueError(f"normalizer stats: '{key}.{field}' contains NaN or inf")

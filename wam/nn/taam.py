@@ -68,7 +68,7 @@ def attention_mask(layout: TokenLayout, bias: torch.Tensor) -> torch.Tensor:
     action-query -> tactile-key logits, 0 elsewhere."""
     b = len(bias)
     mask = torch.zeros(b, 1, layout.length, layout.length, device=bias.device, dtype=bias.dtype)
-    mask[:, :, layout.vis_slice, layout.vis:] = float("-inf")  # vis reads vis only
+    mask[:, :, layout.vis_slice, layout.vis :] = float("-inf")  # vis reads vis only
     mask[:, :, layout.act_slice, layout.tac_slice] += bias.view(b, 1, 1, 1)
     return mask
 
@@ -82,7 +82,9 @@ class TransformerLayer(nn.Module):
         self.norm1, self.norm2 = nn.LayerNorm(d_model), nn.LayerNorm(d_model)
         self.qkv = nn.Linear(d_model, 3 * d_model)
         self.proj = nn.Linear(d_model, d_model)
-        self.mlp = nn.Sequential(nn.Linear(d_model, ff_ratio * d_model), nn.GELU(), nn.Linear(ff_ratio * d_model, d_model))
+        self.mlp = nn.Sequential(
+            nn.Linear(d_model, ff_ratio * d_model), nn.GELU(), nn.Linear(ff_ratio * d_model, d_model)
+        )
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         b, length, d = x.shape

@@ -40,19 +40,27 @@ from torch import nn
 class FutureTargetEncoder(nn.Module):
     """(B, ...) future observation -> (B, d) normalised target latent, without gradients."""
 
-    def __init__(self, online: nn.Module, latent_dim: int, mode: Literal["ema", "stop_grad"], decay: float,
-                 norm: Literal["batch", "layer"] = "batch"):
+    def __init__(
+        self,
+        online: nn.Module,
+        latent_dim: int,
+        mode: Literal["ema", "stop_grad"],
+        decay: float,
+        norm: Literal["batch", "layer"] = "batch",
+    ):
         super().__init__()
         if mode not in ("ema", "stop_grad"):
             raise ValueError(f"model.target_encoder={mode!r}: expected 'ema' or 'stop_grad'")
         self.mode, self.decay = mode, decay
         self.ema = copy.deepcopy(online).requires_grad_(False).eval() if mode == "ema" else None
         self.projection = nn.Linear(online.out_dim, latent_dim, bias=False).requires_grad_(False)
-        norms = {"batch": lambda: nn.BatchNorm1d(latent_dim, affine=False, momentum=0.01),
-                 "layer": lambda: nn.LayerNorm(latent_dim, elementwise_affine=False)}
+        norms = {
+            "batch": lambda: nn.BatchNorm1d(latent_dim, affine=False, momentum=0.01),
+            "layer": lambda: nn.LayerNorm(latent_dim, elementwise_affine=False),
+        }
         self.norm = norms[norm]()
 
-    def train(self, mode: bool = True) -> "FutureTargetEncoder":
+    def train(self, mode: bool = True) -> FutureTargetEncoder:
         super().train(mode)
         if self.ema is not None:
             self.ema.eval()

@@ -48,29 +48,50 @@ class FiLMResBlock(nn.Module):
 class ConditionalUnet1D(nn.Module):
     """See the module docstring."""
 
-    def __init__(self, action_dim: int, cond_dim: int, down_dims: tuple[int, ...], kernel: int = 5,
-                 groups: int = 8, step_embed_dim: int = 128):
+    def __init__(
+        self,
+        action_dim: int,
+        cond_dim: int,
+        down_dims: tuple[int, ...],
+        kernel: int = 5,
+        groups: int = 8,
+        step_embed_dim: int = 128,
+    ):
         super().__init__()
         self.step_embed_dim = step_embed_dim
-        self.step_mlp = nn.Sequential(nn.Linear(step_embed_dim, 4 * step_embed_dim), nn.Mish(),
-                                      nn.Linear(4 * step_embed_dim, step_embed_dim))
+        self.step_mlp = nn.Sequential(
+            nn.Linear(step_embed_dim, 4 * step_embed_dim), nn.Mish(), nn.Linear(4 * step_embed_dim, step_embed_dim)
+        )
         c = step_embed_dim + cond_dim
         widths = [action_dim, *down_dims]
         self.down = nn.ModuleList()
         for i, (w_in, w_out) in enumerate(zip(widths[:-1], widths[1:])):
             last = i == len(down_dims) - 1
-            self.down.append(nn.ModuleList([
-                FiLMResBlock(w_in, w_out, c, kernel, groups), FiLMResBlock(w_out, w_out, c, kernel, groups),
-                nn.Identity() if last else nn.Conv1d(w_out, w_out, 3, stride=2, padding=1)]))
+            self.down.append(
+                nn.ModuleList(
+                    [
+                        FiLMResBlock(w_in, w_out, c, kernel, groups),
+                        FiLMResBlock(w_out, w_out, c, kernel, groups),
+                        nn.Identity() if last else nn.Conv1d(w_out, w_out, 3, stride=2, padding=1),
+                    ]
+                )
+            )
         mid = down_dims[-1]
         self.mid = nn.ModuleList([FiLMResBlock(mid, mid, c, kernel, groups), FiLMResBlock(mid, mid, c, kernel, groups)])
         self.up = nn.ModuleList()
         for w_out, w_in in zip(reversed(down_dims[:-1]), reversed(down_dims[1:])):
-            self.up.append(nn.ModuleList([
-                FiLMResBlock(2 * w_in, w_out, c, kernel, groups), FiLMResBlock(w_out, w_out, c, kernel, groups),
-                nn.ConvTranspose1d(w_out, w_out, 4, stride=2, padding=1)]))
-        self.final = nn.Sequential(ConvBlock(down_dims[0], down_dims[0], kernel, groups),
-                                   nn.Conv1d(down_dims[0], action_dim, 1))
+            self.up.append(
+                nn.ModuleList(
+                    [
+                        FiLMResBlock(2 * w_in, w_out, c, kernel, groups),
+                        FiLMResBlock(w_out, w_out, c, kernel, groups),
+                        nn.ConvTranspose1d(w_out, w_out, 4, stride=2, padding=1),
+                    ]
+                )
+            )
+        self.final = nn.Sequential(
+            ConvBlock(down_dims[0], down_dims[0], kernel, groups), nn.Conv1d(down_dims[0], action_dim, 1)
+        )
 
     def forward(self, x: torch.Tensor, step: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         """x (B, H, A), step (B,) or (), cond (B, G) -> (B, H, A)."""

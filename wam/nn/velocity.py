@@ -55,7 +55,9 @@ class VelocityNet(nn.Module):
         emb = nn.functional.silu(self.time(sinusoidal_embedding(1000.0 * tau, self.width)))  # DiT scaling
         return [block.modulation(emb) for block in self.blocks] + [self.final_modulation(emb)]
 
-    def forward(self, z: torch.Tensor, tau: torch.Tensor, conditioning: list[torch.Tensor] | None = None) -> torch.Tensor:
+    def forward(
+        self, z: torch.Tensor, tau: torch.Tensor, conditioning: list[torch.Tensor] | None = None
+    ) -> torch.Tensor:
         """conditioning: precomputed `time_conditioning(tau)` rows ((B or 1, .) each), or None."""
         assert tau.shape == z.shape[:1], f"tau must be (B,) = {tuple(z.shape[:1])}, got {tuple(tau.shape)}"
         mods = conditioning if conditioning is not None else self.time_conditioning(tau)
@@ -65,7 +67,7 @@ class VelocityNet(nn.Module):
         shift, scale = mods[-1].chunk(2, dim=-1)
         return self.out(self.final_norm(x) * (1 + scale) + shift)
 
-    def on_grid(self, steps: int, device: torch.device | str = "cpu") -> "GridVelocity":
+    def on_grid(self, steps: int, device: torch.device | str = "cpu") -> GridVelocity:
         """v restricted to the Euler grid `euler_times(steps)`, conditioning computed once."""
         return GridVelocity(self, steps, device)
 

@@ -20,7 +20,7 @@ def registered_policies() -> tuple[str, ...]:
     return policy_names()
 
 
-def make_policy(config: "Config") -> "Policy":
+def make_policy(config: Config) -> Policy:
     """The untrained policy `policy.name` names (a torch.nn.Module)."""
     return family_of(config.policy.name).build(config)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import contextlib
 from abc import ABC, abstractmethod
-from typing import Iterator
+from collections.abc import Iterator
 
 import torch
 from torch import nn
@@ -65,8 +65,10 @@ class Policy(nn.Module, ABC):
         missing, unexpected = self.load_state_dict(state, strict=False)
         missing = [k for k in missing if not k.startswith(self.training_only)] if self.training_only else missing
         if missing or unexpected:
-            raise RuntimeError(f"missing keys {missing[:8]}{' ...' if len(missing) > 8 else ''}, "
-                               f"unexpected keys {unexpected[:8]}{' ...' if len(unexpected) > 8 else ''}")
+            raise RuntimeError(
+                f"missing keys {missing[:8]}{' ...' if len(missing) > 8 else ''}, "
+                f"unexpected keys {unexpected[:8]}{' ...' if len(unexpected) > 8 else ''}"
+            )
 
     def reset(self) -> None:
         """Called at the start of every closed-loop episode (policies with per-episode state)."""

@@ -20,8 +20,9 @@ agile_wam, vita and vita_vt. It declares:
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from wam.config import Config
@@ -31,19 +32,19 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class Family:
     name: str
-    config: type["Config"]
+    config: type[Config]
     policies: Mapping[str, Mapping[str, Any]]
     model: str
     defaults: Mapping[str, Any] = field(default_factory=dict)
     presets: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    latency: Callable[["Config"], str] = field(default=lambda config: "")
+    latency: Callable[[Config], str] = field(default=lambda config: "")
 
     @property
     def module(self) -> str:
         """The module that defines the model class (preloaded by evaluation workers)."""
         return self.model.split(":")[0]
 
-    def build(self, config: "Config") -> "Policy":
+    def build(self, config: Config) -> Policy:
         """An untrained policy for `config` (a config of this family)."""
         module, _, cls = self.model.partition(":")
         return getattr(importlib.import_module(module), cls)(config)

@@ -23,8 +23,9 @@ def family_of(name: str, source: str = "<config>") -> Family:
             return family
     from wam.config import ConfigError
 
-    raise ConfigError(f"{source}: key 'policy.name': unknown policy {name!r}; "
-                      f"expected one of: {', '.join(policy_names())}")
+    raise ConfigError(
+        f"{source}: key 'policy.name': unknown policy {name!r}; expected one of: {', '.join(policy_names())}"
+    )
 
 
 def model_modules() -> tuple[str, ...]:

@@ -99,8 +99,10 @@ def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> No
     """The ablation bar chart (best success rate), or a note when the sweep has no study."""
     studies = ablation_studies(runs.trials, d)
     if not studies:
-        report.notes.append(f"Ablation figure: no ablation study (every trial's `wam.study` is empty or "
-                            f"the main study {d.main_study!r}).")
+        report.notes.append(
+            f"Ablation figure: no ablation study (every trial's `wam.study` is empty or "
+            f"the main study {d.main_study!r})."
+        )
         return
     fig, caption = figures.ablation_figure(studies, "success_rate_best", d.labels)
     _write_figure(report, "ablation", "Ablation studies (best success rate during training)", fig, caption)
@@ -151,22 +153,26 @@ def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d:
         report.notes.append(f"Held-out table: no FINISHED trial logged `{key}` (data.val_fraction = 0?).")
         return
     last = values.sort_values("step").groupby("trial_id").tail(1)
-    table, csv = tables.heldout_table(last, references(histories, schema.HEADLINE_OFFLINE), key,
-                                      d.order(last["variant"]), d.labels)
+    table, csv = tables.heldout_table(
+        last, references(histories, schema.HEADLINE_OFFLINE), key, d.order(last["variant"]), d.labels
+    )
     _write_table(report, "heldout", table, csv, formats)
 
 
 def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
     """One latency table per (device, image size): policies are compared on equal terms."""
     if latency["latency_ms_mean"].isna().all():
-        report.notes.append("Latency table: no FINISHED run tagged `wam.role=latency` with metric "
-                            "`latency_ms_mean` (run `wam latency`, or pass --latency-experiment).")
+        report.notes.append(
+            "Latency table: no FINISHED run tagged `wam.role=latency` with metric "
+            "`latency_ms_mean` (run `wam latency`, or pass --latency-experiment)."
+        )
         return
     groups = list(latency.groupby(["device_name", "image_size"], sort=False))
     for (device, size), rows in groups:
         order = d.order(rows["policy"])
-        table, csv = tables.latency_table(rows.set_index("policy").loc[order].reset_index(),
-                                          d.labels, d.latency_reference)
+        table, csv = tables.latency_table(
+            rows.set_index("policy").loc[order].reset_index(), d.labels, d.latency_reference
+        )
         stem = "latency" if len(groups) == 1 else f"latency_{_slug(device)}_{size}px"
         if len(groups) > 1:
             table.title += f" ({device or 'device not recorded'}, {size} px images)"
@@ -179,8 +185,9 @@ def _slug(text: str) -> str:
 
 def statistics_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
     rows = main_rows(runs.trials, d)
-    table, csv = tables.interval_table(rows, "success_rate_best", d.order(rows["variant"]), d.labels,
-                                       d.resamples, d.seed)
+    table, csv = tables.interval_table(
+        rows, "success_rate_best", d.order(rows["variant"]), d.labels, d.resamples, d.seed
+    )
     table.notes += delta_lines(runs.trials, d)
     _write_table(report, "statistics", table, csv, formats)
 
@@ -198,13 +205,21 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
             elif r["n_pairs"] == 1:
                 lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp (1 pair, no CI).")
             else:
-                lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
-                             f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs.")
+                lines.append(
+                    f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
+                    f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs."
+                )
     return lines
 
 
-def build_report(runs: SweepRuns, histories: pd.DataFrame, latency: pd.DataFrame,
-                 definition: ReportDefinition, folder: Path, formats=FORMATS) -> Report:
+def build_report(
+    runs: SweepRuns,
+    histories: pd.DataFrame,
+    latency: pd.DataFrame,
+    definition: ReportDefinition,
+    folder: Path,
+    formats=FORMATS,
+) -> Report:
     """Write the outputs named in `definition.outputs` plus trials.csv into `folder`."""
     folder.mkdir(parents=True, exist_ok=True)
     report = Report(folder)

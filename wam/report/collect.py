@@ -33,13 +33,35 @@ from wam.report.errors import ReportError
 from wam.yamlio import YamlFileError, read_yaml
 
 TRIAL_COLUMNS = (
-    "trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash",
-    "policy", "status", "failure", "success_rate_best", "success_rate_final", "last_step",
-    "run_id", "attempts", "planned", "reused_from", "git_commit", "preset", "task_setting",
+    "trial_id",
+    "variant",
+    "study",
+    "hypothesis",
+    "task",
+    "seed",
+    "grid",
+    "config_hash",
+    "policy",
+    "status",
+    "failure",
+    "success_rate_best",
+    "success_rate_final",
+    "last_step",
+    "run_id",
+    "attempts",
+    "planned",
+    "reused_from",
+    "git_commit",
+    "preset",
+    "task_setting",
 )
-HISTORY_KEYS = (schema.SUCCESS_RATE, schema.EPISODES, schema.TRAIN_LOSS,
-                *(schema.val_metric(m) for m in schema.OFFLINE_METRICS),
-                *(schema.ref_metric(p, m) for p in schema.REFERENCE_PREDICTORS for m in schema.OFFLINE_METRICS))
+HISTORY_KEYS = (
+    schema.SUCCESS_RATE,
+    schema.EPISODES,
+    schema.TRAIN_LOSS,
+    *(schema.val_metric(m) for m in schema.OFFLINE_METRICS),
+    *(schema.ref_metric(p, m) for p in schema.REFERENCE_PREDICTORS for m in schema.OFFLINE_METRICS),
+)
 _STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
 _PLAN_KEYS = ("trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash")
 
@@ -98,7 +120,8 @@ def experiment_id(client: MlflowClient, name: str) -> str:
     if exp is None:
         raise ReportError(
             f"MLflow experiment {name!r} not found at tracking URI {client.tracking_uri!r} "
-            "(pass --experiment or --tracking-uri)")
+            "(pass --experiment or --tracking-uri)"
+        )
     return exp.experiment_id
 
 
@@ -106,8 +129,7 @@ def search_all(client: MlflowClient, exp_id: str, filter_string: str) -> list[Ru
     """All active runs matching the filter, following MLflow's pagination."""
     runs, token = [], None
     while True:
-        page = client.search_runs([exp_id], filter_string, ViewType.ACTIVE_ONLY,
-                                  max_results=1000, page_token=token)
+        page = client.search_runs([exp_id], filter_string, ViewType.ACTIVE_ONLY, max_results=1000, page_token=token)
         runs.extend(page)
         token = page.token
         if not token:
@@ -128,8 +150,7 @@ def load_plan(client: MlflowClient, parent: Run) -> list[dict]:
             raise ReportError(f"parent run {parent.info.run_id}: no plan.json artifact ({err})") from None
         plan = json.loads(Path(local).read_text())
     if not isinstance(plan, list) or not all(isinstance(t, dict) and "trial_id" in t for t in plan):
-        raise ReportError(f"parent run {parent.info.run_id}: plan.json must be a list of "
-                          "objects with a 'trial_id' key")
+        raise ReportError(f"parent run {parent.info.run_id}: plan.json must be a list of objects with a 'trial_id' key")
     return plan
 
 
@@ -153,17 +174,26 @@ def run_row(run: Run) -> dict:
     """One child run -> one trial row (identity from tags, outcome from status and metrics)."""
     tags, metrics = run.data.tags, run.data.metrics
     return {
-        "trial_id": tags.get(schema.TRIAL_ID, run.info.run_id), "variant": tags.get(schema.VARIANT, ""),
-        "study": tags.get(schema.STUDY, ""), "hypothesis": tags.get(schema.HYPOTHESIS, ""),
-        "task": tags.get(schema.TASK, ""), "seed": _int_or_none(tags.get(schema.SEED)),
-        "grid": _canonical_grid(tags.get(schema.GRID, "{}")), "config_hash": tags.get(schema.CONFIG_HASH, ""),
-        "policy": tags.get(schema.POLICY, ""), "status": run.info.status, "sweep": tags.get(schema.SWEEP, ""),
+        "trial_id": tags.get(schema.TRIAL_ID, run.info.run_id),
+        "variant": tags.get(schema.VARIANT, ""),
+        "study": tags.get(schema.STUDY, ""),
+        "hypothesis": tags.get(schema.HYPOTHESIS, ""),
+        "task": tags.get(schema.TASK, ""),
+        "seed": _int_or_none(tags.get(schema.SEED)),
+        "grid": _canonical_grid(tags.get(schema.GRID, "{}")),
+        "config_hash": tags.get(schema.CONFIG_HASH, ""),
+        "policy": tags.get(schema.POLICY, ""),
+        "status": run.info.status,
+        "sweep": tags.get(schema.SWEEP, ""),
         "failure": tags.get(schema.FAILURE, ""),
         "success_rate_best": metrics.get(schema.SUCCESS_BEST),
         "success_rate_final": metrics.get(schema.SUCCESS_FINAL),
-        "git_commit": tags.get(schema.GIT_COMMIT), "preset": tags.get(schema.PRESET),
+        "git_commit": tags.get(schema.GIT_COMMIT),
+        "preset": tags.get(schema.PRESET),
         "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
-        "last_step": None, "run_id": run.info.run_id, "start_time": run.info.start_time or 0,
+        "last_step": None,
+        "run_id": run.info.run_id,
+        "start_time": run.info.start_time or 0,
     }
 
 
@@ -217,8 +247,16 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
     if not hit.any():
         return trials
     trials = trials.astype({c: object for c in ("success_rate_best", "success_rate_final")})
-    take = ["status", "failure", "success_rate_best", "success_rate_final", "run_id", "git_commit", "preset",
-            "task_setting"]
+    take = [
+        "status",
+        "failure",
+        "success_rate_best",
+        "success_rate_final",
+        "run_id",
+        "git_commit",
+        "preset",
+        "task_setting",
+    ]
     for col in take:
         trials.loc[hit, col] = trials.loc[hit, "config_hash"].map(by_hash[col]).to_numpy()
     trials.loc[hit, "reused_from"] = trials.loc[hit, "config_hash"].map(by_hash["origin"]).to_numpy()
@@ -232,8 +270,10 @@ def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
     rows = [run_row(r) for r in search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_TRIAL}))]
     own = [r for r in rows if r["sweep"] == ref.name]
     if not parents and not own:
-        raise ReportError(f"no runs of sweep {ref.name!r} in MLflow experiment {ref.experiment!r} "
-                          f"at {client.tracking_uri!r} (was it run? is the name right?)")
+        raise ReportError(
+            f"no runs of sweep {ref.name!r} in MLflow experiment {ref.experiment!r} "
+            f"at {client.tracking_uri!r} (was it run? is the name right?)"
+        )
     attempts = best_attempts(own)
     if not parents:
         return SweepRuns(ref, _finish(attempts.assign(planned=False)), {}, has_plan=False)
@@ -259,16 +299,25 @@ def collect_filtered(client: MlflowClient, experiment: str, filter_string: str) 
     return SweepRuns(ref, trials, dict(runs[0].data.tags), has_plan=False)
 
 
-def metric_histories(client: MlflowClient, trials: pd.DataFrame,
-                     keys: tuple[str, ...] = HISTORY_KEYS) -> pd.DataFrame:
+def metric_histories(client: MlflowClient, trials: pd.DataFrame, keys: tuple[str, ...] = HISTORY_KEYS) -> pd.DataFrame:
     """Long table (trial_id, variant, study, task, seed, key, step, value) of metric histories."""
     rows = []
     for trial in trials.dropna(subset=["run_id"]).itertuples():
         for key in keys:
             for m in client.get_metric_history(trial.run_id, key):
-                rows.append({"trial_id": trial.trial_id, "variant": trial.variant, "study": trial.study,
-                             "task": trial.task, "seed": trial.seed, "status": trial.status,
-                             "key": key, "step": m.step, "value": m.value})
+                rows.append(
+                    {
+                        "trial_id": trial.trial_id,
+                        "variant": trial.variant,
+                        "study": trial.study,
+                        "task": trial.task,
+                        "seed": trial.seed,
+                        "status": trial.status,
+                        "key": key,
+                        "step": m.step,
+                        "value": m.value,
+                    }
+                )
     cols = ["trial_id", "variant", "study", "task", "seed", "status", "key", "step", "value"]
     return pd.DataFrame(rows, columns=cols)
 
@@ -288,12 +337,18 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
     if exp is None:
         return pd.DataFrame(columns=["policy", "device", *LATENCY_PARAMS, *LATENCY_METRICS])
     runs = search_all(client, exp.experiment_id, _tag_filter({schema.ROLE: schema.ROLE_LATENCY}))
-    rows = [{"policy": r.data.tags.get(schema.POLICY, "?"), "device": r.data.tags.get(schema.DEVICE, ""),
-             "start_time": r.info.start_time or 0, "run_id": r.info.run_id,
-             **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
-             **{m: r.data.metrics.get(m) for m in LATENCY_METRICS}}
-            for r in runs if r.info.status == "FINISHED"]
-    df = pd.DataFrame(rows, columns=["policy", "device", "start_time", "run_id",
-                                     *LATENCY_PARAMS, *LATENCY_METRICS])
+    rows = [
+        {
+            "policy": r.data.tags.get(schema.POLICY, "?"),
+            "device": r.data.tags.get(schema.DEVICE, ""),
+            "start_time": r.info.start_time or 0,
+            "run_id": r.info.run_id,
+            **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
+            **{m: r.data.metrics.get(m) for m in LATENCY_METRICS},
+        }
+        for r in runs
+        if r.info.status == "FINISHED"
+    ]
+    df = pd.DataFrame(rows, columns=["policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS])
     df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
     return df.reset_index(drop=True)

@@ -28,9 +28,16 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text).strip("_") or "report"
 
 
-def run_report(sweep: str | None, experiment: str | None, filter_string: str | None,
-               tracking_uri: str | None, out: Path | None, formats: tuple[str, ...],
-               latency_experiment: str | None, definition: Path | None) -> Path:
+def run_report(
+    sweep: str | None,
+    experiment: str | None,
+    filter_string: str | None,
+    tracking_uri: str | None,
+    out: Path | None,
+    formats: tuple[str, ...],
+    latency_experiment: str | None,
+    definition: Path | None,
+) -> Path:
     """Collect, write every output and the index; returns the index path."""
     from wam.mlflow_store import DEFAULT_TRACKING_URI, TrackingError, connect, exists
     from wam.report import collect
@@ -64,16 +71,31 @@ def run_report(sweep: str | None, experiment: str | None, filter_string: str | N
 @click.command("report")
 @click.argument("sweep", required=False, metavar="[SWEEP_FILE_OR_NAME]")
 @click.option("--experiment", help="MLflow experiment (default: the sweep's `experiment`, else its name).")
-@click.option("--filter", "filter_string", help="MLflow filter string, with --experiment and no sweep, "
-              "e.g. \"tags.`wam.task` = 'peg_insertion'\".")
+@click.option(
+    "--filter",
+    "filter_string",
+    help="MLflow filter string, with --experiment and no sweep, e.g. \"tags.`wam.task` = 'peg_insertion'\".",
+)
 @click.option("--tracking-uri", help="MLflow tracking URI (default: $MLFLOW_TRACKING_URI, else MLflow's default).")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for the report (default: reports/generated/<sweep>).")
-@click.option("--format", "formats", default="md,tex,csv", show_default=True,
-              help="Table formats, comma-separated subset of md,tex,csv (figures: always png+pdf).")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for the report (default: reports/generated/<sweep>).",
+)
+@click.option(
+    "--format",
+    "formats",
+    default="md,tex,csv",
+    show_default=True,
+    help="Table formats, comma-separated subset of md,tex,csv (figures: always png+pdf).",
+)
 @click.option("--latency-experiment", help="Experiment holding `wam latency` runs (default: the sweep's).")
-@click.option("--definition", type=click.Path(path_type=Path), default=None,
-              help=f"Report definition YAML (default: {DEFAULT_DEFINITION} if present, else built-in).")
+@click.option(
+    "--definition",
+    type=click.Path(path_type=Path),
+    default=None,
+    help=f"Report definition YAML (default: {DEFAULT_DEFINITION} if present, else built-in).",
+)
 def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition):
     """Write tables (md/tex/csv), figures (png/pdf) and index.md for a sweep, read from MLflow.
 
@@ -86,8 +108,9 @@ def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency
     try:
         if sweep and filter_string:
             raise ReportError("--filter works with --experiment and no sweep argument, not with a sweep")
-        index = run_report(sweep, experiment, filter_string, tracking_uri, out, _formats(formats),
-                           latency_experiment, definition)
+        index = run_report(
+            sweep, experiment, filter_string, tracking_uri, out, _formats(formats), latency_experiment, definition
+        )
     except ReportError as err:
         click.echo(f"wam report: {err}", err=True)
         sys.exit(2)

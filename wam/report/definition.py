@@ -43,8 +43,9 @@ def load_definition(path: Path | None) -> ReportDefinition:
         raise ReportError(f"report definition {exc}") from None
     unknown = set(data) - _KEYS
     if unknown:
-        raise ReportError(f"report definition {path}: unknown key(s) {sorted(unknown)}; "
-                          f"expected some of {sorted(_KEYS)}")
+        raise ReportError(
+            f"report definition {path}: unknown key(s) {sorted(unknown)}; expected some of {sorted(_KEYS)}"
+        )
     outputs = tuple(data.get("outputs", OUTPUTS))
     bad = [o for o in outputs if o not in OUTPUTS]
     if bad:
@@ -53,9 +54,16 @@ def load_definition(path: Path | None) -> ReportDefinition:
     try:
         resamples, seed = int(boot.get("resamples", 2000)), int(boot.get("seed", 0))
     except (TypeError, ValueError):
-        raise ReportError(f"report definition {path}: 'bootstrap.resamples' and 'bootstrap.seed' "
-                          "must be integers") from None
-    return ReportDefinition(outputs, str(data.get("main_study", "policies")),
-                            str(data.get("reference_variant", "agile_wam")),
-                            str(data.get("latency_reference", "vita")), resamples, seed,
-                            tuple(data.get("method_order") or ()), dict(data.get("labels") or {}))
+        raise ReportError(
+            f"report definition {path}: 'bootstrap.resamples' and 'bootstrap.seed' must be integers"
+        ) from None
+    return ReportDefinition(
+        outputs,
+        str(data.get("main_study", "policies")),
+        str(data.get("reference_variant", "agile_wam")),
+        str(data.get("latency_reference", "vita")),
+        resamples,
+        seed,
+        tuple(data.get("method_order") or ()),
+        dict(data.get("labels") or {}),
+    )

@@ -28,8 +28,16 @@ PANEL_HEIGHT = 2.3
 GREYS = ("0.15", "0.85", "0.55", "1.0", "0.35", "0.7", "0.95", "0.45")
 HATCHES = ("", "///", "", "xxx", "\\\\\\", "...", "++", "oo")
 LINESTYLES = ("-", "--", "-.", ":", (0, (5, 1)), (0, (3, 1, 1, 1, 1, 1)))
-RC = {"font.size": 7, "axes.titlesize": 8, "axes.labelsize": 7, "legend.fontsize": 6,
-      "xtick.labelsize": 6, "ytick.labelsize": 6, "hatch.linewidth": 0.6, "pdf.fonttype": 42}
+RC = {
+    "font.size": 7,
+    "axes.titlesize": 8,
+    "axes.labelsize": 7,
+    "legend.fontsize": 6,
+    "xtick.labelsize": 6,
+    "ytick.labelsize": 6,
+    "hatch.linewidth": 0.6,
+    "pdf.fonttype": 42,
+}
 
 
 def _layout(n_panels: int, caption: str) -> tuple[Figure, list]:
@@ -55,8 +63,12 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
     x0 = np.arange(len(tasks))
     handles = []
     for i, variant in enumerate(variants):
-        style = {"facecolor": GREYS[i % len(GREYS)], "hatch": HATCHES[i % len(HATCHES)],
-                 "edgecolor": "black", "linewidth": 0.5}
+        style = {
+            "facecolor": GREYS[i % len(GREYS)],
+            "hatch": HATCHES[i % len(HATCHES)],
+            "edgecolor": "black",
+            "linewidth": 0.5,
+        }
         handles.append(Patch(label=labels.get(variant, variant), **style))
         cells = summary[summary["variant"] == variant].set_index("task").reindex(tasks)
         mean = cells["mean"].to_numpy(dtype=float) * 100
@@ -66,8 +78,15 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
             ax.bar(x[has], mean[has], width * 0.92, **style)
         with_err = has & (cells["n"].fillna(0).to_numpy() >= 2)
         if with_err.any():
-            ax.errorbar(x[with_err], mean[with_err], yerr=cells["std"].to_numpy(dtype=float)[with_err] * 100,
-                        fmt="none", ecolor="black", elinewidth=0.6, capsize=1.5)
+            ax.errorbar(
+                x[with_err],
+                mean[with_err],
+                yerr=cells["std"].to_numpy(dtype=float)[with_err] * 100,
+                fmt="none",
+                ecolor="black",
+                elinewidth=0.6,
+                capsize=1.5,
+            )
     ax.set_xticks(x0, [task_label(t, labels) for t in tasks])
     ax.set_xlim(-0.5, len(tasks) - 0.5)
     ncol = min(3, len(handles))
@@ -76,14 +95,19 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
     ax.legend(handles=handles, frameon=False, loc="upper center", ncol=ncol, columnspacing=0.8)
 
 
-def _panel_caption(letter: str, study: str, variants: list[str], rows: pd.DataFrame,
-                   summary: pd.DataFrame, labels: dict) -> str:
+def _panel_caption(
+    letter: str, study: str, variants: list[str], rows: pd.DataFrame, summary: pd.DataFrame, labels: dict
+) -> str:
     hyps = rows.drop_duplicates("variant").set_index("variant")["hypothesis"].fillna("")
     main = set(rows.loc[rows["study"] != study, "variant"])
-    parts = [f"{labels.get(v, v)}: {hyps.get(v) or ('reference' if v in main else 'no hypothesis tag')}"
-             for v in variants]
-    parts += [f"{labels.get(v, v)}: no FINISHED run, no bar" for v in variants
-              if not (summary[summary["variant"] == v]["n"] > 0).any()]
+    parts = [
+        f"{labels.get(v, v)}: {hyps.get(v) or ('reference' if v in main else 'no hypothesis tag')}" for v in variants
+    ]
+    parts += [
+        f"{labels.get(v, v)}: no FINISHED run, no bar"
+        for v in variants
+        if not (summary[summary["variant"] == v]["n"] > 0).any()
+    ]
     text = f"({letter}) {study}. " + " ".join(p.rstrip(".") + "." for p in parts)
     single = [labels.get(v, v) for v in variants if (summary[summary["variant"] == v]["n"] == 1).any()]
     if single:
@@ -92,8 +116,9 @@ def _panel_caption(letter: str, study: str, variants: list[str], rows: pd.DataFr
     return text + f" Seeds per bar: {', '.join(map(str, ns)) or 'none finished'}."
 
 
-def ablation_figure(studies: list[tuple[str, list[str], pd.DataFrame]], metric: str,
-                    labels: dict) -> tuple[Figure, str]:
+def ablation_figure(
+    studies: list[tuple[str, list[str], pd.DataFrame]], metric: str, labels: dict
+) -> tuple[Figure, str]:
     """One panel per ablation study: grouped bars (tasks) per variant, mean ± std over seeds.
 
     studies: [(study name, variants in bar order, its trial rows: one per variant/task/seed)].
@@ -102,10 +127,13 @@ def ablation_figure(studies: list[tuple[str, list[str], pd.DataFrame]], metric: 
     panels = []
     for i, (study, variants, rows) in enumerate(studies):
         summary = summarize(rows, metric)
-        panels.append((study, variants, rows, summary,
-                       _panel_caption(chr(ord("a") + i), study, variants, rows, summary, labels)))
-    caption = (f"Ablations, `{metric}` in %: bars = mean over seeds, error bars = population std "
-               "(drawn only where n >= 2). " + " ".join(p[4] for p in panels))
+        panels.append(
+            (study, variants, rows, summary, _panel_caption(chr(ord("a") + i), study, variants, rows, summary, labels))
+        )
+    caption = (
+        f"Ablations, `{metric}` in %: bars = mean over seeds, error bars = population std "
+        "(drawn only where n >= 2). " + " ".join(p[4] for p in panels)
+    )
     with matplotlib.rc_context(RC):
         fig, axes = _layout(len(panels), caption)
         for i, (ax, (study, variants, rows, summary, _)) in enumerate(zip(axes, panels)):
@@ -130,16 +158,19 @@ def success_stats(histories: pd.DataFrame) -> pd.DataFrame:
     joined = rate.merge(episodes.rename(columns={"value": "episodes"}), on=["trial_id", "step"], how="left")
     joined["successes"] = joined["value"] * joined["episodes"]
     pooled = joined.groupby(["task", "variant", "step"])[["successes", "episodes"]].sum(min_count=1).reset_index()
-    bounds = [wilson_interval(k, n) if n == n else (np.nan, np.nan)
-              for k, n in zip(pooled["successes"], pooled["episodes"])]
+    bounds = [
+        wilson_interval(k, n) if n == n else (np.nan, np.nan) for k, n in zip(pooled["successes"], pooled["episodes"])
+    ]
     pooled[["low", "high"]] = pd.DataFrame(bounds, index=pooled.index)
     stats = curve_stats(histories, schema.SUCCESS_RATE)
-    return stats.merge(pooled[["task", "variant", "step", "low", "high", "episodes"]], on=["task", "variant", "step"],
-                       how="left")
+    return stats.merge(
+        pooled[["task", "variant", "step", "low", "high", "episodes"]], on=["task", "variant", "step"], how="left"
+    )
 
 
-def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labels: dict,
-                    references: dict[str, pd.Series] | None = None) -> tuple[Figure, str]:
+def learning_curves(
+    histories: pd.DataFrame, key: str, variants: list[str], labels: dict, references: dict[str, pd.Series] | None = None
+) -> tuple[Figure, str]:
     """One panel per task; a line per variant (mean over seeds). The band is, for the success
     rate, the pooled binomial 95 % (Wilson) interval of every rollout at that step, and for any
     other metric the ± population std over seeds (n >= 2). `references`: {label: value per task},
@@ -148,9 +179,14 @@ def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labe
     stats = success_stats(histories) if success else curve_stats(histories, key)
     tasks = list(dict.fromkeys(stats["task"])) or ["(no data)"]
     scale = 100.0 if success else 1.0
-    band = ("band = pooled binomial 95% (Wilson) interval over all rollouts of all seeds at that step"
-            if success else "band = ± population std over seeds (only at steps with n >= 2)")
-    caption = f"{key} vs training step, FINISHED and RUNNING trials (FAILED ones left out): line = mean over seeds, {band}."
+    band = (
+        "band = pooled binomial 95% (Wilson) interval over all rollouts of all seeds at that step"
+        if success
+        else "band = ± population std over seeds (only at steps with n >= 2)"
+    )
+    caption = (
+        f"{key} vs training step, FINISHED and RUNNING trials (FAILED ones left out): line = mean over seeds, {band}."
+    )
     if references:
         caption += " Dotted lines: reference predictors on the same held-out windows (" + ", ".join(references) + ")."
     single = sorted({labels.get(v, v) for (v, n) in zip(stats["variant"], stats["n"]) if n == 1})
@@ -160,8 +196,14 @@ def learning_curves(histories: pd.DataFrame, key: str, variants: list[str], labe
         fig, axes = _layout(len(tasks), caption)
         for ax, task in zip(axes, tasks):
             for i, variant in enumerate(v for v in variants if v in set(stats["variant"])):
-                _draw_curve(ax, stats[(stats["task"] == task) & (stats["variant"] == variant)], i,
-                            labels.get(variant, variant), scale, success)
+                _draw_curve(
+                    ax,
+                    stats[(stats["task"] == task) & (stats["variant"] == variant)],
+                    i,
+                    labels.get(variant, variant),
+                    scale,
+                    success,
+                )
             for j, (name, values) in enumerate((references or {}).items()):
                 if task in values.index and np.isfinite(values[task]):
                     ax.axhline(values[task] * scale, color="0.3", linestyle=(0, (1, 1 + j)), linewidth=0.8, label=name)
@@ -177,8 +219,16 @@ def _draw_curve(ax, s: pd.DataFrame, i: int, label: str, scale: float, binomial:
     if s.empty:
         return
     grey = GREYS[i % len(GREYS)] if GREYS[i % len(GREYS)] not in ("1.0", "0.95", "0.85") else "0.6"
-    ax.plot(s["step"], s["mean"] * scale, color=grey, linestyle=LINESTYLES[i % len(LINESTYLES)],
-            linewidth=1.0, marker="o", markersize=2, label=label)
+    ax.plot(
+        s["step"],
+        s["mean"] * scale,
+        color=grey,
+        linestyle=LINESTYLES[i % len(LINESTYLES)],
+        linewidth=1.0,
+        marker="o",
+        markersize=2,
+        label=label,
+    )
     if binomial:
         band = s.dropna(subset=["low", "high"])
         low, high = band["low"], band["high"]

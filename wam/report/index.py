@@ -24,9 +24,14 @@ def _tag(runs: SweepRuns, key: str, column: str | None = None) -> str:
 
 def status_counts(trials: pd.DataFrame) -> dict[str, int]:
     s = trials["status"]
-    return {"planned": int(trials["planned"].sum()), "finished": int((s == "FINISHED").sum()),
-            "failed": int(s.isin(_FAILED).sum()), "running": int(s.isin(("RUNNING", "SCHEDULED")).sum()),
-            "missing": int((s == "MISSING").sum()), "unplanned": int((~trials["planned"].astype(bool)).sum())}
+    return {
+        "planned": int(trials["planned"].sum()),
+        "finished": int((s == "FINISHED").sum()),
+        "failed": int(s.isin(_FAILED).sum()),
+        "running": int(s.isin(("RUNNING", "SCHEDULED")).sum()),
+        "missing": int((s == "MISSING").sum()),
+        "unplanned": int((~trials["planned"].astype(bool)).sum()),
+    }
 
 
 def _trial_table(df: pd.DataFrame, with_reason: bool) -> list[str]:
@@ -43,16 +48,19 @@ def _trial_table(df: pd.DataFrame, with_reason: bool) -> list[str]:
 
 def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
     name = runs.ref.name or runs.ref.experiment
-    lines = [f"# Report: {name}", "",
-             f"- Sweep: `{runs.ref.name or '(none: filtered runs)'}` (from {runs.ref.source})",
-             f"- MLflow experiment: `{runs.ref.experiment}`",
-             f"- Generated: {dt.datetime.now(dt.timezone.utc):%Y-%m-%d %H:%M UTC}",
-             f"- Git commit: `{_tag(runs, schema.GIT_COMMIT, 'git_commit')}`",
-             f"- Preset: `{_tag(runs, schema.PRESET, 'preset')}`  (wam version {_tag(runs, schema.VERSION)})",
-             f"- {setting_note(runs.trials)}",
-             f"- Trials: {counts['planned']} planned; {counts['finished']} finished, {counts['failed']} "
-             f"failed, {counts['running']} running, {counts['missing']} missing"
-             + (f"; {counts['unplanned']} runs not in the plan" if counts["unplanned"] else "")]
+    lines = [
+        f"# Report: {name}",
+        "",
+        f"- Sweep: `{runs.ref.name or '(none: filtered runs)'}` (from {runs.ref.source})",
+        f"- MLflow experiment: `{runs.ref.experiment}`",
+        f"- Generated: {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M UTC}",
+        f"- Git commit: `{_tag(runs, schema.GIT_COMMIT, 'git_commit')}`",
+        f"- Preset: `{_tag(runs, schema.PRESET, 'preset')}`  (wam version {_tag(runs, schema.VERSION)})",
+        f"- {setting_note(runs.trials)}",
+        f"- Trials: {counts['planned']} planned; {counts['finished']} finished, {counts['failed']} "
+        f"failed, {counts['running']} running, {counts['missing']} missing"
+        + (f"; {counts['unplanned']} runs not in the plan" if counts["unplanned"] else ""),
+    ]
     if not runs.has_plan:
         lines.append("- No plan.json (parent run) found: MISSING trials cannot be determined.")
     commits = set(runs.trials["git_commit"].dropna())
@@ -63,13 +71,18 @@ def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
 
 def _problem_sections(trials: pd.DataFrame) -> list[str]:
     lines = []
-    sections = [("Failed trials", trials["status"].isin(_FAILED), True),
-                ("Missing trials (planned, never started)", trials["status"] == "MISSING", False),
-                ("Running trials (not in the tables yet)", trials["status"].isin(("RUNNING", "SCHEDULED")), False),
-                ("Finished without `success_rate_best`",
-                 (trials["status"] == "FINISHED") & trials["success_rate_best"].isna(), False),
-                ("Runs not in the plan", ~trials["planned"].astype(bool), False),
-                ("Reused runs (identical config hash: run once, as sweep:trial named)", trials["reused_from"] != "", False)]
+    sections = [
+        ("Failed trials", trials["status"].isin(_FAILED), True),
+        ("Missing trials (planned, never started)", trials["status"] == "MISSING", False),
+        ("Running trials (not in the tables yet)", trials["status"].isin(("RUNNING", "SCHEDULED")), False),
+        (
+            "Finished without `success_rate_best`",
+            (trials["status"] == "FINISHED") & trials["success_rate_best"].isna(),
+            False,
+        ),
+        ("Runs not in the plan", ~trials["planned"].astype(bool), False),
+        ("Reused runs (identical config hash: run once, as sweep:trial named)", trials["reused_from"] != "", False),
+    ]
     for title, mask, reason in sections:
         if mask.any():
             lines += ["", f"## {title}", ""] + _trial_table(trials[mask], reason)
@@ -79,8 +92,13 @@ def _problem_sections(trials: pd.DataFrame) -> list[str]:
 def write_index(report: Report, runs: SweepRuns) -> str:
     """Write index.md into the report folder; returns its text."""
     counts = status_counts(runs.trials)
-    lines = _header(runs, counts) + ["", "Tables count only FINISHED trials; see the sections below "
-                                     "for every trial that is not in them.", "", "## Contents", ""]
+    lines = _header(runs, counts) + [
+        "",
+        "Tables count only FINISHED trials; see the sections below for every trial that is not in them.",
+        "",
+        "## Contents",
+        "",
+    ]
     for out in report.outputs:
         lines.append(f"- **{out.title}**: " + ", ".join(f"[{f}]({f})" for f in out.files))
     lines.append("- **All trials** (tidy table): [trials.csv](trials.csv)")
@@ -88,7 +106,7 @@ def write_index(report: Report, runs: SweepRuns) -> str:
     for out in report.outputs:
         lines += ["", f"## {out.title}", ""]
         image = next((f for f in out.files if f.endswith(".png")), None)
-        lines += ([f"![{out.title}]({image})", "", out.caption] if image else [out.caption])
+        lines += [f"![{out.title}]({image})", "", out.caption] if image else [out.caption]
     lines += _problem_sections(runs.trials)
     text = "\n".join(lines) + "\n"
     (report.folder / "index.md").write_text(text)

@@ -38,17 +38,34 @@ def _md_cell(cell: Cell) -> str:
 
 def to_markdown(table: Table) -> str:
     """GitHub Markdown: title, pipe table (first column left, others centred), notes."""
-    lines = [f"**{table.title}**", "", "| " + " | ".join(table.header) + " |",
-             "|" + "|".join([":---"] + [":---:"] * (len(table.header) - 1)) + "|"]
+    lines = [
+        f"**{table.title}**",
+        "",
+        "| " + " | ".join(table.header) + " |",
+        "|" + "|".join([":---"] + [":---:"] * (len(table.header) - 1)) + "|",
+    ]
     lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in table.rows]
     if table.notes:
         lines += [""] + [f"{note}  " for note in table.notes]
     return "\n".join(lines) + "\n"
 
 
-_TEX_ESCAPES = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
-                "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}",
-                "—": "---", "±": r"$\pm$", "×": r"$\times$", "Δ": r"$\Delta$"}
+_TEX_ESCAPES = {
+    "\\": r"\textbackslash{}",
+    "&": r"\&",
+    "%": r"\%",
+    "$": r"\$",
+    "#": r"\#",
+    "_": r"\_",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\^{}",
+    "—": "---",
+    "±": r"$\pm$",
+    "×": r"$\times$",
+    "Δ": r"$\Delta$",
+}
 
 
 def tex_escape(text: str) -> str:
@@ -67,9 +84,15 @@ def _tex_cell(cell: Cell) -> str:
 def to_latex(table: Table) -> str:
     """A booktabs `table` environment (needs \\usepackage{booktabs}); notes as a footnotesize block."""
     spec = "l" + "c" * (len(table.header) - 1)
-    lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{tex_escape(table.title)}}}",
-             rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
-             " & ".join(rf"\textbf{{{tex_escape(h)}}}" for h in table.header) + r" \\", r"\midrule"]
+    lines = [
+        r"\begin{table}[t]",
+        r"\centering",
+        rf"\caption{{{tex_escape(table.title)}}}",
+        rf"\begin{{tabular}}{{{spec}}}",
+        r"\toprule",
+        " & ".join(rf"\textbf{{{tex_escape(h)}}}" for h in table.header) + r" \\",
+        r"\midrule",
+    ]
     lines += [" & ".join(_tex_cell(c) for c in row) + r" \\" for row in table.rows]
     lines += [r"\bottomrule", r"\end{tabular}"]
     if table.notes:

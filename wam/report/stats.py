@@ -70,8 +70,9 @@ def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.take(scores, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
 
 
-def stratified_bootstrap(by_task: list[np.ndarray], statistic=iqm, n_boot: int = N_BOOT,
-                         seed: int = 0, confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+def stratified_bootstrap(
+    by_task: list[np.ndarray], statistic=iqm, n_boot: int = N_BOOT, seed: int = 0, confidence: float = CONFIDENCE
+) -> tuple[float, float, float]:
     """(point, low, high) of `statistic` over all scores; seeds resampled within each task.
 
     by_task: one 1-D array of per-seed scores per task (lengths may differ).
@@ -95,8 +96,9 @@ def method_intervals(trials: pd.DataFrame, metric: str, n_boot: int = N_BOOT, se
     for variant, runs in done.groupby("variant", sort=False):
         by_task = [g[metric].to_numpy() for _, g in runs.groupby("task")]
         point, low, high = stratified_bootstrap(by_task, n_boot=n_boot, seed=seed)
-        rows.append({"variant": variant, "iqm": point, "low": low, "high": high,
-                     "n_tasks": len(by_task), "n_runs": len(runs)})
+        rows.append(
+            {"variant": variant, "iqm": point, "low": low, "high": high, "n_tasks": len(by_task), "n_runs": len(runs)}
+        )
     return pd.DataFrame(rows, columns=["variant", "iqm", "low", "high", "n_tasks", "n_runs"])
 
 
@@ -104,8 +106,9 @@ def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.mean(x, axis=axis)
 
 
-def paired_delta(trials: pd.DataFrame, metric: str, variant: str, reference: str,
-                 n_boot: int = N_BOOT, seed: int = 0) -> dict:
+def paired_delta(
+    trials: pd.DataFrame, metric: str, variant: str, reference: str, n_boot: int = N_BOOT, seed: int = 0
+) -> dict:
     """Mean of (variant - reference) over (task, seed) pairs where both finished, with a
     stratified-bootstrap CI (pairs resampled within each task). Fractions, not percent."""
     done = finished(trials, metric)
@@ -114,5 +117,11 @@ def paired_delta(trials: pd.DataFrame, metric: str, variant: str, reference: str
     diff = (a[metric] - b[metric]).dropna()
     by_task = [g.to_numpy() for _, g in diff.groupby(level="task")]
     point, low, high = stratified_bootstrap(by_task, statistic=_mean, n_boot=n_boot, seed=seed)
-    return {"variant": variant, "reference": reference, "delta": point, "low": low,
-            "high": high, "n_pairs": int(len(diff))}
+    return {
+        "variant": variant,
+        "reference": reference,
+        "delta": point,
+        "low": low,
+        "high": high,
+        "n_pairs": int(len(diff)),
+    }

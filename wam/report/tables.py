@@ -35,8 +35,9 @@ def _bold_mask(means: np.ndarray) -> np.ndarray:
     return shown == np.nanmax(shown)
 
 
-def success_table(trials: pd.DataFrame, metric: str, variants: list[str],
-                  labels: dict[str, str]) -> tuple[Table, pd.DataFrame]:
+def success_table(
+    trials: pd.DataFrame, metric: str, variants: list[str], labels: dict[str, str]
+) -> tuple[Table, pd.DataFrame]:
     """Tasks x variants, mean ± std (percent) of `metric` over finished seeds; row best in bold."""
     trials = trials[trials["variant"].isin(variants)]
     summary = summarize(trials, metric)
@@ -69,8 +70,11 @@ def setting_note(trials: pd.DataFrame) -> str:
     """'Task settings: peg insertion: laptop; ...' (wam.sim.settings; `standard` is the benchmark's own)."""
     if "task_setting" not in trials:
         return "Task settings: not recorded."
-    per_task = trials.dropna(subset=["task_setting"]).groupby("task", sort=False)["task_setting"].agg(
-        lambda v: ", ".join(sorted(set(map(str, v)))))
+    per_task = (
+        trials.dropna(subset=["task_setting"])
+        .groupby("task", sort=False)["task_setting"]
+        .agg(lambda v: ", ".join(sorted(set(map(str, v)))))
+    )
     text = "; ".join(f"{task_label(t, {})}: {v}" for t, v in per_task.items()) or "not recorded"
     return f"Task settings: {text} (`standard` is each task's own benchmark setting; others are easier, named ones)."
 
@@ -89,19 +93,24 @@ def _empty_notes(trials: pd.DataFrame, empty: list, metric: str, labels: dict) -
     parts = []
     for task, variant in empty:
         cell = trials[(trials["task"] == task) & (trials["variant"] == variant)]
-        parts.append(f"{task_label(task, labels)} / {labels.get(variant, variant)} "
-                     f"({_status_counts(cell) or 'not planned'})")
+        parts.append(
+            f"{task_label(task, labels)} / {labels.get(variant, variant)} ({_status_counts(cell) or 'not planned'})"
+        )
     return [f"a: {EMPTY} no FINISHED trial with metric `{metric}`: " + "; ".join(parts) + "."]
 
 
-def heldout_table(last: pd.DataFrame, references: dict[str, pd.Series], metric: str, variants: list[str],
-                  labels: dict[str, str]) -> tuple[Table, pd.DataFrame]:
+def heldout_table(
+    last: pd.DataFrame, references: dict[str, pd.Series], metric: str, variants: list[str], labels: dict[str, str]
+) -> tuple[Table, pd.DataFrame]:
     """Tasks x (variants, then reference predictors): the held-out `metric` of each trial's last
     evaluation, mean ± population std over seeds; lowest mean per task in bold (lower is better).
 
     last: one row per trial (task, variant, seed, value); references: {name: value per task}."""
-    stats = last.groupby(["task", "variant"])["value"].agg(
-        mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size").reset_index()
+    stats = (
+        last.groupby(["task", "variant"])["value"]
+        .agg(mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size")
+        .reset_index()
+    )
     tasks = list(dict.fromkeys(last["task"]))
     rows = []
     for task in tasks:
@@ -112,23 +121,34 @@ def heldout_table(last: pd.DataFrame, references: dict[str, pd.Series], metric: 
         best = np.nanmin(shown) if np.isfinite(shown).any() else np.nan
         row = [Cell(task_label(task, labels))]
         for stat, value in zip(cells.itertuples(), shown[: len(variants)]):
-            row.append(Cell(EMPTY) if not stat.n > 0 else
-                       Cell(f"{stat.mean:.3f}", pm=f"{stat.std:.3f}" if stat.n > 1 else "", bold=bool(value == best),
-                            suffix=f"n={int(stat.n)}"))
-        row += [Cell(f"{v:.3f}" if np.isfinite(v) else EMPTY, bold=bool(r == best)) for v, r in zip(refs, shown[len(variants):])]
+            row.append(
+                Cell(EMPTY)
+                if not stat.n > 0
+                else Cell(
+                    f"{stat.mean:.3f}",
+                    pm=f"{stat.std:.3f}" if stat.n > 1 else "",
+                    bold=bool(value == best),
+                    suffix=f"n={int(stat.n)}",
+                )
+            )
+        row += [
+            Cell(f"{v:.3f}" if np.isfinite(v) else EMPTY, bold=bool(r == best))
+            for v, r in zip(refs, shown[len(variants) :])
+        ]
         rows.append(row)
     header = ["Task"] + [labels.get(v, v) for v in variants] + [f"ref: {name}" for name in references]
-    notes = [f"`{metric}` on held-out demonstration episodes at each trial's last evaluation: mean absolute "
-             "error of the predicted chunk's position deltas against the demonstration (mm per step, over "
-             "the executed h steps); mean ± population std over seeds (n per cell). Lower is better; bold: "
-             "lowest per task, the references included.",
-             "References on the same windows: const = the mean training action at every step; nn = the chunk "
-             "of the nearest training window (8x8 pooled image + proprio)."]
+    notes = [
+        f"`{metric}` on held-out demonstration episodes at each trial's last evaluation: mean absolute "
+        "error of the predicted chunk's position deltas against the demonstration (mm per step, over "
+        "the executed h steps); mean ± population std over seeds (n per cell). Lower is better; bold: "
+        "lowest per task, the references included.",
+        "References on the same windows: const = the mean training action at every step; nn = the chunk "
+        "of the nearest training window (8x8 pooled image + proprio).",
+    ]
     return Table(f"Held-out chunk error ({metric})", header, rows, notes), stats.assign(metric=metric)
 
 
-def latency_table(latency: pd.DataFrame, labels: dict[str, str],
-                  reference: str = "vita") -> tuple[Table, pd.DataFrame]:
+def latency_table(latency: pd.DataFrame, labels: dict[str, str], reference: str = "vita") -> tuple[Table, pd.DataFrame]:
     """Per policy: ms ± std, relative to `reference` (or the first policy), Hz = 1000/ms.
 
     A policy whose run logged no `latency_ms_mean` keeps its row, marked "—" with a footnote.
@@ -140,10 +160,20 @@ def latency_table(latency: pd.DataFrame, labels: dict[str, str],
     df["relative_ms"] = df["latency_ms_mean"] / ref_ms
     df["hz"] = 1000.0 / df["latency_ms_mean"]
     df["relative_hz"] = df["hz"] / (1000.0 / ref_ms)
-    rows = [[Cell(labels.get(r.policy, r.policy))] + (
-        [Cell(EMPTY, suffix="a")] + [Cell(EMPTY)] * 3 if pd.isna(r.latency_ms_mean) else
-        [Cell(f"{r.latency_ms_mean:.2f}", pm=_fmt(r.latency_ms_std)), Cell(f"{r.relative_ms:.2f}×"),
-         Cell(f"{r.hz:.2f}"), Cell(f"{r.relative_hz:.2f}×")]) for r in df.itertuples()]
+    rows = [
+        [Cell(labels.get(r.policy, r.policy))]
+        + (
+            [Cell(EMPTY, suffix="a")] + [Cell(EMPTY)] * 3
+            if pd.isna(r.latency_ms_mean)
+            else [
+                Cell(f"{r.latency_ms_mean:.2f}", pm=_fmt(r.latency_ms_std)),
+                Cell(f"{r.relative_ms:.2f}×"),
+                Cell(f"{r.hz:.2f}"),
+                Cell(f"{r.relative_hz:.2f}×"),
+            ]
+        )
+        for r in df.itertuples()
+    ]
     header = ["Model", "Inference time (ms)", "Relative", "Control frequency (Hz)", "Relative"]
     notes = [_reference_note(ref, reference, labels), latency_note(measured)]
     unmeasured = [labels.get(p, p) for p in df.loc[df["latency_ms_mean"].isna(), "policy"]]
@@ -160,8 +190,10 @@ def _reference_note(ref: str, wanted: str, labels: dict) -> str:
     name = labels.get(ref, ref)
     if ref == wanted:
         return f"Relative values are normalised to {name} (1.00×); Hz = 1000 / ms."
-    return (f"{labels.get(wanted, wanted)} was not measured: relative values are normalised "
-            f"to the first policy, {name} (1.00×); Hz = 1000 / ms.")
+    return (
+        f"{labels.get(wanted, wanted)} was not measured: relative values are normalised "
+        f"to the first policy, {name} (1.00×); Hz = 1000 / ms."
+    )
 
 
 def _param_text(df: pd.DataFrame, col: str) -> str:
@@ -175,22 +207,38 @@ def _param_text(df: pd.DataFrame, col: str) -> str:
 
 def latency_note(df: pd.DataFrame) -> str:
     """Device, precision, batch size, image size, runs and warm-up, from the runs' params."""
-    fields = [("device", "device_name"), ("precision", "precision"), ("batch size", "batch_size"),
-              ("image size (px)", "image_size"), ("timed runs", "n_runs"), ("warm-up runs", "warmup")]
+    fields = [
+        ("device", "device_name"),
+        ("precision", "precision"),
+        ("batch size", "batch_size"),
+        ("image size (px)", "image_size"),
+        ("timed runs", "n_runs"),
+        ("warm-up runs", "warmup"),
+    ]
     if (df["device_name"].fillna("") == "").all():
         fields[0] = ("device", "device")
     return "Measured with " + "; ".join(f"{label}: {_param_text(df, col)}" for label, col in fields) + "."
 
 
-def interval_table(trials: pd.DataFrame, metric: str, variants: list[str], labels: dict,
-                   n_boot: int, seed: int) -> tuple[Table, pd.DataFrame]:
+def interval_table(
+    trials: pd.DataFrame, metric: str, variants: list[str], labels: dict, n_boot: int, seed: int
+) -> tuple[Table, pd.DataFrame]:
     """Per variant: IQM (%) over task x seed with a 95 % stratified-bootstrap CI."""
     df = method_intervals(trials[trials["variant"].isin(variants)], metric, n_boot, seed)
     df = df.set_index("variant").reindex([v for v in variants if v in set(df["variant"])]).reset_index()
-    rows = [[Cell(labels.get(r.variant, r.variant)), Cell(f"{100 * r.iqm:.2f}"),
-             Cell(f"[{100 * r.low:.2f}, {100 * r.high:.2f}]"), Cell(str(r.n_tasks)), Cell(str(r.n_runs))]
-            for r in df.itertuples()]
+    rows = [
+        [
+            Cell(labels.get(r.variant, r.variant)),
+            Cell(f"{100 * r.iqm:.2f}"),
+            Cell(f"[{100 * r.low:.2f}, {100 * r.high:.2f}]"),
+            Cell(str(r.n_tasks)),
+            Cell(str(r.n_runs)),
+        ]
+        for r in df.itertuples()
+    ]
     header = ["Method", "IQM (%)", "95% CI", "Tasks", "Runs"]
-    notes = [f"Interquartile mean of `{metric}` over all task × seed runs; 95% percentile CI from "
-             f"{n_boot} stratified bootstrap resamples (seeds resampled within each task), numpy seed {seed}."]
+    notes = [
+        f"Interquartile mean of `{metric}` over all task × seed runs; 95% percentile CI from "
+        f"{n_boot} stratified bootstrap resamples (seeds resampled within each task), numpy seed {seed}."
+    ]
     return Table("Aggregate success rate with bootstrap confidence intervals", header, rows, notes), df

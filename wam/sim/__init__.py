@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 __all__ = ["TASKS", "TaskEnv", "make_env", "make_expert"]
 
 
-def make_env(task_config: "TaskConfig", image_size: int, seed_offset: int = 0) -> "TaskEnv":
+def make_env(task_config: TaskConfig, image_size: int, seed_offset: int = 0) -> TaskEnv:
     """A fresh env for task_config.name; an unknown name is a ValueError listing the known tasks."""
     from wam.sim.tasks import TASKS
 

@@ -7,8 +7,8 @@ with numpy instead of one collision query per taxel. Units: metres, kilograms.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence, Union
 
 import numpy as np
 import pybullet as p
@@ -61,7 +61,7 @@ class Cylinder:
         return {"shapeType": p.GEOM_CYLINDER, "radius": self.radius, "length": 2 * self.half_height}
 
 
-Shape = Union[Box, Sphere, Cylinder]
+Shape = Box | Sphere | Cylinder
 
 
 @dataclass(frozen=True)
@@ -78,10 +78,12 @@ class Body:
 def _shape_arrays(shapes: Sequence[Shape]) -> dict[str, list]:
     """createCollisionShapeArray / createVisualShapeArray keyword lists for `shapes`."""
     geometry = [s.geometry() for s in shapes]
-    return {"shapeTypes": [g["shapeType"] for g in geometry],
-            "radii": [g.get("radius", 0.0) for g in geometry],
-            "halfExtents": [g.get("halfExtents", [0.0, 0.0, 0.0]) for g in geometry],
-            "lengths": [g.get("length", 0.0) for g in geometry]}
+    return {
+        "shapeTypes": [g["shapeType"] for g in geometry],
+        "radii": [g.get("radius", 0.0) for g in geometry],
+        "halfExtents": [g.get("halfExtents", [0.0, 0.0, 0.0]) for g in geometry],
+        "lengths": [g.get("length", 0.0) for g in geometry],
+    }
 
 
 def create_body(
@@ -99,8 +101,9 @@ def create_body(
     arrays = _shape_arrays(shapes)
     centres = [list(s.centre) for s in shapes]
     col = p.createCollisionShapeArray(**arrays, collisionFramePositions=centres, physicsClientId=client)
-    vis = p.createVisualShapeArray(**arrays, visualFramePositions=centres, rgbaColors=[list(rgba)] * len(shapes),
-                                   physicsClientId=client)
+    vis = p.createVisualShapeArray(
+        **arrays, visualFramePositions=centres, rgbaColors=[list(rgba)] * len(shapes), physicsClientId=client
+    )
     uid = p.createMultiBody(mass, col, vis, list(position), list(orientation), physicsClientId=client)
     p.changeDynamics(uid, -1, lateralFriction=friction, physicsClientId=client)
     return Body(uid, tuple(shapes), skin)
@@ -177,7 +180,8 @@ def walls(outer: tuple[float, float], wall: float, z0: float, z1: float) -> list
     sx, sy = outer
     hz, zc = (z1 - z0) / 2, (z0 + z1) / 2
     return [Box((wall / 2, sy / 2, hz), (s * (sx - wall) / 2, 0.0, zc)) for s in (-1, 1)] + [
-        Box((sx / 2 - wall, wall / 2, hz), (0.0, s * (sy - wall) / 2, zc)) for s in (-1, 1)]
+        Box((sx / 2 - wall, wall / 2, hz), (0.0, s * (sy - wall) / 2, zc)) for s in (-1, 1)
+    ]
 
 
 def tray(inner: tuple[float, float], wall: float, height: float) -> list[Box]:

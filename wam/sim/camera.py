@@ -38,8 +38,14 @@ class WristCamera:
         eye, target, up = self.pose()
         view = p.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
         _, _, rgba, _, _ = p.getCameraImage(
-            self.size, self.size, view, self._proj, renderer=p.ER_TINY_RENDERER, shadow=0,
-            flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.robot.client,
+            self.size,
+            self.size,
+            view,
+            self._proj,
+            renderer=p.ER_TINY_RENDERER,
+            shadow=0,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.robot.client,
         )
         rgb = np.asarray(rgba, np.uint8).reshape(self.size, self.size, 4)[:, :, :3]
         return np.ascontiguousarray(rgb.transpose(2, 0, 1))

@@ -19,22 +19,49 @@ def demos() -> None:
 
 @demos.command("collect")
 @click.option("--task", default=None, help="Task name (default: the config's task.name).")
-@click.option("--episodes", type=click.IntRange(min=1), default=None,
-              help="Successful episodes the store should hold (default: data.demos).")
-@click.option("--out", "out_path", required=True, type=click.Path(path_type=Path),
-              help="Episode store (.zarr); an existing one is checked and extended.")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Parallel simulator processes (one per CPU core at most).")
+@click.option(
+    "--episodes",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Successful episodes the store should hold (default: data.demos).",
+)
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Episode store (.zarr); an existing one is checked and extended.",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Parallel simulator processes (one per CPU core at most).",
+)
 @click.option("--image-size", type=click.IntRange(min=8), default=None, help="Wrist image side, px.")
-@click.option("--noise", type=click.FloatRange(min=0.0), default=0.0, show_default=True,
-              help="Expert exploration noise (see wam.sim.make_expert).")
+@click.option(
+    "--noise",
+    type=click.FloatRange(min=0.0),
+    default=0.0,
+    show_default=True,
+    help="Expert exploration noise (see wam.sim.make_expert).",
+)
 @click.option("--progress/--no-progress", default=True, show_default=True)
 @config_option
 @set_option
 @clean_errors
-def collect(task: str | None, episodes: int | None, out_path: Path, workers: int,
-            image_size: int | None, noise: float, progress: bool, config_file: str | None,
-            sets: tuple[str, ...]) -> None:
+def collect(
+    task: str | None,
+    episodes: int | None,
+    out_path: Path,
+    workers: int,
+    image_size: int | None,
+    noise: float,
+    progress: bool,
+    config_file: str | None,
+    sets: tuple[str, ...],
+) -> None:
     """Collect expert demonstrations; re-running resumes and only collects missing ones."""
     from wam.sim.demos import collect_demos
 
@@ -42,5 +69,3 @@ def collect(task: str | None, episodes: int | None, out_path: Path, workers: int
     n = episodes or config.data.demos
     result = collect_demos(config, out_path, n, workers=workers, noise=noise, progress=progress)
     click.echo(result.summary())
-
-

@@ -15,9 +15,10 @@ import json
 import os
 import sys
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 from tqdm import tqdm
 
@@ -46,15 +47,22 @@ class CollectResult:
     discarded: int
 
     def summary(self) -> str:
-        return (f"{self.path}: {self.episodes} episodes ({self.new} new); this run made "
-                f"{self.attempts} attempts and discarded {self.discarded} failed ones")
+        return (
+            f"{self.path}: {self.episodes} episodes ({self.new} new); this run made "
+            f"{self.attempts} attempts and discarded {self.discarded} failed ones"
+        )
 
 
 def store_attrs(config: Config, noise: float) -> dict[str, Any]:
     """Group attrs of a demonstration store for `config` (EpisodeStore's required ones + noise)."""
-    return {"task": config.task.name, "image_size": config.obs.image_size,
-            "control_hz": config.task.control_hz, "proprio_dim": config.obs.proprio_dim,
-            "action_dim": config.action.dim, "expert_noise": float(noise)}
+    return {
+        "task": config.task.name,
+        "image_size": config.obs.image_size,
+        "control_hz": config.task.control_hz,
+        "proprio_dim": config.obs.proprio_dim,
+        "action_dim": config.action.dim,
+        "expert_noise": float(noise),
+    }
 
 
 def open_or_create(path: Path, config: Config, noise: float) -> EpisodeStore:
@@ -72,8 +80,7 @@ def open_or_create(path: Path, config: Config, noise: float) -> EpisodeStore:
     return store
 
 
-def _attempts(runner: EpisodeRunner, first_seed: int, budget: int,
-              in_flight: int) -> Iterator[EpisodeResult]:
+def _attempts(runner: EpisodeRunner, first_seed: int, budget: int, in_flight: int) -> Iterator[EpisodeResult]:
     """Results of attempts first_seed, first_seed + 1, ... in seed order, `in_flight` ahead."""
     pending: deque = deque()
     next_seed, last_seed = first_seed, first_seed + budget
@@ -84,9 +91,15 @@ def _attempts(runner: EpisodeRunner, first_seed: int, budget: int,
         yield runner.result(pending.popleft())
 
 
-def collect_demos(config: Config, out_path: str | Path, n: int, workers: int = 1,
-                  noise: float = 0.0, progress: bool = True,
-                  max_attempts: int | None = None) -> CollectResult:
+def collect_demos(
+    config: Config,
+    out_path: str | Path,
+    n: int,
+    workers: int = 1,
+    noise: float = 0.0,
+    progress: bool = True,
+    max_attempts: int | None = None,
+) -> CollectResult:
     """Make the store at out_path hold n successful expert episodes of config's task.
 
     Episodes already there are kept; only the missing ones are collected. An flock on
@@ -100,8 +113,9 @@ def collect_demos(config: Config, out_path: str | Path, n: int, workers: int = 1
         return _collect(config, path, n, workers, noise, progress, max_attempts)
 
 
-def _collect(config: Config, path: Path, n: int, workers: int, noise: float, progress: bool,
-             max_attempts: int | None) -> CollectResult:
+def _collect(
+    config: Config, path: Path, n: int, workers: int, noise: float, progress: bool, max_attempts: int | None
+) -> CollectResult:
     store = open_or_create(path, config, noise)
     missing = n - store.n_episodes
     result = CollectResult(path, store.n_episodes, 0, 0, 0)
@@ -109,11 +123,18 @@ def _collect(config: Config, path: Path, n: int, workers: int, noise: float, pro
         return result
     first = int(store.seeds.max()) + 1 if store.n_episodes else FIRST_SEED
     budget = max_attempts or 3 * missing + 10
-    job = EpisodeJob(task=config.task.model_dump(), image_size=config.obs.image_size,
-                     factory=ExpertPolicy(noise), execute=1, max_steps=config.task.max_steps,
-                     record_steps=True)
-    with EpisodeRunner(job, workers) as runner, tqdm(total=missing, disable=not progress,
-                                                     desc=f"demos {config.task.name}") as bar:
+    job = EpisodeJob(
+        task=config.task.model_dump(),
+        image_size=config.obs.image_size,
+        factory=ExpertPolicy(noise),
+        execute=1,
+        max_steps=config.task.max_steps,
+        record_steps=True,
+    )
+    with (
+        EpisodeRunner(job, workers) as runner,
+        tqdm(total=missing, disable=not progress, desc=f"demos {config.task.name}") as bar,
+    ):
         for episode in _attempts(runner, first, budget, 1 if workers <= 1 else 2 * workers):
             result.attempts += 1
             if not episode.success:
@@ -126,9 +147,11 @@ def _collect(config: Config, path: Path, n: int, workers: int, noise: float, pro
             if result.new == missing:
                 break
     if result.new < missing:
-        raise RuntimeError(f"{path}: the {config.task.name} expert succeeded in only {result.new} "
-                           f"of {result.attempts} attempts, {missing} were needed; the store keeps "
-                           f"{result.episodes} episodes and a re-run continues after them")
+        raise RuntimeError(
+            f"{path}: the {config.task.name} expert succeeded in only {result.new} "
+            f"of {result.attempts} attempts, {missing} were needed; the store keeps "
+            f"{result.episodes} episodes and a re-run continues after them"
+        )
     return result
 
 
@@ -136,11 +159,21 @@ def demo_cache_key(config: Config) -> str:
     """File name of the cached store: task, image size, demo count, control rate, format version,
     and a hash of every task setting (max_steps, task parameters) and the shape keys."""
     task = config.task.model_dump(mode="json")
-    blob = json.dumps({"task": task, "proprio_dim": config.obs.proprio_dim, "action_dim": config.action.dim,
-                       "noise_mm": config.data.expert_noise_mm, "format": DEMO_FORMAT}, sort_keys=True)
+    blob = json.dumps(
+        {
+            "task": task,
+            "proprio_dim": config.obs.proprio_dim,
+            "action_dim": config.action.dim,
+            "noise_mm": config.data.expert_noise_mm,
+            "format": DEMO_FORMAT,
+        },
+        sort_keys=True,
+    )
     digest = hashlib.sha256(blob.encode()).hexdigest()[:10]
-    return (f"{config.task.name}_{config.obs.image_size}px_{config.data.demos}demos_"
-            f"{config.task.control_hz:g}hz_v{DEMO_FORMAT}_{digest}")
+    return (
+        f"{config.task.name}_{config.obs.image_size}px_{config.data.demos}demos_"
+        f"{config.task.control_hz:g}hz_v{DEMO_FORMAT}_{digest}"
+    )
 
 
 def demo_cache_dir(cache_dir: str | Path | None = None) -> Path:
@@ -152,6 +185,12 @@ def ensure_demos(config: Config, cache_dir: str | Path | None = None) -> Path:
     """Path of a store with data.demos expert demonstrations for config's task, collecting
     (with eval.workers processes) only what the cache lacks."""
     path = demo_cache_dir(cache_dir) / f"{demo_cache_key(config)}.zarr"
-    collect_demos(config, path, config.data.demos, workers=config.eval.workers,
-                  noise=config.data.expert_noise_mm / 1000.0, progress=sys.stderr.isatty())
+    collect_demos(
+        config,
+        path,
+        config.data.demos,
+        workers=config.eval.workers,
+        noise=config.data.expert_noise_mm / 1000.0,
+        progress=sys.stderr.isatty(),
+    )
     return path

@@ -3,7 +3,8 @@
 Every task starts with its object between the pads (the peg, plug, gear, nut, bulb or probe
 is placed there at reset and squeezed with the 20 N finger force for 0.3 s; ball sorting's
 ball rests on its stand between the open pads), then the sensors are tared. Physics:
-task.physics_hz (240 Hz), task.solver_iterations (150), substeps per control step = physics_hz / control_hz (24 at 10 Hz). The commanded EE target
+task.physics_hz (240 Hz), task.solver_iterations (150), substeps per control step = physics_hz /
+control_hz (24 at 10 Hz). The commanded EE target
 integrates the action deltas but is kept within MAX_LEAD of the measured EE (no wind-up
 when blocked) and inside the task's workspace; IK maps it to joint position targets. A task subclass builds its scene,
 says where the held object sits, decides success, and may act after every physics substep
@@ -88,8 +89,10 @@ class TaskEnv:
         p.resetSimulation(physicsClientId=self.client)
         p.setGravity(0, 0, -9.81, physicsClientId=self.client)
         p.setPhysicsEngineParameter(
-            fixedTimeStep=1.0 / self.config.physics_hz, numSolverIterations=self.config.solver_iterations,
-            deterministicOverlappingPairs=1, physicsClientId=self.client,
+            fixedTimeStep=1.0 / self.config.physics_hz,
+            numSolverIterations=self.config.solver_iterations,
+            deterministicOverlappingPairs=1,
+            physicsClientId=self.client,
         )
         self.rng = np.random.default_rng(int(seed) + self.seed_offset)
         self.bodies = {}
@@ -142,8 +145,16 @@ class TaskEnv:
         self.client = None
 
     # ---- helpers for tasks and experts --------------------------------------------------
-    def add_body(self, shapes: tuple[Shape, ...], position, mass: float = 0.0, rgba=(0.6, 0.6, 0.6, 1),
-                 friction: float = 0.5, orientation=(0.0, 0.0, 0.0, 1.0), skin: float = 0.0) -> Body:
+    def add_body(
+        self,
+        shapes: tuple[Shape, ...],
+        position,
+        mass: float = 0.0,
+        rgba=(0.6, 0.6, 0.6, 1),
+        friction: float = 0.5,
+        orientation=(0.0, 0.0, 0.0, 1.0),
+        skin: float = 0.0,
+    ) -> Body:
         """Create a body (bodies.create_body) and register it with the tactile sensors."""
         body = create_body(self.client, shapes, position, mass, rgba, friction, orientation, skin)
         self.bodies[body.uid] = body

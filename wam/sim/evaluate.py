@@ -32,7 +32,7 @@ class EvalResult:
     video_path: Path | None = None
 
     @classmethod
-    def from_episodes(cls, episodes: list[EpisodeResult], step: int | None = None) -> "EvalResult":
+    def from_episodes(cls, episodes: list[EpisodeResult], step: int | None = None) -> EvalResult:
         n = len(episodes)
         rate = sum(e.success for e in episodes) / n if n else math.nan
         length = sum(e.length for e in episodes) / n if n else math.nan
@@ -41,21 +41,26 @@ class EvalResult:
     def summary(self) -> str:
         """One line, e.g. 'success 9/10 = 0.90, mean length 63.2 steps; failures: ...'."""
         n_ok = sum(e.success for e in self.episodes)
-        text = (f"success {n_ok}/{len(self.episodes)} = {self.success_rate:.2f}, "
-                f"mean length {self.mean_length:.1f} steps")
+        text = (
+            f"success {n_ok}/{len(self.episodes)} = {self.success_rate:.2f}, mean length {self.mean_length:.1f} steps"
+        )
         reasons = sorted({e.failure for e in self.episodes if e.failure})
         return text + (f"; failures: {' | '.join(reasons)}" if reasons else "")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready: everything but video frames and recorded steps."""
-        episodes = [{k: v for k, v in asdict(e).items() if k not in ("frames", "steps")}
-                    for e in self.episodes]
-        return {"success_rate": self.success_rate, "mean_length": self.mean_length,
-                "step": self.step, "video_path": str(self.video_path) if self.video_path else None,
-                "episodes": episodes}
+        episodes = [{k: v for k, v in asdict(e).items() if k not in ("frames", "steps")} for e in self.episodes]
+        return {
+            "success_rate": self.success_rate,
+            "mean_length": self.mean_length,
+            "step": self.step,
+            "video_path": str(self.video_path) if self.video_path else None,
+            "episodes": episodes,
+        }
 
 
 # ---- actors: (env, seed) -> act_fn factories, picklable -------------------------------------
+
 
 @dataclass(frozen=True)
 class ZeroPolicy:
@@ -103,6 +108,7 @@ class _ExpertActor:
 
 # ---- evaluation entry points ------------------------------------------------------------------
 
+
 def eval_seeds(config: Config) -> list[int]:
     """eval.seed + i for i < eval.episodes."""
     return [config.eval.seed + i for i in range(config.eval.episodes)]
@@ -119,23 +125,30 @@ class ClosedLoopEvaluator:
 
     def __init__(self, config: Config, execute: int, n_obs: int, preload: tuple[str, ...] = ()):
         self.config, self.seeds = config, eval_seeds(config)
-        job = EpisodeJob(task=config.task.model_dump(), image_size=config.obs.image_size, factory=None,
-                         execute=execute, max_steps=config.task.max_steps, n_obs=n_obs)
+        job = EpisodeJob(
+            task=config.task.model_dump(),
+            image_size=config.obs.image_size,
+            factory=None,
+            execute=execute,
+            max_steps=config.task.max_steps,
+            n_obs=n_obs,
+        )
         self.runner = EpisodeRunner(job, min(config.eval.workers, max(1, len(self.seeds))), preload)
 
     @property
     def parallel(self) -> bool:
         return self.runner.workers > 1
 
-    def __enter__(self) -> "ClosedLoopEvaluator":
+    def __enter__(self) -> ClosedLoopEvaluator:
         self.runner.__enter__()
         return self
 
     def __exit__(self, *exc: Any) -> None:
         self.runner.__exit__(*exc)
 
-    def evaluate(self, factory: ActorFactory, step: int | None = None,
-                 video_path: str | Path | None = None) -> EvalResult:
+    def evaluate(
+        self, factory: ActorFactory, step: int | None = None, video_path: str | Path | None = None
+    ) -> EvalResult:
         """EvalResult of `factory`'s actors; video of the first episode if eval.video or a path."""
         video_path = check_video_path(video_path) if video_path is not None else None
         record = self.config.eval.video or video_path is not None
@@ -145,29 +158,37 @@ class ClosedLoopEvaluator:
         return result
 
 
-def run_eval(factory: ActorFactory, config: Config, execute: int, n_obs: int,
-             step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
+def run_eval(
+    factory: ActorFactory,
+    config: Config,
+    execute: int,
+    n_obs: int,
+    step: int | None = None,
+    video_path: str | Path | None = None,
+) -> EvalResult:
     """One evaluation of `factory`'s actors (a ClosedLoopEvaluator used once)."""
     with ClosedLoopEvaluator(config, execute, n_obs) as evaluator:
         return evaluator.evaluate(factory, step, video_path)
 
 
-def evaluate_callable(factory: ActorFactory, config: Config, execute: int | None = None,
-                      n_obs: int | None = None, video_path: str | Path | None = None) -> EvalResult:
+def evaluate_callable(
+    factory: ActorFactory,
+    config: Config,
+    execute: int | None = None,
+    n_obs: int | None = None,
+    video_path: str | Path | None = None,
+) -> EvalResult:
     """Evaluate any picklable actor factory (ExpertPolicy, ZeroPolicy, ...) like a policy.
 
     execute / n_obs default to horizon.execute / horizon.obs.
     """
-    return run_eval(factory, config, execute or config.horizon.execute,
-                    n_obs or config.horizon.obs, None, video_path)
+    return run_eval(factory, config, execute or config.horizon.execute, n_obs or config.horizon.obs, None, video_path)
 
 
-def evaluate_named(actor: str, config: Config, video_path: str | Path | None = None,
-                   noise: float = 0.0) -> EvalResult:
+def evaluate_named(actor: str, config: Config, video_path: str | Path | None = None, noise: float = 0.0) -> EvalResult:
     """`wam eval --expert` (actor "expert") or `--policy zero` (actor "zero") on config's task."""
     if actor == "expert":
         return evaluate_callable(ExpertPolicy(noise), config, execute=1, n_obs=1, video_path=video_path)
     if actor == "zero":
-        return evaluate_callable(ZeroPolicy(config.horizon.action, config.action.dim), config,
-                                 video_path=video_path)
+        return evaluate_callable(ZeroPolicy(config.horizon.action, config.action.dim), config, video_path=video_path)
     raise ValueError(f"unknown actor '{actor}': expected 'expert' or 'zero'")

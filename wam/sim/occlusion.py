@@ -4,7 +4,8 @@ Definition (used by benchmarks/occlusion.py): each task names a target body and 
 feature points on it (`env.view_targets()`): the mouth of every hole, 1 mm below the socket
 top and inset 0.5 mm from its walls (corners + centre); the thread start (a 4 mm square and
 its centre, 0.5 mm above the bolt's or lamp socket's top); the hidden block's top face
-(corners + centre, 0.5 mm above it); or the target bin's floor (corners inset 5 mm + centre). A point is visible when the straight ray from the
+(corners + centre, 0.5 mm above it); or the target bin's floor (corners inset 5 mm + centre). A
+point is visible when the straight ray from the
 camera eye reaches it without hitting anything, or hits the target body itself within
 1 mm of it. The view is occluded when fewer than half of the points are visible.
 A step is near contact when the held object is within 10 mm of the target body.
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 import pybullet as p
-
 
 NEAR_CONTACT_M = 0.010
 OCCLUDED_BELOW = 0.5  # visible fraction under which the view counts as occluded

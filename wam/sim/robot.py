@@ -8,8 +8,8 @@ pads. Gripper opening = sum of the two finger joints, 0 .. 0.08 m.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import pybullet as p
@@ -51,14 +51,21 @@ class Panda:
         self.client = client
         self.uid = p.loadURDF(str(lowpoly_urdf()), useFixedBase=True, physicsClientId=client)
         gear = p.createConstraint(
-            self.uid, FINGERS[0], self.uid, FINGERS[1], p.JOINT_GEAR, (1, 0, 0), (0, 0, 0), (0, 0, 0),
+            self.uid,
+            FINGERS[0],
+            self.uid,
+            FINGERS[1],
+            p.JOINT_GEAR,
+            (1, 0, 0),
+            (0, 0, 0),
+            (0, 0, 0),
             physicsClientId=client,
         )
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
         for link in FINGERS:
             p.changeDynamics(self.uid, link, lateralFriction=1.0, spinningFriction=0.1, physicsClientId=client)
         lim = [p.getJointInfo(self.uid, j, physicsClientId=client)[8:10] for j in ARM_JOINTS]
-        self._lower, self._upper = [l for l, _ in lim], [u for _, u in lim]
+        self._lower, self._upper = [lo for lo, _ in lim], [hi for _, hi in lim]
 
     def reset(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
         """Teleport the arm so the EE sits at ee_pos/ee_orn (IK from the rest pose)."""
@@ -74,9 +81,17 @@ class Panda:
 
     def _ik(self, pos: Sequence[float], orn: Sequence[float]) -> list[float]:
         q = p.calculateInverseKinematics(
-            self.uid, EE, list(pos), list(orn), lowerLimits=self._lower, upperLimits=self._upper,
-            jointRanges=[u - l for l, u in zip(self._lower, self._upper)], restPoses=list(REST_POSE),
-            maxNumIterations=100, residualThreshold=1e-6, physicsClientId=self.client,
+            self.uid,
+            EE,
+            list(pos),
+            list(orn),
+            lowerLimits=self._lower,
+            upperLimits=self._upper,
+            jointRanges=[hi - lo for lo, hi in zip(self._lower, self._upper)],
+            restPoses=list(REST_POSE),
+            maxNumIterations=100,
+            residualThreshold=1e-6,
+            physicsClientId=self.client,
         )
         return list(q[:7])
 
@@ -84,12 +99,20 @@ class Panda:
         """Set joint position targets for an EE pose (m, quaternion xyzw) and opening (m)."""
         q = self._ik(ee_pos, ee_orn)
         p.setJointMotorControlArray(
-            self.uid, ARM_JOINTS, p.POSITION_CONTROL, targetPositions=q, forces=ARM_FORCES,
+            self.uid,
+            ARM_JOINTS,
+            p.POSITION_CONTROL,
+            targetPositions=q,
+            forces=ARM_FORCES,
             physicsClientId=self.client,
         )
         half = float(np.clip(opening / 2, 0.0, 0.04))
         p.setJointMotorControlArray(
-            self.uid, FINGERS, p.POSITION_CONTROL, targetPositions=[half, half], forces=[FINGER_FORCE] * 2,
+            self.uid,
+            FINGERS,
+            p.POSITION_CONTROL,
+            targetPositions=[half, half],
+            forces=[FINGER_FORCE] * 2,
             physicsClientId=self.client,
         )
 

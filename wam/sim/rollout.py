@@ -23,10 +23,11 @@ from __future__ import annotations
 import multiprocessing as mp
 import sys
 from collections import deque
+from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -82,11 +83,11 @@ def check_chunk(raw: Any, execute: int, action_dim: int = ACTION_DIM) -> np.ndar
     """act_fn output -> (H, A) float32 array; ChunkError unless H >= execute, A = action_dim, finite."""
     chunk = np.asarray(raw, dtype=np.float64)
     if chunk.ndim != 2 or chunk.shape[0] < execute or chunk.shape[1] != action_dim:
-        raise ChunkError(f"act_fn returned an array of shape {chunk.shape}, "
-                         f"expected (H, {action_dim}) with H >= execute = {execute}")
+        raise ChunkError(
+            f"act_fn returned an array of shape {chunk.shape}, expected (H, {action_dim}) with H >= execute = {execute}"
+        )
     if not np.isfinite(chunk).all():
-        raise ChunkError(f"act_fn returned non-finite actions ({int((~np.isfinite(chunk)).sum())} "
-                         "NaN/inf values)")
+        raise ChunkError(f"act_fn returned non-finite actions ({int((~np.isfinite(chunk)).sum())} NaN/inf values)")
     return chunk.astype(np.float32)
 
 
@@ -95,8 +96,7 @@ class _Recorder:
 
     def __init__(self, first: Obs, video: bool, steps: bool):
         self.frames = [chw_to_hwc(first["image"])] if video else None
-        self.steps: dict[str, list[np.ndarray]] | None = (
-            {k: [] for k in (*STEP_KEYS, "action")} if steps else None)
+        self.steps: dict[str, list[np.ndarray]] | None = {k: [] for k in (*STEP_KEYS, "action")} if steps else None
 
     def record(self, obs_before: Obs, action: np.ndarray, obs_after: Obs) -> None:
         if self.steps is not None:
@@ -112,9 +112,17 @@ class _Recorder:
         return {k: np.stack(v) for k, v in self.steps.items()}
 
 
-def rollout(env: Any, act_fn: ActFn, seed: int, execute: int, max_steps: int | None = None,
-            record_video: bool = False, n_obs: int = 1, record_steps: bool = False,
-            action_dim: int = ACTION_DIM) -> EpisodeResult:
+def rollout(
+    env: Any,
+    act_fn: ActFn,
+    seed: int,
+    execute: int,
+    max_steps: int | None = None,
+    record_video: bool = False,
+    n_obs: int = 1,
+    record_steps: bool = False,
+    action_dim: int = ACTION_DIM,
+) -> EpisodeResult:
     """Run one episode from env.reset(seed) until success, env done, or max_steps control steps.
 
     max_steps defaults to env.time_limit. The episode succeeds iff the env reports
@@ -144,9 +152,15 @@ def rollout(env: Any, act_fn: ActFn, seed: int, execute: int, max_steps: int | N
             if info.get("done") or t >= max_steps:
                 failure = _end_reason(info, t, max_steps)
                 break
-    return EpisodeResult(seed=seed, success=success, length=t, failure=failure,
-                         final_proprio=[float(x) for x in obs["proprio"]],
-                         frames=recorder.frames, steps=recorder.stacked_steps())
+    return EpisodeResult(
+        seed=seed,
+        success=success,
+        length=t,
+        failure=failure,
+        final_proprio=[float(x) for x in obs["proprio"]],
+        frames=recorder.frames,
+        steps=recorder.stacked_steps(),
+    )
 
 
 def _end_reason(info: Mapping[str, Any], t: int, max_steps: int) -> str:
@@ -185,15 +199,24 @@ class EpisodeJob:
 
         return make_env(TaskConfig.model_validate(self.task), self.image_size)
 
-    def run(self, env: Any, seed: int, record_video: bool = False,
-            factory: ActorFactory | None = None) -> EpisodeResult:
+    def run(
+        self, env: Any, seed: int, record_video: bool = False, factory: ActorFactory | None = None
+    ) -> EpisodeResult:
         """One episode from env.reset(seed) with `factory`'s actor (default: the job's)."""
         factory = factory or self.factory
         if factory is None:
             raise ValueError("EpisodeJob.run: no actor factory (the job has none and none was given)")
         actor = factory(env, seed)
-        return rollout(env, actor, seed, self.execute, self.max_steps,
-                       record_video=record_video, n_obs=self.n_obs, record_steps=self.record_steps)
+        return rollout(
+            env,
+            actor,
+            seed,
+            self.execute,
+            self.max_steps,
+            record_video=record_video,
+            n_obs=self.n_obs,
+            record_steps=self.record_steps,
+        )
 
 
 _WORKER: dict[str, Any] = {}  # per worker process: its job and its env
@@ -238,12 +261,13 @@ class EpisodeRunner:
         self._pool: ProcessPoolExecutor | None = None
         self._env: Any = None
 
-    def __enter__(self) -> "EpisodeRunner":
+    def __enter__(self) -> EpisodeRunner:
         if self.workers == 1:
             self._env = self.job.make_env()
         else:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(self.preload),
-                                             initializer=_worker_init, initargs=(self.job,))
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=_mp_context(self.preload), initializer=_worker_init, initargs=(self.job,)
+            )
         return self
 
     def __exit__(self, *exc: Any) -> None:
@@ -265,11 +289,14 @@ class EpisodeRunner:
         try:
             return future.result()
         except BrokenProcessPool as exc:
-            raise RuntimeError(f"an episode worker process died ({exc}); its error is printed "
-                               "above — rerun with workers=1 to see it in this process") from None
+            raise RuntimeError(
+                f"an episode worker process died ({exc}); its error is printed "
+                "above — rerun with workers=1 to see it in this process"
+            ) from None
 
-    def map(self, seeds: list[int], video_first: bool = False,
-            factory: ActorFactory | None = None) -> list[EpisodeResult]:
+    def map(
+        self, seeds: list[int], video_first: bool = False, factory: ActorFactory | None = None
+    ) -> list[EpisodeResult]:
         """EpisodeResults in the order of `seeds`; the first episode recorded as video if asked."""
         futures = [self.submit(s, video_first and i == 0, factory) for i, s in enumerate(seeds)]
         return [self.result(f) for f in futures]

@@ -30,7 +30,7 @@ Output (3, 10, 14) float32: [normal, shear along pad x, shear along pad z], N pe
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 import pybullet as p
@@ -115,4 +115,3 @@ class TactileSensor:
 def _friction_sum(contacts: list[tuple]) -> np.ndarray:
     """Total world friction force (3,) N of pybullet contact points (both lateral directions)."""
     return sum((c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13]) for c in contacts), np.zeros(3))
-

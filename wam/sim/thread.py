@@ -76,8 +76,9 @@ class HelicalThread:
         p.setCollisionFilterPair(self.part, self.socket, -1, -1, 0, physicsClientId=self.client)
         self.engaged, self._yaw, self._start = True, yaw_of(rot), float(tip[2])
         self._constraints = [
-            p.createConstraint(self.part, -1, -1, -1, p.JOINT_POINT2POINT, (0, 0, 0), (0, 0, h), (0, 0, 0),
-                               physicsClientId=self.client)
+            p.createConstraint(
+                self.part, -1, -1, -1, p.JOINT_POINT2POINT, (0, 0, 0), (0, 0, h), (0, 0, 0), physicsClientId=self.client
+            )
             for h in (0.0, AXIS_SPAN)
         ]
         self._hold()

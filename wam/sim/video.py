@@ -7,8 +7,8 @@ ffmpeg binary; it is never downloaded here, so without it an .mp4 path is a clea
 from __future__ import annotations
 
 import importlib.util
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
@@ -32,8 +32,9 @@ def check_video_path(path: str | Path) -> Path:
     if suffix not in FORMATS:
         raise ValueError(f"video {path}: unknown format '{suffix}', expected one of {FORMATS}")
     if suffix == ".mp4" and not mp4_available():
-        raise ValueError(f"video {path}: .mp4 needs the imageio-ffmpeg package, which is not "
-                         "installed; write a .gif instead")
+        raise ValueError(
+            f"video {path}: .mp4 needs the imageio-ffmpeg package, which is not installed; write a .gif instead"
+        )
     return path
 
 

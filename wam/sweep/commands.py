@@ -59,8 +59,11 @@ def _print_plan(plan: Plan, tracker: Tracker) -> None:
     spec = plan.sweep.spec
     rows = [("trial", "variant", "task", "seed", "grid", "hash", "state")]
     for t in plan.trials:
-        state = ("duplicate of " + plan.duplicates[t.trial_id]) if t.trial_id in plan.duplicates else (
-            "finished" if t.config_hash in plan.finished else "will run")
+        state = (
+            ("duplicate of " + plan.duplicates[t.trial_id])
+            if t.trial_id in plan.duplicates
+            else ("finished" if t.config_hash in plan.finished else "will run")
+        )
         rows.append((t.trial_id, t.variant, t.task, str(t.seed), str(t.grid or ""), t.config_hash[:10], state))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for row in rows:
@@ -68,13 +71,19 @@ def _print_plan(plan: Plan, tracker: Tracker) -> None:
     s_per_step, basis = _seconds_per_step(tracker)
     steps = sum(t.config.train.steps for t in plan.todo)
     hours = steps * s_per_step / spec.concurrency / 3600
-    click.echo(f"\n{len(plan.trials)} planned, {len(plan.trials) - len(plan.todo) - len(plan.duplicates)} already "
-               f"FINISHED in MLflow, {len(plan.todo)} will run.")
-    click.echo(f"rough cost: {steps} training steps x {s_per_step:.2f} s/step ({basis}) / concurrency "
-               f"{spec.concurrency} = {hours:.2f} h (evaluation and demo collection not included)")
+    click.echo(
+        f"\n{len(plan.trials)} planned, {len(plan.trials) - len(plan.todo) - len(plan.duplicates)} already "
+        f"FINISHED in MLflow, {len(plan.todo)} will run."
+    )
+    click.echo(
+        f"rough cost: {steps} training steps x {s_per_step:.2f} s/step ({basis}) / concurrency "
+        f"{spec.concurrency} = {hours:.2f} h (evaluation and demo collection not included)"
+    )
     if spec.search is not None:
-        click.echo(f"search: {spec.search.n_trials} Optuna trials ({spec.search.sampler}, seed {spec.search.seed}) "
-                   f"{spec.search.direction} {spec.search.metric} over {', '.join(spec.search.space)}")
+        click.echo(
+            f"search: {spec.search.n_trials} Optuna trials ({spec.search.sampler}, seed {spec.search.seed}) "
+            f"{spec.search.direction} {spec.search.metric} over {', '.join(spec.search.space)}"
+        )
 
 
 @sweep.command()
@@ -94,11 +103,18 @@ def plan(file: str, tracking_uri: str | None) -> None:
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--address", default=None, help="Ray cluster address (HEAD:6379); default $RAY_ADDRESS, else local Ray.")
 @click.option("--tracking-uri", default=None, help=TRACKING_HELP)
-@click.option("--storage", default=None,
-              help="Ray Tune storage for trial checkpoints (shared folder or s3://...); must be reachable "
-                   "from every node of a cluster. Default: wam_sweeps/<name>/tune beside the store.")
-@click.option("--trial-fn", default=DEFAULT_TRIAL_FN, show_default=True,
-              help="module:function that trains one trial (config, workdir, callback).")
+@click.option(
+    "--storage",
+    default=None,
+    help="Ray Tune storage for trial checkpoints (shared folder or s3://...); must be reachable "
+    "from every node of a cluster. Default: wam_sweeps/<name>/tune beside the store.",
+)
+@click.option(
+    "--trial-fn",
+    default=DEFAULT_TRIAL_FN,
+    show_default=True,
+    help="module:function that trains one trial (config, workdir, callback).",
+)
 def run(file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str) -> None:
     """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
     loaded = _load(file)
@@ -126,8 +142,11 @@ def status(file: str, tracking_uri: str | None) -> None:
     except (SweepError, ConfigError, TrackingError) as exc:
         _fail(exc)
     # A search has no fixed trial list: its trials are the runs recorded so far.
-    rows = ([(r.trial_id, r) for r in runs.values()] if loaded.spec.search is not None
-            else [(t.trial_id, runs.get(t.config_hash)) for t in trials])
+    rows = (
+        [(r.trial_id, r) for r in runs.values()]
+        if loaded.spec.search is not None
+        else [(t.trial_id, runs.get(t.config_hash)) for t in trials]
+    )
     counts: Counter[str] = Counter()
     for trial_id, run_info in rows:
         state = STATE_NAMES.get(run_info.status, run_info.status.lower()) if run_info else "missing"

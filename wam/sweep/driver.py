@@ -23,8 +23,8 @@ import secrets
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from wam.sweep.yamlfile import SweepError
 
@@ -43,8 +43,10 @@ def driver_lock(folder: Path, name: str, driver: str) -> Iterator[None]:
         handle.seek(0)
         holder = handle.read().strip() or "another process"
         handle.close()
-        raise SweepError(f"sweep '{name}' is already being run by driver {holder} (lock {path}); wait for "
-                         "it to end, or stop it (Ctrl-C) and run again: finished trials are kept.") from None
+        raise SweepError(
+            f"sweep '{name}' is already being run by driver {holder} (lock {path}); wait for "
+            "it to end, or stop it (Ctrl-C) and run again: finished trials are kept."
+        ) from None
     handle.seek(0)
     handle.truncate()
     handle.write(f"{driver} since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
@@ -66,9 +68,13 @@ def local_ray_environment() -> None:
 
 def start_watchdog() -> subprocess.Popen:
     """Start the watchdog of this (driver) process; it exits by itself after the driver."""
-    return subprocess.Popen([sys.executable, "-m", "wam.sweep.driver", str(os.getpid())],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "wam.sweep.driver", str(os.getpid())],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
 
 
 def watch(driver_pid: int) -> None:

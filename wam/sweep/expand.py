@@ -20,13 +20,13 @@ import copy
 import hashlib
 import itertools
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
 from wam.sweep.spec import Sweep, Variant
 from wam.sweep.yamlfile import SweepError
-
 
 
 @dataclass(frozen=True)
@@ -46,9 +46,15 @@ class Trial:
     def plan_entry(self) -> dict[str, Any]:
         """The plan.json record (contracts.md, MLflow schema)."""
         return {
-            "trial_id": self.trial_id, "variant": self.variant, "study": self.study,
-            "hypothesis": self.hypothesis, "task": self.task, "seed": self.seed,
-            "grid": self.grid, "config_hash": self.config_hash, "policy": self.config.policy.name,
+            "trial_id": self.trial_id,
+            "variant": self.variant,
+            "study": self.study,
+            "hypothesis": self.hypothesis,
+            "task": self.task,
+            "seed": self.seed,
+            "grid": self.grid,
+            "config_hash": self.config_hash,
+            "policy": self.config.policy.name,
         }
 
 
@@ -71,20 +77,25 @@ def base_tree(sweep: Sweep) -> tuple[dict[str, Any], str]:
     return tree, source
 
 
-def _trial_tree(template: Mapping[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any],
-                task: str, seed: int) -> dict[str, Any]:
+def _trial_tree(
+    template: Mapping[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], task: str, seed: int
+) -> dict[str, Any]:
     tree = copy.deepcopy(dict(template))
     apply_delta(tree, variant.delta)
     apply_delta(tree, point)
     budget = sweep.spec.budget
-    last = {"task.name": task, "train.seed": seed, "train.steps": budget.steps,
-            "eval.every": budget.eval_every, "eval.episodes": budget.eval_episodes}
+    last = {
+        "task.name": task,
+        "train.seed": seed,
+        "train.steps": budget.steps,
+        "eval.every": budget.eval_every,
+        "eval.episodes": budget.eval_episodes,
+    }
     apply_delta(tree, {k: v for k, v in last.items() if v is not None})
     return tree
 
 
-def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any],
-           point_where: str) -> Config:
+def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], point_where: str) -> Config:
     """Validate a trial tree; a bad key is blamed on the variant or the grid/search point."""
     try:
         return build_config(tree, "<trial>")
@@ -102,13 +113,22 @@ def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[
         raise SweepError(f"{origin}: the resolved config is invalid: {reason}.{hint}") from None
 
 
-def make_trial(sweep: Sweep, template: Mapping[str, Any], variant: Variant, task: str, seed: int,
-               point: Mapping[str, Any], trial_id: str, point_where: str = "") -> Trial:
+def make_trial(
+    sweep: Sweep,
+    template: Mapping[str, Any],
+    variant: Variant,
+    task: str,
+    seed: int,
+    point: Mapping[str, Any],
+    trial_id: str,
+    point_where: str = "",
+) -> Trial:
     """Resolve one (variant, task, seed, point) into a Trial."""
     tree = _trial_tree(template, sweep, variant, point, task, seed)
     config = _build(tree, sweep, variant, point, point_where or str(sweep.path))
-    return Trial(trial_id, variant.name, variant.study, variant.hypothesis, task, seed,
-                 dict(point), config, config_hash(config))
+    return Trial(
+        trial_id, variant.name, variant.study, variant.hypothesis, task, seed, dict(point), config, config_hash(config)
+    )
 
 
 def grid_points(grid: Mapping[str, list[Any]]) -> list[dict[str, Any]]:
@@ -139,10 +159,20 @@ def expand(sweep: Sweep) -> list[Trial]:
 
 def _check_space(sweep: Sweep, template: Mapping[str, Any]) -> None:
     """Build the config at the low end of every search dimension so bad keys fail at plan time."""
-    point = {key: (dim.choices[0] if dim.type == "categorical" else (int(dim.low) if dim.type == "int" else dim.low))
-             for key, dim in sweep.spec.search.space.items()}
-    make_trial(sweep, template, sweep.variants[0], sweep.spec.tasks[0], sweep.spec.seeds[0], point,
-               "search-check", sweep.where(("search", "space")))
+    point = {
+        key: (dim.choices[0] if dim.type == "categorical" else (int(dim.low) if dim.type == "int" else dim.low))
+        for key, dim in sweep.spec.search.space.items()
+    }
+    make_trial(
+        sweep,
+        template,
+        sweep.variants[0],
+        sweep.spec.tasks[0],
+        sweep.spec.seeds[0],
+        point,
+        "search-check",
+        sweep.where(("search", "space")),
+    )
 
 
 def search_trial(sweep: Sweep, point: Mapping[str, Any], template: Mapping[str, Any]) -> Trial:
@@ -150,5 +180,6 @@ def search_trial(sweep: Sweep, point: Mapping[str, Any], template: Mapping[str, 
     variant, task, seed = sweep.variants[0], sweep.spec.tasks[0], sweep.spec.seeds[0]
     trial = make_trial(sweep, template, variant, task, seed, point, "pending", sweep.where(("search", "space")))
     trial_id = f"{variant.name}.{task}.s{seed}.q{trial.config_hash[:8]}"
-    return Trial(trial_id, trial.variant, trial.study, trial.hypothesis, task, seed,
-                 trial.grid, trial.config, trial.config_hash)
+    return Trial(
+        trial_id, trial.variant, trial.study, trial.hypothesis, task, seed, trial.grid, trial.config, trial.config_hash
+    )

@@ -30,10 +30,20 @@ def recorded(runs: Runs, sweep_name: str) -> set[tuple[str, str, str]]:
     """(case hash, image size, device kind) of this sweep's FINISHED latency runs."""
     if not runs.client.get_experiment_by_name(runs.experiment):
         return set()
-    found = runs.client.search_runs([runs.experiment_id], f"tags.`{schema.ROLE}` = '{schema.ROLE_LATENCY}' and "
-                                    f"tags.`{schema.SWEEP}` = '{sweep_name}'", max_results=10_000)
-    return {(r.data.tags.get(schema.CONFIG_HASH, ""), r.data.params.get("image_size", ""),
-             r.data.tags.get(schema.DEVICE, "")) for r in found if r.info.status == "FINISHED"}
+    found = runs.client.search_runs(
+        [runs.experiment_id],
+        f"tags.`{schema.ROLE}` = '{schema.ROLE_LATENCY}' and tags.`{schema.SWEEP}` = '{sweep_name}'",
+        max_results=10_000,
+    )
+    return {
+        (
+            r.data.tags.get(schema.CONFIG_HASH, ""),
+            r.data.params.get("image_size", ""),
+            r.data.tags.get(schema.DEVICE, ""),
+        )
+        for r in found
+        if r.info.status == "FINISHED"
+    }
 
 
 def record_latency(runs: Runs, sweep_name: str, trials: list[Trial], spec: LatencySpec) -> int:
@@ -46,15 +56,21 @@ def record_latency(runs: Runs, sweep_name: str, trials: list[Trial], spec: Laten
     todo = []
     for trial, size in latency_cases(trials, spec):
         tree = trial.config.to_dict()
-        case_hash = config_hash(trial.config.model_copy(update={"obs": trial.config.obs.model_copy(
-            update={"image_size": size})}))
+        case_hash = config_hash(
+            trial.config.model_copy(update={"obs": trial.config.obs.model_copy(update={"image_size": size})})
+        )
         if (case_hash, str(size), device.type) not in done:
             todo.append((Case(f"{trial.config.policy.name}@{size}", trial.config.policy.name, size), tree, case_hash))
     if not todo:
         return 0
-    print(f"[wam sweep] latency: {len(todo)} row(s), {spec.runs} timed runs each, on {device}", file=sys.stderr,
-          flush=True)
+    print(
+        f"[wam sweep] latency: {len(todo)} row(s), {spec.runs} timed runs each, on {device}",
+        file=sys.stderr,
+        flush=True,
+    )
     results = measure_cases([c for c, _, _ in todo], [t for _, t, _ in todo], spec.runs, spec.warmup, device)
     for result, (_, _, case_hash) in zip(results, todo):
-        log_to_mlflow([result], runs.experiment, device, runs.uri, {schema.SWEEP: sweep_name, schema.CONFIG_HASH: case_hash})
+        log_to_mlflow(
+            [result], runs.experiment, device, runs.uri, {schema.SWEEP: sweep_name, schema.CONFIG_HASH: case_hash}
+        )
     return len(todo)

@@ -21,8 +21,18 @@ from wam.sweep.expand import Trial
 from wam.sweep.tracking import Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY, Resolver
 
-SKIP_KEYS = set(AUTO_RESULT_KEYS) | {STEP_KEY, FINAL_KEY, OBJECTIVE_KEY, "done", "trial_id", "experiment_id", "experiment_tag",
-                                     "should_checkpoint", "timesteps_this_iter", "episodes_this_iter"}
+SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
+    STEP_KEY,
+    FINAL_KEY,
+    OBJECTIVE_KEY,
+    "done",
+    "trial_id",
+    "experiment_id",
+    "experiment_tag",
+    "should_checkpoint",
+    "timesteps_this_iter",
+    "episodes_this_iter",
+}
 
 
 def result_metrics(result: dict[str, Any]) -> dict[str, float]:
@@ -45,8 +55,14 @@ def failure_reason(error: BaseException | None) -> str:
     message = text[-1] if text else ""
     if "NonFiniteLossError" in names:
         kind = "non_finite_loss"
-    elif names & {"RayActorError", "ActorDiedError", "NodeDiedError", "WorkerCrashedError",
-                  "ActorUnavailableError", "OutOfMemoryError"}:
+    elif names & {
+        "RayActorError",
+        "ActorDiedError",
+        "NodeDiedError",
+        "WorkerCrashedError",
+        "ActorUnavailableError",
+        "OutOfMemoryError",
+    }:
         kind = "worker_died"
     else:
         kind = "exception"
@@ -100,8 +116,12 @@ class Progress:
         self.last_print = now
         eta = self.eta_s()
         eta_text = "?" if math.isnan(eta) else f"{eta / 60:.1f} min"
-        print(f"[wam sweep] {self.done}/{self.total} done, {len(self.running)} running, {self.failed} failed, "
-              f"elapsed {(now - self.start) / 60:.1f} min, ETA {eta_text}", file=sys.stderr, flush=True)
+        print(
+            f"[wam sweep] {self.done}/{self.total} done, {len(self.running)} running, {self.failed} failed, "
+            f"elapsed {(now - self.start) / 60:.1f} min, ETA {eta_text}",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 class MlflowRecorder(tune.Callback):
@@ -145,9 +165,10 @@ class MlflowRecorder(tune.Callback):
 
     def on_trial_recover(self, iteration, trials, trial, **info):
         self.retries[trial.trial_id] = self.retries.get(trial.trial_id, 0) + 1
-        self.tracker.set_tags(self.runs[trial.trial_id], {
-            "wam.retries": str(self.retries[trial.trial_id]),
-            "wam.last_error": failure_reason(trial_error(trial))})
+        self.tracker.set_tags(
+            self.runs[trial.trial_id],
+            {"wam.retries": str(self.retries[trial.trial_id]), "wam.last_error": failure_reason(trial_error(trial))},
+        )
 
     def on_trial_complete(self, iteration, trials, trial, **info):
         run_id = self.runs[trial.trial_id]

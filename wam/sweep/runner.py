@@ -78,8 +78,13 @@ class Outcome:
     failed: int
 
 
-def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None = None,
-              trial_fn: str = DEFAULT_TRIAL_FN, storage: str | None = None) -> Outcome:
+def run_sweep(
+    sweep: Sweep,
+    address: str | None = None,
+    tracking_uri: str | None = None,
+    trial_fn: str = DEFAULT_TRIAL_FN,
+    storage: str | None = None,
+) -> Outcome:
     """Run every missing trial (grid) or the remaining search trials; return the counts.
 
     `storage`: Ray Tune's storage_path for trial checkpoints (a shared folder or s3://...;
@@ -95,22 +100,35 @@ def run_sweep(sweep: Sweep, address: str | None = None, tracking_uri: str | None
         return _run_locked(sweep, tracker, address, uri, trial_fn, storage)
 
 
-def _run_locked(sweep: Sweep, tracker: Tracker, address: str | None, uri: str, trial_fn: str,
-                storage: str | None) -> Outcome:
+def _run_locked(
+    sweep: Sweep, tracker: Tracker, address: str | None, uri: str, trial_fn: str, storage: str | None
+) -> Outcome:
     for run in tracker.close_stale():
-        print(f"[wam sweep] closed {run.trial_id or 'the parent run'} {run.run_id[:8]} as KILLED: its driver "
-              f"{run.driver} is gone", file=sys.stderr, flush=True)
+        print(
+            f"[wam sweep] closed {run.trial_id or 'the parent run'} {run.run_id[:8]} as KILLED: its driver "
+            f"{run.driver} is gone",
+            file=sys.stderr,
+            flush=True,
+        )
     for run in tracker.foreign_running():
-        print(f"[wam sweep] warning: {run.trial_id or 'a parent run'} is RUNNING under driver {run.driver} on "
-              "another host; if that driver is gone, its trial will run again here", file=sys.stderr, flush=True)
+        print(
+            f"[wam sweep] warning: {run.trial_id or 'a parent run'} is RUNNING under driver {run.driver} on "
+            "another host; if that driver is gone, its trial will run again here",
+            file=sys.stderr,
+            flush=True,
+        )
     plan = make_plan(sweep, tracker)
     remaining, n_existing = len(plan.todo), 0
     if sweep.spec.search is not None:
         from wam.sweep.search import prepare_study, storage_url
 
         remaining, n_existing = prepare_study(sweep.spec.search, sweep.spec.name, storage_url(store_dir(uri)))
-    print(f"[wam sweep] {sweep.spec.name}: {len(plan.trials)} planned, {remaining} to run "
-          f"(experiment {sweep.experiment!r}, tracking {uri})", file=sys.stderr, flush=True)
+    print(
+        f"[wam sweep] {sweep.spec.name}: {len(plan.trials)} planned, {remaining} to run "
+        f"(experiment {sweep.experiment!r}, tracking {uri})",
+        file=sys.stderr,
+        flush=True,
+    )
     if sweep.spec.latency is not None and plan.trials:
         from wam.sweep.latency_rows import record_latency
 
@@ -127,8 +145,10 @@ def _run_locked(sweep: Sweep, tracker: Tracker, address: str | None, uri: str, t
     ended = progress.done + progress.failed
     if ended < remaining:  # Tune stops gracefully on Ctrl-C and returns
         tracker.end(parent, "KILLED", f"interrupted: {ended} of {remaining} trials ended; re-run to resume")
-        raise SweepInterrupted(f"sweep '{sweep.spec.name}' interrupted: {progress.done} finished, "
-                               f"{progress.failed} failed, {remaining - ended} not ended; re-run to resume them")
+        raise SweepInterrupted(
+            f"sweep '{sweep.spec.name}' interrupted: {progress.done} finished, "
+            f"{progress.failed} failed, {remaining - ended} not ended; re-run to resume them"
+        )
     tracker.end(parent, "FINISHED")
     if storage is None and progress.failed == 0:  # every trial is in MLflow: no attempt needs Tune's folders
         shutil.rmtree(store_dir(uri) / "wam_sweeps" / sweep.spec.name / "tune", ignore_errors=True)
@@ -143,8 +163,17 @@ def _search_tags(sweep: Sweep) -> dict[str, str]:
     return {schema.OPTUNA_VERSION: optuna.__version__, schema.SEARCH: sweep.spec.search.model_dump_json()}
 
 
-def _execute(sweep: Sweep, plan: Plan, tracker: Tracker, parent: str, counts: tuple[int, int],
-             address: str | None, uri: str, trial_fn: str, storage: str | None):
+def _execute(
+    sweep: Sweep,
+    plan: Plan,
+    tracker: Tracker,
+    parent: str,
+    counts: tuple[int, int],
+    address: str | None,
+    uri: str,
+    trial_fn: str,
+    storage: str | None,
+):
     """Run `counts[0]` trials on Ray Tune (`counts[1]`: trials already in the Optuna study)."""
     from ray import tune
 
@@ -160,8 +189,13 @@ def _execute(sweep: Sweep, plan: Plan, tracker: Tracker, parent: str, counts: tu
     progress = Progress(remaining, steps)
     recorder = MlflowRecorder(tracker, parent, resolver, progress)
     trainable = tune.with_resources(
-        tune.with_parameters(run_one, resolver=resolver, trials_dir=str(root / "trials"), trial_fn=trial_fn,
-                             objective=spec.search.metric if spec.search else None),
+        tune.with_parameters(
+            run_one,
+            resolver=resolver,
+            trials_dir=str(root / "trials"),
+            trial_fn=trial_fn,
+            objective=spec.search.metric if spec.search else None,
+        ),
         {"cpu": spec.resources.cpu, "gpu": spec.resources.gpu},
     )
     tuner = tune.Tuner(
@@ -169,10 +203,12 @@ def _execute(sweep: Sweep, plan: Plan, tracker: Tracker, parent: str, counts: tu
         param_space=_param_space(plan),
         tune_config=_tune_config(sweep, remaining, n_existing, uri),
         run_config=tune.RunConfig(
-            name=f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}", storage_path=storage or str(root / "tune"),
+            name=f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}",
+            storage_path=storage or str(root / "tune"),
             failure_config=tune.FailureConfig(max_failures=spec.max_failures),
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[recorder], verbose=0,
+            callbacks=[recorder],
+            verbose=0,
         ),
     )
     try:

@@ -44,8 +44,9 @@ def storage_url(store_dir: Path) -> str:
 
 def prepare_study(search: SearchSpec, study_name: str, url: str) -> tuple[int, int]:
     """Open (or create) the study, fail stale RUNNING trials; (trials to run, trials in the study)."""
-    study = optuna.create_study(storage=url, study_name=study_name, direction=search.direction,
-                                sampler=sampler(search), load_if_exists=True)
+    study = optuna.create_study(
+        storage=url, study_name=study_name, direction=search.direction, sampler=sampler(search), load_if_exists=True
+    )
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
         study.tell(trial.number, state=TrialState.FAIL)
     completed = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
@@ -56,5 +57,11 @@ def searcher(search: SearchSpec, study_name: str, url: str, n_existing: int) -> 
     space = {key: distribution(dim) for key, dim in search.space.items()}
     mode = "max" if search.direction == "maximize" else "min"
     # Each Tune result carries the metric's latest value under OBJECTIVE_KEY (wam.sweep.trainable).
-    return OptunaSearch(space, metric=OBJECTIVE_KEY, mode=mode, sampler=sampler(search, n_existing),
-                        study_name=study_name, storage=optuna.storages.RDBStorage(url))
+    return OptunaSearch(
+        space,
+        metric=OBJECTIVE_KEY,
+        mode=mode,
+        sampler=sampler(search, n_existing),
+        study_name=study_name,
+        storage=optuna.storages.RDBStorage(url),
+    )

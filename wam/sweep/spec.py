@@ -35,7 +35,7 @@ class VariantEntry(_Strict):
     only: list[str] | None = Field(None, min_length=1)
 
     @model_validator(mode="after")
-    def _one_kind(self) -> "VariantEntry":
+    def _one_kind(self) -> VariantEntry:
         if (self.name is None) == (self.from_ is None):
             raise ValueError("a variant needs exactly one of 'name' (inline) or 'from' (an ablation file)")
         if self.from_ is None and self.only is not None:
@@ -55,7 +55,7 @@ class SpaceDim(_Strict):
     choices: list[Any] | None = Field(None, min_length=1)
 
     @model_validator(mode="after")
-    def _bounds(self) -> "SpaceDim":
+    def _bounds(self) -> SpaceDim:
         if self.type == "categorical":
             if self.choices is None or self.low is not None or self.high is not None:
                 raise ValueError("a categorical dimension needs 'choices' (a non-empty list) and no low/high")
@@ -241,8 +241,13 @@ def _variants_from(entry: VariantEntry, index: int, sweep_path: Path, lines: dic
             f"unknown variant(s) {', '.join(unknown)} in {file}; it defines: {', '.join(ablation.variants)}."
         )
     return [
-        Variant(n, ablation.variants[n].hypothesis, dict(ablation.variants[n].delta), ablation.study,
-                where(file, ab_lines, ("variants", n, "delta")))
+        Variant(
+            n,
+            ablation.variants[n].hypothesis,
+            dict(ablation.variants[n].delta),
+            ablation.study,
+            where(file, ab_lines, ("variants", n, "delta")),
+        )
         for n in names
     ]
 
@@ -260,7 +265,9 @@ def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) ->
     seen: set[str] = set()
     for v in variants:
         if v.name in seen:
-            raise SweepError(f"{path}: key 'variants': the variant name '{v.name}' appears twice; names must be unique.")
+            raise SweepError(
+                f"{path}: key 'variants': the variant name '{v.name}' appears twice; names must be unique."
+            )
         seen.add(v.name)
     return variants
 
@@ -289,8 +296,11 @@ def _check_tasks(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) -> None
 def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: dict[KeyPath, int]) -> None:
     if spec.search is None:
         return
-    many = [what for what, n in (("variants", len(variants)), ("tasks", len(spec.tasks)),
-                                 ("seeds", len(spec.seeds))) if n > 1]
+    many = [
+        what
+        for what, n in (("variants", len(variants)), ("tasks", len(spec.tasks)), ("seeds", len(spec.seeds)))
+        if n > 1
+    ]
     if many or spec.grid:
         axes = many + (["grid"] if spec.grid else [])
         raise SweepError(
@@ -299,7 +309,9 @@ def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: d
             f"split it into one sweep per search."
         )
     if re.match(r"^(train|eval)/", spec.search.metric) is None and spec.search.metric not in (
-        "success_rate_best", "success_rate_final"):
+        "success_rate_best",
+        "success_rate_final",
+    ):
         raise SweepError(
             f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {spec.search.metric!r} is not a "
             f"reported metric; expected success_rate_best, success_rate_final or a train/... or eval/... name."
@@ -314,7 +326,8 @@ def _check_size(spec: SweepSpec, variants: list[Variant], path: Path, lines: dic
             f"{where(path, lines, ('grid',) if spec.grid else ('variants',))}: this sweep expands to {n} trials, "
             f"more than the limit of {spec.max_trials} ({len(variants)} variants x {len(spec.tasks)} tasks x "
             f"{len(spec.seeds)} seeds x {math.prod(len(v) for v in spec.grid.values())} grid points); check the "
-            f"grid, or raise the limit with the top-level key 'max_trials'.")
+            f"grid, or raise the limit with the top-level key 'max_trials'."
+        )
 
 
 def load_sweep(path: str | Path) -> Sweep:

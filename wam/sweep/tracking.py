@@ -15,9 +15,10 @@ import socket
 import subprocess
 import tempfile
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import yaml
 from mlflow.entities import Metric, Param, RunTag
@@ -99,8 +100,11 @@ class Runs:
     def experiment_id(self) -> str:
         if self._experiment_id is None:
             exp = self.client.get_experiment_by_name(self.experiment)
-            self._experiment_id = exp.experiment_id if exp else self.client.create_experiment(
-                self.experiment, artifact_location=artifact_location(self.uri))
+            self._experiment_id = (
+                exp.experiment_id
+                if exp
+                else self.client.create_experiment(self.experiment, artifact_location=artifact_location(self.uri))
+            )
         return self._experiment_id
 
     def trial_runs(self) -> list[RunInfo]:
@@ -109,11 +113,24 @@ class Runs:
             return []  # reading must not create an empty store
         if self.client.get_experiment_by_name(self.experiment) is None:
             return []
-        runs = self.client.search_runs([self.experiment_id], f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'",
-                                       max_results=50_000, order_by=["attributes.start_time DESC"])
-        return [RunInfo(r.info.run_id, r.info.status, r.data.tags.get(schema.CONFIG_HASH, ""),
-                        r.data.tags.get(schema.TRIAL_ID, ""), r.data.tags.get(schema.FAILURE, ""),
-                        r.info.start_time or 0, r.data.tags.get(schema.DRIVER, "")) for r in runs]
+        runs = self.client.search_runs(
+            [self.experiment_id],
+            f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'",
+            max_results=50_000,
+            order_by=["attributes.start_time DESC"],
+        )
+        return [
+            RunInfo(
+                r.info.run_id,
+                r.info.status,
+                r.data.tags.get(schema.CONFIG_HASH, ""),
+                r.data.tags.get(schema.TRIAL_ID, ""),
+                r.data.tags.get(schema.FAILURE, ""),
+                r.info.start_time or 0,
+                r.data.tags.get(schema.DRIVER, ""),
+            )
+            for r in runs
+        ]
 
     def finished_hashes(self) -> set[str]:
         return {r.config_hash for r in self.trial_runs() if r.status == "FINISHED"}
@@ -126,7 +143,7 @@ class Runs:
         run_id = self.client.create_run(self.experiment_id, tags={**self.common_tags(), **tags}).info.run_id
         params = [Param(k, str(v)[:6000]) for k, v in sorted(config.flat().items())]
         for i in range(0, len(params), BATCH):
-            self.client.log_batch(run_id, params=params[i: i + BATCH])
+            self.client.log_batch(run_id, params=params[i : i + BATCH])
         self._artifact_text(run_id, schema.CONFIG_ARTIFACT, yaml.safe_dump(config.to_dict(), sort_keys=False))
         return run_id
 
@@ -134,7 +151,7 @@ class Runs:
         now = int(time.time() * 1000)
         batch = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()]
         for i in range(0, len(batch), 1000):
-            self.client.log_batch(run_id, metrics=batch[i: i + 1000])
+            self.client.log_batch(run_id, metrics=batch[i : i + 1000])
 
     def set_tags(self, run_id: str, tags: dict[str, str]) -> None:
         self.client.log_batch(run_id, tags=[RunTag(k, str(v)[:8000]) for k, v in tags.items()])
@@ -170,8 +187,13 @@ class Tracker(Runs):
 
     def start_sweep(self, trials: list[Trial], extra_tags: dict[str, str] | None = None) -> str:
         """The parent run with plan.json (every planned trial, done or not)."""
-        tags = {**self.common_tags(), schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP_FILE: str(self.sweep.path),
-                schema.RUN_NAME: f"sweep:{self.sweep.spec.name}", **(extra_tags or {})}
+        tags = {
+            **self.common_tags(),
+            schema.ROLE: schema.ROLE_SWEEP,
+            schema.SWEEP_FILE: str(self.sweep.path),
+            schema.RUN_NAME: f"sweep:{self.sweep.spec.name}",
+            **(extra_tags or {}),
+        }
         run = self.client.create_run(self.experiment_id, tags=tags)
         self._artifact_json(run.info.run_id, schema.PLAN_ARTIFACT, [t.plan_entry() for t in trials])
         return run.info.run_id
@@ -184,8 +206,12 @@ class Tracker(Runs):
             return []
         stale = [r for r in self._running() if driver_state(r.driver) == "dead"]
         for run in stale:
-            self.end(run.run_id, "KILLED", f"interrupted: its driver {run.driver} stopped without ending it "
-                                           f"(killed?); closed by the next driver {driver_id()}")
+            self.end(
+                run.run_id,
+                "KILLED",
+                f"interrupted: its driver {run.driver} stopped without ending it "
+                f"(killed?); closed by the next driver {driver_id()}",
+            )
         return stale
 
     def foreign_running(self) -> list[RunInfo]:
@@ -195,17 +221,39 @@ class Tracker(Runs):
         return [r for r in self._running() if driver_state(r.driver) == "unknown"]
 
     def _running(self) -> list[RunInfo]:
-        found = self.client.search_runs([self.experiment_id], f"tags.`{schema.SWEEP}` = '{self.sweep.spec.name}' "
-                                        "and attributes.status = 'RUNNING'", max_results=50_000)
-        return [RunInfo(r.info.run_id, r.info.status, r.data.tags.get(schema.CONFIG_HASH, ""),
-                        r.data.tags.get(schema.TRIAL_ID, ""), "", r.info.start_time or 0,
-                        r.data.tags.get(schema.DRIVER, "")) for r in found]
+        found = self.client.search_runs(
+            [self.experiment_id],
+            f"tags.`{schema.SWEEP}` = '{self.sweep.spec.name}' and attributes.status = 'RUNNING'",
+            max_results=50_000,
+        )
+        return [
+            RunInfo(
+                r.info.run_id,
+                r.info.status,
+                r.data.tags.get(schema.CONFIG_HASH, ""),
+                r.data.tags.get(schema.TRIAL_ID, ""),
+                "",
+                r.info.start_time or 0,
+                r.data.tags.get(schema.DRIVER, ""),
+            )
+            for r in found
+        ]
 
     def start_trial(self, parent_id: str, trial: Trial) -> str:
         """A RUNNING child run with tags, params (config.flat()) and config.yaml."""
-        tags = {schema.PARENT_RUN: parent_id, schema.RUN_NAME: trial.trial_id,
-                **trial_tags(trial.config, trial.trial_id, trial.variant, trial.study, trial.hypothesis,
-                             trial.config_hash, json.dumps(trial.grid, sort_keys=True))}
+        tags = {
+            schema.PARENT_RUN: parent_id,
+            schema.RUN_NAME: trial.trial_id,
+            **trial_tags(
+                trial.config,
+                trial.trial_id,
+                trial.variant,
+                trial.study,
+                trial.hypothesis,
+                trial.config_hash,
+                json.dumps(trial.grid, sort_keys=True),
+            ),
+        }
         return self.start_run(tags, trial.config)
 
 
@@ -215,14 +263,24 @@ def _json_default(value: Any) -> Any:
     return str(value)
 
 
-def trial_tags(config: Config, trial_id: str, variant: str, study: str, hypothesis: str,
-               config_hash: str, grid: str = "{}") -> dict[str, str]:
+def trial_tags(
+    config: Config, trial_id: str, variant: str, study: str, hypothesis: str, config_hash: str, grid: str = "{}"
+) -> dict[str, str]:
     """The tags of a trial run (wam.schema), from its resolved config and its identity."""
-    return {schema.ROLE: schema.ROLE_TRIAL, schema.TRIAL_ID: trial_id, schema.VARIANT: variant,
-            schema.STUDY: study, schema.HYPOTHESIS: hypothesis, schema.TASK: config.task.name,
-            schema.TASK_SETTING: config.task.setting, schema.SEED: str(config.train.seed),
-            schema.CONFIG_HASH: config_hash, schema.POLICY: config.policy.name, schema.GRID: grid,
-            schema.PRESET: config.meta.preset}
+    return {
+        schema.ROLE: schema.ROLE_TRIAL,
+        schema.TRIAL_ID: trial_id,
+        schema.VARIANT: variant,
+        schema.STUDY: study,
+        schema.HYPOTHESIS: hypothesis,
+        schema.TASK: config.task.name,
+        schema.TASK_SETTING: config.task.setting,
+        schema.SEED: str(config.train.seed),
+        schema.CONFIG_HASH: config_hash,
+        schema.POLICY: config.policy.name,
+        schema.GRID: grid,
+        schema.PRESET: config.meta.preset,
+    }
 
 
 def latest_by_hash(runs: list[RunInfo]) -> dict[str, RunInfo]:

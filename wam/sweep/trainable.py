@@ -13,9 +13,10 @@ import importlib
 import math
 import shutil
 import tempfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 from ray import tune
 
@@ -107,8 +108,9 @@ def _restore(workdir: Path) -> None:
                 shutil.copy2(Path(src) / name, target / name)
 
 
-def run_one(params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_fn: str,
-            objective: str | None = None) -> None:
+def run_one(
+    params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_fn: str, objective: str | None = None
+) -> None:
     """The Tune function trainable (bound with tune.with_parameters)."""
     trial = resolver(params)
     # Keyed by the config too: a re-run resumes an interrupted trial, an edited one starts afresh.

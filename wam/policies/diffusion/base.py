@@ -32,8 +32,12 @@ def make_scheduler(config: Config):
     from diffusers.schedulers.scheduling_ddpm import DDPMScheduler  # heavy import: only when built
 
     d = config.diffusion
-    return DDPMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
-                         prediction_type=d.prediction_type, clip_sample=d.clip_sample)
+    return DDPMScheduler(
+        num_train_timesteps=d.train_steps,
+        beta_schedule=d.beta_schedule,
+        prediction_type=d.prediction_type,
+        clip_sample=d.clip_sample,
+    )
 
 
 def with_time_axis(x: torch.Tensor, step_dims: int) -> torch.Tensor:
@@ -67,8 +71,10 @@ class DiffusionBase(Policy):
         image = with_time_axis(obs["image"], 3)
         b, t = image.shape[:2]
         assert t == self.config.horizon.obs, f"expected horizon.obs={self.config.horizon.obs} frames, got {t}"
-        out = {"vis": self.visual(image.flatten(0, 1)).view(b, t, -1),
-               "proprio": self.normalizer.normalize_proprio(with_time_axis(obs["proprio"], 1))}
+        out = {
+            "vis": self.visual(image.flatten(0, 1)).view(b, t, -1),
+            "proprio": self.normalizer.normalize_proprio(with_time_axis(obs["proprio"], 1)),
+        }
         if self.tactile is not None:
             tactile = self.normalizer.normalize_tactile(with_time_axis(obs["tactile"], 3).flatten(0, 1))
             out["tac"] = self.tactile(tactile).view(b, t, -1)
@@ -98,8 +104,9 @@ class DiffusionBase(Policy):
 
     # -- inference ----------------------------------------------------------------------
     @torch.no_grad()
-    def predict_action_chunk(self, obs: dict[str, torch.Tensor],
-                             generator: torch.Generator | None = None) -> torch.Tensor:
+    def predict_action_chunk(
+        self, obs: dict[str, torch.Tensor], generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         """(B, H, A) physical actions after diffusion.inference_steps denoising steps."""
         context = self.context(obs)
         b, device = len(obs["proprio"]), obs["proprio"].device

@@ -42,12 +42,18 @@ def check_schedule(config: Config) -> None:
     """Rules every diffusion-scheduled family shares."""
     d = config.diffusion
     if d.inference_steps > d.train_steps:
-        raise rule_violation("diffusion.inference_steps", f"{d.inference_steps} inference steps, but the schedule "
-                             f"has diffusion.train_steps={d.train_steps} noise levels; it must be <= that")
+        raise rule_violation(
+            "diffusion.inference_steps",
+            f"{d.inference_steps} inference steps, but the schedule "
+            f"has diffusion.train_steps={d.train_steps} noise levels; it must be <= that",
+        )
     if config.model.visual_pretrained is not None:
-        raise rule_violation("model.visual_pretrained", f"cannot be used with {config.policy.name}: its ResNet-18 "
-                             "uses GroupNorm and trains from scratch (as Diffusion Policy does), while ImageNet "
-                             "weights carry BatchNorm statistics")
+        raise rule_violation(
+            "model.visual_pretrained",
+            f"cannot be used with {config.policy.name}: its ResNet-18 "
+            "uses GroupNorm and trains from scratch (as Diffusion Policy does), while ImageNet "
+            "weights carry BatchNorm statistics",
+        )
 
 
 class DiffusionConfig(Config):
@@ -56,16 +62,20 @@ class DiffusionConfig(Config):
     loss: DiffusionLossConfig = DiffusionLossConfig()
 
     @model_validator(mode="after")
-    def _rules(self) -> "DiffusionConfig":
+    def _rules(self) -> DiffusionConfig:
         check_schedule(self)
         levels = len(self.model.down_dims) - 1
-        if self.horizon.action % 2 ** levels:
-            raise rule_violation("horizon.action", f"{self.horizon.action} is not divisible by 2 ** {levels}: the "
-                                 f"U-Net halves the chunk {levels} times (model.down_dims has {levels + 1} levels)")
+        if self.horizon.action % 2**levels:
+            raise rule_violation(
+                "horizon.action",
+                f"{self.horizon.action} is not divisible by 2 ** {levels}: the "
+                f"U-Net halves the chunk {levels} times (model.down_dims has {levels + 1} levels)",
+            )
         for dim in self.model.down_dims:
             if dim % self.model.n_groups:
-                raise rule_violation("model.down_dims", f"{dim} is not divisible by model.n_groups="
-                                     f"{self.model.n_groups} (GroupNorm)")
+                raise rule_violation(
+                    "model.down_dims", f"{dim} is not divisible by model.n_groups={self.model.n_groups} (GroupNorm)"
+                )
         return self
 
 
@@ -73,8 +83,13 @@ POLICIES = {"dp": {"obs.tactile": False}, "dp_vt": {"obs.tactile": True}}
 DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
 
 PRESETS = {
-    "tiny": {"model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
-             "model.down_dims": [16, 32], "model.step_embed_dim": 16, "diffusion.train_steps": 10,
-             "diffusion.inference_steps": 10},
+    "tiny": {
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+        "model.down_dims": [16, 32],
+        "model.step_embed_dim": 16,
+        "diffusion.train_steps": 10,
+        "diffusion.inference_steps": 10,
+    },
     "cpu_small": {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64},
 }

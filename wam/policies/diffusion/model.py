@@ -25,8 +25,9 @@ class DiffusionPolicy(DiffusionBase):
         super().__init__(config)
         m, T, P = config.model, config.horizon.obs, config.obs.proprio_dim
         per_frame = self.visual.out_dim + (self.tactile.out_dim if self.tactile is not None else 0) + P
-        self.unet = ConditionalUnet1D(config.action.dim, T * per_frame, tuple(m.down_dims), m.kernel_size,
-                                      m.n_groups, m.step_embed_dim)
+        self.unet = ConditionalUnet1D(
+            config.action.dim, T * per_frame, tuple(m.down_dims), m.kernel_size, m.n_groups, m.step_embed_dim
+        )
 
     def context(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {"cond": flat_condition(self.frame_features(obs))}

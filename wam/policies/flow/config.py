@@ -64,22 +64,28 @@ class FlowConfig(Config):
     model: FlowModelConfig = FlowModelConfig()
 
     @model_validator(mode="after")
-    def _rules(self) -> "FlowConfig":
+    def _rules(self) -> FlowConfig:
         who = f"(flow family, policy {self.policy.name})"
         if self.horizon.obs != 1:
-            raise rule_violation("horizon.obs", f"the flow policies read one observation frame: it must be 1, "
-                                 f"got {self.horizon.obs} {who}")
+            raise rule_violation(
+                "horizon.obs",
+                f"the flow policies read one observation frame: it must be 1, got {self.horizon.obs} {who}",
+            )
         if self.predict.tac and not self.obs.tactile:
-            raise rule_violation("predict.tac", f"predict.tac=true needs obs.tactile=true (the tactile target "
-                                 f"encoder copies the input encoder) {who}")
+            raise rule_violation(
+                "predict.tac",
+                f"predict.tac=true needs obs.tactile=true (the tactile target encoder copies the input encoder) {who}",
+            )
         for seg in ("vis", "tac"):
             weight = getattr(self.loss, seg)
             if weight > 0 and not getattr(self.predict, seg):
-                raise rule_violation(f"loss.{seg}", f"loss.{seg}={weight} needs predict.{seg}=true "
-                                     f"(or set loss.{seg}=0) {who}")
+                raise rule_violation(
+                    f"loss.{seg}", f"loss.{seg}={weight} needs predict.{seg}=true (or set loss.{seg}=0) {who}"
+                )
         if not any(getattr(self.loss, n) > 0 for n in LOSS_NAMES):
-            raise rule_violation("loss", f"every loss weight is 0 (loss.{', loss.'.join(LOSS_NAMES)}); "
-                                 f"nothing would be trained {who}")
+            raise rule_violation(
+                "loss", f"every loss weight is 0 (loss.{', loss.'.join(LOSS_NAMES)}); nothing would be trained {who}"
+            )
         return self
 
 
@@ -92,23 +98,36 @@ POLICIES = {
 }
 
 CPU_STUDY = {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoints, narrow nets
-    "model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
-    "model.velocity_width": 256, "model.velocity_hidden": 1024,
-    "model.action_latent_dim": 64, "model.vis_latent_dim": 32, "model.tac_latent_dim": 16,
+    "model.visual_encoder": "small_cnn",
+    "model.tactile_encoder": "small_cnn",
+    "model.velocity_width": 256,
+    "model.velocity_hidden": 1024,
+    "model.action_latent_dim": 64,
+    "model.vis_latent_dim": 32,
+    "model.tac_latent_dim": 16,
     "model.action_ae_hidden": 128,
 }
 
 PRESETS = {
     "cpu_study": CPU_STUDY,
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
-        "model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn",
-        "model.velocity_width": 64, "model.velocity_hidden": 128, "model.velocity_blocks": 2,
-        "model.action_latent_dim": 16, "model.vis_latent_dim": 8, "model.tac_latent_dim": 8,
-        "model.action_ae_hidden": 32, "model.action_decoder_layers": 2,
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+        "model.velocity_width": 64,
+        "model.velocity_hidden": 128,
+        "model.velocity_blocks": 2,
+        "model.action_latent_dim": 16,
+        "model.vis_latent_dim": 8,
+        "model.tac_latent_dim": 8,
+        "model.action_ae_hidden": 32,
+        "model.action_decoder_layers": 2,
     },
     "cpu_small": {
-        "model.velocity_width": 256, "model.velocity_hidden": 1024,
-        "model.action_latent_dim": 64, "model.vis_latent_dim": 32, "model.tac_latent_dim": 16,
+        "model.velocity_width": 256,
+        "model.velocity_hidden": 1024,
+        "model.action_latent_dim": 64,
+        "model.vis_latent_dim": 32,
+        "model.tac_latent_dim": 16,
         "model.action_ae_hidden": 128,
     },
 }

@@ -64,13 +64,22 @@ class AgileWAM(Policy):
         visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained)
         tactile = build_tactile_encoder(m.tactile_encoder) if config.obs.tactile else None
         self.obs_encoder = ObservationEncoder(visual, tactile, P, latent_dim, parallel=m.parallel_encoders)
-        self.action_ae = ActionAutoencoder(H, A, m.action_latent_dim, m.action_ae_hidden, m.action_encoder_layers,
-                                           m.action_encoder_kernel, m.action_encoder_stride, m.action_decoder_layers)
+        self.action_ae = ActionAutoencoder(
+            H,
+            A,
+            m.action_latent_dim,
+            m.action_ae_hidden,
+            m.action_encoder_layers,
+            m.action_encoder_kernel,
+            m.action_encoder_stride,
+            m.action_decoder_layers,
+        )
         self.velocity = VelocityNet(latent_dim, m.velocity_width, m.velocity_hidden, m.velocity_blocks)
         self.targets = torch.nn.ModuleDict(
             {
-                seg: FutureTargetEncoder(self._online_encoder(seg), dim, m.target_encoder, m.target_ema_decay,
-                                         m.target_norm)
+                seg: FutureTargetEncoder(
+                    self._online_encoder(seg), dim, m.target_encoder, m.target_ema_decay, m.target_norm
+                )
                 for seg, dim in self.segments.items()
                 if seg != "a"
             }

@@ -45,11 +45,12 @@ class TaamConfig(Config):
     loss: TaamLossConfig = TaamLossConfig()
 
     @model_validator(mode="after")
-    def _rules(self) -> "TaamConfig":
+    def _rules(self) -> TaamConfig:
         check_schedule(self)
         if self.model.d_model % self.model.heads:
-            raise rule_violation("model.d_model", f"{self.model.d_model} must be divisible by model.heads "
-                                 f"({self.model.heads})")
+            raise rule_violation(
+                "model.d_model", f"{self.model.d_model} must be divisible by model.heads ({self.model.heads})"
+            )
         return self
 
 
@@ -57,8 +58,16 @@ POLICIES = {"tactile_wam": {"obs.tactile": True}}
 DEFAULTS = {"horizon.obs": 2}  # as the tactile diffusion policy it is built into
 
 PRESETS = {
-    "tiny": {"model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn", "model.d_model": 32,
-             "model.heads": 2, "model.layers": 2, "model.vis_queries": 2, "model.vis_latent_dim": 8,
-             "diffusion.train_steps": 10, "diffusion.inference_steps": 10},
+    "tiny": {
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+        "model.d_model": 32,
+        "model.heads": 2,
+        "model.layers": 2,
+        "model.vis_queries": 2,
+        "model.vis_latent_dim": 8,
+        "diffusion.train_steps": 10,
+        "diffusion.inference_steps": 10,
+    },
     "cpu_small": {"model.d_model": 128, "model.heads": 4, "model.layers": 3, "model.vis_latent_dim": 32},
 }

@@ -42,8 +42,14 @@ class TactileWAM(DiffusionBase):
 
     def __init__(self, config: Config):
         super().__init__(config)
-        m, T, H, A, P, D = (config.model, config.horizon.obs, config.horizon.action, config.action.dim,
-                            config.obs.proprio_dim, config.model.d_model)
+        m, T, H, A, P, D = (
+            config.model,
+            config.horizon.obs,
+            config.horizon.action,
+            config.action.dim,
+            config.obs.proprio_dim,
+            config.model.d_model,
+        )
         self.layout = TokenLayout(vis=T + m.vis_queries, tac=T + 1, act=H)
         self.vis_in = nn.Linear(self.visual.out_dim + P, D)
         self.tac_in = nn.Linear(self.tactile.out_dim, D)
@@ -72,8 +78,9 @@ class TactileWAM(DiffusionBase):
         now = self.touch_summary(with_time_axis(obs["tactile"], 3)[:, -1])
         return {"vis": vis, "tac": tac, "touch_now": now, "touch_hat": None}
 
-    def run(self, context: dict[str, torch.Tensor], noisy: torch.Tensor, step: torch.Tensor,
-            bias: torch.Tensor) -> dict[str, torch.Tensor]:
+    def run(
+        self, context: dict[str, torch.Tensor], noisy: torch.Tensor, step: torch.Tensor, bias: torch.Tensor
+    ) -> dict[str, torch.Tensor]:
         """One transformer pass -> {"eps": (B, H, A), "z_vis": (B, d_vis), "touch": (B,), "tokens": (B, L, D)}."""
         b, q = len(noisy), self.config.model.vis_queries
         queries = self.queries.expand(b, -1, -1)
@@ -82,8 +89,12 @@ class TactileWAM(DiffusionBase):
         tokens = torch.cat([context["vis"], queries[:, :q], context["tac"], queries[:, q:], act], dim=1) + self.position
         out = self.transformer(tokens, bias)
         vis, tac, act_out = (out[:, s] for s in (self.layout.vis_slice, self.layout.tac_slice, self.layout.act_slice))
-        return {"eps": self.eps_out(act_out), "z_vis": self.vis_out(vis[:, -q:].mean(1)),
-                "touch": self.touch_out(tac[:, -1]).squeeze(-1), "tokens": out}
+        return {
+            "eps": self.eps_out(act_out),
+            "z_vis": self.vis_out(vis[:, -q:].mean(1)),
+            "touch": self.touch_out(tac[:, -1]).squeeze(-1),
+            "tokens": out,
+        }
 
     def denoise(self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
         """One denoising iteration; remembers this iteration's touch prediction for the next one's bias."""
@@ -117,12 +128,15 @@ class TactileWAM(DiffusionBase):
     def offline_metrics(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """latent_vis_mse (and its persistence reference) and touch_mse, as the flow family's."""
         context = self.context(batch)
-        noisy = torch.zeros(len(batch["proprio"]), self.config.horizon.action, self.config.action.dim,
-                            device=batch["proprio"].device)
+        noisy = torch.zeros(
+            len(batch["proprio"]), self.config.horizon.action, self.config.action.dim, device=batch["proprio"].device
+        )
         out = self.run(context, noisy, torch.zeros(len(noisy), device=noisy.device), noisy.new_zeros(len(noisy)))
         target = self.target(batch["future_image"], self.visual)
         now = self.target(with_time_axis(batch["image"], 3)[:, -1], self.visual)
         touch_next = self.touch_summary(batch["future_tactile"])
-        return {"latent_vis_mse": float(torch.mean((out["z_vis"] - target) ** 2)),
-                "latent_vis_mse_persist": float(torch.mean((now - target) ** 2)),
-                "touch_mse": float(torch.mean((out["touch"] - touch_next) ** 2))}
+        return {
+            "latent_vis_mse": float(torch.mean((out["z_vis"] - target) ** 2)),
+            "latent_vis_mse_persist": float(torch.mean((now - target) ** 2)),
+            "touch_mse": float(torch.mean((out["touch"] - touch_next) ** 2)),
+        }

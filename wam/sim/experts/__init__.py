@@ -19,8 +19,11 @@ from wam.sim.experts.search import SearchExpert
 from wam.sim.experts.sorting import SortingExpert
 
 EXPERTS: dict[str, type[Expert]] = {
-    "insertion": InsertionExpert, "thread": ThreadExpert, "search": SearchExpert,
-    "reorientation": ReorientationExpert, "sorting": SortingExpert,
+    "insertion": InsertionExpert,
+    "thread": ThreadExpert,
+    "search": SearchExpert,
+    "reorientation": ReorientationExpert,
+    "sorting": SortingExpert,
 }
 
 

@@ -78,7 +78,9 @@ class Expert:
         delta = np.clip(self._plan(obs, tip), -self.env.config.max_delta_m, self.env.config.max_delta_m)
         self.clean_action = np.concatenate([delta, self._turn(rot), [self._grip()]]).astype(np.float32)
         if self.noise > 0 and self.phase not in self.quiet_phases:
-            return np.concatenate([delta + self.rng.normal(0.0, self.noise, 3), self.clean_action[3:]]).astype(np.float32)
+            return np.concatenate([delta + self.rng.normal(0.0, self.noise, 3), self.clean_action[3:]]).astype(
+                np.float32
+            )
         return self.clean_action.copy()
 
     def _rebase(self, obs: dict) -> None:

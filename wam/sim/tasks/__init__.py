@@ -13,7 +13,17 @@ from wam.sim.tasks.peg_reorientation import PegReorientation
 from wam.sim.tasks.power_plug_insertion import PowerPlugInsertion
 from wam.sim.tasks.usb_insertion import UsbInsertion
 
-TASKS: dict[str, type[TaskEnv]] = {cls.name: cls for cls in (
-    PegInsertion, UsbInsertion, PowerPlugInsertion, GearAssembly, ObjectSearch,
-    BulbScrew, NutBoltThreading, PegReorientation, BallSorting,
-)}
+TASKS: dict[str, type[TaskEnv]] = {
+    cls.name: cls
+    for cls in (
+        PegInsertion,
+        UsbInsertion,
+        PowerPlugInsertion,
+        GearAssembly,
+        ObjectSearch,
+        BulbScrew,
+        NutBoltThreading,
+        PegReorientation,
+        BallSorting,
+    )
+}

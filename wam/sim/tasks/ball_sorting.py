@@ -5,7 +5,8 @@ Scene: a stand (40 x 40 x 30 mm with a 28 mm square cup in its top) holds a 40 m
 (60 g); two identical open bins (90 x 120 mm inside, 40 mm high) stand 140 mm to either side
 (+-y). The hand starts open around the ball at its centre, off by +-task.start_spread_mm (3 mm)
 along the pads only (the cup holds the ball, so an offset across the grasp would close one
-finger on it and leave the other short), the sensors tared empty. Each seed draws the ball's class (after the layout): `hard` (0) goes to
+finger on it and leave the other short), the sensors tared empty. Each seed draws the ball's class
+(after the layout): `hard` (0) goes to
 the +y bin, `soft` (1) to the -y bin. The two classes are the same body to the physics — same
 size, mass, friction and colour — so every image of an episode is bit-identical for either
 class under the same actions. Only the pads feel the difference: a soft ball's skin gives 3 mm
@@ -28,7 +29,12 @@ from wam.sim.robot import FINGERS
 
 BALL_R, BALL_MASS = 0.02, 0.06
 STAND, STAND_H, CUP, CUP_DEPTH = 0.04, 0.03, 0.028, 0.008
-BIN_INNER, BIN_WALL, BIN_H, BIN_OFFSET = (0.09, 0.12), 0.005, 0.04, 0.14  # inner x, y; the hand (81 mm across y) goes in
+BIN_INNER, BIN_WALL, BIN_H, BIN_OFFSET = (
+    (0.09, 0.12),
+    0.005,
+    0.04,
+    0.14,
+)  # inner x, y; the hand (81 mm across y) goes in
 SKINS = (0.0, 0.003)  # m: hard, soft
 BIN_SIDE = (1.0, -1.0)  # class -> bin at +y or -y of the stand
 RESTING = 0.05  # m/s
@@ -44,15 +50,33 @@ class BallSorting(TaskEnv):
         offset = np.array([self.spread(rng, self.start_spread())[0], 0.0, 0.0])  # along the pads only
         self.ball_class = self._draw_class(rng)
         self.stand = self.add_body(self._stand_shapes(), (*centre, 0.0), rgba=(0.45, 0.5, 0.55, 1))
-        self.bins = [self.add_body(tuple(tray(BIN_INNER, BIN_WALL, BIN_H)),
-                                   (centre[0], centre[1] + side * BIN_OFFSET, 0.0), rgba=(0.75, 0.72, 0.65, 1))
-                     for side in BIN_SIDE]
+        self.bins = [
+            self.add_body(
+                tuple(tray(BIN_INNER, BIN_WALL, BIN_H)),
+                (centre[0], centre[1] + side * BIN_OFFSET, 0.0),
+                rgba=(0.75, 0.72, 0.65, 1),
+            )
+            for side in BIN_SIDE
+        ]
         rest = np.array([*centre, STAND_H + np.sqrt(BALL_R**2 - (CUP / 2) ** 2)])
-        ball = self.add_body((Sphere(BALL_R),), rest, mass=BALL_MASS, rgba=(0.85, 0.45, 0.15, 1), friction=1.0,
-                             skin=SKINS[self.ball_class])
+        ball = self.add_body(
+            (Sphere(BALL_R),),
+            rest,
+            mass=BALL_MASS,
+            rgba=(0.85, 0.45, 0.15, 1),
+            friction=1.0,
+            skin=SKINS[self.ball_class],
+        )
         low = np.array([centre[0] - 0.08, centre[1] - 0.2, 0.0])
-        return Scene(ball, tuple(offset), 2 * BALL_R, rest + offset, (self.stand.uid, *(b.uid for b in self.bins)),
-                     (low, low + np.array([0.16, 0.4, 0.3])), grasped=False)
+        return Scene(
+            ball,
+            tuple(offset),
+            2 * BALL_R,
+            rest + offset,
+            (self.stand.uid, *(b.uid for b in self.bins)),
+            (low, low + np.array([0.16, 0.4, 0.3])),
+            grasped=False,
+        )
 
     @staticmethod
     def _draw_class(rng: np.random.Generator) -> int:
@@ -84,8 +108,10 @@ class BallSorting(TaskEnv):
         rel = ball - self.bin_drop_point(bin_body)
         inside = np.all(np.abs(rel[:2]) <= np.asarray(BIN_INNER) / 2) and rel[2] < BIN_H - BIN_WALL
         speed = np.linalg.norm(p.getBaseVelocity(self.scene.held.uid, physicsClientId=self.client)[0])
-        held = any(p.getContactPoints(self.robot.uid, self.scene.held.uid, finger, -1, physicsClientId=self.client)
-                   for finger in FINGERS)
+        held = any(
+            p.getContactPoints(self.robot.uid, self.scene.held.uid, finger, -1, physicsClientId=self.client)
+            for finger in FINGERS
+        )
         return bool(inside and speed < RESTING and not held)
 
     def _success(self, penetration: float) -> bool:

@@ -45,4 +45,6 @@ class BulbScrew(ThreadTask):
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         mouth = plate_with_holes((SOCKET, SOCKET), DEPTH, [(0.0, 0.0, MOUTH, MOUTH)], -DEPTH)
         floor = Box((SOCKET / 2, SOCKET / 2, FLOOR / 2), (0.0, 0.0, -DEPTH - FLOOR / 2))
-        return self.add_body((*mouth, floor), (*centre, self.socket_top_z), rgba=(0.3, 0.3, 0.32, 1), orientation=orientation)
+        return self.add_body(
+            (*mouth, floor), (*centre, self.socket_top_z), rgba=(0.3, 0.3, 0.32, 1), orientation=orientation
+        )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.bodies import Box, Body, body_pose, plate_with_holes
+from wam.sim.bodies import Body, Box, body_pose, plate_with_holes
 from wam.sim.tasks.insertion import InsertionTask
 
 GEAR, THICK, SHAFT, SHAFT_H, BASE_H = 0.03, 0.01, 0.01, 0.025, 0.01
@@ -35,7 +35,9 @@ class GearAssembly(InsertionTask):
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         shaft = Box((SHAFT / 2, SHAFT / 2, SHAFT_H / 2), (0.0, 0.0, -SHAFT_H / 2))
         base = Box((0.03, 0.03, BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
-        return self.add_body((shaft, base), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation)
+        return self.add_body(
+            (shaft, base), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation
+        )
 
     def view_targets(self) -> tuple[Body, np.ndarray]:
         """The shaft and its top face (5, 3) world m: corners inset 0.5 mm + centre, 0.5 mm above."""

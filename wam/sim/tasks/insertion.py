@@ -64,14 +64,23 @@ class InsertionTask(TaskEnv):
         start_xy, lift = centre + self.spread(rng, self.start_spread()), rng.uniform(0.035, 0.045)
         self.socket_yaw = float(np.radians(rng.uniform(-1.0, 1.0) * self.config.socket_yaw_deg))
         self.socket = self._make_socket(centre, yaw_quaternion(self.socket_yaw))
-        self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array([np.cos(angle), np.sin(angle), 0])
+        self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array(
+            [np.cos(angle), np.sin(angle), 0]
+        )
         shapes = self._plug_shapes()
         plug = self.add_body(shapes, (0, 0, 1), mass=self.plug_mass, rgba=self.plug_rgba, friction=1.0)
         start = np.array([*start_xy, self.socket_top_z + lift + self.grip_z])
         low = np.array([*(centre - 0.08), 0.0])
         width = self._grip_width(shapes)
-        return Scene(plug, (0, 0, self.grip_z), width, start, (self.socket.uid,),
-                     (low, low + np.array([0.16, 0.16, 0.3])), self.ee_orn)
+        return Scene(
+            plug,
+            (0, 0, self.grip_z),
+            width,
+            start,
+            (self.socket.uid,),
+            (low, low + np.array([0.16, 0.16, 0.3])),
+            self.ee_orn,
+        )
 
     def _grip_width(self, boxes: tuple[Shape, ...]) -> float:
         """Width (m, along world y) of the plug's boxes at the grip height: what the pads close on."""
@@ -83,15 +92,22 @@ class InsertionTask(TaskEnv):
         return self.hole_depth + self.socket_floor
 
     def _plug_shapes(self) -> tuple[Shape, ...]:
-        prongs = tuple(Box((wx / 2, wy / 2, length / 2), (cx, cy, length / 2)) for cx, cy, wx, wy, length in self.prongs)
+        prongs = tuple(
+            Box((wx / 2, wy / 2, length / 2), (cx, cy, length / 2)) for cx, cy, wx, wy, length in self.prongs
+        )
         return prongs + self.housing
 
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         """The socket body, its top-face centre at (centre, socket_top_z), turned by `orientation`."""
         holes = [(cx, cy, wx + self.clearance, wy + self.clearance) for cx, cy, wx, wy, _ in self.prongs]
         boxes = plate_with_holes(self.socket_size, self.hole_depth, holes, -self.hole_depth)
-        floor = Box((self.socket_size[0] / 2, self.socket_size[1] / 2, self.socket_floor / 2), (0, 0, -self.hole_depth - self.socket_floor / 2))
-        return self.add_body((*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation)
+        floor = Box(
+            (self.socket_size[0] / 2, self.socket_size[1] / 2, self.socket_floor / 2),
+            (0, 0, -self.hole_depth - self.socket_floor / 2),
+        )
+        return self.add_body(
+            (*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation
+        )
 
     def tip_in_socket(self) -> tuple[np.ndarray, float]:
         """Plug tip in the socket frame (3,) m, and cos of the angle between their axes."""
@@ -115,4 +131,9 @@ class InsertionTask(TaskEnv):
     def _success(self, penetration: float) -> bool:
         rel, cos_tilt = self.tip_in_socket()
         lateral_ok = np.all(np.abs(rel[:2]) <= self.clearance / 2 + LATERAL_SLACK)
-        return bool(-rel[2] >= self.required_depth and lateral_ok and cos_tilt >= MAX_TILT_COS and penetration <= MAX_PENETRATION)
+        return bool(
+            -rel[2] >= self.required_depth
+            and lateral_ok
+            and cos_tilt >= MAX_TILT_COS
+            and penetration <= MAX_PENETRATION
+        )

@@ -32,4 +32,6 @@ class NutBoltThreading(ThreadTask):
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         shaft = Cylinder(BOLT_R, SHAFT_H / 2, (0.0, 0.0, -SHAFT_H / 2))
         base = Box((0.03, 0.03, BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
-        return self.add_body((shaft, base), (*centre, self.socket_top_z), rgba=(0.7, 0.7, 0.72, 1), orientation=orientation)
+        return self.add_body(
+            (shaft, base), (*centre, self.socket_top_z), rgba=(0.7, 0.7, 0.72, 1), orientation=orientation
+        )

@@ -2,7 +2,8 @@
 
 Scene: a hollow cover (200 x 80 x 60 mm, 5 mm walls) on the table with a slot in its top
 (160 x 16 mm, along world x). A 12 x 12 x 16 mm block (0.3 kg, rubber-footed: it slides at
-~3 N) stands under the slot at a random x (+-50 mm). The robot holds a 10 x 10 x 90 mm probe rod (gripper yawed 90 deg, so
+~3 N) stands under the slot at a random x (+-50 mm). The robot holds a 10 x 10 x 90 mm probe rod
+(gripper yawed 90 deg, so
 the pads face the sweep direction and the wrist camera looks across the slot: the deep,
 narrow slot hides the floor below it). The probe enters at the slot's -x end.
 
@@ -44,16 +45,29 @@ class ObjectSearch(TaskEnv):
     def _build(self, rng: np.random.Generator) -> Scene:
         centre = self.target_xy(rng)
         self.cover = self.add_body(cover_boxes(), (*centre, 0.0), rgba=(0.45, 0.5, 0.55, 1))
-        block_at = np.array([centre[0] + rng.uniform(-0.05, 0.05), centre[1] + rng.uniform(-0.003, 0.003), BLOCK_HALF[2]])
-        self.block = self.add_body((Box(BLOCK_HALF),), block_at, mass=0.3, rgba=(0.8, 0.3, 0.2, 1), friction=BLOCK_FRICTION)
+        block_at = np.array(
+            [centre[0] + rng.uniform(-0.05, 0.05), centre[1] + rng.uniform(-0.003, 0.003), BLOCK_HALF[2]]
+        )
+        self.block = self.add_body(
+            (Box(BLOCK_HALF),), block_at, mass=0.3, rgba=(0.8, 0.3, 0.2, 1), friction=BLOCK_FRICTION
+        )
         self.block_start = block_at
-        probe = self.add_body((Box(PROBE_HALF, (0, 0, PROBE_HALF[2])),), (0, 0, 1), mass=0.05, rgba=(0.2, 0.4, 0.8, 1), friction=1.0)
+        probe = self.add_body(
+            (Box(PROBE_HALF, (0, 0, PROBE_HALF[2])),), (0, 0, 1), mass=0.05, rgba=(0.2, 0.4, 0.8, 1), friction=1.0
+        )
         self.slot = (np.array([centre[0] - 0.07, centre[1], TIP_Z]), np.array([centre[0] + 0.07, centre[1], TIP_Z]))
         start = np.array([*(self.slot[0][:2] + self.spread(rng, self.start_spread())), COVER[2] + 0.015 + PROBE_GRIP])
         self.touched, self.ee_history = False, []
         low = np.array([centre[0] - 0.1, centre[1] - 0.04, 0.0])
-        return Scene(probe, (0, 0, PROBE_GRIP), 2 * PROBE_HALF[0], start, (self.cover.uid, self.block.uid),
-                     (low, low + np.array([0.2, 0.08, 0.3])), YAWED)
+        return Scene(
+            probe,
+            (0, 0, PROBE_GRIP),
+            2 * PROBE_HALF[0],
+            start,
+            (self.cover.uid, self.block.uid),
+            (low, low + np.array([0.2, 0.08, 0.3])),
+            YAWED,
+        )
 
     def slot_ends(self) -> tuple[np.ndarray, np.ndarray]:
         """Probe-tip positions (3,) m at the two ends of the sweep (privileged)."""

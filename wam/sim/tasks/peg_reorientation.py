@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import pybullet as p
 
-from wam.sim.bodies import Body, Box
+from wam.sim.bodies import Box
 from wam.sim.env import Scene
 from wam.sim.tasks.insertion import InsertionTask
 
@@ -50,13 +50,17 @@ class PegReorientation(InsertionTask):
         tilt = np.radians(rng.uniform(*TILT_DEG))
         centre = self.socket_position()
         self.wall_x = float(centre[0] + WALL_GAP)
-        self.wall = self.add_body((Box((WALL[0] / 2, WALL[1] / 2, WALL[2] / 2)),),
-                                  (self.wall_x + WALL[0] / 2, centre[1], WALL[2] / 2), rgba=(0.55, 0.5, 0.45, 1))
+        self.wall = self.add_body(
+            (Box((WALL[0] / 2, WALL[1] / 2, WALL[2] / 2)),),
+            (self.wall_x + WALL[0] / 2, centre[1], WALL[2] / 2),
+            rgba=(0.55, 0.5, 0.45, 1),
+        )
         orn = tuple(p.getQuaternionFromEuler((0.0, -tilt, 0.0)))
         axis = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)[:, 2]
         tip = np.array([scene.ee_start[0] + WALL_GAP - TIP_SHORT, scene.ee_start[1], scene.ee_start[2] - GRIP])
-        return dataclasses.replace(scene, ee_start=tip + GRIP * axis, held_orn=orn,
-                                   contact_bodies=(self.socket.uid, self.wall.uid))
+        return dataclasses.replace(
+            scene, ee_start=tip + GRIP * axis, held_orn=orn, contact_bodies=(self.socket.uid, self.wall.uid)
+        )
 
     def hand_upright(self) -> bool:
         """The EE's approach axis is within 15 deg of straight down."""

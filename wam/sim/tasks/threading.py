@@ -53,8 +53,14 @@ class ThreadTask(InsertionTask):
         scene = super()._build(rng)
         inertia = np.asarray(p.getDynamicsInfo(scene.held.uid, -1, physicsClientId=self.client)[2]) * self.inertia_scale
         p.changeDynamics(scene.held.uid, -1, localInertiaDiagonal=inertia.tolist(), physicsClientId=self.client)
-        self.thread = HelicalThread(self.client, scene.held.uid, self.socket.uid, self.pitch,
-                                    self.clearance / 2 + LATERAL_SLACK, self.thread_length)
+        self.thread = HelicalThread(
+            self.client,
+            scene.held.uid,
+            self.socket.uid,
+            self.pitch,
+            self.clearance / 2 + LATERAL_SLACK,
+            self.thread_length,
+        )
         return scene
 
     def _after_substep(self, forces: dict[int, float]) -> None:
