@@ -81,3 +81,26 @@ def test_demo_cache_key_and_reuse(tmp_path):
     ends_before = store.episode_ends.tolist()
     assert ensure_demos(config, tmp_path) == path  # cached: nothing is collected again
     assert EpisodeStore.open(path, "r").episode_ends.tolist() == ends_before
+
+
+def test_stored_actions_replayed_from_the_stored_seed_reproduce_the_episode(tmp_path):
+    """Action/observation alignment: observation t is the one the expert acted on with
+    action t, so stepping a stored episode's actions from its stored seed gives the stored
+    observations again, step by step, and the episode's success."""
+    from wam.sim import make_env
+
+    config = tiny_config("task.setting=laptop")
+    collect_demos(config, tmp_path / "d.zarr", 2, progress=False)
+    store = EpisodeStore.open(tmp_path / "d.zarr", "r")
+    env = make_env(config.task, config.obs.image_size)
+    try:
+        for i, seed in enumerate(store.seeds.tolist()):
+            episode = store.episode(i)
+            obs = env.reset(seed)
+            for t, action in enumerate(episode["action"]):
+                np.testing.assert_array_equal(obs["proprio"], episode["proprio"][t])
+                np.testing.assert_array_equal(obs["image"], episode["image"][t])
+                obs, info = env.step(action)
+            assert info["success"] and info["step"] == len(episode["action"])
+    finally:
+        env.close()
