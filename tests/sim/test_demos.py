@@ -104,3 +104,34 @@ def test_stored_actions_replayed_from_the_stored_seed_reproduce_the_episode(tmp_
             assert info["success"] and info["step"] == len(episode["action"])
     finally:
         env.close()
+
+
+def test_stored_actions_served_as_receding_chunks_reproduce_the_episode(tmp_path):
+    """Chunk execution: an act_fn that answers each call with the stored actions from the
+    current step on (H of them, the first `execute` applied) is asked exactly at steps 0, h,
+    2h, ..., sees the stored observation of that step, and the rollout ends in the episode's
+    success at its stored length."""
+    from wam.sim import make_env
+    from wam.sim.rollout import rollout
+
+    config = tiny_config("task.setting=laptop")
+    collect_demos(config, tmp_path / "d.zarr", 1, progress=False)
+    store = EpisodeStore.open(tmp_path / "d.zarr", "r")
+    episode, seed = store.episode(0), int(store.seeds[0])
+    actions, horizon, execute = episode["action"], config.horizon.action, config.horizon.execute
+    asked_at = []
+
+    def replay(obs):
+        t = execute * len(asked_at)
+        asked_at.append(t)
+        np.testing.assert_array_equal(obs["proprio"], episode["proprio"][t])
+        rows = np.minimum(np.arange(t, t + horizon), len(actions) - 1)
+        return actions[rows]
+
+    env = make_env(config.task, config.obs.image_size)
+    try:
+        result = rollout(env, replay, seed, execute)
+    finally:
+        env.close()
+    assert result.success and result.failure is None and result.length == len(actions)
+    assert asked_at == list(range(0, len(actions), execute))

@@ -46,6 +46,9 @@ def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
         "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
     }
     env.pop("RAY_ADDRESS", None)
+    # A driver run in this process (CliRunner) or a local-Ray fixture sets this to 0 here;
+    # `ray start` on a worker node then refuses to join.
+    env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)
     done = subprocess.run(
         [
             "unshare",
@@ -90,4 +93,8 @@ def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
         assert steps == sorted(set(steps)) and steps[-1] == 40, "metrics of a resumed trial are not logged twice"
     (parent,) = runs(store, "cluster", "sweep")
     assert parent.info.status == "FINISHED" and parent.data.tags["wam.n_finished"] == "3"
-    assert list((tmp_path / "shared").glob("cluster-*/*/checkpoint_*")), "Tune checkpoints go to --storage"
+    trial_folders = list((tmp_path / "shared").glob("cluster-*/run_one_*"))
+    assert len(trial_folders) == 3, "Tune's trial folders go to --storage, not to a node's disk"
+    assert not list((tmp_path / "shared").glob("cluster-*/*/checkpoint_*")), (
+        "a finished trial's checkpoint is dropped from --storage once MLflow holds it"
+    )

@@ -43,8 +43,9 @@ class WindowOffsets:
 
 
 def split_episodes(n_episodes: int, val_fraction: float) -> tuple[list[int], list[int]]:
-    """(train, val) episode indices; the last round(val_fraction * E) episodes validate."""
-    n_val = min(int(round(val_fraction * n_episodes)), n_episodes - 1) if val_fraction > 0 else 0
+    """(train, val) episode indices: the last round(val_fraction * E) episodes validate, at least
+    one whenever val_fraction > 0 (a small store still reports held-out metrics) and never all."""
+    n_val = min(max(1, int(round(val_fraction * n_episodes))), n_episodes - 1) if val_fraction > 0 else 0
     return list(range(n_episodes - n_val)), list(range(n_episodes - n_val, n_episodes))
 
 
