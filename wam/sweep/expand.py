@@ -44,7 +44,7 @@ class Trial:
     config_hash: str = ""
 
     def plan_entry(self) -> dict[str, Any]:
-        """The plan.json record (contracts.md, MLflow schema)."""
+        """The plan.json record: the parent run stores one per trial; reports read it (wam.report.collect)."""
         return {
             "trial_id": self.trial_id,
             "variant": self.variant,

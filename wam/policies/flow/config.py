@@ -97,9 +97,7 @@ POLICIES = {
     "vita_vt": dict(NO_PREDICTION),
 }
 
-CPU_STUDY = {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoints, narrow nets
-    "model.visual_encoder": "small_cnn",
-    "model.tactile_encoder": "small_cnn",
+CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)
     "model.velocity_width": 256,
     "model.velocity_hidden": 1024,
     "model.action_latent_dim": 64,
@@ -109,7 +107,11 @@ CPU_STUDY = {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoin
 }
 
 PRESETS = {
-    "cpu_study": CPU_STUDY,
+    "cpu_study": {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoints
+        **CPU_SMALL,
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+    },
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
         "model.visual_encoder": "small_cnn",
         "model.tactile_encoder": "small_cnn",
@@ -122,12 +124,5 @@ PRESETS = {
         "model.action_ae_hidden": 32,
         "model.action_decoder_layers": 2,
     },
-    "cpu_small": {
-        "model.velocity_width": 256,
-        "model.velocity_hidden": 1024,
-        "model.action_latent_dim": 64,
-        "model.vis_latent_dim": 32,
-        "model.tac_latent_dim": 16,
-        "model.action_ae_hidden": 128,
-    },
+    "cpu_small": CPU_SMALL,
 }
