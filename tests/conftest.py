@@ -1,10 +1,17 @@
 """Shared test set-up: the machine is shared (2 cores), so every test runs with one torch
-thread, restored afterwards."""
+thread, restored afterwards; every Ray this process starts is the driver's loopback-only,
+token-protected local Ray (one token per test session)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
+
+from wam.sweep.driver import local_ray_environment
+
+# Ray reads its auth mode when it is imported: set it before any test imports ray, so a
+# fixture's ray.init and an in-process `wam sweep run` agree whatever order tests run in.
+local_ray_environment()
 
 
 @pytest.fixture(autouse=True)

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wam.report.stats import iqm, paired_delta, stratified_bootstrap, summarize
+from wam.report.stats import iqm, paired_delta, pairs_needed, stratified_bootstrap, summarize
 
 
 def test_iqm_hand_values():
@@ -49,6 +49,15 @@ def test_paired_delta_pairs_by_task_and_seed():
     assert r["n_pairs"] == 2  # (b, 1) has no reference, (b, 0) no variant
     assert r["delta"] == pytest.approx(-0.1)
     assert r["low"] == pytest.approx(-0.1) and r["high"] == pytest.approx(-0.1)
+    assert r["sd"] == pytest.approx(0.0)
+
+
+def test_pairs_needed_follows_the_normal_power_formula():
+    # ((1.96 + 0.8416) * 0.1 / 0.1)^2 = 7.85 -> 8 pairs; half the effect needs four times as many
+    assert pairs_needed(0.1, 0.1) == 8
+    assert pairs_needed(-0.05, 0.1) == 32
+    assert pairs_needed(0.5, 0.01) == 2  # never fewer than two pairs
+    assert pairs_needed(0.0, 0.1) is None and pairs_needed(0.1, float("nan")) is None
 
 
 def test_summarize_keeps_groups_without_finished_runs():

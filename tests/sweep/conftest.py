@@ -60,11 +60,9 @@ def store(tmp_path: Path) -> str:
 @pytest.fixture(scope="module")
 def local_ray():
     """One local Ray (2 CPUs, loopback) for a test module; run_sweep reuses it."""
-    import os
 
     import ray
 
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     ray.init(num_cpus=2, include_dashboard=False)
     yield
     ray.shutdown()
@@ -78,7 +76,6 @@ def ray_with_demo_cache(tmp_path_factory):
     cache = tmp_path_factory.mktemp("demo_cache")
     previous = os.environ.get("WAM_DEMO_CACHE")
     os.environ["WAM_DEMO_CACHE"] = str(cache)
-    os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     ray.init(num_cpus=2, include_dashboard=False)
     yield cache
     ray.shutdown()

@@ -22,7 +22,7 @@ from wam import schema
 from wam.report import figures, render, tables
 from wam.report.collect import SweepRuns
 from wam.report.definition import ReportDefinition
-from wam.report.stats import paired_delta, unique_runs
+from wam.report.stats import paired_delta, pairs_needed, unique_runs
 
 FORMATS = ("md", "tex", "csv")
 METRICS = ("success_rate_best", "success_rate_final")
@@ -207,9 +207,21 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
             else:
                 lines.append(
                     f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
-                    f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs."
+                    f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs{_sizing(r)}."
                 )
     return lines
+
+
+def _sizing(r: dict) -> str:
+    """Whether the CI resolves Δ, and how many pairs a Δ of this size needs at the measured spread."""
+    needed = pairs_needed(r["delta"], r["sd"])
+    verdict = "resolved" if r["low"] > 0 or r["high"] < 0 else "not resolved (the CI spans 0)"
+    if needed is None:
+        return f"; {verdict}"
+    return (
+        f"; {verdict}; pair differences spread {100 * r['sd']:.1f} pp (sample std), so a true Δ of this "
+        f"size needs about {needed} pairs for 95% / power 0.8"
+    )
 
 
 def build_report(

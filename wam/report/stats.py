@@ -9,6 +9,8 @@ Conventions (stated once, used by every table and figure):
   does; percentile interval; a seeded numpy Generator makes it reproducible.
 - One evaluation's success rate is a binomial proportion: its 95 % interval is Wilson's
   score interval (`wilson_interval`); pooled over seeds, k and n are summed.
+- Sizing a comparison (`pairs_needed`) uses the SAMPLE std (ddof=1) of the paired
+  differences: it estimates the spread of a future pair, not the spread of these pairs.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ def summarize(trials: pd.DataFrame, metric: str, by: tuple[str, ...] = ("task", 
 
 
 Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
+Z_POWER_80 = 0.8416212335729143  # one-sided normal quantile of power 0.8
 
 
 def wilson_interval(successes: float, n: float, z: float = Z_95) -> tuple[float, float]:
@@ -124,4 +127,15 @@ def paired_delta(
         "low": low,
         "high": high,
         "n_pairs": int(len(diff)),
+        "sd": float(np.std(diff.to_numpy(), ddof=1)) if len(diff) > 1 else float("nan"),
     }
+
+
+def pairs_needed(delta: float, sd: float, z_alpha: float = Z_95, z_power: float = Z_POWER_80) -> int | None:
+    """(task, seed) pairs a paired comparison needs to tell a true mean difference `delta` from
+    0 (two-sided 95 %, power 0.8) when pair differences spread with std `sd`: the normal
+    approximation n = ((z_alpha + z_power) * sd / delta)^2, at least 2. None if delta is 0 or
+    sd is unknown."""
+    if delta == 0 or not np.isfinite(sd) or not np.isfinite(delta):
+        return None
+    return max(2, int(np.ceil(((z_alpha + z_power) * sd / abs(delta)) ** 2)))
