@@ -94,7 +94,7 @@ def trained(tmp_path_factory):
 
 def test_loss_decreases(trained):
     _, recorder, _ = trained
-    losses = [m["train/loss"] for _, m in recorder.metrics]
+    losses = [m["train/loss"] for _, m in recorder.metrics if "train/loss" in m]
     assert len(losses) == 6 and all(math.isfinite(x) for x in losses)
     assert losses[-1] < 0.7 * losses[0], losses
 
@@ -109,11 +109,13 @@ def test_metric_names_and_steps(trained):
         "train/steps_per_s",
         *(f"train/loss_{n}" for n in ("fm", "ae", "act", "vis", "tac", "consistency")),
     }
-    assert [s for s, _ in recorder.metrics] == [4, 8, 12, 16, 20, 24]
-    for _, metrics in recorder.metrics:
+    (first_step, data), *logged = recorder.metrics
+    assert first_step == 0 and set(data) == {schema.DEMO_CONTACT} and 0 <= data[schema.DEMO_CONTACT] <= 1
+    assert [s for s, _ in logged] == [4, 8, 12, 16, 20, 24]
+    for _, metrics in logged:
         assert set(metrics) == expected  # synthetic: no eval, so no success metrics at all
     assert result.success_rate_best is None and result.success_rate_final is None
-    assert result.steps == 24 and set(result.metrics) == expected
+    assert result.steps == 24 and set(result.metrics) == expected | {schema.DEMO_CONTACT}
 
 
 def test_checkpoints_every_n_and_at_the_end(trained):
@@ -196,12 +198,8 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
     resumed = Recorder()
     run_trial(config, tmp_path / "b", resumed)
     assert [s for s, _ in resumed.metrics] == [6, 8]
-    assert [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()] == [
-        2,
-        4,
-        6,
-        8,
-    ]
+    steps = [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()]
+    assert steps == [0, 2, 4, 6, 8]  # the data record once, then each logged step once
     a, b = (read_checkpoint(tmp_path / d / "checkpoints" / "last.pt") for d in ("a", "b"))
     for name, tensor in a["train"]["model"].items():
         assert torch.equal(tensor, b["train"]["model"][name]), name

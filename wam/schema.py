@@ -46,6 +46,9 @@ SUCCESS_RATE_BEST = "eval/success_rate_best"
 SUCCESS_BEST, SUCCESS_FINAL = "success_rate_best", "success_rate_final"
 SUCCESS_SUMMARIES = (SUCCESS_BEST, SUCCESS_FINAL)
 VAL_PREFIX, REF_PREFIX = "val/", "ref/"
+# Share of the store's demonstration steps in contact (tared |force field| > signals.CONTACT_N),
+# logged once per trial: a touch-based comparison means little where it is ~0.
+DEMO_CONTACT = "data/contact_fraction"
 
 # Held-out (offline) metrics of wam.evaluate.offline: action groups x spans, the position error
 # split by contact phase; the reference predictors; the one the report leads with.

@@ -12,7 +12,7 @@ from wam import schema
 from wam.config import load_config
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
-from wam.evaluate.offline import chunk_errors, held_out_windows, reference_metrics
+from wam.evaluate.offline import chunk_errors, contact_fraction, held_out_windows, reference_metrics
 from wam.sim.signals import CONTACT_N
 from wam.train import run_trial
 
@@ -67,6 +67,14 @@ def test_the_phase_split_partitions_the_windows(held):
     free, touch = steps[~windows.contact].sum(), steps[windows.contact].sum()
     blended = (errors["pos_mm_h_free"] * free + errors["pos_mm_h_contact"] * touch) / (free + touch)
     assert blended == pytest.approx(errors["pos_mm_h"], rel=1e-5)
+
+
+def test_the_contact_share_counts_the_steps_over_the_threshold(held):
+    _, store, _ = held
+    pads = store.load(("tactile_left", "tactile_right"))
+    total = np.abs(pads["tactile_left"]).sum((1, 2, 3)) + np.abs(pads["tactile_right"]).sum((1, 2, 3))
+    share = contact_fraction(store)
+    assert 0 < share < 1 and share == pytest.approx(np.mean(total > CONTACT_N))
 
 
 def test_references_bracket_a_perfect_and_a_blind_predictor(held):

@@ -35,6 +35,7 @@ class TrialSpec:
     episodes: int | None = 50  # eval/episodes logged beside each curve point (None: not logged)
     heldout: list[tuple[int, float]] = field(default_factory=list)  # val/pos_mm_h (step, value)
     references: dict[str, float] = field(default_factory=dict)  # ref/<name>/pos_mm_h at step 0
+    contact: float | None = None  # data/contact_fraction at step 0 (None: not logged)
     loss: list[tuple[int, float]] = field(default_factory=list)  # train/loss
     run: bool = True  # False: planned but never started (MISSING)
     policy: str = ""
@@ -99,6 +100,8 @@ def log_trial(
     metrics += [
         Metric(schema.ref_metric(name, schema.HEADLINE_OFFLINE), v, now, 0) for name, v in spec.references.items()
     ]
+    if spec.contact is not None:
+        metrics.append(Metric(schema.DEMO_CONTACT, spec.contact, now, 0))
     last = max([s for s, _ in spec.curve + spec.loss], default=0)
     for key, value in ((schema.SUCCESS_BEST, spec.best), (schema.SUCCESS_FINAL, spec.final)):
         if value is not None:
@@ -175,6 +178,9 @@ def store(tmp_path_factory):
     return MlflowClient(tracking_uri=uri), uri, root
 
 
+MAIN_CONTACT = {"peg_insertion": 0.0, "usb_insertion": 0.254}  # demonstration steps in contact
+
+
 def _main_specs() -> list[TrialSpec]:
     """Main comparison on two tasks; usb/dp seed 2 FAILED (so that cell has n=2)."""
     best = {
@@ -202,6 +208,7 @@ def _main_specs() -> list[TrialSpec]:
                     loss=[(100, 1.0 + seed), (200, 0.5 + seed)],
                     heldout=[] if failed else [(500, 0.5 - 0.1 * b), (1000, 0.4 - 0.1 * b - 0.01 * seed)],
                     references={"const": 0.8, "nn": 0.3},
+                    contact=MAIN_CONTACT[task],
                 )
             )
     return specs

@@ -52,6 +52,14 @@ def test_success_cells_equal_hand_computed(trials, paper_sweep, metric):
             assert row_csv["mean_pct"] == pytest.approx(mean) and row_csv["n"] == n
 
 
+def test_the_setting_note_gives_each_task_its_demonstrations_contact_share(trials):
+    """A touch comparison on data that never touch says nothing: the note says so per task."""
+    table, _ = success_table(trials, "success_rate_best", VARIANTS, {})
+    note = next(n for n in table.notes if n.startswith("Task settings:"))
+    assert "Peg Insertion: laptop (touch: 0 % of demonstration steps in contact)" in note
+    assert "Usb Insertion: laptop (touch: 25 % of demonstration steps in contact)" in note
+
+
 def test_bold_is_the_real_maximum(trials, paper_sweep):
     table, _ = success_table(trials, "success_rate_best", VARIANTS, {})
     expected = _expected(paper_sweep[0], "best")

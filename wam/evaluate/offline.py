@@ -78,6 +78,12 @@ def held_out_windows(store: EpisodeStore, config: Config, episodes: Sequence[int
     return HeldOut(stack(windows, pick), np.asarray(contact, dtype=bool))
 
 
+def contact_fraction(store: EpisodeStore) -> float:
+    """Share of all stored steps in contact (both pads' tared |field| summed > CONTACT_N)."""
+    pads = store.load(("tactile_left", "tactile_right"))
+    return float(np.mean(contact_signal(pads) > CONTACT_N)) if store.n_steps else 0.0
+
+
 def chunk_errors(pred: torch.Tensor, held: HeldOut, execute: int) -> dict[str, float]:
     """The module docstring's metrics of predicted chunks `pred` (N, H, A), physical units."""
     target, valid = held.batch["action"], ~held.batch["action_is_pad"]  # (N, H, A), (N, H)

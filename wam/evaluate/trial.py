@@ -56,11 +56,13 @@ class TrialEvaluator:
             self.closed_loop.__exit__(*exc)
 
     def references(self) -> dict[str, float]:
-        """ref/<predictor>/<metric> of the reference predictors on the held-out windows."""
-        if self.held_out is None:
-            return {}
-        refs = offline.reference_metrics(self.store, self.config, self.train_episodes, self.held_out)
-        return {schema.ref_metric(name, k): v for name, metrics in refs.items() for k, v in metrics.items()}
+        """Logged once: the demonstrations' contact share (schema.DEMO_CONTACT) and
+        ref/<predictor>/<metric> of the reference predictors on the held-out windows."""
+        out = {schema.DEMO_CONTACT: offline.contact_fraction(self.store)}
+        if self.held_out is not None:
+            refs = offline.reference_metrics(self.store, self.config, self.train_episodes, self.held_out)
+            out.update({schema.ref_metric(name, k): v for name, metrics in refs.items() for k, v in metrics.items()})
+        return out
 
     def evaluate(
         self, policy: Any, step: int, video_path: Path | None = None

@@ -54,6 +54,7 @@ TRIAL_COLUMNS = (
     "git_commit",
     "preset",
     "task_setting",
+    "demo_contact",
 )
 HISTORY_KEYS = (
     schema.SUCCESS_RATE,
@@ -191,6 +192,7 @@ def run_row(run: Run) -> dict:
         "git_commit": tags.get(schema.GIT_COMMIT),
         "preset": tags.get(schema.PRESET),
         "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
+        "demo_contact": metrics.get(schema.DEMO_CONTACT),
         "last_step": None,
         "run_id": run.info.run_id,
         "start_time": run.info.start_time or 0,
@@ -256,6 +258,7 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
         "git_commit",
         "preset",
         "task_setting",
+        "demo_contact",
     ]
     for col in take:
         trials.loc[hit, col] = trials.loc[hit, "config_hash"].map(by_hash[col]).to_numpy()

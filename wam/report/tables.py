@@ -70,13 +70,20 @@ def setting_note(trials: pd.DataFrame) -> str:
     """'Task settings: peg insertion: laptop; ...' (wam.sim.settings; `standard` is the benchmark's own)."""
     if "task_setting" not in trials:
         return "Task settings: not recorded."
-    per_task = (
-        trials.dropna(subset=["task_setting"])
-        .groupby("task", sort=False)["task_setting"]
-        .agg(lambda v: ", ".join(sorted(set(map(str, v)))))
-    )
-    text = "; ".join(f"{task_label(t, {})}: {v}" for t, v in per_task.items()) or "not recorded"
+    known = trials.dropna(subset=["task_setting"])
+    per_task = known.groupby("task", sort=False)["task_setting"].agg(lambda v: ", ".join(sorted(set(map(str, v)))))
+    contact = _contact_shares(known)
+    text = "; ".join(f"{task_label(t, {})}: {v}{contact.get(t, '')}" for t, v in per_task.items()) or "not recorded"
     return f"Task settings: {text} (`standard` is each task's own benchmark setting; others are easier, named ones)."
+
+
+def _contact_shares(trials: pd.DataFrame) -> dict[str, str]:
+    """{task: ' (touch: x % of demonstration steps in contact)'} where trials logged it; a share near 0
+    says that touch carries no contact in that task's data, so tactile variants cannot differ by it."""
+    if "demo_contact" not in trials:
+        return {}
+    shares = pd.to_numeric(trials["demo_contact"], errors="coerce").groupby(trials["task"], sort=False).mean()
+    return {t: f" (touch: {100 * v:.0f} % of demonstration steps in contact)" for t, v in shares.dropna().items()}
 
 
 def _seed_note(ns: set[int]) -> str:
