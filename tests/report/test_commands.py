@@ -54,8 +54,9 @@ def test_index_lists_provenance_and_every_unfinished_trial(written):
 def test_statistics_lines(written):
     text = (written / "statistics.md").read_text()
     assert "world_model: no_wm vs Agile-WAM: Δ = -9.0 pp [95% CI" in text  # (80-90, 84-92)/2 = -9
-    # pair differences -10 and -8 pp: sample std 1.4 pp; both below 0, so the CI excludes 0
-    assert "over 2 (task, seed) pairs; resolved; pair differences spread 1.4 pp (sample std)" in text
+    # pair differences -10 and -8 pp: sample std 1.41 pp; t(1) = 12.71: -9 ± 12.71 * 1.41 / sqrt(2) = -9 ± 12.7
+    assert "over 2 (task, seed) pairs; paired t 95% CI -21.7, +3.7: not resolved" in text
+    assert "pair differences spread 1.4 pp (sample std)" in text
     assert "needs about 2 pairs" in text
     assert "horizon: same_h vs Agile-WAM: Δ = -4.0 pp (1 pair, no CI)" in text
     assert "vis_only vs Agile-WAM: no (task, seed) pair where both finished" in text

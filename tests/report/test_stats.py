@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wam.report.stats import iqm, paired_delta, pairs_needed, stratified_bootstrap, summarize
+from wam.report.stats import iqm, paired_delta, paired_t_interval, pairs_needed, stratified_bootstrap, summarize
 
 
 def test_iqm_hand_values():
@@ -49,7 +49,16 @@ def test_paired_delta_pairs_by_task_and_seed():
     assert r["n_pairs"] == 2  # (b, 1) has no reference, (b, 0) no variant
     assert r["delta"] == pytest.approx(-0.1)
     assert r["low"] == pytest.approx(-0.1) and r["high"] == pytest.approx(-0.1)
-    assert r["sd"] == pytest.approx(0.0)
+    assert r["sd"] == pytest.approx(0.0) and r["t_low"] == pytest.approx(-0.1) == r["t_high"]
+
+
+def test_the_paired_t_interval_is_wider_than_the_normal_one_for_few_pairs():
+    diffs = np.array([0.15, 0.0, 0.1, 0.05, 0.2, 0.0])  # mean 0.0833, sample std 0.08165
+    low, high = paired_t_interval(diffs)
+    half = 2.5706 * 0.08165 / np.sqrt(6)  # t(0.975, 5)
+    assert low == pytest.approx(diffs.mean() - half, abs=1e-4) and high == pytest.approx(diffs.mean() + half, abs=1e-4)
+    assert low < 0 < diffs.mean() - 1.96 * 0.08165 / np.sqrt(6)  # the normal interval would exclude 0
+    assert np.isnan(paired_t_interval(np.array([0.1]))).all()
 
 
 def test_pairs_needed_follows_the_normal_power_formula():

@@ -215,12 +215,13 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
 def _sizing(r: dict) -> str:
     """Whether the CI resolves Δ, and how many pairs a Δ of this size needs at the measured spread."""
     needed = pairs_needed(r["delta"], r["sd"])
-    verdict = "resolved" if r["low"] > 0 or r["high"] < 0 else "not resolved (the CI spans 0)"
+    t_ci = f"paired t 95% CI {100 * r['t_low']:+.1f}, {100 * r['t_high']:+.1f}"
+    verdict = "resolved" if r["t_low"] > 0 or r["t_high"] < 0 else "not resolved"
     if needed is None:
-        return f"; {verdict}"
+        return f"; {t_ci}: {verdict}"
     return (
-        f"; {verdict}; pair differences spread {100 * r['sd']:.1f} pp (sample std), so a true Δ of this "
-        f"size needs about {needed} pairs for 95% / power 0.8"
+        f"; {t_ci}: {verdict}; pair differences spread {100 * r['sd']:.1f} pp (sample std), so a true Δ "
+        f"of this size needs about {needed} pairs for 95% / power 0.8"
     )
 
 

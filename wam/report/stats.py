@@ -1,4 +1,4 @@
-"""Aggregation over seeds and small-sample statistics (numpy only).
+"""Aggregation over seeds and small-sample statistics (numpy; scipy for the t quantile).
 
 Conventions (stated once, used by every table and figure):
 - std is the POPULATION standard deviation (numpy ddof=0): the paper's Table I numbers
@@ -9,8 +9,10 @@ Conventions (stated once, used by every table and figure):
   does; percentile interval; a seeded numpy Generator makes it reproducible.
 - One evaluation's success rate is a binomial proportion: its 95 % interval is Wilson's
   score interval (`wilson_interval`); pooled over seeds, k and n are summed.
-- Sizing a comparison (`pairs_needed`) uses the SAMPLE std (ddof=1) of the paired
-  differences: it estimates the spread of a future pair, not the spread of these pairs.
+- Sizing a comparison (`pairs_needed`) and the paired t interval use the SAMPLE std (ddof=1)
+  of the paired differences: they estimate the spread of a future pair. With 3 seeds per task a
+  bootstrap can only resample the values it saw, so its interval is narrower than the t
+  interval; a comparison counts as resolved only when the t interval excludes 0.
 """
 
 from __future__ import annotations
@@ -128,7 +130,19 @@ def paired_delta(
         "high": high,
         "n_pairs": int(len(diff)),
         "sd": float(np.std(diff.to_numpy(), ddof=1)) if len(diff) > 1 else float("nan"),
+        **dict(zip(("t_low", "t_high"), paired_t_interval(diff.to_numpy()))),
     }
+
+
+def paired_t_interval(diffs: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Student-t interval of the mean of paired differences (n-1 degrees of freedom); NaNs if n < 2."""
+    from scipy.stats import t
+
+    n = len(diffs)
+    if n < 2:
+        return float("nan"), float("nan")
+    half = t.ppf(0.5 + confidence / 2, n - 1) * np.std(diffs, ddof=1) / np.sqrt(n)
+    return float(np.mean(diffs) - half), float(np.mean(diffs) + half)
 
 
 def pairs_needed(delta: float, sd: float, z_alpha: float = Z_95, z_power: float = Z_POWER_80) -> int | None:
