@@ -82,7 +82,14 @@ class DiffusionConfig(Config):
 POLICIES = {"dp": {"obs.tactile": False}, "dp_vt": {"obs.tactile": True}}
 DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
 
+CPU_SMALL = {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64}  # laptop U-Net widths
+
 PRESETS = {
+    "cpu_study": {  # the laptop study's encoders (4-layer CNNs with spatial-softmax keypoints)
+        **CPU_SMALL,
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+    },
     "tiny": {
         "model.visual_encoder": "small_cnn",
         "model.tactile_encoder": "small_cnn",
@@ -91,5 +98,5 @@ PRESETS = {
         "diffusion.train_steps": 10,
         "diffusion.inference_steps": 10,
     },
-    "cpu_small": {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64},
+    "cpu_small": CPU_SMALL,
 }

@@ -57,7 +57,14 @@ class TaamConfig(Config):
 POLICIES = {"tactile_wam": {"obs.tactile": True}}
 DEFAULTS = {"horizon.obs": 2}  # as the tactile diffusion policy it is built into
 
+CPU_SMALL = {"model.d_model": 128, "model.heads": 4, "model.layers": 3, "model.vis_latent_dim": 32}
+
 PRESETS = {
+    "cpu_study": {  # the laptop study's encoders (4-layer CNNs with spatial-softmax keypoints)
+        **CPU_SMALL,
+        "model.visual_encoder": "small_cnn",
+        "model.tactile_encoder": "small_cnn",
+    },
     "tiny": {
         "model.visual_encoder": "small_cnn",
         "model.tactile_encoder": "small_cnn",
@@ -69,5 +76,5 @@ PRESETS = {
         "diffusion.train_steps": 10,
         "diffusion.inference_steps": 10,
     },
-    "cpu_small": {"model.d_model": 128, "model.heads": 4, "model.layers": 3, "model.vis_latent_dim": 32},
+    "cpu_small": CPU_SMALL,
 }
