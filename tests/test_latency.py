@@ -11,6 +11,9 @@ from wam.config import load_tree
 from wam.latency import Case, default_cases, latency_command, measure_cases
 from wam.policies import registered_policies
 
+# A cheap run: small image, two timed runs after one warm-up, no encoder floors.
+QUICK_RUN = ["--config", "cpu_small", "--image-size", "32", "--n-runs", "2", "--warmup", "1", "--no-floors"]
+
 
 def test_measure_cases_times_every_case_and_floors():
     torch.set_num_threads(1)
@@ -23,21 +26,7 @@ def test_measure_cases_times_every_case_and_floors():
 
 def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    args = [
-        "--config",
-        "cpu_small",
-        "--policies",
-        "vita",
-        "--image-size",
-        "32",
-        "--n-runs",
-        "2",
-        "--warmup",
-        "1",
-        "--no-floors",
-        "--experiment",
-        "lat",
-    ]
+    args = [*QUICK_RUN, "--policies", "vita", "--experiment", "lat"]
     for item in TINY_MODEL:
         args += ["--set", item]
     result = CliRunner().invoke(latency_command, args)
@@ -52,21 +41,7 @@ def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):
 
 def test_one_run_times_all_six_policies_in_one_table(tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
-    args = [
-        "--config",
-        "cpu_small",
-        "--image-size",
-        "32",
-        "--n-runs",
-        "2",
-        "--warmup",
-        "1",
-        "--no-floors",
-        "--set",
-        "meta.preset=tiny",
-        "--experiment",
-        "six",
-    ]
+    args = [*QUICK_RUN, "--set", "meta.preset=tiny", "--experiment", "six"]
     result = CliRunner().invoke(latency_command, args)
     assert result.exit_code == 0, result.output
     rows = [line.split()[0] for line in result.output.splitlines() if "@" in line.split(" ")[0]]

@@ -102,6 +102,10 @@ class EncoderConfig(Section):
     tactile_encoder: Literal["resnet18", "small_cnn"] = "resnet18"
 
 
+# The laptop presets' encoders (4-layer CNNs with spatial-softmax keypoints), every family alike.
+SMALL_ENCODERS = {"model.visual_encoder": "small_cnn", "model.tactile_encoder": "small_cnn"}
+
+
 class DataConfig(Section):
     path: str | None = None  # episode store (zarr); None: the task's demo cache
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty

@@ -213,7 +213,7 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
 
 
 def _sizing(r: dict) -> str:
-    """Whether the CI resolves Δ, and how many pairs a Δ of this size needs at the measured spread."""
+    """Whether the paired t interval resolves Δ, and how many pairs a Δ this size needs at the measured spread."""
     needed = pairs_needed(r["delta"], r["sd"])
     t_ci = f"paired t 95% CI {100 * r['t_low']:+.1f}, {100 * r['t_high']:+.1f}"
     verdict = "resolved" if r["t_low"] > 0 or r["t_high"] < 0 else "not resolved"

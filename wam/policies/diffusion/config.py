@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section, rule_violation
+from wam.config import SMALL_ENCODERS, Config, EncoderConfig, Section, rule_violation
 
 
 class DiffusionSchedule(Section):
@@ -85,14 +85,9 @@ DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
 CPU_SMALL = {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64}  # laptop U-Net widths
 
 PRESETS = {
-    "cpu_study": {  # the laptop study's encoders (4-layer CNNs with spatial-softmax keypoints)
-        **CPU_SMALL,
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
-    },
+    "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
+        **SMALL_ENCODERS,
         "model.down_dims": [16, 32],
         "model.step_embed_dim": 16,
         "diffusion.train_steps": 10,

@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section, rule_violation
+from wam.config import SMALL_ENCODERS, Config, EncoderConfig, Section, rule_violation
 
 
 class PredictConfig(Section):
@@ -107,14 +107,9 @@ CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)
 }
 
 PRESETS = {
-    "cpu_study": {  # laptop study: 4-layer CNN encoders with spatial-softmax keypoints
-        **CPU_SMALL,
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
-    },
+    "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
+        **SMALL_ENCODERS,
         "model.velocity_width": 64,
         "model.velocity_hidden": 128,
         "model.velocity_blocks": 2,

@@ -14,7 +14,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from wam.config import Config, EncoderConfig, Section, rule_violation
+from wam.config import SMALL_ENCODERS, Config, EncoderConfig, Section, rule_violation
 from wam.policies.diffusion.config import DiffusionSchedule, check_schedule
 
 
@@ -60,14 +60,9 @@ DEFAULTS = {"horizon.obs": 2}  # as the tactile diffusion policy it is built int
 CPU_SMALL = {"model.d_model": 128, "model.heads": 4, "model.layers": 3, "model.vis_latent_dim": 32}
 
 PRESETS = {
-    "cpu_study": {  # the laptop study's encoders (4-layer CNNs with spatial-softmax keypoints)
-        **CPU_SMALL,
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
-    },
+    "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {
-        "model.visual_encoder": "small_cnn",
-        "model.tactile_encoder": "small_cnn",
+        **SMALL_ENCODERS,
         "model.d_model": 32,
         "model.heads": 2,
         "model.layers": 2,
