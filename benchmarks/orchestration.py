@@ -14,6 +14,11 @@ the MLflow store, and the bytes a finished sweep leaves per trial (trial folders
 MLflow artifacts) against the size of one deployable checkpoint. Prints a summary and writes
 benchmarks/results/orchestration[_quick].json.
 Trials differ only in train.seed (identical cost, distinct config hashes).
+
+The sweep's wall time splits into a fixed part, paid once per sweep whatever its trials
+(sweep_start_s: tracking store, Ray's start, Tune's setup; sweep_stop_s: Ray's shutdown), and
+the trials' window between them; *_without_start_stop compare that window with the two plain
+processes, i.e. what the framework costs per trial once it is up.
 """
 
 from __future__ import annotations
@@ -111,18 +116,37 @@ def time_two_loops(sweep_path: Path, folder: Path) -> float:
     return time.perf_counter() - start
 
 
-def time_sweep(sweep_path: Path, folder: Path) -> tuple[float, MemorySampler]:
+def time_sweep(sweep_path: Path, folder: Path) -> tuple[float, MemorySampler, dict[str, float]]:
+    """Wall time of run_sweep, the memory sampler, and start_stop(): its fixed part."""
     from wam.sweep import load_sweep
     from wam.sweep.runner import run_sweep
 
     sampler = MemorySampler()
     sampler.start()
-    start = time.perf_counter()
+    start, start_epoch = time.perf_counter(), time.time()
     outcome = run_sweep(load_sweep(sweep_path), tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
-    elapsed = time.perf_counter() - start
+    elapsed, end_epoch = time.perf_counter() - start, time.time()
     sampler.stop.set()
     assert outcome.failed == 0 and outcome.finished == outcome.started, outcome
-    return elapsed, sampler
+    return elapsed, sampler, start_stop(folder, start_epoch, end_epoch)
+
+
+def start_stop(folder: Path, start_epoch: float, end_epoch: float) -> dict[str, float]:
+    """The sweep's fixed cost, read from its MLflow trial runs: start_s = run_sweep called ->
+    first trial run created (tracking store, Ray's start, Tune's setup), stop_s = last trial
+    run ended -> run_sweep returned (Ray's shutdown). What lies between is the trials' window,
+    comparable to the plain processes' wall time (both include each worker's imports)."""
+    from mlflow.tracking import MlflowClient
+
+    from wam import schema
+
+    client = MlflowClient(f"sqlite:///{folder / 'mlflow.db'}")
+    runs = client.search_runs(
+        [e.experiment_id for e in client.search_experiments()], f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
+    )
+    first_start = min(r.info.start_time for r in runs) / 1000
+    last_end = max(r.info.end_time for r in runs) / 1000
+    return {"start_s": round(first_start - start_epoch, 2), "stop_s": round(end_epoch - last_end, 2)}
 
 
 def folder_mib(path: Path) -> float:
@@ -150,13 +174,14 @@ def measure(n: int, steps: int) -> dict:
         sweep_path = write_sweep(folder, n, steps)
         # The sweep first, so the driver's memory is the sweep driver's alone (the loop would
         # leave its models and allocator arenas in this process).
-        t_sweep, memory = time_sweep(sweep_path, folder)
+        t_sweep, memory, fixed = time_sweep(sweep_path, folder)
         disk = disk_per_trial(folder, n)
         t_loop = time_loop(sweep_path, folder)
         t_two_loops = time_two_loops(sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
     speedup = t_loop / t_sweep
+    t_trials = t_sweep - fixed["start_s"] - fixed["stop_s"]
     return {
         "trials": n,
         "steps": steps,
@@ -172,6 +197,11 @@ def measure(n: int, steps: int) -> dict:
         "hardware_efficiency": round(t_loop / t_two_loops / 2, 3),
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
         "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
+        "sweep_start_s": fixed["start_s"],
+        "sweep_stop_s": fixed["stop_s"],
+        "trials_window_s": round(t_trials, 2),
+        "framework_efficiency_without_start_stop": round(t_two_loops / t_trials, 3),
+        "framework_overhead_core_s_per_trial_without_start_stop": round(2 * (t_trials - t_two_loops) / n, 2),
         "peak_rss_driver_mib": round(memory.peak_driver, 1),
         "peak_rss_ray_mib": round(memory.peak_children, 1),
         "mlflow_db_mib": round(store_mib, 2),
@@ -197,6 +227,10 @@ def main() -> None:
                 "parallel_efficiency",
                 "framework_efficiency",
                 "framework_overhead_core_s_per_trial",
+                "sweep_start_s",
+                "sweep_stop_s",
+                "framework_efficiency_without_start_stop",
+                "framework_overhead_core_s_per_trial_without_start_stop",
                 "bytes_per_trial_over_deployable",
             )
             if all(r.get(k) is not None for r in runs)

@@ -63,6 +63,11 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
         config_file = client.download_artifacts(child.info.run_id, "config.yaml", str(tmp_path / child.info.run_id))
         assert yaml.safe_load(open(config_file)) == trial.config.to_dict()
 
+    # A finished trial's folder keeps small files only: its weights are in MLflow, once.
+    trial_files = [f for f in (tmp_path / "wam_sweeps" / "e2e" / "trials").rglob("*") if f.is_file()]
+    assert trial_files and not [f for f in trial_files if f.suffix == ".pt" or ".zarr" in f.as_posix()]
+    assert sum(f.stat().st_size for f in trial_files) < 1_000_000
+
     again = run_sweep(load_sweep(path), tracking_uri=store)
     assert again.started == 0 and len(runs(store, "e2e", "trial")) == 4
 

@@ -12,6 +12,7 @@ import os
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from wam import schema
@@ -56,18 +57,31 @@ class SweepInterrupted(RuntimeError):
 def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
     """Connect to a cluster (address) or start a local Ray on loopback only, token-protected,
     watched (wam.sweep.driver). Returns whether Ray was started here (False: an already
-    initialised Ray is reused)."""
+    initialised Ray is reused).
+
+    A local Ray gets no runtime_env: its workers inherit the driver's environment, and a job
+    without one can use the worker processes Ray prestarts at init for the first trials
+    (with one, Ray starts new workers after Tune has placed the trials: ~1 s more per sweep)."""
     import ray
 
     if ray.is_initialized():
         return False
-    runtime_env = {"env_vars": {"MLFLOW_TRACKING_URI": tracking_uri}}
     if address:
-        ray.init(address=address, runtime_env=runtime_env)
+        ray.init(address=address, runtime_env={"env_vars": {"MLFLOW_TRACKING_URI": tracking_uri}})
         return True
     start_watchdog()
-    ray.init(num_cpus=num_cpus, include_dashboard=False, runtime_env=runtime_env)
+    ray.init(num_cpus=num_cpus, include_dashboard=False)
     return True
+
+
+def start_ray_and_open_store(tracker: Tracker, address: str | None, num_cpus: int, uri: str) -> bool:
+    """init_ray while another thread opens the tracking store: a fresh sqlite store's schema
+    migration (~2 s) and Ray's start (~3 s) overlap instead of adding up. Returns init_ray's answer."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        opening = pool.submit(lambda: tracker.client)
+        started = init_ray(address, num_cpus, uri)
+        opening.result()
+    return started
 
 
 @dataclass
@@ -135,12 +149,20 @@ def _run_locked(
         record_latency(tracker, sweep.spec.name, plan.trials, sweep.spec.latency)
     if remaining == 0:
         return Outcome(None, 0, 0, 0)
-    parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
+    cpus = max(1, math.ceil(sweep.spec.concurrency * sweep.spec.resources.cpu))
+    started = start_ray_and_open_store(tracker, address, cpus, uri)
     try:
-        progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), address, uri, trial_fn, storage)
-    except BaseException as exc:
-        tracker.end(parent, "KILLED", f"interrupted: {type(exc).__name__} in the driver; re-run to resume")
-        raise
+        parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
+        try:
+            progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), uri, trial_fn, storage)
+        except BaseException as exc:
+            tracker.end(parent, "KILLED", f"interrupted: {type(exc).__name__} in the driver; re-run to resume")
+            raise
+    finally:
+        if started:
+            import ray
+
+            ray.shutdown()
     tracker.set_tags(parent, {schema.N_FINISHED: str(progress.done), schema.N_FAILED: str(progress.failed)})
     ended = progress.done + progress.failed
     if ended < remaining:  # Tune stops gracefully on Ctrl-C and returns
@@ -169,13 +191,13 @@ def _execute(
     tracker: Tracker,
     parent: str,
     counts: tuple[int, int],
-    address: str | None,
     uri: str,
     trial_fn: str,
     storage: str | None,
 ):
     """Run `counts[0]` trials on Ray Tune (`counts[1]`: trials already in the Optuna study)."""
     from ray import tune
+    from ray.tune.logger import JsonLoggerCallback
 
     from wam.sweep.recorder import MlflowRecorder, Progress
     from wam.sweep.trainable import Resolver, run_one
@@ -183,7 +205,9 @@ def _execute(
     spec, (remaining, n_existing) = sweep.spec, counts
     root = store_dir(uri) / "wam_sweeps" / spec.name
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
-    started = init_ray(address, max(1, math.ceil(spec.concurrency * spec.resources.cpu)), uri)
+    # Tune's CSV and TensorBoard result files repeat what MLflow records, and the TensorBoard
+    # writer imports torch into the driver (~2 s); its JSON one stays (Tune reads it back).
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     resolver = Resolver(sweep, base_tree(sweep)[0], {t.trial_id: t for t in plan.todo})
     steps = plan.trials[0].config.train.steps
     progress = Progress(remaining, steps)
@@ -207,7 +231,7 @@ def _execute(
             storage_path=storage or str(root / "tune"),
             failure_config=tune.FailureConfig(max_failures=spec.max_failures),
             checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[recorder],
+            callbacks=[recorder, JsonLoggerCallback()],
             verbose=0,
         ),
     )
@@ -215,10 +239,6 @@ def _execute(
         tuner.fit()
     finally:
         recorder.kill_open("interrupted: the sweep driver stopped before the trial ended; re-run to resume it")
-        if started:
-            import ray
-
-            ray.shutdown()
     return progress
 
 
