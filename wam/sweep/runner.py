@@ -59,9 +59,8 @@ def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
     watched (wam.sweep.driver). Returns whether Ray was started here (False: an already
     initialised Ray is reused).
 
-    A local Ray gets no runtime_env: its workers inherit the driver's environment, and a job
-    without one can use the worker processes Ray prestarts at init for the first trials
-    (with one, Ray starts new workers after Tune has placed the trials: ~1 s more per sweep)."""
+    A local Ray needs no runtime_env: its raylet is a child of the driver, so the workers
+    inherit the driver's environment (MLFLOW_TRACKING_URI included)."""
     import ray
 
     if ray.is_initialized():
