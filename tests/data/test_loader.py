@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
-from wam.data.loader import StepBatchSampler
+from wam.data.loader import StepBatchSampler, make_loader
 
 
 def test_batches_depend_only_on_the_step():
     full = list(StepBatchSampler(10, 4, seed=1, start_step=0, total_steps=9))
     tail = list(StepBatchSampler(10, 4, seed=1, start_step=5, total_steps=9))
     assert len(full) == 9 and tail == full[5:]
+    assert len(StepBatchSampler(10, 4, seed=1, start_step=5, total_steps=9)) == 4
     assert list(StepBatchSampler(10, 4, seed=2, start_step=0, total_steps=9)) != full
 
 
@@ -26,3 +28,23 @@ def test_global_rng_is_untouched():
     torch.manual_seed(0)
     list(StepBatchSampler(10, 4, seed=0, start_step=0, total_steps=5))
     assert torch.equal(torch.rand(1), expected)
+
+
+def test_a_resume_inside_the_second_epoch_sees_the_same_batches():
+    # step 3 starts at stream position 12: the first batch of the resumed sampler is in epoch 1
+    full = list(StepBatchSampler(10, 4, seed=1, start_step=0, total_steps=6))
+    assert list(StepBatchSampler(10, 4, seed=1, start_step=3, total_steps=6)) == full[3:]
+
+
+def test_a_finished_run_has_no_batches_left_and_one_window_is_enough():
+    assert len(StepBatchSampler(10, 4, seed=0, start_step=9, total_steps=5)) == 0
+    assert list(StepBatchSampler(1, 2, seed=0, start_step=0, total_steps=2)) == [[0, 0], [0, 0]]
+    with pytest.raises(ValueError, match="no windows"):
+        StepBatchSampler(0, 2, seed=0, start_step=0, total_steps=2)
+
+
+def test_the_loader_yields_the_samplers_batches_in_this_process():
+    dataset = torch.arange(10) * 10
+    loader = make_loader(dataset, batch_size=4, seed=3, start_step=2, total_steps=5)
+    expected = list(StepBatchSampler(10, 4, seed=3, start_step=2, total_steps=5))
+    assert [batch.tolist() for batch in loader] == [[10 * i for i in b] for b in expected]

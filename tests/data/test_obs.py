@@ -49,3 +49,23 @@ def test_history_needed_message():
         env_obs_to_policy(
             {**env_obs(0), "image": np.zeros((3, 8, 8), np.float32)}, load_config(overrides=["obs.image_size=8"])
         )
+
+
+def test_history_of_one_step_is_the_single_step_conversion():
+    config = load_config(overrides=["obs.image_size=8"])
+    history = ObsHistory(config)
+    for step in (4, 5):
+        got, expected = history.push(env_obs(step)), env_obs_to_policy(env_obs(step), config)
+        assert got.keys() == expected.keys() and all(torch.equal(got[k], expected[k]) for k in got)
+
+
+def test_a_history_of_the_wrong_length_is_refused():
+    config = load_config(overrides=["policy.name=dp", "obs.image_size=8", "horizon.obs=2"])
+    three = {k: np.stack([v, v, v]) for k, v in env_obs(0).items()}
+    with pytest.raises(ValueError, match="history of 3 frames, horizon.obs=2"):
+        env_obs_to_policy(three, config)
+    with pytest.raises(ValueError) as single:
+        env_obs_to_policy(
+            {**env_obs(0), "image": np.zeros((1, 3, 8, 8), np.uint8)}, load_config(overrides=["obs.image_size=8"])
+        )
+    assert "needs an image with 3 axes" in str(single.value) and "ObsHistory" not in str(single.value)

@@ -117,3 +117,4 @@ def test_episode_subset_and_split(store):
     assert split_episodes(10, 0.2) == (list(range(8)), [8, 9])
     assert split_episodes(1, 0.5) == ([0], [])
     assert split_episodes(3, 0.1) == ([0, 1], [2])
+    assert split_episodes(17, 0.1) == (list(range(15)), [15, 16])  # 1.7 episodes round to 2

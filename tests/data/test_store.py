@@ -120,3 +120,63 @@ def test_validate_for_missing_key_and_empty_store(tmp_path, config):
     del store._group["data/tactile_right"]
     with pytest.raises(StoreError, match="missing array 'data/tactile_right'"):
         EpisodeStore.open(tmp_path / "s.zarr").validate_for(config)
+
+
+@pytest.mark.parametrize("ends, entry", [([3, 3, 9], "entry 1 is 3 after 3"), ([0, 4], "entry 0 is 0 after 0")])
+def test_episode_ends_that_do_not_increase_are_refused_naming_the_entry(tmp_path, ends, entry):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    rng = np.random.default_rng(0)
+    for seed in range(len(ends)):
+        store.append_episode(make_episode(3, rng), seed=seed)
+    store._group["meta/episode_ends"][:] = np.asarray(ends, dtype=np.int64)
+    with pytest.raises(StoreError) as info:
+        EpisodeStore.open(tmp_path / "s.zarr")
+    assert str(tmp_path / "s.zarr") in str(info.value) and entry in str(info.value)
+
+
+def test_episodes_out_of_range_are_refused(tmp_path):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)
+    assert store.episode_bounds(0) == (0, 3)
+    for i in (1, -1):
+        with pytest.raises(IndexError, match=f"episode {i} out of range"):
+            store.episode_bounds(i)
+
+
+def test_a_one_step_episode_is_an_episode(tmp_path):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(1, np.random.default_rng(0)), seed=4)
+    assert EpisodeStore.open(tmp_path / "s.zarr").episode_ends.tolist() == [1]
+
+
+def test_non_finite_values_are_refused_naming_array_step_and_episode(tmp_path):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        store.append_episode(make_episode(3, rng), seed=seed)
+    store.check_finite()
+    action = store._group["data/action"]
+    row = action[5]
+    row[2] = np.inf
+    action[5] = row
+    with pytest.raises(StoreError) as info:
+        EpisodeStore.open(tmp_path / "s.zarr").check_finite()
+    assert str(tmp_path / "s.zarr") in str(info.value)
+    assert "'data/action' holds NaN or inf at step 5 (episode 1, 1 bad steps in all)" in str(info.value)
+
+
+def test_validate_for_names_arrays_that_do_not_fit_the_attrs(tmp_path, config):
+    store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
+    store.append_episode(make_episode(3, np.random.default_rng(0)), seed=0)
+    group = store._group
+    del group["data/proprio"]
+    group.create_array("data/proprio", shape=(3, 10), dtype=np.float64)
+    del group["data/tactile_left"]
+    group.create_array("data/tactile_left", shape=(3, 3, 10, 13), dtype=np.float32)
+    group["data/action"].resize((2, 7))
+    with pytest.raises(StoreError) as info:
+        EpisodeStore.open(tmp_path / "s.zarr").validate_for(config)
+    message = str(info.value)
+    assert "'data/proprio' has dtype float64, expected float32" in message
+    assert "'data/tactile_left' steps have shape (3, 10, 13), expected (3, 10, 14)" in message
+    assert "'data/action' has 2 rows, episode_ends needs 3" in message

@@ -24,7 +24,7 @@ def episode_rows(store: EpisodeStore, episodes: Sequence[int] | None) -> np.ndar
     """Global step indices of the chosen episodes (all committed steps when None)."""
     if episodes is None:
         return np.arange(store.n_steps)
-    return np.concatenate([np.arange(*store.episode_bounds(i)) for i in episodes])
+    return np.concatenate([np.arange(*store.episode_bounds(i)) for i in episodes] or [np.zeros(0, np.int64)])
 
 
 def compute_stats(
