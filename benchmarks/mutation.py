@@ -20,9 +20,10 @@ checkout. A parent process that has imported the heavy libraries (torch, pybulle
 pandas, ...) but no `wam` code forks one child per mutant; the child imports `wam` from the
 scratch copy and runs pytest on the selected tests (-x: the first failure kills the mutant).
 Test selection: once per test set, a baseline run records which tests execute each line
-(coverage.py, one context per test). A mutant inside a function runs the tests that execute
-its line; a mutant in module- or class-level code (constants, defaults, decorators), which
-runs at import, runs every test of its module's set; a line no test executes in-process is
+(coverage.py, one context per test; what a shared fixture computes counts for every test
+using it). A mutant inside a function runs the tests that execute its line; a mutant in
+module- or class-level code (constants, defaults, decorators), which runs at import, runs
+every test of its module's set; a line no test executes in-process is
 `no_tests` (counted as survived, not run; code that only runs in Ray or evaluation worker
 processes lands here). Timeout per mutant: min(--timeout, factor x the selected tests'
 baseline seconds + 30 s); a timed-out mutant counts as detected, as in Stryker and mutmut.
@@ -244,16 +245,43 @@ def _pytest(tests: list[str], scratch: Path, markers: str, plugins=()) -> int:
 
 
 # ---- baseline: which tests run which lines ---------------------------------------------
+def fixture_context(fixturedef) -> str:
+    """The coverage context of a shared (module, class, package or session) fixture's setup."""
+    return f"fixture::{fixturedef.baseid}::{fixturedef.argname}"
+
+
 class _PerTest:
-    """pytest plugin: one coverage context per test, durations and failures per test id."""
+    """pytest plugin: one coverage context per test, durations and failures per test id.
+
+    A shared fixture is set up once, inside the first test that needs it; the code it runs
+    is recorded under the fixture's own context, and `users` maps that context to every test
+    that uses the fixture, so a mutant in it runs them all (not only the first, which may
+    check nothing the fixture computed)."""
 
     def __init__(self, cov):
         self.cov, self.order, self.seconds, self.failed = cov, [], {}, set()
+        self.users: dict[str, list[str]] = {}
+        self.current = ""
 
     @pytest.hookimpl(tryfirst=True)
     def pytest_runtest_protocol(self, item, nextitem):
+        self.current = item.nodeid
         self.cov.switch_context(item.nodeid)
         self.order.append(item.nodeid)
+        for name in item.fixturenames:
+            defs = item._fixtureinfo.name2fixturedefs.get(name) or ()
+            if defs and defs[-1].scope != "function":
+                self.users.setdefault(fixture_context(defs[-1]), []).append(item.nodeid)
+
+    @pytest.hookimpl(wrapper=True)
+    def pytest_fixture_setup(self, fixturedef, request):
+        if fixturedef.scope == "function":
+            return (yield)
+        self.cov.switch_context(fixture_context(fixturedef))
+        try:
+            return (yield)
+        finally:
+            self.cov.switch_context(self.current)
 
     def pytest_runtest_logreport(self, report):
         self.seconds[report.nodeid] = self.seconds.get(report.nodeid, 0.0) + report.duration
@@ -283,6 +311,7 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
                     "order": plugin.order,
                     "seconds": plugin.seconds,
                     "failed": sorted(plugin.failed),
+                    "users": plugin.users,
                     "lines": lines,
                     "code": code,
                 }
@@ -306,7 +335,12 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
     if failed:
         print(f"  baseline: {len(failed)} test(s) fail without any mutant and are left out: {sorted(failed)}")
     order = [t for t in raw["order"] if t not in failed]
-    lines = {f: {int(n): set(ctx) - failed for n, ctx in by.items()} for f, by in raw["lines"].items()}
+    users = raw["users"]
+
+    def tests_of(contexts: list[str]) -> set[str]:  # a shared fixture's context -> the tests using it
+        return {t for c in contexts for t in users.get(c, [c])}
+
+    lines = {f: {int(n): tests_of(ctx) - failed for n, ctx in by.items()} for f, by in raw["lines"].items()}
     print(
         f"  baseline of {' '.join(tests)}: {len(order)} tests, {sum(raw['seconds'].values()):.0f} s of tests, "
         f"{time.time() - t0:.0f} s with coverage"
