@@ -6,7 +6,17 @@ import numpy as np
 import pytest
 
 from wam.config import load_config
-from wam.data.synthetic import GRIPPER_OPEN, ensure_synthetic_store, synthetic_episode
+from wam.data.synthetic import (
+    CONTACT_HEIGHT,
+    GRIPPER_OPEN,
+    MAX_FORCE,
+    MAX_STEP,
+    ensure_synthetic_store,
+    expert_action,
+    render_image,
+    synthetic_episode,
+    tactile_field,
+)
 
 
 @pytest.fixture(scope="module")
@@ -57,3 +67,115 @@ def test_store_is_cached_and_valid(tmp_path):
     np.testing.assert_array_equal(again.episode(2)["image"], store.episode(2)["image"])
     with pytest.raises(ValueError, match="obs.proprio_dim=10"):
         ensure_synthetic_store(load_config(overrides=["task.name=synthetic", "obs.proprio_dim=9"]), tmp_path)
+
+
+# ---- the contract of the generator's parts (module docstring of wam.data.synthetic) ----
+GOAL = np.array([0.01, -0.01, 0.0])
+
+
+def red_centre(image: np.ndarray) -> tuple[int, int]:
+    """(u, v) pixel of the marker's brightest red."""
+    v, u = np.unravel_index(np.argmax(image[0]), image[0].shape)
+    return int(u), int(v)
+
+
+def spread(image: np.ndarray) -> tuple[float, float]:
+    """Std (px) of the marker's red excess along u and along v."""
+    weight = np.clip(image[0].astype(np.float64) - 52, 0, None)
+    v, u = np.mgrid[0 : image.shape[1], 0 : image.shape[2]]
+    mean_u, mean_v = (weight * u).sum() / weight.sum(), (weight * v).sum() / weight.sum()
+    return (
+        float(np.sqrt((weight * (u - mean_u) ** 2).sum() / weight.sum())),
+        float(np.sqrt((weight * (v - mean_v) ** 2).sum() / weight.sum())),
+    )
+
+
+@pytest.mark.parametrize("offset, height", [((0.0, 0.0), 0.06), ((-0.01, 0.005), 0.06), ((0.004, -0.006), 0.03)])
+def test_the_marker_sits_at_the_goals_offset_scaled_by_one_over_height(offset, height):
+    p = GOAL + np.array([*offset, height])
+    image = render_image(p, 0.0, GRIPPER_OPEN, GOAL, 64)
+    view = height + 0.02  # the camera sits 2 cm above the EE point
+    expected = 32 + (GOAL[:2] - p[:2]) * 0.5 * 64 / view
+    assert np.abs(np.array(red_centre(image)) - expected).max() <= 1.0
+
+
+def test_the_marker_grows_as_the_ee_descends_and_turns_with_the_yaw():
+    high = spread(render_image(GOAL + [0, 0, 0.08], 0.0, GRIPPER_OPEN, GOAL, 64))
+    low = spread(render_image(GOAL + [0, 0, 0.02], 0.0, GRIPPER_OPEN, GOAL, 64))
+    assert low[0] / high[0] == pytest.approx(0.10 / 0.04, rel=0.15)  # size ~ 1 / (height + 2 cm)
+    assert low[0] / low[1] == pytest.approx(2.0, rel=0.15)  # twice as long as wide, along u at yaw 0
+    turned = spread(render_image(GOAL + [0, 0, 0.02], np.pi / 2, GRIPPER_OPEN, GOAL, 64))
+    assert turned[1] / turned[0] == pytest.approx(2.0, rel=0.15)
+
+
+@pytest.mark.parametrize("width", [0.0, GRIPPER_OPEN / 2, GRIPPER_OPEN])
+def test_the_finger_bars_open_with_the_gripper_and_the_background_is_fixed(width):
+    image = render_image(GOAL + [0.03, 0.03, 0.1], 0.0, width, GOAL, 64).astype(int)
+    bottom = image[1, 63]
+    gap = int((bottom < 100).sum())  # columns between the two bars
+    assert abs(gap - 2 * 64 * (0.1 + 0.35 * width / GRIPPER_OPEN)) <= 2
+    assert (image[1, :51] == 51).all() and (image[1, 52:, 0] == 127).all()  # bars only below 0.8 * size
+    v = np.arange(64)
+    np.testing.assert_allclose(image[2, :, 5], np.floor((0.3 + 0.4 * v / 64) * 255), atol=1)
+    assert image[0, 0, 0] == 51  # red background away from the marker
+
+
+def test_the_normal_force_is_zero_above_contact_and_saturates_with_depth():
+    def total(height):
+        return float(tactile_field(GOAL + [0, 0, height], np.zeros(3), GOAL, mirror=False)[0].sum())
+
+    assert total(CONTACT_HEIGHT + 0.001) == 0.0 and total(0.1) == 0.0
+    forces = [total(CONTACT_HEIGHT - d) for d in (0.001, 0.004, 0.008, 0.05)]
+    assert forces == sorted(forces) and forces[0] > 0
+    assert forces[1] == pytest.approx(10 * MAX_FORCE * (1 - np.exp(-1)), rel=1e-5)  # 4 mm depth scale
+    assert forces[-1] == pytest.approx(10 * MAX_FORCE, rel=1e-4)
+
+
+def test_the_pressure_patch_follows_the_misalignment_and_shear_follows_the_motion():
+    def centroid(dx, dy):
+        field = tactile_field(GOAL + [dx, dy, 0.0], np.zeros(3), GOAL, mirror=False)[0]
+        r, c = np.mgrid[0:10, 0:14]
+        return (field * r).sum() / field.sum(), (field * c).sum() / field.sum()
+
+    centre = centroid(0.0, 0.0)
+    assert centre == pytest.approx((4.5, 6.5), abs=1e-6)
+    right, left = centroid(0.01, 0.0), centroid(-0.01, 0.0)
+    assert right[1] > centre[1] + 1 and right[1] - centre[1] == pytest.approx(centre[1] - left[1], abs=1e-6)
+    assert centroid(0.0, 0.01)[0] > centre[0] + 1 and centroid(0.0, 0.01)[1] == pytest.approx(centre[1], abs=1e-5)
+
+    velocity = np.array([MAX_STEP, -MAX_STEP / 2, 0.0])
+    p = GOAL + [0.002, 0.0, 0.0]
+    left_pad = tactile_field(p, velocity, GOAL, mirror=False)
+    right_pad = tactile_field(p, velocity, GOAL, mirror=True)
+    np.testing.assert_allclose(left_pad[1], 0.3 * left_pad[0], rtol=1e-6)
+    np.testing.assert_allclose(left_pad[2], -0.15 * left_pad[0], rtol=1e-6)
+    np.testing.assert_allclose(right_pad[1], -left_pad[1], rtol=1e-6)
+    np.testing.assert_allclose(right_pad[2], left_pad[2], rtol=1e-6)
+
+
+def test_the_expert_descends_in_free_air_then_presses_and_slides_with_the_gripper_closed():
+    rng = np.random.default_rng(0)
+    approach = GOAL + [0.01, 0.0, -0.01]
+    p = approach + [-0.01, 0.01, 0.03]
+    free = expert_action(p, 0.2, GOAL, approach, rng)
+    np.testing.assert_allclose(free[:3], 0.3 * (approach - p), atol=0.002)
+    assert free[3] == free[4] == 0.0 and free[5] == pytest.approx(-0.06) and free[6] == GRIPPER_OPEN
+    far = expert_action(approach + [0.2, -0.2, 0.2], -1.0, GOAL, approach, rng)
+    np.testing.assert_allclose(far[:3], [-MAX_STEP, MAX_STEP, -MAX_STEP])
+    assert far[5] == pytest.approx(0.1)
+    pressing = GOAL + [0.004, -0.004, 0.0]
+    touching = expert_action(pressing, 0.0, GOAL, approach, rng)
+    np.testing.assert_allclose(touching[:3], 0.15 * (GOAL + [0, 0, -0.004] - pressing), atol=0.002)
+    assert touching[6] == 0.0
+
+
+def test_the_gripper_and_the_yaw_follow_their_commands(episode):
+    proprio, action = episode["proprio"], episode["action"]
+    width = proprio[:, 9]
+    np.testing.assert_allclose(width[1:], width[:-1] + 0.5 * (action[:-1, 6] - width[:-1]), atol=1e-6)
+    yaw = np.arctan2(proprio[:, 4], proprio[:, 3])
+    np.testing.assert_allclose(yaw[1:], yaw[:-1] + action[:-1, 5], atol=1e-5)
+    np.testing.assert_allclose(proprio[:, 5], 0.0)
+    np.testing.assert_allclose(proprio[:, 8], 0.0)
+    np.testing.assert_allclose(proprio[:, 6], -proprio[:, 4], atol=1e-6)
+    np.testing.assert_allclose(proprio[:, 7], proprio[:, 3], atol=1e-6)
