@@ -122,7 +122,10 @@ def test_validate_for_missing_key_and_empty_store(tmp_path, config):
         EpisodeStore.open(tmp_path / "s.zarr").validate_for(config)
 
 
-@pytest.mark.parametrize("ends, entry", [([3, 3, 9], "entry 1 is 3 after 3"), ([0, 4], "entry 0 is 0 after 0")])
+@pytest.mark.parametrize(
+    "ends, entry",
+    [([3, 3, 9], "entry 1 is 3 after 3"), ([0, 4], "entry 0 is 0 after 0"), ([1, 1], "entry 1 is 1 after 1")],
+)
 def test_episode_ends_that_do_not_increase_are_refused_naming_the_entry(tmp_path, ends, entry):
     store = EpisodeStore.create(tmp_path / "s.zarr", ATTRS)
     rng = np.random.default_rng(0)
