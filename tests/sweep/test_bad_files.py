@@ -54,3 +54,18 @@ def test_bad_sweep_is_one_paragraph_and_runs_nothing(tmp_path, path, command):
     assert expected(path) in message
     assert not store.exists(), "nothing may be recorded for a bad sweep"
     assert not ray.is_initialized(), "no Ray (so no trial) may start for a bad sweep"
+
+
+def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
+    """The smallest valid values: a one-trial search over a log dimension with low < 1, an int
+    and a one-choice categorical dimension, one training step, no evaluation episodes."""
+    path = tmp_path / "edge.yaml"
+    path.write_text(
+        "name: edge\nbase: cpu_small\ntasks: [synthetic]\nbudget: {steps: 1, eval_episodes: 0}\n"
+        "search:\n  n_trials: 1\n  space:\n"
+        "    train.lr: {type: float, low: 1.0e-4, high: 0.5, log: true}\n"
+        "    train.batch_size: {type: int, low: 2, high: 4}\n"
+        "    model.pairing: {type: categorical, choices: [linear]}\n"
+    )
+    result = CliRunner().invoke(sweep, ["plan", str(path), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
+    assert result.exit_code == 0, result.output
