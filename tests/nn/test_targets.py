@@ -24,7 +24,7 @@ def test_batch_norm_targets_keep_running_statistics_for_eval_and_single_samples(
     online = SmallTactileCNN()
     target = FutureTargetEncoder(online, 16, "ema", decay=0.9).train()
     x = torch.randn(16, 3, 10, 14) * 3 + 1
-    for _ in range(300):
+    for _ in range(600):  # momentum 0.01: the running mean has covered 1 - 0.99**600 = 99.8 % of the way
         target(x, online)
     target.eval()
     assert torch.allclose(target(x, online).mean(0), torch.zeros(16), atol=0.1)
