@@ -224,9 +224,11 @@ def _child(copy: Path, log: Path, run) -> int:
         os._exit(code)
 
 
-def _pytest(tests: list[str], scratch: Path, markers: str, plugins=()) -> int:
+def _pytest(tests: list[str], scratch: Path, markers: str, plugins=(), first_failure_stops: bool = True) -> int:
+    """pytest on `tests` in this process; -x unless `first_failure_stops` is False (the baseline
+    must run every test, or a failing one hides the coverage of all after it)."""
     args = [
-        "-x",
+        *(["-x"] if first_failure_stops else []),
         "-q",
         "--no-header",
         "--tb=short",
@@ -298,7 +300,7 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
         cov = coverage.Coverage(data_file=None, source=[str(job.copy / "wam")], config_file=False)
         plugin = _PerTest(cov)
         cov.start()
-        code = _pytest(list(tests), scratch, markers, [plugin])
+        code = _pytest(list(tests), scratch, markers, [plugin], first_failure_stops=False)
         cov.stop()
         data = cov.get_data()
         lines = {}
