@@ -50,3 +50,50 @@ def test_missing_or_wrong_pretrained_file_is_a_clear_error(tmp_path):
     garbage.write_text("not a checkpoint")
     with pytest.raises(ConfigError, match="cannot load"):
         VisualEncoder(pretrained=str(garbage))
+
+
+class NotATensor:
+    """Pickled by reference: a weights-only load must refuse it."""
+
+
+def test_visual_encoder_standardises_with_the_imagenet_statistics_of_torchvision_weights():
+    enc = VisualEncoder().eval()
+    mean = torch.tensor([0.485, 0.456, 0.406]).view(1, 3, 1, 1)
+    std = torch.tensor([0.229, 0.224, 0.225]).view(1, 3, 1, 1)
+    image = torch.rand(2, 3, 32, 32)
+    with torch.no_grad():
+        assert torch.allclose(enc(image), enc.backbone((image - mean) / std), atol=1e-6)
+    with pytest.raises(AssertionError, match=r"image must be \(B, 3, S, S\)"):
+        enc(torch.rand(2, 1, 32, 32))
+
+
+def test_pretrained_files_load_weights_only_and_every_key_must_match(tmp_path):
+    state = resnet18(weights=None).state_dict()
+    unsafe = tmp_path / "unsafe.pth"
+    torch.save({**state, "extra": NotATensor()}, unsafe)
+    with pytest.raises(ConfigError, match="cannot load as a weights-only torch file"):
+        VisualEncoder(pretrained=str(unsafe))
+    partial = tmp_path / "partial.pth"
+    torch.save({k: v for k, v in state.items() if k != "layer4.1.bn2.weight"}, partial)
+    with pytest.raises(ConfigError, match="layer4.1.bn2.weight"):
+        VisualEncoder(pretrained=str(partial))
+
+
+def feature_map_sizes(module: torch.nn.Module, tactile: torch.Tensor) -> list[tuple[int, int]]:
+    """(h, w) after every Conv2d of `module`, in call order."""
+    sizes: list[tuple[int, int]] = []
+    hooks = [
+        m.register_forward_hook(lambda _m, _i, out: sizes.append(tuple(out.shape[-2:])))
+        for m in module.modules()
+        if isinstance(m, torch.nn.Conv2d)
+    ]
+    module(tactile)
+    for hook in hooks:
+        hook.remove()
+    return sizes
+
+
+def test_the_tactile_encoders_keep_the_10x14_field_at_their_first_layer():
+    field = torch.randn(2, 3, 10, 14)
+    assert feature_map_sizes(TactileResNet18(), field)[:2] == [(10, 14), (10, 14)]  # stem, then layer1
+    assert feature_map_sizes(SmallTactileCNN(), field) == [(10, 14), (5, 7), (3, 4)]

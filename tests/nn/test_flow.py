@@ -3,7 +3,14 @@
 import pytest
 import torch
 
-from wam.nn.flow import euler_integrate, fm_loss, interpolate, minibatch_ot_permutation, target_velocity
+from wam.nn.flow import (
+    euler_integrate,
+    euler_times,
+    fm_loss,
+    interpolate,
+    minibatch_ot_permutation,
+    target_velocity,
+)
 
 
 @pytest.fixture
@@ -53,3 +60,9 @@ def test_minibatch_ot_recovers_a_shuffled_pairing():
     z1 = z0[perm] + 0.01 * torch.randn(16, 8)
     cols = minibatch_ot_permutation(z0, z1)
     assert torch.allclose(z1[cols], z0, atol=0.1)
+
+
+def test_one_euler_step_is_allowed_and_zero_is_not():
+    assert euler_times(1) == [0.0] and euler_times(4) == [0.0, 0.25, 0.5, 0.75]
+    with pytest.raises(ValueError, match="flow steps must be >= 1, got 0"):
+        euler_times(0)
