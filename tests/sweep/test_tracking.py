@@ -1,14 +1,24 @@
-"""What a rerun skips (wam/sweep/tracking.py): only trials whose config FINISHED in the
-experiment; FAILED and KILLED ones are run again. A real sqlite store, no Ray."""
+"""The driver's MLflow records (wam/sweep/tracking.py), on a real sqlite store, no Ray: what a
+rerun skips (only configs that FINISHED), what a trial run holds, and how runs a dead driver
+left RUNNING are closed."""
 
 from __future__ import annotations
 
-from click.testing import CliRunner
+import json
+import os
+import socket
+import subprocess
+import sys
 
+import yaml
+from click.testing import CliRunner
+from mlflow.tracking import MlflowClient
+
+from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
-from wam.sweep.tracking import Tracker
+from wam.sweep.tracking import Tracker, latest_by_hash
 
 from .conftest import write_sweep
 
@@ -32,3 +42,52 @@ def test_a_rerun_retries_failed_and_killed_trials_and_skips_only_finished_ones(t
     rows = [next(line for line in result.output.splitlines() if line.startswith(t.trial_id + " ")) for t in trials]
     assert [row.endswith(state) for row, state in zip(rows, ("finished", "will run", "will run"))] == [True] * 3, rows
     assert "3 planned, 1 already FINISHED in MLflow, 2 will run." in result.output
+
+
+def test_a_trial_run_holds_every_param_its_config_and_a_failure_reason(tmp_path, store):
+    path = write_sweep(tmp_path, name="record", seeds=[0, 1])
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    parent = tracker.start_sweep(trials)
+    run_id = tracker.start_trial(parent, trials[0])
+    tracker.log_metrics(run_id, 5, {"train/loss": 0.25})
+    tracker.end(run_id, "FAILED", "exception: ValueError: bad")
+    client = MlflowClient(store)
+    run = client.get_run(run_id)
+    flat = trials[0].config.flat()
+    assert run.data.params == {k: str(v) for k, v in flat.items()}
+    assert run.info.status == "FAILED" and run.data.tags[schema.FAILURE] == "exception: ValueError: bad"
+    assert run.data.tags[schema.DRIVER] == f"{socket.gethostname()}:{os.getpid()}"
+    assert json.loads(run.data.tags[schema.GRID]) == trials[0].grid
+    assert [m.value for m in client.get_metric_history(run_id, "train/loss")] == [0.25]
+    config_file = client.download_artifacts(run_id, schema.CONFIG_ARTIFACT, str(tmp_path / "c"))
+    assert yaml.safe_load(open(config_file)) == trials[0].config.to_dict()
+    plan_file = client.download_artifacts(parent, schema.PLAN_ARTIFACT, str(tmp_path / "p"))
+    assert [p["trial_id"] for p in json.loads(open(plan_file).read())] == [t.trial_id for t in trials]
+    finished = tracker.start_trial(parent, trials[0])
+    tracker.end(finished, "FINISHED")
+    assert "wam.failure" not in client.get_run(finished).data.tags
+    assert tracker.finished_hashes() == {trials[0].config_hash}
+    best = latest_by_hash(tracker.trial_runs())[trials[0].config_hash]
+    assert best.run_id == finished and best.status == "FINISHED"
+
+
+def test_a_dead_local_drivers_running_runs_are_closed_and_other_hosts_runs_are_reported(tmp_path, store):
+    path = write_sweep(tmp_path, name="stale", seeds=[0, 1, 2])
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    parent = tracker.start_sweep(trials)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    ids = [tracker.start_trial(parent, t) for t in trials]
+    tracker.set_tags(ids[0], {schema.DRIVER: f"{socket.gethostname()}:{dead.stdout.strip()}"})
+    tracker.set_tags(ids[1], {schema.DRIVER: "another-host:123"})
+    # ids[2] and the parent belong to this (live) process
+    closed = tracker.close_stale()
+    assert [r.run_id for r in closed] == [ids[0]]
+    client = MlflowClient(store)
+    assert client.get_run(ids[0]).info.status == "KILLED"
+    assert "stopped without ending it" in client.get_run(ids[0]).data.tags[schema.FAILURE]
+    assert {client.get_run(i).info.status for i in (ids[1], ids[2], parent)} == {"RUNNING"}
+    assert [r.run_id for r in tracker.foreign_running()] == [ids[1]]
