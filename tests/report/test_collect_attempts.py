@@ -1,5 +1,5 @@
 """Which attempt of a retried trial the report counts (wam/report/collect.py): the best
-status wins whatever the order, FINISHED before RUNNING before FAILED/KILLED."""
+status wins whatever the order: FINISHED, RUNNING, SCHEDULED, FAILED, KILLED."""
 
 from __future__ import annotations
 
@@ -12,7 +12,16 @@ from wam.report.collect import collect_sweep, resolve_sweep
 
 
 @pytest.mark.parametrize(
-    "earlier, later", [("FINISHED", "FAILED"), ("FINISHED", "KILLED"), ("FINISHED", "RUNNING"), ("RUNNING", "FAILED")]
+    "earlier, later",
+    [
+        ("FINISHED", "FAILED"),
+        ("FINISHED", "KILLED"),
+        ("FINISHED", "RUNNING"),
+        ("RUNNING", "FAILED"),
+        ("RUNNING", "SCHEDULED"),
+        ("SCHEDULED", "FAILED"),
+        ("FAILED", "KILLED"),
+    ],
 )
 def test_a_worse_later_attempt_does_not_replace_a_better_earlier_one(store, earlier, later):
     """The trial ran once (`earlier`), then a second sweep run attempted it again and ended
