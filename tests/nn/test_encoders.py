@@ -5,7 +5,17 @@ import torch
 from torchvision.models import resnet18
 
 from wam.config import ConfigError
-from wam.nn.encoders import SmallTactileCNN, TactileResNet18, VisualEncoder, build_tactile_encoder
+from wam.nn.encoders import (
+    KEYPOINTS,
+    SmallTactileCNN,
+    SmallVisualCNN,
+    SpatialSoftmax,
+    TactileResNet18,
+    VisualEncoder,
+    build_tactile_encoder,
+    build_visual_encoder,
+    group_norm,
+)
 
 
 def test_visual_encoder_shape():
@@ -97,3 +107,41 @@ def test_the_tactile_encoders_keep_the_10x14_field_at_their_first_layer():
     field = torch.randn(2, 3, 10, 14)
     assert feature_map_sizes(TactileResNet18(), field)[:2] == [(10, 14), (10, 14)]  # stem, then layer1
     assert feature_map_sizes(SmallTactileCNN(), field) == [(10, 14), (5, 7), (3, 4)]
+
+
+def test_spatial_softmax_returns_each_channels_peak_position_x_first():
+    maps = torch.full((1, 2, 5, 9), -30.0)
+    maps[0, 0, 1, 6] = 30.0  # row 1 of 5, column 6 of 9
+    maps[0, 1, 4, 0] = 30.0
+    keypoints = SpatialSoftmax()(maps)
+    xs, ys = torch.linspace(-1, 1, 9), torch.linspace(-1, 1, 5)
+    assert keypoints.shape == (1, 4)
+    assert torch.allclose(keypoints[0], torch.stack([xs[6], xs[0], ys[1], ys[4]]), atol=1e-4)
+
+
+def test_the_small_visual_cnn_sees_where_things_are():
+    enc = SmallVisualCNN().eval()
+    left, right = torch.zeros(1, 3, 32, 32), torch.zeros(1, 3, 32, 32)
+    left[..., 12:20, 2:10], right[..., 12:20, 22:30] = 1.0, 1.0
+    with torch.no_grad():
+        out_left, out_right = enc(left), enc(right)
+        assert enc.trunk(left).shape == (1, 64, 8, 8)  # S -> S / 4
+    assert out_left.shape == (1, SmallVisualCNN.out_dim) == (1, 128)
+    keypoints = out_left[0, : 2 * KEYPOINTS]
+    assert keypoints.abs().max() <= 1.0
+    assert not torch.allclose(out_left[0, :KEYPOINTS], out_right[0, :KEYPOINTS], atol=1e-3)  # x moves
+    with pytest.raises(AssertionError, match="image must be"):
+        enc(torch.zeros(1, 1, 32, 32))
+
+
+def test_visual_encoders_by_name_and_norm():
+    assert isinstance(build_visual_encoder("resnet18"), VisualEncoder)
+    assert isinstance(build_visual_encoder("small_cnn"), SmallVisualCNN)
+    grouped = build_visual_encoder("resnet18", norm="group").backbone
+    assert isinstance(grouped.bn1, torch.nn.GroupNorm) and grouped.bn1.num_groups == 4  # 64 channels / 16
+    assert isinstance(build_visual_encoder("resnet18").backbone.bn1, torch.nn.BatchNorm2d)
+    assert group_norm(8).num_groups == 1 and group_norm(512).num_groups == 32
+    with pytest.raises(ConfigError, match="model.visual_pretrained is set but model.visual_encoder='small_cnn'"):
+        build_visual_encoder("small_cnn", pretrained="weights.pth")
+    with pytest.raises(ConfigError, match="model.visual_encoder='vit': expected 'resnet18' or 'small_cnn'"):
+        build_visual_encoder("vit")
