@@ -64,6 +64,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 # source file or folder -> its mirrored tests (the longest matching prefix wins)
 TESTS = {
     "wam/nn": ("tests/nn",),
+    # the networks only one policy family uses are tested with that family
+    "wam/nn/taam.py": ("tests/nn", "tests/policies/test_tactile_wam.py"),
+    "wam/nn/unet1d.py": ("tests/nn", "tests/policies/test_diffusion.py"),
     "wam/policies": ("tests/policies",),
     "wam/data": ("tests/data",),
     "wam/sim": ("tests/sim",),
