@@ -1,5 +1,7 @@
 """Velocity net: shapes, time embedding, dependence on tau once the adaLN layers are trained."""
 
+import math
+
 import pytest
 import torch
 
@@ -40,3 +42,47 @@ def test_grid_velocity_is_the_same_function_with_one_conditioning_pass():
     assert net.time[0].weight.grad.abs().sum() > 0 and z0.grad.abs().sum() > 0
     with pytest.raises(AssertionError, match="not on the Euler grid"):
         grid(z0, torch.full((3,), 0.5 / 6))
+
+
+def test_the_sinusoidal_embedding_is_the_dit_one():
+    positions = torch.tensor([0.0, 3.0, 250.0])
+    emb = sinusoidal_embedding(positions, 9)  # odd: the last column is padding
+    half = 4
+    freqs = torch.tensor([math.exp(-math.log(10_000.0) * i / half) for i in range(half)])
+    angles = positions[:, None] * freqs[None]
+    expected = torch.cat([torch.cos(angles), torch.sin(angles), torch.zeros(3, 1)], dim=-1)
+    assert torch.allclose(emb, expected, atol=1e-5)
+
+
+def randomised(net: VelocityNet) -> VelocityNet:
+    torch.manual_seed(0)
+    for p in net.parameters():  # leave the zero-initialised adaLN start
+        torch.nn.init.normal_(p, std=0.3)
+    return net
+
+
+def test_a_block_is_the_adaln_residual_of_its_docstring():
+    block = randomised(VelocityNet(latent_dim=6, width=8, hidden=16, blocks=1)).blocks[0]
+    x, modulation = torch.randn(3, 8), torch.randn(3, 24)
+    shift, scale, gate = modulation[:, :8], modulation[:, 8:16], modulation[:, 16:]
+    normed = torch.nn.functional.layer_norm(x, (8,))
+    assert torch.allclose(block(x, modulation), x + gate * block.mlp(normed * (1 + scale) + shift), atol=1e-5)
+
+
+def test_the_net_is_linear_in_then_blocks_then_a_modulated_norm_and_linear_out():
+    net = randomised(VelocityNet(latent_dim=6, width=8, hidden=16, blocks=2))
+    z, tau = torch.randn(3, 6), torch.rand(3)
+    mods = net.time_conditioning(tau)
+    x = net.inp(z)
+    for block, modulation in zip(net.blocks, mods):
+        x = block(x, modulation)
+    shift, scale = mods[-1][:, :8], mods[-1][:, 8:]
+    expected = net.out(torch.nn.functional.layer_norm(x, (8,)) * (1 + scale) + shift)
+    assert torch.allclose(net(z, tau), expected, atol=1e-5)
+    assert not [n for n in dict(net.named_parameters()) if "norm" in n], "adaLN norms have no parameters of their own"
+
+
+def test_at_initialisation_the_velocity_does_not_depend_on_tau():
+    net = VelocityNet(latent_dim=6, width=8, hidden=16, blocks=2)
+    z = torch.randn(3, 6)
+    assert torch.allclose(net(z, torch.zeros(3)), net(z, torch.ones(3)))
