@@ -96,7 +96,12 @@ PLANTED = [
         "bool(self._success(0.0))",
         "2 step penetration not passed to _success",
     ),
-    ("wam/sim/tasks/insertion.py", " and penetration <= MAX_PENETRATION)", ")", "2 success ignores penetration"),
+    (
+        "wam/sim/tasks/insertion.py",
+        "\n            and penetration <= MAX_PENETRATION\n",
+        "\n",
+        "2 success ignores penetration",
+    ),
     ("wam/sim/env.py", "np.clip(a[:3], -step, step), rot", "a[:3], rot", "3 position delta not clipped"),
     (
         "wam/train.py",
