@@ -26,6 +26,14 @@ def _turn(env, steps: int, rate: float = TURN) -> None:
         env.step(np.r_[0.0, 0.0, 0.0, 0, 0, rate, 0.0])
 
 
+def _screw(env, steps: int, rate: float = TURN) -> None:
+    """Turn as a hand screws: the EE follows the thread, pitch * rate / (2 pi) down per step
+    (holding its height instead, the grasp resists and the part follows a quarter to a half
+    of the thread's advance)."""
+    for _ in range(steps):
+        env.step(np.r_[0.0, 0.0, env.pitch * rate / (2 * np.pi), 0, 0, rate, 0.0])
+
+
 def _depth(env) -> float:
     """How far (m) the part's tip is below the thread start, measured."""
     return float(-env.thread.part_in_socket()[0][2])
@@ -36,13 +44,16 @@ def test_turning_an_aligned_part_advances_it_by_the_pitch(env_factory, name):
     env = env_factory(name, socket_yaw_deg=0.0)
     env.reset(seed=2)
     _press_on(env, 0.0)
-    assert env.thread.engaged and _depth(env) < 0.0005
-    _turn(env, 20)
+    engaged_at = _depth(env)  # the press seats it up to SEAT_M into the thread start
+    assert env.thread.engaged and engaged_at < 0.0005
+    _screw(env, 20)
     assert 1.7 < env.thread.turned < 2.1  # most of the 2 rad commanded
     expected = env.pitch * env.thread.turned / (2 * np.pi)
-    assert abs(_depth(env) - expected) < 0.0003 and expected > 0.0005, (_depth(env), expected)
-    _turn(env, 30, rate=-TURN)  # unscrew further than it went in
-    assert env.thread.turned == 0.0 and abs(_depth(env)) < 0.0003
+    moved = _depth(env) - engaged_at
+    assert abs(moved - expected) < 0.0002 and expected > 0.0005, (moved, expected)
+    _screw(env, 20, rate=-TURN)  # unscrew, rising with the thread
+    _turn(env, 10, rate=-TURN)  # and further than it went in
+    assert env.thread.turned == 0.0 and abs(_depth(env) - engaged_at) < 0.0003, (_depth(env), engaged_at)
 
 
 @pytest.mark.parametrize("name", THREADS)
