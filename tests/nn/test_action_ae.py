@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from wam.nn.action_ae import ActionAutoencoder
+from wam.nn.action_ae import ActionAutoencoder, ActionDecoder
 
 
 def test_shapes_round_trip():
@@ -17,3 +17,11 @@ def test_wrong_chunk_shape_is_rejected():
     ae = ActionAutoencoder(horizon=16, action_dim=7, latent_dim=24, hidden=32)
     with pytest.raises(AssertionError, match=r"\(B, 16, 7\)"):
         ae.encode(torch.randn(3, 8, 7))
+
+
+def test_the_decoder_is_an_mlp_of_its_layers_with_gelu_between():
+    decoder = ActionDecoder(horizon=4, action_dim=3, latent_dim=5, hidden=16, layers=3)
+    kinds = [type(m).__name__ for m in decoder.net]
+    assert kinds == ["Linear", "GELU", "Linear", "GELU", "Linear"]
+    assert [m.out_features for m in decoder.net if isinstance(m, torch.nn.Linear)] == [16, 16, 12]
+    assert decoder(torch.randn(2, 5)).shape == (2, 4, 3)

@@ -2,7 +2,7 @@
 
 import torch
 
-from wam.nn.encoders import SmallTactileCNN
+from wam.nn.encoders import SmallTactileCNN, TactileResNet18
 from wam.nn.targets import FutureTargetEncoder
 
 
@@ -48,3 +48,12 @@ def test_ema_update_moves_towards_online_and_stop_grad_tracks_it():
     stop = FutureTargetEncoder(online, 16, "stop_grad", decay=0.5)
     stop.projection.weight.copy_(ema.projection.weight)
     assert not torch.allclose(stop(x, online), ema(x, online))  # ema lags, stop_grad is current
+
+
+def test_an_ema_update_copies_the_online_encoders_batch_norm_statistics():
+    online = TactileResNet18()
+    target = FutureTargetEncoder(online, 16, "ema", decay=0.9)
+    with torch.no_grad():
+        online.backbone.bn1.running_mean.fill_(0.7)
+    target.update(online)
+    assert torch.equal(target.ema.backbone.bn1.running_mean, online.backbone.bn1.running_mean)

@@ -86,3 +86,5 @@ def test_at_initialisation_the_velocity_does_not_depend_on_tau():
     net = VelocityNet(latent_dim=6, width=8, hidden=16, blocks=2)
     z = torch.randn(3, 6)
     assert torch.allclose(net(z, torch.zeros(3)), net(z, torch.ones(3)))
+    # every modulation starts at zero: identity blocks and an unmodulated head
+    assert torch.allclose(net(z, torch.rand(3)), net.out(torch.nn.functional.layer_norm(net.inp(z), (8,))), atol=1e-6)

@@ -38,6 +38,9 @@ def test_the_mask_and_the_bias_follow_the_published_shape():
     b = touch_bias(delta, alpha=2.0, theta=0.1, temperature=0.5, b_max=1.5)
     expected = (2.0 * torch.tanh(torch.relu(delta - 0.1) / 0.5)).clamp(0, 1.5)
     assert torch.allclose(b, expected) and b[0] == 0 and b[1] == 0 and b[3] == 1.5
+    vectors = torch.tensor([[0.3, 0.4], [0.0, 0.05]])  # per-sample change vectors: their norms 0.5, 0.05
+    b2 = touch_bias(vectors, alpha=2.0, theta=0.1, temperature=0.5, b_max=1.5)
+    assert torch.allclose(b2, (2.0 * torch.tanh(torch.relu(torch.tensor([0.5, 0.05]) - 0.1) / 0.5)).clamp(0, 1.5))
 
 
 def test_inference_biases_every_step_but_the_first_by_the_previous_touch_prediction():
