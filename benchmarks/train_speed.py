@@ -51,7 +51,7 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
     ]
     config = load_config(args.preset if args.preset != "tiny" else "cpu_small", overrides)
     with tempfile.TemporaryDirectory() as tmp:
-        store = open_training_store(config, Path(tmp))
+        store = open_training_store(config)
         episodes = list(range(store.n_episodes))
         trainer = build_trainer(config, store, episodes, Path(tmp))
         loader = iter(make_loader(EpisodeWindows(store, config, episodes), args.batch, 0, 0, config.train.steps))

@@ -29,6 +29,7 @@ from wam.train import (
     save_last,
     to_device,
     train_step,
+    validation_loss,
 )
 from wam.train_cli import train_command
 
@@ -162,6 +163,29 @@ def test_ema_warms_up_and_tracks():
     assert float(ema.module.weight) == pytest.approx(1 - 2 / 11)
 
 
+def test_ema_copy_is_frozen_and_counts_batch_norm_batches():
+    """The deployed EMA copy never tracks gradients, and integer buffers (batch norm's batch
+    counter) follow the live model exactly instead of being averaged."""
+    live = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.BatchNorm1d(4))
+    ema = Ema(live, decay=0.99)
+    for _ in range(3):
+        live(torch.randn(8, 3))
+        ema.update(live)
+    assert int(ema.module[1].num_batches_tracked) == 3
+    assert not any(p.requires_grad for p in ema.module.parameters())
+
+
+def test_val_loss_is_the_mean_over_four_held_out_batches():
+    """val/loss averages the first four held-out batches (README: a fixed, seeded estimate)."""
+
+    class CountingPolicy(torch.nn.Module):
+        def compute_loss(self, batch):
+            return batch["x"].float().mean(), {}
+
+    loader = [{"x": torch.full((2,), float(i))} for i in range(10)]
+    assert validation_loss(CountingPolicy(), loader, torch.device("cpu")) == pytest.approx((0 + 1 + 2 + 3) / 4)
+
+
 def small_trainer(tmp_path, **train):
     config = tiny_config(steps=3, **train)
     store = ensure_synthetic_store(config, tmp_path / "data")
@@ -252,16 +276,16 @@ def test_held_out_episodes_give_val_loss_offline_metrics_and_references(tmp_path
     )
 
 
-def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
-    """Real pybullet evaluation (1 short episode) of a policy trained on a relabelled store."""
-    torch.set_num_threads(1)
+def peg_config_on_relabelled_store(tmp_path, *overrides: str):
+    """A tiny peg-insertion config (1 evaluation episode of 3 steps) whose training data are
+    synthetic episodes relabelled as peg insertion."""
     store_path = tmp_path / "store.zarr"
     config = tiny_config(
         "task.name=peg_insertion",
-        "eval.every=2",
         "eval.episodes=1",
         "task.max_steps=3",
         f"data.path={store_path}",
+        *overrides,
         steps=2,
         batch_size=2,
         log_every=1,
@@ -269,6 +293,13 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
     store = EpisodeStore.create(store_path, {**synthetic_attrs(config), "task": "peg_insertion"})
     for seed in range(2):
         store.append_episode(synthetic_episode(np.random.default_rng(seed), 10, 32), seed=seed)
+    return config
+
+
+def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
+    """Real pybullet evaluation (1 short episode) of a policy trained on a relabelled store."""
+    torch.set_num_threads(1)
+    config = peg_config_on_relabelled_store(tmp_path, "eval.every=2")
     recorder = Recorder()
     result = run_trial(config, tmp_path / "run", recorder)
     assert [(s, p.name, b) for s, p, b in recorder.checkpoints] == [(2, "best.pt", True), (2, "last.pt", False)]
@@ -288,6 +319,13 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
         and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
     )
     assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"
+
+
+def test_every_evaluation_records_its_own_video(tmp_path):
+    torch.set_num_threads(1)
+    config = peg_config_on_relabelled_store(tmp_path, "eval.every=1", "eval.video=true")
+    run_trial(config, tmp_path / "run", Recorder())
+    assert sorted(p.name for p in (tmp_path / "run" / "videos").iterdir()) == ["eval_000001.gif", "eval_000002.gif"]
 
 
 def test_cli_prints_evaluation_lines_and_logs_to_mlflow(tmp_path):

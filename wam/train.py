@@ -134,7 +134,7 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
+def open_training_store(config: Config) -> EpisodeStore:
     """data.path, else the synthetic store (task synthetic), else the task's demo cache;
     checked against the config and for non-finite values before anything trains."""
     if config.data.path:
@@ -142,7 +142,7 @@ def open_training_store(config: Config, workdir: Path) -> EpisodeStore:
     elif config.task.name == "synthetic":
         from wam.data.synthetic import ensure_synthetic_store
 
-        store = ensure_synthetic_store(config, workdir / "data")
+        store = ensure_synthetic_store(config)  # cache: $WAM_DEMO_CACHE or ~/.cache/wam/demos
     else:
         from wam.sim.demos import ensure_demos
 
@@ -453,7 +453,7 @@ def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -
     if t.threads:
         torch.set_num_threads(t.threads)
     seed_everything(t.seed)
-    store = open_training_store(config, workdir)
+    store = open_training_store(config)
     train_eps, val_eps = split_episodes(store.n_episodes, config.data.val_fraction)
     trainer = build_trainer(config, store, train_eps, workdir)
     resume(trainer)

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import multiprocessing
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from wam.config import load_config
+from wam.data.store import EpisodeStore
 from wam.data.synthetic import (
     CONTACT_HEIGHT,
     GRIPPER_OPEN,
@@ -67,6 +71,29 @@ def test_store_is_cached_and_valid(tmp_path):
     np.testing.assert_array_equal(again.episode(2)["image"], store.episode(2)["image"])
     with pytest.raises(ValueError, match="obs.proprio_dim=10"):
         ensure_synthetic_store(load_config(overrides=["task.name=synthetic", "obs.proprio_dim=9"]), tmp_path)
+
+
+def _store_path(cache: str, _: int) -> str:
+    config = load_config(
+        overrides=["task.name=synthetic", "obs.image_size=16", "data.synthetic_episodes=6", "data.synthetic_steps=8"]
+    )
+    return str(ensure_synthetic_store(config, cache).path)
+
+
+def test_parallel_trials_share_one_store(tmp_path):
+    """Four processes asking for the same store at once (a sweep's parallel trials): one store,
+    complete, in the shared cache; no half-written or temporary folder left."""
+    with multiprocessing.get_context("spawn").Pool(4) as pool:
+        paths = pool.starmap(_store_path, [(str(tmp_path), i) for i in range(4)])
+    assert len(set(paths)) == 1
+    store = EpisodeStore.open(paths[0], mode="r")
+    assert store.n_episodes == 6 and store.seeds.tolist() == list(range(6))
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == [Path(paths[0]).name]
+
+
+def test_the_default_cache_is_the_demo_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("WAM_DEMO_CACHE", str(tmp_path / "cache"))
+    assert Path(_store_path(None, 0)).parent == tmp_path / "cache"
 
 
 # ---- the contract of the generator's parts (module docstring of wam.data.synthetic) ----

@@ -26,9 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from wam.config import Config
+from wam.data.cache import demo_cache_dir
 from wam.data.store import TACTILE_SHAPE, EpisodeStore
+from wam.locks import exclusive
 
 TASK = "synthetic"
+FORMAT = 1  # bump when what the generator writes changes; it invalidates cached stores
 MAX_STEP = 0.01  # m per step, per axis
 CONTACT_HEIGHT = 0.012  # m above the surface where the pads touch
 MAX_FORCE = 20.0  # N, the normal force at full depth
@@ -122,21 +125,25 @@ def synthetic_attrs(config: Config) -> dict:
     }
 
 
-def ensure_synthetic_store(config: Config, cache_dir: Path) -> EpisodeStore:
-    """The synthetic store for `config` under cache_dir, generated once (episode i: seed i)."""
+def ensure_synthetic_store(config: Config, cache_dir: str | Path | None = None) -> EpisodeStore:
+    """The synthetic store for `config` (read-only) in the shared cache (wam.data.cache, or
+    cache_dir), generated once under a file lock (episode i: seed i), so parallel trials of a
+    sweep neither generate it twice nor read a half-written one."""
     if config.obs.proprio_dim != 10 or config.action.dim != 7:
         raise ValueError(
             f"task synthetic needs obs.proprio_dim=10 and action.dim=7, "
             f"got {config.obs.proprio_dim} and {config.action.dim}"
         )
     d = config.data
-    path = Path(cache_dir) / f"synthetic_s{config.obs.image_size}_e{d.synthetic_episodes}_t{d.synthetic_steps}.zarr"
-    if not path.exists():
-        tmp = path.with_name(path.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
-        store = EpisodeStore.create(tmp, synthetic_attrs(config))
-        for seed in range(d.synthetic_episodes):
-            episode = synthetic_episode(np.random.default_rng(seed), d.synthetic_steps, config.obs.image_size)
-            store.append_episode(episode, seed=seed)
-        tmp.rename(path)
-    return EpisodeStore.open(path)
+    name = f"synthetic_s{config.obs.image_size}_e{d.synthetic_episodes}_t{d.synthetic_steps}_v{FORMAT}.zarr"
+    path = demo_cache_dir(cache_dir) / name
+    with exclusive(path.with_name(path.name + ".lock")):
+        if not path.exists():
+            tmp = path.with_name(path.name + ".tmp")
+            shutil.rmtree(tmp, ignore_errors=True)
+            store = EpisodeStore.create(tmp, synthetic_attrs(config))
+            for seed in range(d.synthetic_episodes):
+                episode = synthetic_episode(np.random.default_rng(seed), d.synthetic_steps, config.obs.image_size)
+                store.append_episode(episode, seed=seed)
+            tmp.rename(path)
+    return EpisodeStore.open(path, mode="r")

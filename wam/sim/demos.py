@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import sys
 from collections import deque
 from collections.abc import Iterator
@@ -23,6 +22,7 @@ from typing import Any
 from tqdm import tqdm
 
 from wam.config import Config
+from wam.data.cache import demo_cache_dir
 from wam.data.store import EpisodeStore, StoreError
 from wam.locks import exclusive
 from wam.sim.evaluate import ExpertPolicy
@@ -32,7 +32,6 @@ DEMO_FORMAT = 3  # bump when what a demonstration contains changes; it invalidat
 # 2: noisy demonstrations record the expert's clean action (DART)
 # 3: TacFF shear split equally between the pads, pressure spread by the indentation alone
 FIRST_SEED = 0
-DEFAULT_CACHE = "~/.cache/wam/demos"
 
 
 @dataclass
@@ -174,11 +173,6 @@ def demo_cache_key(config: Config) -> str:
         f"{config.task.name}_{config.obs.image_size}px_{config.data.demos}demos_"
         f"{config.task.control_hz:g}hz_v{DEMO_FORMAT}_{digest}"
     )
-
-
-def demo_cache_dir(cache_dir: str | Path | None = None) -> Path:
-    """cache_dir, else $WAM_DEMO_CACHE, else ~/.cache/wam/demos."""
-    return Path(cache_dir or os.environ.get("WAM_DEMO_CACHE") or DEFAULT_CACHE).expanduser()
 
 
 def ensure_demos(config: Config, cache_dir: str | Path | None = None) -> Path:

@@ -4,8 +4,8 @@ The worker never talks to MLflow. It reports metrics and checkpoints through
 `ray.tune.report`; the driver (wam.sweep.recorder) records them. Resuming: the last
 checkpoint Tune holds for this trial is copied into the trial's workdir, from which
 run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the deployable
-checkpoint) is reported, the worker deletes its local checkpoint files and the synthetic
-task's episode store (regenerated from the config when needed).
+checkpoint) is reported, the worker deletes its local checkpoint files. Episode stores (the
+demonstrations, the synthetic task's) live in the machine's shared cache, not in the trial.
 """
 
 from __future__ import annotations
@@ -131,6 +131,3 @@ def run_one(
     # finished trial keeps one copy of its weights (in MLflow) and only small files here.
     for checkpoint in (workdir / "checkpoints").glob("*.pt"):
         checkpoint.unlink()
-    # The synthetic task's episode store (wam.data.synthetic) is regenerated from the config
-    # (episode i from seed i) whenever it is needed again; demonstrations live in a shared cache.
-    shutil.rmtree(workdir / "data", ignore_errors=True)
