@@ -145,3 +145,102 @@ def test_overfits_a_tiny_fixed_batch():
     assert physical_error() < first_error / 3
     future_vis = policy.future_target("vis", batch)
     assert future_vis.std(dim=0).mean() > 0.05  # targets still tell the samples apart
+
+
+@pytest.mark.parametrize("alone", ["vis", "tac", "consistency"])
+def test_any_one_term_on_the_unrolled_latent_alone_is_computed(alone):
+    """One of L_vis, L_tac, L_consistency without the others (and without L_act) still unrolls."""
+    weights = {n: 0.5 if n == alone else 0 for n in ("act", "vis", "tac", "consistency")}
+    policy, batch = _policy("agile_wam", *(f"loss.{n}={w}" for n, w in weights.items()))
+    assert policy.compute_loss(batch)[1][alone] > 0
+
+
+def test_without_fm_and_world_model_terms_no_future_is_encoded():
+    policy, batch = _policy("agile_wam", "loss.fm=0", "loss.vis=0", "model.unsupervised_future=future")
+    vis = CallCounter(policy.targets["vis"])
+    policy.compute_loss(batch)
+    assert vis.calls == 0
+
+
+def test_latent_terms_are_squared_gaps_between_the_unrolled_latent_and_its_targets():
+    """L_vis, L_tac: the unrolled segment against the future frame's target latent;
+    L_consistency: the unrolled action segment against the encoded action chunk."""
+    policy, batch = _policy("agile_wam", "loss.consistency=0.5")
+    policy.eval()  # batch norm from running statistics: the same latents in both computations
+    terms = policy.compute_loss(batch)[1]
+    with torch.no_grad():
+        z_hat = policy.split(policy._unroll(policy.encode(batch)))
+        z_a = policy.action_ae.encode(policy.normalizer.normalize_action(batch["action"]))
+        for seg in ("vis", "tac"):
+            torch.testing.assert_close(terms[seg], torch.mean((z_hat[seg] - policy.future_target(seg, batch)) ** 2))
+    torch.testing.assert_close(terms["consistency"], torch.mean((z_hat["a"] - z_a) ** 2))
+
+
+@pytest.mark.parametrize("pairing, calls", [("minibatch_ot", 1), ("linear", 0)])
+def test_the_configured_pairing_is_the_one_used(pairing, calls, monkeypatch):
+    import wam.policies.flow.model as flow_model
+
+    seen = []
+    original = flow_model.minibatch_ot_permutation
+
+    def counting(z0, z1):
+        seen.append(len(z0))
+        return original(z0, z1)
+
+    monkeypatch.setattr(flow_model, "minibatch_ot_permutation", counting)
+    policy, batch = _policy("agile_wam", f"model.pairing={pairing}")
+    policy.compute_loss(batch)
+    assert len(seen) == calls
+
+
+def test_each_target_encoder_tracks_its_own_online_encoder():
+    """After an optimiser step, the vision target's EMA moves towards the online visual
+    encoder and the touch target's towards the online tactile encoder (decay d)."""
+    policy, batch = _policy("agile_wam", "model.target_ema_decay=0.5")
+    before = {seg: [p.clone() for p in t.ema.parameters()] for seg, t in policy.targets.items()}
+    optimiser = torch.optim.SGD(policy.parameters(), lr=0.5)
+    policy.compute_loss(batch)[0].backward()
+    optimiser.step()
+    policy.on_train_step_end()
+    online = {"vis": policy.obs_encoder.visual, "tac": policy.obs_encoder.tactile}
+    for seg, target in policy.targets.items():
+        moved = False
+        for old, new, live in zip(before[seg], target.ema.parameters(), online[seg].parameters()):
+            torch.testing.assert_close(new, 0.5 * old + 0.5 * live)
+            moved |= not torch.equal(new, old)
+        assert moved, seg
+
+
+@pytest.mark.parametrize("seg, key", [("vis", "future_image"), ("tac", "future_tactile")])
+def test_targets_encode_images_as_they_are_and_force_fields_standardised(seg, key):
+    policy, batch = _policy("agile_wam")
+    policy.eval()
+    frame = batch[key]
+    seen = policy.normalizer.normalize_tactile(frame) if seg == "tac" else frame
+    online = policy.obs_encoder.visual if seg == "vis" else policy.obs_encoder.tactile
+    torch.testing.assert_close(policy.future_target(seg, batch), policy.targets[seg](seen, online))
+
+
+def test_a_length_one_time_axis_is_the_same_observation():
+    policy, batch = _policy("agile_wam")
+    policy.eval()
+    obs = _obs(batch)
+    framed = {k: v.unsqueeze(1) for k, v in obs.items()}
+    torch.testing.assert_close(policy.predict_action_chunk(framed), policy.predict_action_chunk(obs))
+    with pytest.raises(AssertionError, match="expected a 2-d observation tensor"):
+        policy.predict_action_chunk({**obs, "proprio": obs["proprio"][:, None, None]})
+
+
+def test_offline_metrics_compare_the_prediction_and_the_persistence_guess_with_the_future():
+    policy, batch = _policy("agile_wam")
+    policy.eval()
+    metrics = policy.offline_metrics(batch)
+    with torch.no_grad():
+        z_hat = policy.split(policy._unroll(policy.encode(batch)))
+    for seg, key, current in (("vis", "future_image", "image"), ("tac", "future_tactile", "tactile")):
+        future = policy.future_target(seg, batch)
+        now = policy.future_target(seg, {**batch, key: batch[current]})
+        assert metrics[f"latent_{seg}_mse"] == pytest.approx(float(torch.mean((z_hat[seg] - future) ** 2)))
+        assert metrics[f"latent_{seg}_mse_persist"] == pytest.approx(float(torch.mean((now - future) ** 2)))
+    still = policy.offline_metrics({**batch, "future_image": batch["image"], "future_tactile": batch["tactile"]})
+    assert still["latent_vis_mse_persist"] == 0.0 and still["latent_tac_mse_persist"] == 0.0

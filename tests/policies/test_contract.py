@@ -7,7 +7,7 @@ import torch
 from tests.policies.conftest import make_batch, stats_for, tiny_config
 from wam.checkpoint import load_policy, save_checkpoint
 from wam.config import load_config
-from wam.policies import family_of, make_policy, registered_policies
+from wam.policies import family_of, make_policy, model_modules, registered_policies
 from wam.policies.base import OBS_KEYS
 
 
@@ -80,3 +80,25 @@ def test_selectable_from_yaml(name, tmp_path):
     config = load_config(path)
     assert isinstance(config, family_of(name).config) and config.policy.name == name
     assert type(make_policy(config)).__name__ == family_of(name).model.split(":")[1]
+
+
+def test_the_normaliser_statistics_are_part_of_the_policy(setup):
+    """set_normalizer stores the statistics in the policy's state (its checkpoint), and the
+    chunk is in the units those statistics define."""
+    _, policy, batch = setup
+    policy.eval()
+    obs = {k: batch[k] for k in OBS_KEYS}
+    chunk = seeded_chunk(policy, obs)
+    wider = stats_for({**batch, "action": batch["action"] * 3.0})
+    policy.set_normalizer(wider)
+    assert torch.allclose(seeded_chunk(policy, obs), 3.0 * chunk, rtol=1e-4, atol=1e-6)
+
+
+def test_evaluation_workers_can_preload_every_model_module():
+    import importlib
+
+    for module in model_modules():
+        importlib.import_module(module)
+    for name in registered_policies():
+        family = family_of(name)
+        assert hasattr(importlib.import_module(family.module), family.model.partition(":")[2])

@@ -63,3 +63,23 @@ def test_only_dp_vt_reads_the_force_field(name, sensitive):
 def test_impossible_configs_are_rejected_when_built(overrides, match):
     with pytest.raises(ConfigError, match=match):
         tiny_config("dp", *overrides)
+
+
+def test_training_visits_every_noise_level_including_the_last_denoising_step():
+    policy, batch = _policy("dp")  # tiny: 10 noise levels
+    torch.manual_seed(0)
+    seen = torch.cat([policy.noised(batch)[1] for _ in range(30)])
+    assert set(seen.tolist()) == set(range(policy.scheduler.config.num_train_timesteps))
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "sample"])
+def test_the_denoiser_is_taught_the_noise_or_the_clean_chunk(prediction):
+    """epsilon: the target is the noise that made the noisy chunk; sample: the clean chunk."""
+    policy, batch = _policy("dp", f"diffusion.prediction_type={prediction}")
+    torch.manual_seed(0)
+    noisy, steps, target = policy.noised(batch)
+    clean = policy.normalizer.normalize_action(batch["action"])
+    torch.manual_seed(0)
+    noise = torch.randn_like(clean)
+    torch.testing.assert_close(noisy, policy.scheduler.add_noise(clean, noise, steps))
+    torch.testing.assert_close(target, noise if prediction == "epsilon" else clean)

@@ -2,6 +2,7 @@
 action ones; the touch-aware bias follows its formula; inference feeds each denoising step's
 touch prediction to the next one."""
 
+import pytest
 import torch
 
 from tests.policies.conftest import CallCounter, built_policy
@@ -60,3 +61,23 @@ def test_inference_biases_every_step_but_the_first_by_the_previous_touch_predict
     for bias, previous in seen[1:]:
         now = policy.touch_summary(batch["tactile"][:, -1])
         assert torch.allclose(bias, policy.bias(previous - now))
+
+
+@pytest.mark.parametrize("frames", [2, 3])
+def test_offline_metrics_score_the_zero_noise_pass_against_the_future(frames):
+    """latent_vis_mse: the visual-query latent of a pass at step 0 on a zero chunk against the
+    future frame's target; its persistence reference encodes the current (last) frame;
+    touch_mse: the predicted touch state against the future one."""
+    policy, batch = _policy(f"horizon.obs={frames}")
+    metrics = policy.offline_metrics(batch)
+    with torch.no_grad():
+        zeros = torch.zeros(4, policy.config.horizon.action, policy.config.action.dim)
+        out = policy.run(policy.context(batch), zeros, torch.zeros(4), torch.zeros(4))
+        future = policy.target(batch["future_image"], policy.visual)
+        now = policy.target(batch["image"][:, -1], policy.visual)  # (B, T, 3, S, S): the last frame is now
+        touch_next = policy.touch_summary(batch["future_tactile"])
+    assert metrics["latent_vis_mse"] == pytest.approx(float(torch.mean((out["z_vis"] - future) ** 2)))
+    assert metrics["latent_vis_mse_persist"] == pytest.approx(float(torch.mean((now - future) ** 2)))
+    assert metrics["touch_mse"] == pytest.approx(float(torch.mean((out["touch"] - touch_next) ** 2)))
+    still = {**batch, "future_image": batch["image"][:, -1]}
+    assert policy.offline_metrics(still)["latent_vis_mse_persist"] == 0.0

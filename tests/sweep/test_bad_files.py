@@ -52,16 +52,20 @@ def test_bad_sweep_is_one_paragraph_and_runs_nothing(tmp_path, path, command):
     assert message.startswith("error: ") and "\n" not in message and "Traceback" not in message
     assert path.name in message, "the error must name the file"
     assert expected(path) in message
+    assert ("more problem(s)" in message) == ("more problem(s)" in expected(path)), (
+        "only a file with several problems says so"
+    )
     assert not store.exists(), "nothing may be recorded for a bad sweep"
     assert not ray.is_initialized(), "no Ray (so no trial) may start for a bad sweep"
 
 
 def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
     """The smallest valid values: a one-trial search over a log dimension with low < 1, an int
-    and a one-choice categorical dimension, one training step, no evaluation episodes."""
+    and a one-choice categorical dimension, one training step, no evaluation episodes, a
+    trial limit equal to the number of trials."""
     path = tmp_path / "edge.yaml"
     path.write_text(
-        "name: edge\nbase: cpu_small\ntasks: [synthetic]\nbudget: {steps: 1, eval_episodes: 0}\n"
+        "name: edge\nbase: cpu_small\ntasks: [synthetic]\nbudget: {steps: 1, eval_episodes: 0}\nmax_trials: 1\n"
         "search:\n  n_trials: 1\n  space:\n"
         "    train.lr: {type: float, low: 1.0e-4, high: 0.5, log: true}\n"
         "    train.batch_size: {type: int, low: 2, high: 4}\n"

@@ -18,7 +18,7 @@ from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
-from wam.sweep.tracking import Tracker, latest_by_hash
+from wam.sweep.tracking import RunInfo, Tracker, latest_by_hash
 
 from .conftest import write_sweep
 
@@ -71,6 +71,21 @@ def test_a_trial_run_holds_every_param_its_config_and_a_failure_reason(tmp_path,
     assert tracker.finished_hashes() == {trials[0].config_hash}
     best = latest_by_hash(tracker.trial_runs())[trials[0].config_hash]
     assert best.run_id == finished and best.status == "FINISHED"
+    assert best.start_time == client.get_run(finished).info.start_time > 0
+
+
+def test_a_configs_state_is_its_newest_finished_run_else_its_newest_run():
+    def run(run_id, status, config_hash):
+        return RunInfo(run_id, status, config_hash, "t", "", 0)
+
+    newest_first = [
+        run("retry-failed", "FAILED", "h"),
+        run("finished-2", "FINISHED", "h"),
+        run("finished-1", "FINISHED", "h"),
+        run("running", "RUNNING", "g"),
+        run("failed", "FAILED", "g"),
+    ]
+    assert {h: r.run_id for h, r in latest_by_hash(newest_first).items()} == {"h": "finished-2", "g": "running"}
 
 
 def test_a_dead_local_drivers_running_runs_are_closed_and_other_hosts_runs_are_reported(tmp_path, store):

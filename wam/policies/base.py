@@ -78,13 +78,18 @@ class Policy(nn.Module, ABC):
         return {}
 
 
-def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
-    """Mean |pred - target| over (B, H, A), skipping steps where is_pad (B, H) is True."""
-    err = (pred - target).abs()
+def masked_mean(err: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
+    """Mean of err (B, H, A) over the steps where is_pad (B, H) is False (every step if is_pad
+    is None); 0 when every step is padding."""
     if is_pad is None:
         return err.mean()
     valid = (~is_pad).unsqueeze(-1).to(err.dtype)
     return (err * valid).sum() / (valid.sum() * err.shape[-1]).clamp_min(1.0)
+
+
+def masked_l1(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
+    """Mean |pred - target| over (B, H, A), skipping steps where is_pad (B, H) is True."""
+    return masked_mean((pred - target).abs(), is_pad)
 
 
 @contextlib.contextmanager

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from mlflow.entities import Metric, Param, RunTag
+from mlflow.entities import Metric, Param, Run, RunTag
 from mlflow.tracking import MlflowClient
 
 import wam
@@ -77,6 +77,19 @@ class RunInfo:
     driver: str = ""
 
 
+def _run_info(run: Run) -> RunInfo:
+    tags = run.data.tags
+    return RunInfo(
+        run.info.run_id,
+        run.info.status,
+        tags.get(schema.CONFIG_HASH, ""),
+        tags.get(schema.TRIAL_ID, ""),
+        tags.get(schema.FAILURE, ""),
+        run.info.start_time or 0,
+        tags.get(schema.DRIVER, ""),
+    )
+
+
 class Runs:
     """The runs of one MLflow experiment: create runs, log to them, read trial runs back."""
 
@@ -119,18 +132,7 @@ class Runs:
             max_results=50_000,
             order_by=["attributes.start_time DESC"],
         )
-        return [
-            RunInfo(
-                r.info.run_id,
-                r.info.status,
-                r.data.tags.get(schema.CONFIG_HASH, ""),
-                r.data.tags.get(schema.TRIAL_ID, ""),
-                r.data.tags.get(schema.FAILURE, ""),
-                r.info.start_time or 0,
-                r.data.tags.get(schema.DRIVER, ""),
-            )
-            for r in runs
-        ]
+        return [_run_info(r) for r in runs]
 
     def finished_hashes(self) -> set[str]:
         return {r.config_hash for r in self.trial_runs() if r.status == "FINISHED"}
@@ -226,18 +228,7 @@ class Tracker(Runs):
             f"tags.`{schema.SWEEP}` = '{self.sweep.spec.name}' and attributes.status = 'RUNNING'",
             max_results=50_000,
         )
-        return [
-            RunInfo(
-                r.info.run_id,
-                r.info.status,
-                r.data.tags.get(schema.CONFIG_HASH, ""),
-                r.data.tags.get(schema.TRIAL_ID, ""),
-                "",
-                r.info.start_time or 0,
-                r.data.tags.get(schema.DRIVER, ""),
-            )
-            for r in found
-        ]
+        return [_run_info(r) for r in found]
 
     def start_trial(self, parent_id: str, trial: Trial) -> str:
         """A RUNNING child run with tags, params (config.flat()) and config.yaml."""

@@ -24,7 +24,7 @@ import torch
 from wam.config import Config
 from wam.nn.encoders import build_tactile_encoder, build_visual_encoder
 from wam.nn.normalizer import Normalizer
-from wam.policies.base import Policy
+from wam.policies.base import Policy, masked_mean
 
 
 def make_scheduler(config: Config):
@@ -47,11 +47,7 @@ def with_time_axis(x: torch.Tensor, step_dims: int) -> torch.Tensor:
 
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | None) -> torch.Tensor:
     """Mean squared error over (B, H, A), skipping steps where is_pad (B, H) is True."""
-    err = (pred - target) ** 2
-    if is_pad is None:
-        return err.mean()
-    valid = (~is_pad).unsqueeze(-1).to(err.dtype)
-    return (err * valid).sum() / (valid.sum() * err.shape[-1]).clamp_min(1.0)
+    return masked_mean((pred - target) ** 2, is_pad)
 
 
 class DiffusionBase(Policy):
