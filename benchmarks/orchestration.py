@@ -168,10 +168,21 @@ def disk_per_trial(folder: Path, n: int) -> dict[str, float]:
     return out
 
 
+def prepare_store(sweep_path: Path, folder: Path) -> None:
+    """The trials' synthetic store in a cache of this measurement, made before anything is
+    timed (data preparation is not orchestration; all three runs then read the same store)."""
+    from wam.data.synthetic import ensure_synthetic_store
+    from wam.sweep import expand, load_sweep
+
+    os.environ["WAM_DEMO_CACHE"] = str(folder / "store_cache")
+    ensure_synthetic_store(expand(load_sweep(sweep_path))[0].config)
+
+
 def measure(n: int, steps: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="wam-bench-") as tmp:
         folder = Path(tmp)
         sweep_path = write_sweep(folder, n, steps)
+        prepare_store(sweep_path, folder)
         # The sweep first, so the driver's memory is the sweep driver's alone (the loop would
         # leave its models and allocator arenas in this process).
         t_sweep, memory, fixed = time_sweep(sweep_path, folder)
