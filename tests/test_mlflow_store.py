@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from wam.cli import main
-from wam.mlflow_store import connect, exists
+from wam.mlflow_store import connect, exists, resolve_uri
 
 DEAD = "http://127.0.0.1:9"  # the discard port: nothing listens there
 SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "quickstart.yaml"
@@ -42,3 +42,11 @@ def test_a_sqlite_store_is_created_once_and_reading_never_creates_one(tmp_path):
     assert exists(uri) and (tmp_path / "mlflow.db.lock").exists()
     client.create_experiment("e")
     assert connect(uri).get_experiment_by_name("e") is not None
+
+
+def test_the_store_is_the_option_else_the_environment_else_the_local_file(monkeypatch):
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    assert resolve_uri(None) == "sqlite:///mlflow.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:5000")
+    assert resolve_uri(None) == "http://127.0.0.1:5000"
+    assert resolve_uri("sqlite:///elsewhere.db") == "sqlite:///elsewhere.db"

@@ -11,7 +11,6 @@ and image size (tags wam.role=latency, wam.policy, wam.device).
 from __future__ import annotations
 
 import copy
-import os
 import statistics
 import sys
 import time
@@ -193,10 +192,10 @@ def log_to_mlflow(
     tags: dict[str, str] | None = None,
 ) -> None:
     """One MLflow run per policy case, in the latency schema of wam.schema (plus `tags`)."""
-    from wam.mlflow_store import DEFAULT_TRACKING_URI
+    from wam.mlflow_store import resolve_uri
     from wam.sweep.tracking import Runs
 
-    runs = Runs(tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI, experiment)
+    runs = Runs(resolve_uri(tracking_uri), experiment)
     for r in results:
         if r.kind != "policy":
             continue

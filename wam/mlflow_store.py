@@ -8,6 +8,7 @@
   the user set them), and a reachability probe, so an unreachable server is a one-line
   TrackingError naming the URI within seconds instead of minutes of silent retries.
 - Reading must not create a store: `exists()` says whether a sqlite file is there.
+- Which store: `resolve_uri()` (--tracking-uri, else $MLFLOW_TRACKING_URI, else ./mlflow.db).
 """
 
 from __future__ import annotations
@@ -33,6 +34,12 @@ SQLITE = "sqlite:///"
 
 class TrackingError(RuntimeError):
     """The tracking store cannot be used; the message names the URI."""
+
+
+def resolve_uri(tracking_uri: str | None) -> str:
+    """The store a command uses: tracking_uri, else $MLFLOW_TRACKING_URI, else
+    sqlite:///mlflow.db in the current folder."""
+    return tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
 
 
 def sqlite_path(uri: str) -> Path | None:

@@ -74,7 +74,8 @@ class Console(Callback):
 @click.option(
     "--experiment",
     default=None,
-    help="MLflow experiment (default: wam-train; implies --tracking-uri sqlite:///mlflow.db when that is not given).",
+    help="MLflow experiment (default: wam-train; without --tracking-uri it logs to $MLFLOW_TRACKING_URI, "
+    "else sqlite:///mlflow.db).",
 )
 @clean_errors
 def train_command(
@@ -88,12 +89,10 @@ def train_command(
     console = Console(config.train.steps)
     logger = None
     if tracking_uri or experiment:
-        from wam.mlflow_store import DEFAULT_TRACKING_URI
+        from wam.mlflow_store import resolve_uri
         from wam.sweep.standalone import MlflowTrialLogger
 
-        logger = MlflowTrialLogger(
-            tracking_uri or DEFAULT_TRACKING_URI, experiment or "wam-train", config, workdir.name
-        )
+        logger = MlflowTrialLogger(resolve_uri(tracking_uri), experiment or "wam-train", config, workdir.name)
     result = None
     try:
         result = run_trial(config, workdir, Both(console, logger) if logger else console)

@@ -39,14 +39,14 @@ def run_report(
     definition: Path | None,
 ) -> Path:
     """Collect, write every output and the index; returns the index path."""
-    from wam.mlflow_store import DEFAULT_TRACKING_URI, TrackingError, connect, exists
+    from wam.mlflow_store import TrackingError, connect, exists, resolve_uri
     from wam.report import collect
     from wam.report.build import build_report
     from wam.report.definition import load_definition
     from wam.report.index import write_index
 
     d = load_definition(definition)
-    uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    uri = resolve_uri(tracking_uri)
     if not exists(uri):
         raise ReportError(f"no MLflow store at {uri} (nothing was tracked there; pass --tracking-uri)")
     try:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import statistics
 import sys
 from collections import Counter
@@ -10,19 +9,15 @@ from collections import Counter
 import click
 
 from wam.config import ConfigError
-from wam.mlflow_store import TrackingError
+from wam.mlflow_store import TrackingError, resolve_uri
 from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
 from wam.sweep.spec import Sweep, load_sweep
-from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, driver_state, latest_by_hash
+from wam.sweep.tracking import Tracker, driver_state, latest_by_hash
 from wam.sweep.yamlfile import SweepError
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
 TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
-
-
-def _uri(tracking_uri: str | None) -> str:
-    return tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
 
 
 def _load(file: str) -> Sweep:
@@ -92,7 +87,7 @@ def _print_plan(plan: Plan, tracker: Tracker) -> None:
 def plan(file: str, tracking_uri: str | None) -> None:
     """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
     loaded = _load(file)
-    tracker = Tracker(_uri(tracking_uri), loaded)
+    tracker = Tracker(resolve_uri(tracking_uri), loaded)
     try:
         _print_plan(make_plan(loaded, tracker), tracker)
     except (SweepError, ConfigError) as exc:
@@ -119,7 +114,7 @@ def run(file: str, address: str | None, tracking_uri: str | None, storage: str |
     """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
     loaded = _load(file)
     try:
-        outcome = run_sweep(loaded, address, _uri(tracking_uri), trial_fn, storage)
+        outcome = run_sweep(loaded, address, resolve_uri(tracking_uri), trial_fn, storage)
     except (SweepError, ConfigError, TrackingError) as exc:
         _fail(exc)
     except (SweepInterrupted, KeyboardInterrupt) as exc:
@@ -135,7 +130,7 @@ def run(file: str, address: str | None, tracking_uri: str | None, storage: str |
 def status(file: str, tracking_uri: str | None) -> None:
     """Done / running / failed / missing trials of FILE, with failure reasons, from MLflow."""
     loaded = _load(file)
-    tracker = Tracker(_uri(tracking_uri), loaded)
+    tracker = Tracker(resolve_uri(tracking_uri), loaded)
     try:
         runs = latest_by_hash(tracker.trial_runs())
         trials = make_plan(loaded, None).trials

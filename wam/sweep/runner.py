@@ -16,10 +16,11 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 from wam import schema
+from wam.mlflow_store import resolve_uri
 from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog
 from wam.sweep.expand import Trial, base_tree, expand
 from wam.sweep.spec import Sweep
-from wam.sweep.tracking import DEFAULT_TRACKING_URI, Tracker, driver_id, store_dir
+from wam.sweep.tracking import Tracker, driver_id, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
 
@@ -104,7 +105,7 @@ def run_sweep(
     on a multi-node cluster every node must reach it). Default: wam_sweeps/<name>/tune
     beside the sqlite store, or in the cwd with a tracking server.
     """
-    uri = tracking_uri or os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    uri = resolve_uri(tracking_uri)
     address = address or os.environ.get("RAY_ADDRESS")
     if not address:
         local_ray_environment()  # before anything imports ray

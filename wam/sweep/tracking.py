@@ -27,11 +27,11 @@ from mlflow.tracking import MlflowClient
 import wam
 from wam import schema
 from wam.config import Config
-from wam.mlflow_store import DEFAULT_TRACKING_URI, connect, exists, sqlite_path, store_dir
+from wam.mlflow_store import connect, exists, sqlite_path, store_dir
 from wam.sweep.expand import Trial
 from wam.sweep.spec import Sweep
 
-__all__ = ["DEFAULT_TRACKING_URI", "RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
+__all__ = ["RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
 BATCH = 100  # MLflow accepts at most 100 params / tags per batch (1000 metrics)
 
 

@@ -1,0 +1,134 @@
+"""What `wam sweep plan` and `wam sweep status` print (wam/sweep/commands.py), from a real
+sqlite MLflow store whose runs the driver's own Tracker wrote; no Ray."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+
+from click.testing import CliRunner
+
+from wam import schema
+from wam.sweep import expand, load_sweep
+from wam.sweep.commands import sweep as sweep_cli
+from wam.sweep.runner import DEFAULT_TRIAL_FN
+from wam.sweep.tracking import Tracker
+
+from .conftest import write_sweep
+
+
+def dead_driver() -> str:
+    """The driver tag of a local process that has exited."""
+    pid = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    return f"{socket.gethostname()}:{pid.stdout.strip()}"
+
+
+def test_status_names_each_trials_state_with_reasons(tmp_path, store, monkeypatch):
+    """Five seeds: FINISHED, FAILED (with its reason), RUNNING under a dead driver (stale),
+    RUNNING under this live process, never started. The store comes from $MLFLOW_TRACKING_URI."""
+    path = write_sweep(tmp_path, name="status", seeds=[0, 1, 2, 3, 4])
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    parent = tracker.start_sweep(trials)
+    ids = [tracker.start_trial(parent, t) for t in trials[:4]]
+    tracker.end(ids[0], "FINISHED")
+    tracker.end(ids[1], "FAILED", "exception: ValueError: bad")
+    gone = dead_driver()
+    tracker.set_tags(ids[2], {schema.DRIVER: gone})
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", store)
+    result = CliRunner().invoke(sweep_cli, ["status", str(path)])
+    assert result.exit_code == 0, result.output
+    t = [trial.trial_id for trial in trials]
+    assert result.output.splitlines() == [
+        f"done     {t[0]}",
+        f"failed   {t[1]}  exception: ValueError: bad",
+        f"stale    {t[2]}  its driver {gone} is gone; `wam sweep run` closes and resumes it",
+        f"running  {t[3]}",
+        f"missing  {t[4]}",
+        "1 done, 1 running, 1 stale, 1 failed, 1 missing",
+    ]
+
+
+def test_status_without_stale_runs_does_not_mention_them(tmp_path, store):
+    path = write_sweep(tmp_path, name="calm", seeds=[0, 1])
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    tracker.end(tracker.start_trial(tracker.start_sweep(trials), trials[0]), "KILLED")
+    result = CliRunner().invoke(sweep_cli, ["status", str(path), "--tracking-uri", store])
+    assert result.output.splitlines()[-1] == "0 done, 0 running, 1 failed, 1 missing"
+    assert result.output.splitlines()[0] == f"failed   {trials[0].trial_id}"  # no reason recorded: none shown
+
+
+def test_a_search_sweeps_status_lists_the_trials_recorded_so_far(tmp_path, store):
+    path = write_sweep(
+        tmp_path, name="found", search={"n_trials": 3, "space": {"train.lr": {"type": "float", "low": 0.1, "high": 1}}}
+    )
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trial = expand(sweep)[0]
+    tracker.end(tracker.start_trial(tracker.start_sweep([trial]), trial), "FINISHED")
+    result = CliRunner().invoke(sweep_cli, ["status", str(path), "--tracking-uri", store])
+    assert result.output.splitlines() == [f"done     {trial.trial_id}", "1 done, 0 running, 0 failed, 0 missing"]
+
+
+def test_plan_prints_an_aligned_table_and_the_cost_from_measured_speed(tmp_path, store):
+    """One of five trials finished at 2 steps/s: the others are costed at 0.5 s/step.
+    4 x 360000 steps x 0.5 s / concurrency 2 = 100 h."""
+    path = write_sweep(tmp_path, name="cost", seeds=[0, 1, 2, 3, 4], budget={"steps": 360_000, "eval_every": 0})
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    run_id = tracker.start_trial(tracker.start_sweep(trials), trials[0])
+    tracker.log_metrics(run_id, 10, {"train/steps_per_s": 2.0})
+    tracker.end(run_id, "FINISHED")
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    header, rows = lines[0], lines[1:6]
+    assert header.split() == ["trial", "variant", "task", "seed", "grid", "hash", "state"]
+    columns = [header.index(name) for name in ("variant", "task", "seed", "hash", "state")]
+    for row, trial in zip(rows, trials):
+        assert [row.index(v, c) for v, c in zip((trial.variant, trial.task), columns)] == columns[:2], row
+        assert row[columns[3] :].startswith(trial.config_hash[:10] + " "), row  # the first 10 hex digits
+    assert rows[0].endswith("finished") and all(r.endswith("will run") for r in rows[1:])
+    assert (
+        "rough cost: 1440000 training steps x 0.50 s/step (measured over 1 finished trial(s)) / concurrency 2 "
+        "= 100.00 h (evaluation and demo collection not included)"
+    ) in lines
+
+
+def test_plan_on_an_empty_store_uses_the_nominal_speed_and_describes_the_search(tmp_path, store):
+    space = {"train.lr": {"type": "float", "low": 0.1, "high": 1}, "loss.vis": {"type": "float", "low": 0, "high": 2}}
+    path = write_sweep(tmp_path, name="fresh", search={"n_trials": 7, "seed": 3, "space": space}, concurrency=1)
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store])
+    assert result.exit_code == 0, result.output
+    assert "x 1.00 s/step (nominal, nothing measured yet) / concurrency 1" in result.output
+    assert result.output.splitlines()[-1] == (
+        "search: 7 Optuna trials (tpe, seed 3) maximize success_rate_best over train.lr, loss.vis"
+    )
+
+
+def test_errors_go_to_stderr_and_a_folder_is_not_a_sweep_file(tmp_path, store):
+    for command in ("plan", "run", "status"):
+        result = CliRunner().invoke(sweep_cli, [command, str(tmp_path / "missing.yaml"), "--tracking-uri", store])
+        assert result.exit_code == 2 and result.stdout == "" and result.stderr.startswith("error: "), command
+        folder = CliRunner().invoke(sweep_cli, [command, str(tmp_path), "--tracking-uri", store])
+        assert folder.exit_code == 2 and "is a directory" in folder.output, (command, folder.output)
+
+
+def test_run_help_shows_the_default_trial_function():
+    result = CliRunner().invoke(sweep_cli, ["run", "--help"])
+    assert f"[default: {DEFAULT_TRIAL_FN}]" in " ".join(result.output.split())
+
+
+def test_plan_marks_a_variant_whose_config_equals_an_earlier_one_as_its_duplicate(tmp_path, store):
+    variants = [{"name": "a", "delta": {"loss.vis": 0.5}}, {"name": "b", "delta": {"loss.vis": 0.5}}]
+    path = write_sweep(tmp_path, name="twins", variants=variants)
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store])
+    a, b = (t.trial_id for t in expand(load_sweep(path)))
+    rows = {line.split()[0]: line for line in result.output.splitlines()[1:3]}
+    assert rows[a].endswith("will run") and rows[b].endswith(f"duplicate of {a}")
+    assert "2 planned, 0 already FINISHED in MLflow, 1 will run." in result.output
