@@ -72,7 +72,8 @@ TESTS = {
     "wam/sim": ("tests/sim",),
     "wam/sweep": ("tests/sweep",),
     "wam/report": ("tests/report",),
-    "wam/train.py": ("tests/test_train.py",),
+    # the store checks before training are tested with the other hostile inputs
+    "wam/train.py": ("tests/test_train.py", "tests/test_hostile_inputs.py"),
 }
 CHILD_START_S = 2.0  # a forked child's pytest start and collection, s (for --estimate)
 MARKERS = "not cluster and not slow"  # --with-slow: "not cluster" (the cluster tests need unshare)

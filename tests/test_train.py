@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +134,20 @@ def test_checkpoints_every_n_and_at_the_end(trained):
     assert not any(k.startswith("targets.") for k in checkpoint["policy"])  # inference weights only
 
 
+def test_logged_learning_rate_follows_the_warm_up_and_cosine_schedule(trained):
+    _, recorder, _ = trained
+    config = tiny_config()
+    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    expected = {}
+    for step in range(1, config.train.steps + 1):
+        optimizer.step()
+        scheduler.step()
+        expected[step] = scheduler.get_last_lr()[0]
+    logged = {s: m["train/lr"] for s, m in recorder.metrics if "train/lr" in m}
+    assert logged == pytest.approx({s: expected[s] for s in logged})
+    assert logged[4] > logged[24] and logged[24] == pytest.approx(0.0, abs=1e-12)
+
+
 def test_metrics_file_has_one_line_per_logged_step(trained):
     _, recorder, workdir = trained
     lines = [json.loads(line) for line in (workdir / "metrics.jsonl").read_text().splitlines()]
@@ -192,6 +207,44 @@ def small_trainer(tmp_path, **train):
     trainer = build_trainer(config, store, list(range(store.n_episodes)), tmp_path)
     batch = torch.utils.data.default_collate([EpisodeWindows(store, config)[i] for i in range(0, 40, 10)])
     return trainer, to_device(batch, trainer.device)
+
+
+def test_a_training_step_moves_the_ema_copy_and_the_policys_target_encoders(tmp_path):
+    trainer, batch = small_trainer(tmp_path)
+    ema_before = {k: v.clone() for k, v in trainer.ema.module.state_dict().items()}
+    targets_before = [p.clone() for p in trainer.policy.targets.parameters()]
+    train_step(trainer, batch)
+    assert trainer.ema.updates == 1
+    assert any(not torch.equal(v, ema_before[k]) for k, v in trainer.ema.module.state_dict().items())
+    assert any(not torch.equal(p, q) for p, q in zip(trainer.policy.targets.parameters(), targets_before))
+
+
+def test_resuming_from_another_configs_checkpoint_is_refused(tmp_path):
+    """An interrupted run's last.pt copied into a fresh workdir (no config.yaml there): the
+    checkpoint's own config is compared too."""
+    config = tiny_config("train.keep_last=true", steps=4, batch_size=2, log_every=2, checkpoint_every=2)
+    with pytest.raises(KeyboardInterrupt):
+        run_trial(config, tmp_path / "a", Recorder(stop_at=2))
+    (tmp_path / "b" / "checkpoints").mkdir(parents=True)
+    shutil.copy2(tmp_path / "a" / "checkpoints" / "last.pt", tmp_path / "b" / "checkpoints" / "last.pt")
+    changed = tiny_config("train.keep_last=true", steps=4, batch_size=2, log_every=2, checkpoint_every=2, lr=0.002)
+    with pytest.raises(ValueError, match=r"last.pt: cannot resume, the config changed \(train.lr: 0.001 -> 0.002\)"):
+        run_trial(changed, tmp_path / "b")
+
+
+@pytest.mark.parametrize("steps, warmup", [(3, 10), (5, 0), (5, 1)])
+def test_schedules_without_room_for_the_warm_up_still_end_at_zero(steps, warmup):
+    """Warm-up is cut to steps - 1 (the last step still decays); no warm-up starts at the peak."""
+    config = tiny_config(steps=steps, warmup_steps=warmup, lr=0.1)
+    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    lrs = []
+    for _ in range(steps):
+        lrs.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        scheduler.step()
+    peak = min(warmup, steps - 1)
+    assert lrs[peak] == pytest.approx(0.1) and lrs[0] == pytest.approx(0.1 / (peak + 1))
+    assert optimizer.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_checkpoint_round_trip_gives_identical_predictions(tmp_path):
