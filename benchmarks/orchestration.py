@@ -18,18 +18,25 @@ Trials differ only in train.seed (identical cost, distinct config hashes).
 The sweep's wall time splits into a fixed part, paid once per sweep whatever its trials
 (sweep_start_s: tracking store, Ray's start, Tune's setup; sweep_stop_s: Ray's shutdown), and
 the trials' window between them; *_without_start_stop compare that window with the two plain
-processes, i.e. what the framework costs per trial once it is up.
+processes, i.e. what the framework costs per trial once it is up. The same sweep is also run
+against a Ray that is already up (`ray start --head` on loopback, as a lab's standing cluster,
+started before timing): *_on_running_ray measure that case instead of computing it.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
+import socket
+import subprocess
+import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import psutil
@@ -98,9 +105,6 @@ def time_two_loops(sweep_path: Path, folder: Path) -> float:
     """The same trials split over two plain Python processes side by side (no Ray, no MLflow):
     the ceiling the hardware allows, so contention between two trials is not counted as
     framework overhead."""
-    import subprocess
-    import sys
-
     code = (
         "import sys; from pathlib import Path; from wam.sweep import expand, load_sweep; "
         "from wam.train import run_trial; half = int(sys.argv[1]); "
@@ -116,19 +120,67 @@ def time_two_loops(sweep_path: Path, folder: Path) -> float:
     return time.perf_counter() - start
 
 
-def time_sweep(sweep_path: Path, folder: Path) -> tuple[float, MemorySampler, dict[str, float]]:
-    """Wall time of run_sweep, the memory sampler, and start_stop(): its fixed part."""
+def time_sweep(
+    sweep_path: Path, folder: Path, address: str | None = None
+) -> tuple[float, MemorySampler, dict[str, float]]:
+    """Wall time of run_sweep (its own local Ray, or the running Ray at `address`), the memory
+    sampler, and start_stop(): its fixed part."""
     from wam.sweep import load_sweep
     from wam.sweep.runner import run_sweep
 
     sampler = MemorySampler()
     sampler.start()
     start, start_epoch = time.perf_counter(), time.time()
-    outcome = run_sweep(load_sweep(sweep_path), tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
+    outcome = run_sweep(load_sweep(sweep_path), address, tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
     elapsed, end_epoch = time.perf_counter() - start, time.time()
     sampler.stop.set()
     assert outcome.failed == 0 and outcome.finished == outcome.started, outcome
     return elapsed, sampler, start_stop(folder, start_epoch, end_epoch)
+
+
+@contextlib.contextmanager
+def running_ray(folder: Path) -> Iterator[str]:
+    """A one-node Ray on loopback (token authentication), started with `ray start --block` as
+    a lab's standing cluster would be, before anything is timed; stopped on exit. Its address."""
+    from wam.sweep.driver import local_ray_environment
+
+    local_ray_environment()  # the token, in this process's environment and so in Ray's
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    head = subprocess.Popen(
+        [
+            str(Path(sys.executable).parent / "ray"),
+            "start",
+            "--head",
+            "--block",
+            f"--port={port}",
+            "--node-ip-address=127.0.0.1",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+            f"--temp-dir={folder / 'ray'}",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        import ray
+
+        deadline = time.monotonic() + 60
+        while True:  # ready once a driver can connect
+            try:
+                ray.init(address=f"127.0.0.1:{port}", logging_level="ERROR")
+                break
+            except (ConnectionError, RuntimeError):
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+        ray.shutdown()
+        yield f"127.0.0.1:{port}"
+    finally:
+        head.terminate()
+        head.wait(timeout=60)
 
 
 def start_stop(folder: Path, start_epoch: float, end_epoch: float) -> dict[str, float]:
@@ -191,6 +243,10 @@ def measure(n: int, steps: int) -> dict:
         t_two_loops = time_two_loops(sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
+        standing = folder / "on_running_ray"
+        standing.mkdir()
+        with running_ray(standing) as address:
+            t_on_running, _, fixed_on_running = time_sweep(sweep_path, standing, address)
     speedup = t_loop / t_sweep
     t_trials = t_sweep - fixed["start_s"] - fixed["stop_s"]
     return {
@@ -213,6 +269,11 @@ def measure(n: int, steps: int) -> dict:
         "trials_window_s": round(t_trials, 2),
         "framework_efficiency_without_start_stop": round(t_two_loops / t_trials, 3),
         "framework_overhead_core_s_per_trial_without_start_stop": round(2 * (t_trials - t_two_loops) / n, 2),
+        "sweep_on_running_ray_wall_s": round(t_on_running, 2),
+        "sweep_on_running_ray_start_s": fixed_on_running["start_s"],
+        "sweep_on_running_ray_stop_s": fixed_on_running["stop_s"],
+        "framework_efficiency_on_running_ray": round(t_two_loops / t_on_running, 3),
+        "framework_overhead_core_s_per_trial_on_running_ray": round(2 * (t_on_running - t_two_loops) / n, 2),
         "peak_rss_driver_mib": round(memory.peak_driver, 1),
         "peak_rss_ray_mib": round(memory.peak_children, 1),
         "mlflow_db_mib": round(store_mib, 2),
@@ -241,6 +302,8 @@ def main() -> None:
                 "sweep_start_s",
                 "sweep_stop_s",
                 "framework_efficiency_without_start_stop",
+                "framework_efficiency_on_running_ray",
+                "framework_overhead_core_s_per_trial_on_running_ray",
                 "framework_overhead_core_s_per_trial_without_start_stop",
                 "bytes_per_trial_over_deployable",
             )
