@@ -185,11 +185,27 @@ def repository_files() -> list[str]:
     return [f for f in out.splitlines() if (ROOT / f).is_file()]
 
 
+_SNAPSHOT: dict[str, str] = {}  # path -> its text when the campaign first read it
+
+
+def source(path: str) -> str:
+    """The text of `path` when the campaign first read it (collecting its mutants). Mutants are
+    applied to this snapshot, scratch copies hold it and are restored from it, and diffs are
+    taken against it: editing the checkout while a campaign runs cannot mix versions (a
+    mutant's offsets belong to this text; applied to an edited file they corrupt it)."""
+    if path not in _SNAPSHOT:
+        _SNAPSHOT[path] = (ROOT / path).read_text()
+    return _SNAPSHOT[path]
+
+
 def make_copy(where: Path) -> Path:
+    """A scratch copy of the repository, with the files being mutated as source() read them."""
     for rel in repository_files():
         target = where / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(ROOT / rel, target)
+    for rel, text in _SNAPSHOT.items():
+        (where / rel).write_text(text)
     return where
 
 
@@ -425,7 +441,7 @@ class Campaign:
                     continue
                 print(f"{', '.join(paths)}: {len(todo)} mutants, tests {' '.join(tests)}")
                 base = baseline(self.jobs[0], tests, self.markers)
-                top = {p: top_level_lines((ROOT / p).read_text()) for p in paths}
+                top = {p: top_level_lines(source(p)) for p in paths}
                 if self.args.estimate:
                     self._estimate(todo, base, top)
                 else:
@@ -472,7 +488,7 @@ class Campaign:
 
     def _start(self, job: Job, mutant: Mutant, tests: list[str], base: Baseline) -> None:
         target = job.copy / mutant.path
-        target.write_text(mutant.apply((ROOT / mutant.path).read_text()))
+        target.write_text(mutant.apply(source(mutant.path)))
         budget = self.args.timeout_factor * sum(base.seconds.get(t, 1.0) for t in tests) + 30.0
         job.mutant, job.tests, job.started = mutant, len(tests), time.time()
         job.deadline = job.started + min(self.args.timeout, budget)
@@ -496,7 +512,7 @@ class Campaign:
             os.killpg(job.pid, signal.SIGKILL)  # whatever the tests left running in the child's session
         except ProcessLookupError:
             pass
-        (job.copy / job.mutant.path).write_text((ROOT / job.mutant.path).read_text())
+        (job.copy / job.mutant.path).write_text(source(job.mutant.path))
         self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests))
         if verdict == "error":
             kept = RESULTS / f"mutation-{self.label}-error{len(self.outcomes)}.log"
@@ -564,7 +580,7 @@ def listing(outcomes: list[Outcome], status: str) -> list[dict]:
                     "file": m.path,
                     "line": m.line,
                     "operator": m.operator,
-                    "diff": m.diff((ROOT / m.path).read_text()),
+                    "diff": m.diff(source(m.path)),
                     "tests_run": o.tests,
                 }
             )
@@ -605,7 +621,7 @@ def collect(args) -> dict[str, list[Mutant]]:
         wanted = [p for p in PLANTED if not args.modules or any(p[0].startswith(m) for m in args.modules)]
         by_file: dict[str, list[Mutant]] = {}
         for path, old, new, name in wanted:
-            by_file.setdefault(path, []).append(planted(path, (ROOT / path).read_text(), old, new, name))
+            by_file.setdefault(path, []).append(planted(path, source(path), old, new, name))
         return by_file
     roots = args.modules or list(TESTS)
     files = sorted(
@@ -619,9 +635,7 @@ def collect(args) -> dict[str, list[Mutant]]:
     by_file = {}
     for path in files:
         tests_for(path)  # fail early on a file without tests
-        found = [
-            m for m in mutants(path, (ROOT / path).read_text()) if not args.operators or m.operator in args.operators
-        ]
+        found = [m for m in mutants(path, source(path)) if not args.operators or m.operator in args.operators]
         if args.sample and len(found) > args.sample:
             found = sorted(rng.sample(found, args.sample), key=lambda m: m.start)
         by_file[path] = found
