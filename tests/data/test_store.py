@@ -183,3 +183,20 @@ def test_validate_for_names_arrays_that_do_not_fit_the_attrs(tmp_path, config):
     assert "'data/proprio' has dtype float64, expected float32" in message
     assert "'data/tactile_left' steps have shape (3, 10, 13), expected (3, 10, 14)" in message
     assert "'data/action' has 2 rows, episode_ends needs 3" in message
+
+
+def test_a_store_of_full_size_images_round_trips(tmp_path):
+    """Images large enough that a time chunk holds fewer than 1024 steps (the default 256 px
+    holds 21): the store is created, appended to and read back."""
+    attrs = {**ATTRS, "image_size": 64}
+    rng = np.random.default_rng(0)
+    episode = {
+        key: rng.integers(0, 256, size=(3, *shape), dtype=np.uint8)
+        if dtype == np.uint8
+        else rng.normal(size=(3, *shape)).astype(dtype)
+        for key, (shape, dtype) in data_layout(attrs).items()
+    }
+    EpisodeStore.create(tmp_path / "s.zarr", attrs).append_episode(episode, seed=0)
+    got = EpisodeStore.open(tmp_path / "s.zarr", mode="r").episode(0)
+    for key in episode:
+        np.testing.assert_array_equal(got[key], episode[key])

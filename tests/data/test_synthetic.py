@@ -17,6 +17,7 @@ from wam.data.synthetic import (
     MAX_STEP,
     ensure_synthetic_store,
     expert_action,
+    initial_state,
     render_image,
     synthetic_episode,
     tactile_field,
@@ -190,6 +191,7 @@ def test_the_expert_descends_in_free_air_then_presses_and_slides_with_the_grippe
     far = expert_action(approach + [0.2, -0.2, 0.2], -1.0, GOAL, approach, rng)
     np.testing.assert_allclose(far[:3], [-MAX_STEP, MAX_STEP, -MAX_STEP])
     assert far[5] == pytest.approx(0.1)
+    assert expert_action(p, 1.0, GOAL, approach, rng)[5] == pytest.approx(-0.1)  # clipped both ways
     pressing = GOAL + [0.004, -0.004, 0.0]
     touching = expert_action(pressing, 0.0, GOAL, approach, rng)
     np.testing.assert_allclose(touching[:3], 0.15 * (GOAL + [0, 0, -0.004] - pressing), atol=0.002)
@@ -206,3 +208,141 @@ def test_the_gripper_and_the_yaw_follow_their_commands(episode):
     np.testing.assert_allclose(proprio[:, 8], 0.0)
     np.testing.assert_allclose(proprio[:, 6], -proprio[:, 4], atol=1e-6)
     np.testing.assert_allclose(proprio[:, 7], proprio[:, 3], atol=1e-6)
+
+
+def test_a_leftover_of_an_interrupted_generation_is_discarded(tmp_path):
+    config = load_config(
+        overrides=["task.name=synthetic", "obs.image_size=16", "data.synthetic_episodes=2", "data.synthetic_steps=4"]
+    )
+    name = ensure_synthetic_store(config, tmp_path / "first").path.name
+    leftover = tmp_path / "second" / f"{name}.tmp"
+    leftover.mkdir(parents=True)
+    (leftover / "half-written").write_text("")
+    store = ensure_synthetic_store(config, tmp_path / "second")
+    assert store.n_episodes == 2 and not leftover.exists()
+
+
+def test_the_start_is_uniform_and_symmetric_about_the_goal():
+    rng = np.random.default_rng(0)
+    goal, approach, p, yaw = (np.array(x) for x in zip(*(initial_state(rng) for _ in range(4000))))
+
+    def spans(values, lo, hi):  # inside [lo, hi] and reaching both ends
+        margin = 0.02 * (hi - lo)
+        return lo <= values.min() < lo + margin and hi - margin < values.max() <= hi
+
+    assert spans(goal[:, :2], -0.03, 0.03) and (goal[:, 2] == 0.0).all()  # on the surface
+    assert spans(approach[:, :2] - goal[:, :2], -0.02, 0.02)
+    np.testing.assert_allclose(approach[:, 2] - goal[:, 2], -0.01, atol=1e-12)  # 1 cm below the surface
+    assert spans(p[:, :2] - goal[:, :2], -0.06, 0.06) and spans(p[:, 2] - goal[:, 2], 0.08, 0.12)
+    assert spans(yaw, -0.6, 0.6)
+    for centred in (goal[:, :2], approach[:, :2] - goal[:, :2], p[:, :2] - goal[:, :2], yaw):
+        assert np.abs(centred.mean(axis=0)).max() < 0.05 * centred.max()
+    episode = synthetic_episode(np.random.default_rng(7), steps=1, image_size=8)
+    _, _, p0, yaw0 = initial_state(np.random.default_rng(7))
+    np.testing.assert_allclose(episode["proprio"][0, :3], p0, atol=1e-7)
+    assert np.arctan2(episode["proprio"][0, 4], episode["proprio"][0, 3]) == pytest.approx(yaw0, abs=1e-6)
+    assert episode["proprio"][0, 9] == GRIPPER_OPEN
+
+
+def test_image_tactile_and_expert_depend_only_on_the_position_relative_to_the_goal():
+    shift = np.array([-0.02, 0.01, 0.05])
+    approach = GOAL + [0.01, 0.0, -0.01]
+    for p in (GOAL + [0.01, 0.02, 0.06], GOAL + [0.003, -0.002, 0.005]):  # in free air, in contact
+        here = render_image(p, 0.3, GRIPPER_OPEN, GOAL, 32).astype(int)
+        there = render_image(p + shift, 0.3, GRIPPER_OPEN, GOAL + shift, 32).astype(int)
+        assert np.abs(here - there).max() <= 1
+        velocity = np.array([0.004, -0.002, 0.0])
+        np.testing.assert_allclose(
+            tactile_field(p + shift, velocity, GOAL + shift, mirror=False),
+            tactile_field(p, velocity, GOAL, mirror=False),
+            rtol=1e-5,
+            atol=1e-5,
+        )
+        np.testing.assert_allclose(
+            expert_action(p + shift, 0.3, GOAL + shift, approach + shift, np.random.default_rng(1)),
+            expert_action(p, 0.3, GOAL, approach, np.random.default_rng(1)),
+            atol=1e-9,
+        )
+
+
+def moments(image: np.ndarray) -> tuple[float, float, float]:
+    """(std along the long axis px, std across px, angle of the long axis from u towards v rad)."""
+    weight = np.clip(image[0].astype(np.float64) - 52, 0, None)
+    v, u = np.mgrid[0 : image.shape[1], 0 : image.shape[2]]
+    du, dv = u - (weight * u).sum() / weight.sum(), v - (weight * v).sum() / weight.sum()
+    cov = np.array([[(weight * du * du).sum(), (weight * du * dv).sum()], [0.0, (weight * dv * dv).sum()]])
+    cov[1, 0] = cov[0, 1]
+    cov /= weight.sum()
+    across, along = np.sqrt(np.linalg.eigvalsh(cov))
+    return float(along), float(across), float(0.5 * np.arctan2(2 * cov[0, 1], cov[0, 0] - cov[1, 1]))
+
+
+@pytest.mark.parametrize("height, yaw", [(0.08, 0.0), (0.08, 0.3), (0.04, -0.5), (0.04, 1.0)])
+def test_the_marker_is_a_blob_of_fixed_size_law_whose_long_axis_follows_the_yaw(height, yaw):
+    along, across, angle = moments(render_image(GOAL + [0, 0, height], yaw, GRIPPER_OPEN, GOAL, 64))
+    std = 0.004 * 64 / (height + 0.02)  # px across; twice that along the yaw
+    assert across == pytest.approx(std, rel=0.1) and along == pytest.approx(2 * std, rel=0.1)
+    assert angle == pytest.approx(yaw, abs=0.02)
+
+
+def test_the_pressure_patch_has_a_fixed_spread_and_reaches_the_pads_edge_at_2_cm():
+    def field(dx, dy):
+        return tactile_field(GOAL + [dx, dy, 0.0], np.zeros(3), GOAL, mirror=False)[0]
+
+    centred = field(0.0, 0.0)
+    r, c = np.mgrid[0:10, 0:14]
+    std_r = np.sqrt((centred * (r - 4.5) ** 2).sum() / centred.sum())
+    std_c = np.sqrt((centred * (c - 6.5) ** 2).sum() / centred.sum())
+    assert std_r == pytest.approx(2.0, rel=0.1) and std_c == pytest.approx(2.5, rel=0.1)  # cut by the pad's rim
+
+    def peak(dx, dy):
+        return tuple(int(i) for i in np.unravel_index(np.argmax(field(dx, dy)), (10, 14)))
+
+    # the centre moves linearly with the misalignment: half way to the edge at 1 cm, on it at 2 cm
+    assert [peak(d, 0.0) for d in (-0.02, -0.01, 0.01, 0.02)] == [(4, 0), (4, 3), (4, 10), (4, 13)]
+    assert [peak(0.0, d) for d in (-0.02, -0.01, 0.01, 0.02)] == [(0, 6), (2, 6), (7, 6), (9, 6)]
+    for dx, dy in ((0.02, 0.0), (-0.02, 0.0), (0.0, 0.02), (0.0, -0.02)):  # and stays there beyond
+        np.testing.assert_allclose(field(2 * dx, 2 * dy), field(dx, dy), rtol=1e-6)
+
+
+def test_the_experts_steps_are_proportional_with_half_a_millimetre_of_noise():
+    rng = np.random.default_rng(0)
+    approach = GOAL + [0.01, 0.0, -0.01]
+    free_air = approach + [0.005, -0.005, 0.025]  # 1.5 cm above the goal: no contact
+    pressing = GOAL + [0.01, -0.01, 0.0]
+    for p, expected in (
+        (free_air, 0.3 * (approach - free_air)),
+        (pressing, 0.15 * (GOAL + [0, 0, -0.004] - pressing)),  # press 4 mm below the goal
+    ):
+        moves = np.array([expert_action(p, 0.0, GOAL, approach, rng)[:3] for _ in range(2000)])
+        np.testing.assert_allclose(moves.mean(axis=0), expected, atol=5e-5)
+        np.testing.assert_allclose(moves.std(axis=0), 0.0005, rtol=0.1)
+
+
+def test_the_expert_is_in_contact_from_a_normal_force_of_one_newton():
+    approach = GOAL + [0.01, 0.0, -0.01]
+
+    def height(force):  # above the goal, where the normal force is `force`
+        return CONTACT_HEIGHT + 0.004 * np.log(1 - force / MAX_FORCE)
+
+    for force, gripper in ((0.5, GRIPPER_OPEN), (1.5, 0.0)):
+        p = GOAL + [0.0, 0.0, height(force)]
+        total = tactile_field(p, np.zeros(3), GOAL, mirror=False)[0].sum()
+        assert total == pytest.approx(10 * force, rel=1e-4)
+        assert expert_action(p, 0.0, GOAL, approach, np.random.default_rng(0))[6] == gripper
+
+
+def test_the_surface_stops_the_ee_5_mm_below_it():
+    heights = np.concatenate(
+        [synthetic_episode(np.random.default_rng(s), steps=60, image_size=8)["proprio"][:, 2] for s in range(6)]
+    )  # the expert presses to 4 mm below the goal, its noise reaches the surface's stop at 5 mm
+    assert heights.min() == np.float32(-0.005) and (heights == np.float32(-0.005)).sum() >= 3
+
+
+def test_the_shear_is_the_pressure_times_the_motion_of_the_last_step(episode):
+    pad, proprio = episode["tactile_left"].astype(np.float64), episode["proprio"].astype(np.float64)
+    motion = np.diff(proprio[:, :2], axis=0) / MAX_STEP  # (T - 1, 2): what moved the EE to step t
+    assert (pad[1:, 0].sum(axis=(1, 2)) > 0).sum() > 10
+    for axis in (0, 1):
+        np.testing.assert_allclose(pad[1:, 1 + axis], 0.3 * pad[1:, 0] * motion[:, axis, None, None], atol=1e-4)
+    assert (pad[0, 1:] == 0).all()  # nothing moved before the first step

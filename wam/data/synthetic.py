@@ -1,19 +1,27 @@
 """A small synthetic episode store with real temporal structure, for tests and smoke runs.
 
-A scripted "peg" above a flat surface moves to a goal marker and presses down on it:
+A scripted "peg" above a flat surface (z = 0) moves to a goal marker on it and presses down;
+image, tactile and expert depend only on the EE's position relative to the goal:
 
+- start (uniform, symmetric): goal xy within ±3 cm; EE within ±6 cm of it in xy and 8-12 cm
+  above it; yaw within ±0.6 rad.
 - state: EE position p (m), yaw (rad), gripper width w (m); proprio = [p (3), 6D rotation
-  of yaw (6), w (1)] is the integral of the actions (p += a[:3], yaw += a[5], w follows a[6]).
-- expert action (7,): proportional steps (clipped to MAX_STEP m per axis, plus Gaussian
-  noise) down onto a point beside the goal, then, once in contact, a gentle press while
-  sliding to the goal; yaw rate towards 0; gripper target open (0.04 m) until contact,
-  then closed (0.0 m).
+  of yaw (6), w (1)] is the integral of the actions (p += a[:3], yaw += a[5], w moves half
+  way to a[6] each step), except that the compliant surface stops the EE 5 mm below it.
+- expert action (7,): proportional steps (0.3 of the error, clipped to MAX_STEP m per axis,
+  plus Gaussian noise of 0.5 mm std) down onto a point 1 cm below the surface, within ±2 cm
+  of the goal in xy, then, once in contact (normal force over 1 N), a gentle press (0.15 of
+  the error to 4 mm below the goal) while sliding to the goal; yaw rate -0.3 yaw, clipped to
+  ±0.1 rad/step; gripper target open (0.04 m) until contact, then closed (0.0 m).
 - image (3, S, S) uint8: a downward wrist view of the goal marker: an elongated blob whose
-  pixel offset follows the xy error, whose size grows as the EE approaches (1 / height)
-  and whose orientation follows the yaw; a bar per finger shows the gripper width.
+  pixel offset follows the xy error, whose size grows as the EE approaches (std 0.004 S / h
+  px across, twice that along the yaw; h: the camera's height, 2 cm above the EE) and whose
+  long axis points along (cos yaw, sin yaw) in (u, v); a bar per finger shows the gripper
+  width.
 - tactile (3, 10, 14) N: on contact (height below CONTACT_HEIGHT) the normal force rises
-  smoothly with depth, spread as a Gaussian patch centred by the xy misalignment; shear is
-  the normal force times the xy motion (mirrored in x on the right pad).
+  smoothly with depth, spread as a Gaussian patch (std 2 rows, 2.5 columns) centred by the
+  xy misalignment (at the pad's edge from 2 cm on); shear is the normal force times the xy
+  motion of the last step (mirrored in x on the right pad).
 
 So the future frame and force field depend on the actions taken: a model can learn them.
 """
@@ -94,12 +102,18 @@ def expert_action(
     return np.array([*move, 0.0, 0.0, np.clip(-0.3 * yaw, -0.1, 0.1), grip])
 
 
-def synthetic_episode(rng: np.random.Generator, steps: int, image_size: int) -> dict[str, np.ndarray]:
-    """One scripted episode: {image, tactile_left, tactile_right, proprio, action}, each (steps, ...)."""
+def initial_state(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(goal, approach point, EE position p, yaw) that start an episode."""
     goal = np.array([*rng.uniform(-0.03, 0.03, 2), 0.0])
     approach = goal + np.array([*rng.uniform(-0.02, 0.02, 2), -0.01])  # lands off the goal
     p = goal + np.array([*rng.uniform(-0.06, 0.06, 2), rng.uniform(0.08, 0.12)])
-    yaw, width, velocity = rng.uniform(-0.6, 0.6), GRIPPER_OPEN, np.zeros(3)
+    return goal, approach, p, rng.uniform(-0.6, 0.6)
+
+
+def synthetic_episode(rng: np.random.Generator, steps: int, image_size: int) -> dict[str, np.ndarray]:
+    """One scripted episode: {image, tactile_left, tactile_right, proprio, action}, each (steps, ...)."""
+    goal, approach, p, yaw = initial_state(rng)
+    width, velocity = GRIPPER_OPEN, np.zeros(3)
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("image", "tactile_left", "tactile_right", "proprio", "action")}
     for _ in range(steps):
         out["image"].append(render_image(p, yaw, width, goal, image_size))
@@ -128,7 +142,8 @@ def synthetic_attrs(config: Config) -> dict:
 def ensure_synthetic_store(config: Config, cache_dir: str | Path | None = None) -> EpisodeStore:
     """The synthetic store for `config` (read-only) in the shared cache (wam.data.cache, or
     cache_dir), generated once under a file lock (episode i: seed i), so parallel trials of a
-    sweep neither generate it twice nor read a half-written one."""
+    sweep neither generate it twice nor read a half-written one (the leftover of an
+    interrupted generation is discarded)."""
     if config.obs.proprio_dim != 10 or config.action.dim != 7:
         raise ValueError(
             f"task synthetic needs obs.proprio_dim=10 and action.dim=7, "
