@@ -39,7 +39,7 @@ class TrialSpec:
     loss: list[tuple[int, float]] = field(default_factory=list)  # train/loss
     run: bool = True  # False: planned but never started (MISSING)
     policy: str = ""
-    config_hash: str = ""  # default: derived from the trial id (distinct configs)
+    config_hash: str | None = None  # None: derived from the trial id (distinct configs); "": none
 
     @property
     def trial_id(self) -> str:
@@ -55,7 +55,9 @@ class TrialSpec:
             "task": self.task,
             "seed": self.seed,
             "grid": grid,
-            "config_hash": self.config_hash or hashlib.sha1(self.trial_id.encode()).hexdigest()[:12],
+            "config_hash": (
+                hashlib.sha1(self.trial_id.encode()).hexdigest()[:12] if self.config_hash is None else self.config_hash
+            ),
             "policy": self.policy or self.variant,
         }
 
@@ -121,8 +123,10 @@ def log_sweep(
     trials: list[TrialSpec],
     preset: str = "cpu_small",
     commit: str = "0123abc",
+    plan: list | None = None,
 ) -> str:
-    """Parent run with plan.json listing every trial + child runs of the trials with run=True."""
+    """Parent run with plan.json listing every trial (or `plan`, written as given) + child runs
+    of the trials with run=True."""
     exp_id = _experiment(client, experiment, root)
     parent = client.create_run(
         exp_id,
@@ -137,7 +141,8 @@ def log_sweep(
         },
     )
     pid = parent.info.run_id
-    client.log_text(pid, json.dumps([t.plan_entry() for t in trials]), schema.PLAN_ARTIFACT)
+    plan = [t.plan_entry() for t in trials] if plan is None else plan
+    client.log_text(pid, json.dumps(plan), schema.PLAN_ARTIFACT)
     for spec in trials:
         if spec.run:
             log_trial(client, exp_id, name, pid, spec, preset, commit)

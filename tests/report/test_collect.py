@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from conftest import TrialSpec, log_sweep, log_trial
 from mlflow import MlflowClient
@@ -102,3 +104,81 @@ def test_identical_config_of_another_sweep_is_reused_not_missing(store):
         0.5,
     )
     assert (t.loc[1, "status"], t.loc[1, "reused_from"]) == ("MISSING", "")
+
+
+def test_a_bare_name_reads_its_sweep_file_in_sweeps(tmp_path, monkeypatch):
+    """`wam report mine` run where sweeps/mine.yaml exists reads the file's experiment."""
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "sweeps" / "mine.yaml").write_text("name: mine\nexperiment: exp-mine\n")
+    monkeypatch.chdir(tmp_path)
+    ref = resolve_sweep("mine")
+    assert (ref.name, ref.experiment, ref.source) == ("mine", "exp-mine", "sweeps/mine.yaml")
+
+
+@pytest.mark.parametrize("name", ["''", "5"])
+def test_a_sweep_name_must_be_a_non_empty_string(tmp_path, name):
+    f = tmp_path / "s.yaml"
+    f.write_text(f"name: {name}\n")
+    with pytest.raises(ReportError, match=r"s\.yaml: key 'name' must be a non-empty string"):
+        resolve_sweep(str(f))
+
+
+def test_a_plan_entry_without_trial_id_is_one_clear_error(store):
+    client, _, root = store
+    spec = TrialSpec("vita", "peg_insertion", 0, best=0.5)
+    log_sweep(client, root, "exp-badplan", "badplan", [spec], plan=[spec.plan_entry(), {"variant": "dp"}])
+    with pytest.raises(ReportError, match="plan.json must be a list of objects with a 'trial_id' key"):
+        collect_sweep(client, resolve_sweep("badplan", "exp-badplan"))
+
+
+def test_the_grid_reads_the_same_whatever_the_key_order(store):
+    """trials.csv's grid column is JSON with sorted keys, so identical grids compare equal."""
+    client, _, root = store
+    spec = TrialSpec("vita", "peg_insertion", 0, best=0.5)
+    entry = {**spec.plan_entry(), "grid": {"seed": 0, "policy.name": "vita"}}
+    log_sweep(client, root, "exp-grid", "grid", [spec], plan=[entry])
+    trials = collect_sweep(client, resolve_sweep("grid", "exp-grid")).trials
+    assert list(trials["grid"]) == ['{"policy.name": "vita", "seed": 0}']
+
+
+def test_filter_mode_lists_trials_in_trial_id_order(paper_sweep):
+    runs = collect_filtered(MlflowClient(paper_sweep[1]), "exp-paper", "tags.`wam.task` = 'usb_insertion'")
+    ids = list(runs.trials["trial_id"])
+    assert ids == sorted(ids) and ids[0] == "main-agile_wam-usb_insertion-s0"
+
+
+def test_the_latest_plan_counts(store):
+    """A sweep re-run with a larger plan: the trials are those of the latest plan.json."""
+    client, _, root = store
+    log_sweep(client, root, "exp-replan", "replan", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    time.sleep(0.01)  # the second parent run starts strictly later
+    grown = [TrialSpec("vita", "peg_insertion", seed, run=False) for seed in (0, 1)]
+    log_sweep(client, root, "exp-replan", "replan", grown)
+    trials = collect_sweep(client, resolve_sweep("replan", "exp-replan")).trials
+    assert list(trials["status"]) == ["FINISHED", "MISSING"] and trials["planned"].all()
+
+
+def test_only_a_finished_run_with_a_config_hash_is_reused(store):
+    """A planned trial never run takes a FINISHED run of its config hash; a FAILED run of that hash
+    is no result, and trials without a hash are never matched (to each other or to anything)."""
+    client, _, root = store
+    specs = [
+        TrialSpec("vita", "peg_insertion", 0, best=0.5, config_hash=""),
+        TrialSpec("dp", "peg_insertion", 0, run=False, config_hash=""),
+        TrialSpec("vita", "peg_insertion", 1, status="FAILED", failure="OOM", config_hash="h-failed"),
+        TrialSpec("dp", "peg_insertion", 1, run=False, config_hash="h-failed"),
+    ]
+    log_sweep(client, root, "exp-nohash", "nohash", specs)
+    t = collect_sweep(client, resolve_sweep("nohash", "exp-nohash")).trials
+    assert list(t["status"]) == ["FINISHED", "MISSING", "FAILED", "MISSING"]
+    assert list(t["reused_from"]) == ["", "", "", ""]
+
+
+def test_the_latest_identical_run_is_reused(store):
+    client, _, root = store
+    for sweep, best in (("first", 0.4), ("again", 0.6)):
+        log_sweep(client, root, "exp-reuse-latest", sweep, [TrialSpec("vita", "gear_assembly", 0, best=best)])
+        time.sleep(0.01)  # the second run starts strictly later
+    log_sweep(client, root, "exp-reuse-latest", "third", [TrialSpec("vita", "gear_assembly", 0, run=False)])
+    row = collect_sweep(client, resolve_sweep("third", "exp-reuse-latest")).trials.iloc[0]
+    assert (row["reused_from"], row["success_rate_best"]) == ("again:main-vita-gear_assembly-s0", 0.6)

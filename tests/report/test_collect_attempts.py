@@ -49,3 +49,14 @@ def test_a_worse_later_attempt_does_not_replace_a_better_earlier_one(store, earl
     assert (row["status"], row["attempts"]) == (earlier, 2)
     if earlier == "FINISHED":
         assert row["success_rate_best"] == pytest.approx(0.7)
+
+
+def test_of_two_attempts_with_the_same_status_the_later_one_counts(store):
+    """Two FAILED attempts: the report names the later failure, the one a rerun would fix."""
+    client, _, root = store
+    for failure in ("OOM at step 10", "loss is nan at step 20"):
+        attempt = TrialSpec("vita", "peg_insertion", 0, status="FAILED", failure=failure)
+        log_sweep(client, root, "again-failed", "again-failed", [attempt])
+        time.sleep(0.01)  # the later attempt starts strictly later
+    row = collect_sweep(client, resolve_sweep("again-failed", "again-failed")).trials.iloc[0]
+    assert (row["failure"], row["attempts"]) == ("loss is nan at step 20", 2)

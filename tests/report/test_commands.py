@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 from click.testing import CliRunner
 from conftest import TrialSpec, log_latency, log_sweep
 
+from wam.report.collect import TRIAL_COLUMNS
 from wam.report.commands import report
+from wam.schema import LATENCY_METRICS, LATENCY_PARAMS
 
 PAPER_DEFINITION = Path(__file__).resolve().parents[2] / "reports" / "paper.yaml"
 
@@ -143,3 +148,101 @@ def test_filter_mode_report_says_missing_is_unknown(paper_sweep, tmp_path):
     assert "No plan.json (parent run) found: MISSING trials cannot be determined." in index
     assert "Git commit: `feedbee`" in index and "## Failed trials" in index
     assert (tmp_path / "success_best.csv").read_text().count("usb_insertion") == 3
+
+
+@pytest.fixture(scope="module")
+def small_sweep(store):
+    """Tracking URI of a one-trial sweep named "cwd demo" (experiment exp-cwd)."""
+    client, uri, root = store
+    log_sweep(client, root, "exp-cwd", "cwd demo", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    return uri
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    """An empty working directory with a reports/paper.yaml that labels vita "VITA-cwd"; MLflow's
+    progress bar setting as a user's shell has it (unset)."""
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "reports" / "paper.yaml").write_text("outputs: [success_table]\nlabels: {vita: VITA-cwd}\n")
+    monkeypatch.chdir(tmp_path)
+    # unset, as in a user's shell; set first so that monkeypatch also undoes what `wam report` sets
+    monkeypatch.setenv("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "")
+    monkeypatch.delenv("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR")
+    return tmp_path
+
+
+def test_defaults_come_from_the_working_directory(small_sweep, workdir):
+    """No --out, no --definition: the report goes to reports/generated/<sweep name as a file
+    name>/ (created), uses reports/paper.yaml, and prints one line (no download progress bar)."""
+    args = ["cwd demo", "--experiment", "exp-cwd", "--tracking-uri", small_sweep, "--format", "md"]
+    result = CliRunner().invoke(report, args)
+    assert result.exit_code == 0, result.output
+    assert result.output == "report written: reports/generated/cwd_demo/index.md\n"
+    assert "| Task | VITA-cwd |" in (workdir / "reports/generated/cwd_demo/success_best.md").read_text()
+
+
+def test_a_given_definition_wins_over_reports_paper_yaml(small_sweep, workdir):
+    (workdir / "mine.yaml").write_text("outputs: [success_table]\nlabels: {vita: VITA-mine}\n")
+    args = ["cwd demo", "--experiment", "exp-cwd", "--tracking-uri", small_sweep, "--format", "md"]
+    result = CliRunner().invoke(report, [*args, "--out", "out", "--definition", "mine.yaml"])
+    assert result.exit_code == 0, result.output
+    assert "| Task | VITA-mine |" in (workdir / "out" / "success_best.md").read_text()
+
+
+def test_out_must_be_a_folder(small_sweep, tmp_path):
+    taken = tmp_path / "taken"
+    taken.write_text("a file\n")
+    result = _run("cwd demo", "--experiment", "exp-cwd", "--tracking-uri", small_sweep, "--out", str(taken))
+    assert result.exit_code == 2 and "is a file" in result.output and "Traceback" not in result.output
+
+
+def test_errors_go_to_stderr(paper_sweep, tmp_path):
+    result = _run("nope", "--experiment", "exp-paper", "--tracking-uri", paper_sweep[1], "--out", str(tmp_path))
+    assert result.exit_code == 2 and result.stdout == ""
+    assert result.stderr.startswith("wam report: no runs of sweep 'nope'")
+
+
+def test_help_shows_the_default_formats():
+    assert "[default: md,tex,csv]" in CliRunner().invoke(report, ["--help"]).output
+
+
+def test_csv_files_hold_exactly_their_columns(written):
+    """What a script reading the CSVs gets: these columns, no unnamed index column."""
+    latency = ["policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS]
+    expected = {
+        "success_best.csv": ["task", "variant", "mean_pct", "std_pct", "n", "metric"],
+        "heldout.csv": ["task", "variant", "mean", "std", "n", "metric"],
+        "latency.csv": [*latency, "relative_ms", "hz", "relative_hz"],
+        "statistics.csv": ["variant", "iqm", "low", "high", "n_tasks", "n_runs"],
+        "trials.csv": list(TRIAL_COLUMNS),
+    }
+    for name, columns in expected.items():
+        assert (written / name).read_text().splitlines()[0] == ",".join(columns), name
+
+
+def test_trials_csv_has_every_trial_in_plan_order_with_its_last_step(written, paper_sweep):
+    trials = pd.read_csv(written / "trials.csv").set_index("trial_id")
+    assert list(trials.index) == [s.trial_id for s in paper_sweep[0]]
+    assert trials.loc["main-agile_wam-peg_insertion-s0", "last_step"] == 1000  # curve and held-out
+    assert np.isnan(trials.loc["world_model-no_wm-peg_insertion-s2", "last_step"])  # MISSING
+
+
+def test_markdown_tables_have_a_delimiter_cell_per_column(written):
+    """GitHub renders a pipe table only when its delimiter row has as many cells as its header."""
+    checked = 0
+    for path in written.glob("*.md"):
+        lines = path.read_text().splitlines()
+        for head, delimiter in zip(lines, lines[1:]):
+            if re.fullmatch(r"\|(:?---:?\|)+", delimiter):
+                assert delimiter.count("|") == head.count("|"), (path.name, head)
+                checked += 1
+    assert checked >= 12  # 5 table files, their copies in index.md, the trial sections
+
+
+def test_latex_tables_are_whole_environments_with_a_column_per_header_cell(written):
+    for path in written.glob("*.tex"):
+        text = path.read_text()
+        assert text.startswith("\\begin{table}") and text.endswith("\\end{table}\n"), path.name
+        spec = re.search(r"\\begin\{tabular\}\{(\w+)\}", text).group(1)
+        header = next(line for line in text.splitlines() if line.startswith("\\textbf"))
+        assert len(spec) == header.count(" & ") + 1, path.name

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -79,3 +81,19 @@ def test_summarize_keeps_groups_without_finished_runs():
     s = summarize(rows, "m").set_index("variant")
     assert s.loc["v", "n"] == 0 and np.isnan(s.loc["v", "mean"])
     assert s.loc["w", "n"] == 1 and s.loc["w", "std"] == 0.0
+
+
+def test_a_single_pair_has_no_spread_and_warns_nothing():
+    """One (task, seed) pair (an ablation run once): Δ without sd or t interval, and no numpy
+    RuntimeWarning printed under the report."""
+    rows = pd.DataFrame(
+        [
+            {"variant": v, "task": "a", "seed": 0, "status": "FINISHED", "success_rate_best": x}
+            for v, x in (("ref", 0.5), ("x", 0.4))
+        ]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = paired_delta(rows, "success_rate_best", "x", "ref", n_boot=50)
+    assert r["n_pairs"] == 1 and r["delta"] == pytest.approx(-0.1)
+    assert np.isnan([r["sd"], r["t_low"], r["t_high"]]).all()

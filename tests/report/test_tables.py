@@ -11,7 +11,7 @@ from mlflow import MlflowClient
 
 from wam.report.collect import collect_latency, collect_sweep, resolve_sweep
 from wam.report.render import EMPTY, to_latex, to_markdown
-from wam.report.tables import latency_table, success_table
+from wam.report.tables import heldout_table, interval_table, latency_table, success_table
 
 VARIANTS = ["agile_wam", "vita", "dp"]
 TASKS = {"peg_insertion": "Peg Insertion", "usb_insertion": "Usb Insertion"}
@@ -170,3 +170,108 @@ def test_latency_note_names_mixed_settings():
     note = latency_table(df, {}, reference="a")[0].notes[1]
     assert "device: H100" in note and "precision: mixed: fp32 (a), bf16 (b)" in note
     assert "timed runs: 50" in note and "batch size: 1" in note
+
+
+def _finished(values: dict[tuple[str, str], tuple[float, ...]], setting: str | None = None) -> pd.DataFrame:
+    """FINISHED trials, one per seed: {(task, variant): success_rate_best of seed 0, 1, ...}."""
+    rows = [
+        {"variant": v, "task": t, "seed": s, "status": "FINISHED", "success_rate_best": x, "task_setting": setting}
+        for (t, v), xs in values.items()
+        for s, x in enumerate(xs)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_means_that_display_the_same_are_all_bold():
+    """66.6667 % and 66.67 % both print as 66.67: both are the best the reader can see."""
+    trials = _finished({("t", "a"): (2 / 3,), ("t", "b"): (0.6667,)})
+    table, _ = success_table(trials, "success_rate_best", ["a", "b"], {})
+    assert [(c.text, c.bold) for c in table.rows[0][1:]] == [("66.67", True), ("66.67", True)]
+
+
+def test_a_single_seed_cell_is_labelled_when_seeds_differ():
+    trials = _finished({("t", "a"): (0.5, 0.6, 0.7), ("t", "b"): (0.4,)})
+    table, _ = success_table(trials, "success_rate_best", ["a", "b"], {})
+    assert [(c.pm, c.suffix) for c in table.rows[0][1:]] == [("8.16", "n=3"), ("", "n=1")]
+    assert table.notes[0].endswith("; n per cell (differs between cells); a cell with n=1 has no std.")
+
+
+def test_one_seed_per_cell_says_there_is_no_std():
+    trials = _finished({("t", "a"): (0.5,), ("t", "b"): (0.4,)})
+    table, _ = success_table(trials, "success_rate_best", ["a", "b"], {})
+    assert table.notes[0] == "Mean ± population std (ddof=0) over seeds, n=1 seed per cell: no std."
+
+
+def test_the_setting_note_names_tasks_in_table_order():
+    trials = _finished({("usb_insertion", "a"): (0.5,), ("peg_insertion", "a"): (0.4,)}, setting="laptop")
+    table, _ = success_table(trials, "success_rate_best", ["a"], {})
+    assert [r[0].text for r in table.rows] == ["Usb Insertion", "Peg Insertion"]
+    assert table.notes[2].startswith("Task settings: Usb Insertion: laptop; Peg Insertion: laptop (")
+
+
+def _heldout(rows: list[tuple[str, str, float]], refs: dict[str, dict[str, float]], variants: list[str]):
+    """heldout_table of (task, variant, value) rows (seeds numbered per cell) and {ref: {task: value}}."""
+    last = pd.DataFrame(rows, columns=["task", "variant", "value"])
+    last["seed"] = last.groupby(["task", "variant"]).cumcount()
+    references = {name: pd.Series(values) for name, values in refs.items()}
+    return heldout_table(last, references, "val/pos_mm_h", variants, {})[0]
+
+
+def test_heldout_cells_are_mean_population_std_and_n_lowest_in_bold():
+    """Two seeds (0.30, 0.40): 0.350 ± 0.050; one seed: no ±; a variant without a value: —;
+    the references after the variants; the lowest mean of the row, here b's, in bold."""
+    rows = [("peg_insertion", "a", 0.30), ("peg_insertion", "a", 0.40), ("peg_insertion", "b", 0.20)]
+    table = _heldout(rows, {"const": {"peg_insertion": 0.8}, "nn": {"peg_insertion": 0.25}}, ["a", "b", "c"])
+    assert table.header == ["Task", "a", "b", "c", "ref: const", "ref: nn"]
+    assert [[(c.text, c.pm, c.bold, c.suffix) for c in row] for row in table.rows] == [
+        [
+            ("Peg Insertion", "", False, ""),
+            ("0.350", "0.050", False, "n=2"),
+            ("0.200", "", True, "n=1"),
+            (EMPTY, "", False, ""),
+            ("0.800", "", False, ""),
+            ("0.250", "", False, ""),
+        ]
+    ]
+
+
+def test_heldout_values_that_display_the_same_are_all_bold():
+    """0.3002 and 0.3004 both print as 0.300: the variant and the reference tie for lowest."""
+    table = _heldout([("gear_assembly", "a", 0.3002)], {"nn": {"gear_assembly": 0.3004}}, ["a"])
+    assert [(c.text, c.bold) for c in table.rows[0][1:]] == [("0.300", True), ("0.300", True)]
+
+
+def _latency(**columns) -> pd.DataFrame:
+    """One measured policy `a` on cuda (fp32, batch 1, 96 px), columns overridden by `columns`."""
+    base = {
+        "policy": ["a"],
+        "device": ["cuda"],
+        "device_name": ["H100"],
+        "precision": ["fp32"],
+        "batch_size": ["1"],
+        "image_size": ["96"],
+        "n_runs": ["50"],
+        "warmup": ["10"],
+        "latency_ms_mean": [2.0],
+        "latency_ms_std": [0.1],
+    }
+    return pd.DataFrame({**base, **columns})
+
+
+def test_latency_without_a_logged_std_has_no_plus_minus():
+    table, _ = latency_table(_latency(latency_ms_std=[np.nan]), {}, reference="a")
+    assert (table.rows[0][1].text, table.rows[0][1].pm) == ("2.00", "")
+
+
+def test_the_latency_note_falls_back_to_the_device_tag():
+    """Runs that did not record the device's name: the note gives the `wam.device` tag instead."""
+    note = latency_table(_latency(device_name=[""]), {}, reference="a")[0].notes[1]
+    assert note.startswith("Measured with device: cuda; precision: fp32; batch size: 1;")
+
+
+def test_the_statistics_table_lists_measured_variants_in_the_given_order():
+    trials = _finished({("t", "a"): (0.5, 0.6), ("t", "b"): (0.4, 0.5)})
+    trials.loc[trials["variant"] == "b", "status"] = "FAILED"
+    trials = pd.concat([trials, _finished({("t", "c"): (0.2,)})])
+    table, _ = interval_table(trials, "success_rate_best", ["c", "b", "a"], {"a": "A"}, n_boot=100, seed=0)
+    assert [r[0].text for r in table.rows] == ["c", "A"]

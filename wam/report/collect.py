@@ -171,6 +171,11 @@ def _int_or_none(value) -> int | None:
         return None
 
 
+def start_time(run: Run) -> int:
+    """When `run` started (ms since the epoch); 0 where MLflow recorded none, so it sorts first."""
+    return run.info.start_time or 0
+
+
 def run_row(run: Run) -> dict:
     """One child run -> one trial row (identity from tags, outcome from status and metrics)."""
     tags, metrics = run.data.tags, run.data.metrics
@@ -195,7 +200,7 @@ def run_row(run: Run) -> dict:
         "demo_contact": metrics.get(schema.DEMO_CONTACT),
         "last_step": None,
         "run_id": run.info.run_id,
-        "start_time": run.info.start_time or 0,
+        "start_time": start_time(run),
     }
 
 
@@ -280,7 +285,7 @@ def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
     attempts = best_attempts(own)
     if not parents:
         return SweepRuns(ref, _finish(attempts.assign(planned=False)), {}, has_plan=False)
-    parent = max(parents, key=lambda r: r.info.start_time or 0)
+    parent = max(parents, key=start_time)
     trials = merge_plan(load_plan(client, parent), attempts)
     if rows:
         trials = reuse_identical(trials, pd.DataFrame(rows))
@@ -344,7 +349,7 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
         {
             "policy": r.data.tags.get(schema.POLICY, "?"),
             "device": r.data.tags.get(schema.DEVICE, ""),
-            "start_time": r.info.start_time or 0,
+            "start_time": start_time(r),
             "run_id": r.info.run_id,
             **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
             **{m: r.data.metrics.get(m) for m in LATENCY_METRICS},

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from wam.report.errors import ReportError
+from wam.report.stats import BOOT_SEED, N_BOOT
 from wam.yamlio import YamlFileError, read_mapping
 
 OUTPUTS = ("success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics")
@@ -18,8 +19,8 @@ class ReportDefinition:
     main_study: str = "policies"
     reference_variant: str = "agile_wam"
     latency_reference: str = "vita"
-    resamples: int = 2000
-    seed: int = 0
+    resamples: int = N_BOOT
+    seed: int = BOOT_SEED
     method_order: tuple[str, ...] = ()
     labels: dict[str, str] = field(default_factory=dict)
 
@@ -46,24 +47,25 @@ def load_definition(path: Path | None) -> ReportDefinition:
         raise ReportError(
             f"report definition {path}: unknown key(s) {sorted(unknown)}; expected some of {sorted(_KEYS)}"
         )
-    outputs = tuple(data.get("outputs", OUTPUTS))
+    default = ReportDefinition()
+    outputs = tuple(data.get("outputs", default.outputs))
     bad = [o for o in outputs if o not in OUTPUTS]
     if bad:
         raise ReportError(f"report definition {path}: key 'outputs' has {bad}; known: {list(OUTPUTS)}")
     boot = data.get("bootstrap") or {}
     try:
-        resamples, seed = int(boot.get("resamples", 2000)), int(boot.get("seed", 0))
+        resamples, seed = int(boot.get("resamples", default.resamples)), int(boot.get("seed", default.seed))
     except (TypeError, ValueError):
         raise ReportError(
             f"report definition {path}: 'bootstrap.resamples' and 'bootstrap.seed' must be integers"
         ) from None
     return ReportDefinition(
         outputs,
-        str(data.get("main_study", "policies")),
-        str(data.get("reference_variant", "agile_wam")),
-        str(data.get("latency_reference", "vita")),
+        str(data.get("main_study", default.main_study)),
+        str(data.get("reference_variant", default.reference_variant)),
+        str(data.get("latency_reference", default.latency_reference)),
         resamples,
         seed,
-        tuple(data.get("method_order") or ()),
-        dict(data.get("labels") or {}),
+        tuple(data.get("method_order") or default.method_order),
+        dict(data.get("labels") or default.labels),
     )

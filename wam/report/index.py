@@ -35,8 +35,8 @@ def status_counts(trials: pd.DataFrame) -> dict[str, int]:
 
 
 def _trial_table(df: pd.DataFrame, with_reason: bool) -> list[str]:
-    head = "| trial | variant | study | task | seed | status |" + (" reason |" if with_reason else "")
-    lines = [head, "|" + "---|" * (7 if with_reason else 6)]
+    columns = ["trial", "variant", "study", "task", "seed", "status"] + (["reason"] if with_reason else [])
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for t in df.itertuples():
         status = f"{t.status} (reuses {t.reused_from})" if t.reused_from else t.status
         cells = [t.trial_id, t.variant, t.study or "(main)", t.task, t.seed, status]

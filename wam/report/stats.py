@@ -20,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+# The bootstrap's resamples and numpy seed where a report definition's `bootstrap:` gives none.
 N_BOOT = 2000
+BOOT_SEED = 0
 CONFIDENCE = 0.95
 
 
@@ -76,7 +78,11 @@ def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def stratified_bootstrap(
-    by_task: list[np.ndarray], statistic=iqm, n_boot: int = N_BOOT, seed: int = 0, confidence: float = CONFIDENCE
+    by_task: list[np.ndarray],
+    statistic=iqm,
+    n_boot: int = N_BOOT,
+    seed: int = BOOT_SEED,
+    confidence: float = CONFIDENCE,
 ) -> tuple[float, float, float]:
     """(point, low, high) of `statistic` over all scores; seeds resampled within each task.
 
@@ -94,7 +100,7 @@ def stratified_bootstrap(
     return point, float(low), float(high)
 
 
-def method_intervals(trials: pd.DataFrame, metric: str, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
+def method_intervals(trials: pd.DataFrame, metric: str, n_boot: int = N_BOOT, seed: int = BOOT_SEED) -> pd.DataFrame:
     """Per variant: IQM over task x seed scores with a stratified-bootstrap 95 % CI."""
     rows = []
     done = finished(trials, metric)
@@ -112,7 +118,7 @@ def _mean(x: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def paired_delta(
-    trials: pd.DataFrame, metric: str, variant: str, reference: str, n_boot: int = N_BOOT, seed: int = 0
+    trials: pd.DataFrame, metric: str, variant: str, reference: str, n_boot: int = N_BOOT, seed: int = BOOT_SEED
 ) -> dict:
     """Mean of (variant - reference) over (task, seed) pairs where both finished, with a
     stratified-bootstrap CI (pairs resampled within each task). Fractions, not percent."""

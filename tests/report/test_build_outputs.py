@@ -1,0 +1,87 @@
+"""What build_report writes for one output of a report definition, from a real MLflow store:
+the held-out table, the notes of outputs without data, the latency tables."""
+
+from __future__ import annotations
+
+import time
+
+from conftest import TrialSpec, log_latency, log_sweep
+from mlflow import MlflowClient
+
+from wam.report.build import Report, build_report
+from wam.report.collect import collect_latency, collect_sweep, metric_histories, resolve_sweep
+from wam.report.definition import ReportDefinition
+from wam.report.index import write_index
+
+
+def _build(client: MlflowClient, sweep: str, folder, *outputs: str) -> Report:
+    """build_report of the sweep `sweep` (experiment exp-<sweep>), Markdown tables only."""
+    runs = collect_sweep(client, resolve_sweep(sweep, f"exp-{sweep}"))
+    histories = metric_histories(client, runs.trials)
+    latency = collect_latency(client, f"exp-{sweep}")
+    report = build_report(runs, histories, latency, ReportDefinition(outputs=outputs), folder, formats=("md",))
+    write_index(report, runs)
+    return report
+
+
+def test_heldout_table_counts_each_finished_trial_at_its_last_evaluation(store, tmp_path):
+    """Two FINISHED seeds whose last held-out errors are 0.3 and 0.4 (0.350 ± 0.050, n=2), a
+    RUNNING seed that is left out, and the reference predictors as logged (nn lowest, bold)."""
+    client, _, root = store
+    refs = {"const": 0.8, "nn": 0.3}
+    specs = [
+        TrialSpec("vita", "peg_insertion", seed, best=0.5, heldout=[(500, 0.5 + d), (1000, 0.3 + d)], loss=[(1500, 1)])
+        for seed, d in ((0, 0.0), (1, 0.1))
+    ]
+    specs.append(TrialSpec("vita", "peg_insertion", 2, status="RUNNING", heldout=[(500, 0.9)]))
+    for spec in specs:
+        spec.references = refs
+    log_sweep(client, root, "exp-heldout", "heldout", specs)
+    _build(client, "heldout", tmp_path, "heldout_table")
+    lines = (tmp_path / "heldout.md").read_text().splitlines()
+    assert lines[2:5] == [
+        "| Task | vita | ref: const | ref: nn |",
+        "|:---|:---:|:---:|:---:|",
+        "| Peg Insertion | 0.350 ± 0.050 <sup>n=2</sup> | 0.800 | **0.300** |",
+    ]
+
+
+def test_outputs_without_data_leave_a_note_and_the_others_are_written(store, tmp_path):
+    """A sweep that logged only the training loss: no ablation study, no success curve, no
+    held-out error; each says so in the index, and the training-loss curves are still drawn."""
+    client, _, root = store
+    log_sweep(client, root, "exp-quiet", "quiet", [TrialSpec("vita", "peg_insertion", 0, best=0.5, loss=[(100, 1.0)])])
+    report = _build(client, "quiet", tmp_path, "ablation_figure", "learning_curves", "heldout_table")
+    assert [o.title for o in report.outputs] == ["Learning curves: train/loss"]
+    assert (tmp_path / "curves_train_loss.png").is_file()
+    index = (tmp_path / "index.md").read_text()
+    for note in (
+        "Ablation figure: no ablation study (every trial's `wam.study` is empty or the main study 'policies').",
+        "Learning curves: no run logged `eval/success_rate`.",
+        "Learning curves: no run logged `val/pos_mm_h`.",
+        "Held-out table: no FINISHED trial logged `val/pos_mm_h` (data.val_fraction = 0?).",
+    ):
+        assert f"- {note}\n" in index
+
+
+def test_latency_tables_come_in_the_order_measured(store, tmp_path):
+    """Latency measured at 96 px, then at 256 px: one table each, in that order (not as text sorts)."""
+    client, _, root = store
+    log_sweep(client, root, "exp-latorder", "latorder", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    for size in (96, 256):
+        log_latency(client, root, "exp-latorder", "vita", 10.0, 0.1, image_size=size)
+    report = _build(client, "latorder", tmp_path, "latency_table")
+    assert [o.files for o in report.outputs] == [["latency_test_cpu_96px.md"], ["latency_test_cpu_256px.md"]]
+
+
+def test_the_latest_latency_run_of_a_policy_counts(store, tmp_path):
+    """`wam latency` run twice for the same policy, device and image size: the later run is reported."""
+    client, _, root = store
+    log_sweep(client, root, "exp-latrerun", "latrerun", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    for ms in (20.0, 10.0):
+        log_latency(client, root, "exp-latrerun", "vita", ms, 0.1)
+        time.sleep(0.01)  # the second run starts strictly later
+    _build(client, "latrerun", tmp_path, "latency_table")
+    text = (tmp_path / "latency.md").read_text()
+    assert text.startswith("**Inference efficiency**\n")  # one table: no device or size in its title
+    assert "| vita | 10.00 ± 0.10 | 1.00× | 100.00 | 1.00× |" in text
