@@ -382,8 +382,7 @@ def evaluate(trainer: Trainer, evaluator: TrialEvaluator, callback: Callback) ->
     """Held-out and closed-loop evaluation of the EMA policy; a new best success writes best.pt."""
     video = None
     if trainer.config.eval.video and evaluator.closed_loop is not None:
-        video = trainer.checkpoints.parent / "videos" / f"eval_{trainer.step:06d}.gif"
-        video.parent.mkdir(parents=True, exist_ok=True)
+        video = trainer.checkpoints.parent / "videos" / f"eval_{trainer.step:06d}.gif"  # write_video makes the folder
     metrics, result = evaluator.evaluate(trainer.ema.module, trainer.step, video)
     if result is None:
         emit(trainer, callback, metrics)
