@@ -6,6 +6,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,16 +14,22 @@ import torch
 import yaml
 from click.testing import CliRunner
 
+import wam.train
 from wam import schema
 from wam.checkpoint import read_checkpoint
 from wam.config import load_config
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
+from wam.policies.base import Policy
 from wam.train import (
+    Both,
     Callback,
     Ema,
+    MetricsFile,
+    MetricWindow,
     NonFiniteLossError,
+    action_l1,
     build_optimizer,
     build_trainer,
     load_policy,
@@ -199,6 +206,78 @@ def test_val_loss_is_the_mean_over_four_held_out_batches():
 
     loader = [{"x": torch.full((2,), float(i))} for i in range(10)]
     assert validation_loss(CountingPolicy(), loader, torch.device("cpu")) == pytest.approx((0 + 1 + 2 + 3) / 4)
+
+
+class ZeroPolicy(Policy):
+    """Predicts a chunk of zeros; its loss is one random draw."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.unused = torch.nn.Parameter(torch.zeros(()))  # a policy has parameters
+
+    def compute_loss(self, batch):
+        noise = torch.rand(())
+        return noise, {}
+
+    def predict_action_chunk(self, obs):
+        return torch.zeros(len(obs["proprio"]), self.config.horizon.action, self.config.action.dim)
+
+    def set_normalizer(self, stats):
+        pass
+
+
+def test_action_l1_is_the_mean_absolute_error_over_valid_steps():
+    config = tiny_config()
+    H, A = config.horizon.action, config.action.dim
+    action = torch.full((2, H, A), 2.0)
+    action[1] = -4.0
+    is_pad = torch.zeros(2, H, dtype=torch.bool)
+    is_pad[1, H // 2 :] = True
+    batch = {"image": torch.zeros(2, 3, 8, 8), "tactile": torch.zeros(2, 3, 10, 14), "proprio": torch.zeros(2, 10)}
+    batch |= {"action": action, "action_is_pad": is_pad}
+    valid_1 = H - H // 2
+    assert action_l1(ZeroPolicy(config), batch) == pytest.approx((2.0 * H + 4.0 * valid_1) / (H + valid_1))
+
+
+def test_val_loss_is_seeded_and_leaves_the_callers_random_stream_alone():
+    loader = [{"x": torch.zeros(1)} for _ in range(4)]
+    torch.manual_seed(3)
+    expected_next = torch.rand(1)
+    torch.manual_seed(3)
+    first = validation_loss(ZeroPolicy(tiny_config()), loader, torch.device("cpu"))
+    torch.testing.assert_close(torch.rand(1), expected_next)
+    assert validation_loss(ZeroPolicy(tiny_config()), loader, torch.device("cpu")) == first
+
+
+def test_the_metric_window_averages_since_the_last_log_and_leaves_excluded_time_out(monkeypatch):
+    clock = iter([100.0, 110.0, 130.0])  # created, first flush, second flush
+    monkeypatch.setattr(wam.train, "time", SimpleNamespace(perf_counter=lambda: next(clock)))  # this module's clock
+    window = MetricWindow()
+    window.add({"train/loss": 1.0})
+    window.add({"train/loss": 3.0})
+    window.exclude(6.0)  # e.g. an evaluation
+    first = window.flush()
+    assert first == {"train/loss": 2.0, "train/steps_per_s": pytest.approx(2 / 4.0)}
+    window.add({"train/loss": 5.0})
+    assert window.flush() == {"train/loss": 5.0, "train/steps_per_s": pytest.approx(1 / 20.0)}
+
+
+def test_metrics_file_keeps_lines_up_to_the_resumed_step_and_writes_nan(tmp_path):
+    path = tmp_path / "metrics.jsonl"
+    path.write_text("".join(json.dumps({"step": s, "train/loss": 1.0}) + "\n" for s in (0, 2, 4, 6)) + "\n")
+    metrics = MetricsFile(path, start_step=4)
+    assert [json.loads(line)["step"] for line in path.read_text().splitlines()] == [0, 2, 4]
+    metrics.on_metrics(6, {"val/loss": math.nan})
+    assert path.read_text().splitlines()[-1] == '{"step": 6, "val/loss": NaN}'
+
+
+def test_both_forwards_metrics_and_checkpoints_to_each_callback_in_order(tmp_path):
+    first, second = Recorder(), Recorder()
+    both = Both(first, second)
+    both.on_metrics(3, {"a": 1.0})
+    both.on_checkpoint(3, tmp_path / "best.pt", True)
+    for r in (first, second):
+        assert r.metrics == [(3, {"a": 1.0})] and r.checkpoints == [(3, tmp_path / "best.pt", True)]
 
 
 def small_trainer(tmp_path, **train):

@@ -45,7 +45,7 @@ from wam.data.store import EpisodeStore
 from wam.device import resolve_device
 from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
 from wam.policies import make_policy
-from wam.policies.base import OBS_KEYS, Policy, eval_mode
+from wam.policies.base import OBS_KEYS, Policy, eval_mode, masked_l1
 
 __all__ = ["Both", "Callback", "NonFiniteLossError", "TrialResult", "load_policy", "run_trial"]
 
@@ -291,8 +291,7 @@ def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
     with eval_mode(policy, seed=0):
         policy.reset()
         pred = policy.predict_action_chunk({k: batch[k] for k in OBS_KEYS})
-    valid = (~batch["action_is_pad"]).unsqueeze(-1).to(pred.dtype)
-    return float(((pred - batch["action"]).abs() * valid).sum() / (valid.sum() * pred.shape[-1]))
+    return float(masked_l1(pred, batch["action"], batch["action_is_pad"]))
 
 
 @torch.no_grad()
