@@ -81,3 +81,43 @@ def test_offline_metrics_score_the_zero_noise_pass_against_the_future(frames):
     assert metrics["touch_mse"] == pytest.approx(float(torch.mean((out["touch"] - touch_next) ** 2)))
     still = {**batch, "future_image": batch["image"][:, -1]}
     assert policy.offline_metrics(still)["latent_vis_mse_persist"] == 0.0
+
+
+def test_losses_compare_the_touch_and_visual_predictions_with_the_future():
+    """With the same noise draw: L_touch = (predicted touch - touch at t + h_tac)^2, L_vis =
+    (visual-query latent - target latent of the future frame)^2, and the pass is biased by the
+    true touch change (teacher forcing)."""
+    policy, batch = _policy()
+    torch.manual_seed(0)
+    terms = policy.compute_loss(batch)[1]
+    torch.manual_seed(0)
+    with torch.no_grad():
+        context = policy.context(batch)
+        touch_next = policy.touch_summary(batch["future_tactile"])
+        noisy, steps, _ = policy.noised(batch)
+        out = policy.run(context, noisy, steps, policy.bias(touch_next - context["touch_now"]))
+        future = policy.target(batch["future_image"], policy.visual)
+    torch.testing.assert_close(terms["touch"], torch.mean((out["touch"] - touch_next) ** 2))
+    torch.testing.assert_close(terms["vis"], torch.mean((out["z_vis"] - future) ** 2))
+
+
+def test_the_touch_state_is_the_mean_standardised_normal_force_of_the_last_frame():
+    policy, batch = _policy("horizon.obs=3")
+    field = torch.zeros(4, 3, 3, 10, 14)
+    field[:, -1, 0] = 2.0  # normal force of the current frame
+    field[:, :, 1:] = 7.0  # shear, and earlier frames, must not count
+    n = policy.normalizer
+    expected = (2.0 - n.tactile_mean[0]) / n.tactile_std[0]
+    torch.testing.assert_close(policy.touch_summary(field[:, -1]), expected.expand(4))
+    torch.testing.assert_close(policy.context({**batch, "tactile": field})["touch_now"], expected.expand(4))
+
+
+def test_the_visual_target_encoder_tracks_the_online_visual_encoder():
+    policy, batch = built_policy("tactile_wam", "model.target_ema_decay=0.5")
+    before = [p.clone() for p in policy.target.ema.parameters()]
+    optimiser = torch.optim.SGD(policy.parameters(), lr=0.5)
+    policy.compute_loss(batch)[0].backward()
+    optimiser.step()
+    policy.on_train_step_end()
+    for old, new, live in zip(before, policy.target.ema.parameters(), policy.visual.parameters()):
+        torch.testing.assert_close(new, 0.5 * old + 0.5 * live)
