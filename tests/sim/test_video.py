@@ -1,0 +1,38 @@
+"""Episode videos (wam/sim/video.py): a GIF holds every frame at the control rate, the folder
+is made, and an .mp4 without imageio-ffmpeg (not a dependency here) is a clear error."""
+
+from __future__ import annotations
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from wam.sim.video import chw_to_hwc, mp4_available, write_video
+
+
+def frames(n: int = 3) -> list[np.ndarray]:
+    return [np.full((8, 8, 3), 40 * i, dtype=np.uint8) for i in range(n)]
+
+
+def test_a_gif_holds_every_frame_in_a_folder_made_for_it(tmp_path):
+    path = write_video(frames(), tmp_path / "videos" / "run" / "ep.gif", fps=5.0)
+    assert path.read_bytes()[:4] == b"GIF8"
+    back = iio.imread(path, index=None)
+    assert back.shape[0] == 3 and back[2, 0, 0, 0] == 80
+    assert iio.immeta(path, index=0)["duration"] == 200  # ms per frame at 5 Hz
+
+
+def test_an_mp4_is_written_with_imageio_ffmpeg_and_refused_without_it(tmp_path):
+    if mp4_available():  # an optional package, not one of ours
+        assert write_video(frames(), tmp_path / "ep.mp4").read_bytes()[4:8] == b"ftyp"
+    else:
+        with pytest.raises(ValueError, match="needs the imageio-ffmpeg package"):
+            write_video(frames(), tmp_path / "ep.mp4")
+    with pytest.raises(ValueError, match="unknown format '.avi'"):
+        write_video(frames(), tmp_path / "ep.avi")
+
+
+def test_env_images_become_video_frames():
+    image = np.zeros((3, 4, 4), dtype=np.uint8)
+    image[0] = 255
+    assert chw_to_hwc(image).shape == (4, 4, 3) and (chw_to_hwc(image)[..., 0] == 255).all()
