@@ -4,6 +4,7 @@ vs. the same trials back to back in a plain Python loop, both on 2 cores.
     .venv/bin/python benchmarks/orchestration.py              # 8 trials x 50 steps
     .venv/bin/python benchmarks/orchestration.py --repeat 3   # three repetitions, each measured alike
     .venv/bin/python benchmarks/orchestration.py --quick      # 2 trials x 10 steps (smoke)
+    .venv/bin/python benchmarks/orchestration.py --steps 500 --no-serial --repeat 3   # ~20 s trials
 
 Reports wall times, speed-up, parallel efficiency (speed-up / 2 cores), the per-trial
 overhead of the sweep in core-seconds ((2 * T_sweep - T_loop) / N); and, to tell the
@@ -12,7 +13,7 @@ hardware efficiency (T_loop / T_two / 2) and framework efficiency (T_two / T_swe
 memory of the driver, of the Ray processes (descendants of the driver), the on-disk size of
 the MLflow store, and the bytes a finished sweep leaves per trial (trial folders, Tune storage,
 MLflow artifacts) against the size of one deployable checkpoint. Prints a summary and writes
-benchmarks/results/orchestration[_quick].json.
+benchmarks/results/orchestration[_quick|_<trials>x<steps>].json.
 Trials differ only in train.seed (identical cost, distinct config hashes).
 
 The sweep's wall time splits into a fixed part, paid once per sweep whatever its trials
@@ -221,16 +222,33 @@ def disk_per_trial(folder: Path, n: int) -> dict[str, float]:
 
 
 def prepare_store(sweep_path: Path, folder: Path) -> None:
-    """The trials' synthetic store in a cache of this measurement, made before anything is
-    timed (data preparation is not orchestration; all three runs then read the same store)."""
+    """The trials' synthetic store and the empty MLflow store new tracking stores are copied
+    from, in a cache of this measurement, made before anything is timed: both are made once
+    per machine (data preparation is not orchestration; all three runs then read the same
+    store). Each sweep still creates its own tracking store in a fresh folder."""
     from wam.data.synthetic import ensure_synthetic_store
+    from wam.mlflow_store import empty_store_template
     from wam.sweep import expand, load_sweep
 
     os.environ["WAM_DEMO_CACHE"] = str(folder / "store_cache")
     ensure_synthetic_store(expand(load_sweep(sweep_path))[0].config)
+    empty_store_template()
 
 
-def measure(n: int, steps: int) -> dict:
+def against_loop(t_loop: float, t_sweep: float, t_two_loops: float, n: int) -> dict[str, float]:
+    """The numbers that compare with the back-to-back loop."""
+    return {
+        "loop_wall_s": round(t_loop, 2),
+        "speedup": round(t_loop / t_sweep, 3),
+        "parallel_efficiency": round(t_loop / t_sweep / 2, 3),
+        "overhead_core_s_per_trial": round((2 * t_sweep - t_loop) / n, 2),
+        "hardware_efficiency": round(t_loop / t_two_loops / 2, 3),
+    }
+
+
+def measure(n: int, steps: int, serial: bool = True) -> dict:
+    """One repetition; serial=False leaves out the back-to-back loop (and the numbers derived
+    from it), which long workloads make the longest part of a measurement."""
     with tempfile.TemporaryDirectory(prefix="wam-bench-") as tmp:
         folder = Path(tmp)
         sweep_path = write_sweep(folder, n, steps)
@@ -239,7 +257,7 @@ def measure(n: int, steps: int) -> dict:
         # leave its models and allocator arenas in this process).
         t_sweep, memory, fixed = time_sweep(sweep_path, folder)
         disk = disk_per_trial(folder, n)
-        t_loop = time_loop(sweep_path, folder)
+        t_loop = time_loop(sweep_path, folder) if serial else None
         t_two_loops = time_two_loops(sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
@@ -247,7 +265,6 @@ def measure(n: int, steps: int) -> dict:
         standing.mkdir()
         with running_ray(standing) as address:
             t_on_running, _, fixed_on_running = time_sweep(sweep_path, standing, address)
-    speedup = t_loop / t_sweep
     t_trials = t_sweep - fixed["start_s"] - fixed["stop_s"]
     return {
         "trials": n,
@@ -255,13 +272,9 @@ def measure(n: int, steps: int) -> dict:
         "cores": 2,
         "cpu_count": os.cpu_count(),
         "machine": platform.node(),
-        "loop_wall_s": round(t_loop, 2),
         "sweep_wall_s": round(t_sweep, 2),
-        "speedup": round(speedup, 3),
-        "parallel_efficiency": round(speedup / 2, 3),
-        "overhead_core_s_per_trial": round((2 * t_sweep - t_loop) / n, 2),
+        **(against_loop(t_loop, t_sweep, t_two_loops, n) if t_loop is not None else {}),
         "two_plain_processes_wall_s": round(t_two_loops, 2),
-        "hardware_efficiency": round(t_loop / t_two_loops / 2, 3),
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
         "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
         "sweep_start_s": fixed["start_s"],
@@ -287,10 +300,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 trials x 10 steps (smoke test)")
     parser.add_argument("--repeat", type=int, default=1, help="repetitions (each a full measurement)")
+    parser.add_argument("--trials", type=int, default=8, help="trials in the sweep (default 8)")
+    parser.add_argument("--steps", type=int, default=50, help="training steps per trial (default 50, ~3 s)")
+    parser.add_argument("--no-serial", action="store_true", help="leave out the back-to-back loop")
     args = parser.parse_args()
-    n, steps = (2, 10) if args.quick else (8, 50)
+    n, steps = (2, 10) if args.quick else (args.trials, args.steps)
     os.environ.setdefault("WAM_NO_PROGRESS", "1")
-    runs = [measure(n, steps) for _ in range(args.repeat)]
+    runs = [measure(n, steps, serial=not args.no_serial) for _ in range(args.repeat)]
     result = {
         "repetitions": runs,
         **{
@@ -312,7 +328,9 @@ def main() -> None:
     }
     print(json.dumps(result, indent=2))
     RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / ("orchestration_quick.json" if args.quick else "orchestration.json")
+    name = "orchestration" if (n, steps) == (8, 50) else f"orchestration_{n}x{steps}"
+    name = "orchestration_quick" if args.quick else name
+    out = RESULTS / f"{name}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
     print(f"written {out}")
 

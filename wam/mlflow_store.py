@@ -1,9 +1,13 @@
 """Opening an MLflow tracking store safely: one place for what every reader and writer needs.
 
 - Embedded sqlite stores (`sqlite:///path/mlflow.db`): the first process to open a store
-  creates and migrates its schema while it holds an exclusive file lock on
-  `<db>.lock`; processes that start at the same moment wait for it instead of racing in the
-  migration (MLflow's own behaviour: "database is locked", a half-migrated store).
+  creates it while it holds an exclusive file lock on `<db>.lock`; processes that start at
+  the same moment wait for it instead of racing in the migration (MLflow's own behaviour:
+  "database is locked", a half-migrated store). A new store is a copy of an empty one that
+  MLflow created and migrated once per MLflow version, kept in the shared cache
+  (wam.data.cache): MLflow's schema migrations cost ~2 s of CPU for every new store, the copy
+  milliseconds. The copy's Default experiment gets the artifact folder MLflow would have given
+  it (`./mlruns/0` of the creating process).
 - Remote stores (`http(s)://`): bounded retries and timeouts (MLFLOW_HTTP_REQUEST_* unless
   the user set them), and a reachability probe, so an unreachable server is a one-line
   TrackingError naming the URI within seconds instead of minutes of silent retries.
@@ -13,13 +17,20 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sqlite3
+import tempfile
+import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
+import mlflow
 from mlflow.tracking import MlflowClient
 
+from wam.data.cache import demo_cache_dir
 from wam.locks import exclusive
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
@@ -82,6 +93,47 @@ def connect(uri: str) -> MlflowClient:
             probe(uri)
         return MlflowClient(tracking_uri=uri)
     with exclusive(path.with_name(path.name + ".lock")):
+        if not path.exists():
+            _copy_empty_store(path)
         client = MlflowClient(tracking_uri=uri)
-        client.search_experiments(max_results=1)  # creates and migrates the schema, once
+        client.search_experiments(max_results=1)  # migrates a store of an older MLflow
     return client
+
+
+def empty_store_template() -> Path:
+    """An empty store MLflow created and migrated, one per MLflow version, in the shared cache."""
+    template = demo_cache_dir() / f"mlflow-empty-{mlflow.__version__}.db"
+    with exclusive(template.with_name(template.name + ".lock")):
+        if not template.exists():
+            with _sibling_temp(template) as fresh:
+                MlflowClient(tracking_uri=SQLITE + str(fresh)).search_experiments(max_results=1)
+                os.replace(fresh, template)
+    return template
+
+
+def _copy_empty_store(path: Path) -> None:
+    """A new store at `path`: the template's bytes, its Default experiment re-homed here."""
+    now_ms = int(time.time() * 1000)
+    with _sibling_temp(path) as fresh:
+        fresh.write_bytes(empty_store_template().read_bytes())
+        with contextlib.closing(sqlite3.connect(fresh)) as db, db:
+            db.execute(
+                "UPDATE experiments SET artifact_location = ?, creation_time = ?, last_update_time = ? "
+                "WHERE experiment_id = 0",
+                (str(Path.cwd().resolve() / "mlruns" / "0"), now_ms, now_ms),
+            )
+        os.replace(fresh, path)
+
+
+@contextlib.contextmanager
+def _sibling_temp(path: Path) -> Iterator[Path]:
+    """A unique file name beside `path` (same filesystem, so os.replace is atomic); removed
+    if it is still there afterwards."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(handle)
+    os.unlink(name)  # MLflow must find no file there: an empty one is not a store
+    try:
+        yield Path(name)
+    finally:
+        Path(name).unlink(missing_ok=True)

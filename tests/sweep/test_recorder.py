@@ -1,17 +1,24 @@
-"""The recorder's pure parts: which result keys become MLflow metrics, how a failure is named,
-and the progress line (the Tune callbacks themselves run in the slow end-to-end tests)."""
+"""The recorder: which result keys become MLflow metrics, how a failure is named, the progress
+line, and when queued metrics reach a real sqlite store (the callbacks called as Tune calls
+them; the whole of Tune runs them in the slow end-to-end tests)."""
 
 from __future__ import annotations
 
 import math
 import time
+from types import SimpleNamespace
 
 import pytest
+from mlflow.tracking import MlflowClient
 from ray.exceptions import RayTaskError
 
-from wam.sweep.recorder import Progress, failure_reason, result_metrics
+from wam.sweep import expand, load_sweep
+from wam.sweep.recorder import MlflowRecorder, PendingMetrics, Progress, failure_reason, result_metrics
+from wam.sweep.tracking import Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY
 from wam.train import NonFiniteLossError
+
+from .conftest import write_sweep
 
 
 def test_only_wam_numbers_become_metrics():
@@ -66,3 +73,56 @@ def test_progress_eta_from_the_step_rate_and_a_line_at_most_every_interval(capsy
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 2 and lines[0] == lines[1]
     assert lines[0] == "[wam sweep] 1/4 done, 1 running, 0 failed, elapsed 0.5 min, ETA 0.8 min"
+
+
+def _recorder(tmp_path, store, every_s: float):
+    """A recorder on a real sqlite store with one started trial, driven as Tune would drive it."""
+    sweep = load_sweep(write_sweep(tmp_path, name="rec"))
+    trial = expand(sweep)[0]
+    tracker = Tracker(store, sweep)
+    recorder = MlflowRecorder(tracker, tracker.start_sweep([trial]), lambda params: trial, Progress(1, 20))
+    recorder.pending = PendingMetrics(tracker, every_s=every_s)
+    tune_trial = SimpleNamespace(trial_id="t0", config={"trial_id": trial.trial_id}, checkpoint=None)
+    recorder.on_trial_start(0, [], tune_trial)
+    return recorder, tune_trial, MlflowClient(store)
+
+
+def _history(client, run_id: str, key: str = "train/loss") -> list[tuple[int, float]]:
+    return [(m.step, m.value) for m in client.get_metric_history(run_id, key)]
+
+
+def test_metrics_wait_at_most_the_flush_interval_and_keep_the_time_they_were_taken(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=0.3)
+    run_id = recorder.runs["t0"]
+    before = int(time.time() * 1000)
+    for step in (5, 10):
+        recorder.on_trial_result(0, [], trial, {STEP_KEY: step, "train/loss": 1.0 / step})
+    assert _history(client, run_id) == []  # queued, not yet written
+    time.sleep(0.35)
+    recorder.on_step_end(1, [])
+    assert _history(client, run_id) == [(5, 0.2), (10, 0.1)]
+    stamps = [m.timestamp for m in client.get_metric_history(run_id, "train/loss")]
+    assert all(before <= t <= before + 300 for t in stamps), (before, stamps)  # taken, not written, times
+
+
+def test_a_checkpoint_an_end_and_an_interrupt_each_store_the_queued_metrics_first(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)
+    run_id = recorder.runs["t0"]
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.5})
+    recorder.on_checkpoint(0, [], trial, checkpoint=None)
+    assert _history(client, run_id) == [(5, 0.5)]
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 10, "train/loss": 0.25})
+    recorder.kill_open("interrupted")
+    assert _history(client, run_id) == [(5, 0.5), (10, 0.25)]
+    assert client.get_run(run_id).info.status == "KILLED"
+
+
+def test_a_failed_trial_keeps_the_metrics_it_reported(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)
+    trial.run_metadata = SimpleNamespace(pickled_error_filename=None)
+    trial.local_path = None
+    trial.get_pickled_error = lambda: ValueError("boom")
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.5})
+    recorder.on_trial_error(0, [], trial)
+    run = client.get_run(recorder.runs["t0"])
+    assert run.info.status == "FAILED" and _history(client, run.info.run_id) == [(5, 0.5)]

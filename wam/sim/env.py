@@ -219,7 +219,7 @@ class TaskEnv:
         norm = np.linalg.norm(rot)
         if norm > self.config.max_delta_rad:
             rot = rot * (self.config.max_delta_rad / norm)
-        return np.clip(a[:3], -step, step), rot, float(np.clip(a[6], 0.0, 0.08))
+        return np.clip(a[:3], -step, step), rot, float(a[6])  # the robot clips the opening to its range
 
     def _observe(self) -> dict[str, np.ndarray]:
         pos, orn = self.robot.ee_pose()

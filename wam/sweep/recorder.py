@@ -1,9 +1,14 @@
 """Driver-side Tune callback: the single MLflow writer of a sweep, and its progress line.
 
 on_trial_start creates the child run (a retry of the same trial reuses it), on_trial_result
-logs metrics with their training step (steps already logged before a retry are skipped),
+queues metrics with their training step (steps already logged before a retry are skipped),
 on_trial_complete uploads the best checkpoint and ends the run FINISHED, on_trial_error
 ends it FAILED with a `wam.failure` reason.
+
+Metrics are written to MLflow at most every FLUSH_S seconds per run (PendingMetrics), and at
+once before a checkpoint is registered, a trial ends or the driver stops: every write costs
+the driver ~20 ms of CPU on a sqlite store whatever its size, CPU the trials need on a
+laptop, so one write per result made the driver a measurable share of a 2-core sweep.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ from ray import cloudpickle, tune
 from ray.tune.result import AUTO_RESULT_KEYS
 
 from wam.sweep.expand import Trial
-from wam.sweep.tracking import Tracker
+from wam.sweep.tracking import MetricPoint, Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY, Resolver
 
 SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
@@ -33,6 +38,7 @@ SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
     "timesteps_this_iter",
     "episodes_this_iter",
 }
+FLUSH_S = 5.0
 
 
 def result_metrics(result: dict[str, Any]) -> dict[str, float]:
@@ -124,6 +130,35 @@ class Progress:
         )
 
 
+class PendingMetrics:
+    """Metric points waiting for their MLflow write, per run: written together once the oldest
+    has waited `every_s` seconds (flush_due), or at once (flush, flush_all)."""
+
+    def __init__(self, tracker: Tracker, every_s: float = FLUSH_S):
+        self.tracker, self.every_s = tracker, every_s
+        self.points: dict[str, list[MetricPoint]] = {}
+        self.oldest: dict[str, float] = {}  # run id -> monotonic time of its oldest waiting point
+
+    def add(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
+        self.points.setdefault(run_id, []).append(MetricPoint(step, metrics))
+        self.oldest.setdefault(run_id, time.monotonic())
+
+    def flush_due(self) -> None:
+        now = time.monotonic()
+        for run_id in [r for r, since in self.oldest.items() if now - since >= self.every_s]:
+            self.flush(run_id)
+
+    def flush(self, run_id: str) -> None:
+        self.oldest.pop(run_id, None)
+        points = self.points.pop(run_id, [])
+        if points:
+            self.tracker.log_points(run_id, points)
+
+    def flush_all(self) -> None:
+        for run_id in list(self.points):
+            self.flush(run_id)
+
+
 class MlflowRecorder(tune.Callback):
     """Records every Tune trial of one sweep run as an MLflow child run of `parent_id`."""
 
@@ -135,6 +170,7 @@ class MlflowRecorder(tune.Callback):
         self.retries: dict[str, int] = {}
         self.ended: set[str] = set()
         self.final: set[str] = set()  # trials whose last result (FINAL_KEY) arrived
+        self.pending = PendingMetrics(tracker)
 
     def _trial(self, tune_trial) -> Trial:
         if tune_trial.trial_id not in self.trials:
@@ -156,14 +192,26 @@ class MlflowRecorder(tune.Callback):
         logged = self.logged_step.setdefault(trial.trial_id, {})
         fresh = {k: v for k, v in metrics.items() if step > logged.get(k, -1)}
         if fresh and not result.get(FINAL_KEY):
-            self.tracker.log_metrics(self.runs[trial.trial_id], step, fresh)
+            self.pending.add(self.runs[trial.trial_id], step, fresh)
             logged.update(dict.fromkeys(fresh, step))
         if result.get(FINAL_KEY):
             self.final.add(trial.trial_id)
+        self.pending.flush_due()
         self.progress.steps[trial.trial_id] = max(step, self.progress.steps.get(trial.trial_id, 0))
         self.progress.show()
 
+    def on_step_end(self, iteration, trials, **info):
+        self.pending.flush_due()
+
+    def on_checkpoint(self, iteration, trials, trial, checkpoint, **info):
+        """A retry resumes after this checkpoint and never repeats its steps: store them now."""
+        self.pending.flush(self.runs[trial.trial_id])
+
+    def on_experiment_end(self, trials, **info):
+        self.pending.flush_all()
+
     def on_trial_recover(self, iteration, trials, trial, **info):
+        self.pending.flush(self.runs[trial.trial_id])
         self.retries[trial.trial_id] = self.retries.get(trial.trial_id, 0) + 1
         self.tracker.set_tags(
             self.runs[trial.trial_id],
@@ -172,6 +220,7 @@ class MlflowRecorder(tune.Callback):
 
     def on_trial_complete(self, iteration, trials, trial, **info):
         run_id = self.runs[trial.trial_id]
+        self.pending.flush(run_id)
         if trial.trial_id not in self.final:  # Tune stopped it (Ctrl-C) before its last step
             return
         if trial.checkpoint is not None:
@@ -183,6 +232,7 @@ class MlflowRecorder(tune.Callback):
 
     def on_trial_error(self, iteration, trials, trial, **info):
         run_id = self.runs.get(trial.trial_id) or self.tracker.start_trial(self.parent_id, self._trial(trial))
+        self.pending.flush(run_id)
         self.tracker.end(run_id, "FAILED", failure_reason(trial_error(trial)))
         self._settle(trial, failed=True)
 
@@ -192,7 +242,8 @@ class MlflowRecorder(tune.Callback):
         self.tracker.upload(run_id, sorted((folder / "videos").glob("*")), "videos")
 
     def kill_open(self, reason: str) -> None:
-        """End every child run still open (the driver stopped early) as KILLED."""
+        """End every child run still open (the driver stopped early) as KILLED, its metrics stored."""
+        self.pending.flush_all()
         for tune_id, run_id in self.runs.items():
             if tune_id not in self.ended:
                 self.tracker.end(run_id, "KILLED", reason)

@@ -16,7 +16,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -31,8 +31,21 @@ from wam.mlflow_store import connect, exists, sqlite_path, store_dir
 from wam.sweep.expand import Trial
 from wam.sweep.spec import Sweep
 
-__all__ = ["RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
+__all__ = ["MetricPoint", "RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
 BATCH = 100  # MLflow accepts at most 100 params / tags per batch (1000 metrics)
+
+
+def now_ms() -> int:
+    return int(time.time() * 1000)
+
+
+@dataclass(frozen=True)
+class MetricPoint:
+    """The metrics of one training step, and when they were taken (ms since the epoch)."""
+
+    step: int
+    values: dict[str, float]
+    timestamp_ms: int = field(default_factory=now_ms)
 
 
 def git_commit(where: Path) -> str:
@@ -150,8 +163,13 @@ class Runs:
         return run_id
 
     def log_metrics(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
-        now = int(time.time() * 1000)
-        batch = [Metric(k, float(v), now, int(step)) for k, v in metrics.items()]
+        """One step's metrics, stamped now."""
+        self.log_points(run_id, [MetricPoint(step, metrics)])
+
+    def log_points(self, run_id: str, points: Iterable[MetricPoint]) -> None:
+        """Many steps' metrics in as few writes as MLflow allows (1000 metrics a batch), each
+        point with the time it was taken."""
+        batch = [Metric(k, float(v), p.timestamp_ms, int(p.step)) for p in points for k, v in p.values.items()]
         for i in range(0, len(batch), 1000):
             self.client.log_batch(run_id, metrics=batch[i : i + 1000])
 
