@@ -70,6 +70,8 @@ TESTS = {
     "wam/policies": ("tests/policies",),
     "wam/data": ("tests/data",),
     "wam/sim": ("tests/sim",),
+    # the named task settings are applied (and tested) by config loading
+    "wam/sim/settings.py": ("tests/sim", "tests/test_config.py"),
     "wam/sweep": ("tests/sweep",),
     "wam/report": ("tests/report",),
     # the store checks before training are tested with the other hostile inputs

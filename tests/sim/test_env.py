@@ -116,3 +116,19 @@ def test_socket_yaw_is_drawn_per_seed_and_zero_turns_it_off(env_factory, name):
         np.testing.assert_allclose(turned.socket_position(), straight.socket_position(), atol=1e-9)
         np.testing.assert_allclose(turned.scene.ee_start, straight.scene.ee_start, atol=1e-9)
     assert max(np.abs(yaws)) <= np.radians(30.0) and len(set(yaws)) == 5 and max(np.abs(yaws)) > np.radians(10.0)
+
+
+@pytest.mark.parametrize("name", SOCKETS)
+def test_the_coarse_estimate_is_off_by_task_offset_mm_in_every_direction(env_factory, name):
+    """The expert's coarse estimate of the socket is off by 2-4 mm (task.offset_mm), in a
+    direction drawn per seed, at the socket's top."""
+    env = env_factory(name)
+    errors, angles = [], []
+    for seed in range(8):
+        env.reset(seed)
+        error = env.coarse_estimate - env.socket_position()
+        errors.append(np.linalg.norm(error[:2]) * 1000.0)
+        angles.append(np.arctan2(error[1], error[0]))
+        assert error[2] == pytest.approx(0.0, abs=1e-6)
+    assert 2.0 <= min(errors) and max(errors) <= 4.0 and max(errors) - min(errors) > 0.5, errors
+    assert np.ptp(angles) > np.pi / 2, angles

@@ -6,12 +6,13 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import psutil
 import pytest
 import torch
 
 from wam.data.obs import ObsHistory, env_obs_to_policy
 from wam.sim import make_env
-from wam.sim.evaluate import ExpertPolicy, ZeroPolicy, evaluate_callable
+from wam.sim.evaluate import ClosedLoopEvaluator, ExpertPolicy, ZeroPolicy, evaluate_callable
 from wam.sim.rollout import rollout
 
 from .conftest import tiny_config
@@ -100,3 +101,24 @@ def test_video_of_the_first_episode(tmp_path):
     assert result.episodes[1].frames is None
     with pytest.raises(ValueError, match="imageio-ffmpeg|unknown format"):
         evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.avi")
+
+
+def test_the_evaluator_stops_its_worker_pool_when_it_closes():
+    """The pool stays up across evaluations of one trial and is gone once the evaluator closes:
+    a trial that evaluates every eval.every steps leaves no worker processes behind. (A first
+    evaluator starts what multiprocessing keeps for the whole process: its fork server.)"""
+    config = tiny_config("eval.episodes=2", "eval.workers=2", "task.max_steps=4")
+    me = psutil.Process()
+
+    def children() -> set[int]:
+        return {c.pid for c in me.children(recursive=True) if c.status() != psutil.STATUS_ZOMBIE}
+
+    with ClosedLoopEvaluator(config, execute=1, n_obs=1) as evaluator:
+        evaluator.evaluate(ZeroPolicy(horizon=1))
+    before = children()
+    with ClosedLoopEvaluator(config, execute=1, n_obs=1) as evaluator:
+        for _ in range(2):
+            assert len(evaluator.evaluate(ZeroPolicy(horizon=1)).episodes) == 2
+        workers = children() - before
+        assert len(workers) >= 2
+    assert children() == before

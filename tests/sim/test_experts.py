@@ -1,4 +1,5 @@
-"""Scripted experts: succeed on every task, correct after a contact, noise is seeded."""
+"""Scripted experts: succeed on every task, correct after a contact, noise is seeded, one expert
+serves many episodes, and the search, sorting and reorientation experts move as documented."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
+from wam.sim.experts.reorientation import PIVOT_STEP
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 
@@ -74,3 +76,73 @@ def test_the_reoriented_peg_turns_in_the_grasp_while_the_hand_stays_upright(env_
             break
     assert info["success"] and hand_ok and start_tilt > 35.0
     assert np.degrees(np.arccos(env.held_pose()[1][2, 2])) < 10.0
+
+
+def _run(env, expert, obs, watch):
+    """Step the expert until the episode ends; `watch(env, expert, obs)` sees each step after the
+    expert chose its action (expert.phase: the phase that chose it) and before it is executed."""
+    for _ in range(env.time_limit):
+        action = expert.act(obs)
+        watch(env, expert, obs)
+        obs, info = env.step(action)
+        if info["done"]:
+            return info
+    return info
+
+
+def test_one_expert_serves_episode_after_episode(env_factory):
+    """The README's loop reuses one expert: after env.reset it starts over from its first phase."""
+    env = env_factory("peg_insertion")
+    expert = make_expert(env)
+    runs = {seed: [] for seed in (11, 12)}
+    for seed, phases in runs.items():
+        info = _run(env, expert, env.reset(seed), lambda e, x, o, phases=phases: phases.append(x.phase))
+        assert info["success"], seed
+    assert runs[11][:2] == runs[12][:2], (runs[11][:2], runs[12][:2])
+
+
+def test_the_search_expert_backs_off_from_the_object_it_found(env_factory):
+    """Once the probe has touched the hidden block it moves back and holds: it presses on the
+    block less while holding than at the touch (pressing on would push the block away)."""
+    env = env_factory("object_search")
+    expert, pressing = make_expert(env), {}
+
+    def watch(env, expert, obs):  # the block's contact force of the step before
+        pressing.setdefault(expert.phase, []).append(getattr(env, "step_forces", {}).get(env.block.uid, 0.0))
+
+    info = _run(env, expert, env.reset(11), watch)
+    touch, *holding = pressing["hold"]
+    assert info["success"] and touch > 3.0 and holding
+    assert max(holding) < touch, (touch, holding)
+
+
+def test_the_sorting_expert_lifts_only_a_ball_it_feels_in_a_grasp_that_has_closed(env_factory):
+    env = env_factory("ball_sorting")
+    expert, seen = make_expert(env), []
+
+    def watch(env, expert, obs):
+        pads = np.abs(obs["tactile_left"]).sum() + np.abs(obs["tactile_right"]).sum()
+        seen.append((expert.phase, env.robot.opening(), float(pads)))
+
+    info = _run(env, expert, env.reset(11), watch)
+    assert info["success"]
+    first_lift = next(i for i, (phase, _, _) in enumerate(seen) if phase == "lift")
+    _, opening_before, _ = seen[first_lift - 1]
+    _, opening_at_lift, felt_at_lift = seen[first_lift]
+    assert abs(opening_at_lift - opening_before) < 0.0002 and felt_at_lift > 0.0
+
+
+def test_the_pivot_turns_the_peg_at_the_rate_it_asks_for(env_factory):
+    """Pivoting, the hand moves on an arc about the wall contact that asks for PIVOT_STEP (5 deg)
+    of turn per step; the wall turns the peg upright in about start tilt / 5 deg steps."""
+    env = env_factory("peg_reorientation")
+    for seed in (11, 12):
+        expert, tilts = make_expert(env), []
+
+        def watch(env, expert, obs, tilts=tilts):
+            if expert.phase == "pivot":
+                tilts.append(np.degrees(np.arccos(env.held_pose()[1][2, 2])))
+
+        info = _run(env, expert, env.reset(seed), watch)
+        assert info["success"] and tilts[0] > 35.0
+        assert len(tilts) <= tilts[0] / np.degrees(PIVOT_STEP) + 4, (seed, len(tilts), tilts[0])

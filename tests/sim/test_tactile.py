@@ -96,3 +96,11 @@ def test_untared_normal_channel_shows_the_grip(env_factory):
         assert 15.0 < normal.sum() < 25.0  # the 20 N finger force on the peg
         assert (normal > 0).sum() < normal.size  # the 12 mm peg covers part of the 17.4 mm pad
         assert np.abs(shear).max() < 0.05  # shear stays tared
+
+
+def test_the_contact_signal_is_a_float_for_one_observation_and_one_value_per_stacked_one():
+    left, right = np.zeros((2, 3, 10, 14), np.float32), np.zeros((2, 3, 10, 14), np.float32)
+    left[0, 0, 1, 2], left[0, 1, 3, 4], right[1, 2, 5, 6] = 2.0, -0.5, -4.0
+    np.testing.assert_array_equal(contact_signal({"tactile_left": left, "tactile_right": right}), [2.5, 4.0])
+    one = contact_signal({"tactile_left": left[1], "tactile_right": right[1]})
+    assert type(one) is float and one == 4.0

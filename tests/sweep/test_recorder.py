@@ -15,7 +15,7 @@ from ray.exceptions import RayTaskError
 from wam.sweep import expand, load_sweep
 from wam.sweep.recorder import MlflowRecorder, PendingMetrics, Progress, failure_reason, result_metrics
 from wam.sweep.tracking import Tracker
-from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY
+from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY
 from wam.train import NonFiniteLossError
 
 from .conftest import write_sweep
@@ -126,3 +126,27 @@ def test_a_failed_trial_keeps_the_metrics_it_reported(tmp_path, store):
     recorder.on_trial_error(0, [], trial)
     run = client.get_run(recorder.runs["t0"])
     assert run.info.status == "FAILED" and _history(client, run.info.run_id) == [(5, 0.5)]
+
+
+def test_a_result_brings_the_points_since_the_previous_one_each_at_its_step_and_time(tmp_path, store):
+    """The worker batches its metric points (wam.sweep.trainable.POINTS_KEY); the final result's
+    points are logged, its top-level repeat of the last values is not, nor are the steps a
+    retry repeats."""
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)
+    run_id = recorder.runs["t0"]
+
+    def point(step, loss, time_ms):
+        return {"step": step, "time_ms": time_ms, "metrics": {"train/loss": loss}}
+
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 10, POINTS_KEY: [point(5, 0.5, 1000), point(10, 0.25, 2000)]})
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 15, POINTS_KEY: [point(10, 9.0, 3000), point(15, 0.2, 4000)]})
+    final = {STEP_KEY: 20, FINAL_KEY: 1, "train/loss": 0.1, POINTS_KEY: [point(20, 0.1, 5000)]}
+    recorder.on_trial_result(0, [], trial, final)
+    recorder.pending.flush_all()
+    history = client.get_metric_history(run_id, "train/loss")
+    assert [(m.step, m.value, m.timestamp) for m in history] == [
+        (5, 0.5, 1000),
+        (10, 0.25, 2000),
+        (15, 0.2, 4000),
+        (20, 0.1, 5000),
+    ]

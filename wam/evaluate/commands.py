@@ -11,6 +11,7 @@ import click
 
 from wam.cli_support import build_run_config, check_task, clean_errors, config_option, set_option
 from wam.config import parse_override
+from wam.sim.signals import MIN_IMAGE_PX
 
 
 @click.command("eval")
@@ -30,7 +31,7 @@ from wam.config import parse_override
 @click.option("--max-steps", type=click.IntRange(min=1), default=None, help="Time limit (task.max_steps).")
 @click.option(
     "--image-size",
-    type=click.IntRange(min=8),
+    type=click.IntRange(min=MIN_IMAGE_PX),
     default=None,
     help="Env image side, px (default: the checkpoint's / config's).",
 )

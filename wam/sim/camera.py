@@ -12,6 +12,7 @@ import numpy as np
 import pybullet as p
 
 from wam.sim.robot import HAND, Panda
+from wam.sim.signals import MIN_IMAGE_PX
 
 EYE_OFFSET = (0.07, 0.0, 0.03)  # m, hand frame (x: away from the fingers' opening axis)
 LOOK_AT = (0.0, 0.0, 0.19)  # m, hand frame (z: the approach direction)
@@ -22,8 +23,8 @@ class WristCamera:
     """`render()` -> (3, S, S) uint8 RGB."""
 
     def __init__(self, robot: Panda, image_size: int):
-        if image_size < 8:
-            raise ValueError(f"image_size must be >= 8 px, got {image_size}")
+        if image_size < MIN_IMAGE_PX:
+            raise ValueError(f"image_size must be >= {MIN_IMAGE_PX} px, got {image_size}")
         self.robot, self.size = robot, int(image_size)
         self._proj = p.computeProjectionMatrixFOV(FOV_DEG, 1.0, NEAR, FAR)
 

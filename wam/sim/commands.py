@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from wam.cli_support import build_run_config, clean_errors, config_option, set_option
+from wam.sim.signals import MIN_IMAGE_PX
 
 
 @click.group("demos")
@@ -39,7 +40,7 @@ def demos() -> None:
     show_default=True,
     help="Parallel simulator processes (one per CPU core at most).",
 )
-@click.option("--image-size", type=click.IntRange(min=8), default=None, help="Wrist image side, px.")
+@click.option("--image-size", type=click.IntRange(min=MIN_IMAGE_PX), default=None, help="Wrist image side, px.")
 @click.option(
     "--noise",
     type=click.FloatRange(min=0.0),

@@ -18,8 +18,6 @@ import pybullet_data
 ARM_JOINTS = tuple(range(7))
 FINGERS = (9, 10)  # left, right finger links (= their prismatic joints)
 HAND, EE = 8, 11
-ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)  # N·m, the URDF efforts
-FINGER_FORCE = 20.0  # N per finger, the URDF effort: the grip force on a held object
 REST_POSE = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785)
 DOWN = p.getQuaternionFromEuler((np.pi, 0.0, 0.0))  # EE z axis pointing down, fingers open along world y
 
@@ -64,8 +62,13 @@ class Panda:
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
         for link in FINGERS:
             p.changeDynamics(self.uid, link, lateralFriction=1.0, spinningFriction=0.1, physicsClientId=client)
-        lim = [p.getJointInfo(self.uid, j, physicsClientId=client)[8:10] for j in ARM_JOINTS]
-        self._lower, self._upper = [lo for lo, _ in lim], [hi for _, hi in lim]
+        # Joint limits and motor forces are the URDF's (its `limit` lower / upper / effort):
+        # 87 / 12 N·m on the arm, 20 N per finger (the grip force on a held object), 0.04 m
+        # of travel per finger.
+        arm = [p.getJointInfo(self.uid, j, physicsClientId=client) for j in ARM_JOINTS]
+        self._lower, self._upper, self._arm_forces = ([info[k] for info in arm] for k in (8, 9, 10))
+        finger = p.getJointInfo(self.uid, FINGERS[0], physicsClientId=client)
+        self._finger_travel, self._finger_force = finger[9], finger[10]
 
     def reset(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
         """Teleport the arm so the EE sits at ee_pos/ee_orn (IK from the rest pose)."""
@@ -103,16 +106,16 @@ class Panda:
             ARM_JOINTS,
             p.POSITION_CONTROL,
             targetPositions=q,
-            forces=ARM_FORCES,
+            forces=self._arm_forces,
             physicsClientId=self.client,
         )
-        half = float(np.clip(opening / 2, 0.0, 0.04))
+        half = float(np.clip(opening / 2, 0.0, self._finger_travel))
         p.setJointMotorControlArray(
             self.uid,
             FINGERS,
             p.POSITION_CONTROL,
             targetPositions=[half, half],
-            forces=[FINGER_FORCE] * 2,
+            forces=[self._finger_force] * 2,
             physicsClientId=self.client,
         )
 

@@ -4,6 +4,8 @@ Action (ACTION_DIM = 7): delta EE position (3, m), delta EE rotation as a world-
 axis-angle vector (3, rad), gripper target opening (1, m). ACTION_GROUPS names the parts
 with the unit their errors are reported in (position in mm, rotation in degrees).
 
+Image: the wrist camera's square RGB image, at least MIN_IMAGE_PX on a side.
+
 Contact: the tared force fields of both pads summed in absolute value; above CONTACT_N the
 gripper is in contact (the scripted experts' trigger, and the phase split of the held-out
 metrics).
@@ -24,6 +26,7 @@ ACTION_GROUPS: dict[str, tuple[int, int, float]] = {
     "grip_mm": (6, 7, 1000.0),
 }
 CONTACT_N = 3.0  # N: sum of |tared field| over both pads that counts as contact
+MIN_IMAGE_PX = 8  # smallest side (px) of the wrist camera's square image
 
 
 def contact_signal(obs: Mapping[str, np.ndarray]) -> np.ndarray | float:

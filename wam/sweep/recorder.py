@@ -1,7 +1,8 @@
 """Driver-side Tune callback: the single MLflow writer of a sweep, and its progress line.
 
 on_trial_start creates the child run (a retry of the same trial reuses it), on_trial_result
-queues metrics with their training step (steps already logged before a retry are skipped),
+queues the result's metric points (wam.sweep.trainable batches them) with their training step
+and time (steps already logged before a retry are skipped),
 on_trial_complete uploads the best checkpoint and ends the run FINISHED, on_trial_error
 ends it FAILED with a `wam.failure` reason.
 
@@ -24,10 +25,11 @@ from ray.tune.result import AUTO_RESULT_KEYS
 
 from wam.sweep.expand import Trial
 from wam.sweep.tracking import MetricPoint, Tracker
-from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, STEP_KEY, Resolver
+from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY, Resolver
 
 SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
     STEP_KEY,
+    POINTS_KEY,
     FINAL_KEY,
     OBJECTIVE_KEY,
     "done",
@@ -139,8 +141,10 @@ class PendingMetrics:
         self.points: dict[str, list[MetricPoint]] = {}
         self.oldest: dict[str, float] = {}  # run id -> monotonic time of its oldest waiting point
 
-    def add(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
-        self.points.setdefault(run_id, []).append(MetricPoint(step, metrics))
+    def add(self, run_id: str, step: int, metrics: dict[str, float], timestamp_ms: int | None = None) -> None:
+        """Queue `metrics` of `step`, taken at timestamp_ms (ms since the epoch; default now)."""
+        point = MetricPoint(step, metrics) if timestamp_ms is None else MetricPoint(step, metrics, timestamp_ms)
+        self.points.setdefault(run_id, []).append(point)
         self.oldest.setdefault(run_id, time.monotonic())
 
     def flush_due(self) -> None:
@@ -185,15 +189,18 @@ class MlflowRecorder(tune.Callback):
 
     def on_trial_result(self, iteration, trials, trial, result, **info):
         step = int(result.get(STEP_KEY, -1))
-        metrics = result_metrics(result)
-        # The final result repeats the last values, and a retry repeats the steps before its
-        # checkpoint: log a metric only at a step later than the last one logged for it.
-        # (Several results may share a step: the final eval and success_rate_best do.)
+        points = [(int(p["step"]), result_metrics(p["metrics"]), p["time_ms"]) for p in result.get(POINTS_KEY, [])]
+        if not result.get(FINAL_KEY):  # the final result repeats the last value of every metric
+            points.append((step, result_metrics(result), None))
+        # A retry repeats the steps after its checkpoint: log a metric only at a step later
+        # than the last one logged for it. (Several points may share a step: the final eval
+        # and success_rate_best do.)
         logged = self.logged_step.setdefault(trial.trial_id, {})
-        fresh = {k: v for k, v in metrics.items() if step > logged.get(k, -1)}
-        if fresh and not result.get(FINAL_KEY):
-            self.pending.add(self.runs[trial.trial_id], step, fresh)
-            logged.update(dict.fromkeys(fresh, step))
+        for point_step, metrics, time_ms in points:
+            fresh = {k: v for k, v in metrics.items() if point_step > logged.get(k, -1)}
+            if fresh:
+                self.pending.add(self.runs[trial.trial_id], point_step, fresh, time_ms)
+                logged.update(dict.fromkeys(fresh, point_step))
         if result.get(FINAL_KEY):
             self.final.add(trial.trial_id)
         self.pending.flush_due()

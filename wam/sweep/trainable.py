@@ -1,7 +1,11 @@
 """What runs inside a Ray worker: one trial through `wam.train.run_trial`.
 
 The worker never talks to MLflow. It reports metrics and checkpoints through
-`ray.tune.report`; the driver (wam.sweep.recorder) records them. Resuming: the last
+`ray.tune.report`; the driver (wam.sweep.recorder) records them. Metrics go to Tune at most
+every REPORT_S seconds, each result carrying the points since the previous one (POINTS_KEY),
+and at once with a checkpoint, the final result or an exception: Tune's function trainable
+stops training at every report until the driver has taken the result (a round trip of
+~10-20 ms), so one report per logged step cost a fast trial several percent of its time. Resuming: the last
 checkpoint Tune holds for this trial is copied into the trial's workdir, from which
 run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the deployable
 checkpoint) is reported, the worker deletes its local checkpoint files. Episode stores (the
@@ -14,6 +18,7 @@ import importlib
 import math
 import shutil
 import tempfile
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +32,8 @@ from wam.sweep.spec import Sweep
 STEP_KEY = "wam_step"  # result key: the training step of the metrics in this result
 FINAL_KEY = "wam_final"  # result key: set on the last result of a trial
 OBJECTIVE_KEY = "wam_objective"  # result key: the search metric's latest value (searches only)
+POINTS_KEY = "wam_points"  # result key: [{"step", "time_ms", "metrics"}, ...] since the last result
+REPORT_S = 2.0
 CHECKPOINT_FILES = ("last.pt", "best.pt")
 
 
@@ -59,7 +66,7 @@ def _reporter(workdir: Path, objective: str | None):
     from wam.train import Callback  # imported in the worker only: keeps the driver light
 
     class TuneReporter(Callback):
-        """wam.train callback -> tune.report (metrics) and Tune checkpoints (files).
+        """wam.train callback -> tune.report (metric points, batched) and Tune checkpoints (files).
 
         With a search, every result also carries OBJECTIVE_KEY = the latest value of the
         search metric (NaN until first seen): Ray's OptunaSearch reads it from each result.
@@ -67,14 +74,25 @@ def _reporter(workdir: Path, objective: str | None):
 
         def __init__(self) -> None:
             self.latest: dict[str, float] = {}
+            self.points: list[dict[str, Any]] = []
+            self.last_report = time.monotonic()
 
         def report(self, step: int, metrics: dict[str, float], checkpoint: tune.Checkpoint | None = None) -> None:
-            self.latest.update(metrics)
+            """One Tune result: `metrics` at `step` and every point still waiting."""
             extra = {OBJECTIVE_KEY: float(self.latest.get(objective, math.nan))} if objective else {}
-            tune.report({**metrics, **extra, STEP_KEY: int(step)}, checkpoint=checkpoint)
+            result = {**metrics, **extra, STEP_KEY: int(step), POINTS_KEY: self.points}
+            self.points, self.last_report = [], time.monotonic()
+            tune.report(result, checkpoint=checkpoint)
+
+        def flush(self) -> None:
+            if self.points:
+                self.report(self.points[-1]["step"], {})
 
         def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
-            self.report(step, metrics)
+            self.latest.update(metrics)
+            self.points.append({"step": int(step), "time_ms": int(time.time() * 1000), "metrics": dict(metrics)})
+            if time.monotonic() - self.last_report >= REPORT_S:
+                self.flush()
 
         def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
             with tempfile.TemporaryDirectory() as tmp:
@@ -119,7 +137,11 @@ def run_one(
     workdir.mkdir(parents=True, exist_ok=True)
     _restore(workdir)
     reporter = _reporter(workdir, objective)
-    result = load_function(trial_fn)(trial.config, workdir, reporter)
+    try:
+        result = load_function(trial_fn)(trial.config, workdir, reporter)
+    except Exception:
+        reporter.flush()  # the metrics up to a failure are what tells why it failed
+        raise
     # The final result repeats the last value of every metric (the driver does not log it again).
     last = {k: float(v) for k, v in result.metrics.items() if v is not None}
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,0 +1,91 @@
+"""The wrist camera and what it can see (wam/sim/camera.py, wam/sim/occlusion.py), on real
+pybullet: the camera rides on the hand and looks past the fingertips at the work point, a
+body between the eye and the target hides the target, and "near contact" means near it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from wam.sim.camera import WristCamera
+from wam.sim.occlusion import near_contact, occluded, visible_fraction
+from wam.sim.robot import HAND
+from wam.sim.signals import MIN_IMAGE_PX
+
+from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
+
+
+def test_the_camera_rides_on_the_hand_and_looks_past_the_held_tip(env_factory):
+    """Hand frame: z is the approach direction. The eye sits ahead of the hand's origin, on
+    the side away from the fingers' opening axis, and looks at a point beyond the held
+    object's tip; when the hand moves, the eye moves with it."""
+    env = env_factory("peg_insertion")
+    env.reset(0)
+    eye, target, _ = env.camera.pose()
+    origin, rot = env.robot.link_frame(HAND)
+    tip = env.held_pose()[0]
+    eye_in_hand, target_in_hand, tip_in_hand = ((x - origin) @ rot for x in (eye, target, tip))
+    assert 0.0 < eye_in_hand[2] < tip_in_hand[2] < target_in_hand[2]
+    assert eye_in_hand[0] > 0.03 and abs(eye_in_hand[1]) < 1e-6
+    assert eye[2] > tip[2] > target[2]  # the hand points down: the camera looks down past the tip
+    move_tip(env, tip + np.array([0.02, 0.0, 0.0]), steps=10)
+    moved_eye = env.camera.pose()[0]
+    assert moved_eye[0] - eye[0] == pytest.approx(env.held_pose()[0][0] - tip[0], abs=2e-3)
+
+
+def test_the_camera_sees_the_target_from_above_and_a_body_in_between_hides_it(env_factory):
+    env = env_factory("peg_insertion")
+    env.reset(0)
+    assert visible_fraction(env) >= 0.8 and not occluded(env)  # at most the held peg hides a point
+    assert not near_contact(env)  # the peg starts centimetres above the socket
+    eye = env.camera.pose()[0]
+    _, points = env.view_targets()
+    midway = (eye + points.mean(axis=0)) / 2
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.002], physicsClientId=env.client)
+    p.createMultiBody(0, shape, basePosition=midway.tolist(), physicsClientId=env.client)
+    assert visible_fraction(env) == 0.0 and occluded(env)
+
+
+def test_near_contact_once_the_held_object_is_within_a_centimetre_of_the_target(env_factory):
+    env = env_factory("peg_insertion")
+    env.reset(0)
+    mouth = env.view_targets()[1][-1]  # the hole's centre, 1 mm below the socket top
+    move_tip(env, mouth + np.array([0.0, 0.0, 0.02]), steps=20)
+    assert not near_contact(env)
+    move_tip(env, mouth + np.array([0.0, 0.0, 0.006]), steps=20)
+    assert near_contact(env)
+
+
+@pytest.mark.parametrize("size, ok", [(MIN_IMAGE_PX - 1, False), (MIN_IMAGE_PX, True)])
+def test_the_smallest_image_is_min_image_px(env_factory, size, ok):
+    env = env_factory("peg_insertion")
+    env.reset(0)
+    if ok:
+        assert WristCamera(env.robot, size).render().shape == (3, size, size)
+    else:
+        with pytest.raises(ValueError, match=f">= {MIN_IMAGE_PX} px"):
+            WristCamera(env.robot, size)
+
+
+def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
+    """visible_fraction on a bare pybullet scene: a 2 cm slab as the target, the eye 30 cm
+    above. Rays to points 0.5 mm under its top face end on the target within 1 mm of them:
+    seen; a ray to a point on its bottom face ends on the top face, 2 cm short: hidden by the
+    target itself."""
+    from types import SimpleNamespace
+
+    client = p.connect(p.DIRECT)
+    try:
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.01], physicsClientId=client)
+        slab = SimpleNamespace(uid=p.createMultiBody(0, shape, basePosition=[0, 0, 0.01], physicsClientId=client))
+        eye = np.array([0.0, 0.0, 0.3])
+        points = np.array([[0.02, 0.0, 0.0195], [-0.02, 0.01, 0.0195], [0.0, 0.0, 0.0]])
+        env = SimpleNamespace(
+            client=client,
+            camera=SimpleNamespace(pose=lambda: (eye, None, None)),
+            view_targets=lambda: (slab, points),
+        )
+        assert visible_fraction(env) == pytest.approx(2 / 3)
+    finally:
+        p.disconnect(client)
