@@ -121,6 +121,13 @@ def test_flat_round_trip():
 def test_task_settings_fill_what_the_user_left_open():
     standard, laptop = load_config("cpu_small"), load_config("cpu_small", ["task.setting=laptop"])
     assert standard.task.socket_yaw_deg == 30.0 and laptop.task.socket_yaw_deg == 0.0  # laptop: sockets never turned
-    assert laptop.task.clearance_mm == 4.0
+    documented = {  # the README's table of task settings
+        "clearance_mm": 4.0,
+        "offset_mm": (0.5, 1.0),
+        "target_spread_mm": 4.0,
+        "socket_yaw_deg": 0.0,
+        "start_spread_mm": 4.0,
+    }
+    assert {key: getattr(laptop.task, key) for key in documented} == documented
     mine = load_config("cpu_small", ["task.setting=laptop", "task.socket_yaw_deg=10"])
     assert mine.task.socket_yaw_deg == 10.0  # an explicit value wins over the setting's
