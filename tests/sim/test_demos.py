@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
+from wam.config import load_config
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore, StoreError, data_layout
 from wam.sim.demos import collect_demos, demo_cache_key, ensure_demos, store_attrs
@@ -135,3 +136,13 @@ def test_stored_actions_served_as_receding_chunks_reproduce_the_episode(tmp_path
         env.close()
     assert result.success and result.failure is None and result.length == len(actions)
     assert asked_at == list(range(0, len(actions), execute))
+
+
+def test_the_cache_name_of_a_config_does_not_change_between_versions():
+    """A new name for the same demonstrations re-collects every user's cache (minutes per
+    task): the name changes only with what the demonstrations depend on, or with DEMO_FORMAT
+    on purpose (then update these)."""
+    assert demo_cache_key(load_config("cpu_small")) == "peg_insertion_64px_20demos_10hz_v3_c4acf3eee9"
+    assert demo_cache_key(load_config("cpu_small", ["task.setting=laptop"])) == (
+        "peg_insertion_64px_20demos_10hz_v3_f1f360b7cf"
+    )

@@ -1,15 +1,19 @@
 """What runs inside a Ray worker: one trial through `wam.train.run_trial`.
 
 The worker never talks to MLflow. It reports metrics and checkpoints through
-`ray.tune.report`; the driver (wam.sweep.recorder) records them. Metrics go to Tune at most
-every REPORT_S seconds, each result carrying the points since the previous one (POINTS_KEY),
-and at once with a checkpoint, the final result or an exception: Tune's function trainable
-stops training at every report until the driver has taken the result (a round trip of
-~10-20 ms), so one report per logged step cost a fast trial several percent of its time. Resuming: the last
-checkpoint Tune holds for this trial is copied into the trial's workdir, from which
-run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the deployable
-checkpoint) is reported, the worker deletes its local checkpoint files. Episode stores (the
-demonstrations, the synthetic task's) live in the machine's shared cache, not in the trial.
+`ray.tune.report`; the driver (wam.sweep.recorder) records them.
+
+Metrics go to Tune at most every REPORT_S seconds, each result carrying the points since the
+previous one (POINTS_KEY), and at once with a checkpoint, the final result or an exception:
+Tune's function trainable stops training at every report until the driver has taken the
+result (a round trip of ~10-20 ms), so one report per logged step cost a fast trial several
+percent of its time.
+
+Resuming: the last checkpoint Tune holds for this trial is copied into the trial's workdir,
+from which run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the
+deployable checkpoint) is reported, the worker deletes its local checkpoint files. Episode
+stores (the demonstrations, the synthetic task's) live in the machine's shared cache, not in
+the trial.
 """
 
 from __future__ import annotations
