@@ -65,6 +65,13 @@ def test_impossible_configs_are_rejected_when_built(overrides, match):
         tiny_config("dp", *overrides)
 
 
+def test_a_chunk_the_u_net_halves_exactly_is_accepted():
+    """Three levels of down_dims halve the chunk twice: a 4-step chunk fits, a 6-step one not."""
+    assert tiny_config("dp", "horizon.action=4", "horizon.execute=4", "model.down_dims=[16,32,64]").horizon.action == 4
+    with pytest.raises(ConfigError, match=r"6 is not divisible by 2 \*\* 2"):
+        tiny_config("dp", "horizon.action=6", "horizon.execute=4", "model.down_dims=[16,32,64]")
+
+
 def test_training_visits_every_noise_level_including_the_last_denoising_step():
     policy, batch = _policy("dp")  # tiny: 10 noise levels
     torch.manual_seed(0)

@@ -5,7 +5,8 @@ touch prediction to the next one."""
 import pytest
 import torch
 
-from tests.policies.conftest import CallCounter, built_policy
+from tests.policies.conftest import CallCounter, built_policy, tiny_config
+from wam.config import ConfigError
 from wam.nn.taam import TokenLayout, attention_mask, touch_bias
 
 
@@ -121,3 +122,9 @@ def test_the_visual_target_encoder_tracks_the_online_visual_encoder():
     policy.on_train_step_end()
     for old, new, live in zip(before, policy.target.ema.parameters(), policy.visual.parameters()):
         torch.testing.assert_close(new, 0.5 * old + 0.5 * live)
+
+
+def test_a_tactile_wam_sampling_more_steps_than_its_schedule_has_is_rejected():
+    """Tactile-WAM shares the diffusion families' schedule rules (wam.policies.diffusion.config)."""
+    with pytest.raises(ConfigError, match="diffusion.inference_steps"):
+        tiny_config("tactile_wam", "diffusion.train_steps=10", "diffusion.inference_steps=20")
