@@ -96,7 +96,7 @@ class Recorder(Callback):
 def trained(tmp_path_factory):
     torch.set_num_threads(1)
     recorder = Recorder()
-    workdir = tmp_path_factory.mktemp("trial")
+    workdir = tmp_path_factory.mktemp("trial") / "sweep" / "trial-0"  # folders made as needed
     result = run_trial(tiny_config(), workdir, recorder)
     return result, recorder, workdir
 
@@ -515,3 +515,17 @@ def test_grad_clip_bounds_the_step_the_weights_take(tmp_path):
         largest[clip] = max(float((w - b).abs().max()) for w, b in zip(weights, before))
     assert largest[1e-9] < 0.1 * lr < 0.5 * lr < largest[1.0], (largest, lr)
     assert grad_norm[1e-9] == pytest.approx(grad_norm[1.0]) and grad_norm[1e-9] > 1e-3
+
+
+def test_a_finished_trial_is_not_trained_again_unless_its_deployable_checkpoint_is_gone(tmp_path):
+    """A rerun in the same folder returns the stored result; once the deployable checkpoint is
+    gone (a sweep moved it to MLflow but stopped before recording it) the trial trains again."""
+    torch.set_num_threads(1)
+    config = tiny_config(steps=4, batch_size=4, log_every=2, checkpoint_every=4)
+    first = run_trial(config, tmp_path / "w")
+    again = Recorder()
+    assert run_trial(config, tmp_path / "w", again) == first and again.metrics == []
+    first.deployable.unlink()
+    retrained = Recorder()
+    result = run_trial(config, tmp_path / "w", retrained)
+    assert [s for s, _ in retrained.metrics][-1] == 4 and result.deployable.exists()
