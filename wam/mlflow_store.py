@@ -21,7 +21,6 @@ import contextlib
 import os
 import sqlite3
 import tempfile
-import time
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -30,6 +29,7 @@ from pathlib import Path
 import mlflow
 from mlflow.tracking import MlflowClient
 
+from wam import schema
 from wam.data.cache import demo_cache_dir
 from wam.locks import exclusive
 
@@ -113,7 +113,7 @@ def empty_store_template() -> Path:
 
 def _copy_empty_store(path: Path) -> None:
     """A new store at `path`: the template's bytes, its Default experiment re-homed here."""
-    now_ms = int(time.time() * 1000)
+    now_ms = schema.now_ms()
     with _sibling_temp(path) as fresh:
         fresh.write_bytes(empty_store_template().read_bytes())
         with contextlib.closing(sqlite3.connect(fresh)) as db, db:

@@ -23,6 +23,14 @@ Metrics (all carry the training step)
 
 from __future__ import annotations
 
+import time
+
+
+def now_ms() -> int:
+    """MLflow's timestamps: milliseconds since the epoch (a metric point's, a run's times)."""
+    return int(time.time() * 1000)
+
+
 # ---- tags -------------------------------------------------------------------------------
 ROLE, ROLE_SWEEP, ROLE_TRIAL, ROLE_LATENCY = "wam.role", "sweep", "trial", "latency"
 SWEEP, SWEEP_FILE, DRIVER = "wam.sweep", "wam.sweep_file", "wam.driver"

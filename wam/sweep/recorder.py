@@ -203,11 +203,11 @@ class MlflowRecorder(tune.Callback):
                 logged.update(dict.fromkeys(fresh, point_step))
         if result.get(FINAL_KEY):
             self.final.add(trial.trial_id)
-        self.pending.flush_due()
         self.progress.steps[trial.trial_id] = max(step, self.progress.steps.get(trial.trial_id, 0))
         self.progress.show()
 
     def on_step_end(self, iteration, trials, **info):
+        """After every loop of Tune's controller (results included): write what is due."""
         self.pending.flush_due()
 
     def on_checkpoint(self, iteration, trials, trial, checkpoint, **info):

@@ -14,7 +14,6 @@ import os
 import socket
 import subprocess
 import tempfile
-import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,17 +34,13 @@ __all__ = ["MetricPoint", "RunInfo", "Runs", "Tracker", "latest_by_hash", "store
 BATCH = 100  # MLflow accepts at most 100 params / tags per batch (1000 metrics)
 
 
-def now_ms() -> int:
-    return int(time.time() * 1000)
-
-
 @dataclass(frozen=True)
 class MetricPoint:
     """The metrics of one training step, and when they were taken (ms since the epoch)."""
 
     step: int
     values: dict[str, float]
-    timestamp_ms: int = field(default_factory=now_ms)
+    timestamp_ms: int = field(default_factory=schema.now_ms)
 
 
 def git_commit(where: Path) -> str:

@@ -30,6 +30,7 @@ from typing import Any
 
 from ray import tune
 
+from wam import schema
 from wam.sweep.expand import Trial, search_trial
 from wam.sweep.spec import Sweep
 
@@ -94,7 +95,7 @@ def _reporter(workdir: Path, objective: str | None):
 
         def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
             self.latest.update(metrics)
-            self.points.append({"step": int(step), "time_ms": int(time.time() * 1000), "metrics": dict(metrics)})
+            self.points.append({"step": int(step), "time_ms": schema.now_ms(), "metrics": dict(metrics)})
             if time.monotonic() - self.last_report >= REPORT_S:
                 self.flush()
 
