@@ -328,7 +328,8 @@ def main() -> None:
     }
     print(json.dumps(result, indent=2))
     RESULTS.mkdir(exist_ok=True)
-    name = "orchestration" if (n, steps) == (8, 50) else f"orchestration_{n}x{steps}"
+    default = (n, steps) == (parser.get_default("trials"), parser.get_default("steps"))
+    name = "orchestration" if default else f"orchestration_{n}x{steps}"
     name = "orchestration_quick" if args.quick else name
     out = RESULTS / f"{name}.json"
     out.write_text(json.dumps(result, indent=2) + "\n")
