@@ -1,0 +1,220 @@
+"""Each task's bodies, measured in pybullet, against the README's task table and the task
+modules' docstrings: part sizes, hole depths, what stands on the table, the fit drawn per seed
+and the start pose. The sizes are read back from pybullet's collision shapes (what the physics
+simulates), not from the task classes; a geometry constant edited by mistake changes what every
+demonstration and evaluation means."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from wam.sim.bodies import body_pose
+
+from .simtools import env_factory  # noqa: F401  (fixture)
+
+SEEDS = range(12)
+MM = 1000.0
+
+
+@dataclass(frozen=True)
+class Part:
+    """One collision shape of a body, in the body frame, mm: full size (x, y, z) and centre."""
+
+    round: bool  # a cylinder or sphere: its footprint is the disc inside size x
+    size: np.ndarray
+    centre: np.ndarray
+
+    def covers(self, x: float, y: float) -> bool:
+        d = np.array([x, y]) - self.centre[:2]
+        if self.round:
+            return float(np.hypot(*d)) < self.size[0] / 2
+        return bool(np.all(np.abs(d) < self.size[:2] / 2))
+
+    @property
+    def top(self) -> float:
+        return float(self.centre[2] + self.size[2] / 2)
+
+    @property
+    def bottom(self) -> float:
+        return float(self.centre[2] - self.size[2] / 2)
+
+
+def parts(env, uid: int) -> list[Part]:
+    """The body's collision shapes as pybullet holds them (boxes, cylinders, spheres)."""
+    out = []
+    for shape in p.getCollisionShapeData(uid, -1, physicsClientId=env.client):
+        kind, dims, centre = shape[2], np.asarray(shape[3]) * MM, np.asarray(shape[5]) * MM
+        if kind == p.GEOM_BOX:
+            out.append(Part(False, dims, centre))
+        elif kind == p.GEOM_CYLINDER:  # dims: length, radius
+            out.append(Part(True, np.array([2 * dims[1], 2 * dims[1], dims[0]]), centre))
+        elif kind == p.GEOM_SPHERE:  # dims: radius
+            out.append(Part(True, np.full(3, 2 * dims[0]), centre))
+    return out
+
+
+def surface_under(shapes: list[Part], x: float, y: float, below: float = np.inf) -> float:
+    """Height (mm) of the highest top face at (x, y) that is not above `below`."""
+    return max(s.top for s in shapes if s.covers(x, y) and s.top <= below + 1e-6)
+
+
+def gap(shapes: list[Part], axis: int, at: tuple[float, float, float]) -> float:
+    """Width (mm) of the free space around the point `at` (x, y, z) along `axis` (0: x, 1: y),
+    between the nearest faces of the shapes on either side of it at that height."""
+    other, point = 1 - axis, np.asarray(at)
+    level = [s for s in shapes if abs(s.centre[2] - point[2]) < s.size[2] / 2]
+    across = [s for s in level if abs(s.centre[other] - point[other]) < s.size[other] / 2]
+    right = min(s.centre[axis] - s.size[axis] / 2 for s in across if s.centre[axis] > point[axis])
+    left = max(s.centre[axis] + s.size[axis] / 2 for s in across if s.centre[axis] < point[axis])
+    return right - left
+
+
+def extent(shapes: list[Part]) -> np.ndarray:
+    """Size (3,) mm of the body-frame box around every shape."""
+    return np.max([s.centre + s.size / 2 for s in shapes], 0) - np.min([s.centre - s.size / 2 for s in shapes], 0)
+
+
+def socket_top(env) -> float:
+    """World height (mm) of the socket frame: its top face, the shaft's or the bolt's end."""
+    return float(body_pose(env.client, env.socket.uid)[0][2] * MM)
+
+
+def aabb_mm(env, uid: int) -> np.ndarray:
+    return np.asarray(p.getAABB(uid, physicsClientId=env.client)) * MM
+
+
+def spans(values: list[float], lo: float, hi: float, slack: float = 1e-6) -> None:
+    """Every value within [lo, hi] (+- slack), and the seeds reach into both ends of it."""
+    assert lo - slack <= min(values) and max(values) <= hi + slack, (lo, hi, values)
+    assert min(values) < lo + 0.35 * (hi - lo) and max(values) > hi - 0.35 * (hi - lo), (lo, hi, values)
+
+
+# task -> the held part's prongs at its tip (width x, width y, centre x), mm; hole depth, mm
+PRONGS = {
+    "peg_insertion": ([(12.0, 12.0, 0.0)], 25.0),
+    "usb_insertion": ([(12.0, 4.5, 0.0)], 12.0),
+    "power_plug_insertion": ([(1.5, 6.0, -6.35), (1.5, 6.0, 6.35)], 16.0),
+    "peg_reorientation": ([(12.0, 12.0, 0.0)], 15.0),
+}
+FIT_MM = {
+    "peg_insertion": (0.5, 2.0),
+    "usb_insertion": (0.4, 1.2),
+    "power_plug_insertion": (0.6, 1.5),
+    "peg_reorientation": (1.5, 3.0),
+    "gear_assembly": (0.5, 1.5),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PRONGS))
+def test_plugs_and_sockets_have_the_documented_sizes_fits_and_depths(env_factory, name):  # noqa: F811
+    prongs, depth = PRONGS[name]
+    env = env_factory(name)
+    fits = []
+    for seed in SEEDS:
+        env.reset(seed)
+        plug = parts(env, env.scene.held.uid)
+        tips = sorted((s for s in plug if s.bottom < 0.01), key=lambda s: s.centre[0])  # at the plug's tip
+        np.testing.assert_allclose([(s.size[0], s.size[1], s.centre[0]) for s in tips], prongs, atol=1e-3)
+        socket = parts(env, env.socket.uid)
+        assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)  # stands on the table
+        for wx, wy, cx in prongs:
+            assert -surface_under(socket, cx, 0.0, below=-0.01) == pytest.approx(depth, abs=1e-3)  # blind hole
+            hole = gap(socket, 0, (cx, 0.0, -1.0)), gap(socket, 1, (cx, 0.0, -1.0))
+            assert hole[0] - wx == pytest.approx(hole[1] - wy, abs=1e-3)  # one clearance on both axes
+            fits.append(hole[0] - wx)
+    spans(fits, *FIT_MM[name])
+
+
+def test_the_usb_tongue_sits_under_a_16_by_8_by_30_mm_housing_held_across_its_8_mm(env_factory):  # noqa: F811
+    env = env_factory("usb_insertion")
+    env.reset(0)
+    housing = [s for s in parts(env, env.scene.held.uid) if s.bottom >= 14.0 - 1e-3]
+    assert [tuple(s.size) for s in housing] == [pytest.approx((16.0, 8.0, 30.0), abs=1e-3)]
+    assert housing[0].bottom == pytest.approx(14.0, abs=1e-3)  # on top of the 14 mm tongue
+    assert env.scene.grip_width * MM == pytest.approx(8.0, abs=1e-3)
+
+
+def test_the_gear_is_a_30_mm_square_ring_for_a_10_mm_shaft_standing_25_mm_on_its_base(env_factory):  # noqa: F811
+    env = env_factory("gear_assembly")
+    fits = []
+    for seed in SEEDS:
+        env.reset(seed)
+        ring, stand = parts(env, env.scene.held.uid), parts(env, env.socket.uid)
+        np.testing.assert_allclose(extent(ring), (30.0, 30.0, 10.0), atol=1e-3)
+        shaft = [s for s in stand if s.covers(0.0, 0.0) and s.top == pytest.approx(0.0, abs=1e-3)]
+        assert [tuple(s.size[:2]) for s in shaft] == [pytest.approx((10.0, 10.0), abs=1e-3)]
+        assert -surface_under(stand, 8.0, 0.0) == pytest.approx(25.0, abs=1e-3)  # the base's top
+        assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
+        bore = gap(ring, 0, (0.0, 0.0, 5.0)), gap(ring, 1, (0.0, 0.0, 5.0))
+        assert bore[0] == pytest.approx(bore[1], abs=1e-3)
+        fits.append(bore[0] - 10.0)
+    spans(fits, *FIT_MM["gear_assembly"])
+
+
+def test_the_bulb_rests_on_a_mouth_narrower_than_its_e26_base(env_factory):  # noqa: F811
+    env = env_factory("bulb_screw")
+    env.reset(0)
+    bulb, socket = parts(env, env.scene.held.uid), parts(env, env.socket.uid)
+    spheres = [s for s in bulb if np.ptp(s.size) < 1e-6 and s.size[0] > 40]
+    assert [s.size[0] for s in spheres] == [pytest.approx(48.0, abs=1e-3)]  # the glass
+    base = next(s for s in bulb if s.bottom == pytest.approx(0.0, abs=1e-3))
+    assert tuple(base.size) == pytest.approx((26.0, 26.0, 22.0), abs=1e-3)
+    mouth = gap(socket, 0, (0.0, 0.0, -1.0))
+    assert mouth == pytest.approx(23.0, abs=1e-3) and mouth < base.size[0]
+    np.testing.assert_allclose(extent(socket), (44.0, 44.0, 26.0), atol=1e-3)
+    assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
+
+
+def test_the_nut_bore_is_narrower_than_the_m16_bolt_that_stands_40_mm_on_its_base(env_factory):  # noqa: F811
+    env = env_factory("nut_bolt_threading")
+    env.reset(0)
+    nut, bolt = parts(env, env.scene.held.uid), parts(env, env.socket.uid)
+    np.testing.assert_allclose(extent(nut), (24.0, 24.0, 13.0), atol=1e-3)
+    bore = gap(nut, 0, (0.0, 0.0, 6.5)), gap(nut, 1, (0.0, 0.0, 6.5))
+    assert bore == pytest.approx((14.0, 14.0), abs=1e-3)
+    rod = next(s for s in bolt if s.round)
+    assert (rod.size[0], rod.top, -surface_under(bolt, 12.0, 0.0)) == pytest.approx((16.0, 0.0, 40.0), abs=1e-3)
+    assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
+
+
+@pytest.mark.parametrize("name, tolerance", [("bulb_screw", (0.7, 1.1)), ("nut_bolt_threading", (0.5, 0.7))])
+def test_threads_engage_within_the_documented_distance_of_the_axis(env_factory, name, tolerance):  # noqa: F811
+    env = env_factory(name)
+    found = []
+    for seed in SEEDS:
+        env.reset(seed)
+        found.append(env.thread.tolerance * MM)
+    spans(found, *tolerance)
+
+
+@pytest.mark.parametrize("name", ["peg_insertion", "power_plug_insertion", "gear_assembly", "bulb_screw"])
+def test_the_held_part_starts_35_to_45_mm_above_its_target(env_factory, name):  # noqa: F811
+    env = env_factory(name)
+    lifts = []
+    for seed in SEEDS:
+        env.reset(seed)
+        lifts.append(env.held_pose()[0][2] * MM - socket_top(env))
+    spans(lifts, 35.0, 45.0, slack=0.5)  # the grasp settles at reset
+
+
+def test_peg_reorientation_starts_tilted_towards_a_wall_70_mm_beyond_the_holder(env_factory):  # noqa: F811
+    env = env_factory("peg_reorientation")
+    tilts, heights = [], []
+    for seed in SEEDS:
+        env.reset(seed)
+        holder = body_pose(env.client, env.socket.uid)[0] * MM
+        wall = aabb_mm(env, env.wall.uid)
+        assert wall[1] - wall[0] == pytest.approx((30.0, 80.0, 35.0), abs=0.05)
+        assert wall[0][0] - holder[0] == pytest.approx(70.0, abs=0.05)  # its face, from the holder's centre
+        assert (wall[0][2], (wall[0][1] + wall[1][1]) / 2) == pytest.approx((0.0, holder[1]), abs=0.05)
+        tip, rot = env.held_pose()
+        tilts.append(float(np.degrees(np.arccos(rot[2, 2]))))
+        assert rot[0, 2] < 0  # the axis leans away from the wall: its lower end, the tip, is nearest it
+        heights.append(tip[2] * MM)
+        assert wall[0][0] - tip[0] * MM == pytest.approx(20.0, abs=8.0 + 1.0)  # 20 mm short of the face
+    spans(tilts, 40.0, 60.0, slack=1.0)
+    spans(heights, 55.0, 65.0, slack=0.5)
