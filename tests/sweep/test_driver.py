@@ -5,9 +5,12 @@ with its token, one driver per sweep, concurrent sweeps on one fresh store, and 
 from __future__ import annotations
 
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,10 +27,10 @@ REPO = Path(__file__).resolve().parents[2]
 LOOPBACK = ("127.0.0.1", "::ffff:127.0.0.1", "::1")
 
 
-def sweep_process(path: Path, store: str, gate: Path, *extra: str) -> subprocess.Popen:
+def sweep_process(path: Path, store: str, gate: Path, *extra: str, env_extra: dict | None = None) -> subprocess.Popen:
     """`wam sweep run PATH` in a child process with the gated trial function."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "WAM_TEST"))}
-    env.update(WAM_TEST_GATE=str(gate), PYTHONPATH=str(REPO), WAM_NO_PROGRESS="1")
+    env.update(WAM_TEST_GATE=str(gate), PYTHONPATH=str(REPO), WAM_NO_PROGRESS="1", **(env_extra or {}))
     return subprocess.Popen(
         [
             sys.executable,
@@ -108,6 +111,32 @@ def test_local_ray_listens_on_loopback_only_and_refuses_a_client_without_its_tok
         (gate / "release").touch()
         output = driver.communicate(timeout=300)[0]
     assert driver.returncode == 0, output
+
+
+def test_a_local_sweep_starts_its_own_ray_whatever_cluster_address_an_earlier_ray_start_left(tmp_path):
+    """`ray start` records its address in Ray's temp folder and a killed one never removes it:
+    a local sweep must still start its own Ray, not try to join that one (and fail)."""
+    ray_tmp = Path(tempfile.mkdtemp(prefix="wr", dir="/tmp"))  # short: Ray's socket paths have a length limit
+    (ray_tmp / "ray").mkdir()
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        gone = probe.getsockname()[1]
+    (ray_tmp / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{gone}")
+    gate = tmp_path / "gate"
+    gate.mkdir()
+    (gate / "release").touch()
+    try:
+        driver = sweep_process(
+            tiny_sweep(tmp_path, "own", seeds=(0,)),
+            f"sqlite:///{tmp_path / 'mlflow.db'}",
+            gate,
+            env_extra={"RAY_TMPDIR": str(ray_tmp)},
+        )
+        output = driver.communicate(timeout=300)[0]
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    assert driver.returncode == 0, output
+    assert [r.info.status for r in runs(f"sqlite:///{tmp_path / 'mlflow.db'}", "own", "trial")] == ["FINISHED"]
 
 
 def test_the_same_sweep_twice_refuses_and_two_sweeps_share_a_fresh_store(tmp_path):

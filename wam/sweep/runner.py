@@ -1,6 +1,6 @@
 """Plan and run a sweep: dedup against MLflow, then Ray Tune executes what is missing.
 
-Local by default (`ray.init(num_cpus=...)`, embedded `sqlite:///mlflow.db` in the cwd);
+Local by default (`ray.init(address="local", num_cpus=...)`, embedded `sqlite:///mlflow.db` in the cwd);
 on a cluster with `address` (or RAY_ADDRESS) and an `mlflow server` tracking URI. The
 driver is the only MLflow writer (wam.sweep.recorder); workers only call tune.report.
 """
@@ -61,7 +61,9 @@ def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
     initialised Ray is reused).
 
     A local Ray needs no runtime_env: its raylet is a child of the driver, so the workers
-    inherit the driver's environment (MLFLOW_TRACKING_URI included)."""
+    inherit the driver's environment (MLFLOW_TRACKING_URI included). It is started with
+    address="local": without it ray.init joins the cluster whose address an earlier `ray start`
+    left in Ray's temp folder (ray_current_cluster), running or long dead."""
     import ray
 
     if ray.is_initialized():
@@ -70,7 +72,7 @@ def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
         ray.init(address=address, runtime_env={"env_vars": {"MLFLOW_TRACKING_URI": tracking_uri}})
         return True
     start_watchdog()
-    ray.init(num_cpus=num_cpus, include_dashboard=False)
+    ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     return True
 
 
