@@ -296,6 +296,18 @@ def measure(n: int, steps: int, serial: bool = True) -> dict:
     }
 
 
+def warm_up() -> None:
+    """An untimed 2 x 10-step sweep and plain trial before the first repetition: the first
+    start of Ray, torch and the trial code on a machine reads them from disk and compiles
+    bytecode (~2 s more in the first repetition otherwise)."""
+    with tempfile.TemporaryDirectory(prefix="wam-bench-warmup-") as tmp:
+        folder = Path(tmp)
+        sweep_path = write_sweep(folder, 2, 10)
+        prepare_store(sweep_path, folder)
+        time_sweep(sweep_path, folder)
+        time_two_loops(sweep_path, folder)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2 trials x 10 steps (smoke test)")
@@ -306,6 +318,8 @@ def main() -> None:
     args = parser.parse_args()
     n, steps = (2, 10) if args.quick else (args.trials, args.steps)
     os.environ.setdefault("WAM_NO_PROGRESS", "1")
+    if not args.quick:
+        warm_up()
     runs = [measure(n, steps, serial=not args.no_serial) for _ in range(args.repeat)]
     result = {
         "repetitions": runs,
