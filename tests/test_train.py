@@ -288,6 +288,29 @@ def small_trainer(tmp_path, **train):
     return trainer, to_device(batch, trainer.device)
 
 
+def test_best_pt_is_the_first_evaluation_that_reached_the_highest_success_rate(tmp_path):
+    """Evaluations scoring 0.0, 0.6, 0.6, 0.4: eval/success_rate_best reads the highest so far,
+    and best.pt is written at the first evaluation of each new best only (a later tie keeps the
+    earlier weights)."""
+    trainer, _ = small_trainer(tmp_path)
+    rates = iter([0.0, 0.6, 0.6, 0.4])
+
+    def scripted(policy, step, video):
+        rate = next(rates)
+        return {schema.SUCCESS_RATE: rate}, SimpleNamespace(success_rate=rate)
+
+    evaluator, recorder = SimpleNamespace(closed_loop=None, evaluate=scripted), Recorder()
+    for step in (1, 2, 3, 4):
+        trainer.step = step
+        wam.train.evaluate(trainer, evaluator, recorder)
+    assert [m[schema.SUCCESS_RATE_BEST] for _, m in recorder.metrics] == [0.0, 0.6, 0.6, 0.6]
+    assert [(step, path.name, best) for step, path, best in recorder.checkpoints] == [
+        (1, "best.pt", True),
+        (2, "best.pt", True),
+    ]
+    assert read_checkpoint(tmp_path / "checkpoints" / "best.pt")["step"] == 2
+
+
 def test_a_training_step_moves_the_ema_copy_and_the_policys_target_encoders(tmp_path):
     trainer, batch = small_trainer(tmp_path)
     ema_before = {k: v.clone() for k, v in trainer.ema.module.state_dict().items()}
@@ -451,6 +474,7 @@ def test_closed_loop_eval_reports_success_and_writes_best(tmp_path):
         and result.best_checkpoint == tmp_path / "run" / "checkpoints" / "best.pt"
     )
     assert load_policy(result.best_checkpoint).config.task.name == "peg_insertion"
+    assert not (tmp_path / "run" / "videos").exists()  # eval.video is off by default
 
 
 def test_every_evaluation_records_its_own_video(tmp_path):
