@@ -73,6 +73,20 @@ def test_predicts_a_physical_chunk_and_survives_a_checkpoint_round_trip(setup, t
     assert torch.allclose(seeded_chunk(clone, obs), chunk, atol=1e-6)
 
 
+def test_each_sample_is_predicted_from_its_own_observation_alone(setup):
+    """With the same noise, changing the observations of samples 1.. leaves sample 0's chunk as
+    it was: nothing in a prediction mixes the samples of a batch (a head that read the wrong
+    axis of its tokens would)."""
+    _, policy, batch = setup
+    policy.eval()
+    obs = {k: batch[k] for k in OBS_KEYS}
+    others = {k: torch.cat([v[:1], v[1:] + torch.randn_like(v[1:])]) for k, v in obs.items()}
+    with torch.no_grad():
+        chunk, changed = seeded_chunk(policy, obs), seeded_chunk(policy, others)
+    assert torch.allclose(changed[0], chunk[0], atol=1e-5)
+    assert not torch.allclose(changed[1:], chunk[1:], atol=1e-3)
+
+
 @pytest.mark.parametrize("name", registered_policies())
 def test_selectable_from_yaml(name, tmp_path):
     path = tmp_path / "policy.yaml"
