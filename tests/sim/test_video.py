@@ -1,5 +1,6 @@
 """Episode videos (wam/sim/video.py): a GIF holds every frame at the control rate, the folder
-is made, and an .mp4 without imageio-ffmpeg (not a dependency here) is a clear error."""
+is made, an .mp4 is written with imageio-ffmpeg (in the dev extra; optional for users) and
+without it is a clear error."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
+from wam.sim import video
 from wam.sim.video import chw_to_hwc, mp4_available, write_video
 
 
@@ -22,14 +24,19 @@ def test_a_gif_holds_every_frame_in_a_folder_made_for_it(tmp_path):
     assert iio.immeta(path, index=0)["duration"] == 200  # ms per frame at 5 Hz
 
 
-def test_an_mp4_is_written_with_imageio_ffmpeg_and_refused_without_it(tmp_path):
-    if mp4_available():  # an optional package, not one of ours
-        assert write_video(frames(), tmp_path / "ep.mp4").read_bytes()[4:8] == b"ftyp"
-    else:
-        with pytest.raises(ValueError, match="needs the imageio-ffmpeg package"):
-            write_video(frames(), tmp_path / "ep.mp4")
+def test_an_mp4_is_an_mp4_and_unknown_formats_are_refused(tmp_path):
+    assert mp4_available()  # the dev extra installs imageio-ffmpeg
+    data = write_video(frames(), tmp_path / "ep.mp4").read_bytes()
+    assert data[4:8] == b"ftyp" and not data.startswith(b"GIF8")
     with pytest.raises(ValueError, match="unknown format '.avi'"):
         write_video(frames(), tmp_path / "ep.avi")
+
+
+def test_without_imageio_ffmpeg_an_mp4_is_refused_before_anything_is_written(tmp_path, monkeypatch):
+    monkeypatch.setattr(video, "mp4_available", lambda: False)
+    with pytest.raises(ValueError, match="needs the imageio-ffmpeg package"):
+        write_video(frames(), tmp_path / "videos" / "ep.mp4")
+    assert not (tmp_path / "videos").exists()
 
 
 def test_env_images_become_video_frames():
