@@ -4,9 +4,11 @@ that follows the push, no friction left locked in the grasp after a knock."""
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from wam.sim import TASKS
+from wam.sim.bodies import Box
 from wam.sim.signals import CONTACT_N, contact_signal
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
@@ -104,3 +106,21 @@ def test_the_contact_signal_is_a_float_for_one_observation_and_one_value_per_sta
     np.testing.assert_array_equal(contact_signal({"tactile_left": left, "tactile_right": right}), [2.5, 4.0])
     one = contact_signal({"tactile_left": left[1], "tactile_right": right[1]})
     assert type(one) is float and one == 4.0
+
+
+def test_a_body_against_the_back_of_a_finger_is_not_felt_by_its_pad(env_factory):
+    """The pad feels only what indents its face: a block touching the finger's outer side
+    (18 mm behind the pad) leaves the reading as it was, finite, not 0/0."""
+    env = env_factory("ball_sorting")  # the hand starts open: nothing touches the pads
+    env.reset(0)
+    sensor = env.sensors[0]
+    before = sensor.read()
+    origin, rot = env.robot.link_frame(sensor.link)
+    pad, outward = origin + rot @ np.array([0.0, 0.0, 0.045]), rot[:, 1] * sensor.side
+    hit = p.rayTest((pad + 0.05 * outward).tolist(), pad.tolist(), physicsClientId=env.client)[0]
+    assert (hit[0], hit[1]) == (env.robot.uid, sensor.link)  # the finger's outer face
+    env.add_body((Box((0.003, 0.003, 0.003)),), (np.asarray(hit[3]) + outward * 0.0027).tolist())  # 0.3 mm into it
+    p.performCollisionDetection(physicsClientId=env.client)
+    assert sensor._contacts(sensor.link)  # the finger does touch the block
+    after = sensor.read()
+    assert np.isfinite(after).all() and np.array_equal(after, before)
