@@ -93,7 +93,7 @@ def spans(values: list[float], lo: float, hi: float, slack: float = 1e-6) -> Non
     assert min(values) < lo + 0.35 * (hi - lo) and max(values) > hi - 0.35 * (hi - lo), (lo, hi, values)
 
 
-# task -> the held part's prongs at its tip (width x, width y, centre x), mm; hole depth, mm
+# task -> the held part's prongs at its tip (width x, width y, centre x; centre y is 0), mm; hole depth, mm
 PRONGS = {
     "peg_insertion": ([(12.0, 12.0, 0.0)], 25.0),
     "usb_insertion": ([(12.0, 4.5, 0.0)], 12.0),
@@ -118,7 +118,8 @@ def test_plugs_and_sockets_have_the_documented_sizes_fits_and_depths(env_factory
         env.reset(seed)
         plug = parts(env, env.scene.held.uid)
         tips = sorted((s for s in plug if s.bottom < 0.01), key=lambda s: s.centre[0])  # at the plug's tip
-        np.testing.assert_allclose([(s.size[0], s.size[1], s.centre[0]) for s in tips], prongs, atol=1e-3)
+        found = [(s.size[0], s.size[1], s.centre[0], s.centre[1]) for s in tips]
+        np.testing.assert_allclose(found, [(*prong, 0.0) for prong in prongs], atol=1e-3)  # on the plug's axis
         socket = parts(env, env.socket.uid)
         assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)  # stands on the table
         for wx, wy, cx in prongs:
@@ -127,6 +128,33 @@ def test_plugs_and_sockets_have_the_documented_sizes_fits_and_depths(env_factory
             assert hole[0] - wx == pytest.approx(hole[1] - wy, abs=1e-3)  # one clearance on both axes
             fits.append(hole[0] - wx)
     spans(fits, *FIT_MM[name])
+
+
+def symmetry_deg(shapes: list[Part]) -> float:
+    """The smallest turn about the body's z axis (90, 180 or 360 deg) that maps the union of
+    its boxes onto itself, tested on a 0.5 mm grid at every box's mid-height (boxes only:
+    the plugs are made of boxes)."""
+    grid = np.stack(np.meshgrid(*[np.arange(-30.0, 30.0, 0.5) + 0.13] * 2), -1).reshape(-1, 2)
+
+    def inside(points: np.ndarray, z: float) -> np.ndarray:
+        level = [s for s in shapes if s.bottom <= z <= s.top and not s.round]
+        return np.any([np.all(np.abs(points - s.centre[:2]) < s.size[:2] / 2, axis=1) for s in level], axis=0)
+
+    for degrees in (90.0, 180.0):
+        c, s_ = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+        turned = grid @ np.array([[c, s_], [-s_, c]])
+        if all(np.array_equal(inside(grid, part.centre[2]), inside(turned, part.centre[2])) for part in shapes):
+            return degrees
+    return 360.0
+
+
+@pytest.mark.parametrize("name", [*sorted(PRONGS), "gear_assembly"])
+def test_the_plug_turn_the_expert_aims_for_is_the_plugs_own_symmetry(env_factory, name):  # noqa: F811
+    """The expert turns a plug to the socket's yaw modulo yaw_period_deg: that must be the turn
+    that maps the plug's shape onto itself (square peg 90, USB and the two-blade plug 180)."""
+    env = env_factory(name)
+    env.reset(0)
+    assert symmetry_deg(parts(env, env.scene.held.uid)) == env.yaw_period_deg
 
 
 def test_the_usb_tongue_sits_under_a_16_by_8_by_30_mm_housing_held_across_its_8_mm(env_factory):  # noqa: F811
