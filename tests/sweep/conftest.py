@@ -63,7 +63,7 @@ def local_ray():
 
     import ray
 
-    ray.init(num_cpus=2, include_dashboard=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False)
     yield
     ray.shutdown()
 
@@ -76,7 +76,7 @@ def ray_with_demo_cache(tmp_path_factory):
     cache = tmp_path_factory.mktemp("demo_cache")
     previous = os.environ.get("WAM_DEMO_CACHE")
     os.environ["WAM_DEMO_CACHE"] = str(cache)
-    ray.init(num_cpus=2, include_dashboard=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False)
     yield cache
     ray.shutdown()
     if previous is None:
