@@ -88,3 +88,35 @@ def test_the_other_bin_is_a_failure(sorting_env):
             break
     assert not info["success"] and "other class's bin" in info["failure"]
     assert info["step"] < env.time_limit
+
+
+def _roll_in_target_bin(env, speed: float) -> None:
+    """Put the ball on the target bin's floor, rolling along x at `speed` m/s (no slip)."""
+    import pybullet as p
+
+    from wam.sim.tasks.ball_sorting import BALL_R
+
+    ball, floor = env.scene.held.uid, env.bin_drop_point(env.target_bin())
+    p.resetBasePositionAndOrientation(
+        ball, floor + np.array([-0.015, 0.0, BALL_R]), (0, 0, 0, 1), physicsClientId=env.client
+    )
+    p.resetBaseVelocity(ball, (speed, 0.0, 0.0), (0.0, speed / BALL_R, 0.0), physicsClientId=env.client)
+
+
+def test_a_ball_still_rolling_in_its_bin_is_not_yet_sorted(sorting_env):
+    """Success asks the released ball to rest in its bin: one rolling across the floor at a few
+    cm/s may still bounce out, so it does not count until it has settled."""
+    import pybullet as p
+
+    env, reset = sorting_env
+    reset(2, HARD)
+    _roll_in_target_bin(env, 0.08)
+    _, info = env.step(np.zeros(7))
+    speed = np.linalg.norm(p.getBaseVelocity(env.scene.held.uid, physicsClientId=env.client)[0])
+    assert 0.05 < speed < 0.1, speed  # still rolling after the step: the case this test is about
+    assert not info["success"]
+    for _ in range(20):
+        _, info = env.step(np.zeros(7))
+        if info["success"]:
+            break
+    assert info["success"]  # the same ball, once it has settled in the bin

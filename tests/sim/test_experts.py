@@ -146,3 +146,22 @@ def test_the_pivot_turns_the_peg_at_the_rate_it_asks_for(env_factory):
         info = _run(env, expert, env.reset(seed), watch)
         assert info["success"] and tilts[0] > 35.0
         assert len(tilts) <= tilts[0] / np.degrees(PIVOT_STEP) + 4, (seed, len(tilts), tilts[0])
+
+
+def test_the_search_expert_sweeps_inside_the_slot(env_factory):
+    """The probe is lowered to the slot's start first and only then sweeps: every sweep step
+    runs on the slot's line (within the 1.5 mm the expert counts as arrived), never above it."""
+    env = env_factory("object_search")
+    for seed in (5, 11, 12):
+        expert, off_line = make_expert(env), []
+
+        def watch(env, expert, obs, off_line=off_line):
+            if expert.phase == "sweep":
+                start, end = env.slot_ends()
+                direction = (end - start) / np.linalg.norm(end - start)
+                rel = env.held_pose()[0] - start
+                off_line.append(float(np.linalg.norm(rel - (rel @ direction) * direction)))
+
+        info = _run(env, expert, env.reset(seed), watch)
+        assert info["success"] and off_line, seed
+        assert max(off_line) < 0.0015, (seed, max(off_line))
