@@ -8,10 +8,13 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from wam.sim.bodies import body_pose, world_sdf
 from wam.sim.camera import WristCamera
 from wam.sim.occlusion import near_contact, occluded, visible_fraction
 from wam.sim.robot import HAND
 from wam.sim.signals import MIN_IMAGE_PX
+from wam.sim.tasks import TASKS
+from wam.sim.tasks.threading import ThreadTask
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -89,3 +92,33 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
         assert visible_fraction(env) == pytest.approx(2 / 3)
     finally:
         p.disconnect(client)
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, name):
+    """wam/sim/occlusion.py's feature points, per target feature: four corners of a level
+    rectangle and its centre, in the target body's frame. Each corner lies 0.5 mm off the
+    body's surface (inset from a hole's walls, or above a top face or a bin's floor), except a
+    thread start: 4 mm from the socket's axis in x and y, 0.5 mm above the socket's top (the lamp
+    socket's thread start lies in its mouth)."""
+    env = env_factory(name)
+    env.reset(3)
+    body, points = env.view_targets()
+    origin, rot = body_pose(env.client, body.uid)
+    features = ((points - origin) @ rot).reshape(-1, 5, 3)
+    for feature in features:
+        corners, centre = feature[:4], feature[4]
+        np.testing.assert_allclose(corners.mean(axis=0), centre, atol=1e-9)
+        np.testing.assert_allclose(feature[:, 2], centre[2], atol=1e-9)  # level
+        offsets = corners[:, :2] - centre[:2]
+        np.testing.assert_allclose(np.abs(offsets), np.tile(np.abs(offsets[0]), (4, 1)), atol=1e-9)
+        assert sorted(map(tuple, np.sign(offsets))) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
+    corners = features[:, :4].reshape(-1, 3) @ rot.T + origin
+    if isinstance(env, ThreadTask):
+        (feature,) = features
+        np.testing.assert_allclose(np.abs(feature[:4, :2]), np.full((4, 2), 0.004), atol=1e-9)
+        np.testing.assert_allclose(feature[4, :2], 0.0, atol=1e-9)  # on the socket's axis
+        top = p.getAABB(body.uid, physicsClientId=env.client)[1][2]
+        np.testing.assert_allclose(corners[:, 2] - top, 0.0005, atol=1e-6)
+    else:
+        np.testing.assert_allclose(world_sdf(env.client, body, corners), 0.0005, atol=1e-6)

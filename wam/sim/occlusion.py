@@ -2,12 +2,12 @@
 
 Definition (used by benchmarks/occlusion.py): each task names a target body and a few
 feature points on it (`env.view_targets()`): the mouth of every hole, 1 mm below the socket
-top and inset 0.5 mm from its walls (corners + centre); the thread start (a 4 mm square and
-its centre, 0.5 mm above the bolt's or lamp socket's top); the hidden block's top face
-(corners + centre, 0.5 mm above it); or the target bin's floor (corners inset 5 mm + centre). A
-point is visible when the straight ray from the
-camera eye reaches it without hitting anything, or hits the target body itself within
-1 mm of it. The view is occluded when fewer than half of the points are visible.
+top and inset 0.5 mm from its walls (corners + centre); the thread start (an 8 mm square
+about the axis and its centre, 0.5 mm above the bolt's or lamp socket's top); the gear
+shaft's or hidden block's top face (corners inset 0.5 mm + centre, 0.5 mm above it); or the
+target bin's floor (corners inset 5 mm + centre, 0.5 mm above it). A point is visible when
+the straight ray from the camera eye reaches it without hitting anything, or hits the target
+body itself within 1 mm of it. The view is occluded when fewer than half of the points are visible.
 A step is near contact when the held object is within 10 mm of the target body.
 """
 

@@ -67,7 +67,8 @@ class ThreadTask(InsertionTask):
         self.thread.update(forces[self.socket.uid])
 
     def view_targets(self) -> tuple[Body, np.ndarray]:
-        """The socket and its thread start (5, 3) world m: a 4 mm square (corners) + centre, 0.5 mm above."""
+        """The socket and its thread start (5, 3) world m: an 8 mm square about the axis (corners)
+        + centre, 0.5 mm above the socket's top."""
         local = np.array([(sx * 0.004, sy * 0.004, 0.0005) for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0))])
         origin, rot = body_pose(self.client, self.socket.uid)
         return self.socket, origin + local @ rot.T
