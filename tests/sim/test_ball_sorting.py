@@ -4,10 +4,11 @@ a ball in the other class's bin ends the episode as a failure."""
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from wam.sim import make_expert
-from wam.sim.tasks.ball_sorting import BallSorting
+from wam.sim.tasks.ball_sorting import BALL_R, BallSorting
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 
@@ -92,10 +93,6 @@ def test_the_other_bin_is_a_failure(sorting_env):
 
 def _roll_in_target_bin(env, speed: float) -> None:
     """Put the ball on the target bin's floor, rolling along x at `speed` m/s (no slip)."""
-    import pybullet as p
-
-    from wam.sim.tasks.ball_sorting import BALL_R
-
     ball, floor = env.scene.held.uid, env.bin_drop_point(env.target_bin())
     p.resetBasePositionAndOrientation(
         ball, floor + np.array([-0.015, 0.0, BALL_R]), (0, 0, 0, 1), physicsClientId=env.client
@@ -106,8 +103,6 @@ def _roll_in_target_bin(env, speed: float) -> None:
 def test_a_ball_still_rolling_in_its_bin_is_not_yet_sorted(sorting_env):
     """Success asks the released ball to rest in its bin: one rolling across the floor at a few
     cm/s may still bounce out, so it does not count until it has settled."""
-    import pybullet as p
-
     env, reset = sorting_env
     reset(2, HARD)
     _roll_in_target_bin(env, 0.08)
