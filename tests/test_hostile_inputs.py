@@ -125,7 +125,17 @@ def nan_in_held_out_episode(path: Path) -> str:
     return "data/action"
 
 
-@pytest.mark.parametrize("damage", [corrupt_chunk, shuffle_ends, nan_in_held_out_episode], ids=lambda f: f.__name__)
+def recorded_for_another_image_size(path: Path) -> str:
+    root = zarr.open_group(str(path), mode="r+")
+    root.attrs["image_size"] = 32  # the config below asks for 16-px images
+    return "attrs.image_size"
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [corrupt_chunk, shuffle_ends, nan_in_held_out_episode, recorded_for_another_image_size],
+    ids=lambda f: f.__name__,
+)
 def test_damaged_stores_are_refused_before_training(tmp_path, clean_store, damage):
     path = store_copy(clean_store, tmp_path)
     array = damage(path)
