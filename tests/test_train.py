@@ -321,6 +321,23 @@ def test_a_training_step_moves_the_ema_copy_and_the_policys_target_encoders(tmp_
     assert any(not torch.equal(p, q) for p, q in zip(trainer.policy.targets.parameters(), targets_before))
 
 
+def test_a_training_step_runs_in_training_mode_whatever_mode_it_finds(tmp_path):
+    """An evaluation or a callback may leave the policy in eval mode; the next step's forward
+    still runs every module as a plain step does (dropout and batch norm in training mode)."""
+    trainer, batch = small_trainer(tmp_path)
+    seen: list[bool] = []
+    hooks = [m.register_forward_pre_hook(lambda m, args: seen.append(m.training)) for m in trainer.policy.modules()]
+    modes = []
+    for leave_in in (torch.nn.Module.train, torch.nn.Module.eval):
+        leave_in(trainer.policy)
+        seen.clear()
+        train_step(trainer, batch)
+        modes.append(list(seen))
+    for hook in hooks:
+        hook.remove()
+    assert any(modes[0]) and modes[1] == modes[0]
+
+
 def test_resuming_from_another_configs_checkpoint_is_refused(tmp_path):
     """An interrupted run's last.pt copied into a fresh workdir (no config.yaml there): the
     checkpoint's own config is compared too."""
