@@ -33,6 +33,7 @@ from wam.train import (
     build_optimizer,
     build_trainer,
     load_policy,
+    log_train_metrics,
     run_trial,
     save_last,
     to_device,
@@ -260,6 +261,29 @@ def test_the_metric_window_averages_since_the_last_log_and_leaves_excluded_time_
     assert first == {"train/loss": 2.0, "train/steps_per_s": pytest.approx(2 / 4.0)}
     window.add({"train/loss": 5.0})
     assert window.flush() == {"train/loss": 5.0, "train/steps_per_s": pytest.approx(1 / 20.0)}
+
+
+def test_the_step_rate_leaves_out_the_time_spent_logging(tmp_path, monkeypatch):
+    """train/steps_per_s counts training time only: the held-out loss a log computes (here 30 s
+    of a scripted clock) is left out of the next window's rate."""
+    trainer, batch = small_trainer(tmp_path)
+    now = [0.0]
+    monkeypatch.setattr(wam.train, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+
+    def slow_validation(policy, loader, device):
+        now[0] += 30.0
+        return 1.0
+
+    monkeypatch.setattr(wam.train, "validation_loss", slow_validation)
+    window, recorder = MetricWindow(), Recorder()
+    for _ in range(2):
+        window.add({"train/loss": 1.0})
+    now[0] = 2.0  # two steps in 2 s
+    log_train_metrics(trainer, window, batch, val_loader=[], callback=recorder)
+    window.add({"train/loss": 1.0})
+    now[0] += 1.0  # one step in 1 s, after the 30 s of validation
+    log_train_metrics(trainer, window, batch, val_loader=[], callback=recorder)
+    assert [m[schema.STEPS_PER_S] for _, m in recorder.metrics] == [pytest.approx(1.0), pytest.approx(1.0)]
 
 
 def test_metrics_file_keeps_lines_up_to_the_resumed_step_and_writes_nan(tmp_path):
