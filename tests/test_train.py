@@ -240,6 +240,29 @@ def test_action_l1_is_the_mean_absolute_error_over_valid_steps():
     assert action_l1(ZeroPolicy(config), batch) == pytest.approx((2.0 * H + 4.0 * valid_1) / (H + valid_1))
 
 
+class DriftingPolicy(ZeroPolicy):
+    """A policy with per-episode state: each chunk since `reset` is one further off."""
+
+    def reset(self):
+        self.chunks = 0
+
+    def predict_action_chunk(self, obs):
+        self.chunks = getattr(self, "chunks", 0) + 1
+        return super().predict_action_chunk(obs) + (self.chunks - 1)
+
+
+def test_action_l1_scores_a_stateful_policy_from_the_start_of_an_episode():
+    """Policy.reset marks an episode's start; train/action_l1 is measured from there, not from
+    wherever the last chunk left a policy with per-episode state."""
+    config = tiny_config()
+    H, A = config.horizon.action, config.action.dim
+    batch = {"image": torch.zeros(2, 3, 8, 8), "tactile": torch.zeros(2, 3, 10, 14), "proprio": torch.zeros(2, 10)}
+    batch |= {"action": torch.zeros(2, H, A), "action_is_pad": torch.zeros(2, H, dtype=torch.bool)}
+    policy = DriftingPolicy(config)
+    policy.chunks = 5  # mid-episode
+    assert [action_l1(policy, batch) for _ in range(2)] == [0.0, 0.0]
+
+
 def test_val_loss_is_seeded_and_leaves_the_callers_random_stream_alone():
     loader = [{"x": torch.zeros(1)} for _ in range(4)]
     torch.manual_seed(3)
