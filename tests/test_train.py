@@ -286,12 +286,19 @@ def test_the_metric_window_averages_since_the_last_log_and_leaves_excluded_time_
     assert window.flush() == {"train/loss": 5.0, "train/steps_per_s": pytest.approx(1 / 20.0)}
 
 
-def test_the_step_rate_leaves_out_the_time_spent_logging(tmp_path, monkeypatch):
+@pytest.fixture
+def clock(monkeypatch) -> list[float]:
+    """wam.train's perf_counter reads (and tests move) clock[0]."""
+    now = [0.0]
+    monkeypatch.setattr(wam.train, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    return now
+
+
+def test_the_step_rate_leaves_out_the_time_spent_logging(tmp_path, monkeypatch, clock):
     """train/steps_per_s counts training time only: the held-out loss a log computes (here 30 s
     of a scripted clock) is left out of the next window's rate."""
     trainer, batch = small_trainer(tmp_path)
-    now = [0.0]
-    monkeypatch.setattr(wam.train, "time", SimpleNamespace(perf_counter=lambda: now[0]))
+    now = clock
 
     def slow_validation(policy, loader, device):
         now[0] += 30.0
@@ -307,6 +314,29 @@ def test_the_step_rate_leaves_out_the_time_spent_logging(tmp_path, monkeypatch):
     now[0] += 1.0  # one step in 1 s, after the 30 s of validation
     log_train_metrics(trainer, window, batch, val_loader=[], callback=recorder)
     assert [m[schema.STEPS_PER_S] for _, m in recorder.metrics] == [pytest.approx(1.0), pytest.approx(1.0)]
+
+
+def test_after_step_returns_the_seconds_it_spent(tmp_path, clock):
+    """What run_trial leaves out of train/steps_per_s: here 5 s of a scripted clock spent
+    writing last.pt."""
+    trainer, _ = small_trainer(tmp_path, checkpoint_every=1)
+
+    class SlowSink(Callback):
+        def on_checkpoint(self, step, path, is_best):
+            clock[0] += 5.0
+
+    clock[0], trainer.step = 100.0, 1
+    assert wam.train.after_step(trainer, SimpleNamespace(active=False), SlowSink()) == 5.0
+
+
+def test_train_threads_sets_torchs_thread_count(tmp_path):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        run_trial(tiny_config(steps=1, threads=1), tmp_path)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_metrics_file_keeps_lines_up_to_the_resumed_step_and_writes_nan(tmp_path):
