@@ -227,6 +227,12 @@ class ZeroPolicy(Policy):
         pass
 
 
+def two_sample_batch(action: torch.Tensor, is_pad: torch.Tensor) -> dict[str, torch.Tensor]:
+    """A training-layout batch of 2 samples: blank observations, `action` (2, H, A), `is_pad` (2, H)."""
+    batch = {"image": torch.zeros(2, 3, 8, 8), "tactile": torch.zeros(2, 3, 10, 14), "proprio": torch.zeros(2, 10)}
+    return batch | {"action": action, "action_is_pad": is_pad}
+
+
 def test_action_l1_is_the_mean_absolute_error_over_valid_steps():
     config = tiny_config()
     H, A = config.horizon.action, config.action.dim
@@ -234,8 +240,7 @@ def test_action_l1_is_the_mean_absolute_error_over_valid_steps():
     action[1] = -4.0
     is_pad = torch.zeros(2, H, dtype=torch.bool)
     is_pad[1, H // 2 :] = True
-    batch = {"image": torch.zeros(2, 3, 8, 8), "tactile": torch.zeros(2, 3, 10, 14), "proprio": torch.zeros(2, 10)}
-    batch |= {"action": action, "action_is_pad": is_pad}
+    batch = two_sample_batch(action, is_pad)
     valid_1 = H - H // 2
     assert action_l1(ZeroPolicy(config), batch) == pytest.approx((2.0 * H + 4.0 * valid_1) / (H + valid_1))
 
@@ -256,8 +261,7 @@ def test_action_l1_scores_a_stateful_policy_from_the_start_of_an_episode():
     wherever the last chunk left a policy with per-episode state."""
     config = tiny_config()
     H, A = config.horizon.action, config.action.dim
-    batch = {"image": torch.zeros(2, 3, 8, 8), "tactile": torch.zeros(2, 3, 10, 14), "proprio": torch.zeros(2, 10)}
-    batch |= {"action": torch.zeros(2, H, A), "action_is_pad": torch.zeros(2, H, dtype=torch.bool)}
+    batch = two_sample_batch(torch.zeros(2, H, A), torch.zeros(2, H, dtype=torch.bool))
     policy = DriftingPolicy(config)
     policy.chunks = 5  # mid-episode
     assert [action_l1(policy, batch) for _ in range(2)] == [0.0, 0.0]
@@ -298,20 +302,19 @@ def test_the_step_rate_leaves_out_the_time_spent_logging(tmp_path, monkeypatch, 
     """train/steps_per_s counts training time only: the held-out loss a log computes (here 30 s
     of a scripted clock) is left out of the next window's rate."""
     trainer, batch = small_trainer(tmp_path)
-    now = clock
 
     def slow_validation(policy, loader, device):
-        now[0] += 30.0
+        clock[0] += 30.0
         return 1.0
 
     monkeypatch.setattr(wam.train, "validation_loss", slow_validation)
     window, recorder = MetricWindow(), Recorder()
     for _ in range(2):
         window.add({"train/loss": 1.0})
-    now[0] = 2.0  # two steps in 2 s
+    clock[0] = 2.0  # two steps in 2 s
     log_train_metrics(trainer, window, batch, val_loader=[], callback=recorder)
     window.add({"train/loss": 1.0})
-    now[0] += 1.0  # one step in 1 s, after the 30 s of validation
+    clock[0] += 1.0  # one step in 1 s, after the 30 s of validation
     log_train_metrics(trainer, window, batch, val_loader=[], callback=recorder)
     assert [m[schema.STEPS_PER_S] for _, m in recorder.metrics] == [pytest.approx(1.0), pytest.approx(1.0)]
 

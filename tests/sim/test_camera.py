@@ -113,7 +113,7 @@ def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, 
         offsets = corners[:, :2] - centre[:2]
         np.testing.assert_allclose(np.abs(offsets), np.tile(np.abs(offsets[0]), (4, 1)), atol=1e-9)
         assert sorted(map(tuple, np.sign(offsets))) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
-    corners = features[:, :4].reshape(-1, 3) @ rot.T + origin
+    corners = points.reshape(-1, 5, 3)[:, :4].reshape(-1, 3)  # world m
     if isinstance(env, ThreadTask):
         (feature,) = features
         np.testing.assert_allclose(np.abs(feature[:4, :2]), np.full((4, 2), 0.004), atol=1e-9)
