@@ -67,11 +67,12 @@ def load_function(spec: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), attr)
 
 
-def _reporter(workdir: Path, objective: str | None):
+def _reporter(workdir: Path, objective: str | None, send: Callable[..., None]):
+    """The trial's wam.train callback; `send(result, checkpoint=...)` is tune.report in a sweep."""
     from wam.train import Callback  # imported in the worker only: keeps the driver light
 
     class TuneReporter(Callback):
-        """wam.train callback -> tune.report (metric points, batched) and Tune checkpoints (files).
+        """wam.train callback -> send (metric points, batched) and Tune checkpoints (files).
 
         With a search, every result also carries OBJECTIVE_KEY = the latest value of the
         search metric (NaN until first seen): Ray's OptunaSearch reads it from each result.
@@ -87,7 +88,7 @@ def _reporter(workdir: Path, objective: str | None):
             extra = {OBJECTIVE_KEY: float(self.latest.get(objective, math.nan))} if objective else {}
             result = {**metrics, **extra, STEP_KEY: int(step), POINTS_KEY: self.points}
             self.points, self.last_report = [], time.monotonic()
-            tune.report(result, checkpoint=checkpoint)
+            send(result, checkpoint=checkpoint)
 
         def flush(self) -> None:
             if self.points:
@@ -116,12 +117,12 @@ def _collect(checkpoints: Path, path: Path, into: Path) -> None:
         shutil.copy2(path, into / path.name)
 
 
-def _restore(workdir: Path) -> None:
-    """Seed workdir/checkpoints from Tune's checkpoint unless the workdir already has one.
+def _restore(workdir: Path, checkpoint: tune.Checkpoint | None) -> None:
+    """Seed workdir/checkpoints from Tune's checkpoint of this trial (None: a first attempt)
+    unless the workdir already has one.
 
     A local last.pt is never older than Tune's copy (Tune's is copied from it), so it wins.
     """
-    checkpoint = tune.get_checkpoint()
     target = workdir / "checkpoints"
     if checkpoint is None or (target / "last.pt").exists():
         return
@@ -133,15 +134,21 @@ def _restore(workdir: Path) -> None:
 
 
 def run_one(
-    params: dict[str, Any], resolver: Resolver, trials_dir: str, trial_fn: str, objective: str | None = None
+    params: dict[str, Any],
+    resolver: Resolver,
+    trials_dir: str,
+    trial_fn: str,
+    objective: str | None = None,
+    send: Callable[..., None] = tune.report,
 ) -> None:
-    """The Tune function trainable (bound with tune.with_parameters)."""
+    """The Tune function trainable (bound with tune.with_parameters); `send` receives every
+    result and checkpoint (tune.report: Tune persists the checkpoint before it returns)."""
     trial = resolver(params)
     # Keyed by the config too: a re-run resumes an interrupted trial, an edited one starts afresh.
     workdir = Path(trials_dir) / f"{trial.trial_id}-{trial.config_hash[:10]}"
     workdir.mkdir(parents=True, exist_ok=True)
-    _restore(workdir)
-    reporter = _reporter(workdir, objective)
+    _restore(workdir, tune.get_checkpoint())
+    reporter = _reporter(workdir, objective, send)
     try:
         result = load_function(trial_fn)(trial.config, workdir, reporter)
     except Exception:
