@@ -1,13 +1,19 @@
-"""The driver's lock and its local-Ray environment, in this process (the end-to-end checks with
-real drivers are in test_driver.py, marked slow)."""
+"""The driver's lock, its local-Ray environment and its watchdog, in this process (the
+end-to-end checks with real drivers and a real Ray are in test_driver.py, marked slow)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import subprocess
+import sys
+import threading
+import time
 
+import psutil
 import pytest
 
-from wam.sweep.driver import driver_lock, local_ray_environment
+from wam.sweep.driver import POLL_S, driver_lock, local_ray_environment, start_watchdog, watch
 from wam.sweep.yamlfile import SweepError
 
 RAY_KEYS = ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
@@ -23,6 +29,25 @@ def test_a_second_driver_of_the_same_sweep_is_refused_naming_the_first_until_it_
     with driver_lock(tmp_path / "s", "s", "hostB:22"):
         holder = (tmp_path / "s" / "driver.lock").read_text()
         assert holder.startswith("hostB:22 since ") and holder.count("\n") == 1 and "hostA" not in holder
+
+
+def _handles_on(path) -> int:
+    return sum(f.path == str(path) for f in psutil.Process().open_files())
+
+
+def test_the_lock_leaves_no_open_handle_behind_whether_refused_or_ended_by_an_error(tmp_path):
+    """What a driver that retries, or a long-lived process that runs many sweeps, would leak: the
+    exception kept by the caller must not keep the lock file open."""
+    lock = tmp_path / "s" / "driver.lock"
+    with driver_lock(tmp_path / "s", "s", "hostA:11"):
+        with pytest.raises(SweepError) as refused:
+            with driver_lock(tmp_path / "s", "s", "hostB:22"):
+                pass
+        assert _handles_on(lock) == 1  # the holder's only
+    with pytest.raises(KeyError) as failed:
+        with driver_lock(tmp_path / "s", "s", "hostA:11"):
+            raise KeyError("the sweep failed")
+    assert _handles_on(lock) == 0 and refused.value and failed.value
 
 
 @pytest.fixture
@@ -54,3 +79,55 @@ def test_a_users_token_token_path_or_auth_mode_is_kept(clean_ray_env):
     clean_ray_env.setenv("RAY_AUTH_MODE", "disabled")
     local_ray_environment()
     assert "RAY_AUTH_TOKEN" not in os.environ and os.environ["RAY_AUTH_MODE"] == "disabled"
+
+
+# A stand-in driver: it starts a shell with two sleeping children, says so, and waits.
+DRIVER = (
+    "import subprocess, sys, time\n"
+    "subprocess.Popen(['sh', '-c', 'sleep 120 & sleep 120'])\n"
+    "time.sleep(0.5)\n"
+    "print('ready', flush=True)\n"
+    "time.sleep(120)\n"
+)
+
+
+def test_the_watchdog_kills_what_the_driver_started_once_the_driver_is_killed():
+    driver = subprocess.Popen([sys.executable, "-c", DRIVER], stdout=subprocess.PIPE, text=True)
+    descendants = []
+    try:
+        assert driver.stdout.readline().strip() == "ready"
+        descendants = psutil.Process(driver.pid).children(recursive=True)
+        assert sorted(p.name() for p in descendants) == ["sh", "sleep", "sleep"]
+        watchdog = threading.Thread(target=watch, args=(driver.pid,), daemon=True)
+        watchdog.start()
+        time.sleep(3 * POLL_S)  # it has seen them
+        assert watchdog.is_alive()  # watching while the driver lives
+        driver.kill()  # SIGKILL: the driver cleans up nothing; it stays a zombie (not waited for)
+        watchdog.join(timeout=10)
+        assert not watchdog.is_alive()
+        _, alive = psutil.wait_procs(descendants, timeout=5)
+        assert alive == []
+    finally:
+        for process in [psutil.Process(driver.pid), *descendants]:
+            with contextlib.suppress(psutil.Error):
+                process.kill()
+        driver.wait()
+
+
+def test_a_watchdog_for_a_driver_already_gone_returns_at_once():
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    started = time.monotonic()
+    watch(gone.pid)
+    assert time.monotonic() - started < 1.0
+
+
+def test_the_watchdog_lives_in_its_own_session_so_a_ctrl_c_to_the_driver_spares_it():
+    watchdog = start_watchdog()
+    try:
+        process = psutil.Process(watchdog.pid)
+        assert os.getsid(watchdog.pid) == watchdog.pid != os.getsid(0)
+        assert process.cmdline()[-3:] == ["-m", "wam.sweep.driver", str(os.getpid())]
+    finally:
+        watchdog.kill()
+        watchdog.wait()
