@@ -10,10 +10,19 @@ from types import SimpleNamespace
 
 import pytest
 from mlflow.tracking import MlflowClient
+from ray import cloudpickle, tune
 from ray.exceptions import RayTaskError
 
 from wam.sweep import expand, load_sweep
-from wam.sweep.recorder import MlflowRecorder, PendingMetrics, Progress, failure_reason, result_metrics
+from wam.sweep.recorder import (
+    MlflowRecorder,
+    PendingMetrics,
+    Progress,
+    drop_checkpoint,
+    failure_reason,
+    result_metrics,
+    trial_error,
+)
 from wam.sweep.tracking import Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY
 from wam.train import NonFiniteLossError
@@ -150,3 +159,50 @@ def test_a_result_brings_the_points_since_the_previous_one_each_at_its_step_and_
         (15, 0.2, 4000),
         (20, 0.1, 5000),
     ]
+
+
+def test_a_trials_error_is_read_from_the_drivers_staging_folder_before_tunes_storage(tmp_path):
+    """on_trial_recover runs before Tune syncs the error to storage: the local copy must win."""
+    (tmp_path / "error.pkl").write_bytes(cloudpickle.dumps(NonFiniteLossError("loss is nan at step 7")))
+    stored = ValueError("what the storage path holds")
+
+    def trial(local_path, filename="error.pkl"):
+        return SimpleNamespace(
+            run_metadata=SimpleNamespace(pickled_error_filename=filename),
+            local_path=local_path,
+            get_pickled_error=lambda: stored,
+        )
+
+    staged = trial_error(trial(str(tmp_path)))
+    assert isinstance(staged, NonFiniteLossError) and str(staged) == "loss is nan at step 7"
+    assert trial_error(trial(str(tmp_path / "elsewhere"))) is stored  # not staged here: from storage
+    assert trial_error(trial(None)) is stored
+    assert trial_error(trial(str(tmp_path), filename=None)) is stored
+
+
+def test_a_finished_trials_deployable_and_videos_move_to_mlflow_and_leave_tunes_storage(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)
+    run_id = recorder.runs["t0"]
+    folder = tmp_path / "tune_checkpoint"
+    (folder / "videos").mkdir(parents=True)
+    (folder / "best.pt").write_bytes(b"weights")
+    (folder / "videos" / "episode0.mp4").write_bytes(b"mp4")
+    trial.checkpoint = tune.Checkpoint.from_directory(str(folder))
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 20, FINAL_KEY: 1, "train/loss": 0.1})
+    recorder.on_trial_complete(0, [], trial)
+    assert client.get_run(run_id).info.status == "FINISHED"
+    stored = {a.path for sub in ("checkpoints", "videos") for a in client.list_artifacts(run_id, sub)}
+    assert stored == {"checkpoints/best.pt", "videos/episode0.mp4"}
+    assert not folder.exists()  # one copy of the weights per trial: MLflow's
+    assert recorder.progress.done == 1 and recorder.progress.running == set()
+    drop_checkpoint(trial.checkpoint)  # already gone: nothing to do, no error
+
+
+def test_a_trial_tune_stopped_before_its_last_result_is_left_open_for_the_interrupt(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.5})
+    recorder.on_trial_complete(0, [], trial)  # what Tune calls on Ctrl-C
+    run = client.get_run(recorder.runs["t0"])
+    assert run.info.status == "RUNNING" and _history(client, run.info.run_id) == [(5, 0.5)]
+    recorder.kill_open("interrupted")
+    assert client.get_run(run.info.run_id).info.status == "KILLED"
