@@ -73,6 +73,8 @@ TESTS = {
     # the named task settings are applied (and tested) by config loading
     "wam/sim/settings.py": ("tests/sim", "tests/test_config.py"),
     "wam/sweep": ("tests/sweep",),
+    # the commands' answer to an unreachable tracking server is tested with the store's
+    "wam/sweep/commands.py": ("tests/sweep", "tests/test_mlflow_store.py"),
     "wam/report": ("tests/report",),
     # the store checks before training are tested with the other hostile inputs
     "wam/train.py": ("tests/test_train.py", "tests/test_hostile_inputs.py"),

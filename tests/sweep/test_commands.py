@@ -132,3 +132,18 @@ def test_plan_marks_a_variant_whose_config_equals_an_earlier_one_as_its_duplicat
     rows = {line.split()[0]: line for line in result.output.splitlines()[1:3]}
     assert rows[a].endswith("will run") and rows[b].endswith(f"duplicate of {a}")
     assert "2 planned, 0 already FINISHED in MLflow, 1 will run." in result.output
+
+
+def test_running_a_sweep_whose_trials_all_finished_starts_nothing_and_exits_0(tmp_path, store, monkeypatch):
+    for key in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):
+        monkeypatch.setenv(key, "")  # restored after the test: the run sets them for a local Ray
+        monkeypatch.delenv(key)
+    path = write_sweep(tmp_path, name="done")
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    tracker.end(tracker.start_trial(tracker.start_sweep(trials), trials[0]), "FINISHED")
+    result = CliRunner().invoke(sweep_cli, ["run", str(path), "--tracking-uri", store])
+    assert result.exit_code == 0, result.output
+    assert result.stdout.splitlines() == ["started 0, finished 0, failed 0"]
+    assert "1 planned, 0 to run" in result.stderr

@@ -173,8 +173,11 @@ def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path
     wait_for(lambda: started(gate, 2), what="both trials to start")
     family = [p for p in psutil.Process(driver.pid).children(recursive=True) if "wam.sweep.driver" not in p.cmdline()]
     driver.send_signal(sig)
-    driver.communicate(timeout=120)
-    assert driver.returncode != 0
+    interrupted = driver.communicate(timeout=120)[0]
+    if sig == signal.SIGINT:  # the shell's code for an interrupt, and why
+        assert driver.returncode == 130 and "error: " in interrupted and "Traceback" not in interrupted, interrupted
+    else:
+        assert driver.returncode == -signal.SIGKILL
     wait_for(
         lambda: not [p for p in family if p.is_running() and p.status() != psutil.STATUS_ZOMBIE],
         timeout=10,
