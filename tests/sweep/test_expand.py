@@ -8,7 +8,8 @@ import pytest
 
 from wam.config import load_config
 from wam.sweep import SweepError, config_hash, expand, load_sweep
-from wam.sweep.expand import base_tree, search_trial
+from wam.sweep.expand import base_tree, search_trial, space_checks
+from wam.sweep.spec import SpaceDim
 
 from .conftest import write_sweep
 
@@ -80,6 +81,13 @@ def test_config_hash_ignores_pacing_keys_only():
     assert config_hash(a) != config_hash(load_config("cpu_small", ["train.seed=1"]))
 
 
+def test_a_config_with_an_infinite_value_has_a_hash_of_its_own():
+    """`train.grad_clip: .inf` (no clipping) is a valid setting, so a sweep may grid over it."""
+    unclipped = config_hash(load_config("cpu_small", ["train.grad_clip=.inf"]))
+    assert unclipped == config_hash(load_config("cpu_small", ["train.grad_clip=.inf"]))
+    assert unclipped != config_hash(load_config("cpu_small"))
+
+
 def test_from_pulls_all_or_only_named_ablation_variants(tmp_path):
     ablation = REPO / "ablations" / "world_modeling.yaml"
     all_of = expand(load_sweep(write_sweep(tmp_path, name="all", variants=[{"from": str(ablation)}])))
@@ -131,3 +139,38 @@ def test_search_points_resolve_like_grid_points(tmp_path):
     trial = search_trial(sweep, {"loss.vis": 1.25}, base_tree(sweep)[0])
     assert trial.config.loss.vis == 1.25 and trial.grid == {"loss.vis": 1.25}
     assert trial.trial_id.endswith(trial.config_hash[:8]) and trial.config_hash != template.config_hash
+
+
+def test_a_search_space_is_checked_at_both_ends_and_at_every_choice():
+    space = {
+        "train.lr": SpaceDim(type="float", low=1e-4, high=0.5, log=True),
+        "train.batch_size": SpaceDim(type="int", low=2.0, high=4.0),
+        "model.pairing": SpaceDim(type="categorical", choices=["a", "b", "c"]),
+    }
+    assert space_checks(space) == [
+        {"train.lr": 1e-4, "train.batch_size": 2, "model.pairing": "a"},
+        {"train.lr": 0.5, "train.batch_size": 4, "model.pairing": "a"},
+        {"train.lr": 1e-4, "train.batch_size": 2, "model.pairing": "b"},
+        {"train.lr": 1e-4, "train.batch_size": 2, "model.pairing": "c"},
+    ]
+    assert all(type(p["train.batch_size"]) is int for p in space_checks(space))
+
+
+@pytest.mark.parametrize(
+    "dimension",
+    [
+        "model.pairing: {type: categorical, choices: [linear, no_such_pairing]}",
+        "train.ema_decay: {type: float, low: 0.9, high: 1.5}",
+    ],
+    ids=["a_later_choice", "the_high_end"],
+)
+def test_a_search_value_the_config_refuses_fails_at_plan_time_naming_the_space(tmp_path, dimension):
+    path = tmp_path / "bad_space.yaml"
+    path.write_text(
+        "name: bad_space\nbase: cpu_small\ntasks: [synthetic]\n"
+        f"search:\n  n_trials: 2\n  space:\n    train.lr: {{type: float, low: 0.001, high: 0.01}}\n    {dimension}\n"
+    )
+    with pytest.raises(SweepError) as err:
+        expand(load_sweep(path))
+    text = str(err.value)
+    assert str(path) in text and "search" in text and dimension.split(":")[0] in text, text

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
-from wam.sweep.spec import Sweep, Variant
+from wam.sweep.spec import SpaceDim, Sweep, Variant
 from wam.sweep.yamlfile import SweepError
 
 
@@ -157,22 +157,37 @@ def expand(sweep: Sweep) -> list[Trial]:
     return trials
 
 
+def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
+    """Points that hold every value a search can sample: all dimensions at their low end, all at
+    their high end, and each further choice of each categorical one (the others at the low end)."""
+
+    def value(dim: SpaceDim, bound: float | None, choice: int = 0) -> Any:
+        if dim.type == "categorical":
+            return dim.choices[choice]
+        return int(bound) if dim.type == "int" else bound
+
+    low = {key: value(dim, dim.low) for key, dim in space.items()}
+    points = [low, {key: value(dim, dim.high) for key, dim in space.items()}]
+    for key, dim in space.items():
+        if dim.type == "categorical":
+            points += [{**low, key: value(dim, None, k)} for k in range(1, len(dim.choices))]
+    return points
+
+
 def _check_space(sweep: Sweep, template: Mapping[str, Any]) -> None:
-    """Build the config at the low end of every search dimension so bad keys fail at plan time."""
-    point = {
-        key: (dim.choices[0] if dim.type == "categorical" else (int(dim.low) if dim.type == "int" else dim.low))
-        for key, dim in sweep.spec.search.space.items()
-    }
-    make_trial(
-        sweep,
-        template,
-        sweep.variants[0],
-        sweep.spec.tasks[0],
-        sweep.spec.seeds[0],
-        point,
-        "search-check",
-        sweep.where(("search", "space")),
-    )
+    """Build the config of every space_checks point, so a bad key or value fails at plan time
+    rather than on a worker when the search first samples it."""
+    for point in space_checks(sweep.spec.search.space):
+        make_trial(
+            sweep,
+            template,
+            sweep.variants[0],
+            sweep.spec.tasks[0],
+            sweep.spec.seeds[0],
+            point,
+            "search-check",
+            sweep.where(("search", "space")),
+        )
 
 
 def search_trial(sweep: Sweep, point: Mapping[str, Any], template: Mapping[str, Any]) -> Trial:
