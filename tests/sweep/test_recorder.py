@@ -13,6 +13,7 @@ from mlflow.tracking import MlflowClient
 from ray import cloudpickle, tune
 from ray.exceptions import RayTaskError
 
+from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.recorder import (
     MlflowRecorder,
@@ -76,12 +77,23 @@ def test_progress_eta_from_the_step_rate_and_a_line_at_most_every_interval(capsy
     progress.steps = {"a": 100, "b": 50}
     assert progress.eta_s() == pytest.approx((400 - 150) * 30.0 / 150, rel=0.01)
     progress.done, progress.running = 1, {"b"}
-    progress.show()  # never printed before: printed
-    progress.show()  # 0 s since the last line: not printed
-    progress.show(force=True)
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 2 and lines[0] == lines[1]
-    assert lines[0] == "[wam sweep] 1/4 done, 1 running, 0 failed, elapsed 0.5 min, ETA 0.8 min"
+
+    def printed(**how) -> list[str]:
+        progress.show(**how)
+        return capsys.readouterr().err.strip().splitlines()
+
+    line = "[wam sweep] 1/4 done, 1 running, 0 failed, elapsed 0.5 min, ETA 0.8 min"
+    assert printed() == [line]  # never printed before: printed
+    assert printed() == []  # 0 s since the last line: not printed
+    assert printed(force=True) == [line]  # forced: printed whenever
+    progress.last_print -= 14.0
+    assert printed() == []
+    progress.last_print -= 1.0  # the interval has passed
+    assert printed() == [line]
+    progress.steps = {"a": 100, "b": 100, "c": 100, "d": 100}
+    assert progress.eta_s() == 0.0  # every step done
+    progress.start, progress.steps = time.monotonic() - 0.5, {"a": 4}  # early: 4 steps in 0.5 s
+    assert progress.eta_s() == pytest.approx(396 * 0.5 / 4, rel=0.05)
 
 
 def _recorder(tmp_path, store, every_s: float):
@@ -206,3 +218,29 @@ def test_a_trial_tune_stopped_before_its_last_result_is_left_open_for_the_interr
     assert run.info.status == "RUNNING" and _history(client, run.info.run_id) == [(5, 0.5)]
     recorder.kill_open("interrupted")
     assert client.get_run(run.info.run_id).info.status == "KILLED"
+
+
+def test_a_trials_life_shows_in_the_progress_line_and_a_retry_in_its_tags(tmp_path, store, capsys):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=3600)  # started: running
+    run_id = recorder.runs["t0"]
+    assert capsys.readouterr().err.strip().endswith("] 0/1 done, 1 running, 0 failed, elapsed 0.0 min, ETA ?")
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 0, "val/loss": 2.0})  # a step-0 metric is a point too
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.5})
+    assert recorder.progress.steps == {"t0": 5}
+    trial.run_metadata = SimpleNamespace(pickled_error_filename=None)
+    trial.local_path = None
+    trial.get_pickled_error = lambda: NonFiniteLossError("loss is nan at step 6")
+    recorder.on_trial_recover(0, [], trial)  # Tune retries it from its last checkpoint
+    tags = client.get_run(run_id).data.tags
+    assert tags[schema.RETRIES] == "1" and tags[schema.LAST_ERROR].startswith("non_finite_loss: ")
+    assert _history(client, run_id) == [(5, 0.5)] and _history(client, run_id, "val/loss") == [(0, 2.0)]
+    recorder.on_trial_start(0, [], trial)  # the retry: the same run, still one running
+    assert recorder.runs == {"t0": run_id}
+    assert capsys.readouterr().err.strip().endswith(" 0/1 done, 1 running, 0 failed, elapsed 0.0 min, ETA 0.0 min")
+    recorder.on_trial_recover(0, [], trial)
+    assert client.get_run(run_id).data.tags[schema.RETRIES] == "2"
+    recorder.on_trial_error(0, [], trial)
+    assert capsys.readouterr().err.strip().endswith(" 0/1 done, 0 running, 1 failed, elapsed 0.0 min, ETA 0.0 min")
+    assert recorder.progress.steps == {"t0": 20}  # an ended trial counts as all its steps
+    recorder.kill_open("interrupted")  # an ended trial is not ended again
+    assert client.get_run(run_id).info.status == "FAILED"

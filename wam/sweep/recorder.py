@@ -23,6 +23,7 @@ from typing import Any
 from ray import cloudpickle, tune
 from ray.tune.result import AUTO_RESULT_KEYS
 
+from wam import schema
 from wam.sweep.expand import Trial
 from wam.sweep.tracking import MetricPoint, Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY, Resolver
@@ -222,7 +223,7 @@ class MlflowRecorder(tune.Callback):
         self.retries[trial.trial_id] = self.retries.get(trial.trial_id, 0) + 1
         self.tracker.set_tags(
             self.runs[trial.trial_id],
-            {"wam.retries": str(self.retries[trial.trial_id]), "wam.last_error": failure_reason(trial_error(trial))},
+            {schema.RETRIES: str(self.retries[trial.trial_id]), schema.LAST_ERROR: failure_reason(trial_error(trial))},
         )
 
     def on_trial_complete(self, iteration, trials, trial, **info):
