@@ -43,11 +43,14 @@ def storage_url(store_dir: Path) -> str:
 
 
 def prepare_study(search: SearchSpec, study_name: str, url: str) -> tuple[int, int]:
-    """Open (or create) the study, fail stale RUNNING trials; (trials to run, trials in the study)."""
+    """Open (or create) the study, fail stale RUNNING trials; (trials to run, trials in the study).
+
+    WAITING trials (points a user enqueued) stay queued: the search's next ask takes them first.
+    """
     study = optuna.create_study(
         storage=url, study_name=study_name, direction=search.direction, sampler=sampler(search), load_if_exists=True
     )
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING, TrialState.WAITING)):
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
         study.tell(trial.number, state=TrialState.FAIL)
     completed = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
     return max(search.n_trials - completed, 0), len(study.trials)
