@@ -18,7 +18,7 @@ from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
-from wam.sweep.tracking import RunInfo, Tracker, latest_by_hash
+from wam.sweep.tracking import MetricPoint, RunInfo, Tracker, artifact_location, git_commit, latest_by_hash
 
 from .conftest import write_sweep
 
@@ -106,3 +106,39 @@ def test_a_dead_local_drivers_running_runs_are_closed_and_other_hosts_runs_are_r
     assert "stopped without ending it" in client.get_run(ids[0]).data.tags[schema.FAILURE]
     assert {client.get_run(i).info.status for i in (ids[1], ids[2], parent)} == {"RUNNING"}
     assert [r.run_id for r in tracker.foreign_running()] == [ids[1]]
+
+
+def test_runs_carry_the_commit_of_a_git_checkout_and_unknown_elsewhere(tmp_path):
+    repo = tmp_path / "checkout"
+    repo.mkdir()
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@127.0.0.1", "-c", "commit.gpgsign=false"]
+    subprocess.run([*git, "init", "-q"], cwd=repo, check=True)
+    subprocess.run([*git, "commit", "-q", "--allow-empty", "-m", "first"], cwd=repo, check=True)
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, check=True)
+    assert git_commit(repo) == head.stdout.strip() and len(git_commit(repo)) == 40
+    outside = tmp_path / "plain_folder"
+    outside.mkdir()
+    assert git_commit(outside) == "unknown"
+
+
+def test_an_embedded_stores_artifacts_lie_beside_it_and_a_servers_are_its_own(tmp_path, store):
+    sweep = load_sweep(write_sweep(tmp_path, name="where"))
+    tracker = Tracker(store, sweep)
+    experiment = MlflowClient(store).get_experiment(tracker.experiment_id)
+    assert experiment.artifact_location.startswith((tmp_path / "mlartifacts").as_uri())
+    assert artifact_location(store) == (tmp_path / "mlartifacts").as_uri()
+    assert artifact_location("http://127.0.0.1:5000") is None
+
+
+def test_a_long_trials_points_are_all_stored_however_many_one_write_brings(tmp_path, store):
+    """MLflow takes at most 1000 metrics per batch; 1500 points of two metrics each are 3000."""
+    sweep = load_sweep(write_sweep(tmp_path, name="long"))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    run_id = tracker.start_trial(tracker.start_sweep(trials), trials[0])
+    tracker.log_points(
+        run_id, [MetricPoint(s, {"train/loss": 1 / (s + 1), "train/lr": 0.1}, 1000 + s) for s in range(1500)]
+    )
+    history = MlflowClient(store).get_metric_history(run_id, "train/loss")
+    assert sorted(m.step for m in history) == list(range(1500))
+    assert {m.timestamp - m.step for m in history} == {1000}

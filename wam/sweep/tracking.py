@@ -9,7 +9,6 @@ a sweep's parent run and its child runs.
 from __future__ import annotations
 
 import json
-import math
 import os
 import socket
 import subprocess
@@ -187,7 +186,7 @@ class Runs:
             self.client.log_artifact(run_id, str(path))
 
     def _artifact_json(self, run_id: str, name: str, data: Any) -> None:
-        self._artifact_text(run_id, name, json.dumps(data, indent=2, sort_keys=True, default=_json_default))
+        self._artifact_text(run_id, name, json.dumps(data, indent=2, sort_keys=True, default=str))
 
 
 class Tracker(Runs):
@@ -259,12 +258,6 @@ class Tracker(Runs):
             ),
         }
         return self.start_run(tags, trial.config)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    return str(value)
 
 
 def trial_tags(
