@@ -81,10 +81,12 @@ def test_a_users_token_token_path_or_auth_mode_is_kept(clean_ray_env):
     assert "RAY_AUTH_TOKEN" not in os.environ and os.environ["RAY_AUTH_MODE"] == "disabled"
 
 
-# A stand-in driver: it starts a shell with two sleeping children, says so, and waits.
+# A stand-in driver: it starts a shell with two sleeping children, and a shell that leaves its
+# sleeping child orphaned after a second (as a dying raylet leaves its workers), says so, waits.
 DRIVER = (
     "import subprocess, sys, time\n"
     "subprocess.Popen(['sh', '-c', 'sleep 120 & sleep 120'])\n"
+    "subprocess.Popen(['sh', '-c', 'sleep 121 & sleep 1'])\n"
     "time.sleep(0.5)\n"
     "print('ready', flush=True)\n"
     "time.sleep(120)\n"
@@ -97,11 +99,18 @@ def test_the_watchdog_kills_what_the_driver_started_once_the_driver_is_killed():
     try:
         assert driver.stdout.readline().strip() == "ready"
         descendants = psutil.Process(driver.pid).children(recursive=True)
-        assert sorted(p.name() for p in descendants) == ["sh", "sleep", "sleep"]
+        assert sorted(p.name() for p in descendants) == ["sh", "sh", "sleep", "sleep", "sleep", "sleep"]
+        (orphan,) = [p for p in descendants if p.cmdline() == ["sleep", "121"]]
         watchdog = threading.Thread(target=watch, args=(driver.pid,), daemon=True)
+        cpu, wall = time.process_time(), time.monotonic()
         watchdog.start()
         time.sleep(3 * POLL_S)  # it has seen them
         assert watchdog.is_alive()  # watching while the driver lives
+        assert time.process_time() - cpu < 0.3 * (time.monotonic() - wall)  # polling, not spinning
+        deadline = time.monotonic() + 10
+        while orphan.ppid() in {p.pid for p in descendants} and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert orphan.is_running() and orphan not in psutil.Process(driver.pid).children(recursive=True)
         driver.kill()  # SIGKILL: the driver cleans up nothing; it stays a zombie (not waited for)
         watchdog.join(timeout=10)
         assert not watchdog.is_alive()

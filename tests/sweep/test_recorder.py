@@ -118,10 +118,14 @@ def test_metrics_wait_at_most_the_flush_interval_and_keep_the_time_they_were_tak
     before = int(time.time() * 1000)
     for step in (5, 10):
         recorder.on_trial_result(0, [], trial, {STEP_KEY: step, "train/loss": 1.0 / step})
+    recorder.on_step_end(1, [])
     assert _history(client, run_id) == []  # queued, not yet written
     time.sleep(0.35)
     recorder.on_step_end(1, [])
     assert _history(client, run_id) == [(5, 0.2), (10, 0.1)]
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 15, "train/loss": 0.05})
+    recorder.on_step_end(1, [])
+    assert len(_history(client, run_id)) == 2  # the interval starts again with the next point
     stamps = [m.timestamp for m in client.get_metric_history(run_id, "train/loss")]
     assert all(before <= t <= before + 300 for t in stamps), (before, stamps)  # taken, not written, times
 
@@ -136,6 +140,11 @@ def test_a_checkpoint_an_end_and_an_interrupt_each_store_the_queued_metrics_firs
     recorder.kill_open("interrupted")
     assert _history(client, run_id) == [(5, 0.5), (10, 0.25)]
     assert client.get_run(run_id).info.status == "KILLED"
+    recorder.kill_open("a second interrupt")  # the run keeps the reason it was killed for
+    assert client.get_run(run_id).data.tags[schema.FAILURE] == "interrupted"
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 15, "train/loss": 0.2})
+    recorder.on_experiment_end([])  # Tune's last call
+    assert _history(client, run_id)[-1] == (15, 0.2)
 
 
 def test_a_failed_trial_keeps_the_metrics_it_reported(tmp_path, store):
@@ -225,8 +234,11 @@ def test_a_trials_life_shows_in_the_progress_line_and_a_retry_in_its_tags(tmp_pa
     run_id = recorder.runs["t0"]
     assert capsys.readouterr().err.strip().endswith("] 0/1 done, 1 running, 0 failed, elapsed 0.0 min, ETA ?")
     recorder.on_trial_result(0, [], trial, {STEP_KEY: 0, "val/loss": 2.0})  # a step-0 metric is a point too
+    assert recorder.progress.steps == {"t0": 0}
+    recorder.progress.last_print -= recorder.progress.every_s
     recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.5})
     assert recorder.progress.steps == {"t0": 5}
+    assert "0/1 done, 1 running" in capsys.readouterr().err  # results print the line too, at its interval
     trial.run_metadata = SimpleNamespace(pickled_error_filename=None)
     trial.local_path = None
     trial.get_pickled_error = lambda: NonFiniteLossError("loss is nan at step 6")
