@@ -62,10 +62,12 @@ def test_bad_sweep_is_one_paragraph_and_runs_nothing(tmp_path, path, command):
 def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
     """The smallest valid values: a one-trial search over a log dimension with low < 1, an int
     and a one-choice categorical dimension, one training step, no evaluation episodes, a
-    trial limit equal to the number of trials."""
+    trial limit equal to the number of trials, one timed latency call without warm-up; an
+    ablation file of one variant with a one-letter hypothesis."""
     path = tmp_path / "edge.yaml"
     path.write_text(
         "name: edge\nbase: cpu_small\ntasks: [synthetic]\nbudget: {steps: 1, eval_episodes: 0}\nmax_trials: 1\n"
+        "latency: {runs: 1, warmup: 0}\n"
         "search:\n  n_trials: 1\n  space:\n"
         "    train.lr: {type: float, low: 1.0e-4, high: 0.5, log: true}\n"
         "    train.batch_size: {type: int, low: 2, high: 4}\n"
@@ -73,3 +75,9 @@ def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
     )
     result = CliRunner().invoke(sweep, ["plan", str(path), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
     assert result.exit_code == 0, result.output
+    (tmp_path / "one.yaml").write_text("study: one\nvariants:\n  only: {hypothesis: h, delta: {loss.vis: 0.5}}\n")
+    (tmp_path / "from_one.yaml").write_text("name: from_one\nbase: cpu_small\nvariants: [{from: one.yaml}]\n")
+    result = CliRunner().invoke(
+        sweep, ["plan", str(tmp_path / "from_one.yaml"), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]
+    )
+    assert result.exit_code == 0 and "only.peg_insertion.s0" in result.output, result.output

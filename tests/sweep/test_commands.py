@@ -147,3 +147,14 @@ def test_running_a_sweep_whose_trials_all_finished_starts_nothing_and_exits_0(tm
     assert result.exit_code == 0, result.output
     assert result.stdout.splitlines() == ["started 0, finished 0, failed 0"]
     assert "1 planned, 0 to run" in result.stderr
+
+
+def test_plan_shows_each_grid_trials_point_and_nothing_for_a_plain_trial(tmp_path, store):
+    path = write_sweep(tmp_path, name="gridded", grid={"loss.vis": [0.5, 1.0]})
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store])
+    header, *rows = result.output.splitlines()[:3]
+    grid_column = header.index("grid")
+    assert [r[grid_column:].split("  ")[0] for r in rows] == ["{'loss.vis': 0.5}", "{'loss.vis': 1.0}"]
+    plain = CliRunner().invoke(sweep_cli, ["plan", str(write_sweep(tmp_path, name="plain")), "--tracking-uri", store])
+    header, row = plain.output.splitlines()[:2]
+    assert row[header.index("grid") : header.index("hash")].strip() == ""

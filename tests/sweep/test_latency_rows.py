@@ -39,12 +39,20 @@ def test_one_case_per_policy_and_size_from_the_first_trial_of_each_policy(tmp_pa
     ]
     unsized = latency_cases(trials, LatencySpec(**FAST))  # no sizes: the trials' own image size
     assert [(t.variant, size) for t, size in unsized] == [("wam", 32), ("vita", 32)]
+    resized = [{**VARIANTS[0], "delta": {**VARIANTS[0]["delta"], "obs.image_size": 48}}, VARIANTS[2]]
+    sweep = load_sweep(write_sweep(tmp_path, name="resized", variants=resized, latency=FAST))
+    # no sizes: the first trial's, for every policy (one column of Table III)
+    assert [(t.variant, size) for t, size in latency_cases(expand(sweep), sweep.spec.latency)] == [
+        ("wam", 48),
+        ("vita", 48),
+    ]
 
 
-def test_rows_are_measured_once_per_sweep_and_a_row_that_did_not_finish_is_measured_again(tmp_path, store):
+def test_rows_are_measured_once_per_sweep_and_a_row_that_did_not_finish_is_measured_again(tmp_path, store, capsys):
     sweep = _sweep(tmp_path)
     trials, tracker = expand(sweep), Tracker(store, sweep)
     assert record_latency(tracker, "lat", trials, sweep.spec.latency) == 2
+    assert "[wam sweep] latency: 2 row(s), 2 timed runs each, on cpu\n" in capsys.readouterr().err
     rows = runs(store, sweep.experiment, schema.ROLE_LATENCY)
     assert len(rows) == 2 and {r.info.status for r in rows} == {"FINISHED"}
     assert {r.data.tags[schema.SWEEP] for r in rows} == {"lat"}

@@ -75,7 +75,7 @@ def _run(tmp_path, trial_setup, fn: str = "run", objective: str | None = None, s
 
 
 def test_a_trial_sends_its_points_with_the_checkpoint_then_a_final_result_with_the_deployable(tmp_path, trial_setup):
-    before = time.time() * 1000
+    before = math.floor(time.time() * 1000)  # points are stamped in whole ms
     sent, workdir = _run(tmp_path, trial_setup)
     after = time.time() * 1000
     assert len(sent.results) == 2  # the checkpoint's result, then the final one: nothing sent per point
@@ -167,6 +167,11 @@ def test_a_retry_resumes_from_tunes_checkpoint_unless_its_folder_has_one(tmp_pat
     first = tmp_path / "first"
     _restore(first, None)
     assert not first.exists()
+    early = tmp_path / "early"  # an attempt that died before its first resume checkpoint
+    (early / "checkpoints").mkdir(parents=True)
+    (early / "checkpoints" / "best.pt").write_bytes(b"local best")
+    _restore(early, tune_copy)
+    assert (early / "checkpoints" / "last.pt").read_bytes() == b"tune last"
 
 
 def test_a_trial_function_is_named_module_colon_function():
