@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import socket
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +44,12 @@ def write_sweep(folder: Path, name: str = "t", **fields: Any) -> Path:
     return path
 
 
+def dead_driver() -> str:
+    """The driver tag (wam.driver) of a local process that has exited."""
+    pid = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    return f"{socket.gethostname()}:{pid.stdout.strip()}"
+
+
 def runs(uri: str, experiment: str, role: str | None = None) -> list:
     """Every run of an experiment (optionally one wam.role), oldest first."""
     client = MlflowClient(uri)
@@ -49,6 +58,15 @@ def runs(uri: str, experiment: str, role: str | None = None) -> list:
         return []
     found = client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"], max_results=1000)
     return [r for r in found if role is None or r.data.tags.get("wam.role") == role]
+
+
+@pytest.fixture
+def local_ray_env(monkeypatch) -> None:
+    """The variables a local run sets for its Ray (wam.sweep.driver.local_ray_environment),
+    removed again after the test."""
+    for key in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):
+        monkeypatch.setenv(key, "")
+        monkeypatch.delenv(key)
 
 
 @pytest.fixture

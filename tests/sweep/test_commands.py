@@ -3,10 +3,6 @@ sqlite MLflow store whose runs the driver's own Tracker wrote; no Ray."""
 
 from __future__ import annotations
 
-import socket
-import subprocess
-import sys
-
 from click.testing import CliRunner
 
 from wam import schema
@@ -15,13 +11,7 @@ from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import DEFAULT_TRIAL_FN
 from wam.sweep.tracking import Tracker
 
-from .conftest import write_sweep
-
-
-def dead_driver() -> str:
-    """The driver tag of a local process that has exited."""
-    pid = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
-    return f"{socket.gethostname()}:{pid.stdout.strip()}"
+from .conftest import dead_driver, write_sweep
 
 
 def test_status_names_each_trials_state_with_reasons(tmp_path, store, monkeypatch):
@@ -134,10 +124,7 @@ def test_plan_marks_a_variant_whose_config_equals_an_earlier_one_as_its_duplicat
     assert "2 planned, 0 already FINISHED in MLflow, 1 will run." in result.output
 
 
-def test_running_a_sweep_whose_trials_all_finished_starts_nothing_and_exits_0(tmp_path, store, monkeypatch):
-    for key in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):
-        monkeypatch.setenv(key, "")  # restored after the test: the run sets them for a local Ray
-        monkeypatch.delenv(key)
+def test_running_a_sweep_whose_trials_all_finished_starts_nothing_and_exits_0(tmp_path, store, local_ray_env):
     path = write_sweep(tmp_path, name="done")
     sweep = load_sweep(path)
     tracker = Tracker(store, sweep)

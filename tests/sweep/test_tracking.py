@@ -8,7 +8,6 @@ import json
 import os
 import socket
 import subprocess
-import sys
 
 import yaml
 from click.testing import CliRunner
@@ -20,7 +19,7 @@ from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
 from wam.sweep.tracking import MetricPoint, RunInfo, Tracker, artifact_location, git_commit, latest_by_hash
 
-from .conftest import write_sweep
+from .conftest import dead_driver, write_sweep
 
 
 def test_a_rerun_retries_failed_and_killed_trials_and_skips_only_finished_ones(tmp_path, store):
@@ -94,9 +93,8 @@ def test_a_dead_local_drivers_running_runs_are_closed_and_other_hosts_runs_are_r
     tracker = Tracker(store, sweep)
     trials = expand(sweep)
     parent = tracker.start_sweep(trials)
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     ids = [tracker.start_trial(parent, t) for t in trials]
-    tracker.set_tags(ids[0], {schema.DRIVER: f"{socket.gethostname()}:{dead.stdout.strip()}"})
+    tracker.set_tags(ids[0], {schema.DRIVER: dead_driver()})
     tracker.set_tags(ids[1], {schema.DRIVER: "another-host:123"})
     # ids[2] and the parent belong to this (live) process
     closed = tracker.close_stale()

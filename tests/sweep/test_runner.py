@@ -1,0 +1,65 @@
+"""What the sweep runner decides before Ray starts (wam/sweep/runner.py), on a real sqlite
+store: runs a dead driver left open, other hosts' runs, nothing to run; and what it asks of
+Ray Tune (the trials, reused workers, the concurrency, the search). The runs themselves go
+through Ray in the slow tests (test_run_local.py, test_driver.py)."""
+
+from __future__ import annotations
+
+import ray
+from mlflow.tracking import MlflowClient
+from ray.tune.search import ConcurrencyLimiter
+
+from wam import schema
+from wam.sweep import expand, load_sweep
+from wam.sweep.runner import Outcome, _param_space, _tune_config, make_plan, run_sweep
+from wam.sweep.tracking import Tracker
+
+from .conftest import dead_driver, write_sweep
+
+
+def test_a_run_with_nothing_left_closes_a_dead_drivers_runs_warns_of_other_hosts_and_starts_no_ray(
+    tmp_path, store, capsys, local_ray_env
+):
+    sweep = load_sweep(write_sweep(tmp_path, name="leftovers", seeds=[0, 1]))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    parent = tracker.start_sweep(trials)
+    dead = dead_driver()
+    tracker.set_tags(parent, {schema.DRIVER: dead})
+    for trial in trials:
+        tracker.end(tracker.start_trial(parent, trial), "FINISHED")
+    foreign = tracker.start_trial(parent, trials[0])  # an older attempt still RUNNING elsewhere
+    tracker.set_tags(foreign, {schema.DRIVER: "another-host:123"})
+    assert run_sweep(sweep, tracking_uri=store) == Outcome(None, 0, 0, 0)
+    assert not ray.is_initialized()
+    err = capsys.readouterr().err
+    assert f"[wam sweep] closed the parent run {parent[:8]} as KILLED: its driver {dead} is gone" in err
+    assert "[wam sweep] warning: base.synthetic.s0 is RUNNING under driver another-host:123 on another host" in err
+    assert f"[wam sweep] leftovers: 2 planned, 0 to run (experiment 'leftovers', tracking {store})" in err
+    client = MlflowClient(store)
+    assert client.get_run(parent).info.status == "KILLED" and client.get_run(foreign).info.status == "RUNNING"
+
+
+def test_tune_gets_the_trials_to_run_with_reused_workers_and_the_sweeps_concurrency(tmp_path, store):
+    sweep = load_sweep(write_sweep(tmp_path, name="grid", seeds=[0, 1, 2], concurrency=2))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    tracker.end(tracker.start_trial(tracker.start_sweep(trials), trials[1]), "FINISHED")
+    plan = make_plan(sweep, tracker)
+    assert _param_space(plan) == {"trial_id": {"grid_search": ["base.synthetic.s0", "base.synthetic.s2"]}}
+    config = _tune_config(sweep, 2, 0, store)
+    assert (config.num_samples, config.max_concurrent_trials, config.reuse_actors) == (1, 2, True)
+    assert config.search_alg is None
+
+
+def test_a_search_asks_tune_for_the_remaining_points_from_its_optuna_study(tmp_path, store):
+    space = {"train.lr": {"type": "float", "low": 0.001, "high": 0.01}}
+    sweep = load_sweep(write_sweep(tmp_path, name="search", search={"n_trials": 5, "space": space}, concurrency=3))
+    plan = make_plan(sweep, Tracker(store, sweep))
+    assert _param_space(plan) == {}  # the searcher proposes the points
+    config = _tune_config(sweep, 4, 1, store)
+    assert (config.num_samples, config.max_concurrent_trials, config.reuse_actors) == (4, 3, True)
+    searcher = config.search_alg
+    searcher = searcher.searcher if isinstance(searcher, ConcurrencyLimiter) else searcher
+    assert type(searcher).__name__ == "OptunaSearch"
+    assert (tmp_path / "optuna.db").is_file()  # beside the MLflow store
