@@ -61,12 +61,13 @@ def runs(uri: str, experiment: str, role: str | None = None) -> list:
 
 
 @pytest.fixture
-def local_ray_env(monkeypatch) -> None:
-    """The variables a local run sets for its Ray (wam.sweep.driver.local_ray_environment),
-    removed again after the test."""
-    for key in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):
+def local_ray_env(monkeypatch) -> pytest.MonkeyPatch:
+    """The variables of a local Ray (wam.sweep.driver.local_ray_environment) unset during the
+    test and restored after it, whatever the test or the code under test sets."""
+    for key in ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"):
         monkeypatch.setenv(key, "")
         monkeypatch.delenv(key)
+    return monkeypatch
 
 
 @pytest.fixture

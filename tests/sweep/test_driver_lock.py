@@ -16,8 +16,6 @@ import pytest
 from wam.sweep.driver import POLL_S, driver_lock, local_ray_environment, start_watchdog, watch
 from wam.sweep.yamlfile import SweepError
 
-RAY_KEYS = ("RAY_AUTH_MODE", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
-
 
 def test_a_second_driver_of_the_same_sweep_is_refused_naming_the_first_until_it_ends(tmp_path):
     with driver_lock(tmp_path / "s", "s", "hostA:11"):
@@ -50,33 +48,26 @@ def test_the_lock_leaves_no_open_handle_behind_whether_refused_or_ended_by_an_er
     assert _handles_on(lock) == 0 and refused.value and failed.value
 
 
-@pytest.fixture
-def clean_ray_env(monkeypatch):
-    for key in RAY_KEYS:
-        monkeypatch.delenv(key, raising=False)
-    return monkeypatch
-
-
-def test_local_ray_gets_loopback_and_a_fresh_random_token(clean_ray_env):
+def test_local_ray_gets_loopback_and_a_fresh_random_token(local_ray_env):
     local_ray_environment()
     token = os.environ["RAY_AUTH_TOKEN"]
     assert os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] == "0" and os.environ["RAY_AUTH_MODE"] == "token"
     assert len(token) == 64 and int(token, 16) >= 0
-    clean_ray_env.delenv("RAY_AUTH_TOKEN")
+    local_ray_env.delenv("RAY_AUTH_TOKEN")
     local_ray_environment()
     assert os.environ["RAY_AUTH_TOKEN"] != token
 
 
-def test_a_users_token_token_path_or_auth_mode_is_kept(clean_ray_env):
-    clean_ray_env.setenv("RAY_AUTH_TOKEN", "mine")
+def test_a_users_token_token_path_or_auth_mode_is_kept(local_ray_env):
+    local_ray_env.setenv("RAY_AUTH_TOKEN", "mine")
     local_ray_environment()
     assert os.environ["RAY_AUTH_TOKEN"] == "mine"
-    clean_ray_env.delenv("RAY_AUTH_TOKEN")
-    clean_ray_env.setenv("RAY_AUTH_TOKEN_PATH", "/somewhere/token")
+    local_ray_env.delenv("RAY_AUTH_TOKEN")
+    local_ray_env.setenv("RAY_AUTH_TOKEN_PATH", "/somewhere/token")
     local_ray_environment()
     assert "RAY_AUTH_TOKEN" not in os.environ
-    clean_ray_env.delenv("RAY_AUTH_TOKEN_PATH")
-    clean_ray_env.setenv("RAY_AUTH_MODE", "disabled")
+    local_ray_env.delenv("RAY_AUTH_TOKEN_PATH")
+    local_ray_env.setenv("RAY_AUTH_MODE", "disabled")
     local_ray_environment()
     assert "RAY_AUTH_TOKEN" not in os.environ and os.environ["RAY_AUTH_MODE"] == "disabled"
 
