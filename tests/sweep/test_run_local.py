@@ -92,8 +92,9 @@ def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path
         {"name": "nan", "delta": {"train.lr": 1.0e30}},
     ]
     path = write_sweep(tmp_path, name="faults", variants=variants, max_failures=1)
-    outcome = run_sweep(load_sweep(path), tracking_uri=store)
-    assert (outcome.started, outcome.finished, outcome.failed) == (3, 1, 2)
+    run = CliRunner().invoke(sweep_cli, ["run", str(path), "--tracking-uri", store])
+    assert run.exit_code == 1, run.output  # some trials failed
+    assert run.stdout.splitlines()[-1] == "started 3, finished 1, failed 2"
 
     children = {r.data.tags["wam.variant"]: r for r in runs(store, "faults", "trial")}
     assert len(runs(store, "faults", "trial")) == 3, "a retry must reuse the trial's run"
