@@ -5,6 +5,9 @@ through Ray in the slow tests (test_run_local.py, test_driver.py)."""
 
 from __future__ import annotations
 
+import os
+
+import pytest
 import ray
 from mlflow.tracking import MlflowClient
 from ray.tune.search import ConcurrencyLimiter
@@ -63,3 +66,23 @@ def test_a_search_asks_tune_for_the_remaining_points_from_its_optuna_study(tmp_p
     searcher = searcher.searcher if isinstance(searcher, ConcurrencyLimiter) else searcher
     assert type(searcher).__name__ == "OptunaSearch"
     assert (tmp_path / "optuna.db").is_file()  # beside the MLflow store
+
+
+@pytest.mark.parametrize("cluster", [False, True], ids=["local", "RAY_ADDRESS"])
+def test_only_a_local_run_prepares_a_loopback_token_ray(tmp_path, store, local_ray_env, cluster):
+    if cluster:
+        local_ray_env.setenv("RAY_ADDRESS", "127.0.0.1:6379")  # never reached: nothing is left to run
+    sweep = load_sweep(write_sweep(tmp_path, name="where_ray"))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    tracker.end(tracker.start_trial(tracker.start_sweep(trials), trials[0]), "FINISHED")
+    run_sweep(sweep, tracking_uri=store)
+    local = {k: os.environ.get(k) for k in ("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "RAY_AUTH_MODE")}
+    assert local == (
+        {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": None, "RAY_AUTH_MODE": None}
+        if cluster
+        else {
+            "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+            "RAY_AUTH_MODE": "token",
+        }
+    )

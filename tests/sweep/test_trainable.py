@@ -99,6 +99,12 @@ def test_a_trial_sends_its_points_with_the_checkpoint_then_a_final_result_with_t
     assert (workdir / "videos" / "episode0.mp4").is_file()
 
 
+def test_a_retry_on_the_same_node_reuses_the_trials_folder(tmp_path, trial_setup):
+    _, first = _run(tmp_path, trial_setup)
+    sent, again = _run(tmp_path, trial_setup)
+    assert again == first and [r[STEP_KEY] for r in sent.results] == [2, 3]
+
+
 def test_every_result_of_a_search_carries_the_search_metrics_latest_value(tmp_path, trial_setup):
     sent, _ = _run(tmp_path, trial_setup, objective="eval/success_rate")
     assert [r[OBJECTIVE_KEY] for r in sent.results] == [0.25, 0.25]
