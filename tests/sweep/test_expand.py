@@ -174,3 +174,34 @@ def test_a_search_value_the_config_refuses_fails_at_plan_time_naming_the_space(t
         expand(load_sweep(path))
     text = str(err.value)
     assert str(path) in text and "search" in text and dimension.split(":")[0] in text, text
+
+
+def test_a_sweep_that_names_nothing_else_gets_the_documented_defaults(tmp_path):
+    """The defaults the README's Sweeps section states; a GPU or a retry by default would
+    change what a laptop runs."""
+    path = tmp_path / "bare.yaml"
+    path.write_text(
+        "name: bare\nsearch: {n_trials: 1, space: {loss.vis: {type: float, low: 0, high: 1}}}\nlatency: {}\n"
+    )
+    spec = load_sweep(path).spec
+    assert (spec.base, spec.tasks, spec.seeds, spec.concurrency, spec.max_failures) == (
+        "paper",
+        ["peg_insertion"],
+        [0],
+        1,
+        0,
+    )
+    assert (spec.resources.cpu, spec.resources.gpu) == (1.0, 0.0)
+    assert (spec.search.sampler, spec.search.seed, spec.search.metric, spec.search.direction) == (
+        "tpe",
+        0,
+        "success_rate_best",
+        "maximize",
+    )
+    assert (spec.latency.runs, spec.latency.warmup, spec.latency.device, spec.latency.image_sizes) == (
+        50,
+        10,
+        "cpu",
+        [],
+    )
+    assert load_sweep(write_sweep(tmp_path, name="plain")).spec.latency is None  # no block: no rows
