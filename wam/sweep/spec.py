@@ -92,7 +92,7 @@ class ResourcesSpec(_Strict):
 class LatencySpec(_Strict):
     """Table III rows for the sweep's policies, measured by `wam sweep run` on the driver."""
 
-    image_sizes: list[int] = Field(default_factory=list)  # px; empty: the base config's obs.image_size
+    image_sizes: list[int] = Field(default_factory=list)  # px; empty: the first trial's obs.image_size
     runs: int = Field(50, ge=1)  # timed calls per policy, batch 1, FP32
     warmup: int = Field(10, ge=0)  # untimed calls per policy first
     device: Literal["auto", "cpu", "cuda"] = "cpu"
