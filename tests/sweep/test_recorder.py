@@ -229,10 +229,17 @@ def test_a_trial_tune_stopped_before_its_last_result_is_left_open_for_the_interr
     assert client.get_run(run.info.run_id).info.status == "KILLED"
 
 
+def _last_line(capsys) -> tuple[str, str]:
+    """(counts, the ETA's unit or '?') of the last progress line printed; times vary with the machine."""
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    counts = line.removeprefix("[wam sweep] ").split(", elapsed ")[0]
+    return counts, line.split("ETA ")[-1].split()[-1]
+
+
 def test_a_trials_life_shows_in_the_progress_line_and_a_retry_in_its_tags(tmp_path, store, capsys):
     recorder, trial, client = _recorder(tmp_path, store, every_s=3600)  # started: running
     run_id = recorder.runs["t0"]
-    assert capsys.readouterr().err.strip().endswith("] 0/1 done, 1 running, 0 failed, elapsed 0.0 min, ETA ?")
+    assert _last_line(capsys) == ("0/1 done, 1 running, 0 failed", "?")
     recorder.on_trial_result(0, [], trial, {STEP_KEY: 0, "val/loss": 2.0})  # a step-0 metric is a point too
     assert recorder.progress.steps == {"t0": 0}
     recorder.progress.last_print -= recorder.progress.every_s
@@ -248,11 +255,11 @@ def test_a_trials_life_shows_in_the_progress_line_and_a_retry_in_its_tags(tmp_pa
     assert _history(client, run_id) == [(5, 0.5)] and _history(client, run_id, "val/loss") == [(0, 2.0)]
     recorder.on_trial_start(0, [], trial)  # the retry: the same run, still one running
     assert recorder.runs == {"t0": run_id}
-    assert capsys.readouterr().err.strip().endswith(" 0/1 done, 1 running, 0 failed, elapsed 0.0 min, ETA 0.0 min")
+    assert _last_line(capsys) == ("0/1 done, 1 running, 0 failed", "min")  # 15 steps left at 5 steps' rate
     recorder.on_trial_recover(0, [], trial)
     assert client.get_run(run_id).data.tags[schema.RETRIES] == "2"
     recorder.on_trial_error(0, [], trial)
-    assert capsys.readouterr().err.strip().endswith(" 0/1 done, 0 running, 1 failed, elapsed 0.0 min, ETA 0.0 min")
+    assert _last_line(capsys) == ("0/1 done, 0 running, 1 failed", "min")
     assert recorder.progress.steps == {"t0": 20}  # an ended trial counts as all its steps
     recorder.kill_open("interrupted")  # an ended trial is not ended again
     assert client.get_run(run_id).info.status == "FAILED"
