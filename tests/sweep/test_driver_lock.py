@@ -84,6 +84,11 @@ DRIVER = (
 )
 
 
+def _thread_cpu_s(thread: threading.Thread) -> float:
+    """CPU seconds one thread of this process has used (other threads left out)."""
+    return next(t.user_time + t.system_time for t in psutil.Process().threads() if t.id == thread.native_id)
+
+
 def test_the_watchdog_kills_what_the_driver_started_once_the_driver_is_killed():
     driver = subprocess.Popen([sys.executable, "-c", DRIVER], stdout=subprocess.PIPE, text=True)
     descendants = []
@@ -93,11 +98,11 @@ def test_the_watchdog_kills_what_the_driver_started_once_the_driver_is_killed():
         assert sorted(p.name() for p in descendants) == ["sh", "sh", "sleep", "sleep", "sleep", "sleep"]
         (orphan,) = [p for p in descendants if p.cmdline() == ["sleep", "121"]]
         watchdog = threading.Thread(target=watch, args=(driver.pid,), daemon=True)
-        cpu, wall = time.process_time(), time.monotonic()
         watchdog.start()
+        cpu, wall = _thread_cpu_s(watchdog), time.monotonic()
         time.sleep(3 * POLL_S)  # it has seen them
         assert watchdog.is_alive()  # watching while the driver lives
-        assert time.process_time() - cpu < 0.3 * (time.monotonic() - wall)  # polling, not spinning
+        assert _thread_cpu_s(watchdog) - cpu < 0.3 * (time.monotonic() - wall)  # polling, not spinning
         deadline = time.monotonic() + 10
         while orphan.ppid() in {p.pid for p in descendants} and time.monotonic() < deadline:
             time.sleep(0.1)
