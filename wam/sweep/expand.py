@@ -161,16 +161,16 @@ def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
     """Points that hold every value a search can sample: all dimensions at their low end, all at
     their high end, and each further choice of each categorical one (the others at the low end)."""
 
-    def value(dim: SpaceDim, bound: float | None, choice: int = 0) -> Any:
+    def end(dim: SpaceDim, bound: float | None) -> Any:
         if dim.type == "categorical":
-            return dim.choices[choice]
+            return dim.choices[0]
         return int(bound) if dim.type == "int" else bound
 
-    low = {key: value(dim, dim.low) for key, dim in space.items()}
-    points = [low, {key: value(dim, dim.high) for key, dim in space.items()}]
+    low = {key: end(dim, dim.low) for key, dim in space.items()}
+    points = [low, {key: end(dim, dim.high) for key, dim in space.items()}]
     for key, dim in space.items():
         if dim.type == "categorical":
-            points += [{**low, key: value(dim, None, k)} for k in range(1, len(dim.choices))]
+            points += [{**low, key: choice} for choice in dim.choices[1:]]
     return points
 
 
