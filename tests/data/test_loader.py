@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import torch
 
@@ -48,3 +50,18 @@ def test_the_loader_yields_the_samplers_batches_in_this_process():
     loader = make_loader(dataset, batch_size=4, seed=3, start_step=2, total_steps=5)
     expected = list(StepBatchSampler(10, 4, seed=3, start_step=2, total_steps=5))
     assert [batch.tolist() for batch in loader] == [[10 * i for i in b] for b in expected]
+
+
+class _ReaderPid(torch.utils.data.Dataset):
+    """Each item is the id of the process that read it."""
+
+    def __len__(self) -> int:
+        return 4
+
+    def __getitem__(self, index: int) -> int:
+        return os.getpid()
+
+
+def test_the_default_loader_reads_in_this_process():
+    loader = make_loader(_ReaderPid(), batch_size=2, seed=0, start_step=0, total_steps=2)
+    assert {int(pid) for batch in loader for pid in batch} == {os.getpid()}

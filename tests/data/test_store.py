@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import zarr
 
 from wam.config import load_config
 from wam.data.store import EpisodeStore, StoreError, data_layout
@@ -200,3 +201,16 @@ def test_a_store_of_full_size_images_round_trips(tmp_path):
     got = EpisodeStore.open(tmp_path / "s.zarr", mode="r").episode(0)
     for key in episode:
         np.testing.assert_array_equal(got[key], episode[key])
+
+
+@pytest.mark.parametrize("image_size", [96, 1200])
+def test_time_chunks_hold_about_four_mib_capped_at_1024_steps_and_at_least_one(tmp_path, image_size):
+    """A chunk is the unit zarr reads and writes: ~4 MiB per file, not one file per step."""
+    attrs = {**ATTRS, "image_size": image_size}
+    EpisodeStore.create(tmp_path / "s.zarr", attrs)
+    group = zarr.open_group(str(tmp_path / "s.zarr"), mode="r")
+    steps = {key: group[f"data/{key}"].chunks[0] for key in data_layout(attrs)}
+    image_step = 3 * image_size * image_size  # bytes of one uint8 image
+    assert steps["image"] == max(1, 4 * 2**20 // image_step)  # 151 steps at 96 px, 1 at 1200 px
+    assert steps["tactile_left"] == steps["proprio"] == steps["action"] == 1024  # small steps: the cap
+    assert group["data/image"].shape[0] == 0  # nothing committed, nothing allocated
