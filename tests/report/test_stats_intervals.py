@@ -39,3 +39,12 @@ def test_bootstrap_interval_of_a_mean_spans_the_normal_quantiles(confidence):
     z = norm.ppf(0.5 + (confidence or 0.95) / 2)
     assert high - low == pytest.approx(2 * z * scores.std() / np.sqrt(len(scores)), rel=0.03)
     assert low < point < high and point == pytest.approx(0.5)
+
+
+def test_wilson_interval_stays_a_proportion_for_every_count():
+    """All successes or none put a bound exactly on 1 or 0 (not 1.0000000000000002, which the
+    formula gives for 16 of 16 in floating point): a band a plot clips, a table prints as 100.00."""
+    for n in range(1, 101):
+        for k in range(n + 1):
+            low, high = wilson_interval(k, n)
+            assert 0.0 <= low <= k / n <= high <= 1.0, (k, n)

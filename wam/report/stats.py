@@ -66,7 +66,11 @@ def wilson_interval(successes: float, n: float, z: float = Z_95) -> tuple[float,
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (float(max(0.0, centre - half)), float(min(1.0, centre + half)))
+    # The bounds are exactly 0 at no successes and 1 at all (the formula's floating point gives
+    # e.g. 5.6e-17 for 0 of 3 and 1.0000000000000002 for 16 of 16); between, they lie inside.
+    low = 0.0 if successes <= 0 else float(centre - half)
+    high = 1.0 if successes >= n else float(centre + half)
+    return (low, high)
 
 
 def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:
