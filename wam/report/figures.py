@@ -189,7 +189,7 @@ def learning_curves(
     )
     if references:
         caption += " Dotted lines: reference predictors on the same held-out windows (" + ", ".join(references) + ")."
-    single = sorted({labels.get(v, v) for (v, n) in zip(stats["variant"], stats["n"]) if n == 1})
+    single = sorted(labels.get(v, v) for v, n in stats.groupby("variant")["n"].max().items() if n == 1)
     if single and not success:
         caption += " Single seed (no band): " + ", ".join(single) + "."
     with matplotlib.rc_context(RC):

@@ -1,0 +1,119 @@
+"""Figure layout as a reader sees the page: every panel, label and caption inside the figure,
+nothing overlapping (panels, caption, legend and bars), bars inside their task's slot, no
+wasted margins (measured today: <= 0.23 in between caption and panels, 0.13 in above).
+
+Drawn from small in-memory tables (no MLflow store): 1, 2 and 3 panels (3 wraps to a second
+row), a one-line caption and a long one that wraps over many lines."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import pandas as pd
+import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.container import BarContainer
+
+from wam import schema
+from wam.report.figures import ablation_figure, learning_curves
+
+TASKS = ("peg_insertion", "usb_insertion")
+TOL = 1.0  # px: rounding of the renderer's extents
+
+
+def _study(name: str, variants: list[str], hypothesis: str) -> tuple[str, list[str], pd.DataFrame]:
+    rows = [
+        {
+            "variant": v,
+            "task": t,
+            "seed": s,
+            "status": "FINISHED",
+            "study": name,
+            "hypothesis": hypothesis,
+            "success_rate_best": 0.2 + 0.1 * i + 0.05 * s,
+        }
+        for i, v in enumerate(variants)
+        for t in TASKS
+        for s in range(3)
+    ]
+    return name, variants, pd.DataFrame(rows)
+
+
+def _studies(n: int, hypothesis: str) -> list:
+    return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis) for k in range(n)]
+
+
+def _histories(n_tasks: int) -> pd.DataFrame:
+    rows = [
+        {"trial_id": f"{t}-{v}-{s}", "task": t, "variant": v, "step": step, "key": key, "value": value}
+        for t in [f"task_{k}" for k in range(n_tasks)]
+        for v in ("agile_wam", "vita")
+        for s in range(2)
+        for step in (100, 200, 300)
+        for key, value in ((schema.SUCCESS_RATE, step / 400), (schema.EPISODES, 20.0))
+    ]
+    return pd.DataFrame(rows)
+
+
+def _extents(fig):
+    """(renderer, figure box, [each panel's box with its ticks, labels and title], caption box)."""
+    FigureCanvasAgg(fig)
+    renderer = fig.canvas.get_renderer()
+    return renderer, fig.bbox, [ax.get_tightbbox(renderer) for ax in fig.axes], fig.texts[0].get_window_extent(renderer)
+
+
+def _inside(box, outer) -> bool:
+    return (
+        box.x0 >= outer.x0 - TOL and box.y0 >= outer.y0 - TOL and box.x1 <= outer.x1 + TOL and box.y1 <= outer.y1 + TOL
+    )
+
+
+def _check_page(fig, n_panels: int) -> None:
+    _, page, panels, caption = _extents(fig)
+    assert fig.get_figwidth() == (3.5 if n_panels == 1 else 7.0)  # one column, else two
+    assert len(panels) == n_panels
+    for box in [*panels, caption]:
+        assert _inside(box, page), (box, page)
+    for a, b in combinations(panels, 2):
+        assert not a.overlaps(b), (a, b)
+    assert caption.y1 <= min(p.y0 for p in panels) + TOL  # the caption lies below every panel
+    inch = fig.dpi  # and the page wastes no space: the caption close under the panels, at the foot
+    assert min(p.y0 for p in panels) - caption.y1 < 0.4 * inch and caption.y0 < 0.15 * inch
+    assert page.y1 - max(p.y1 for p in panels) < 0.3 * inch
+    if n_panels > 1:  # two panels per row, the first row at the top
+        first, second = fig.axes[0].get_position(), fig.axes[1].get_position()
+        assert first.y0 == pytest.approx(second.y0) and first.x1 < second.x0
+        rows = {round(ax.get_position().y0, 6) for ax in fig.axes}
+        assert len(rows) == (n_panels + 1) // 2
+
+
+LONG = "Predicting only the visual future gives incomplete supervision of the contact phase " * 6
+
+
+@pytest.mark.parametrize("n_panels", [1, 2, 3])
+@pytest.mark.parametrize("hypothesis", ["short", LONG])
+def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panels, hypothesis):
+    fig, _ = ablation_figure(_studies(n_panels, hypothesis), "success_rate_best", {})
+    _check_page(fig, n_panels)
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        bars = [p for c in ax.containers if isinstance(c, BarContainer) for p in c]
+        assert len(bars) == 3 * len(TASKS)
+        legend = ax.get_legend().get_window_extent(renderer)
+        for bar in bars:
+            assert not legend.overlaps(bar.get_window_extent(renderer))  # headroom above the bars
+        for task_index in range(len(TASKS)):
+            group = [b for b in bars if abs(b.get_x() + b.get_width() / 2 - task_index) < 0.5]
+            assert len(group) == 3  # one bar per variant in each task's slot
+            for bar in group:
+                assert task_index - 0.5 <= bar.get_x() and bar.get_x() + bar.get_width() <= task_index + 0.5
+            centres = sorted(b.get_x() + b.get_width() / 2 for b in group)
+            assert sum(centres) / 3 == pytest.approx(task_index)  # the group is centred on its tick
+            for a, b in combinations(group, 2):
+                assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))
+
+
+@pytest.mark.parametrize("n_tasks", [1, 2, 3])
+def test_learning_curve_panels_and_caption_fit_the_page_without_overlap(n_tasks):
+    fig, _ = learning_curves(_histories(n_tasks), schema.SUCCESS_RATE, ["agile_wam", "vita"], {})
+    _check_page(fig, n_tasks)
