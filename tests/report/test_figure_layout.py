@@ -21,7 +21,7 @@ TASKS = ("peg_insertion", "usb_insertion")
 TOL = 1.0  # px: rounding of the renderer's extents
 
 
-def _study(name: str, variants: list[str], hypothesis: str) -> tuple[str, list[str], pd.DataFrame]:
+def _study(name: str, variants: list[str], hypothesis: str, base: float = 0.2) -> tuple[str, list[str], pd.DataFrame]:
     rows = [
         {
             "variant": v,
@@ -30,7 +30,7 @@ def _study(name: str, variants: list[str], hypothesis: str) -> tuple[str, list[s
             "status": "FINISHED",
             "study": name,
             "hypothesis": hypothesis,
-            "success_rate_best": 0.2 + 0.1 * i + 0.05 * s,
+            "success_rate_best": min(1.0, base + 0.1 * i + 0.05 * s),
         }
         for i, v in enumerate(variants)
         for t in TASKS
@@ -39,8 +39,8 @@ def _study(name: str, variants: list[str], hypothesis: str) -> tuple[str, list[s
     return name, variants, pd.DataFrame(rows)
 
 
-def _studies(n: int, hypothesis: str) -> list:
-    return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis) for k in range(n)]
+def _studies(n: int, hypothesis: str, base: float = 0.2) -> list:
+    return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis, base) for k in range(n)]
 
 
 def _histories(n_tasks: int) -> pd.DataFrame:
@@ -80,7 +80,9 @@ def _check_page(fig, n_panels: int) -> None:
     inch = fig.dpi  # and the page wastes no space: the caption close under the panels, at the foot
     assert min(p.y0 for p in panels) - caption.y1 < 0.4 * inch and caption.y0 < 0.15 * inch
     assert page.y1 - max(p.y1 for p in panels) < 0.3 * inch
-    if n_panels > 1:  # two panels per row, the first row at the top
+    if n_panels == 1:  # a single panel spans its column
+        assert panels[0].width > 0.8 * page.width
+    else:  # two panels per row, the first row at the top
         first, second = fig.axes[0].get_position(), fig.axes[1].get_position()
         assert first.y0 == pytest.approx(second.y0) and first.x1 < second.x0
         rows = {round(ax.get_position().y0, 6) for ax in fig.axes}
@@ -91,9 +93,9 @@ LONG = "Predicting only the visual future gives incomplete supervision of the co
 
 
 @pytest.mark.parametrize("n_panels", [1, 2, 3])
-@pytest.mark.parametrize("hypothesis", ["short", LONG])
-def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panels, hypothesis):
-    fig, _ = ablation_figure(_studies(n_panels, hypothesis), "success_rate_best", {})
+@pytest.mark.parametrize("hypothesis, base", [("short", 0.2), (LONG, 0.2), ("short", 0.8)])  # 0.8: bars up to 100 %
+def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panels, hypothesis, base):
+    fig, _ = ablation_figure(_studies(n_panels, hypothesis, base), "success_rate_best", {})
     _check_page(fig, n_panels)
     renderer = fig.canvas.get_renderer()
     for ax in fig.axes:
@@ -107,7 +109,10 @@ def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panel
             assert len(group) == 3  # one bar per variant in each task's slot
             for bar in group:
                 assert task_index - 0.5 <= bar.get_x() and bar.get_x() + bar.get_width() <= task_index + 0.5
-            centres = sorted(b.get_x() + b.get_width() / 2 for b in group)
+            left_to_right = sorted(group, key=lambda b: b.get_x())
+            heights = [b.get_height() for b in left_to_right]
+            assert heights == sorted(heights)  # the variants' order (their scores rise with it)
+            centres = [b.get_x() + b.get_width() / 2 for b in left_to_right]
             assert sum(centres) / 3 == pytest.approx(task_index)  # the group is centred on its tick
             for a, b in combinations(group, 2):
                 assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))

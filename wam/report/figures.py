@@ -90,7 +90,7 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
     ax.set_xticks(x0, [task_label(t, labels) for t in tasks])
     ax.set_xlim(-0.5, len(tasks) - 0.5)
     ncol = min(3, len(handles))
-    ax.set_ylim(0, 100 + 11 * math.ceil(len(handles) / ncol))  # headroom for the legend
+    ax.set_ylim(0, 100 + 15 * math.ceil(len(handles) / ncol))  # legend headroom (11 touched 100 % bars)
     ax.set_yticks(range(0, 101, 25))
     ax.legend(handles=handles, frameon=False, loc="upper center", ncol=ncol, columnspacing=0.8)
 
