@@ -11,6 +11,7 @@ import json
 import time
 from dataclasses import dataclass, field
 
+import pandas as pd
 import pytest
 from mlflow import MlflowClient
 from mlflow.entities import Metric, Param
@@ -173,6 +174,22 @@ def log_latency(
     client.log_batch(run.info.run_id, metrics=metrics, params=[Param(k, v) for k, v in params.items()])
     client.set_terminated(run.info.run_id, status="FINISHED")
     return run.info.run_id
+
+
+def history_rows(
+    values: dict[str, list[list[float]]], key: str, steps=(100, 200), task: str = "peg_insertion"
+) -> pd.DataFrame:
+    """Metric histories as collect.metric_histories returns them, in memory: {variant: [per seed:
+    the value at each of `steps`]} of `key` on `task`; 20 rollouts beside each success-rate point."""
+    rows = []
+    for v, seeds in values.items():
+        for s, per_step in enumerate(seeds):
+            for step, value in zip(steps, per_step):
+                rows.append({"trial_id": f"{task}-{v}-{s}", "task": task, "variant": v, "step": step})
+                rows[-1].update(key=key, value=value)
+                if key == schema.SUCCESS_RATE:
+                    rows.append({**rows[-1], "key": schema.EPISODES, "value": 20.0})
+    return pd.DataFrame(rows)
 
 
 @pytest.fixture(scope="session")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import history_rows
 from matplotlib.collections import PolyCollection
 from matplotlib.container import ErrorbarContainer
 from matplotlib.image import imread
@@ -72,26 +73,13 @@ def test_error_bars_are_the_population_std_where_there_are_two_seeds_or_more():
     assert halves == pytest.approx(sorted([100 * np.std([0.9, 0.8, 0.7]), 100 * np.std([0.5, 0.6])]))
 
 
-def _histories(values: dict[str, list[list[float]]], key: str, steps=(100, 200)) -> pd.DataFrame:
-    """{variant: [per seed: value per step]} of `key` on one task, 20 rollouts per success point."""
-    rows = []
-    for v, seeds in values.items():
-        for s, per_step in enumerate(seeds):
-            for step, value in zip(steps, per_step):
-                rows.append({"trial_id": f"{v}-{s}", "task": "peg_insertion", "variant": v, "step": step})
-                rows[-1].update(key=key, value=value)
-                if key == schema.SUCCESS_RATE:
-                    rows.append({**rows[-1], "key": schema.EPISODES, "value": 20.0})
-    return pd.DataFrame(rows)
-
-
 def _bands(ax) -> list[np.ndarray]:
     return [c.get_paths()[0].vertices for c in ax.collections if isinstance(c, PolyCollection)]
 
 
 def test_a_curve_band_is_mean_plus_minus_population_std_only_at_steps_with_two_seeds():
     agile = [[1.0, 0.5, 0.2], [2.0, 0.7], [3.0]]  # per seed; steps 100, 200, 300: 3, 2 and 1 seeds
-    histories = _histories({"agile_wam": agile, "vita": [[4.0, 4.0]] * 2}, "train/loss", steps=(100, 200, 300))
+    histories = history_rows({"agile_wam": agile, "vita": [[4.0, 4.0]] * 2}, "train/loss", steps=(100, 200, 300))
     fig, caption = learning_curves(histories, "train/loss", ["agile_wam", "vita"], {"peg_insertion": "Peg"})
     (ax,) = fig.axes
     assert ax.get_title(loc="left") == "Peg" and ax.get_xlabel() == "training step"
@@ -106,10 +94,10 @@ def test_a_curve_band_is_mean_plus_minus_population_std_only_at_steps_with_two_s
 
 
 def test_a_single_seed_curve_has_no_band_and_the_caption_says_so_except_for_success():
-    loss = _histories({"agile_wam": [[1.0, 0.5], [2.0, 0.7]], "vita": [[4.0, 3.0]]}, "train/loss")
+    loss = history_rows({"agile_wam": [[1.0, 0.5], [2.0, 0.7]], "vita": [[4.0, 3.0]]}, "train/loss")
     fig, caption = learning_curves(loss, "train/loss", ["agile_wam", "vita"], {})
     assert len(_bands(fig.axes[0])) == 1 and "Single seed (no band): vita." in caption
-    success = _histories({"agile_wam": [[0.5, 0.6]]}, schema.SUCCESS_RATE)
+    success = history_rows({"agile_wam": [[0.5, 0.6]]}, schema.SUCCESS_RATE)
     fig, caption = learning_curves(success, schema.SUCCESS_RATE, ["agile_wam"], {})
     assert "Single seed" not in caption  # a single seed's rollouts still give the binomial band
     (band,) = _bands(fig.axes[0])
@@ -121,7 +109,7 @@ def test_a_single_seed_curve_has_no_band_and_the_caption_says_so_except_for_succ
 
 def test_every_curve_is_drawn_dark_enough_to_see_on_white():
     values = {f"v{i}": [[0.1 * i, 0.2]] for i in range(8)}  # one per grey of the palette
-    fig, _ = learning_curves(_histories(values, "train/loss"), "train/loss", list(values), {})
+    fig, _ = learning_curves(history_rows(values, "train/loss"), "train/loss", list(values), {})
     greys = [float(line.get_color()) for line in fig.axes[0].lines]
     assert len(greys) == 8 and max(greys) <= 0.7
 

@@ -11,6 +11,7 @@ from itertools import combinations
 
 import pandas as pd
 import pytest
+from conftest import history_rows
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.container import BarContainer
 
@@ -41,18 +42,6 @@ def _study(name: str, variants: list[str], hypothesis: str, base: float = 0.2) -
 
 def _studies(n: int, hypothesis: str, base: float = 0.2) -> list:
     return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis, base) for k in range(n)]
-
-
-def _histories(n_tasks: int) -> pd.DataFrame:
-    rows = [
-        {"trial_id": f"{t}-{v}-{s}", "task": t, "variant": v, "step": step, "key": key, "value": value}
-        for t in [f"task_{k}" for k in range(n_tasks)]
-        for v in ("agile_wam", "vita")
-        for s in range(2)
-        for step in (100, 200, 300)
-        for key, value in ((schema.SUCCESS_RATE, step / 400), (schema.EPISODES, 20.0))
-    ]
-    return pd.DataFrame(rows)
 
 
 def _extents(fig):
@@ -120,5 +109,10 @@ def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panel
 
 @pytest.mark.parametrize("n_tasks", [1, 2, 3])
 def test_learning_curve_panels_and_caption_fit_the_page_without_overlap(n_tasks):
-    fig, _ = learning_curves(_histories(n_tasks), schema.SUCCESS_RATE, ["agile_wam", "vita"], {})
+    per_seed = [[0.25, 0.5, 0.75]] * 2
+    histories = pd.concat(
+        history_rows({"agile_wam": per_seed, "vita": per_seed}, schema.SUCCESS_RATE, (100, 200, 300), f"task_{k}")
+        for k in range(n_tasks)
+    )
+    fig, _ = learning_curves(histories, schema.SUCCESS_RATE, ["agile_wam", "vita"], {})
     _check_page(fig, n_tasks)
