@@ -107,6 +107,18 @@ def test_a_single_seed_curve_has_no_band_and_the_caption_says_so_except_for_succ
     assert fig.axes[0].get_ylabel() == f"{schema.SUCCESS_RATE} (%)"
 
 
+def test_a_curve_legend_names_every_variant_and_reference_line_in_each_panel():
+    values = {"agile_wam": [[0.4, 0.3]], "vita": [[0.5, 0.45]]}
+    histories = pd.concat([history_rows(values, "heldout/tac_mse", task=t) for t in ("peg_insertion", "usb")])
+    references = {"copy last frame": pd.Series({"peg_insertion": 0.6, "usb": 0.7}), "mean": pd.Series({"usb": 0.9})}
+    fig, _ = learning_curves(
+        histories, "heldout/tac_mse", ["agile_wam", "vita"], {"agile_wam": "Agile-WAM", "vita": "VITA"}, references
+    )
+    legends = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in fig.axes]
+    assert legends == [["Agile-WAM", "VITA", "copy last frame"], ["Agile-WAM", "VITA", "copy last frame", "mean"]]
+    assert [line.get_ydata()[0] for line in fig.axes[1].lines[2:]] == [0.7, 0.9]  # the references' own values
+
+
 def test_every_curve_is_drawn_dark_enough_to_see_on_white():
     values = {f"v{i}": [[0.1 * i, 0.2]] for i in range(8)}  # one per grey of the palette
     fig, _ = learning_curves(history_rows(values, "train/loss"), "train/loss", list(values), {})

@@ -44,6 +44,17 @@ def _studies(n: int, hypothesis: str, base: float = 0.2) -> list:
     return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis, base) for k in range(n)]
 
 
+# the paper's six systems under their display names: a legend of two rows
+SYSTEMS = {
+    "agile_wam": "Agile-WAM",
+    "vita": "VITA",
+    "vita_vt": "VITA-VT",
+    "diffusion_policy": "Diffusion Policy",
+    "rdp": "Reactive Diffusion Policy",
+    "tactile_wam": "Tactile-WAM",
+}
+
+
 def _extents(fig):
     """(renderer, figure box, [each panel's box with its ticks, labels and title], caption box)."""
     FigureCanvasAgg(fig)
@@ -55,6 +66,35 @@ def _inside(box, outer) -> bool:
     return (
         box.x0 >= outer.x0 - TOL and box.y0 >= outer.y0 - TOL and box.x1 <= outer.x1 + TOL and box.y1 <= outer.y1 + TOL
     )
+
+
+def _check_bars_and_legend(fig, n_variants: int) -> None:
+    """Each panel: the legend inside the panel, clear of every bar and close above 100 %;
+    one bar per variant in each task's slot, centred on its tick, in the variants' order."""
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes:
+        bars = [p for c in ax.containers if isinstance(c, BarContainer) for p in c]
+        assert len(bars) == n_variants * len(TASKS)
+        assert ax.get_ylim()[0] == 0  # bars rise from the axis: their heights read true
+        legend = ax.get_legend().get_window_extent(renderer)
+        assert _inside(legend, ax.get_window_extent(renderer))  # not into the next panel
+        tops = [bar.get_window_extent(renderer) for bar in bars]
+        for top in tops:
+            assert not legend.overlaps(top)  # headroom above the bars
+        full = ax.transData.transform((0, 100))[1]  # where a bar at 100 % ends
+        assert legend.y0 - full < 0.2 * fig.dpi  # and no more than it needs
+        for task_index in range(len(TASKS)):
+            group = [b for b in bars if abs(b.get_x() + b.get_width() / 2 - task_index) < 0.5]
+            assert len(group) == n_variants  # one bar per variant in each task's slot
+            for bar in group:
+                assert task_index - 0.5 <= bar.get_x() and bar.get_x() + bar.get_width() <= task_index + 0.5
+            left_to_right = sorted(group, key=lambda b: b.get_x())
+            heights = [b.get_height() for b in left_to_right]
+            assert heights == sorted(heights)  # the variants' order (their scores rise with it)
+            centres = [b.get_x() + b.get_width() / 2 for b in left_to_right]
+            assert sum(centres) / n_variants == pytest.approx(task_index)  # the group is centred on its tick
+            for a, b in combinations(group, 2):
+                assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))
 
 
 def _check_page(fig, n_panels: int) -> None:
@@ -86,25 +126,24 @@ LONG = "Predicting only the visual future gives incomplete supervision of the co
 def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panels, hypothesis, base):
     fig, _ = ablation_figure(_studies(n_panels, hypothesis, base), "success_rate_best", {})
     _check_page(fig, n_panels)
-    renderer = fig.canvas.get_renderer()
-    for ax in fig.axes:
-        bars = [p for c in ax.containers if isinstance(c, BarContainer) for p in c]
-        assert len(bars) == 3 * len(TASKS)
-        legend = ax.get_legend().get_window_extent(renderer)
-        for bar in bars:
-            assert not legend.overlaps(bar.get_window_extent(renderer))  # headroom above the bars
-        for task_index in range(len(TASKS)):
-            group = [b for b in bars if abs(b.get_x() + b.get_width() / 2 - task_index) < 0.5]
-            assert len(group) == 3  # one bar per variant in each task's slot
-            for bar in group:
-                assert task_index - 0.5 <= bar.get_x() and bar.get_x() + bar.get_width() <= task_index + 0.5
-            left_to_right = sorted(group, key=lambda b: b.get_x())
-            heights = [b.get_height() for b in left_to_right]
-            assert heights == sorted(heights)  # the variants' order (their scores rise with it)
-            centres = [b.get_x() + b.get_width() / 2 for b in left_to_right]
-            assert sum(centres) / 3 == pytest.approx(task_index)  # the group is centred on its tick
-            for a, b in combinations(group, 2):
-                assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))
+    _check_bars_and_legend(fig, 3)
+
+
+@pytest.mark.parametrize("n_systems", [4, 5, 6])
+def test_a_legend_of_many_systems_wraps_inside_its_panel_above_full_bars(n_systems):
+    """Four to six variants with long display names, bars up to 100 %, two panels side by side."""
+    variants = list(SYSTEMS)[:n_systems]
+    studies = [_study(f"study_{k}", variants, "short", base=0.5) for k in range(2)]
+    fig, _ = ablation_figure(studies, "success_rate_best", SYSTEMS)
+    _check_page(fig, 2)
+    _check_bars_and_legend(fig, n_systems)
+
+
+def test_a_legend_of_names_too_long_for_two_columns_takes_one():
+    labels = {v: f"{v} without its tactile future prediction" for v in ("agile_wam", "vita", "vita_vt")}
+    fig, _ = ablation_figure([_study("study", list(labels), "short", base=0.5)], "success_rate_best", labels)
+    _check_page(fig, 1)
+    _check_bars_and_legend(fig, 3)
 
 
 @pytest.mark.parametrize("n_tasks", [1, 2, 3])

@@ -89,10 +89,19 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
             )
     ax.set_xticks(x0, [task_label(t, labels) for t in tasks])
     ax.set_xlim(-0.5, len(tasks) - 0.5)
-    ncol = min(3, len(handles))
-    ax.set_ylim(0, 100 + 15 * math.ceil(len(handles) / ncol))  # legend headroom (11 touched 100 % bars)
+    rows = _legend_in_panel(ax, handles)
+    ax.set_ylim(0, 100 + 15 * rows)  # legend headroom per row (11 touched 100 % bars)
     ax.set_yticks(range(0, 101, 25))
-    ax.legend(handles=handles, frameon=False, loc="upper center", ncol=ncol, columnspacing=0.8)
+
+
+def _legend_in_panel(ax, handles: list) -> int:
+    """The legend at the panel's top, in as many columns (at most 3) as fit the panel's width
+    (six long system names in three columns spill into the next panel); returns its rows."""
+    for ncol in range(min(3, len(handles)), 0, -1):
+        legend = ax.legend(handles=handles, frameon=False, loc="upper center", ncol=ncol, columnspacing=0.8)
+        if legend.get_window_extent().width <= ax.get_window_extent().width:
+            break
+    return math.ceil(len(handles) / ncol)
 
 
 def _panel_caption(
