@@ -5,16 +5,19 @@ import torch
 
 from wam.nn.action_ae import ActionAutoencoder, ActionDecoder
 
+# VITA's published encoder (16 steps -> 8 -> 4 -> 2) and a four-layer decoder
+VITA_LAYOUT = {"encoder_layers": 3, "kernel": 5, "stride": 2, "decoder_layers": 4}
+
 
 def test_shapes_round_trip():
-    ae = ActionAutoencoder(horizon=16, action_dim=7, latent_dim=24, hidden=32)
+    ae = ActionAutoencoder(16, 7, 24, 32, **VITA_LAYOUT)
     a = torch.randn(3, 16, 7)
     assert ae.encode(a).shape == (3, 24)
     assert ae(a).shape == (3, 16, 7)
 
 
 def test_wrong_chunk_shape_is_rejected():
-    ae = ActionAutoencoder(horizon=16, action_dim=7, latent_dim=24, hidden=32)
+    ae = ActionAutoencoder(16, 7, 24, 32, **VITA_LAYOUT)
     with pytest.raises(AssertionError, match=r"\(B, 16, 7\)"):
         ae.encode(torch.randn(3, 8, 7))
 

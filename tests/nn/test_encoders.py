@@ -35,6 +35,24 @@ def test_tactile_resnet_has_a_small_input_stem():
     assert isinstance(SmallTactileCNN(), torch.nn.Module)
 
 
+def test_the_tactile_resnet_is_resnet18_with_a_bias_free_3x3_stem_and_no_head():
+    reference = resnet18(weights=None)
+    stem_7x7, stem_3x3 = 64 * 3 * 7 * 7, 64 * 3 * 3 * 3
+    head = sum(p.numel() for p in reference.fc.parameters())
+    expected = sum(p.numel() for p in reference.parameters()) - head - stem_7x7 + stem_3x3
+    assert sum(p.numel() for p in TactileResNet18().parameters()) == expected
+
+
+def test_the_small_visual_cnn_centres_its_input_at_zero():
+    """Images in [0, 1] reach the first convolution in [-1, 1] (black -1, white +1)."""
+    enc, seen = SmallVisualCNN(), []
+    enc.trunk[0].register_forward_pre_hook(lambda _, args: seen.append(args[0]))
+    image = torch.zeros(1, 3, 8, 8)
+    image[..., 4:, :] = 1.0
+    enc(image)
+    assert torch.equal(seen[0], image * 2 - 1)
+
+
 def test_unknown_tactile_encoder():
     with pytest.raises(ConfigError, match="model.tactile_encoder"):
         build_tactile_encoder("vit")
@@ -137,8 +155,10 @@ def test_the_small_visual_cnn_sees_where_things_are():
 def test_visual_encoders_by_name_and_norm():
     assert isinstance(build_visual_encoder("resnet18"), VisualEncoder)
     assert isinstance(build_visual_encoder("small_cnn"), SmallVisualCNN)
-    grouped = build_visual_encoder("resnet18", norm="group").backbone
+    grouped_encoder = build_visual_encoder("resnet18", norm="group")
+    grouped = grouped_encoder.backbone
     assert isinstance(grouped.bn1, torch.nn.GroupNorm) and grouped.bn1.num_groups == 4  # 64 channels / 16
+    assert grouped_encoder(torch.rand(2, 3, 32, 32)).shape == (2, 512)  # and it runs
     assert isinstance(build_visual_encoder("resnet18").backbone.bn1, torch.nn.BatchNorm2d)
     assert group_norm(8).num_groups == 1 and group_norm(512).num_groups == 32
     with pytest.raises(ConfigError, match="model.visual_pretrained is set but model.visual_encoder='small_cnn'"):

@@ -1,5 +1,7 @@
 """Flow matching: tau=0 is z0, tau=1 is z1; Euler step count; FM loss; minibatch OT pairing."""
 
+import itertools
+
 import pytest
 import torch
 
@@ -60,6 +62,17 @@ def test_minibatch_ot_recovers_a_shuffled_pairing():
     z1 = z0[perm] + 0.01 * torch.randn(16, 8)
     cols = minibatch_ot_permutation(z0, z1)
     assert torch.allclose(z1[cols], z0, atol=0.1)
+
+
+def test_minibatch_ot_minimises_the_total_squared_distance():
+    """Against every pairing of 6 points: the smallest sum of squared distances (on these draws
+    the sum of distances picks another pairing 12 times, the sum of their cubes 4 times)."""
+    g = torch.Generator().manual_seed(0)
+    for _ in range(20):
+        z0, z1 = torch.randn(6, 2, generator=g), torch.randn(6, 2, generator=g)
+        cost = torch.cdist(z0, z1).pow(2)
+        best = min(itertools.permutations(range(6)), key=lambda p: float(cost[range(6), list(p)].sum()))
+        assert minibatch_ot_permutation(z0, z1).tolist() == list(best)
 
 
 def test_one_euler_step_is_allowed_and_zero_is_not():

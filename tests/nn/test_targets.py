@@ -33,6 +33,30 @@ def test_batch_norm_targets_keep_running_statistics_for_eval_and_single_samples(
     assert target(x[:1], online).shape == (1, 16)  # no batch statistics of one sample: running ones
 
 
+def test_a_training_batch_of_two_is_normalised_by_its_own_statistics():
+    online = SmallTactileCNN()
+    target = FutureTargetEncoder(online, 16, "stop_grad", decay=0.9).train()
+    z = target(torch.randn(2, 3, 10, 14) * 3 + 1, online)
+    assert torch.allclose(z.mean(0), torch.zeros(16), atol=1e-5)  # batch statistics, not the running ones
+    assert torch.equal(torch.sign(z[0]), -torch.sign(z[1]))  # two samples: one below, one above
+
+
+class _Features(torch.nn.Module):
+    """An 'encoder' whose features are its input (B, 32)."""
+
+    out_dim = 32
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x
+
+
+def test_layer_normalised_targets_are_a_fixed_linear_projection_invariant_to_the_features_scale():
+    online = _Features()
+    target = FutureTargetEncoder(online, 16, "stop_grad", decay=0.9, norm="layer")
+    x = torch.randn(4, 32)
+    assert torch.allclose(target(5 * x, online), target(x, online), atol=1e-3)  # no bias in the projection
+
+
 def test_ema_update_moves_towards_online_and_stop_grad_tracks_it():
     online = SmallTactileCNN()
     ema = FutureTargetEncoder(online, 16, "ema", decay=0.5)

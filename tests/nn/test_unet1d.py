@@ -23,7 +23,8 @@ def test_a_film_block_scales_and_shifts_its_first_features_then_adds_the_residua
 
 def test_the_unet_maps_a_chunk_to_a_chunk_and_listens_to_step_and_observation():
     torch.manual_seed(0)
-    net = ConditionalUnet1D(action_dim=3, cond_dim=5, down_dims=(8, 16, 32))  # three levels: 8 -> 4 -> 2 -> 4 -> 8
+    # three levels: 8 -> 4 -> 2 -> 4 -> 8
+    net = ConditionalUnet1D(action_dim=3, cond_dim=5, down_dims=(8, 16, 32), kernel=5, groups=8, step_embed_dim=16)
     x, cond = torch.randn(2, 8, 3), torch.randn(2, 5)
     out = net(x, torch.tensor([10, 10]), cond)
     assert out.shape == (2, 8, 3)

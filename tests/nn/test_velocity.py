@@ -42,6 +42,8 @@ def test_grid_velocity_is_the_same_function_with_one_conditioning_pass():
     assert net.time[0].weight.grad.abs().sum() > 0 and z0.grad.abs().sum() > 0
     with pytest.raises(AssertionError, match="not on the Euler grid"):
         grid(z0, torch.full((3,), 0.5 / 6))
+    one = z0[:1].detach()  # closed-loop control integrates one observation at a time
+    assert torch.allclose(euler_integrate(grid, one, 6), euler_integrate(net, one, 6), atol=1e-5)
 
 
 def test_the_sinusoidal_embedding_is_the_dit_one():

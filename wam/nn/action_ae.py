@@ -31,9 +31,9 @@ class ActionEncoder(nn.Module):
         action_dim: int,
         latent_dim: int,
         hidden: int,
-        layers: int = 3,
-        kernel: int = 5,
-        stride: int = 2,
+        layers: int,
+        kernel: int,
+        stride: int,
     ):
         super().__init__()
         self.horizon, self.action_dim = horizon, action_dim
@@ -55,7 +55,7 @@ class ActionEncoder(nn.Module):
 class ActionDecoder(nn.Module):
     """(B, d_a) -> (B, H, A): an MLP of `layers` linear layers."""
 
-    def __init__(self, horizon: int, action_dim: int, latent_dim: int, hidden: int, layers: int = 4):
+    def __init__(self, horizon: int, action_dim: int, latent_dim: int, hidden: int, layers: int):
         super().__init__()
         self.horizon, self.action_dim = horizon, action_dim
         widths = [latent_dim] + [hidden] * (layers - 1) + [horizon * action_dim]
@@ -77,10 +77,10 @@ class ActionAutoencoder(nn.Module):
         action_dim: int,
         latent_dim: int,
         hidden: int,
-        encoder_layers: int = 3,
-        kernel: int = 5,
-        stride: int = 2,
-        decoder_layers: int = 4,
+        encoder_layers: int,
+        kernel: int,
+        stride: int,
+        decoder_layers: int,
     ):
         super().__init__()
         self.encoder = ActionEncoder(horizon, action_dim, latent_dim, hidden, encoder_layers, kernel, stride)

@@ -53,9 +53,9 @@ class ConditionalUnet1D(nn.Module):
         action_dim: int,
         cond_dim: int,
         down_dims: tuple[int, ...],
-        kernel: int = 5,
-        groups: int = 8,
-        step_embed_dim: int = 128,
+        kernel: int,
+        groups: int,
+        step_embed_dim: int,
     ):
         super().__init__()
         self.step_embed_dim = step_embed_dim
