@@ -14,9 +14,11 @@ def test_targets_carry_no_gradient_and_are_normalised():
         assert z.shape == (4, 16) and not z.requires_grad
         assert torch.allclose(z.mean(-1), torch.zeros(4), atol=1e-5)  # per sample, over channels
         batch = FutureTargetEncoder(online, 16, mode, decay=0.9).train()
-        z = batch(torch.randn(8, 3, 10, 14), online)
+        x = torch.randn(8, 3, 10, 14)
+        z = batch(x, online)
         assert torch.allclose(z.mean(0), torch.zeros(16), atol=1e-5)  # per channel, over samples
-        assert torch.allclose(z.std(0, unbiased=False), torch.ones(16), atol=1e-2)
+        variance = batch.projection(online(x)).var(0, unbiased=False)  # unit std up to batch norm's eps
+        assert torch.allclose(z.std(0, unbiased=False), (variance / (variance + batch.norm.eps)).sqrt(), atol=1e-4)
         assert all(not p.requires_grad for p in list(layer.parameters()) + list(batch.parameters()))
 
 
