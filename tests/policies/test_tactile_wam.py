@@ -29,6 +29,22 @@ def test_perturbing_touch_changes_actions_but_not_the_visual_positions():
     assert not torch.allclose(plain["eps"], touched["eps"])
 
 
+@pytest.mark.parametrize("frames", [2, 3])
+def test_the_visual_prediction_pools_the_query_tokens_and_the_touch_prediction_reads_the_touch_query(frames):
+    """Sequence: T visual frame tokens, the visual queries, T tactile frame tokens, the touch
+    query, the action tokens; z_vis comes from the queries' mean output, touch from the touch
+    query's output (with 3 frames and 2 queries no other slice of the same length lines up)."""
+    policy, batch = _policy(f"horizon.obs={frames}")
+    q, layout = policy.config.model.vis_queries, policy.layout
+    noisy = torch.randn(4, policy.config.horizon.action, policy.config.action.dim)
+    with torch.no_grad():
+        out = policy.run(policy.context(batch), noisy, torch.full((4,), 3), torch.zeros(4))
+        tokens = out["tokens"]
+        torch.testing.assert_close(out["z_vis"], policy.vis_out(tokens[:, frames : frames + q].mean(1)))
+        torch.testing.assert_close(out["touch"], policy.touch_out(tokens[:, layout.tac_slice.stop - 1]).squeeze(-1))
+    assert layout.tac_slice.stop - layout.tac_slice.start == frames + 1
+
+
 def test_the_mask_and_the_bias_follow_the_published_shape():
     layout = TokenLayout(vis=3, tac=2, act=4)
     mask = attention_mask(layout, torch.tensor([0.0, 1.5]))
