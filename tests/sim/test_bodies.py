@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.bodies import Box, plate_with_holes, shapes_sdf
+from wam.sim.bodies import Box, Cylinder, plate_with_holes, shapes_sdf
 
 
 def test_box_sdf_outside_inside_and_union():
@@ -13,6 +13,13 @@ def test_box_sdf_outside_inside_and_union():
     np.testing.assert_allclose(shapes_sdf(points, [box]), [-0.01, 0.02, 0.01, np.hypot(0.01, 0.01)], atol=1e-12)
     other = Box((0.01, 0.01, 0.01), (0.15, 0.0, 0.0))
     np.testing.assert_allclose(shapes_sdf(points[1:2], [box, other]), [0.01], atol=1e-12)  # nearer box wins
+
+
+def test_cylinder_sdf_inside_beside_above_and_past_the_rim():
+    cylinder = Cylinder(0.01, 0.02, (0.0, 0.0, 0.1))
+    points = np.array([[0.0, 0.0, 0.1], [0.03, 0.0, 0.1], [0.0, 0.0, 0.15], [0.0, 0.02, 0.13], [0.0, 0.005, 0.1]])
+    expected = [-0.01, 0.02, 0.03, np.hypot(0.01, 0.01), -0.005]
+    np.testing.assert_allclose(cylinder.sdf(points), expected, atol=1e-12)
 
 
 def test_plate_tiles_everything_but_the_holes():

@@ -84,9 +84,14 @@ def test_bad_input_is_one_paragraph_and_exit_2(tmp_path):
     assert missing.exit_code == 2 and "nothing.pt" in missing.stderr
     neither = wam("eval")
     assert neither.exit_code == 2 and "CHECKPOINT" in neither.stderr
+    nowhere = wam("demos", "collect", "--task", "peg_insertion", "--episodes", "2")
+    assert nowhere.exit_code == 2 and "Missing option '--out'" in nowhere.stderr  # nothing collected
 
 
 def test_help():
     for command in (("demos", "collect"), ("eval",)):
         result = wam(*command, "--help")
         assert result.exit_code == 0 and "--workers" in result.output
+    options = " ".join(wam("demos", "collect", "--help").output.split())
+    assert "most). [default: 1; x>=1]" in options  # --workers: one simulator process unless asked
+    assert "[default: 0.0; x>=0.0]" in options  # --noise: the expert as it is

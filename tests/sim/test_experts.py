@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
+from wam.sim.experts.base import GAIN, UPRIGHT_DEG, upright
 from wam.sim.experts.reorientation import PIVOT_STEP
 
 from .simtools import env_factory  # noqa: F401  (fixture)
@@ -165,3 +166,11 @@ def test_the_search_expert_sweeps_inside_the_slot(env_factory):
         info = _run(env, expert, env.reset(seed), watch)
         assert info["success"] and off_line, seed
         assert max(off_line) < 0.0015, (seed, max(off_line))
+
+
+def test_upright_turns_a_tilted_object_gain_of_the_way_back_to_vertical():
+    def tilted(degrees: float) -> np.ndarray:
+        return np.array([np.sin(np.radians(degrees)), 0.0, np.cos(np.radians(degrees))])
+
+    np.testing.assert_allclose(upright(tilted(10.0)), [0.0, -GAIN * np.radians(10.0), 0.0], atol=1e-12)
+    assert np.array_equal(upright(tilted(0.5 * UPRIGHT_DEG)), np.zeros(3))  # within the tolerance: no turn
