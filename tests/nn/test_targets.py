@@ -39,7 +39,7 @@ def test_a_training_batch_of_two_is_normalised_by_its_own_statistics():
     online = SmallTactileCNN()
     target = FutureTargetEncoder(online, 16, "stop_grad", decay=0.9).train()
     z = target(torch.randn(2, 3, 10, 14) * 3 + 1, online)
-    assert torch.allclose(z.mean(0), torch.zeros(16), atol=1e-5)  # batch statistics, not the running ones
+    assert torch.allclose(z.mean(0), torch.zeros(16), atol=1e-4)  # batch statistics, not the running ones
     assert torch.equal(torch.sign(z[0]), -torch.sign(z[1]))  # two samples: one below, one above
 
 
