@@ -44,13 +44,14 @@ def _studies(n: int, hypothesis: str, base: float = 0.2) -> list:
     return [_study(f"study_{k}", ["agile_wam", f"ablated_{k}", f"other_{k}"], hypothesis, base) for k in range(n)]
 
 
-# the paper's six systems under their display names: a legend of two rows
-SYSTEMS = {
+# six variants under long display names, as a lab's report definition may give them (the short
+# labels of reports/paper.yaml fit three columns; these do not)
+LONG_NAMES = {
     "agile_wam": "Agile-WAM",
     "vita": "VITA",
     "vita_vt": "VITA-VT",
-    "diffusion_policy": "Diffusion Policy",
-    "rdp": "Reactive Diffusion Policy",
+    "dp": "Diffusion Policy",
+    "dp_vt": "Visuo-Tactile Diffusion Policy",
     "tactile_wam": "Tactile-WAM",
 }
 
@@ -132,9 +133,9 @@ def test_ablation_panels_caption_and_legend_fit_the_page_without_overlap(n_panel
 @pytest.mark.parametrize("n_systems", [4, 5, 6])
 def test_a_legend_of_many_systems_wraps_inside_its_panel_above_full_bars(n_systems):
     """Four to six variants with long display names, bars up to 100 %, two panels side by side."""
-    variants = list(SYSTEMS)[:n_systems]
+    variants = list(LONG_NAMES)[:n_systems]
     studies = [_study(f"study_{k}", variants, "short", base=0.5) for k in range(2)]
-    fig, _ = ablation_figure(studies, "success_rate_best", SYSTEMS)
+    fig, _ = ablation_figure(studies, "success_rate_best", LONG_NAMES)
     _check_page(fig, 2)
     _check_bars_and_legend(fig, n_systems)
 
