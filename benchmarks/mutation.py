@@ -22,8 +22,9 @@ scratch copy and runs pytest on the selected tests (-x: the first failure kills 
 Test selection: once per test set, a baseline run records which tests execute each line
 (coverage.py, one context per test; what a shared fixture computes counts for every test
 using it). A mutant inside a function runs the tests that execute its line; a mutant in
-module- or class-level code (constants, defaults, decorators), which runs at import, runs
-every test of its module's set; a line no test executes in-process is
+code that runs at import runs the tests that execute a line naming what it assigns (a
+constant, a class attribute), or the body of the function whose default it changes, else every
+test of its module's set (benchmarks/_selection.py); a line no test executes in-process is
 `no_tests` (counted as survived, not run; code that only runs in Ray or evaluation worker
 processes lands here). Timeout per mutant: min(--timeout, factor x the selected tests'
 baseline seconds + 30 s); a timed-out mutant counts as detected, as in Stryker and mutmut.
@@ -51,13 +52,14 @@ import sys
 import tempfile
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _mutants import Mutant, mutants, planted  # noqa: E402
+from _selection import Baseline, Selector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
@@ -171,14 +173,6 @@ class Job:
     deadline: float = 0.0
     started: float = 0.0
     tests: int = 0
-
-
-@dataclass
-class Baseline:
-    order: list[str]  # test ids in pytest's order (failing ones left out)
-    seconds: dict[str, float]
-    lines: dict[str, dict[int, set[str]]] = field(default_factory=dict)  # file -> executed line -> test ids
-    file_seconds: dict[str, float] = field(default_factory=dict)  # test file -> median seconds of its tests
 
 
 # ---- scratch copies and children ------------------------------------------------------
@@ -382,39 +376,6 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
     return Baseline(order, raw["seconds"], lines, {f: statistics.median(v) for f, v in by_file.items()})
 
 
-def select(mutant: Mutant, base: Baseline, top_level: set[int]) -> list[str] | None:
-    """The tests to run for a mutant; None when no test executes its line.
-
-    A line that runs at import (top level), or ran only while the tests were being imported
-    (a function called at import), gets every test of the set. Order: test files with the
-    quickest tests first (a killed mutant stops at its first failure), pytest's order within
-    a file (module fixtures are set up once)."""
-    executed = base.lines.get(mutant.path)
-    if executed is None:
-        return None  # no test imports the file
-    line = mutant.statement_line
-    if line in top_level or executed.get(line) == set():
-        chosen = list(base.order)
-    else:
-        ids = executed.get(line) or set()
-        chosen = [t for t in base.order if t in ids]
-    if not chosen:
-        return None
-    rank = {f: i for i, f in enumerate(dict.fromkeys(t.split("::")[0] for t in chosen))}
-    return sorted(chosen, key=lambda t: (base.file_seconds[t.split("::")[0]], rank[t.split("::")[0]]))
-
-
-def top_level_lines(text: str) -> set[int]:
-    """Lines that run at import: outside every function body (defs, defaults and decorators included)."""
-    import ast
-
-    inside: set[int] = set()
-    for node in ast.walk(ast.parse(text)):
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-            inside.update(range(node.body[0].lineno, node.end_lineno + 1))
-    return set(range(1, text.count("\n") + 2)) - inside
-
-
 # ---- the campaign ---------------------------------------------------------------------
 class Campaign:
     def __init__(self, args, label: str):
@@ -425,7 +386,7 @@ class Campaign:
         self.done: dict[str, dict] = {}
         if args.resume and self.log_path.exists():
             self.done = {r["id"]: r for r in map(json.loads, self.log_path.read_text().splitlines())}
-        elif self.log_path.exists():
+        elif self.log_path.exists() and not args.estimate:  # an estimate runs no mutant: keep the log
             self.log_path.unlink()
         self.tmp = Path(tempfile.mkdtemp(prefix="wam-mutation-"))
         self.jobs = [Job(make_copy(self.tmp / f"job{i}" / "repo")) for i in range(args.jobs)]
@@ -445,11 +406,11 @@ class Campaign:
                     continue
                 print(f"{', '.join(paths)}: {len(todo)} mutants, tests {' '.join(tests)}")
                 base = baseline(self.jobs[0], tests, self.markers)
-                top = {p: top_level_lines(source(p)) for p in paths}
+                selector = Selector(base, source)
                 if self.args.estimate:
-                    self._estimate(todo, base, top)
+                    self._estimate(todo, base, selector)
                 else:
-                    self._run_group(todo, base, top)
+                    self._run_group(todo, base, selector)
         finally:
             for job in self.jobs:
                 if job.pid:
@@ -457,9 +418,9 @@ class Campaign:
             shutil.rmtree(self.tmp, ignore_errors=True)
         return self.outcomes
 
-    def _estimate(self, todo: list[Mutant], base: Baseline, top: dict[str, set[int]]) -> None:
+    def _estimate(self, todo: list[Mutant], base: Baseline, selector: Selector) -> None:
         """Print the worst case (every mutant runs all its tests: survived) of this group."""
-        chosen = [select(m, base, top[m.path]) for m in todo]
+        chosen = [selector.select(m) for m in todo]
         worst = sum(
             min(self.args.timeout, sum(base.seconds.get(t, 0.0) for t in c) + CHILD_START_S) for c in chosen if c
         )
@@ -474,13 +435,13 @@ class Campaign:
         r = self.done[m.id]
         return Outcome(m, r["status"], r["seconds"], r["tests"])
 
-    def _run_group(self, todo: list[Mutant], base: Baseline, top: dict[str, set[int]]) -> None:
+    def _run_group(self, todo: list[Mutant], base: Baseline, selector: Selector) -> None:
         queue = list(todo)
         while queue or any(j.pid for j in self.jobs):
             for job in self.jobs:
                 if not job.pid and queue:
                     mutant = queue.pop(0)
-                    tests = select(mutant, base, top[mutant.path])
+                    tests = selector.select(mutant)
                     if tests is None:
                         self._record(Outcome(mutant, "no_tests"))
                     else:

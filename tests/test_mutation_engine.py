@@ -26,3 +26,74 @@ def test_mutants_and_copies_use_the_snapshot_taken_when_the_campaign_started(tmp
     copy = mutation.make_copy(tmp_path / "copy")
     assert (copy / "pkg" / "m.py").read_text() == "LIMIT = 3\n"
     assert mutant.apply(mutation.source("pkg/m.py")) == "LIMIT = 4\n"
+
+
+MODULE = """\
+from dataclasses import dataclass
+
+LEAD = 0.02
+BASE = 3
+DOUBLE = 2 * BASE
+
+
+class Task:
+    pitch = 0.003
+
+    def turn(self):
+        return self.pitch
+
+
+class Other(Task):
+    pitch = 0.004
+
+
+@dataclass
+class Fields:
+    size: int = 5
+
+
+def scale(x, factor=7):
+    return x * factor
+
+
+def lead():
+    return LEAD + BASE
+"""
+TEST_FILES = {"tests/test_a.py": "def test_turn(): ...\n", "tests/test_b.py": "# checks LEAD by name\n"}
+ORDER = ["tests/test_a.py::turn", "tests/test_a.py::scale", "tests/test_a.py::lead", "tests/test_b.py::other"]
+
+
+def selected(line_text: str) -> list[str] | None:
+    """The tests chosen for the number mutant on the line of MODULE that reads `line_text`."""
+    from _selection import Baseline, Selector
+
+    line_of = {text.strip(): n for n, text in enumerate(MODULE.splitlines(), 1)}
+    top = {n: set() for n in range(1, len(MODULE.splitlines()) + 1)}  # ran at import: no test context
+    executed = {
+        **top,
+        line_of["return self.pitch"]: {ORDER[0]},
+        line_of["return x * factor"]: {ORDER[1]},
+        line_of["return LEAD + BASE"]: {ORDER[2]},
+    }
+    base = Baseline(ORDER, {}, {"pkg/m.py": executed}, {"tests/test_a.py": 1.0, "tests/test_b.py": 2.0})
+    selector = Selector(base, lambda path: MODULE if path == "pkg/m.py" else TEST_FILES[path])
+    line = line_of[line_text]
+    [mutant] = [m for m in mutation.mutants("pkg/m.py", MODULE) if m.operator == "number" and m.line == line]
+    return selector.select(mutant)
+
+
+def test_a_constant_runs_the_tests_that_execute_a_line_naming_it_and_the_test_files_naming_it():
+    assert selected("LEAD = 0.02") == ["tests/test_a.py::lead", "tests/test_b.py::other"]
+
+
+def test_a_class_attribute_runs_the_tests_reading_it_an_override_elsewhere_is_not_a_use():
+    assert selected("pitch = 0.003") == ["tests/test_a.py::turn"]
+
+
+def test_a_default_argument_runs_the_tests_that_execute_its_function():
+    assert selected("def scale(x, factor=7):") == ["tests/test_a.py::scale"]
+
+
+def test_a_constant_used_at_import_and_a_dataclass_field_run_every_test():
+    assert selected("BASE = 3") == ORDER
+    assert selected("size: int = 5") == ORDER
