@@ -5,7 +5,11 @@ pressing alone does not advance; unscrewing stops at the thread start."""
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
+
+from wam.sim.bodies import body_pose
+from wam.sim.tasks.threading import DEPTH_SLACK
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -79,3 +83,46 @@ def test_pressing_an_engaged_part_without_turning_does_not_advance_it(env_factor
         assert not info["success"]
     assert env.thread.engaged and env.thread.turned < 0.05 and env.thread.advance < 0.00002
     assert _depth(env) < 0.0015, _depth(env)
+
+
+@pytest.mark.parametrize("name", THREADS)
+def test_screwing_past_the_end_of_the_thread_stops_the_part_there(env_factory, monkeypatch, name):
+    """A thread a quarter turn long: screwing on for 3 rad turns and advances the part no further."""
+    env = env_factory(name, socket_yaw_deg=0.0)
+    monkeypatch.setattr(type(env), "thread_length", env.pitch / 4)
+    env.reset(seed=2)
+    _press_on(env, 0.0)
+    engaged_at = _depth(env)
+    _screw(env, 30)
+    assert env.thread.turned == pytest.approx(np.pi / 2)
+    assert env.thread.advance == pytest.approx(env.pitch / 4)
+    assert abs(_depth(env) - engaged_at - env.pitch / 4) < 0.0003, (_depth(env) - engaged_at, env.pitch / 4)
+
+
+@pytest.mark.parametrize("name", THREADS)
+def test_a_part_succeeds_once_screwed_in_by_the_required_turns_and_not_before(env_factory, name):
+    env = env_factory(name, socket_yaw_deg=0.0)
+    env.reset(seed=2)
+    _press_on(env, 0.0)
+    required = 2 * np.pi * env.required_turns
+    for _ in range(70):
+        _, info = env.step(np.r_[0.0, 0.0, env.pitch * TURN / (2 * np.pi), 0, 0, TURN, 0.0])
+        if env.thread.turned < required:
+            assert not info["success"], env.thread.turned
+        elif info["success"]:
+            break
+    assert info["success"], (env.thread.turned, _depth(env))
+    assert env.thread.turned < required + 2 * abs(TURN), (env.thread.turned, required)  # within two steps
+    # turned enough, the measured depth decides: it may lag the required depth by DEPTH_SLACK, no more
+    _place_tip_at_depth(env, env.required_depth - 0.7 * DEPTH_SLACK)
+    assert env._success(0.0)
+    _place_tip_at_depth(env, env.required_depth - 1.3 * DEPTH_SLACK)
+    assert not env._success(0.0)
+
+
+def _place_tip_at_depth(env, depth: float) -> None:
+    """Put the part's tip (its frame's origin) on the socket axis, `depth` m below the thread start."""
+    origin, rot = body_pose(env.client, env.socket.uid)
+    _, orientation = p.getBasePositionAndOrientation(env.thread.part, physicsClientId=env.client)
+    tip = origin + rot @ np.array([0.0, 0.0, -depth])
+    p.resetBasePositionAndOrientation(env.thread.part, tip.tolist(), orientation, physicsClientId=env.client)
