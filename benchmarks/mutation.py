@@ -8,7 +8,7 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
-             --resume, --with-slow
+             --resume, --label NAME, --with-slow
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
@@ -631,6 +631,7 @@ def parse_args(argv=None):
         help="only these operators, e.g. compare,boolop,binop (default: all of _mutants.py)",
     )
     parser.add_argument("--resume", action="store_true", help="skip mutants already in the .jsonl log")
+    parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
     return parser.parse_args(argv)
 
@@ -644,7 +645,7 @@ def main(argv=None) -> int:
             print(f"{path:42s}{len(found):6d}  " + " ".join(f"{k}={v}" for k, v in sorted(ops.items())))
         print(f"{'total':42s}{sum(map(len, by_file.values())):6d}")
         return 0
-    label = "-".join(m.strip("/").removesuffix(".py").replace("/", "_") for m in args.modules) or "all"
+    label = args.label or "-".join(m.strip("/").removesuffix(".py").replace("/", "_") for m in args.modules) or "all"
     label = "planted-" + label if args.planted else label
     os.environ.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg")
     sys.dont_write_bytecode = True
