@@ -9,7 +9,7 @@ import pybullet as p
 import pytest
 
 from wam.sim.bodies import body_pose, world_sdf
-from wam.sim.camera import WristCamera
+from wam.sim.camera import LOOK_AT, WristCamera
 from wam.sim.occlusion import near_contact, occluded, visible_fraction
 from wam.sim.robot import HAND
 from wam.sim.signals import MIN_IMAGE_PX
@@ -35,6 +35,32 @@ def test_the_camera_rides_on_the_hand_and_looks_past_the_held_tip(env_factory):
     move_tip(env, tip + np.array([0.02, 0.0, 0.0]), steps=10)
     moved_eye = env.camera.pose()[0]
     assert moved_eye[0] - eye[0] == pytest.approx(env.held_pose()[0][0] - tip[0], abs=2e-3)
+
+
+def _marker_pixels(env, camera: WristCamera, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the pixels that a 1 cm magenta sphere (visual only) at `point`
+    (world, m) changes in camera's image."""
+    before = camera.render().astype(int)
+    shape = p.createVisualShape(p.GEOM_SPHERE, radius=0.005, rgbaColor=[1, 0, 1, 1], physicsClientId=env.client)
+    marker = p.createMultiBody(0, -1, shape, basePosition=point.tolist(), physicsClientId=env.client)
+    after = camera.render().astype(int)
+    p.removeBody(marker, physicsClientId=env.client)
+    return np.nonzero(np.abs(after - before).sum(axis=0) > 30)
+
+
+def test_the_image_is_centred_on_the_look_at_point_with_the_hand_s_x_axis_up(env_factory):
+    """A marker at LOOK_AT (on the hand's approach axis) is imaged round at the image centre;
+    one 2 cm along the hand's x axis from it lies straight above the centre."""
+    env = env_factory("peg_insertion")
+    env.reset(0)
+    camera = WristCamera(env.robot, 128)
+    origin, rot = env.robot.link_frame(HAND)
+    centre = (128 - 1) / 2
+    rows, cols = _marker_pixels(env, camera, origin + rot @ np.array([0.0, 0.0, LOOK_AT[2]]))
+    assert abs(rows.mean() - centre) < 1.0 and abs(cols.mean() - centre) < 1.0, (rows.mean(), cols.mean())
+    assert abs(np.ptp(rows) - np.ptp(cols)) <= 1 and np.ptp(rows) >= 6  # round: square pixels
+    rows, cols = _marker_pixels(env, camera, origin + rot @ np.array([0.02, 0.0, LOOK_AT[2]]))
+    assert rows.mean() < centre - 5 and abs(cols.mean() - centre) < 1.0, (rows.mean(), cols.mean())
 
 
 def test_the_camera_sees_the_target_from_above_and_a_body_in_between_hides_it(env_factory):
