@@ -104,8 +104,10 @@ class _Parsed:
 
 
 class Selector:
-    """select(mutant) -> the tests to run for it, quickest test files first; None when no test
-    executes its line (or imports its file)."""
+    """select(mutant) -> the tests to run for it; None when no test executes its line (or
+    imports its file). Order: the mutated module's own test file first (test_<module>.py, the
+    likeliest to fail), then the files with the quickest tests (a killed mutant stops at its
+    first failure), pytest's order within a file (module fixtures are set up once)."""
 
     def __init__(self, base: Baseline, read: Callable[[str], str]):
         self.base, self.read = base, read
@@ -132,8 +134,14 @@ class Selector:
         chosen = [t for t in self.base.order if t in ids]
         if not chosen:
             return None
+        mirrored = f"test_{mutant.path.rsplit('/', 1)[-1]}"
         rank = {f: i for i, f in enumerate(dict.fromkeys(t.split("::")[0] for t in chosen))}
-        return sorted(chosen, key=lambda t: (self.base.file_seconds[t.split("::")[0]], rank[t.split("::")[0]]))
+
+        def key(test: str) -> tuple:
+            file = test.split("::")[0]
+            return (not file.endswith("/" + mirrored), self.base.file_seconds[file], rank[file])
+
+        return sorted(chosen, key=key)
 
     def _at_import(self, mutant: Mutant) -> set[str]:
         src = self.parsed(mutant.path)

@@ -59,8 +59,14 @@ def scale(x, factor=7):
 def lead():
     return LEAD + BASE
 """
-TEST_FILES = {"tests/test_a.py": "def test_turn(): ...\n", "tests/test_b.py": "# checks LEAD by name\n"}
-ORDER = ["tests/test_a.py::turn", "tests/test_a.py::scale", "tests/test_a.py::lead", "tests/test_b.py::other"]
+TEST_FILES = {"tests/test_a.py": "", "tests/test_b.py": "# checks LEAD by name\n", "tests/test_m.py": ""}
+ORDER = [
+    "tests/test_a.py::turn",
+    "tests/test_a.py::scale",
+    "tests/test_a.py::lead",
+    "tests/test_b.py::other",
+    "tests/test_m.py::lead",  # the module's own tests: the slowest file, run first
+]
 
 
 def selected(line_text: str) -> list[str] | None:
@@ -73,9 +79,10 @@ def selected(line_text: str) -> list[str] | None:
         **top,
         line_of["return self.pitch"]: {ORDER[0]},
         line_of["return x * factor"]: {ORDER[1]},
-        line_of["return LEAD + BASE"]: {ORDER[2]},
+        line_of["return LEAD + BASE"]: {ORDER[2], ORDER[4]},
     }
-    base = Baseline(ORDER, {}, {"pkg/m.py": executed}, {"tests/test_a.py": 1.0, "tests/test_b.py": 2.0})
+    seconds = {"tests/test_a.py": 1.0, "tests/test_b.py": 2.0, "tests/test_m.py": 5.0}
+    base = Baseline(ORDER, {}, {"pkg/m.py": executed}, seconds)
     selector = Selector(base, lambda path: MODULE if path == "pkg/m.py" else TEST_FILES[path])
     line = line_of[line_text]
     [mutant] = [m for m in mutation.mutants("pkg/m.py", MODULE) if m.operator == "number" and m.line == line]
@@ -83,7 +90,8 @@ def selected(line_text: str) -> list[str] | None:
 
 
 def test_a_constant_runs_the_tests_that_execute_a_line_naming_it_and_the_test_files_naming_it():
-    assert selected("LEAD = 0.02") == ["tests/test_a.py::lead", "tests/test_b.py::other"]
+    """The module's own test file first, then the quickest files."""
+    assert selected("LEAD = 0.02") == ["tests/test_m.py::lead", "tests/test_a.py::lead", "tests/test_b.py::other"]
 
 
 def test_a_class_attribute_runs_the_tests_reading_it_an_override_elsewhere_is_not_a_use():
@@ -95,5 +103,6 @@ def test_a_default_argument_runs_the_tests_that_execute_its_function():
 
 
 def test_a_constant_used_at_import_and_a_dataclass_field_run_every_test():
-    assert selected("BASE = 3") == ORDER
-    assert selected("size: int = 5") == ORDER
+    every = [ORDER[4], *ORDER[:4]]
+    assert selected("BASE = 3") == every
+    assert selected("size: int = 5") == every
