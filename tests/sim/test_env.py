@@ -15,6 +15,19 @@ from wam.sim.tasks.threading import ThreadTask
 from .simtools import IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
 
 
+def test_the_package_exports_the_registry_the_base_class_and_the_factories():
+    """wam.sim resolves its public names on first use, from the modules that define them."""
+    import wam.sim
+    from wam.sim.env import TaskEnv
+    from wam.sim.experts import make_expert as expert_factory
+    from wam.sim.tasks import TASKS as registry
+
+    assert sorted(wam.sim.__all__) == ["TASKS", "TaskEnv", "make_env", "make_expert"]
+    assert (wam.sim.TASKS, wam.sim.TaskEnv, wam.sim.make_expert) == (registry, TaskEnv, expert_factory)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        wam.sim.nope  # noqa: B018
+
+
 def test_unknown_task_lists_the_known_ones():
     with pytest.raises(ValueError, match="unknown task 'nope'.*peg_insertion.*usb_insertion"):
         make_env(TaskConfig(name="nope"), IMAGE)

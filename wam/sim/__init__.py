@@ -20,13 +20,13 @@ if TYPE_CHECKING:
 __all__ = ["TASKS", "TaskEnv", "make_env", "make_expert"]
 
 
-def make_env(task_config: TaskConfig, image_size: int, seed_offset: int = 0) -> TaskEnv:
+def make_env(task_config: TaskConfig, image_size: int) -> TaskEnv:
     """A fresh env for task_config.name; an unknown name is a ValueError listing the known tasks."""
     from wam.sim.tasks import TASKS
 
     if task_config.name not in TASKS:
         raise ValueError(f"unknown task '{task_config.name}' (task.name); known tasks: {', '.join(sorted(TASKS))}")
-    return TASKS[task_config.name](task_config, image_size, seed_offset)
+    return TASKS[task_config.name](task_config, image_size)
 
 
 def __getattr__(name: str) -> Any:

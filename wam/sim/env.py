@@ -75,12 +75,12 @@ class TaskEnv:
     expert_kind: ClassVar[str] = ""  # key of wam.sim.experts.EXPERTS
     start_spread_mm: ClassVar[float] = 15.0  # the task's own EE start spread (task.start_spread_mm=None)
 
-    def __init__(self, task_config: TaskConfig, image_size: int, seed_offset: int = 0):
-        self.config, self.image_size, self.seed_offset = task_config, int(image_size), int(seed_offset)
+    def __init__(self, task_config: TaskConfig, image_size: int):
+        self.config, self.image_size = task_config, int(image_size)
         self.time_limit = task_config.max_steps
         self.substeps = max(1, round(task_config.physics_hz / task_config.control_hz))
         self.client = p.connect(p.DIRECT)
-        self.rng = np.random.default_rng(seed_offset)
+        self.rng: np.random.Generator  # drawn from by reset(seed)
         self.bodies: dict[int, Body] = {}
 
     # ---- the episode ------------------------------------------------------------------
@@ -94,7 +94,7 @@ class TaskEnv:
             deterministicOverlappingPairs=1,
             physicsClientId=self.client,
         )
-        self.rng = np.random.default_rng(int(seed) + self.seed_offset)
+        self.rng = np.random.default_rng(int(seed))
         self.bodies = {}
         self.robot = Panda(self.client)
         self.add_body(FLOOR, (0, 0, 0), rgba=(0.35, 0.3, 0.25, 1))
