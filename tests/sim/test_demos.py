@@ -31,6 +31,29 @@ def test_resumed_collection_equals_an_uninterrupted_one(tmp_path):
         np.testing.assert_array_equal(a.episode(2)[key], b.episode(2)[key])
 
 
+def test_collection_shows_its_progress_unless_asked_not_to_and_numbers_seeds_from_zero(tmp_path, capsys):
+    config = tiny_config()
+    result = collect_demos(config, tmp_path / "a.zarr", 2)  # by default: in this process, with a bar
+    err = capsys.readouterr().err
+    final = err.strip().split("\r")[-1]  # the bar as last drawn: stored episodes of those asked for
+    assert final.startswith("demos peg_insertion: 100%") and "| 2/2 [" in final, err
+    seeds = EpisodeStore.open(tmp_path / "a.zarr", "r").seeds.tolist()
+    assert seeds == sorted(seeds) and seeds[-1] == result.attempts - 1  # attempts 0, 1, ...; the last stored
+    collect_demos(config, tmp_path / "b.zarr", 1, workers=1, progress=False)
+    assert "demos" not in capsys.readouterr().err
+
+
+def test_a_collection_whose_expert_keeps_failing_stops_after_its_attempt_budget(tmp_path):
+    """One control step is too short for any insertion: every attempt fails. The budget is
+    max_attempts, by default 3 attempts per missing episode + 10; the store keeps nothing."""
+    config = tiny_config("task.max_steps=1")
+    with pytest.raises(RuntimeError, match=r"succeeded in only 0 of 16 attempts, 2 were needed"):
+        collect_demos(config, tmp_path / "f.zarr", 2, progress=False)
+    with pytest.raises(RuntimeError, match=r"succeeded in only 0 of 3 attempts, 2 were needed"):
+        collect_demos(config, tmp_path / "f.zarr", 2, progress=False, max_attempts=3)
+    assert EpisodeStore.open(tmp_path / "f.zarr", "r").n_episodes == 0
+
+
 def test_store_windows_have_the_training_layout(tmp_path):
     config = tiny_config("policy.name=dp", "horizon.obs=2")
     collect_demos(config, tmp_path / "d.zarr", 1, progress=False)
