@@ -12,8 +12,8 @@ import torch
 
 from wam.data.obs import ObsHistory, env_obs_to_policy
 from wam.sim import make_env
-from wam.sim.evaluate import ClosedLoopEvaluator, ExpertPolicy, ZeroPolicy, evaluate_callable
-from wam.sim.rollout import rollout
+from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult, ExpertPolicy, ZeroPolicy, evaluate_callable
+from wam.sim.rollout import EpisodeResult, rollout
 
 from .conftest import tiny_config
 
@@ -93,12 +93,40 @@ def test_observation_history_matches_training():
         assert all(torch.equal(got[k], want[k]) for k in got)
 
 
+def test_an_evaluation_s_rate_and_length_are_means_over_its_episodes_and_its_dict_leaves_out_arrays():
+    frames, steps = [np.zeros((2, 2, 3), np.uint8)], {"action": np.zeros((3, 7))}
+    episodes = [
+        EpisodeResult(seed=s, success=ok, length=n, frames=frames, steps=steps)
+        for s, ok, n in [(0, True, 10), (1, True, 20), (2, False, 30), (3, True, 60)]
+    ]
+    result = EvalResult.from_episodes(episodes, step=7)
+    assert (result.success_rate, result.mean_length, result.step) == (0.75, 30.0, 7)
+    empty = EvalResult.from_episodes([])
+    assert np.isnan(empty.success_rate) and np.isnan(empty.mean_length)
+    saved = result.to_dict()
+    assert (saved["success_rate"], saved["mean_length"], saved["step"], saved["video_path"]) == (0.75, 30.0, 7, None)
+    assert [e["seed"] for e in saved["episodes"]] == [0, 1, 2, 3]
+    assert all(e.keys() == {"seed", "success", "length", "failure", "final_proprio"} for e in saved["episodes"])
+
+
+@pytest.mark.parametrize("workers, episodes, used", [(1, 3, 1), (4, 3, 3), (4, 1, 1), (2, 5, 2)])
+def test_the_evaluator_uses_at_most_one_worker_per_episode(workers, episodes, used):
+    config = tiny_config(f"eval.episodes={episodes}", f"eval.workers={workers}")
+    evaluator = ClosedLoopEvaluator(config, execute=1, n_obs=1)
+    assert evaluator.runner.workers == used and evaluator.parallel == (used > 1)
+
+
 def test_video_of_the_first_episode(tmp_path):
-    config = tiny_config("eval.video=true", "task.max_steps=5")
+    """A video path asks for the first episode's video; so does eval.video (frames recorded);
+    with neither, no frames are kept."""
+    config = tiny_config("eval.video=false", "task.max_steps=5")
     result = evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.gif")
     assert result.video_path.stat().st_size > 0
     assert len(result.episodes[0].frames) == result.episodes[0].length + 1
     assert result.episodes[1].frames is None
+    assert evaluate_callable(ZeroPolicy(16), config).episodes[0].frames is None
+    recorded = evaluate_callable(ZeroPolicy(16), tiny_config("eval.video=true", "task.max_steps=5"))
+    assert len(recorded.episodes[0].frames) == recorded.episodes[0].length + 1 and recorded.video_path is None
     with pytest.raises(ValueError, match="imageio-ffmpeg|unknown format"):
         evaluate_callable(ZeroPolicy(16), config, video_path=tmp_path / "zero.avi")
 
