@@ -95,3 +95,4 @@ def test_help():
     options = " ".join(wam("demos", "collect", "--help").output.split())
     assert "most). [default: 1; x>=1]" in options  # --workers: one simulator process unless asked
     assert "[default: 0.0; x>=0.0]" in options  # --noise: the expert as it is
+    assert "--progress / --no-progress [default: progress]" in options  # a bar unless told not to
