@@ -57,12 +57,13 @@ def align_yaw(rot: np.ndarray, yaw: float, period_deg: float | None) -> np.ndarr
 
 
 class Expert:
-    """Base: phase bookkeeping, noise and the (7,) action layout."""
+    """Base: phase bookkeeping, noise and the (7,) action layout. Built by make_expert, the one
+    place of the defaults (no noise, an RNG seeded 0)."""
 
     quiet_phases: frozenset[str] = frozenset()  # phases whose command is exact (no noise)
     correction_phases: frozenset[str] = frozenset()
 
-    def __init__(self, env: TaskEnv, noise: float = 0.0, rng: np.random.Generator | None = None):
+    def __init__(self, env: TaskEnv, noise: float, rng: np.random.Generator | None):
         self.env, self.noise = env, float(noise)
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.phase, self.mark = "start", None
