@@ -39,16 +39,17 @@ def test_expert_succeeds_after_touching(env_factory, name):
 def test_noise_is_seeded_and_changes_the_actions(env_factory):
     env = env_factory("peg_insertion")
     actions = []
-    for noise, rng_seed in ((0.0, 0), (0.002, 5), (0.002, 5)):
+    for noise, rng_seed in ((0.0, 0), (0.002, 5), (0.002, 5), (0.002, 6)):
         obs = env.reset(4)
         expert = make_expert(env, noise=noise, rng=np.random.default_rng(rng_seed))
         actions.append([expert.act(obs)])
         for _ in range(3):
             obs, _ = env.step(actions[-1][-1])
             actions[-1].append(expert.act(obs))
-    clean, noisy, again = (np.array(a) for a in actions)
+    clean, noisy, again, other = (np.array(a) for a in actions)
     np.testing.assert_array_equal(noisy, again)
     assert np.abs(noisy - clean).max() > 1e-4
+    assert np.abs(other - noisy).max() > 1e-4  # the noise is drawn from the RNG it is given
 
 
 def test_a_blind_sweep_does_not_find_the_hidden_object(env_factory):
