@@ -294,9 +294,7 @@ class EpisodeRunner:
                 "above — rerun with workers=1 to see it in this process"
             ) from None
 
-    def map(
-        self, seeds: list[int], video_first: bool = False, factory: ActorFactory | None = None
-    ) -> list[EpisodeResult]:
+    def map(self, seeds: list[int], video_first: bool, factory: ActorFactory | None) -> list[EpisodeResult]:
         """EpisodeResults in the order of `seeds`; the first episode recorded as video if asked."""
         futures = [self.submit(s, video_first and i == 0, factory) for i, s in enumerate(seeds)]
         return [self.result(f) for f in futures]
