@@ -14,6 +14,8 @@ from wam.sim.tasks.threading import DEPTH_SLACK
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
 THREADS = ("bulb_screw", "nut_bolt_threading")
+PITCH = {"bulb_screw": 0.00363, "nut_bolt_threading": 0.002}  # m per turn: E26 (7 per inch), M16 coarse
+REQUIRED_TURNS = 0.75  # both tasks' docstrings
 TURN = -0.1  # rad per step about world z: clockwise seen from above, tightening
 
 
@@ -52,7 +54,7 @@ def test_turning_an_aligned_part_advances_it_by_the_pitch(env_factory, name):
     assert env.thread.engaged and engaged_at < 0.0005
     _screw(env, 20)
     assert 1.7 < env.thread.turned < 2.1  # most of the 2 rad commanded
-    expected = env.pitch * env.thread.turned / (2 * np.pi)
+    expected = PITCH[name] * env.thread.turned / (2 * np.pi)
     moved = _depth(env) - engaged_at
     assert abs(moved - expected) < 0.0002 and expected > 0.0005, (moved, expected)
     _screw(env, 20, rate=-TURN)  # unscrew, rising with the thread
@@ -104,7 +106,7 @@ def test_a_part_succeeds_once_screwed_in_by_the_required_turns_and_not_before(en
     env = env_factory(name, socket_yaw_deg=0.0)
     env.reset(seed=2)
     _press_on(env, 0.0)
-    required = 2 * np.pi * env.required_turns
+    required = 2 * np.pi * REQUIRED_TURNS
     for _ in range(70):
         _, info = env.step(np.r_[0.0, 0.0, env.pitch * TURN / (2 * np.pi), 0, 0, TURN, 0.0])
         if env.thread.turned < required:
@@ -114,9 +116,10 @@ def test_a_part_succeeds_once_screwed_in_by_the_required_turns_and_not_before(en
     assert info["success"], (env.thread.turned, _depth(env))
     assert env.thread.turned < required + 2 * abs(TURN), (env.thread.turned, required)  # within two steps
     # turned enough, the measured depth decides: it may lag the required depth by DEPTH_SLACK, no more
-    _place_tip_at_depth(env, env.required_depth - 0.7 * DEPTH_SLACK)
+    depth = PITCH[name] * REQUIRED_TURNS
+    _place_tip_at_depth(env, depth - 0.7 * DEPTH_SLACK)
     assert env._success(0.0)
-    _place_tip_at_depth(env, env.required_depth - 1.3 * DEPTH_SLACK)
+    _place_tip_at_depth(env, depth - 1.3 * DEPTH_SLACK)
     assert not env._success(0.0)
 
 
