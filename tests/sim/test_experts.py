@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
-from wam.sim.experts.base import GAIN, UPRIGHT_DEG, upright
+from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright
+from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT
 from wam.sim.experts.reorientation import PIVOT_STEP
 
 from .simtools import env_factory  # noqa: F401  (fixture)
@@ -175,3 +176,35 @@ def test_upright_turns_a_tilted_object_gain_of_the_way_back_to_vertical():
 
     np.testing.assert_allclose(upright(tilted(10.0)), [0.0, -GAIN * np.radians(10.0), 0.0], atol=1e-12)
     assert np.array_equal(upright(tilted(0.5 * UPRIGHT_DEG)), np.zeros(3))  # within the tolerance: no turn
+
+
+def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then_pushes_in(env_factory):
+    """Its phases, in order: over the coarse estimate, down until the pads feel the rim, LIFT
+    straight up, centred on the true hole axis at that height (within ALIGNED), then in."""
+    env = env_factory("peg_insertion")
+    expert = make_expert(env)
+    obs, trace = env.reset(11), []
+    for _ in range(env.time_limit):
+        tip = env.held_pose()[0].copy()  # what the expert plans from
+        action = expert.act(obs)
+        trace.append((expert.phase, tip))
+        obs, info = env.step(action)
+        if info["done"]:
+            break
+    assert info["success"]
+    phases = [phase for phase, _ in trace]
+    assert [p for i, p in enumerate(phases) if i == 0 or phases[i - 1] != p] == [
+        "approach",
+        "descend",
+        "lift",
+        "align",
+        "insert",
+    ]
+    hovered = trace[phases.index("descend")][1]
+    assert np.linalg.norm(hovered - (env.coarse_estimate + [0, 0, HOVER])) < ARRIVED  # it went down from there
+    touched = trace[phases.index("lift")][1]  # where the rim was felt
+    lifted = trace[phases.index("align")][1]
+    assert abs(lifted[2] - touched[2] - LIFT) < 0.001 and np.linalg.norm(lifted[:2] - touched[:2]) < 0.0015
+    centred = trace[phases.index("insert")][1]
+    assert np.linalg.norm(centred[:2] - env.socket_position()[:2]) < ALIGNED
+    assert abs(centred[2] - lifted[2]) < 0.001  # centred at the lifted height, not while pushing
