@@ -19,7 +19,8 @@ from .conftest import tiny_config
 
 
 class BreaksAfter:
-    """Zero chunks for `good` calls, then `bad` (a NaN chunk, a wrong shape, or an exception)."""
+    """Zero chunks for `good` calls, then `bad` (a NaN chunk, a wrong shape, a single action
+    instead of a chunk, a chunk shorter than execute, or an exception)."""
 
     def __init__(self, good: int, bad: str):
         self.good, self.bad = good, bad
@@ -35,13 +36,24 @@ class BreaksAfter:
                 return np.full((4, 7), np.nan)
             if self.bad == "shape":
                 return np.zeros((4, 6))
+            if self.bad == "flat":
+                return np.zeros(7)
+            if self.bad == "short":
+                return np.zeros((1, 7))
             raise RuntimeError("policy exploded")
 
         return act
 
 
 @pytest.mark.parametrize(
-    "bad, reason", [("nan", "non-finite"), ("shape", r"shape \(4, 6\)"), ("raise", "RuntimeError: policy exploded")]
+    "bad, reason",
+    [
+        ("nan", "non-finite"),
+        ("shape", r"shape \(4, 6\)"),
+        ("flat", r"shape \(7,\), expected \(H, 7\)"),
+        ("short", r"shape \(1, 7\), expected \(H, 7\) with H >= execute = 2"),
+        ("raise", "RuntimeError: policy exploded"),
+    ],
 )
 def test_broken_act_fn_is_a_recorded_failure(bad, reason):
     config = tiny_config("eval.episodes=1", "task.max_steps=20", "horizon.execute=2")
