@@ -8,7 +8,7 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
-             --resume, --label NAME, --with-slow
+             --resume [--rerun-survivors], --label NAME, --with-slow
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
@@ -386,6 +386,8 @@ class Campaign:
         self.done: dict[str, dict] = {}
         if args.resume and self.log_path.exists():
             self.done = {r["id"]: r for r in map(json.loads, self.log_path.read_text().splitlines())}
+            if args.rerun_survivors:  # after new tests: run the survivors again, keep what was killed
+                self.done = {k: r for k, r in self.done.items() if r["status"] in ("killed", "timed_out")}
         elif self.log_path.exists() and not args.estimate:  # an estimate runs no mutant: keep the log
             self.log_path.unlink()
         self.tmp = Path(tempfile.mkdtemp(prefix="wam-mutation-"))
@@ -631,6 +633,11 @@ def parse_args(argv=None):
         help="only these operators, e.g. compare,boolop,binop (default: all of _mutants.py)",
     )
     parser.add_argument("--resume", action="store_true", help="skip mutants already in the .jsonl log")
+    parser.add_argument(
+        "--rerun-survivors",
+        action="store_true",
+        help="with --resume: run the mutants that survived (or had no tests) again, keep the killed ones",
+    )
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
     return parser.parse_args(argv)
