@@ -65,6 +65,34 @@ def test_broken_act_fn_is_a_recorded_failure(bad, reason):
     assert re.search(reason, episode.failure), episode.failure
 
 
+def test_the_time_limit_ends_an_episode_in_the_middle_of_a_chunk():
+    config = tiny_config("eval.episodes=1", "task.max_steps=5", "horizon.execute=4")
+    (episode,) = evaluate_callable(ZeroPolicy(horizon=4), config).episodes
+    assert (episode.success, episode.length) == (False, 5)
+    assert episode.failure == "time limit: no success within 5 steps"
+
+
+def test_an_episode_ends_at_its_first_successful_step_even_in_the_middle_of_a_chunk():
+    """The expert's actions of one successful episode, replayed four at a time (and zeros after
+    them): the replay succeeds at the same step, not at the end of that step's chunk."""
+    config = tiny_config("eval.episodes=1")
+    env = make_env(config.task, config.obs.image_size)
+    try:
+        recorded = rollout(env, ExpertPolicy()(env, 11), seed=11, execute=1, record_steps=True)
+        assert recorded.success and recorded.length % 4 != 0, recorded.length  # it ends inside a chunk
+        actions = np.concatenate([recorded.steps["action"], np.zeros((8, 7), np.float32)])
+        starts = iter(range(0, len(actions), 4))
+
+        def four_at_a_time(history):
+            start = next(starts)
+            return actions[start : start + 4]
+
+        replay = rollout(env, four_at_a_time, seed=11, execute=4)
+    finally:
+        env.close()
+    assert (replay.success, replay.length) == (True, recorded.length)
+
+
 def test_expert_parallel_equals_serial():
     config = tiny_config("eval.episodes=3")
     serial = evaluate_callable(ExpertPolicy(), config, execute=1, n_obs=1)
