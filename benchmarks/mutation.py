@@ -74,6 +74,8 @@ TESTS = {
     "wam/sim": ("tests/sim",),
     # the named task settings are applied (and tested) by config loading
     "wam/sim/settings.py": ("tests/sim", "tests/test_config.py"),
+    # the action groups are what the held-out metrics report
+    "wam/sim/signals.py": ("tests/sim", "tests/evaluate/test_offline.py"),
     "wam/sweep": ("tests/sweep",),
     # the commands' answer to an unreachable tracking server is tested with the store's
     "wam/sweep/commands.py": ("tests/sweep", "tests/test_mlflow_store.py"),
