@@ -54,7 +54,6 @@ def test_the_zero_predictor_scores_the_mean_absolute_action(held):
     action, valid = windows.batch["action"][:, :h].numpy(), ~windows.batch["action_is_pad"][:, :h].numpy()
     assert errors["pos_mm_h"] == pytest.approx(1000 * np.abs(action[..., :3])[valid].mean(), rel=1e-5)
     assert errors["rot_deg_h"] == pytest.approx(np.degrees(np.abs(action[..., 3:6])[valid].mean()), rel=1e-5)
-    assert errors["grip_mm_h"] == pytest.approx(1000 * np.abs(action[..., 6])[valid].mean(), rel=1e-5)
 
 
 def test_the_phase_split_partitions_the_windows(held):

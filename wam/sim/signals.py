@@ -1,8 +1,9 @@
 """What the simulator's action and observation vectors mean (pure numpy, no pybullet).
 
 Action (ACTION_DIM = 7): delta EE position (3, m), delta EE rotation as a world-frame
-axis-angle vector (3, rad), gripper target opening (1, m). ACTION_GROUPS names the parts
-with the unit their errors are reported in (position in mm, rotation in degrees).
+axis-angle vector (3, rad), gripper target opening (1, m). ACTION_GROUPS names the parts whose errors the held-out
+metrics report, with their unit (position in mm, rotation in degrees; the gripper target is
+not scored).
 
 Image: the wrist camera's square RGB image, at least MIN_IMAGE_PX on a side.
 
@@ -23,7 +24,6 @@ ACTION_DIM = 7
 ACTION_GROUPS: dict[str, tuple[int, int, float]] = {
     "pos_mm": (0, 3, 1000.0),
     "rot_deg": (3, 6, 180.0 / math.pi),
-    "grip_mm": (6, 7, 1000.0),
 }
 CONTACT_N = 3.0  # N: sum of |tared field| over both pads that counts as contact
 MIN_IMAGE_PX = 8  # smallest side (px) of the wrist camera's square image
