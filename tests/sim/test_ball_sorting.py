@@ -8,9 +8,11 @@ import pybullet as p
 import pytest
 
 from wam.sim import make_expert
+from wam.sim.bodies import body_pose
 from wam.sim.tasks.ball_sorting import BALL_R, BallSorting
 
 from .simtools import env_factory  # noqa: F401  (fixture)
+from .test_task_geometry import MM, extent, gap, parts, surface_under
 
 HARD, SOFT = 0, 1
 
@@ -115,3 +117,55 @@ def test_a_ball_still_rolling_in_its_bin_is_not_yet_sorted(sorting_env):
         if info["success"]:
             break
     assert info["success"]  # the same ball, once it has settled in the bin
+
+
+def test_the_scene_is_the_one_the_task_documents(sorting_env):
+    """Read back from pybullet's collision shapes (mm): a 40 x 40 x 30 mm stand, solid under a
+    28 mm square cup 8 mm deep; two open bins, 90 x 120 mm inside, 40 mm high, 140 mm to either
+    side (+-y) of the stand; a 40 mm, 60 g ball resting on the cup's rim; both classes drawn."""
+    env, _ = sorting_env
+    classes = set()
+    for seed in range(8):
+        env.reset(seed)
+        classes.add(env.ball_class)
+    assert classes == {HARD, SOFT}
+    stand = parts(env, env.stand.uid)
+    np.testing.assert_allclose(extent(stand), (40.0, 40.0, 30.0), atol=1e-6)
+    for x, y in ((0.0, 0.0), (13.5, 13.5), (-13.5, -13.5), (13.5, -13.5), (-13.5, 13.5)):
+        assert surface_under(stand, x, y) == pytest.approx(22.0)  # the cup's floor
+    for x, y in ((17.0, 0.0), (-17.0, 0.0), (0.0, 17.0), (0.0, -17.0)):
+        assert surface_under(stand, x, y) == pytest.approx(30.0)  # its rim
+    origin = body_pose(env.client, env.stand.uid)[0] * MM
+    for side, bin_body in zip((1.0, -1.0), env.bins):
+        walls = parts(env, bin_body.uid)
+        np.testing.assert_allclose(extent(walls), (100.0, 130.0, 40.0), atol=1e-6)
+        assert surface_under(walls, 0.0, 0.0) == pytest.approx(5.0)  # the floor
+        assert gap(walls, 0, (0.0, 0.0, 20.0)) == pytest.approx(90.0)
+        assert gap(walls, 1, (0.0, 0.0, 20.0)) == pytest.approx(120.0)
+        np.testing.assert_allclose(body_pose(env.client, bin_body.uid)[0] * MM - origin, (0.0, side * 140.0, 0.0))
+    (ball,) = parts(env, env.scene.held.uid)
+    assert ball.size[0] == pytest.approx(40.0)
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] == pytest.approx(0.06)
+    rest = body_pose(env.client, env.scene.held.uid)[0] * MM - origin
+    assert rest[2] == pytest.approx(30.0 + np.sqrt(20.0**2 - 14.0**2), abs=1.0)  # settled 0.6 mm into it
+
+
+@pytest.mark.parametrize("offset_mm, inside", [((30.0, 45.0), True), ((0.0, 80.0), False), ((60.0, 0.0), False)])
+def test_a_ball_at_rest_counts_only_inside_its_bin(sorting_env, offset_mm, inside):
+    """Put the ball down on the floor of its bin, or on the ground just beside the bin's wall
+    (80 mm from its centre across y, 60 mm across x: past the inner half-widths 60 and 45);
+    once it has settled it is sorted only in the bin."""
+    env, reset = sorting_env
+    reset(2, HARD)
+    floor = env.bin_drop_point(env.target_bin())
+    spot = floor + np.array([*offset_mm, 0.0]) / MM
+    spot[2] = (floor[2] if inside else 0.0) + BALL_R
+    p.resetBasePositionAndOrientation(env.scene.held.uid, spot.tolist(), (0, 0, 0, 1), physicsClientId=env.client)
+    p.resetBaseVelocity(env.scene.held.uid, (0, 0, 0), (0, 0, 0), physicsClientId=env.client)
+    successes = []
+    for _ in range(20):
+        _, info = env.step(np.zeros(7))
+        successes.append(info["success"])
+        if info["success"]:
+            break
+    assert any(successes) == inside
