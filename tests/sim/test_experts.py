@@ -9,7 +9,8 @@ import pytest
 from wam.sim import TASKS, make_expert
 from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright
 from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT
-from wam.sim.experts.reorientation import PIVOT_STEP
+from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP, PRESS
+from wam.sim.tasks.peg_reorientation import PEG_W
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 
@@ -208,3 +209,51 @@ def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then
     centred = trace[phases.index("insert")][1]
     assert np.linalg.norm(centred[:2] - env.socket_position()[:2]) < ALIGNED
     assert abs(centred[2] - lifted[2]) < 0.001  # centred at the lifted height, not while pushing
+
+
+def _wall_edge(env) -> np.ndarray:
+    """The held peg's tip-face edge nearest the wall (world, m): the tip face's centre plus half
+    the peg's width along the peg's x axis, which the tilt about world y points at the wall."""
+    tip, rot = env.held_pose()
+    return tip + rot @ np.array([PEG_W / 2, 0.0, 0.0])
+
+
+def test_the_reorientation_expert_brings_the_edge_straight_to_the_wall_before_pushing(env_factory):
+    """Before it pushes, the tip's edge is lowered to 4 mm in front of the wall at the contact
+    height (EDGE_Z); from the start until the pivot begins the edge never moves sideways (y)."""
+    env = env_factory("peg_reorientation")
+    for seed in (11, 12):
+        expert, edges = make_expert(env), []
+
+        def watch(env, expert, obs, edges=edges):
+            edges.append((expert.phase, _wall_edge(env)))
+
+        info = _run(env, expert, env.reset(seed), watch)
+        assert info["success"], seed
+        phases = [phase for phase, _ in edges]
+        first_touch = edges[phases.index("touch")][1]
+        assert abs(first_touch[0] - (env.wall_x - 0.004)) < 0.001, (seed, first_touch[0] - env.wall_x)
+        assert abs(first_touch[2] - EDGE_Z) < 0.001, (seed, first_touch[2])
+        sideways = [abs(edge[1] - edges[0][1][1]) for _, edge in edges[: phases.index("pivot") + 1]]
+        assert max(sideways) < 0.0005, (seed, max(sideways))
+
+
+def test_the_pivot_arc_keeps_the_hand_at_its_offset_from_the_wall_contact(env_factory):
+    """The arc is a rotation about world y through the wall contact (expert.mark): the hand's
+    target (EE + delta, less the PRESS into the wall) is as far from the contact as the hand is
+    from the edge, its y offset is kept, and the lever turns by the asked-for tilt change."""
+    env = env_factory("peg_reorientation")
+    env.reset(11)
+    expert = make_expert(env)
+    ee = env.robot.ee_pose()[0]
+    tilt = np.radians(50.0)
+    rot = np.array([[np.cos(tilt), 0.0, -np.sin(tilt)], [0.0, 1.0, 0.0], [np.sin(tilt), 0.0, np.cos(tilt)]])
+    edge = ee - rot @ np.array([0.004, 0.003, 0.05])  # the hand 4 / 3 / 50 mm from the edge, peg frame
+    expert.mark = edge + np.array([0.0005, 0.0, 0.0])
+    new_tilt = tilt - PIVOT_STEP
+    target = ee + expert._arc(edge, rot, new_tilt) - PRESS
+    offset, lever = target - expert.mark, ee - edge
+    assert np.isclose(np.linalg.norm(offset), np.linalg.norm(lever), atol=1e-9)
+    assert np.isclose(offset[1], lever[1], atol=1e-9)
+    turned = np.arctan2(offset[0], offset[2]) - np.arctan2(lever[0], lever[2])
+    assert np.isclose(turned, PIVOT_STEP, atol=1e-9), np.degrees(turned)
