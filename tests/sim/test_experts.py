@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
-from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright
-from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT
+from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright, yaw_error
+from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT, YAW_READY_DEG
 from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP, PRESS
 from wam.sim.tasks.peg_reorientation import PEG_W
 
@@ -180,15 +180,17 @@ def test_upright_turns_a_tilted_object_gain_of_the_way_back_to_vertical():
 
 
 def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then_pushes_in(env_factory):
-    """Its phases, in order: over the coarse estimate, down until the pads feel the rim, LIFT
-    straight up, centred on the true hole axis at that height (within ALIGNED), then in."""
+    """Its phases, in order: over the coarse estimate and turned to the socket's yaw (within
+    YAW_READY_DEG), down until the pads feel the rim, LIFT straight up, centred on the true hole
+    axis at that height (within ALIGNED), then in."""
     env = env_factory("peg_insertion")
     expert = make_expert(env)
-    obs, trace = env.reset(11), []
+    obs, trace, yaw_off = env.reset(11), [], []
     for _ in range(env.time_limit):
-        tip = env.held_pose()[0].copy()  # what the expert plans from
+        tip, rot = (x.copy() for x in env.held_pose())  # what the expert plans from
         action = expert.act(obs)
         trace.append((expert.phase, tip))
+        yaw_off.append(abs(np.degrees(yaw_error(rot, env.socket_yaw, env.yaw_period_deg))))
         obs, info = env.step(action)
         if info["done"]:
             break
@@ -202,6 +204,7 @@ def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then
         "insert",
     ]
     hovered = trace[phases.index("descend")][1]
+    assert yaw_off[phases.index("descend")] < YAW_READY_DEG and yaw_off[0] > YAW_READY_DEG
     assert np.linalg.norm(hovered - (env.coarse_estimate + [0, 0, HOVER])) < ARRIVED  # it went down from there
     touched = trace[phases.index("lift")][1]  # where the rim was felt
     lifted = trace[phases.index("align")][1]
@@ -257,3 +260,20 @@ def test_the_pivot_arc_keeps_the_hand_at_its_offset_from_the_wall_contact(env_fa
     assert np.isclose(offset[1], lever[1], atol=1e-9)
     turned = np.arctan2(offset[0], offset[2]) - np.arctan2(lever[0], lever[2])
     assert np.isclose(turned, PIVOT_STEP, atol=1e-9), np.degrees(turned)
+
+
+def test_after_the_pivot_the_peg_lifts_only_where_it_touched_the_holder(env_factory):
+    """The pivot leaves an imprint in the pads (~20 N of change since the episode start); the
+    descent onto the holder measures touch from where it began, so the peg goes down from the
+    hover height and lifts only at the holder's top, where it felt the rim."""
+    env = env_factory("peg_reorientation")
+    for seed in (11, 12):
+        expert, heights = make_expert(env), []
+
+        def watch(env, expert, obs, heights=heights):
+            heights.append((expert.phase, env.held_pose()[0][2] - env.socket_position()[2]))
+
+        info = _run(env, expert, env.reset(seed), watch)
+        phases = [phase for phase, _ in heights]
+        assert info["success"] and phases.index("lift") > phases.index("descend") + 2, seed
+        assert abs(heights[phases.index("lift")][1]) < 0.0015, (seed, heights[phases.index("lift")])
