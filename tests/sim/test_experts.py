@@ -277,3 +277,25 @@ def test_after_the_pivot_the_peg_lifts_only_where_it_touched_the_holder(env_fact
         phases = [phase for phase, _ in heights]
         assert info["success"] and phases.index("lift") > phases.index("descend") + 2, seed
         assert abs(heights[phases.index("lift")][1]) < 0.0015, (seed, heights[phases.index("lift")])
+
+
+@pytest.mark.parametrize(("name", "quiet"), [("object_search", "hold"), ("ball_sorting", "release")])
+def test_a_noisy_expert_is_exact_in_its_quiet_phase_and_its_noise_is_zero_mean(env_factory, name, quiet):
+    """Noise is added to the position delta in every phase but the quiet one (standing next to
+    the found block, letting go of a ball); it is zero-mean with the standard deviation asked for
+    (1 mm: with 2 mm the search expert never gets its probe within 1.5 mm of the slot's start)."""
+    env, noise = env_factory(name), 0.001
+    expert, added = make_expert(env, noise=noise, rng=np.random.default_rng(3)), {True: [], False: []}
+    obs = env.reset(11)
+    for _ in range(env.time_limit):
+        action = expert.act(obs)
+        added[expert.phase == quiet].append(action - expert.clean_action)
+        obs, info = env.step(action)
+        if info["done"]:
+            break
+    in_quiet, elsewhere = np.array(added[True]), np.array(added[False])
+    assert len(in_quiet) and not np.any(in_quiet), name
+    assert np.all(elsewhere[:, 3:] == 0)  # only the position delta is noisy
+    drawn = elsewhere[:, :3].ravel()
+    assert abs(drawn.mean()) < 4 * noise / np.sqrt(drawn.size), drawn.mean()
+    assert 0.6 * noise < drawn.std() < 1.4 * noise, drawn.std()
