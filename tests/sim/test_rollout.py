@@ -1,0 +1,57 @@
+"""EpisodeRunner: one worker runs the episodes in this process with one env it closes at the
+end; a pool leaves the episodes still queued unrun when the caller leaves on an error."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from wam.config import TaskConfig
+from wam.sim.rollout import EpisodeJob, EpisodeRunner
+
+from .simtools import IMAGE
+
+TASK = TaskConfig(name="peg_insertion").model_dump()
+
+
+def slow(env, seed):
+    """A picklable actor factory: zero actions, 0.2 s per chunk (later submissions queue up)."""
+
+    def act(history):
+        time.sleep(0.2)
+        return np.zeros((1, 7))
+
+    return act
+
+
+def test_one_worker_runs_in_this_process_on_one_env_and_closes_it():
+    """With workers=1 (the error message's advice for debugging) nothing is pickled: an actor
+    factory that is a closure works, every episode gets the same env, and it is disconnected
+    from pybullet when the runner closes."""
+    envs = []
+
+    def closure(env, seed):  # a local function: it could not be sent to a worker process
+        envs.append(env)
+        return lambda history: np.zeros((1, 7))
+
+    job = EpisodeJob(TASK, IMAGE, closure, execute=1, max_steps=2)
+    with EpisodeRunner(job, workers=1) as runner:
+        results = runner.map([3, 4], video_first=False, factory=None)
+        assert [r.seed for r in results] == [3, 4] and all(r.length == 2 for r in results)
+        assert envs[0] is envs[1] and p.isConnected(envs[0].client)
+    assert envs[0].client is None
+
+
+def test_leaving_a_pool_on_an_error_cancels_the_episodes_still_queued():
+    job = EpisodeJob(TASK, IMAGE, slow, execute=1, max_steps=3)
+    futures = []
+    with pytest.raises(KeyboardInterrupt):
+        with EpisodeRunner(job, workers=2) as runner:
+            futures += [runner.submit(seed) for seed in range(12)]
+            raise KeyboardInterrupt
+    cancelled = [f for f in futures if f.cancelled()]
+    assert len(cancelled) >= 6, [f.cancelled() for f in futures]
+    assert all(f.done() for f in futures)
