@@ -107,6 +107,21 @@ def test_demo_cache_key_and_reuse(tmp_path):
     assert EpisodeStore.open(path, "r").episode_ends.tolist() == ends_before
 
 
+def test_cached_demos_are_collected_with_the_configured_expert_noise(tmp_path):
+    """data.expert_noise_mm is in millimetres; the store records the noise in metres. The actions
+    are stored clean (DART), so both start alike; the executed noise moves the noisy episode off
+    the noiseless one's path by a fraction of a millimetre per step."""
+    configs = [tiny_config("data.demos=1", f"data.expert_noise_mm={mm}") for mm in (0, 0.5)]
+    clean, noisy = (ensure_demos(config, tmp_path) for config in configs)
+    assert clean != noisy
+    stores = [EpisodeStore.open(path, "r") for path in (clean, noisy)]
+    assert [s.attrs["expert_noise"] for s in stores] == [0.0, 0.0005]
+    actions = [s.episode(0)["action"] for s in stores]
+    np.testing.assert_array_equal(actions[0][0], actions[1][0])
+    paths = [s.episode(0)["proprio"][:4, :3] for s in stores]
+    assert 0.0001 < np.abs(paths[1] - paths[0]).max() < 0.003, np.abs(paths[1] - paths[0]).max()
+
+
 def test_stored_actions_replayed_from_the_stored_seed_reproduce_the_episode(tmp_path):
     """Action/observation alignment: observation t is the one the expert acted on with
     action t, so stepping a stored episode's actions from its stored seed gives the stored
