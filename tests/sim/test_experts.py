@@ -10,6 +10,7 @@ from wam.sim import TASKS, make_expert
 from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright, yaw_error
 from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT, YAW_READY_DEG
 from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP, PRESS
+from wam.sim.experts.search import CLEAR_COVER
 from wam.sim.tasks.peg_reorientation import PEG_W
 
 from .simtools import env_factory  # noqa: F401  (fixture)
@@ -299,3 +300,26 @@ def test_a_noisy_expert_is_exact_in_its_quiet_phase_and_its_noise_is_zero_mean(e
     drawn = elsewhere[:, :3].ravel()
     assert abs(drawn.mean()) < 4 * noise / np.sqrt(drawn.size), drawn.mean()
     assert 0.6 * noise < drawn.std() < 1.4 * noise, drawn.std()
+
+
+@pytest.mark.parametrize("lowered", [0, 3], ids=["from_its_start", "from_lower"])
+def test_the_search_probe_crosses_to_the_slot_high_and_only_then_goes_down(env_factory, lowered):
+    """The probe moves over the slot's start at CLEAR_COVER above it or higher (69 mm at its
+    start; climbing back up if it was lowered first, here by 3 steps down) and descends into
+    the slot only once it is over the start (within 1.5 mm)."""
+    env = env_factory("object_search")
+    obs = env.reset(11)
+    for _ in range(lowered):
+        obs, _ = env.step(np.r_[0.0, 0.0, -0.01, 0.0, 0.0, 0.0, 0.0])
+    expert, start = make_expert(env), env.slot_ends()[0]
+    trace = []  # (horizontal distance to the start, height above it) before each expert step
+    for _ in range(12):
+        tip = env.held_pose()[0]
+        trace.append((np.linalg.norm(tip[:2] - start[:2]), tip[2] - start[2]))
+        obs, _ = env.step(expert.act(obs))
+    arrived = next(i for i, (off, _) in enumerate(trace) if off <= 0.0015)
+    crossing = [height for _, height in trace[:arrived]]
+    assert len(crossing) >= 2 and crossing[0] < CLEAR_COVER + 0.005
+    assert all(b >= a - 0.0002 for a, b in zip(crossing, crossing[1:])), crossing  # never down while crossing
+    assert trace[arrived][1] > CLEAR_COVER - 0.001, (trace[arrived], crossing)
+    assert trace[-1][1] < 0.01  # then down into the slot
