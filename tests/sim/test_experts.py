@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from wam.sim import TASKS, make_expert
+from wam.sim.bodies import yaw_of
 from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright, yaw_error
 from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT, YAW_READY_DEG
 from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP, PRESS
@@ -323,3 +324,27 @@ def test_the_search_probe_crosses_to_the_slot_high_and_only_then_goes_down(env_f
     assert all(b >= a - 0.0002 for a, b in zip(crossing, crossing[1:])), crossing  # never down while crossing
     assert trace[arrived][1] > CLEAR_COVER - 0.001, (trace[arrived], crossing)
     assert trace[-1][1] < 0.01  # then down into the slot
+
+
+@pytest.mark.parametrize("name", ["nut_bolt_threading", "bulb_screw"])
+def test_the_thread_expert_screws_clockwise_at_full_rate_and_follows_the_thread_down(env_factory, name):
+    """Once engaged, the expert turns the part about the vertical only (clockwise seen from above,
+    at task.max_delta_rad per step; the rest is the upright correction) and lowers the hand by
+    what the turn advances the thread: pitch x turn / 2 pi (the hand also takes up the grasp's
+    give, ~10% more)."""
+    env = env_factory(name)
+    expert, screwing = make_expert(env), []
+
+    def watch(env, expert, obs):
+        if expert.phase == "screw":
+            screwing.append((env.robot.ee_pose()[0][2], yaw_of(env.held_pose()[1]), expert.clean_action.copy()))
+
+    info = _run(env, expert, env.reset(11), watch)
+    assert info["success"] and len(screwing) > 10
+    heights, yaws, actions = (np.array(x) for x in zip(*screwing))
+    turns = np.diff(np.unwrap(yaws))
+    np.testing.assert_array_equal(actions[:, 5], np.float32(-env.config.max_delta_rad))
+    assert np.abs(actions[:, 3:5]).max() < 0.05
+    assert np.all(turns < 0) and abs(turns.mean() + env.config.max_delta_rad) < 0.01
+    advance = env.pitch * (yaws[0] - np.unwrap(yaws)[-1]) / (2 * np.pi)
+    assert 0.9 < (heights[0] - heights[-1]) / advance < 1.35, (heights[0] - heights[-1], advance)
