@@ -195,6 +195,8 @@ def test_the_bulb_rests_on_a_mouth_narrower_than_its_e26_base(env_factory):  # n
     assert mouth == pytest.approx(23.0, abs=1e-3) and mouth < base.size[0]
     np.testing.assert_allclose(extent(socket), (44.0, 44.0, 26.0), atol=1e-3)
     assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
+    spinning = 7  # getDynamicsInfo: the torsional friction of the glass on the pads (pybullet multiplies both)
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[spinning] == pytest.approx(0.1)
 
 
 def test_the_nut_bore_is_narrower_than_the_m16_bolt_that_stands_40_mm_on_its_base(env_factory):  # noqa: F811
