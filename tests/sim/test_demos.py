@@ -54,6 +54,17 @@ def test_a_collection_whose_expert_keeps_failing_stops_after_its_attempt_budget(
     assert EpisodeStore.open(tmp_path / "f.zarr", "r").n_episodes == 0
 
 
+def test_a_collection_counts_and_shows_the_failed_attempts_it_discarded(tmp_path, capsys):
+    """With a 25-step limit the insertion expert (24-27 steps on seeds 0-11) fails seeds 4 and
+    5: five demonstrations take seven attempts, two discarded (on the bar and in the result),
+    and the store holds seeds 0-3 and 6."""
+    result = collect_demos(tiny_config("task.max_steps=25"), tmp_path / "d.zarr", 5)
+    assert (result.new, result.attempts, result.discarded) == (5, 7, 2)
+    assert "discarded=2" in capsys.readouterr().err
+    assert EpisodeStore.open(tmp_path / "d.zarr", "r").seeds.tolist() == [0, 1, 2, 3, 6]
+    assert "5 episodes (5 new); this run made 7 attempts and discarded 2 failed ones" in result.summary()
+
+
 def test_store_windows_have_the_training_layout(tmp_path):
     config = tiny_config("policy.name=dp", "horizon.obs=2")
     collect_demos(config, tmp_path / "d.zarr", 1, progress=False)
