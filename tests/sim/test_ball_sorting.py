@@ -8,7 +8,9 @@ import pybullet as p
 import pytest
 
 from wam.sim import make_expert
-from wam.sim.bodies import body_pose
+from wam.sim.bodies import body_pose, world_sdf
+from wam.sim.env import OPEN_MARGIN
+from wam.sim.robot import FINGERS
 from wam.sim.tasks.ball_sorting import BALL_R, BallSorting
 
 from .simtools import env_factory  # noqa: F401  (fixture)
@@ -150,11 +152,12 @@ def test_the_scene_is_the_one_the_task_documents(sorting_env):
     assert rest[2] == pytest.approx(30.0 + np.sqrt(20.0**2 - 14.0**2), abs=1.0)  # settled 0.6 mm into it
 
 
-@pytest.mark.parametrize("offset_mm, inside", [((30.0, 45.0), True), ((0.0, 80.0), False), ((60.0, 0.0), False)])
+@pytest.mark.parametrize("offset_mm, inside", [((20.0, 35.0), True), ((0.0, 90.0), False), ((75.0, 0.0), False)])
 def test_a_ball_at_rest_counts_only_inside_its_bin(sorting_env, offset_mm, inside):
-    """Put the ball down on the floor of its bin, or on the ground just beside the bin's wall
-    (80 mm from its centre across y, 60 mm across x: past the inner half-widths 60 and 45);
-    once it has settled it is sorted only in the bin."""
+    """Put the ball down on the floor of its bin (clear of its inner walls, 45 and 60 mm from
+    its centre), or on the ground just outside it (90 mm from its centre across y, 75 mm across
+    x: the ball's 20 mm radius clear of the outer walls at 65 and 50 mm, so it rests where it is
+    put); once it has settled it is sorted only in the bin."""
     env, reset = sorting_env
     reset(2, HARD)
     floor = env.bin_drop_point(env.target_bin())
@@ -169,3 +172,45 @@ def test_a_ball_at_rest_counts_only_inside_its_bin(sorting_env, offset_mm, insid
         if info["success"]:
             break
     assert any(successes) == inside
+
+
+def test_the_hand_starts_open_around_the_ball_at_its_centre_off_only_along_the_pads(sorting_env):
+    """At reset (the ball settled in its cup) the hand's centre is at the ball's centre height,
+    off by at most the start spread (3 mm) along the pads and not at all across them, and each
+    finger stands half the open hand's margin (OPEN_MARGIN, 10 mm) clear of the ball."""
+    env, reset = sorting_env
+    offsets = []
+    for seed in range(4):
+        reset(seed, HARD)
+        off = (env.robot.ee_pose()[0] - env.held_pose()[0]) * MM
+        gaps = [
+            min(
+                c[8]
+                for c in p.getClosestPoints(env.robot.uid, env.scene.held.uid, 0.05, f, -1, physicsClientId=env.client)
+            )
+            * MM
+            for f in FINGERS
+        ]
+        assert abs(off[2]) < 1.0 and abs(off[1]) < 0.5 and abs(off[0]) <= 3.0, (seed, off)
+        assert gaps == pytest.approx([OPEN_MARGIN * MM / 2] * 2, abs=1.0), (seed, gaps)
+        offsets.append(off[0])
+    assert np.ptp(offsets) > 1.0  # the spread is drawn per seed
+
+
+def test_the_view_targets_are_the_target_bins_floor_corners_5_mm_from_its_walls(sorting_env):
+    """wam/sim/occlusion.py watches the class's bin: its floor's corners, each 5 mm from both
+    inner walls it faces, and the floor's centre, all 0.5 mm above the floor."""
+    env, reset = sorting_env
+    for ball_class in (HARD, SOFT):
+        reset(4, ball_class)
+        body, points = env.view_targets()
+        assert body is env.target_bin()
+        floor = env.bin_drop_point(body)
+        np.testing.assert_allclose(points[:, 2] - floor[2], 0.0005, atol=1e-9)
+        np.testing.assert_allclose(points[4], floor + [0.0, 0.0, 0.0005], atol=1e-9)
+        raised = points[:4] + [0.0, 0.0, 0.01]  # 10.5 mm above the floor: the nearest surfaces are walls
+        np.testing.assert_allclose(world_sdf(env.client, body, raised), 0.005, atol=1e-6)
+        walls = parts(env, body.uid)
+        inner = [gap(walls, axis, (0.0, 0.0, 20.0)) / 2 for axis in (0, 1)]  # half-widths inside, mm
+        reach = np.abs(points[:4, :2] - floor[:2]) * MM
+        np.testing.assert_allclose(reach, np.tile(np.subtract(inner, 5.0), (4, 1)), atol=1e-6)
