@@ -214,3 +214,37 @@ def test_the_view_targets_are_the_target_bins_floor_corners_5_mm_from_its_walls(
         inner = [gap(walls, axis, (0.0, 0.0, 20.0)) / 2 for axis in (0, 1)]  # half-widths inside, mm
         reach = np.abs(points[:4, :2] - floor[:2]) * MM
         np.testing.assert_allclose(reach, np.tile(np.subtract(inner, 5.0), (4, 1)), atol=1e-6)
+
+
+def _drive(env, goal: np.ndarray, opening: float, steps: int) -> dict:
+    """Move the EE toward goal (world, m) at most max_delta_m per step, the gripper at `opening`."""
+    info = {}
+    for _ in range(steps):
+        delta = np.clip(goal - env.robot.ee_pose()[0], -env.config.max_delta_m, env.config.max_delta_m)
+        _, info = env.step(np.r_[delta, 0.0, 0.0, 0.0, opening])
+    return info
+
+
+def test_a_ball_a_finger_still_presses_against_the_bin_wall_is_not_yet_sorted(sorting_env):
+    """Success asks that the ball touch neither finger: one pinned against the inner wall by a
+    single finger rests in its bin but is not sorted; once the hand has moved off, it is."""
+    env, reset = sorting_env
+    reset(2, HARD)
+    floor, ball, closed = env.bin_drop_point(env.target_bin()), env.scene.held.uid, 0.02
+    _drive(env, env.robot.ee_pose()[0] + [0.0, 0.0, 0.06], closed, 10)
+    _drive(env, floor + [0.0, -0.01, BALL_R + 0.06], closed, 40)
+    _drive(env, floor + [0.0, -0.01, BALL_R], closed, 20)  # the pads at the ball's height, 50 mm from it
+    against_wall = floor + [0.0, 0.06 - BALL_R, BALL_R]  # the +y inner wall is 60 mm from the floor's centre
+    p.resetBasePositionAndOrientation(ball, against_wall.tolist(), (0, 0, 0, 1), physicsClientId=env.client)
+    pinned = []
+    for _ in range(40):
+        _, info = env.step(np.r_[0.0, 0.001, 0.0, 0.0, 0.0, 0.0, closed])  # 1 mm/step towards the wall
+        touching = [bool(p.getContactPoints(env.robot.uid, ball, f, -1, physicsClientId=env.client)) for f in FINGERS]
+        speed = np.linalg.norm(p.getBaseVelocity(ball, physicsClientId=env.client)[0])
+        if sum(touching) == 1 and speed < 0.05:
+            pinned.append(info["success"])
+        if len(pinned) == 5:
+            break
+    assert pinned == [False] * 5, pinned
+    info = _drive(env, env.robot.ee_pose()[0] + [0.0, -0.03, 0.06], closed, 10)
+    assert info["success"]
