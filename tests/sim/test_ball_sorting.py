@@ -248,3 +248,21 @@ def test_a_ball_a_finger_still_presses_against_the_bin_wall_is_not_yet_sorted(so
     assert pinned == [False] * 5, pinned
     info = _drive(env, env.robot.ee_pose()[0] + [0.0, -0.03, 0.06], closed, 10)
     assert info["success"]
+
+
+@pytest.mark.parametrize(("axis", "sign", "reach_mm"), [(0, 1, 80.0), (0, -1, 80.0), (1, 1, 200.0), (1, -1, 200.0)])
+def test_the_hand_reaches_over_both_bins_and_no_further(sorting_env, axis, sign, reach_mm):
+    """The EE target is kept within 80 mm of the stand along x and 200 mm along y (both bins,
+    140 mm to either side and 120 mm long, lie inside), and between the table and 300 mm above it."""
+    env, reset = sorting_env
+    reset(2, HARD)
+    stand = body_pose(env.client, env.stand.uid)[0]
+    push = np.zeros(7)
+    push[2] = env.config.max_delta_m  # up first: clear of the stand and the bins' walls
+    for _ in range(40):
+        env.step(push)
+    assert env.target[2] * MM == pytest.approx(300.0)
+    push[2], push[axis] = 0.0, sign * env.config.max_delta_m
+    for _ in range(int(reach_mm / (env.config.max_delta_m * MM)) + 10):
+        env.step(push)
+    assert sign * (env.target[axis] - stand[axis]) * MM == pytest.approx(reach_mm)
