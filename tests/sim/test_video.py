@@ -22,20 +22,30 @@ def test_a_gif_holds_every_frame_in_a_folder_made_for_it(tmp_path):
     back = iio.imread(path, index=None)
     assert back.shape[0] == 3 and back[2, 0, 0, 0] == 80
     assert iio.immeta(path, index=0)["duration"] == 200  # ms per frame at 5 Hz
+    assert iio.immeta(path, index=0)["loop"] == 0  # for ever
+
+
+def test_frames_that_are_not_rgb_are_refused(tmp_path):
+    rgba = [np.zeros((8, 8, 4), dtype=np.uint8)] * 2
+    with pytest.raises(ValueError, match=r"frames must be \(H, W, 3\) uint8, got \(8, 8, 4\)"):
+        write_video(rgba, tmp_path / "ep.gif", fps=10.0)
+    with pytest.raises(ValueError, match=r"got \(8, 8\)"):
+        write_video([np.zeros((8, 8), dtype=np.uint8)] * 2, tmp_path / "ep.gif", fps=10.0)
+    assert not (tmp_path / "ep.gif").exists()
 
 
 def test_an_mp4_is_an_mp4_and_unknown_formats_are_refused(tmp_path):
     assert mp4_available()  # the dev extra installs imageio-ffmpeg
-    data = write_video(frames(), tmp_path / "ep.mp4").read_bytes()
+    data = write_video(frames(), tmp_path / "ep.mp4", fps=10.0).read_bytes()
     assert data[4:8] == b"ftyp" and not data.startswith(b"GIF8")
     with pytest.raises(ValueError, match="unknown format '.avi'"):
-        write_video(frames(), tmp_path / "ep.avi")
+        write_video(frames(), tmp_path / "ep.avi", fps=10.0)
 
 
 def test_without_imageio_ffmpeg_an_mp4_is_refused_before_anything_is_written(tmp_path, monkeypatch):
     monkeypatch.setattr(video, "mp4_available", lambda: False)
     with pytest.raises(ValueError, match="needs the imageio-ffmpeg package"):
-        write_video(frames(), tmp_path / "videos" / "ep.mp4")
+        write_video(frames(), tmp_path / "videos" / "ep.mp4", fps=10.0)
     assert not (tmp_path / "videos").exists()
 
 

@@ -38,8 +38,8 @@ def check_video_path(path: str | Path) -> Path:
     return path
 
 
-def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float = 10.0) -> Path:
-    """Write (S, S, 3) uint8 frames at `fps` frames per second (the control rate, Hz)."""
+def write_video(frames: Sequence[np.ndarray], path: str | Path, fps: float) -> Path:
+    """Write (S, S, 3) uint8 frames at `fps` frames per second (the control rate, Hz); a GIF loops."""
     path = check_video_path(path)
     if not len(frames):
         raise ValueError(f"video {path}: no frames to write")
