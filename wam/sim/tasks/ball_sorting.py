@@ -6,9 +6,9 @@ Scene: a stand (40 x 40 x 30 mm with a 28 mm square cup in its top) holds a 40 m
 (+-y). The hand starts open around the ball at its centre, off by +-task.start_spread_mm (3 mm)
 along the pads only (the cup holds the ball, so an offset across the grasp would close one
 finger on it and leave the other short), the sensors tared empty. The EE target is kept
-within 80 mm of the stand along x, 200 mm along y (over both bins) and 0-300 mm above the table. Each seed draws the ball's class
-(after the layout): `hard` (0) goes to
-the +y bin, `soft` (1) to the -y bin. The two classes are the same body to the physics — same
+within 80 mm of the stand along x, 200 mm along y (over both bins) and 0-300 mm above the
+table. Each seed draws the ball's class (after the layout): `hard` (0) goes to the +y bin,
+`soft` (1) to the -y bin. The two classes are the same body to the physics — same
 size, mass, friction and colour — so every image of an episode is bit-identical for either
 class under the same actions. Only the pads feel the difference: a soft ball's skin gives 3 mm
 (bodies.Body.skin), so the same grip force spreads over a patch twice as wide and flat
