@@ -52,12 +52,12 @@ def test_noise_is_seeded_and_changes_the_actions(env_factory):
             actions[-1].append(expert.act(obs))
     clean, noisy, again, other = (np.array(a) for a in actions)
     np.testing.assert_array_equal(noisy, again)
+    assert np.abs(noisy - clean).max() > 1e-4
+    assert np.abs(other - noisy).max() > 1e-4  # the noise is drawn from the RNG it is given
     obs = env.reset(4)
     default = make_expert(env, noise=0.002)  # no RNG given: one seeded 0, as documented
     seeded = make_expert(env, noise=0.002, rng=np.random.default_rng(0))
     np.testing.assert_array_equal(default.act(obs), seeded.act(obs))
-    assert np.abs(noisy - clean).max() > 1e-4
-    assert np.abs(other - noisy).max() > 1e-4  # the noise is drawn from the RNG it is given
 
 
 def test_a_blind_sweep_does_not_find_the_hidden_object(env_factory):
