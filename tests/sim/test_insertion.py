@@ -1,9 +1,14 @@
-"""Insertion success (wam/sim/tasks/insertion.py) under a soft solver: depth, centring and
-tilt are not enough, a step that drove the plug more than 1.5 mm into the socket never counts."""
+"""Insertion success (wam/sim/tasks/insertion.py): it starts at each task's documented depth;
+under a soft solver depth, centring and tilt are not enough, a step that drove the plug more
+than 1.5 mm into the socket never counts; peg reorientation also asks for an upright hand."""
 
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
+import pytest
+
+from wam.sim import TASKS
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -33,3 +38,45 @@ def test_a_peg_shoved_into_a_soft_hole_floor_is_not_a_success(env_factory):
     assert clean and all(clean), clean  # a real insertion is a success
     assert sunk, "the peg never sank into the floor: the scenario did not happen"
     assert not any(sunk), sunk  # through the floor: never a success
+
+
+# task -> (the success depth, the hole's depth: its floor), mm, from the task modules' docstrings
+DEPTHS_MM = {
+    "peg_insertion": (15.0, 25.0),
+    "usb_insertion": (8.0, 12.0),
+    "power_plug_insertion": (8.0, 16.0),
+    "gear_assembly": (8.0, 25.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(DEPTHS_MM))
+def test_success_starts_at_the_documented_depth_and_the_plug_stops_at_the_holes_floor(env_factory, name):
+    """Centred over the true hole, unturned, the widest clearance: lowered 1 mm per step, the
+    plug is a success exactly from the documented depth on, down to the hole's floor."""
+    required, floor = DEPTHS_MM[name]
+    env = env_factory(name, clearance_mm=TASKS[name].clearance_mm[1], socket_yaw_deg=0.0)
+    env.reset(seed=0)
+    move_tip(env, env.socket_position() + np.array([0.0, 0.0, 0.004]), 10)
+    depths, successes = [], []
+    for _ in range(int(floor) + 4):  # from 4 mm above the socket to its floor
+        _, info = env.step(np.r_[0.0, 0.0, -0.001, 0, 0, 0, 0.0])
+        depths.append(-env.tip_in_socket()[0][2] * 1000.0)
+        successes.append(info["success"])
+    assert min(abs(d - required) for d in depths) > 0.05  # no step ends on the boundary itself
+    assert successes == [d >= required for d in depths], list(zip(depths, successes))
+    assert depths[-1] == pytest.approx(floor, abs=0.7)  # on the floor (it gives a little)
+
+
+def test_the_reoriented_peg_counts_only_with_the_hand_within_15_degrees_of_straight_down(env_factory):
+    """hand_upright, which peg reorientation's success adds to the insertion's: the hand turned
+    1 deg per step about y is upright up to 15 deg of tilt and not beyond."""
+    env = env_factory("peg_reorientation")
+    env.reset(3)
+    tilts, upright = [], []
+    for _ in range(25):
+        env.step(np.r_[0.0, 0.0, 0.0, 0.0, np.radians(1.0), 0.0, 0.0])
+        approach = np.asarray(p.getMatrixFromQuaternion(env.robot.ee_pose()[1])).reshape(3, 3)[:, 2]
+        tilts.append(np.degrees(np.arccos(-approach[2])))
+        upright.append(env.hand_upright())
+    assert min(abs(t - 15.0) for t in tilts) > 0.05 and max(tilts) > 20.0
+    assert upright == [t < 15.0 for t in tilts], list(zip(tilts, upright))

@@ -93,12 +93,12 @@ def spans(values: list[float], lo: float, hi: float, slack: float = 1e-6) -> Non
     assert min(values) < lo + 0.35 * (hi - lo) and max(values) > hi - 0.35 * (hi - lo), (lo, hi, values)
 
 
-# task -> the held part's prongs at its tip (width x, width y, centre x; centre y is 0), mm; hole depth, mm
+# task -> the held part's prongs at its tip (width x, width y, centre x, length; centre y is 0), mm; hole depth, mm
 PRONGS = {
-    "peg_insertion": ([(12.0, 12.0, 0.0)], 25.0),
-    "usb_insertion": ([(12.0, 4.5, 0.0)], 12.0),
-    "power_plug_insertion": ([(1.5, 6.0, -6.35), (1.5, 6.0, 6.35)], 16.0),
-    "peg_reorientation": ([(12.0, 12.0, 0.0)], 15.0),
+    "peg_insertion": ([(12.0, 12.0, 0.0, 55.0)], 25.0),
+    "usb_insertion": ([(12.0, 4.5, 0.0, 14.0)], 12.0),
+    "power_plug_insertion": ([(1.5, 6.0, -6.35, 16.0), (1.5, 6.0, 6.35, 16.0)], 16.0),
+    "peg_reorientation": ([(12.0, 12.0, 0.0, 60.0)], 15.0),
 }
 FIT_MM = {
     "peg_insertion": (0.5, 2.0),
@@ -118,16 +118,37 @@ def test_plugs_and_sockets_have_the_documented_sizes_fits_and_depths(env_factory
         env.reset(seed)
         plug = parts(env, env.scene.held.uid)
         tips = sorted((s for s in plug if s.bottom < 0.01), key=lambda s: s.centre[0])  # at the plug's tip
-        found = [(s.size[0], s.size[1], s.centre[0], s.centre[1]) for s in tips]
+        found = [(s.size[0], s.size[1], s.centre[0], s.size[2], s.centre[1]) for s in tips]
         np.testing.assert_allclose(found, [(*prong, 0.0) for prong in prongs], atol=1e-3)  # on the plug's axis
         socket = parts(env, env.socket.uid)
         assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)  # stands on the table
-        for wx, wy, cx in prongs:
+        for wx, wy, cx, _ in prongs:
             assert -surface_under(socket, cx, 0.0, below=-0.01) == pytest.approx(depth, abs=1e-3)  # blind hole
             hole = gap(socket, 0, (cx, 0.0, -1.0)), gap(socket, 1, (cx, 0.0, -1.0))
             assert hole[0] - wx == pytest.approx(hole[1] - wy, abs=1e-3)  # one clearance on both axes
             fits.append(hole[0] - wx)
     spans(fits, *FIT_MM[name])
+
+
+# task -> the whole plug (x, y, z) and its mass, mm and g; the socket block (x, y, z), mm
+PLUG_AND_SOCKET = {
+    "peg_insertion": ((12.0, 12.0, 55.0), 50.0, (60.0, 60.0, 25.0 + 10.0)),
+    "usb_insertion": ((16.0, 8.0, 14.0 + 30.0), 50.0, (50.0, 40.0, 12.0 + 10.0)),
+    "power_plug_insertion": ((34.0, 18.0, 16.0 + 24.0), 80.0, (60.0, 50.0, 16.0 + 10.0)),
+    "peg_reorientation": ((12.0, 12.0, 60.0), 50.0, (50.0, 50.0, 15.0 + 5.0)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(PLUG_AND_SOCKET))
+def test_the_whole_plug_and_its_socket_block_have_the_documented_sizes_and_mass(env_factory, name):  # noqa: F811
+    """Beyond the prongs: the housing above them, the plug's mass and the socket block (its
+    holes' depth over its floor), from the task modules' docstrings."""
+    plug_mm, plug_g, socket_mm = PLUG_AND_SOCKET[name]
+    env = env_factory(name)
+    env.reset(0)
+    np.testing.assert_allclose(extent(parts(env, env.scene.held.uid)), plug_mm, atol=1e-3)
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] * 1000.0 == pytest.approx(plug_g)
+    np.testing.assert_allclose(extent(parts(env, env.socket.uid)), socket_mm, atol=1e-3)
 
 
 def symmetry_deg(shapes: list[Part]) -> float:

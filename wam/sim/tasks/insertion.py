@@ -5,8 +5,10 @@ centre of its prong group (its tip); prongs are (centre x, centre y, width x, wi
 length) m, the housing is boxes above them; the grip centre (placed at the EE, between the
 pads) is at `grip_z` on the plug axis. The socket's holes are the prongs' cross sections
 widened by the clearance (hole width - prong width, sampled per episode from
-`clearance_mm` unless task.clearance_mm is set). The socket frame's origin is the centre of
-its top face.
+`clearance_mm` unless task.clearance_mm is set). The socket is a `socket_size` block (60 x
+60 mm unless a task says otherwise) on the table, its holes `hole_depth` deep over a
+`socket_floor` (10 mm) floor; its frame's origin is the centre of its top face. The plug
+weighs `plug_mass` (50 g unless a task says otherwise).
 
 Randomised per seed: socket position (+-task.target_spread_mm, 20 mm), clearance, EE start
 (+-task.start_spread_mm, 15 mm by default, tip 35-45 mm above the socket), the "coarse

@@ -1,8 +1,8 @@
 """Peg reorientation: a peg held tilted 40-60 deg must be stood upright by pivoting it in the
 grasp against a wall, then placed upright in a holder.
 
-Scene: the insertion task's socket is the holder (50 x 50 mm, a 15 mm deep square hole with
-1.5-3 mm clearance, turned by the socket yaw); a wall (30 x 80 x 35 mm) stands with its face
+Scene: the insertion task's socket is the holder (50 x 50 mm, a 15 mm deep square hole over a
+5 mm floor, 1.5-3 mm clearance, turned by the socket yaw); a wall (30 x 80 x 35 mm) stands with its face
 70 mm beyond the holder's centre in +x. The 12 x 12 x 60 mm peg is grasped 45 mm above its
 tip, its axis tilted by 40-60 deg (per seed) about world y so the tip points towards the
 wall; the tip starts 20 mm (+-task.start_spread_mm, 8 mm) short of the wall face, 55-65 mm

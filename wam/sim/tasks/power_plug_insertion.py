@@ -1,6 +1,7 @@
 """Power plug insertion: two 1.5 x 6 x 16 mm blades, 12.7 mm apart, under a 34 x 18 x 24 mm
-housing (held across its 18 mm side), into two slots 16 mm deep; clearance 0.6-1.5 mm;
-success at >= 8 mm depth (the midpoint between the blades is the plug's tip)."""
+housing (held across its 18 mm side; 80 g in all), into two slots 16 mm deep in a 60 x 50 mm
+socket; clearance 0.6-1.5 mm; success at >= 8 mm depth (the midpoint between the blades is
+the plug's tip)."""
 
 from __future__ import annotations
 

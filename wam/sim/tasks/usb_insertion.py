@@ -1,5 +1,6 @@
 """USB insertion: a thin 12 x 4.5 x 14 mm plug tongue under a 16 x 8 x 30 mm housing (held
-across its 8 mm side) into a slot 12 mm deep; clearance 0.4-1.2 mm; success at >= 8 mm depth."""
+across its 8 mm side) into a slot 12 mm deep in a 50 x 40 mm socket; clearance 0.4-1.2 mm;
+success at >= 8 mm depth."""
 
 from __future__ import annotations
 
