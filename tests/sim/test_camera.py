@@ -124,9 +124,10 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
 def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, name):
     """wam/sim/occlusion.py's feature points, per target feature: four corners of a level
     rectangle and its centre, in the target body's frame. Each corner lies 0.5 mm off the
-    body's surface (inset from a hole's walls, or above a top face or a bin's floor), except a
-    thread start: 4 mm from the socket's axis in x and y, 0.5 mm above the socket's top (the lamp
-    socket's thread start lies in its mouth)."""
+    body's surface (inset from a hole's walls, or above a top face or a bin's floor) and, but
+    for a bin's floor (5 mm: tests/sim/test_ball_sorting.py), 0.5 mm in from the hole's walls
+    or the face's edges, except a thread start: 4 mm from the socket's axis in x and y, 0.5 mm
+    above the socket's top (the lamp socket's thread start lies in its mouth)."""
     env = env_factory(name)
     env.reset(3)
     body, points = env.view_targets()
@@ -148,3 +149,6 @@ def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, 
         np.testing.assert_allclose(corners[:, 2] - top, 0.0005, atol=1e-6)
     else:
         np.testing.assert_allclose(world_sdf(env.client, body, corners), 0.0005, atol=1e-6)
+        if name != "ball_sorting":  # 2 mm lower, still 0.5 mm from a wall or inside a face's edges
+            lower = world_sdf(env.client, body, corners - [0.0, 0.0, 0.002])
+            np.testing.assert_allclose(np.abs(lower), 0.0005, atol=2e-6)

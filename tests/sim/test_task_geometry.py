@@ -202,6 +202,8 @@ def test_the_gear_is_a_30_mm_square_ring_for_a_10_mm_shaft_standing_25_mm_on_its
         assert bore[0] == pytest.approx(bore[1], abs=1e-3)
         fits.append(bore[0] - 10.0)
     spans(fits, *FIT_MM["gear_assembly"])
+    np.testing.assert_allclose(extent(stand), (60.0, 60.0, 25.0 + 10.0), atol=1e-3)  # the base, 10 mm high
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] == pytest.approx(0.06)
 
 
 def test_the_bulb_rests_on_a_mouth_narrower_than_its_e26_base(env_factory):  # noqa: F811
@@ -212,9 +214,14 @@ def test_the_bulb_rests_on_a_mouth_narrower_than_its_e26_base(env_factory):  # n
     assert [s.size[0] for s in spheres] == [pytest.approx(48.0, abs=1e-3)]  # the glass
     base = next(s for s in bulb if s.bottom == pytest.approx(0.0, abs=1e-3))
     assert tuple(base.size) == pytest.approx((26.0, 26.0, 22.0), abs=1e-3)
+    assert spheres[0].centre[2] - base.top == pytest.approx(20.0, abs=1e-3)
     mouth = gap(socket, 0, (0.0, 0.0, -1.0))
     assert mouth == pytest.approx(23.0, abs=1e-3) and mouth < base.size[0]
+    assert -surface_under(socket, 0.0, 0.0) == pytest.approx(20.0, abs=1e-3)  # the mouth's floor
+    assert surface_under(socket, 21.0, 21.0, below=-20.0) == pytest.approx(-20.0, abs=1e-3)  # a floor under it all
     np.testing.assert_allclose(extent(socket), (44.0, 44.0, 26.0), atol=1e-3)
+    assert env.thread.max_turn * env.pitch / (2 * np.pi) * MM == pytest.approx(20.0 - 2.0)
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] == pytest.approx(0.05)
     assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
     spinning = 7  # getDynamicsInfo: the torsional friction of the glass on the pads (pybullet multiplies both)
     assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[spinning] == pytest.approx(0.1)
@@ -230,6 +237,31 @@ def test_the_nut_bore_is_narrower_than_the_m16_bolt_that_stands_40_mm_on_its_bas
     rod = next(s for s in bolt if s.round)
     assert (rod.size[0], rod.top, -surface_under(bolt, 12.0, 0.0)) == pytest.approx((16.0, 0.0, 40.0), abs=1e-3)
     assert aabb_mm(env, env.socket.uid)[0][2] == pytest.approx(0.0, abs=0.05)
+    np.testing.assert_allclose(extent(bolt), (60.0, 60.0, 40.0 + 10.0), atol=1e-3)  # the base, 10 mm high
+    assert env.thread.max_turn * env.pitch / (2 * np.pi) * MM == pytest.approx(40.0 - 13.0)
+    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] == pytest.approx(0.05)
+
+
+# task -> where its docstring says the part is held: the grip's height above the part's tip (its frame), mm
+GRIP_MM = {
+    "peg_insertion": 55.0 - 10.0,
+    "peg_reorientation": 45.0,
+    "gear_assembly": 10.0 / 2,
+    "nut_bolt_threading": 13.0 / 2,
+    "bulb_screw": 22.0 + 20.0,
+}
+
+
+@pytest.mark.parametrize("name", sorted(GRIP_MM))
+def test_each_part_is_held_where_its_task_says(env_factory, name):  # noqa: F811
+    """At reset, once the grasp has settled, the EE (the grip centre) sits on the part's axis
+    at the documented height in the part's frame."""
+    env = env_factory(name)
+    for seed in (0, 5):
+        env.reset(seed)
+        tip, rot = env.held_pose()
+        grip = (env.robot.ee_pose()[0] - tip) @ rot * MM
+        np.testing.assert_allclose(grip, (0.0, 0.0, GRIP_MM[name]), atol=0.5)
 
 
 @pytest.mark.parametrize("name, tolerance", [("bulb_screw", (0.7, 1.1)), ("nut_bolt_threading", (0.5, 0.7))])

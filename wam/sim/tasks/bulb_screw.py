@@ -1,7 +1,9 @@
-"""Bulb screw: a light bulb (48 mm glass sphere on a 26 mm E26 base, 22 mm long), held by
-the glass, into a lamp socket (44 x 44 x 26 mm block whose 23 mm mouth is narrower than the
-base, so the bulb rests on it). Thread: E26, 3.63 mm pitch (7 per inch); the bulb must be
-turned 3/4 turn (2.7 mm in). Engagement tolerance (clearance 0.8-1.6 mm): 0.7-1.1 mm."""
+"""Bulb screw: a light bulb (48 mm glass sphere on a 26 mm E26 base, 22 mm long; the glass's
+centre 20 mm above the base's top, where it is held; 50 g) into a lamp socket (44 x 44 x 26 mm
+block whose 23 mm mouth, 20 mm deep over a 6 mm floor, is narrower than the base, so the bulb
+rests on it). Thread: E26, 3.63 mm pitch (7 per inch), running the mouth's depth less 2 mm;
+the bulb must be turned 3/4 turn (2.7 mm in). Engagement tolerance (clearance 0.8-1.6 mm):
+0.7-1.1 mm."""
 
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
-"""Gear assembly: slide a held gear (a 30 x 30 x 10 mm square ring) onto a fixed 10 x 10 mm
-shaft standing 25 mm on a base; clearance (bore - shaft width) 0.5-1.5 mm; success when the
-gear's bottom is >= 8 mm below the shaft top, centred on it within the clearance.
+"""Gear assembly: slide a held gear (a 30 x 30 x 10 mm square ring, 60 g, held at half its
+thickness) onto a fixed 10 x 10 mm shaft standing 25 mm on a 60 x 60 x 10 mm base; clearance
+(bore - shaft width) 0.5-1.5 mm; success when the gear's bottom is >= 8 mm below the shaft
+top, centred on it within the clearance.
 
 The inverse of the peg: the hole is in the held part. The plug frame is the gear's bottom
 centre, the socket frame the shaft's top centre, so the insertion success test and expert

@@ -1,6 +1,7 @@
 """Nut-bolt threading: a square M16 nut (24 x 24 x 13 mm, 14 mm bore: the thread's minor
-diameter, narrower than the 16 mm bolt, so it rests on the bolt's end) onto a 16 mm bolt
-standing 40 mm on a base. Thread: M16 coarse, 2 mm pitch; the nut must be turned 3/4 turn
+diameter, narrower than the 16 mm bolt, so it rests on the bolt's end; 50 g, held at half its
+thickness) onto a 16 mm bolt standing 40 mm on a 60 x 60 x 10 mm base; the thread runs the
+bolt's length less the nut's thickness. Thread: M16 coarse, 2 mm pitch; the nut must be turned 3/4 turn
 (1.5 mm in). Engagement tolerance ("tight fit", clearance 0.4-0.8 mm): 0.5-0.7 mm."""
 
 from __future__ import annotations
