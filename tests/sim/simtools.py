@@ -26,6 +26,20 @@ def env_factory():
         env.close()
 
 
+def push_to_the_workspace_edge(env, axis: int, sign: int, distance_mm: float) -> None:
+    """Raise the EE target to the workspace's top (300 mm above the table: asserted), then push it
+    along `axis` (0: x, 1: y) in direction `sign` (+-1), max_delta_m per step, for distance_mm and
+    10 steps more: a workspace that ends within distance_mm stops it there."""
+    push = np.zeros(7)
+    push[2] = env.config.max_delta_m  # up first: clear of everything on the table
+    for _ in range(int(np.ceil((0.3 - env.target[2]) / env.config.max_delta_m)) + 5):
+        env.step(push)
+    assert env.target[2] == pytest.approx(0.3)
+    push[2], push[axis] = 0.0, sign * env.config.max_delta_m
+    for _ in range(int(distance_mm / (env.config.max_delta_m * 1000.0)) + 10):
+        env.step(push)
+
+
 def move_tip(env, goal: np.ndarray, steps: int, obs=None):
     """Drive the held object's tip toward goal (world, m) for `steps` steps; returns the last (obs, info)."""
     info = None

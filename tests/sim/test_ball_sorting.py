@@ -13,7 +13,7 @@ from wam.sim.env import OPEN_MARGIN
 from wam.sim.robot import FINGERS
 from wam.sim.tasks.ball_sorting import BALL_R, BallSorting
 
-from .simtools import env_factory  # noqa: F401  (fixture)
+from .simtools import env_factory, push_to_the_workspace_edge  # noqa: F401  (fixture)
 from .test_task_geometry import MM, extent, gap, parts, surface_under
 
 HARD, SOFT = 0, 1
@@ -257,12 +257,5 @@ def test_the_hand_reaches_over_both_bins_and_no_further(sorting_env, axis, sign,
     env, reset = sorting_env
     reset(2, HARD)
     stand = body_pose(env.client, env.stand.uid)[0]
-    push = np.zeros(7)
-    push[2] = env.config.max_delta_m  # up first: clear of the stand and the bins' walls
-    for _ in range(40):
-        env.step(push)
-    assert env.target[2] * MM == pytest.approx(300.0)
-    push[2], push[axis] = 0.0, sign * env.config.max_delta_m
-    for _ in range(int(reach_mm / (env.config.max_delta_m * MM)) + 10):
-        env.step(push)
+    push_to_the_workspace_edge(env, axis, sign, reach_mm)
     assert sign * (env.target[axis] - stand[axis]) * MM == pytest.approx(reach_mm)

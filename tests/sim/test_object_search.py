@@ -11,7 +11,7 @@ from wam.sim import make_expert
 from wam.sim.bodies import body_pose, world_sdf
 from wam.sim.robot import FINGERS
 
-from .simtools import env_factory  # noqa: F401  (fixture)
+from .simtools import env_factory, push_to_the_workspace_edge  # noqa: F401  (fixture)
 from .test_task_geometry import MM, SEEDS, extent, gap, parts, spans, surface_under
 
 
@@ -97,14 +97,7 @@ def test_the_hand_stays_over_the_cover(search_env, axis, sign, reach_mm):
     env = search_env
     env.reset(2)
     centre = _cover_centre(env)
-    push = np.zeros(7)
-    push[2] = env.config.max_delta_m  # up first: the probe out of the slot's way
-    for _ in range(20):
-        env.step(push)
-    assert env.target[2] * MM == pytest.approx(300.0)
-    push[2], push[axis] = 0.0, sign * env.config.max_delta_m
-    for _ in range(int(reach_mm / (env.config.max_delta_m * MM)) + 10):
-        env.step(push)
+    push_to_the_workspace_edge(env, axis, sign, reach_mm)
     assert sign * (env.target[axis] - centre[axis]) * MM == pytest.approx(reach_mm)
 
 
