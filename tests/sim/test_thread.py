@@ -1,6 +1,7 @@
 """The thread model (wam/sim/thread.py) on both threading tasks: an aligned part pressed on
 and turned advances by the pitch; a misaligned one does not engage and does not advance;
-pressing alone does not advance; unscrewing stops at the thread start."""
+pressing alone does not advance; unscrewing stops at the thread start; the engagement rule's
+pressing force, seat distance and tilt, one at a time."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 
 from wam.sim.bodies import body_pose
 from wam.sim.tasks.threading import DEPTH_SLACK
+from wam.sim.thread import HelicalThread
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
 
@@ -129,3 +131,33 @@ def _place_tip_at_depth(env, depth: float) -> None:
     _, orientation = p.getBasePositionAndOrientation(env.thread.part, physicsClientId=env.client)
     tip = origin + rot @ np.array([0.0, 0.0, -depth])
     p.resetBasePositionAndOrientation(env.thread.part, tip.tolist(), orientation, physicsClientId=env.client)
+
+
+@pytest.mark.parametrize(
+    ("press_n", "above_mm", "off_axis_mm", "tilt_deg", "engages"),
+    [
+        (1.2, 0.8, 0.0, 0.0, True),
+        (0.8, 0.8, 0.0, 0.0, False),  # pressed too lightly (< 1 N)
+        (1.2, 1.2, 0.0, 0.0, False),  # not seated: the tip more than 1 mm above the thread start
+        (1.2, -0.8, 0.0, 0.0, True),  # within 1 mm below it
+        (1.2, 0.0, 0.3, 4.0, True),
+        (1.2, 0.0, 0.0, 6.0, False),  # tilted more than 5 deg: cross-threaded
+        (1.2, 0.0, 0.8, 0.0, False),  # beyond the nut's 0.5-0.7 mm tolerance
+    ],
+)
+def test_the_thread_engages_only_pressed_seated_and_aligned(
+    env_factory, press_n, above_mm, off_axis_mm, tilt_deg, engages
+):
+    """The engagement rule of wam/sim/thread.py, one condition at a time: a fresh thread on the
+    nut and bolt, the nut put where asked (its tip above the thread start, off the axis along
+    x, tilted about x), pressed on with press_n for one substep."""
+    env = env_factory("nut_bolt_threading", socket_yaw_deg=0.0)
+    env.reset(seed=2)
+    origin, srot = body_pose(env.client, env.socket.uid)
+    tip = origin + srot @ (np.array([off_axis_mm, 0.0, above_mm]) / 1000.0)
+    tilt = p.getQuaternionFromEuler((np.radians(tilt_deg), 0.0, 0.0))
+    p.resetBasePositionAndOrientation(env.scene.held.uid, tip.tolist(), tilt, physicsClientId=env.client)
+    thread = HelicalThread(env.client, env.scene.held.uid, env.socket.uid, env.pitch, env.thread.tolerance, 0.027)
+    assert 0.0005 <= env.thread.tolerance <= 0.0007
+    thread.update(press_n)
+    assert thread.engaged == engages

@@ -6,9 +6,9 @@ socket), its z axis the thread axis. Until the thread engages, part and socket c
 normally, and the socket is shaped so that the part rests on its end (the nut's bore is
 narrower than the bolt, the bulb's base wider than the socket's mouth): pushing alone gets
 the part nowhere. The thread engages in the first physics substep in which the part is
-  pressed onto the socket (contact normal force >= ENGAGE_N),
-  seated (its tip within SEAT_M of the thread start along the axis), and
-  aligned (tip within `tolerance` of the axis, its axis within MAX_TILT_DEG of the socket's).
+  pressed onto the socket (contact normal force >= ENGAGE_N, 1 N),
+  seated (its tip within SEAT_M, 1 mm, of the thread start along the axis), and
+  aligned (tip within `tolerance` of the axis, its axis within MAX_TILT_DEG, 5 deg, of the socket's).
 Engaged, contact between part and socket is switched off and two point-to-point constraints
 hold two points of the part's axis (its tip and AXIS_SPAN above it) on the socket axis at
 the depth the thread allows: advance = pitch * turned / (2 pi), where `turned` (rad) is the
