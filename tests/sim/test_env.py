@@ -4,6 +4,7 @@ determinism, no success without the task's skill; solid rims and the socket yaw.
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from wam.config import TaskConfig
@@ -42,8 +43,10 @@ def test_observation_layout(env_factory, name):
     for pad in ("tactile_left", "tactile_right"):
         assert obs[pad].dtype == np.float32 and obs[pad].shape == (3, 10, 14)
     assert obs["proprio"].dtype == np.float32 and obs["proprio"].shape == (10,)
-    rot = obs["proprio"][3:9].reshape(2, 3)
-    np.testing.assert_allclose(np.linalg.norm(rot, axis=1), 1.0, atol=1e-5)
+    pos, orn = env.robot.ee_pose()
+    ee_rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    np.testing.assert_allclose(obs["proprio"][:3], pos, atol=1e-6)
+    np.testing.assert_allclose(obs["proprio"][3:9], np.r_[ee_rot[:, 0], ee_rot[:, 1]], atol=1e-6)  # the 6D rotation
     assert 0.0 < obs["proprio"][9] < 0.08  # the object is held: the gripper is partly closed
     assert env.time_limit == TaskConfig().max_steps and env.substeps == 24
 

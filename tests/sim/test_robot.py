@@ -7,7 +7,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from wam.sim.robot import DOWN, Panda, lowpoly_urdf
+from wam.sim.robot import DOWN, FINGERS, Panda, lowpoly_urdf
 
 
 def test_the_low_poly_model_is_written_once_into_a_cache_folder_that_may_already_exist(tmp_path):
@@ -42,3 +42,10 @@ def test_the_gripper_opens_as_commanded_up_to_the_fingers_travel(panda):
     assert _settle(panda, 0.5) == pytest.approx(0.08, abs=1e-3)  # beyond the travel: fully open
     assert _settle(panda, -0.2) == pytest.approx(0.0, abs=1e-3)
     assert np.isfinite(panda.opening())
+
+
+def test_the_fingers_grip_with_friction_1_and_torsional_friction_0_1(panda):
+    """Read back from pybullet (getDynamicsInfo: lateral friction [1], spinning friction [7])."""
+    for finger in FINGERS:
+        info = p.getDynamicsInfo(panda.uid, finger, physicsClientId=panda.client)
+        assert (info[1], info[7]) == pytest.approx((1.0, 0.1))

@@ -13,6 +13,7 @@ import pybullet as p
 import pytest
 
 from wam.sim.bodies import body_pose
+from wam.sim.env import WORK_POINT
 
 from .simtools import env_factory  # noqa: F401  (fixture)
 
@@ -282,6 +283,22 @@ def test_the_held_part_starts_35_to_45_mm_above_its_target(env_factory, name):  
         env.reset(seed)
         lifts.append(env.held_pose()[0][2] * MM - socket_top(env))
     spans(lifts, 35.0, 45.0, slack=0.5)  # the grasp settles at reset
+
+
+@pytest.mark.parametrize("name", ["peg_insertion", "gear_assembly", "nut_bolt_threading"])
+def test_the_socket_lies_20_mm_about_the_work_point_and_the_part_starts_15_mm_about_it(env_factory, name):  # noqa: F811
+    """insertion.py's draws per seed: the socket within +-20 mm (x, y) of the work point, the
+    held part's tip within +-15 mm of over the socket's centre; both reach their range's ends."""
+    env = env_factory(name)
+    socket, start = [], []
+    for seed in SEEDS:
+        env.reset(seed)
+        centre = env.socket_position()[:2]
+        socket.append((centre - WORK_POINT) * MM)
+        start.append((env.held_pose()[0][:2] - centre) * MM)
+    for axis in (0, 1):
+        spans([s[axis] for s in socket], -20.0, 20.0)
+        spans([s[axis] for s in start], -15.0, 15.0, slack=0.5)  # the grasp settles at reset
 
 
 def test_peg_reorientation_starts_tilted_towards_a_wall_70_mm_beyond_the_holder(env_factory):  # noqa: F811

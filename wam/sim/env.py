@@ -73,7 +73,7 @@ class TaskEnv:
 
     name: ClassVar[str] = ""
     expert_kind: ClassVar[str] = ""  # key of wam.sim.experts.EXPERTS
-    start_spread_mm: ClassVar[float] = 15.0  # the task's own EE start spread (task.start_spread_mm=None)
+    start_spread_mm: ClassVar[float]  # mm: the task's own EE start spread (used when task.start_spread_mm is None)
 
     def __init__(self, task_config: TaskConfig, image_size: int):
         self.config, self.image_size = task_config, int(image_size)

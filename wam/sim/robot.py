@@ -2,7 +2,8 @@
 
 The robot base frame is the world frame (base at the origin). The end effector (EE) is
 the URDF's `panda_grasptarget` link, 0.105 m below the hand, at the middle of the finger
-pads. Gripper opening = sum of the two finger joints, 0 .. 0.08 m.
+pads. Gripper opening = sum of the two finger joints, 0 .. 0.08 m. The fingers grip with the
+URDF's friction 1.0 and torsional friction 0.1 (pybullet multiplies them with the held body's).
 """
 
 from __future__ import annotations
@@ -60,8 +61,6 @@ class Panda:
             physicsClientId=client,
         )
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
-        for link in FINGERS:
-            p.changeDynamics(self.uid, link, lateralFriction=1.0, spinningFriction=0.1, physicsClientId=client)
         # Joint limits and motor forces are the URDF's (its `limit` lower / upper / effort):
         # 87 / 12 N·m on the arm, 20 N per finger (the grip force on a held object), 0.04 m
         # of travel per finger.
