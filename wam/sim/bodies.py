@@ -72,7 +72,7 @@ class Body:
 
     uid: int
     shapes: tuple[Shape, ...]
-    skin: float = 0.0
+    skin: float
 
 
 def _shape_arrays(shapes: Sequence[Shape]) -> dict[str, list]:

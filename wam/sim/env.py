@@ -145,18 +145,10 @@ class TaskEnv:
         self.client = None
 
     # ---- helpers for tasks and experts --------------------------------------------------
-    def add_body(
-        self,
-        shapes: tuple[Shape, ...],
-        position,
-        mass: float = 0.0,
-        rgba=(0.6, 0.6, 0.6, 1),
-        friction: float = 0.5,
-        orientation=(0.0, 0.0, 0.0, 1.0),
-        skin: float = 0.0,
-    ) -> Body:
-        """Create a body (bodies.create_body) and register it with the tactile sensors."""
-        body = create_body(self.client, shapes, position, mass, rgba, friction, orientation, skin)
+    def add_body(self, shapes: tuple[Shape, ...], position, **options) -> Body:
+        """Create a body (bodies.create_body, with its keyword options: mass, rgba, friction,
+        orientation, skin) and register it with the tactile sensors."""
+        body = create_body(self.client, shapes, position, **options)
         self.bodies[body.uid] = body
         return body
 
