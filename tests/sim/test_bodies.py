@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+import dataclasses
 
-from wam.sim.bodies import Box, Cylinder, plate_with_holes, shapes_sdf
+import numpy as np
+import pytest
+
+from wam.sim.bodies import Body, Box, Cylinder, Sphere, plate_with_holes, shapes_sdf
 
 
 def test_box_sdf_outside_inside_and_union():
@@ -13,6 +16,31 @@ def test_box_sdf_outside_inside_and_union():
     np.testing.assert_allclose(shapes_sdf(points, [box]), [-0.01, 0.02, 0.01, np.hypot(0.01, 0.01)], atol=1e-12)
     other = Box((0.01, 0.01, 0.01), (0.15, 0.0, 0.0))
     np.testing.assert_allclose(shapes_sdf(points[1:2], [box, other]), [0.01], atol=1e-12)  # nearer box wins
+
+
+def test_shapes_are_centred_on_the_body_origin_unless_placed():
+    origin = np.zeros((1, 3))
+    np.testing.assert_allclose(Box((0.01, 0.02, 0.03)).sdf(origin), [-0.01], atol=1e-12)
+    np.testing.assert_allclose(Sphere(0.01).sdf(origin), [-0.01], atol=1e-12)
+    np.testing.assert_allclose(Cylinder(0.01, 0.02).sdf(origin), [-0.01], atol=1e-12)
+    np.testing.assert_allclose(Cylinder(0.03, 0.02).sdf(origin), [-0.02], atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "value, field",
+    [
+        (Box((0.01, 0.01, 0.01)), "half"),
+        (Sphere(0.01), "radius"),
+        (Cylinder(0.01, 0.02), "radius"),
+        (Body(0, (), 0.0), "skin"),
+    ],
+)
+def test_shapes_and_bodies_are_immutable_values(value, field):
+    """Shape tuples are module constants every env of a process shares (the floor, a task's
+    parts): none can be changed in place, and equal values hash equal."""
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(value, field, 0.02)
+    assert hash(value) == hash(dataclasses.replace(value))
 
 
 def test_cylinder_sdf_inside_beside_above_and_past_the_rim():
