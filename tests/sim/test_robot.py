@@ -7,6 +7,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from wam.sim.bodies import Box, create_body
 from wam.sim.robot import DOWN, FINGERS, Panda, lowpoly_urdf
 
 
@@ -49,3 +50,21 @@ def test_the_fingers_grip_with_friction_1_and_torsional_friction_0_1(panda):
     for finger in FINGERS:
         info = p.getDynamicsInfo(panda.uid, finger, physicsClientId=panda.client)
         assert (info[1], info[7]) == pytest.approx((1.0, 0.1))
+
+
+@pytest.mark.parametrize("offset", [0.006, -0.008])
+def test_the_coupled_fingers_close_on_a_part_off_centre_and_centre_it(panda, offset):
+    """A free 20 mm cube (no gravity here: only the fingers move it) starts `offset` m off the
+    pads' middle. The gear couples the fingers, so they close symmetrically and push it into
+    the middle; uncoupled, the first finger to touch would leave it where it met it."""
+    ee = np.array([0.5, 0.0, 0.3])
+    panda.reset(ee, DOWN, opening=0.08)
+    cube = create_body(panda.client, [Box((0.01, 0.01, 0.01))], (ee + [0.0, offset, 0.0]).tolist(), mass=0.05)
+    panda.command(ee, DOWN, 0.0)
+    for _ in range(240):
+        p.stepSimulation(physicsClientId=panda.client)
+    pos = np.asarray(p.getBasePositionAndOrientation(cube.uid, physicsClientId=panda.client)[0])
+    left, right = (s[0] for s in p.getJointStates(panda.uid, FINGERS, physicsClientId=panda.client))
+    assert abs((pos - panda.ee_pose()[0])[1]) < 0.001
+    assert left == pytest.approx(right, abs=5e-4)
+    assert 0.02 < left + right < 0.023  # closed on the cube, both pads on it
