@@ -80,3 +80,33 @@ def test_the_reoriented_peg_counts_only_with_the_hand_within_15_degrees_of_strai
         upright.append(env.hand_upright())
     assert min(abs(t - 15.0) for t in tilts) > 0.05 and max(tilts) > 20.0
     assert upright == [t < 15.0 for t in tilts], list(zip(tilts, upright))
+
+
+def _rule_at(env, rel_mm, tilt_deg: float = 0.0, penetration_mm: float = 0.0) -> bool:
+    """The success rule for the plug's tip placed at `rel_mm` (socket frame, mm) with its axis
+    tilted `tilt_deg` about the socket's x axis, and a step's penetration of `penetration_mm`
+    (the plug is teleported, nothing is simulated)."""
+    origin, orn = p.getBasePositionAndOrientation(env.socket.uid, physicsClientId=env.client)
+    tilt = p.getQuaternionFromEuler((np.radians(tilt_deg), 0.0, 0.0))
+    offset, turned = p.multiplyTransforms(origin, orn, np.asarray(rel_mm) / 1000.0, tilt)
+    p.resetBasePositionAndOrientation(env.scene.held.uid, offset, turned, physicsClientId=env.client)
+    return env._success(penetration_mm / 1000.0)
+
+
+def test_the_success_rule_one_condition_at_a_time_in_the_turned_sockets_frame(env_factory):
+    """Peg, 1 mm clearance, socket turned 20 deg: the README's rule is depth >= 15 mm, tip within
+    clearance/2 + 0.3 mm = 0.8 mm of the hole's axis along each socket axis, axis within 10 deg,
+    penetration during the step <= 1.5 mm; each is checked on both sides of its bound."""
+    env = env_factory("peg_insertion", clearance_mm=1.0, socket_yaw_deg=20.0)
+    env.reset(seed=0)
+    assert abs(np.degrees(env.socket_yaw)) > 1.0  # the socket's axes are not the world's
+    assert _rule_at(env, (0.0, 0.0, -16.0))
+    assert not _rule_at(env, (0.0, 0.0, -14.9)) and _rule_at(env, (0.0, 0.0, -15.1))
+    for axis in (0, 1):
+        for sign in (-1, 1):
+            near, far = np.zeros(3), np.zeros(3)
+            near[axis], far[axis] = sign * 0.75, sign * 0.85
+            assert _rule_at(env, near + [0, 0, -16.0]) and not _rule_at(env, far + [0, 0, -16.0]), (axis, sign)
+    assert _rule_at(env, (0.0, 0.0, -16.0), 9.8) and not _rule_at(env, (0.0, 0.0, -16.0), 10.2)
+    assert _rule_at(env, (0.0, 0.0, -16.0), penetration_mm=1.5)  # the bound itself counts
+    assert not _rule_at(env, (0.0, 0.0, -16.0), penetration_mm=1.55)
