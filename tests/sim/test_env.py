@@ -9,7 +9,7 @@ import pytest
 
 from wam.config import TaskConfig
 from wam.sim import TASKS, make_env, make_expert
-from wam.sim.bodies import body_pose
+from wam.sim.bodies import Box, body_pose
 from wam.sim.tasks.insertion import InsertionTask
 from wam.sim.tasks.threading import ThreadTask
 
@@ -148,3 +148,39 @@ def test_the_coarse_estimate_is_off_by_task_offset_mm_in_every_direction(env_fac
         assert error[2] == pytest.approx(0.0, abs=1e-6)
     assert 2.0 <= min(errors) and max(errors) <= 4.0 and max(errors) - min(errors) > 0.5, errors
     assert np.ptp(angles) > np.pi / 2, angles
+
+
+def test_the_table_top_is_at_z_0_from_x_minus_0_1_to_1_1_m_and_y_plus_minus_0_6_m(env_factory):
+    """The floor is the first body after the robot; its box read back from pybullet."""
+    env = env_factory("peg_insertion")
+    env.reset(seed=0)
+    floor = sorted(env.bodies)[0]
+    assert floor == env.robot.uid + 1
+    low, high = p.getAABB(floor, physicsClientId=env.client)
+    np.testing.assert_allclose(low, (-0.1, -0.6, -0.02), atol=1e-9)
+    np.testing.assert_allclose(high, (1.1, 0.6, 0.0), atol=1e-9)
+
+
+def test_one_control_step_is_a_tenth_of_a_second_of_physics_under_earths_gravity(env_factory):
+    """A 1 cm cube let go 0.5 m above the table falls straight down for one step: 24 substeps of
+    1/240 s at 9.81 m/s^2 (semi-implicit Euler, pybullet's linear damping 0.04) drop it 51.0 mm
+    and leave it falling at 0.978 m/s."""
+    env = env_factory("peg_insertion")
+    env.reset(seed=0)
+    cube = env.add_body((Box((0.005, 0.005, 0.005)),), (0.2, 0.4, 0.5), mass=0.01)
+    env.step(np.r_[0.0, 0.0, 0.0, 0, 0, 0, 0.0])
+    pos = p.getBasePositionAndOrientation(cube.uid, physicsClientId=env.client)[0]
+    velocity = p.getBaseVelocity(cube.uid, physicsClientId=env.client)[0]
+    np.testing.assert_allclose(pos[:2], (0.2, 0.4), atol=1e-9)
+    assert 0.5 - pos[2] == pytest.approx(9.81 / 240**2 * 24 * 25 / 2, rel=0.01)
+    np.testing.assert_allclose(velocity, (0.0, 0.0, -0.978), atol=0.002)
+
+
+@pytest.mark.parametrize(
+    "physics_hz, control_hz, substeps", [(240.0, 10.0, 24), (29.0, 10.0, 3), (10.0, 10.0, 1), (4.0, 10.0, 1)]
+)
+def test_physics_substeps_per_control_step_are_the_rates_ratio_rounded_and_at_least_one(
+    env_factory, physics_hz, control_hz, substeps
+):
+    env = env_factory("peg_insertion", physics_hz=physics_hz, control_hz=control_hz)
+    assert env.substeps == substeps
