@@ -9,7 +9,6 @@ import pytest
 
 from wam.sim import make_expert
 from wam.sim.bodies import body_pose, world_sdf
-from wam.sim.env import OPEN_MARGIN
 from wam.sim.robot import FINGERS
 from wam.sim.tasks.ball_sorting import BALL_R, BallSorting
 
@@ -192,7 +191,7 @@ def test_the_hand_starts_open_around_the_ball_at_its_centre_off_only_along_the_p
             for f in FINGERS
         ]
         assert abs(off[2]) < 1.0 and abs(off[1]) < 0.5 and abs(off[0]) <= 3.0, (seed, off)
-        assert gaps == pytest.approx([OPEN_MARGIN * MM / 2] * 2, abs=1.0), (seed, gaps)
+        assert gaps == pytest.approx([5.0, 5.0], abs=1.0), (seed, gaps)  # half of the 10 mm margin each
         offsets.append(off[0])
     assert np.ptp(offsets) > 1.0  # the spread is drawn per seed
 
