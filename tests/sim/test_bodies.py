@@ -50,11 +50,20 @@ def test_cylinder_sdf_inside_beside_above_and_past_the_rim():
     np.testing.assert_allclose(cylinder.sdf(points), expected, atol=1e-12)
 
 
-def test_plate_tiles_everything_but_the_holes():
-    holes = [(-0.006, 0.0, 0.002, 0.006), (0.006, 0.0, 0.002, 0.006)]
+@pytest.mark.parametrize(
+    "holes",
+    [
+        [(-0.006, 0.0, 0.002, 0.006), (0.006, 0.0, 0.002, 0.006)],
+        [(0.01, -0.005, 0.004, 0.008)],
+        # the edges of each of the last two holes cut the first's span (in x, in y) off its centre
+        [(0.0, 0.0, 0.004, 0.004), (0.002, 0.008, 0.002, 0.006), (-0.01, 0.001, 0.004, 0.004)],
+    ],
+    ids=["two-symmetric", "one-off-centre", "three-staggered"],
+)
+def test_plate_tiles_everything_but_the_holes(holes):
     boxes = plate_with_holes((0.06, 0.05), 0.01, holes, -0.01)
     area = sum(4 * b.half[0] * b.half[1] for b in boxes)
-    np.testing.assert_allclose(area, 0.06 * 0.05 - 2 * 0.002 * 0.006, rtol=1e-9)
+    np.testing.assert_allclose(area, 0.06 * 0.05 - sum(wx * wy for _, _, wx, wy in holes), rtol=1e-9)
     grid = np.stack(np.meshgrid(np.linspace(-0.029, 0.029, 59), np.linspace(-0.024, 0.024, 49), [-0.005]), -1).reshape(
         -1, 3
     )
