@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from wam.sim.bodies import Body, Box, Cylinder, Sphere, plate_with_holes, shapes_sdf
+from wam.sim.bodies import Body, Box, Cylinder, Sphere, plate_with_holes, shapes_sdf, tray, walls
 
 
 def test_box_sdf_outside_inside_and_union():
@@ -73,3 +73,43 @@ def test_plate_tiles_everything_but_the_holes(holes):
         in_hole |= (np.abs(grid[:, 0] - cx) < wx / 2) & (np.abs(grid[:, 1] - cy) < wy / 2)
     on_edge = np.isclose(shapes_sdf(grid, boxes), 0, atol=1e-9)
     assert np.all(inside[~in_hole & ~on_edge]) and not np.any(inside[in_hole])
+
+
+def _solid(points: np.ndarray, boxes) -> np.ndarray:
+    """(N,) bool: points strictly inside the union (off the surfaces by more than 1e-9 m)."""
+    return shapes_sdf(points, boxes) < -1e-9
+
+
+def test_walls_fill_the_ring_around_the_rectangle_and_nothing_else():
+    """walls((0.1, 0.06), 0.005, 0.01, 0.04): the four walls cover exactly the 5 mm ring inside
+    the 100 x 60 mm outline from z 10 to 40 mm, each once (they do not overlap at the corners)."""
+    boxes = walls((0.1, 0.06), 0.005, 0.01, 0.04)
+    volume = sum(8 * np.prod(b.half) for b in boxes)
+    np.testing.assert_allclose(volume, (0.1 * 0.06 - 0.09 * 0.05) * 0.03, rtol=1e-9)
+    xs, ys = np.linspace(-0.0498, 0.0498, 250), np.linspace(-0.0298, 0.0298, 150)
+    grid = np.stack(np.meshgrid(xs, ys, [0.011, 0.025, 0.039]), -1).reshape(-1, 3)
+    in_ring = (np.abs(grid[:, 0]) > 0.045) | (np.abs(grid[:, 1]) > 0.025)
+    off_edge = (np.abs(np.abs(grid[:, 0]) - 0.045) > 1e-6) & (np.abs(np.abs(grid[:, 1]) - 0.025) > 1e-6)
+    np.testing.assert_array_equal(_solid(grid, boxes)[off_edge], in_ring[off_edge])
+    outside = np.array(
+        [[0.0, 0.0, 0.025], [0.051, 0.0, 0.025], [0.0, 0.031, 0.025], [0.048, 0.0, 0.009], [0.048, 0.0, 0.041]]
+    )
+    assert not _solid(outside, boxes).any()  # the middle, beyond the outline, under and over the walls
+
+
+def test_a_tray_is_a_floor_and_walls_round_its_inner_size():
+    """tray((0.08, 0.05), 0.004, 0.03): outer 88 x 58 mm, a 4 mm floor under the whole footprint,
+    walls up to 30 mm, the inside open from the floor up."""
+    boxes = tray((0.08, 0.05), 0.004, 0.03)
+    volume = sum(8 * np.prod(b.half) for b in boxes)
+    np.testing.assert_allclose(volume, 0.088 * 0.058 * 0.004 + (0.088 * 0.058 - 0.08 * 0.05) * 0.026, rtol=1e-9)
+    solid = [[0.0, 0.0, 0.002], [0.0, 0.0, 0.0038], [0.043, 0.028, 0.002], [0.042, 0.0, 0.029], [0.0, -0.027, 0.015]]
+    empty = [
+        [0.0, 0.0, 0.0045],
+        [0.0, 0.0, -0.0003],
+        [0.039, 0.024, 0.02],
+        [0.0, 0.0, 0.031],
+        [0.045, 0.0, 0.015],
+        [0.0, 0.0, -0.001],
+    ]
+    assert _solid(np.array(solid), boxes).all() and not _solid(np.array(empty), boxes).any()
