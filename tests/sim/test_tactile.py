@@ -9,6 +9,7 @@ import pytest
 
 from wam.sim import TASKS
 from wam.sim.bodies import Box
+from wam.sim.robot import FINGERS
 from wam.sim.signals import CONTACT_N, contact_signal
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
@@ -140,3 +141,22 @@ def test_the_pads_shear_adds_up_to_the_load_on_the_held_part_shared_equally(env_
     assert rim > 20.0  # pressing: the case this test is about
     assert left + right == pytest.approx(-rim, rel=0.03)
     assert left == pytest.approx(right, rel=1e-4)
+
+
+@pytest.mark.parametrize("finger, pad", [(0, "tactile_left"), (1, "tactile_right")])
+def test_each_pad_in_the_observation_is_its_own_fingers(env_factory, finger, pad):
+    """The hand starts open around the ball (5 mm clear of each pad); a fixed 3 mm plate pressed
+    0.3 mm into one finger's pad face is felt in that pad's field of the observation only."""
+    env = env_factory("ball_sorting")
+    env.reset(0)
+    sensor = env.sensors[finger]
+    assert sensor.link == FINGERS[finger]
+    origin, rot = env.robot.link_frame(sensor.link)
+    face, inward = origin + rot @ np.array([0.0, 0.0, 0.045]), -rot[:, 1] * sensor.side
+    hit = p.rayTest((face + 0.004 * inward).tolist(), (face - 0.002 * inward).tolist(), physicsClientId=env.client)[0]
+    assert (hit[0], hit[1]) == (env.robot.uid, sensor.link)  # the pad's inner face
+    env.add_body((Box((0.003, 0.0015, 0.003)),), (np.asarray(hit[3]) + inward * 0.0012).tolist())
+    obs, _ = env.step(np.r_[0.0, 0.0, 0.0, 0, 0, 0, env.robot.opening()])
+    other = "tactile_right" if pad == "tactile_left" else "tactile_left"
+    assert obs[pad][0].sum() > 1.0, obs[pad][0].sum()
+    assert np.abs(obs[other]).max() < 1e-3
