@@ -160,3 +160,23 @@ def test_each_pad_in_the_observation_is_its_own_fingers(env_factory, finger, pad
     other = "tactile_right" if pad == "tactile_left" else "tactile_left"
     assert obs[pad][0].sum() > 1.0, obs[pad][0].sum()
     assert np.abs(obs[other]).max() < 1e-3
+
+
+@pytest.mark.parametrize("finger", [0, 1])
+def test_the_taxels_lie_on_their_pads_inner_face(env_factory, finger):
+    """A ray along the pad's normal through each taxel point hits the pad's own finger within
+    0.7 mm of the point (the face's mesh is not flat: 0.8-1.04 mm deep at its middle rows),
+    for all but its two bevelled corners (the docstring's 17.4 x 17.5 mm footprint)."""
+    env = env_factory("ball_sorting")  # the hand starts open: nothing else is between the pads
+    env.reset(0)
+    sensor = env.sensors[finger]
+    origin, rot = env.robot.link_frame(sensor.link)
+    world, inward = origin + sensor.points @ rot.T, -rot[:, 1] * sensor.side
+    hits = p.rayTestBatch(
+        (world + 0.004 * inward).tolist(), (world - 0.003 * inward).tolist(), physicsClientId=env.client
+    )
+    on_face = [
+        (h[0], h[1]) == (env.robot.uid, sensor.link) and abs((np.asarray(h[3]) - w) @ inward) < 0.0007
+        for h, w in zip(hits, world)
+    ]
+    assert sum(on_face) >= 138, sum(on_face)
