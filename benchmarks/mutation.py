@@ -8,11 +8,15 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
-             --resume [--rerun-survivors], --label NAME, --with-slow
+             --resume [--rerun-survivors [--only TESTS]], --label NAME, --with-slow
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
 mutant as it finishes; --resume skips those already there). Mutants: benchmarks/_mutants.py.
+After new tests, `--resume --rerun-survivors --only tests/sim/test_env.py,...` runs the logged
+survivors against only those test files (coverage-selected among them): a kill is logged, a
+mutant they do not kill keeps its earlier record, and mutants not yet logged are left for a
+full run (they need every test of their set).
 
 How a mutant runs: the repository's files (git ls-files: tracked and untracked, not ignored)
 are copied to a scratch folder once per job; the mutated file is written there, never in the
@@ -386,8 +390,10 @@ class Campaign:
         RESULTS.mkdir(parents=True, exist_ok=True)
         self.log_path = RESULTS / f"mutation-{label}.jsonl"
         self.done: dict[str, dict] = {}
+        self.earlier: dict[str, dict] = {}
         if args.resume and self.log_path.exists():
             self.done = {r["id"]: r for r in map(json.loads, self.log_path.read_text().splitlines())}
+            self.earlier = dict(self.done)  # the last record of every logged mutant
             if args.rerun_survivors:  # after new tests: run the survivors again, keep what was killed
                 self.done = {k: r for k, r in self.done.items() if r["status"] in ("killed", "timed_out")}
         elif self.log_path.exists() and not args.estimate:  # an estimate runs no mutant: keep the log
@@ -406,6 +412,12 @@ class Campaign:
             for tests, paths in groups.items():
                 todo = [m for p in paths for m in by_file[p] if m.id not in self.done]
                 self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
+                if self.args.only:  # re-runs only, against the given tests of this set
+                    todo = [m for m in todo if m.id in self.earlier]
+                    tests = tuple(t for t in self.args.only if t.startswith(tests))
+                    if not tests:
+                        self.outcomes += [self._resumed(m, self.earlier) for m in todo]
+                        continue
                 if not todo:
                     continue
                 print(f"{', '.join(paths)}: {len(todo)} mutants, tests {' '.join(tests)}")
@@ -435,8 +447,8 @@ class Campaign:
             f"{self.estimate_s / 3600 / self.args.jobs:.1f} h with --jobs {self.args.jobs}"
         )
 
-    def _resumed(self, m: Mutant) -> Outcome:
-        r = self.done[m.id]
+    def _resumed(self, m: Mutant, records: dict[str, dict] | None = None) -> Outcome:
+        r = (self.done if records is None else records)[m.id]
         return Outcome(m, r["status"], r["seconds"], r["tests"])
 
     def _run_group(self, todo: list[Mutant], base: Baseline, selector: Selector) -> None:
@@ -446,7 +458,9 @@ class Campaign:
                 if not job.pid and queue:
                     mutant = queue.pop(0)
                     tests = selector.select(mutant)
-                    if tests is None:
+                    if tests is None and self.args.only:  # none of the given tests runs its line
+                        self.outcomes.append(self._resumed(mutant, self.earlier))
+                    elif tests is None:
                         self._record(Outcome(mutant, "no_tests"))
                     else:
                         self._start(job, mutant, tests, base)
@@ -482,7 +496,10 @@ class Campaign:
         except ProcessLookupError:
             pass
         (job.copy / job.mutant.path).write_text(source(job.mutant.path))
-        self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests))
+        if verdict == "survived" and self.args.only:  # a narrower set proves nothing: keep the record
+            self.outcomes.append(self._resumed(job.mutant, self.earlier))
+        else:
+            self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests))
         if verdict == "error":
             kept = RESULTS / f"mutation-{self.label}-error{len(self.outcomes)}.log"
             shutil.copy2(job.copy.parent / "mutant.log", kept)
@@ -640,9 +657,18 @@ def parse_args(argv=None):
         action="store_true",
         help="with --resume: run the mutants that survived (or had no tests) again, keep the killed ones",
     )
+    parser.add_argument(
+        "--only",
+        type=lambda v: tuple(v.split(",")),
+        default=(),
+        help="with --rerun-survivors: run the logged survivors against only these test files (comma-separated)",
+    )
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    if args.only and not (args.resume and args.rerun_survivors):
+        parser.error("--only re-runs logged survivors: it needs --resume --rerun-survivors")
+    return args
 
 
 def main(argv=None) -> int:

@@ -4,9 +4,12 @@ offsets applied to an edited file corrupt it, and every test then fails: false k
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -106,3 +109,55 @@ def test_a_constant_used_at_import_and_a_dataclass_field_run_every_test():
     every = [ORDER[4], *ORDER[:4]]
     assert selected("BASE = 3") == every
     assert selected("size: int = 5") == every
+
+
+DRIVER = """\
+import sys
+from pathlib import Path
+
+import pytest
+sys.path.insert(0, {benchmarks!r})
+import mutation
+mutation.ROOT = Path({repo!r})
+mutation.RESULTS = Path({results!r})
+mutation.TESTS = {{"wam": ("tests",)}}
+sys.exit(mutation.main(sys.argv[1:]))
+"""
+
+
+def test_only_reruns_the_logged_survivors_against_the_given_tests_and_keeps_what_they_miss(tmp_path):
+    """After a new test (tests/test_a.py pins A), `--resume --rerun-survivors --only tests/test_a.py`
+    logs A's mutant killed; D's, which it runs but does not kill, and B's, which it does not run,
+    keep their earlier records (a narrower test set proves nothing); C's, never logged, is left for
+    a full run (measured against one file, it would look better than it is)."""
+    repo, results = tmp_path / "repo", tmp_path / "results"
+    (repo / "wam").mkdir(parents=True)
+    (repo / "tests").mkdir()
+    (repo / "wam" / "__init__.py").write_text("")
+    (repo / "wam" / "m.py").write_text(
+        "A = 3\nB = 5\nC = 7\nD = 2\n\n\ndef a():\n    return A + 0 * D\n\n\ndef b():\n    return B\n"
+    )
+    (repo / "tests" / "test_a.py").write_text("from wam.m import a\n\n\ndef test_a():\n    assert a() == 3\n")
+    (repo / "tests" / "test_b.py").write_text("from wam.m import b\n\n\ndef test_b():\n    assert b() == 5\n")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    text = (repo / "wam" / "m.py").read_text()
+    a, b, c, d = (next(m for m in mutation.mutants("wam/m.py", text) if m.line == n) for n in (1, 2, 3, 4))
+    results.mkdir()
+    log = results / "mutation-t.jsonl"
+    earlier = [{"id": m.id, "status": "survived", "seconds": 1.0, "tests": 2} for m in (a, b, d)]
+    log.write_text("".join(json.dumps(r) + "\n" for r in earlier))
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
+    flags = ["wam/m.py", "--label", "t", "--resume", "--rerun-survivors", "--only", "tests/test_a.py"]
+    run = subprocess.run([sys.executable, str(driver), *flags], cwd=repo, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    assert records[:3] == earlier and [(r["id"], r["status"]) for r in records[3:]] == [(a.id, "killed")]
+    summary = json.loads((results / "mutation-t.json").read_text())
+    assert c.id not in json.dumps(summary) and summary["total"]["generated"] == 3
+
+
+def test_only_needs_a_rerun_of_the_survivors():
+    with pytest.raises(SystemExit):
+        mutation.parse_args(["--only", "tests/test_a.py"])
