@@ -184,3 +184,16 @@ def test_physics_substeps_per_control_step_are_the_rates_ratio_rounded_and_at_le
 ):
     env = env_factory("peg_insertion", physics_hz=physics_hz, control_hz=control_hz)
     assert env.substeps == substeps
+
+
+def test_an_episode_is_done_exactly_at_its_time_limit_and_closing_disconnects_once(env_factory):
+    """task.max_steps=3, holding still: steps 1 and 2 are not done, step 3 is; close() ends the
+    pybullet connection, and a second close() is harmless."""
+    env = env_factory("peg_insertion", max_steps=3)
+    env.reset(seed=0)
+    done = [env.step(np.zeros(7))[1]["done"] for _ in range(3)]
+    assert done == [False, False, True]
+    client = env.client
+    env.close()
+    assert not p.isConnected(client) and env.client is None
+    env.close()

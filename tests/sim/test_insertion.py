@@ -30,9 +30,11 @@ def test_a_peg_shoved_into_a_soft_hole_floor_is_not_a_success(env_factory):
     env = env_factory("peg_insertion", clearance_mm=2.0, solver_iterations=20, socket_yaw_deg=0.0)
     env.reset(seed=0)
     move_tip(env, env.socket_position() + np.array([0.0, 0.0, 0.004]), 8)
-    clean, sunk = [], []
+    clean, sunk, deepest = [], [], 0.0
     for _ in range(6):
         _, info = env.step(np.r_[0.0, 0.0, -0.01, 0, 0, 0, 0.0])
+        deepest = max(deepest, info["penetration_m"])
+        assert env.penetration == deepest  # the episode's deepest so far
         if _geometry_ok(env):
             (sunk if info["penetration_m"] > MAX_PENETRATION_M else clean).append(info["success"])
     assert clean and all(clean), clean  # a real insertion is a success
