@@ -19,6 +19,8 @@ def test_the_low_poly_model_is_written_once_into_a_cache_folder_that_may_already
     stamp = path.stat().st_mtime_ns
     assert lowpoly_urdf(cache) == path and path.stat().st_mtime_ns == stamp
     assert [f.name for f in cache.iterdir()] == [path.name]
+    nested = tmp_path / "home" / ".cache" / "wam" / "sim"  # a fresh machine: no ~/.cache yet
+    assert lowpoly_urdf(nested).parent == nested
 
 
 @pytest.fixture
