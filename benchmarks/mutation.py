@@ -414,7 +414,7 @@ class Campaign:
                 self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
                 if self.args.only:  # re-runs only, against the given tests of this set
                     todo = [m for m in todo if m.id in self.earlier]
-                    tests = tuple(t for t in self.args.only if t.startswith(tests))
+                    tests = tuple(t for t in self.args.only if any(t == g or t.startswith(g + "/") for g in tests))
                     if not tests:
                         self.outcomes += [self._resumed(m, self.earlier) for m in todo]
                         continue
@@ -668,6 +668,9 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     if args.only and not (args.resume and args.rerun_survivors):
         parser.error("--only re-runs logged survivors: it needs --resume --rerun-survivors")
+    missing = [t for t in args.only if not (ROOT / t.split("::")[0]).is_file()]
+    if missing:
+        parser.error(f"--only: no such test file: {', '.join(missing)}")
     return args
 
 
