@@ -73,7 +73,8 @@ PRAGMA = "pragma: no mutate"
 class Mutant:
     """One mutant of one file: source[start:end] (character offsets) becomes `replacement`.
     line: where the change is; statement_line: the first line of the statement holding it
-    (what line coverage records for a statement over several lines)."""
+    (what line coverage records for a statement over several lines); place: where it is by
+    name, "<scope>:<n>" (see `mutants`), so that its id outlives edits elsewhere in the file."""
 
     path: str
     line: int
@@ -82,10 +83,12 @@ class Mutant:
     end: int
     replacement: str
     statement_line: int
+    place: str
 
     @property
     def id(self) -> str:
-        return f"{self.path}:{self.line}:{self.start}:{self.operator}"
+        """path:scope:n:operator, e.g. wam/sim/experts/base.py:upright:2:number."""
+        return f"{self.path}:{self.place}:{self.operator}"
 
     def apply(self, source: str) -> str:
         return source[: self.start] + self.replacement + source[self.end :]
@@ -280,27 +283,58 @@ def _statement_line(tree: ast.Module, src: _Source):
     return find
 
 
+def _scope(tree: ast.Module, src: _Source):
+    """offset -> the name of what holds it: the qualified name of the innermost function or
+    class (decorators included: "Expert.act"), or of the names a module- or class-level
+    statement assigns ("GAIN", "FOV_DEG,NEAR,FAR", "Task.pitch"), else "<module>"."""
+    spans = []
+
+    def visit(body: list[ast.stmt], prefix: str, constants: bool) -> None:
+        for node in body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                first = node.decorator_list[0] if node.decorator_list else node
+                spans.append((src.span(first)[0], src.span(node)[1], prefix + node.name))
+                visit(node.body, f"{prefix}{node.name}.", isinstance(node, ast.ClassDef))
+            elif constants and isinstance(node, (ast.Assign, ast.AnnAssign)):
+                targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                names = [n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)]
+                spans.append((*src.span(node), prefix + (",".join(names) or "<module>")))
+
+    visit(tree.body, "", True)
+
+    def find(offset: int) -> str:
+        inner = [(start, name) for start, end, name in spans if start <= offset < end]
+        return max(inner)[1] if inner else "<module>"
+
+    return find
+
+
 def mutants(path: str, text: str) -> list[Mutant]:
-    """Every mutant of one file (path relative to the repository root), in source order."""
+    """Every mutant of one file (path relative to the repository root), in source order.
+    A mutant's place is its scope's name (`_scope`) and its rank among that scope's mutants:
+    editing a docstring or another function leaves it, editing its own function renumbers
+    that function's mutants only."""
     tree = ast.parse(text)
     src = _Source(text)
-    statement_line = _statement_line(tree, src)
+    statement_line, scope = _statement_line(tree, src), _scope(tree, src)
     finder = _Finder(src, _skipped_nodes(tree))
     finder.visit(tree)
     original = ast.dump(tree)
-    out, seen = [], set()
+    out, seen, ranks = [], set(), {}
     for operator, start, end, replacement in sorted(finder.found, key=lambda f: (f[1], f[0])):
         line = src.line_of(start)
         if (start, end, replacement) in seen or PRAGMA in src.lines[line - 1]:
             continue
         seen.add((start, end, replacement))
-        mutant = Mutant(path, line, operator, start, end, replacement, statement_line(start))
         try:
-            changed = ast.dump(ast.parse(mutant.apply(text))) != original
+            changed = ast.dump(ast.parse(text[:start] + replacement + text[end:])) != original
         except SyntaxError:
             continue
         if changed:
-            out.append(mutant)
+            name = scope(start)
+            ranks[name] = ranks.get(name, -1) + 1
+            place = f"{name}:{ranks[name]}"
+            out.append(Mutant(path, line, operator, start, end, replacement, statement_line(start), place))
     return out
 
 
@@ -310,6 +344,5 @@ def planted(path: str, text: str, old: str, new: str, name: str) -> Mutant:
     if start < 0 or text.find(old, start + 1) >= 0:
         raise ValueError(f"{path}: {old!r} must occur exactly once (planted mutant {name!r})")
     src = _Source(text)
-    return Mutant(
-        path, src.line_of(start), name, start, start + len(old), new, _statement_line(ast.parse(text), src)(start)
-    )
+    statement_line = _statement_line(ast.parse(text), src)(start)
+    return Mutant(path, src.line_of(start), name, start, start + len(old), new, statement_line, "planted")
