@@ -8,10 +8,11 @@ import pytest
 
 from wam.sim import TASKS, make_expert
 from wam.sim.bodies import yaw_of
-from wam.sim.experts.base import ARRIVED, GAIN, UPRIGHT_DEG, upright, yaw_error
-from wam.sim.experts.insertion import ALIGNED, HOVER, LIFT, YAW_READY_DEG
-from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP, PRESS
+from wam.sim.experts.base import ARRIVED, align_yaw, upright, yaw_error
+from wam.sim.experts.insertion import HOVER, LIFT
+from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP
 from wam.sim.experts.search import CLEAR_COVER
+from wam.sim.tasks.ball_sorting import BALL_R, BIN_H, BIN_WALL
 from wam.sim.tasks.peg_reorientation import PEG_W
 
 from .simtools import env_factory  # noqa: F401  (fixture)
@@ -142,6 +143,27 @@ def test_the_sorting_expert_lifts_only_a_ball_it_feels_in_a_grasp_that_has_close
     assert abs(opening_at_lift - opening_before) < 0.0002 and felt_at_lift > 0.0
 
 
+def test_the_sorting_expert_carries_high_lets_go_low_and_then_holds_still_and_open(env_factory):
+    """As its docstring says: the ball's bottom 20 mm above the bins' rims while carried, 3 mm
+    above the bin's floor when let go (each within the 1.5 mm the expert counts as arrived), the
+    hand opened to the ball's diameter + 12 mm, and still, open, once the ball is let go."""
+    env = env_factory("ball_sorting")
+    expert, obs, heights = make_expert(env), env.reset(12), {}
+    for _ in range(env.time_limit):
+        action = expert.act(obs)
+        heights.setdefault(expert.phase, []).append(env.held_pose()[0][2] - BALL_R)  # the ball's bottom
+        obs, info = env.step(action)
+        if info["done"]:
+            break
+    assert info["success"]
+    assert abs(heights["carry"][0] - (BIN_H + 0.02)) < 0.0015, heights["carry"][0]
+    [let_go] = heights["release"]
+    assert abs(let_go - (BIN_WALL + 0.003)) < 0.0015, let_go
+    assert action[6] == pytest.approx(2 * BALL_R + 0.012)
+    after = expert.act(obs)  # asked again once the ball is in its bin
+    assert expert.phase == "release" and not np.any(after[:6]) and after[6] == action[6]
+
+
 def test_the_pivot_turns_the_peg_at_the_rate_it_asks_for(env_factory):
     """Pivoting, the hand moves on an arc about the wall contact that asks for PIVOT_STEP (5 deg)
     of turn per step; the wall turns the peg upright in about start tilt / 5 deg steps."""
@@ -163,26 +185,45 @@ def test_the_search_expert_sweeps_inside_the_slot(env_factory):
     runs on the slot's line (within the 1.5 mm the expert counts as arrived), never above it."""
     env = env_factory("object_search")
     for seed in (5, 11, 12):
-        expert, off_line = make_expert(env), []
+        expert, off_line, along = make_expert(env), [], {}
 
-        def watch(env, expert, obs, off_line=off_line):
+        def watch(env, expert, obs, off_line=off_line, along=along):
+            start, end = env.slot_ends()
+            direction = (end - start) / np.linalg.norm(end - start)
             if expert.phase == "sweep":
-                start, end = env.slot_ends()
-                direction = (end - start) / np.linalg.norm(end - start)
                 rel = env.held_pose()[0] - start
                 off_line.append(float(np.linalg.norm(rel - (rel @ direction) * direction)))
+            if expert.phase in ("sweep", "hold"):
+                along.setdefault(expert.phase, []).append(float(expert.clean_action[:3] @ direction))
 
         info = _run(env, expert, env.reset(seed), watch)
         assert info["success"] and off_line, seed
         assert max(off_line) < 0.0015, (seed, max(off_line))
+        # after the step that arrives at the slot's start: 4 mm per step along it; on the touch
+        # once 3 mm back, then still
+        assert len(along["sweep"]) > 5 and len(along["hold"]) > 1, seed
+        np.testing.assert_allclose(along["sweep"][1:], 0.004, atol=1e-6)
+        np.testing.assert_allclose(along["hold"], [-0.003] + [0.0] * (len(along["hold"]) - 1), atol=1e-6)
 
 
 def test_upright_turns_a_tilted_object_gain_of_the_way_back_to_vertical():
     def tilted(degrees: float) -> np.ndarray:
         return np.array([np.sin(np.radians(degrees)), 0.0, np.cos(np.radians(degrees))])
 
-    np.testing.assert_allclose(upright(tilted(10.0)), [0.0, -GAIN * np.radians(10.0), 0.0], atol=1e-12)
-    assert np.array_equal(upright(tilted(0.5 * UPRIGHT_DEG)), np.zeros(3))  # within the tolerance: no turn
+    np.testing.assert_allclose(upright(tilted(10.0)), [0.0, -0.8 * np.radians(10.0), 0.0], atol=1e-12)
+    np.testing.assert_allclose(upright(tilted(1.5)), [0.0, -0.8 * np.radians(1.5), 0.0], atol=1e-12)
+    assert np.array_equal(upright(tilted(0.9)), np.zeros(3))  # within 1 deg of vertical: no turn
+
+
+def test_align_yaw_turns_the_part_gain_of_the_way_about_the_vertical_modulo_its_symmetry():
+    def yawed(degrees: float) -> np.ndarray:
+        c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    np.testing.assert_allclose(align_yaw(yawed(0.0), np.radians(0.7), 90.0), [0, 0, 0.8 * np.radians(0.7)])
+    np.testing.assert_allclose(align_yaw(yawed(88.0), 0.0, 90.0), [0, 0, 0.8 * np.radians(2.0)])  # a square part
+    assert not np.any(align_yaw(yawed(0.0), np.radians(0.4), 90.0))  # within 0.5 deg: no turn
+    assert not np.any(align_yaw(yawed(30.0), 0.0, None))  # a round part is never turned
 
 
 def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then_pushes_in(env_factory):
@@ -191,16 +232,19 @@ def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then
     axis at that height (within ALIGNED), then in."""
     env = env_factory("peg_insertion")
     expert = make_expert(env)
-    obs, trace, yaw_off = env.reset(11), [], []
+    obs, trace, yaw_off, lead = env.reset(11), [], [], []
     for _ in range(env.time_limit):
         tip, rot = (x.copy() for x in env.held_pose())  # what the expert plans from
-        action = expert.act(obs)
+        ee_z, before, action = obs["proprio"][2], expert.phase, expert.act(obs)
         trace.append((expert.phase, tip))
         yaw_off.append(abs(np.degrees(yaw_error(rot, env.socket_yaw, env.yaw_period_deg))))
         obs, info = env.step(action)
+        if expert.phase == before and before in ("descend", "insert"):  # pushing: the target 2 mm below the EE
+            lead.append(ee_z - env.target[2])
         if info["done"]:
             break
-    assert info["success"]
+    assert info["success"] and len(lead) > 5
+    np.testing.assert_allclose(lead, 0.002, atol=1e-6)
     phases = [phase for phase, _ in trace]
     assert [p for i, p in enumerate(phases) if i == 0 or phases[i - 1] != p] == [
         "approach",
@@ -210,13 +254,13 @@ def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then
         "insert",
     ]
     hovered = trace[phases.index("descend")][1]
-    assert yaw_off[phases.index("descend")] < YAW_READY_DEG and yaw_off[0] > YAW_READY_DEG
+    assert yaw_off[phases.index("descend")] < 1.0 and yaw_off[0] > 1.0
     assert np.linalg.norm(hovered - (env.coarse_estimate + [0, 0, HOVER])) < ARRIVED  # it went down from there
     touched = trace[phases.index("lift")][1]  # where the rim was felt
     lifted = trace[phases.index("align")][1]
     assert abs(lifted[2] - touched[2] - LIFT) < 0.001 and np.linalg.norm(lifted[:2] - touched[:2]) < 0.0015
     centred = trace[phases.index("insert")][1]
-    assert np.linalg.norm(centred[:2] - env.socket_position()[:2]) < ALIGNED
+    assert np.linalg.norm(centred[:2] - env.socket_position()[:2]) < 0.0003
     assert abs(centred[2] - lifted[2]) < 0.001  # centred at the lifted height, not while pushing
 
 
@@ -260,7 +304,7 @@ def test_the_pivot_arc_keeps_the_hand_at_its_offset_from_the_wall_contact(env_fa
     edge = ee - rot @ np.array([0.004, 0.003, 0.05])  # the hand 4 / 3 / 50 mm from the edge, peg frame
     expert.mark = edge + np.array([0.0005, 0.0, 0.0])
     new_tilt = tilt - PIVOT_STEP
-    target = ee + expert._arc(edge, rot, new_tilt) - PRESS
+    target = ee + expert._arc(edge, rot, new_tilt) - [0.0005, 0.0, -0.0005]  # 0.5 mm into the wall, 0.5 down
     offset, lever = target - expert.mark, ee - edge
     assert np.isclose(np.linalg.norm(offset), np.linalg.norm(lever), atol=1e-9)
     assert np.isclose(offset[1], lever[1], atol=1e-9)
@@ -277,12 +321,15 @@ def test_after_the_pivot_the_peg_lifts_only_where_it_touched_the_holder(env_fact
         expert, heights = make_expert(env), []
 
         def watch(env, expert, obs, heights=heights):
-            heights.append((expert.phase, env.held_pose()[0][2] - env.socket_position()[2]))
+            tip, rot = env.held_pose()
+            heights.append((expert.phase, tip[2] - env.socket_position()[2], np.degrees(np.arccos(rot[2, 2]))))
 
         info = _run(env, expert, env.reset(seed), watch)
-        phases = [phase for phase, _ in heights]
+        phases = [phase for phase, _, _ in heights]
         assert info["success"] and phases.index("lift") > phases.index("descend") + 2, seed
         assert abs(heights[phases.index("lift")][1]) < 0.0015, (seed, heights[phases.index("lift")])
+        assert heights[phases.index("raise")][2] < 2.0, (seed, heights[phases.index("raise")])  # upright
+        assert abs(heights[phases.index("approach")][1] - 0.02) < 0.0015, (seed, heights[phases.index("approach")])
 
 
 @pytest.mark.parametrize(("name", "quiet"), [("object_search", "hold"), ("ball_sorting", "release")])

@@ -32,7 +32,8 @@ PADS = ("tactile_left", "tactile_right")
 
 
 def upright(axis: np.ndarray) -> np.ndarray:
-    """World axis-angle (3,) rad turning the held object's axis (3,) GAIN of the way to vertical."""
+    """World axis-angle (3,) rad turning the held object's axis (3,) GAIN (0.8) of the way to
+    vertical; none within UPRIGHT_DEG (1 deg) of it."""
     cross = np.cross(axis, (0.0, 0.0, 1.0))
     norm = np.linalg.norm(cross)
     if norm < np.sin(np.radians(UPRIGHT_DEG)):
@@ -51,7 +52,8 @@ def yaw_error(rot: np.ndarray, yaw: float, period_deg: float | None) -> float:
 
 
 def align_yaw(rot: np.ndarray, yaw: float, period_deg: float | None) -> np.ndarray:
-    """World axis-angle (3,) rad turning the part GAIN of the way to `yaw` about world z."""
+    """World axis-angle (3,) rad turning the part GAIN (0.8) of the way to `yaw` about world z;
+    none within ALIGNED_YAW_DEG (0.5 deg) of it."""
     error = yaw_error(rot, yaw, period_deg)
     return np.zeros(3) if abs(error) < np.radians(ALIGNED_YAW_DEG) else np.array([0.0, 0.0, GAIN * error])
 

@@ -1,11 +1,11 @@
 """Insertion and threading experts ("oracle correction": on a felt contact, go to the true target).
 
-Insertion: turn the plug to the socket's yaw (privileged, modulo the plug's symmetry) while
-approaching the socket's coarse estimate (off by 2-4 mm, more than the clearance), descend
-until the pads feel contact, lift 3 mm, move to the true hole axis (privileged), descend
-into it. While descending the EE target is kept DESCEND below the EE (privileged:
-env.target), so a jammed plug is pushed with a bounded force instead of the wound-up 2 cm
-lead. Every demonstration therefore holds a contact followed by a correction.
+Insertion: turn the plug to the socket's yaw (privileged, modulo the plug's symmetry; within
+1 deg) while approaching the socket's coarse estimate (off by 2-4 mm, more than the
+clearance), descend until the pads feel contact, lift 3 mm, move to the true hole axis
+(privileged; within 0.3 mm), descend into it. While descending the EE target is kept DESCEND
+(2 mm) below the EE (privileged: env.target), so a jammed plug is pushed with a bounded force
+instead of the wound-up 2 cm lead. Every demonstration therefore holds a contact followed by a correction.
 
 Threading: the same approach, contact and correction onto the bolt's or socket's axis;
 once the thread has engaged (the part pressed onto it while aligned, wam/sim/thread.py)

@@ -1,5 +1,5 @@
-"""Object search: lower the probe into the slot at one end and sweep along it; on contact,
-stop and hold still (the task's success asks for the contact to be held while the object
+"""Object search: lower the probe into the slot at one end and sweep along it (4 mm per
+step); on contact, move 3 mm back and hold still (the task's success asks for the contact to be held while the object
 has hardly moved). No noise while holding still next to the found object: that is the goal."""
 
 from __future__ import annotations

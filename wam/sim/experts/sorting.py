@@ -1,8 +1,9 @@
 """Ball sorting: close on the ball (until the opening stops shrinking), lift it clear of the
-bins, carry it over the bin of its class (privileged: the class the pads feel once the grasp
-has closed), lower it into the bin to just above its floor (a ball dropped from the rim hits
-the floor at 0.9 m/s and sinks 3 mm into it for a substep) and open the hand. Everything
-before the carry is the same for both classes."""
+bins (its bottom 20 mm above their rims), carry it over the bin of its class
+(privileged: the class the pads feel once the grasp has closed), lower it into the bin to
+3 mm above its floor (a ball dropped from the rim hits the floor at 0.9 m/s and sinks 3 mm
+into it for a substep) and open the hand to the ball's diameter + 12 mm, then hold still.
+Everything before the carry is the same for both classes."""
 
 from __future__ import annotations
 
