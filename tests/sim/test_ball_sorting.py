@@ -123,13 +123,14 @@ def test_a_ball_still_rolling_in_its_bin_is_not_yet_sorted(sorting_env):
 def test_the_scene_is_the_one_the_task_documents(sorting_env):
     """Read back from pybullet's collision shapes (mm): a 40 x 40 x 30 mm stand, solid under a
     28 mm square cup 8 mm deep; two open bins, 90 x 120 mm inside, 40 mm high, 140 mm to either
-    side (+-y) of the stand; a 40 mm, 60 g ball resting on the cup's rim; both classes drawn."""
+    side (+-y) of the stand; a 40 mm, 60 g ball of friction 1.0 resting on the cup's rim; both
+    classes drawn, the soft one's skin 3 mm, the hard one's none."""
     env, _ = sorting_env
-    classes = set()
+    skins = {}
     for seed in range(8):
         env.reset(seed)
-        classes.add(env.ball_class)
-    assert classes == {HARD, SOFT}
+        skins[env.ball_class] = env.scene.held.skin
+    assert skins == {HARD: 0.0, SOFT: 0.003}
     stand = parts(env, env.stand.uid)
     np.testing.assert_allclose(extent(stand), (40.0, 40.0, 30.0), atol=1e-6)
     for x, y in ((0.0, 0.0), (13.5, 13.5), (-13.5, -13.5), (13.5, -13.5), (-13.5, 13.5)):
@@ -146,7 +147,8 @@ def test_the_scene_is_the_one_the_task_documents(sorting_env):
         np.testing.assert_allclose(body_pose(env.client, bin_body.uid)[0] * MM - origin, (0.0, side * 140.0, 0.0))
     (ball,) = parts(env, env.scene.held.uid)
     assert ball.size[0] == pytest.approx(40.0)
-    assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] == pytest.approx(0.06)
+    mass, friction = p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[:2]
+    assert (mass, friction) == (pytest.approx(0.06), 1.0)
     rest = body_pose(env.client, env.scene.held.uid)[0] * MM - origin
     assert rest[2] == pytest.approx(30.0 + np.sqrt(20.0**2 - 14.0**2), abs=1.0)  # settled 0.6 mm into it
 

@@ -2,7 +2,7 @@
 touch can tell.
 
 Scene: a stand (40 x 40 x 30 mm with a 28 mm square cup in its top) holds a 40 mm ball
-(60 g); two identical open bins (90 x 120 mm inside, 40 mm high) stand 140 mm to either side
+(60 g, friction 1.0); two identical open bins (90 x 120 mm inside, 40 mm high) stand 140 mm to either side
 (+-y). The hand starts open around the ball at its centre, off by +-task.start_spread_mm (3 mm)
 along the pads only (the cup holds the ball, so an offset across the grasp would close one
 finger on it and leave the other short), the sensors tared empty. The EE target is kept
