@@ -10,7 +10,7 @@ import pybullet as p
 import pytest
 
 from wam.config import TaskConfig
-from wam.sim.rollout import EpisodeJob, EpisodeRunner
+from wam.sim.rollout import _WORKER, EpisodeJob, EpisodeRunner, _worker_init, rollout
 
 from .simtools import IMAGE
 
@@ -55,3 +55,40 @@ def test_leaving_a_pool_on_an_error_cancels_the_episodes_still_queued():
     cancelled = [f for f in futures if f.cancelled()]
     assert len(cancelled) >= 6, [f.cancelled() for f in futures]
     assert all(f.done() for f in futures)
+
+
+def test_nothing_is_recorded_unless_asked_and_one_runner_works_in_this_process_by_default():
+    """Video frames and per-step records are opt-in (rollout, EpisodeJob.run, EpisodeRunner.submit
+    and a job's record_steps all default to off), and a runner made without `workers` runs its
+    episodes here (a closure, which no worker process could unpickle, works)."""
+    envs = []
+
+    def closure(env, seed):
+        envs.append(env)
+        return lambda history: np.zeros((1, 7))
+
+    job = EpisodeJob(TASK, IMAGE, closure, execute=1, max_steps=2)
+    with EpisodeRunner(job) as runner:
+        results = [runner.result(runner.submit(3)), job.run(envs[0], 4)]
+        results.append(rollout(envs[0], lambda history: np.zeros((1, 7)), 5, execute=1, max_steps=2))
+    assert [r.length for r in results] == [2, 2, 2]
+    assert all(r.frames is None and r.steps is None for r in results)
+
+
+def test_a_worker_process_builds_its_env_once_and_runs_torch_on_one_thread():
+    """What each worker process runs first (`_worker_init`), here in this process: torch, which
+    policy evaluations preload, is limited to one intra-op thread per simulator process."""
+    import torch
+
+    threads = torch.get_num_threads()
+    job = EpisodeJob(TASK, IMAGE, None, execute=1, max_steps=2)
+    try:
+        torch.set_num_threads(2)
+        _worker_init(job)
+        assert torch.get_num_threads() == 1
+        assert _WORKER["job"] is job and p.isConnected(_WORKER["env"].client)
+    finally:
+        torch.set_num_threads(threads)
+        if "env" in _WORKER:
+            _WORKER.pop("env").close()
+        _WORKER.clear()
