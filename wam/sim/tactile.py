@@ -55,7 +55,7 @@ def taxel_grid(side: int) -> np.ndarray:
 class TactileSensor:
     """One finger pad. `read()` -> (3, 10, 14) float32 N; `tare()` zeroes it."""
 
-    def __init__(self, robot: Panda, finger: int, bodies: Mapping[int, Body], tare_normal: bool = True):
+    def __init__(self, robot: Panda, finger: int, bodies: Mapping[int, Body], tare_normal: bool):
         self.robot, self.link, self.other = robot, FINGERS[finger], FINGERS[1 - finger]
         self.side = 1 if finger == 0 else -1
         self.points = taxel_grid(self.side)
