@@ -51,6 +51,8 @@ def test_a_collection_whose_expert_keeps_failing_stops_after_its_attempt_budget(
         collect_demos(config, tmp_path / "f.zarr", 2, progress=False)
     with pytest.raises(RuntimeError, match=r"succeeded in only 0 of 3 attempts, 2 were needed"):
         collect_demos(config, tmp_path / "f.zarr", 2, progress=False, max_attempts=3)
+    with pytest.raises(RuntimeError, match=r"succeeded in only 0 of 3 attempts, 2 were needed"):
+        collect_demos(config, tmp_path / "f.zarr", 2, workers=2, progress=False, max_attempts=3)  # 4 in flight
     assert EpisodeStore.open(tmp_path / "f.zarr", "r").n_episodes == 0
 
 
