@@ -74,7 +74,7 @@ class Mutant:
     """One mutant of one file: source[start:end] (character offsets) becomes `replacement`.
     line: where the change is; statement_line: the first line of the statement holding it
     (what line coverage records for a statement over several lines); place: where it is by
-    name, "<scope>:<n>" (see `mutants`), so that its id outlives edits elsewhere in the file."""
+    name, "<scope>:<operator>:<n>" (see `mutants`), so that its id outlives edits elsewhere."""
 
     path: str
     line: int
@@ -87,8 +87,8 @@ class Mutant:
 
     @property
     def id(self) -> str:
-        """path:scope:n:operator, e.g. wam/sim/experts/base.py:upright:2:number."""
-        return f"{self.path}:{self.place}:{self.operator}"
+        """path:scope:operator:n, e.g. wam/sim/experts/base.py:upright:number:2."""
+        return f"{self.path}:{self.place}"
 
     def apply(self, source: str) -> str:
         return source[: self.start] + self.replacement + source[self.end :]
@@ -311,9 +311,9 @@ def _scope(tree: ast.Module, src: _Source):
 
 def mutants(path: str, text: str) -> list[Mutant]:
     """Every mutant of one file (path relative to the repository root), in source order.
-    A mutant's place is its scope's name (`_scope`) and its rank among that scope's mutants:
-    editing a docstring or another function leaves it, editing its own function renumbers
-    that function's mutants only."""
+    A mutant's place is its scope's name (`_scope`), its operator and its rank among that
+    scope's mutants of that operator: editing a docstring or another function leaves it;
+    editing its own function renumbers only that function's mutants of the operators edited."""
     tree = ast.parse(text)
     src = _Source(text)
     statement_line, scope = _statement_line(tree, src), _scope(tree, src)
@@ -331,9 +331,9 @@ def mutants(path: str, text: str) -> list[Mutant]:
         except SyntaxError:
             continue
         if changed:
-            name = scope(start)
-            ranks[name] = ranks.get(name, -1) + 1
-            place = f"{name}:{ranks[name]}"
+            key = (scope(start), operator)
+            ranks[key] = ranks.get(key, -1) + 1
+            place = f"{key[0]}:{operator}:{ranks[key]}"
             out.append(Mutant(path, line, operator, start, end, replacement, statement_line(start), place))
     return out
 
@@ -345,4 +345,4 @@ def planted(path: str, text: str, old: str, new: str, name: str) -> Mutant:
         raise ValueError(f"{path}: {old!r} must occur exactly once (planted mutant {name!r})")
     src = _Source(text)
     statement_line = _statement_line(ast.parse(text), src)(start)
-    return Mutant(path, src.line_of(start), name, start, start + len(old), new, statement_line, "planted")
+    return Mutant(path, src.line_of(start), name, start, start + len(old), new, statement_line, f"planted:{name}")

@@ -13,8 +13,8 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
 mutant as it finishes; --resume skips those already there). Mutants: benchmarks/_mutants.py;
-a mutant's id names its scope and rank there ("wam/sim/experts/base.py:upright:2:number"), so a
-log still matches after a docstring or another function of the file is edited.
+a mutant's id names its scope, operator and rank there ("wam/sim/experts/base.py:upright:number:2"),
+so a log still matches after a docstring or another function of the file is edited.
 After new tests, `--resume --rerun-survivors --only tests/sim/test_env.py,...` runs the logged
 survivors against only those test files (coverage-selected among them): a kill is logged, a
 mutant they do not kill keeps its earlier record, and mutants not yet logged are left for a

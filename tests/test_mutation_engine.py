@@ -115,13 +115,13 @@ def test_a_mutant_keeps_its_id_through_edits_outside_its_function():
     """Ids name the scope (function, class, module constant) and the rank in it: a log of
     measured mutants still matches after a docstring or another function changes."""
     ids = {m.id for m in mutation.mutants("pkg/m.py", MODULE)}
-    assert {"pkg/m.py:LEAD:0:number", "pkg/m.py:Task.pitch:0:number", "pkg/m.py:scale:0:number"} <= ids
+    assert {"pkg/m.py:LEAD:number:0", "pkg/m.py:Task.pitch:number:0", "pkg/m.py:scale:number:0"} <= ids
     edited = MODULE.replace("class Task:\n", 'class Task:\n    """A documented task."""\n\n').replace(
         "return x * factor", "return x * factor + 1"
     )
     after = {m.id for m in mutation.mutants("pkg/m.py", edited)}
     assert {i for i in ids if ":scale:" not in i} <= after  # only scale's mutants are new
-    assert after - ids == {"pkg/m.py:scale:2:binop", "pkg/m.py:scale:3:number"}  # the new `+ 1`
+    assert after - ids == {"pkg/m.py:scale:binop:1", "pkg/m.py:scale:number:1"}  # the new `+ 1`
 
 
 DRIVER = """\
