@@ -318,3 +318,34 @@ def test_peg_reorientation_starts_tilted_towards_a_wall_70_mm_beyond_the_holder(
         assert wall[0][0] - tip[0] * MM == pytest.approx(20.0, abs=8.0 + 1.0)  # 20 mm short of the face
     spans(tilts, 40.0, 60.0, slack=1.0)
     spans(heights, 55.0, 65.0, slack=0.5)
+
+
+TABLE, STONE, BLUE = (0.35, 0.3, 0.25), (0.75, 0.72, 0.65), (0.2, 0.4, 0.8)
+APPEARANCE = {  # RGB of every body but the robot, in the order the scene makes them (the table first)
+    "peg_insertion": [TABLE, STONE, BLUE],  # table, socket block, peg
+    "usb_insertion": [TABLE, STONE, BLUE],
+    "power_plug_insertion": [TABLE, STONE, BLUE],
+    "gear_assembly": [TABLE, STONE, BLUE],  # table, shaft on its base, gear
+    "nut_bolt_threading": [TABLE, (0.7, 0.7, 0.72), BLUE],  # table, steel bolt, nut
+    "bulb_screw": [TABLE, (0.3, 0.3, 0.32), (0.95, 0.93, 0.8)],  # table, dark lamp socket, pale bulb
+    "peg_reorientation": [TABLE, STONE, BLUE, (0.55, 0.5, 0.45)],  # table, holder, peg, wall
+    "object_search": [TABLE, (0.45, 0.5, 0.55), (0.8, 0.3, 0.2), BLUE],  # table, grey cover, red block, probe
+    "ball_sorting": [TABLE, (0.45, 0.5, 0.55), STONE, STONE, (0.85, 0.45, 0.15)],  # table, stand, bins, ball
+}
+
+
+@pytest.mark.parametrize("name", sorted(APPEARANCE))
+def test_each_scene_looks_as_listed(env_factory, name):  # noqa: F811
+    """What the wrist camera sees: each body's colour (its shapes all one colour). A colour is part
+    of every demonstration's images: changing one is a DEMO_FORMAT bump (wam/sim/demos.py), or
+    cached stores would mix two looks of one task; update this table with it. Alpha is not
+    listed: pybullet's TinyRenderer draws every body opaque."""
+    env = env_factory(name)
+    env.reset(0)
+    seen = []
+    for i in range(p.getNumBodies(physicsClientId=env.client)):
+        uid = p.getBodyUniqueId(i, physicsClientId=env.client)
+        if uid != env.robot.uid:
+            colours = {tuple(np.round(v[7][:3], 4)) for v in p.getVisualShapeData(uid, physicsClientId=env.client)}
+            seen.append(colours)
+    assert seen == [{c} for c in APPEARANCE[name]]
