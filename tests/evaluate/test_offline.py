@@ -74,7 +74,22 @@ def test_the_contact_share_counts_the_steps_over_the_threshold(held):
     pads = store.load(("tactile_left", "tactile_right"))
     total = np.abs(pads["tactile_left"]).sum((1, 2, 3)) + np.abs(pads["tactile_right"]).sum((1, 2, 3))
     share = contact_fraction(store)
-    assert 0 < share < 1 and share == pytest.approx(np.mean(total > CONTACT_N))
+    assert 0 < share < 1 and share == pytest.approx(np.mean(total > 3.0))  # 3 N, as documented
+
+
+def test_a_step_is_in_contact_from_3_n_of_summed_field_on(tmp_path):
+    """The documented threshold (signals: above 3 N of both pads' |field| summed), on four steps
+    whose fields sum to 0, 2.9, 3.1 and 10 N, split over the two pads and both signs."""
+    config = load_config("cpu_small", TINY)
+    store = EpisodeStore.create(tmp_path / "s.zarr", synthetic_attrs(config))
+    episode = synthetic_episode(np.random.default_rng(0), 4, config.obs.image_size)
+    for pad in ("tactile_left", "tactile_right"):
+        episode[pad] = np.zeros_like(episode[pad])
+    for step, total in enumerate((0.0, 2.9, 3.1, 10.0)):
+        episode["tactile_left"][step, 0, 0, 0] = total / 2
+        episode["tactile_right"][step, 1, 2, 3] = -total / 2
+    store.append_episode(episode, seed=0)
+    assert contact_fraction(store) == 0.5
 
 
 def test_references_bracket_a_perfect_and_a_blind_predictor(held):

@@ -7,8 +7,8 @@ not scored).
 
 Image: the wrist camera's square RGB image, at least MIN_IMAGE_PX on a side.
 
-Contact: the tared force fields of both pads summed in absolute value; above CONTACT_N the
-gripper is in contact (the scripted experts' trigger, and the phase split of the held-out
+Contact: the tared force fields of both pads summed in absolute value; above CONTACT_N (3 N)
+the gripper is in contact (the scripted experts' trigger, and the phase split of the held-out
 metrics).
 """
 
