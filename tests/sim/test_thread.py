@@ -10,7 +10,6 @@ import pybullet as p
 import pytest
 
 from wam.sim.bodies import body_pose
-from wam.sim.tasks.threading import DEPTH_SLACK
 from wam.sim.thread import HelicalThread
 
 from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
@@ -117,11 +116,11 @@ def test_a_part_succeeds_once_screwed_in_by_the_required_turns_and_not_before(en
             break
     assert info["success"], (env.thread.turned, _depth(env))
     assert env.thread.turned < required + 2 * abs(TURN), (env.thread.turned, required)  # within two steps
-    # turned enough, the measured depth decides: it may lag the required depth by DEPTH_SLACK, no more
+    # turned enough, the measured depth decides: it may lag the required depth by 0.3 mm (the docstring), no more
     depth = PITCH[name] * REQUIRED_TURNS
-    _place_tip_at_depth(env, depth - 0.7 * DEPTH_SLACK)
+    _place_tip_at_depth(env, depth - 0.0002)
     assert env._success(0.0)
-    _place_tip_at_depth(env, depth - 1.3 * DEPTH_SLACK)
+    _place_tip_at_depth(env, depth - 0.0004)
     assert not env._success(0.0)
 
 
