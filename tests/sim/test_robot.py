@@ -70,3 +70,16 @@ def test_the_coupled_fingers_close_on_a_part_off_centre_and_centre_it(panda, off
     assert abs((pos - panda.ee_pose()[0])[1]) < 0.001
     assert left == pytest.approx(right, abs=5e-4)
     assert 0.02 < left + right < 0.023  # closed on the cube, both pads on it
+
+
+def test_a_reset_arm_holds_the_pose_and_opening_it_was_put_in(panda):
+    """reset teleports the arm and commands its motors there (not to the last episode's targets):
+    left alone under gravity, the EE stays within a millimetre and the fingers at the opening."""
+    p.setGravity(0, 0, -9.81, physicsClientId=panda.client)
+    _settle(panda, 0.01)  # the motors' last command: the EE at (0.5, 0, 0.3), nearly closed
+    panda.reset((0.45, 0.1, 0.25), DOWN, opening=0.04)
+    start = panda.ee_pose()[0]
+    for _ in range(240):
+        p.stepSimulation(physicsClientId=panda.client)
+    assert np.linalg.norm(panda.ee_pose()[0] - start) < 0.001, panda.ee_pose()[0] - start
+    assert panda.opening() == pytest.approx(0.04, abs=1e-3)
