@@ -10,7 +10,7 @@ import pytest
 
 from wam.sim import TASKS
 
-from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
+from .simtools import env_factory, move_tip, push_to_the_workspace_edge  # noqa: F401  (fixture)
 
 MAX_PENETRATION_M = 0.0015  # README: "penetration during the step <= 1.5 mm"
 
@@ -112,3 +112,14 @@ def test_the_success_rule_one_condition_at_a_time_in_the_turned_sockets_frame(en
     assert _rule_at(env, (0.0, 0.0, -16.0), 9.8) and not _rule_at(env, (0.0, 0.0, -16.0), 10.2)
     assert _rule_at(env, (0.0, 0.0, -16.0), penetration_mm=1.5)  # the bound itself counts
     assert not _rule_at(env, (0.0, 0.0, -16.0), penetration_mm=1.55)
+
+
+@pytest.mark.parametrize(("axis", "sign"), [(0, 1), (0, -1), (1, 1), (1, -1)])
+def test_the_hand_reaches_80_mm_about_the_socket_and_no_further(env_factory, axis, sign):
+    """The EE target is kept within 80 mm of the socket along x and y, and between the table
+    and 300 mm above it (the helper asserts the top), whatever the socket's yaw."""
+    env = env_factory("peg_insertion")
+    env.reset(2)
+    socket = env.socket_position()
+    push_to_the_workspace_edge(env, axis, sign, 80.0)
+    assert sign * (env.target[axis] - socket[axis]) == pytest.approx(0.08)

@@ -17,7 +17,8 @@ in a random direction — more than the clearance, so an expert that trusts it t
 rim and has to correct by touch — and the socket's yaw about the vertical, uniform in
 +-task.socket_yaw_deg (30 deg; 0 = never turned), drawn after everything else so that
 turning it off leaves every other draw of a seed unchanged. The plug starts unturned: it
-has to be turned to the socket (modulo its symmetry, `yaw_period_deg`).
+has to be turned to the socket (modulo its symmetry, `yaw_period_deg`). The EE target is
+kept within 80 mm of the socket along x and y, and between the table and 300 mm above it.
 
 Success (all at once, at the end of a control step): tip depth below the socket top >=
 `required_depth`; tip within clearance/2 + 0.3 mm of the hole axis on both socket axes;
