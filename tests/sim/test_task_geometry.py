@@ -143,13 +143,17 @@ PLUG_AND_SOCKET = {
 @pytest.mark.parametrize("name", sorted(PLUG_AND_SOCKET))
 def test_the_whole_plug_and_its_socket_block_have_the_documented_sizes_and_mass(env_factory, name):  # noqa: F811
     """Beyond the prongs: the housing above them, the plug's mass and the socket block (its
-    holes' depth over its floor), from the task modules' docstrings."""
+    holes' depth over a floor that spans the whole block), from the task modules' docstrings."""
     plug_mm, plug_g, socket_mm = PLUG_AND_SOCKET[name]
     env = env_factory(name)
     env.reset(0)
     np.testing.assert_allclose(extent(parts(env, env.scene.held.uid)), plug_mm, atol=1e-3)
     assert p.getDynamicsInfo(env.scene.held.uid, -1, physicsClientId=env.client)[0] * 1000.0 == pytest.approx(plug_g)
-    np.testing.assert_allclose(extent(parts(env, env.socket.uid)), socket_mm, atol=1e-3)
+    socket = parts(env, env.socket.uid)
+    np.testing.assert_allclose(extent(socket), socket_mm, atol=1e-3)
+    bottom, (hx, hy) = min(s.bottom for s in socket), np.asarray(socket_mm[:2]) / 2 - 0.5
+    for x, y in ((hx, hy), (-hx, hy), (hx, -hy), (-hx, -hy)):  # each corner stands on the floor
+        assert any(s.covers(x, y) and s.bottom == pytest.approx(bottom) for s in socket), (x, y)
 
 
 def symmetry_deg(shapes: list[Part]) -> float:
