@@ -120,6 +120,9 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
         p.disconnect(client)
 
 
+HOLE_MOUTHS = ("peg_insertion", "usb_insertion", "power_plug_insertion", "peg_reorientation")
+
+
 @pytest.mark.parametrize("name", sorted(TASKS))
 def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, name):
     """wam/sim/occlusion.py's feature points, per target feature: four corners of a level
@@ -141,6 +144,8 @@ def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, 
         np.testing.assert_allclose(np.abs(offsets), np.tile(np.abs(offsets[0]), (4, 1)), atol=1e-9)
         assert sorted(map(tuple, np.sign(offsets))) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
     corners = points.reshape(-1, 5, 3)[:, :4].reshape(-1, 3)  # world m
+    if name in HOLE_MOUTHS:  # a hole's mouth: 1 mm below the socket's top face
+        np.testing.assert_allclose(features[:, :, 2], -0.001, atol=1e-9)
     if isinstance(env, ThreadTask):
         (feature,) = features
         np.testing.assert_allclose(np.abs(feature[:4, :2]), np.full((4, 2), 0.004), atol=1e-9)
@@ -152,3 +157,10 @@ def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, 
         if name != "ball_sorting":  # 2 mm lower, still 0.5 mm from a wall or inside a face's edges
             lower = world_sdf(env.client, body, corners - [0.0, 0.0, 0.002])
             np.testing.assert_allclose(np.abs(lower), 0.0005, atol=2e-6)
+            # ... and 0.5 mm from each of the two: moved 0.5 mm out along x or y it is on one
+            signs = np.sign(features[:, :4, :2] - features[:, 4:, :2]).reshape(-1, 2)
+            for axis in (0, 1):
+                out = np.zeros((len(signs), 3))
+                out[:, axis] = 0.0005 * signs[:, axis]
+                moved = corners - [0.0, 0.0, 0.002] + out @ rot.T
+                np.testing.assert_allclose(world_sdf(env.client, body, moved), 0.0, atol=2e-6)
