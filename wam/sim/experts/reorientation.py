@@ -2,7 +2,8 @@
 the wall until the pads feel it, then move the hand on an arc around that edge (PIVOT_STEP
 per step, pressing PRESS, 0.5 mm, into the wall and 0.5 mm down) so the wall turns the peg
 upright in the grasp (to within 2 deg); raise it to 20 mm above the holder's top, then place
-it as the insertion expert does (coarse estimate, contact, correction, insert). The hand keeps its orientation while pivoting — only contact turns the peg."""
+it as the insertion expert does (coarse estimate, contact, correction, insert). The hand
+keeps its orientation while pivoting — only contact turns the peg."""
 
 from __future__ import annotations
 
