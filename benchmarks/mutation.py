@@ -8,7 +8,7 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
-             --resume [--rerun-survivors [--only TESTS]], --label NAME, --with-slow
+             --resume [--rerun-survivors [--only TESTS]], --ids ID,..., --label NAME, --with-slow
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
@@ -18,7 +18,7 @@ so a log still matches after a docstring or another function of the file is edit
 After new tests, `--resume --rerun-survivors --only tests/sim/test_env.py,...` runs the logged
 survivors against only those test files (coverage-selected among them): a kill is logged, a
 mutant they do not kill keeps its earlier record, and mutants not yet logged are left for a
-full run (they need every test of their set).
+full run (they need every test of their set). `--ids` narrows any run to the mutants named.
 
 How a mutant runs: the repository's files (git ls-files: tracked and untracked, not ignored)
 are copied to a scratch folder once per job; the mutated file is written there, never in the
@@ -626,7 +626,10 @@ def collect(args) -> dict[str, list[Mutant]]:
         found = [m for m in mutants(path, source(path)) if not args.operators or m.operator in args.operators]
         if args.sample and len(found) > args.sample:
             found = sorted(rng.sample(found, args.sample), key=lambda m: m.start)
-        by_file[path] = found
+        by_file[path] = [m for m in found if m.id in args.ids] if args.ids else found
+    unknown = sorted(args.ids - {m.id for found in by_file.values() for m in found})
+    if unknown:
+        raise SystemExit(f"--ids: no such mutant in {', '.join(files)}: {', '.join(unknown)}")
     return by_file
 
 
@@ -664,6 +667,12 @@ def parse_args(argv=None):
         type=lambda v: tuple(v.split(",")),
         default=(),
         help="with --rerun-survivors: run the logged survivors against only these test files (comma-separated)",
+    )
+    parser.add_argument(
+        "--ids",
+        type=lambda v: set(v.split(",")),
+        default=set(),
+        help="only these mutants (comma-separated ids, as in the log), e.g. after a test aimed at them",
     )
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")

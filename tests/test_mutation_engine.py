@@ -171,6 +171,22 @@ def test_only_reruns_the_logged_survivors_against_the_given_tests_and_keeps_what
     assert c.id not in json.dumps(summary) and summary["total"]["generated"] == 3
 
 
+def test_ids_narrow_a_campaign_to_the_named_mutants_and_refuse_an_unknown_one(tmp_path, monkeypatch):
+    repo = tmp_path / "repo"
+    (repo / "pkg").mkdir(parents=True)
+    (repo / "pkg" / "m.py").write_text(MODULE)
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    monkeypatch.setattr(mutation, "ROOT", repo)
+    monkeypatch.setattr(mutation, "_SNAPSHOT", {})
+    monkeypatch.setattr(mutation, "TESTS", {"pkg": ("tests",)})
+    wanted = {"pkg/m.py:LEAD:number:0", "pkg/m.py:scale:binop:0"}
+    by_file = mutation.collect(mutation.parse_args(["pkg/m.py", "--ids", ",".join(sorted(wanted))]))
+    assert {m.id for m in by_file["pkg/m.py"]} == wanted
+    with pytest.raises(SystemExit, match=r"--ids: no such mutant in pkg/m.py: pkg/m.py:lead:number:9"):
+        mutation.collect(mutation.parse_args(["pkg/m.py", "--ids", "pkg/m.py:lead:number:9"]))
+
+
 def test_only_needs_a_rerun_of_the_survivors():
     with pytest.raises(SystemExit):
         mutation.parse_args(["--only", "tests/test_a.py"])
