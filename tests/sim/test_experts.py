@@ -228,8 +228,8 @@ def test_align_yaw_turns_the_part_gain_of_the_way_about_the_vertical_modulo_its_
 
 def test_the_insertion_expert_touches_lifts_straight_up_centres_on_the_hole_then_pushes_in(env_factory):
     """Its phases, in order: over the coarse estimate and turned to the socket's yaw (within
-    YAW_READY_DEG), down until the pads feel the rim, LIFT straight up, centred on the true hole
-    axis at that height (within ALIGNED), then in."""
+    1 deg), down until the pads feel the rim, LIFT straight up, centred on the true hole
+    axis at that height (within 0.3 mm), then in; pushing, the EE target 2 mm below the EE."""
     env = env_factory("peg_insertion")
     expert = make_expert(env)
     obs, trace, yaw_off, lead = env.reset(11), [], [], []
