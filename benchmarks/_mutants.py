@@ -27,7 +27,7 @@ import bisect
 import difflib
 import io
 import tokenize
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 COMPARE = {
     ast.Eq: "!=",
@@ -326,15 +326,15 @@ def mutants(path: str, text: str) -> list[Mutant]:
         if (start, end, replacement) in seen or PRAGMA in src.lines[line - 1]:
             continue
         seen.add((start, end, replacement))
+        mutant = Mutant(path, line, operator, start, end, replacement, statement_line(start), "")
         try:
-            changed = ast.dump(ast.parse(text[:start] + replacement + text[end:])) != original
+            changed = ast.dump(ast.parse(mutant.apply(text))) != original
         except SyntaxError:
             continue
         if changed:
             key = (scope(start), operator)
             ranks[key] = ranks.get(key, -1) + 1
-            place = f"{key[0]}:{operator}:{ranks[key]}"
-            out.append(Mutant(path, line, operator, start, end, replacement, statement_line(start), place))
+            out.append(replace(mutant, place=f"{key[0]}:{operator}:{ranks[key]}"))
     return out
 
 

@@ -623,10 +623,14 @@ def collect(args) -> dict[str, list[Mutant]]:
     by_file = {}
     for path in files:
         tests_for(path)  # fail early on a file without tests
-        found = [m for m in mutants(path, source(path)) if not args.operators or m.operator in args.operators]
+        found = [
+            m
+            for m in mutants(path, source(path))
+            if (not args.operators or m.operator in args.operators) and (not args.ids or m.id in args.ids)
+        ]
         if args.sample and len(found) > args.sample:
             found = sorted(rng.sample(found, args.sample), key=lambda m: m.start)
-        by_file[path] = [m for m in found if m.id in args.ids] if args.ids else found
+        by_file[path] = found
     unknown = sorted(args.ids - {m.id for found in by_file.values() for m in found})
     if unknown:
         raise SystemExit(f"--ids: no such mutant in {', '.join(files)}: {', '.join(unknown)}")
@@ -677,6 +681,8 @@ def parse_args(argv=None):
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
     args = parser.parse_args(argv)
+    if args.ids and args.planted:
+        parser.error("--ids names generated mutants; --planted runs the hand-planted ones")
     if args.only and not (args.resume and args.rerun_survivors):
         parser.error("--only re-runs logged survivors: it needs --resume --rerun-survivors")
     missing = [t for t in args.only if not (ROOT / t.split("::")[0]).is_file()]

@@ -16,14 +16,20 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 import mutation  # noqa: E402
 
 
-def test_mutants_and_copies_use_the_snapshot_taken_when_the_campaign_started(tmp_path, monkeypatch):
+def _package(tmp_path, monkeypatch, text: str):
+    """A throw-away git repository with pkg/m.py = text, made the campaign's ROOT."""
     repo = tmp_path / "repo"
     (repo / "pkg").mkdir(parents=True)
-    (repo / "pkg" / "m.py").write_text("LIMIT = 3\n")
+    (repo / "pkg" / "m.py").write_text(text)
     subprocess.run(["git", "init", "-q", str(repo)], check=True)
     subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
     monkeypatch.setattr(mutation, "ROOT", repo)
     monkeypatch.setattr(mutation, "_SNAPSHOT", {})
+    return repo
+
+
+def test_mutants_and_copies_use_the_snapshot_taken_when_the_campaign_started(tmp_path, monkeypatch):
+    repo = _package(tmp_path, monkeypatch, "LIMIT = 3\n")
     [mutant] = [m for m in mutation.mutants("pkg/m.py", mutation.source("pkg/m.py")) if m.operator == "number"]
     (repo / "pkg" / "m.py").write_text("# edited while the campaign runs\nLIMIT = 30\n")
     copy = mutation.make_copy(tmp_path / "copy")
@@ -172,13 +178,7 @@ def test_only_reruns_the_logged_survivors_against_the_given_tests_and_keeps_what
 
 
 def test_ids_narrow_a_campaign_to_the_named_mutants_and_refuse_an_unknown_one(tmp_path, monkeypatch):
-    repo = tmp_path / "repo"
-    (repo / "pkg").mkdir(parents=True)
-    (repo / "pkg" / "m.py").write_text(MODULE)
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
-    monkeypatch.setattr(mutation, "ROOT", repo)
-    monkeypatch.setattr(mutation, "_SNAPSHOT", {})
+    _package(tmp_path, monkeypatch, MODULE)
     monkeypatch.setattr(mutation, "TESTS", {"pkg": ("tests",)})
     wanted = {"pkg/m.py:LEAD:number:0", "pkg/m.py:scale:binop:0"}
     by_file = mutation.collect(mutation.parse_args(["pkg/m.py", "--ids", ",".join(sorted(wanted))]))
@@ -190,3 +190,8 @@ def test_ids_narrow_a_campaign_to_the_named_mutants_and_refuse_an_unknown_one(tm
 def test_only_needs_a_rerun_of_the_survivors():
     with pytest.raises(SystemExit):
         mutation.parse_args(["--only", "tests/test_a.py"])
+
+
+def test_ids_are_refused_with_the_planted_bugs():
+    with pytest.raises(SystemExit):
+        mutation.parse_args(["--planted", "--ids", "wam/m.py:a:number:0"])

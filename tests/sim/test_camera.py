@@ -155,12 +155,11 @@ def test_each_tasks_view_targets_are_its_documented_feature_points(env_factory, 
     else:
         np.testing.assert_allclose(world_sdf(env.client, body, corners), 0.0005, atol=1e-6)
         if name != "ball_sorting":  # 2 mm lower, still 0.5 mm from a wall or inside a face's edges
-            lower = world_sdf(env.client, body, corners - [0.0, 0.0, 0.002])
-            np.testing.assert_allclose(np.abs(lower), 0.0005, atol=2e-6)
+            lowered = corners - [0.0, 0.0, 0.002]
+            np.testing.assert_allclose(np.abs(world_sdf(env.client, body, lowered)), 0.0005, atol=2e-6)
             # ... and 0.5 mm from each of the two: moved 0.5 mm out along x or y it is on one
             signs = np.sign(features[:, :4, :2] - features[:, 4:, :2]).reshape(-1, 2)
             for axis in (0, 1):
                 out = np.zeros((len(signs), 3))
                 out[:, axis] = 0.0005 * signs[:, axis]
-                moved = corners - [0.0, 0.0, 0.002] + out @ rot.T
-                np.testing.assert_allclose(world_sdf(env.client, body, moved), 0.0, atol=2e-6)
+                np.testing.assert_allclose(world_sdf(env.client, body, lowered + out @ rot.T), 0.0, atol=2e-6)
