@@ -18,7 +18,7 @@ so a log still matches after a docstring or another function of the file is edit
 After new tests, `--resume --rerun-survivors --only tests/sim/test_env.py,...` runs the logged
 survivors against only those test files (coverage-selected among them): a kill is logged, a
 mutant they do not kill keeps its earlier record, and mutants not yet logged are left for a
-full run (they need every test of their set). `--ids` narrows any run to the mutants named.
+full run (they need every test of their set). `--ids` narrows a run to the mutants named.
 
 How a mutant runs: the repository's files (git ls-files: tracked and untracked, not ignored)
 are copied to a scratch folder once per job; the mutated file is written there, never in the
