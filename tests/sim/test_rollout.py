@@ -1,11 +1,17 @@
 """EpisodeRunner: one worker runs the episodes in this process with one env it closes at the
-end; a pool leaves the episodes still queued unrun when the caller leaves on an error."""
+end; a pool leaves the episodes still queued unrun when the caller leaves on an error, and
+its processes end soon after a caller that is killed."""
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
+import psutil
 import pybullet as p
 import pytest
 
@@ -57,6 +63,41 @@ def test_leaving_a_pool_on_an_error_cancels_the_episodes_still_queued():
     assert all(f.done() for f in futures)
 
 
+# A caller that starts a pool of two workers on 80-s episodes, says so, then waits.
+CALLER = """
+import time
+from wam.config import TaskConfig
+from wam.sim.rollout import EpisodeJob, EpisodeRunner
+from tests.sim.test_rollout import slow
+job = EpisodeJob(TaskConfig(name="peg_insertion").model_dump(), 32, slow, execute=1, max_steps=400)
+with EpisodeRunner(job, workers=2) as runner:
+    futures = [runner.submit(seed) for seed in range(4)]
+    while not any(f.running() for f in futures):
+        time.sleep(0.1)
+    print("running", flush=True)
+    time.sleep(600)
+"""
+
+
+def test_a_pool_ends_soon_after_its_caller_is_killed():
+    """SIGKILL of the caller mid-episode (a sweep trial's worker killed by Ray, a `wam demos
+    collect` killed by the user): its episode workers, their forkserver and the resource
+    tracker all end within a few seconds instead of waiting for work for ever."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    caller = subprocess.Popen([sys.executable, "-c", CALLER], cwd=root, stdout=subprocess.PIPE, text=True)
+    try:
+        assert caller.stdout.readline().strip() == "running"
+        helpers = psutil.Process(caller.pid).children(recursive=True)
+        assert len(helpers) >= 3, helpers  # the forkserver and the two workers, at least
+    finally:
+        caller.send_signal(signal.SIGKILL)
+        caller.wait()
+    gone, alive = psutil.wait_procs(helpers, timeout=10)
+    for process in alive:
+        process.kill()
+    assert not alive, [" ".join(p.cmdline())[:80] for p in alive]
+
+
 def test_nothing_is_recorded_unless_asked_and_one_runner_works_in_this_process_by_default():
     """Video frames and per-step records are opt-in (rollout, EpisodeJob.run, EpisodeRunner.submit
     and a job's record_steps all default to off), and a runner made without `workers` runs its
@@ -84,7 +125,7 @@ def test_a_worker_process_builds_its_env_once_and_runs_torch_on_one_thread():
     job = EpisodeJob(TASK, IMAGE, None, execute=1, max_steps=2)
     try:
         torch.set_num_threads(2)
-        _worker_init(job)
+        _worker_init(job, os.getpid())
         assert torch.get_num_threads() == 1
         assert _WORKER["job"] is job and p.isConnected(_WORKER["env"].client)
     finally:

@@ -13,7 +13,8 @@ import time
 import psutil
 import pytest
 
-from wam.sweep.driver import POLL_S, driver_lock, local_ray_environment, start_watchdog, watch
+from wam.lifeline import POLL_S
+from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog, watch
 from wam.sweep.yamlfile import SweepError
 
 

@@ -21,6 +21,7 @@ failure whose `failure` text gives the step and the reason; it never counts as a
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import sys
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -31,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from wam.lifeline import exit_with
 from wam.sim.signals import ACTION_DIM
 from wam.sim.video import chw_to_hwc
 
@@ -234,7 +236,10 @@ def _mp_context(preload: tuple[str, ...]) -> mp.context.BaseContext:
     return ctx
 
 
-def _worker_init(job: EpisodeJob) -> None:
+def _worker_init(job: EpisodeJob, caller_pid: int) -> None:
+    """A worker's start: it ends with the runner's process (wam.lifeline), runs torch on one
+    thread and builds its env."""
+    exit_with(caller_pid)
     torch = sys.modules.get("torch")  # preloaded by callers that run torch policies
     if torch is not None:
         torch.set_num_threads(1)  # one intra-op thread per simulator process
@@ -266,7 +271,10 @@ class EpisodeRunner:
             self._env = self.job.make_env()
         else:
             self._pool = ProcessPoolExecutor(
-                self.workers, mp_context=_mp_context(self.preload), initializer=_worker_init, initargs=(self.job,)
+                self.workers,
+                mp_context=_mp_context(self.preload),
+                initializer=_worker_init,
+                initargs=(self.job, os.getpid()),
             )
         return self
 

@@ -26,9 +26,10 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from wam.sweep.yamlfile import SweepError
+import psutil
 
-POLL_S = 0.5
+from wam.lifeline import POLL_S, is_alive
+from wam.sweep.yamlfile import SweepError
 
 
 @contextlib.contextmanager
@@ -79,14 +80,12 @@ def start_watchdog() -> subprocess.Popen:
 
 def watch(driver_pid: int) -> None:
     """Remember the driver's descendants while it lives; kill them once it is gone."""
-    import psutil
-
     try:
         driver = psutil.Process(driver_pid)
     except psutil.NoSuchProcess:
         return
     me, seen = os.getpid(), {}
-    while driver.is_running() and driver.status() != psutil.STATUS_ZOMBIE:
+    while is_alive(driver):
         with contextlib.suppress(psutil.Error):
             seen.update({p.pid: p for p in driver.children(recursive=True) if p.pid != me})
         time.sleep(POLL_S)
