@@ -53,6 +53,15 @@ def test_the_small_visual_cnn_centres_its_input_at_zero():
     assert torch.equal(seen[0], image * 2 - 1)
 
 
+def test_the_small_visual_cnns_keypoints_are_taken_at_a_quarter_of_the_image_size():
+    """A 1x1 convolution turns the trunk's 64 channels into 32 heat maps at S/4 x S/4 (8 x 8 at
+    32 px), whose spatial softmax gives each keypoint."""
+    enc, seen = SmallVisualCNN(), []
+    enc.keypoints[1].register_forward_pre_hook(lambda _, args: seen.append(args[0].shape))
+    enc(torch.rand(2, 3, 32, 32))
+    assert seen == [torch.Size([2, 32, 8, 8])]
+
+
 def test_unknown_tactile_encoder():
     with pytest.raises(ConfigError, match="model.tactile_encoder"):
         build_tactile_encoder("vit")

@@ -36,6 +36,21 @@ def test_minmax_maps_data_to_unit_interval_and_round_trips(data):
     assert q.amin() >= -1 - 1e-5 and q.amax() <= 1 + 1e-5
 
 
+def test_a_range_below_the_documented_floor_is_only_centred_and_a_tiny_std_is_floored():
+    """The floor is 1e-4 of the unit: a half-range of 1.5e-4 (m) is still scaled, one of 0.5e-4
+    only centred; a tactile std of 0.5e-4 N becomes 1e-4 N."""
+    norm = Normalizer(2, 1, tactile_channels=1)
+    norm.load_stats(
+        {
+            "action": {"min": [0.0, 0.0], "max": [3e-4, 1e-4]},
+            "proprio": {"min": [0.0], "max": [1.0]},
+            "tactile": {"mean": [0.0], "std": [0.5e-4]},
+        }
+    )
+    assert torch.allclose(norm.action_scale, torch.tensor([1.5e-4, 1.0]))
+    assert torch.allclose(norm.tactile_std, torch.tensor([1e-4]))
+
+
 def test_tactile_is_standardised_per_channel(data):
     action, proprio, tactile = data
     norm = Normalizer(7, 10)

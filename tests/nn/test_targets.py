@@ -52,6 +52,18 @@ class _Features(torch.nn.Module):
         return x
 
 
+def test_batch_norm_running_statistics_move_one_percent_per_training_batch():
+    """Momentum 0.01: after one training batch from the initial (0, 1) the running mean is 1% of
+    the batch's mean and the running variance 99% of 1 plus 1% of the batch's (unbiased)."""
+    online = _Features()
+    target = FutureTargetEncoder(online, 16, "stop_grad", decay=0.9).train()
+    x = torch.randn(8, 32) * 3 + 1
+    features = target.projection(x)
+    target(x, online)
+    assert torch.allclose(target.norm.running_mean, 0.01 * features.mean(0), atol=1e-6)
+    assert torch.allclose(target.norm.running_var, 0.99 + 0.01 * features.var(0), atol=1e-5)
+
+
 def test_layer_normalised_targets_are_a_fixed_linear_projection_invariant_to_the_features_scale():
     online = _Features()
     target = FutureTargetEncoder(online, 16, "stop_grad", decay=0.9, norm="layer")

@@ -21,6 +21,23 @@ def test_a_film_block_scales_and_shifts_its_first_features_then_adds_the_residua
             assert isinstance(block.residual, torch.nn.Identity)
 
 
+def test_each_level_but_the_last_halves_the_chunk_with_diffusion_policys_strided_convolution():
+    """Downsampling as Diffusion Policy's: Conv1d(width, width, kernel 3, stride 2, padding 1)
+    after each encoder level but the last."""
+    net = ConditionalUnet1D(action_dim=3, cond_dim=5, down_dims=(8, 16, 32), kernel=5, groups=8, step_embed_dim=16)
+    downsampling = [level[2] for level in net.down]
+    assert isinstance(downsampling[-1], torch.nn.Identity)
+    for conv, width in zip(downsampling[:-1], (8, 16)):
+        assert isinstance(conv, torch.nn.Conv1d)
+        assert (conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride, conv.padding) == (
+            width,
+            width,
+            (3,),
+            (2,),
+            (1,),
+        )
+
+
 def test_the_unet_maps_a_chunk_to_a_chunk_and_listens_to_step_and_observation():
     torch.manual_seed(0)
     # three levels: 8 -> 4 -> 2 -> 4 -> 8

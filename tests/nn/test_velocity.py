@@ -15,6 +15,18 @@ def test_sinusoidal_embedding_shape_and_distinct_times():
     assert not torch.allclose(emb[0], emb[1]) and not torch.allclose(emb[1], emb[2])
 
 
+def test_tau_is_embedded_as_dits_timestep_one_thousand_times_tau():
+    """DiT's scaling: the flow time tau in [0, 1] enters the time MLP as the sinusoidal
+    embedding of the diffusion timestep 1000 * tau."""
+    torch.manual_seed(0)
+    net = VelocityNet(latent_dim=8, width=16, hidden=32, blocks=1)
+    for block in net.blocks:
+        torch.nn.init.normal_(block.modulation.weight)  # zero-initialised: make the conditioning visible
+    tau = torch.tensor([0.0, 0.25, 1.0])
+    emb = torch.nn.functional.silu(net.time(sinusoidal_embedding(1000 * tau, 16)))
+    assert torch.allclose(net.time_conditioning(tau)[0], net.blocks[0].modulation(emb), atol=1e-6)
+
+
 def test_velocity_shape_and_time_dependence():
     net = VelocityNet(latent_dim=20, width=32, hidden=64, blocks=2)
     z = torch.randn(4, 20)

@@ -45,6 +45,14 @@ def test_the_visual_prediction_pools_the_query_tokens_and_the_touch_prediction_r
     assert layout.tac_slice.stop - layout.tac_slice.start == frames + 1
 
 
+def test_the_learned_queries_and_positions_start_at_berts_scale():
+    """The query tokens and the position embeddings are learned, initialised N(0, 0.02^2)."""
+    policy, _ = _policy()
+    for name in ("queries", "position"):
+        values = getattr(policy, name).detach()
+        assert abs(values.mean().item()) < 0.005 and 0.015 < values.std().item() < 0.025, name
+
+
 def test_the_mask_and_the_bias_follow_the_published_shape():
     layout = TokenLayout(vis=3, tac=2, act=4)
     mask = attention_mask(layout, torch.tensor([0.0, 1.5]))

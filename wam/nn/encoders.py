@@ -124,8 +124,9 @@ class SpatialSoftmax(nn.Module):
 
 
 class SmallVisualCNN(nn.Module):
-    """(B, 3, S, S) in [0, 1] -> (B, 128): four 3x3 conv layers with GroupNorm (S -> S/4), then
-    32 spatial-softmax keypoints (64 coordinates) beside the globally pooled features (64)."""
+    """(B, 3, S, S) in [0, 1] -> (B, 128): the image centred to [-1, 1], four 3x3 conv layers
+    with GroupNorm (S -> S/4), then a 1x1 conv to 32 heat maps at S/4 whose spatial softmax
+    gives 32 keypoints (64 coordinates), beside the globally pooled features (64)."""
 
     out_dim = SMALL_CNN_FEATURES
 

@@ -9,9 +9,9 @@ torch tensors, numpy arrays or lists, float, per channel):
         "tactile": {"mean": (3,), "std": (3,)},     newtons, per force-field channel
     }
 
-Action and proprio are min-max scaled to [-1, 1] per dimension; a dimension whose range is
-(almost) zero is only centred (scale 1), so a constant gripper channel does not blow up.
-Tactile is standardised per channel: (x - mean) / std, std floored at `EPS`.
+Action and proprio are min-max scaled to [-1, 1] per dimension; a dimension whose half-range
+is below `EPS` = 1e-4 (of its unit) is only centred (scale 1), so a constant gripper channel
+does not blow up. Tactile is standardised per channel: (x - mean) / std, std floored at `EPS` N.
 Before `load_stats` the module is the identity (`fitted` is False).
 """
 

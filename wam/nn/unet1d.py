@@ -4,7 +4,8 @@
     features  ->  (B, H, A) predicted noise (or clean chunk)
 
 Layout: the chunk is a sequence of H steps with A channels. Each level of the encoder has
-two residual blocks at width down_dims[i] and halves the length (all but the last level);
+two residual blocks at width down_dims[i] and halves the length (all but the last level;
+a Conv1d of kernel 3, stride 2, padding 1, as Diffusion Policy's);
 two residual blocks in the middle; the decoder mirrors the encoder, concatenating each
 level's skip features, and doubles the length back. Every residual block is
 

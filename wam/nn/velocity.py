@@ -4,7 +4,8 @@
 
 Layout (VITA / DiT style): Linear D -> width; `blocks` residual blocks, each
     x = x + gate * MLP(LN(x) * (1 + scale) + shift),   (shift, scale, gate) = Linear(emb(tau))
-with the modulation layers zero-initialised (every block starts as the identity); a final
+and emb(tau) = SiLU(MLP(sinusoidal(1000 * tau))) (DiT's timestep scale), with the modulation
+layers zero-initialised (every block starts as the identity); a final
 adaLN-modulated LayerNorm and Linear width -> D. The observation enters only through z0,
 the flow's starting point.
 """

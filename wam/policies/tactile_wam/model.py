@@ -16,7 +16,8 @@ Our choices (the paper is silent; keys in wam.policies.tactile_wam.config):
   latent of the frame at t + horizon.vis (an EMA target encoder as Agile-WAM's, loss.vis);
   one touch query token, whose output predicts the touch summary at t + horizon.tac
   (loss.touch); H action tokens carrying the noisy chunk plus the diffusion-step embedding;
-  learned position embeddings over the whole sequence;
+  learned position embeddings over the whole sequence; the queries and the positions start
+  as N(0, 0.02^2), BERT's initialisation;
 - visual queries read visual keys only (see wam.nn.taam), so touch never reaches them;
 - touch summary c: the mean standardised normal force over the taxels of the input pad;
   dc = c(t + horizon.tac) - c(t). "The previous step" is the previous denoising iteration:
