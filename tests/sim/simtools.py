@@ -9,6 +9,7 @@ from wam.config import TaskConfig
 from wam.sim import make_env
 
 IMAGE = 32
+GREY = (0.6, 0.6, 0.6, 1.0)  # the colour of bodies only tests make
 
 
 @pytest.fixture

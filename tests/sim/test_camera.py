@@ -86,6 +86,25 @@ def test_near_contact_once_the_held_object_is_within_a_centimetre_of_the_target(
     assert near_contact(env)
 
 
+def test_the_camera_renders_no_shadows(env_factory):
+    """In object search the TinyRenderer's shadows would darken some pixels by up to 6 grey
+    levels (measured at seed 3); the images are the shadow-less render of the same view."""
+    env = env_factory("object_search")
+    env.reset(3)
+    eye, target, up = env.camera.pose()
+    view = p.computeViewMatrix(eye.tolist(), target.tolist(), up.tolist())
+
+    def rendered(shadow: int) -> np.ndarray:
+        size = env.camera.size
+        _, _, rgba, _, _ = p.getCameraImage(
+            size, size, view, env.camera._proj, renderer=p.ER_TINY_RENDERER, shadow=shadow, physicsClientId=env.client
+        )
+        return np.asarray(rgba, np.uint8).reshape(size, size, 4)[:, :, :3].transpose(2, 0, 1)
+
+    image = env.camera.render()
+    assert np.array_equal(image, rendered(0)) and not np.array_equal(image, rendered(1))
+
+
 @pytest.mark.parametrize("size, ok", [(MIN_IMAGE_PX - 1, False), (MIN_IMAGE_PX, True)])
 def test_the_smallest_image_is_min_image_px(env_factory, size, ok):
     env = env_factory("peg_insertion")
@@ -100,8 +119,8 @@ def test_the_smallest_image_is_min_image_px(env_factory, size, ok):
 def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
     """visible_fraction on a bare pybullet scene: a 2 cm slab as the target, the eye 30 cm
     above. Rays to points 0.5 mm under its top face end on the target within 1 mm of them:
-    seen; a ray to a point on its bottom face ends on the top face, 2 cm short: hidden by the
-    target itself."""
+    seen; a ray to a point 1.5 mm under it ends on the top face 1.5 mm short, and one to a point
+    on its bottom face 2 cm short: hidden by the target itself."""
     from types import SimpleNamespace
 
     client = p.connect(p.DIRECT)
@@ -109,13 +128,13 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
         shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.05, 0.05, 0.01], physicsClientId=client)
         slab = SimpleNamespace(uid=p.createMultiBody(0, shape, basePosition=[0, 0, 0.01], physicsClientId=client))
         eye = np.array([0.0, 0.0, 0.3])
-        points = np.array([[0.02, 0.0, 0.0195], [-0.02, 0.01, 0.0195], [0.0, 0.0, 0.0]])
+        points = np.array([[0.02, 0.0, 0.0195], [-0.02, 0.01, 0.0195], [0.0, -0.02, 0.0185], [0.0, 0.0, 0.0]])
         env = SimpleNamespace(
             client=client,
             camera=SimpleNamespace(pose=lambda: (eye, None, None)),
             view_targets=lambda: (slab, points),
         )
-        assert visible_fraction(env) == pytest.approx(2 / 3)
+        assert visible_fraction(env) == pytest.approx(2 / 4)
     finally:
         p.disconnect(client)
 

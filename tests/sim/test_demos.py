@@ -43,6 +43,22 @@ def test_collection_shows_its_progress_unless_asked_not_to_and_numbers_seeds_fro
     assert "demos" not in capsys.readouterr().err
 
 
+def test_by_default_demos_are_collected_in_this_process(tmp_path, monkeypatch):
+    """One worker unless asked: the episodes run here, on one env, with no worker processes."""
+    import wam.sim.demos as demos
+
+    asked = []
+
+    class Runner(demos.EpisodeRunner):
+        def __init__(self, job, workers=1, preload=()):
+            asked.append(workers)
+            super().__init__(job, workers, preload)
+
+    monkeypatch.setattr(demos, "EpisodeRunner", Runner)
+    collect_demos(tiny_config(), tmp_path / "a.zarr", 1, progress=False)
+    assert asked == [1]
+
+
 def test_a_collection_whose_expert_keeps_failing_stops_after_its_attempt_budget(tmp_path):
     """One control step is too short for any insertion: every attempt fails. The budget is
     max_attempts, by default 3 attempts per missing episode + 10; the store keeps nothing."""

@@ -13,7 +13,7 @@ from wam.sim.bodies import Box, body_pose
 from wam.sim.tasks.insertion import InsertionTask
 from wam.sim.tasks.threading import ThreadTask
 
-from .simtools import IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
+from .simtools import GREY, IMAGE, env_factory, move_tip  # noqa: F401  (fixture)
 
 
 def test_the_package_exports_the_registry_the_base_class_and_the_factories():
@@ -167,7 +167,7 @@ def test_one_control_step_is_a_tenth_of_a_second_of_physics_under_earths_gravity
     and leave it falling at 0.978 m/s."""
     env = env_factory("peg_insertion")
     env.reset(seed=0)
-    cube = env.add_body((Box((0.005, 0.005, 0.005)),), (0.2, 0.4, 0.5), mass=0.01)
+    cube = env.add_body((Box((0.005, 0.005, 0.005)),), (0.2, 0.4, 0.5), mass=0.01, rgba=GREY)
     env.step(np.r_[0.0, 0.0, 0.0, 0, 0, 0, 0.0])
     pos = p.getBasePositionAndOrientation(cube.uid, physicsClientId=env.client)[0]
     velocity = p.getBaseVelocity(cube.uid, physicsClientId=env.client)[0]

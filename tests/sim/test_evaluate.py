@@ -109,6 +109,12 @@ def test_expert_parallel_equals_serial():
     assert serial.success_rate >= 2 / 3, serial.summary()
 
 
+def test_the_noisy_experts_stream_is_the_documented_one():
+    """default_rng([seed, 1]): noisy demonstrations made today and cached ones agree."""
+    actor = ExpertPolicy(noise=1.0)(None, 7)
+    np.testing.assert_array_equal(actor.rng.normal(size=5), np.random.default_rng([7, 1]).normal(size=5))
+
+
 def test_observation_history_matches_training():
     config = tiny_config("policy.name=dp", "horizon.obs=3")
     env = make_env(config.task, config.obs.image_size)

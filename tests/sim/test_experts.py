@@ -4,14 +4,16 @@ serves many episodes, and the search, sorting and reorientation experts move as 
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from wam.sim import TASKS, make_expert
 from wam.sim.bodies import yaw_of
-from wam.sim.experts.base import ARRIVED, align_yaw, upright, yaw_error
+from wam.sim.experts.base import ARRIVED, PADS, align_yaw, upright, yaw_error
 from wam.sim.experts.insertion import HOVER, LIFT
 from wam.sim.experts.reorientation import EDGE_Z, PIVOT_STEP
 from wam.sim.experts.search import CLEAR_COVER
+from wam.sim.signals import CONTACT_N
 from wam.sim.tasks.ball_sorting import BALL_R, BIN_H, BIN_WALL
 from wam.sim.tasks.peg_reorientation import PEG_W
 
@@ -399,3 +401,69 @@ def test_the_thread_expert_screws_clockwise_at_full_rate_and_follows_the_thread_
     assert np.all(turns < 0) and abs(turns.mean() + env.config.max_delta_rad) < 0.01
     advance = env.pitch * (yaws[0] - np.unwrap(yaws)[-1]) / (2 * np.pi)
     assert 0.9 < (heights[0] - heights[-1]) / advance < 1.35, (heights[0] - heights[-1], advance)
+
+
+def _pose_held(env, tilt_about_y_deg: float = 0.0, yaw_deg: float = 0.0) -> None:
+    """Put the held part at its pose turned to world yaw `yaw_deg` and tilted about world y
+    (no stepping: what the experts read from pybullet now)."""
+    pos, _ = p.getBasePositionAndOrientation(env.scene.held.uid, physicsClientId=env.client)
+    orn = p.getQuaternionFromEuler([0.0, np.radians(tilt_about_y_deg), np.radians(yaw_deg)])
+    p.resetBasePositionAndOrientation(env.scene.held.uid, pos, orn, physicsClientId=env.client)
+
+
+@pytest.mark.parametrize(("off_mm", "centred"), [(0.25, True), (0.35, False)])
+def test_the_insertion_expert_goes_in_once_within_0_3_mm_of_the_hole_axis(env_factory, off_mm, centred):
+    env = env_factory("peg_insertion")
+    obs, expert = env.reset(11), make_expert(env)
+    axis = env.socket_position()
+    expert.phase, expert.mark = "align", axis + [0.0, 0.0, 0.01]
+    expert._plan(obs, axis + [off_mm / 1000 * np.cos(0.7), off_mm / 1000 * np.sin(0.7), 0.01])
+    assert expert.phase == ("insert" if centred else "align")
+
+
+@pytest.mark.parametrize(("off_deg", "ready"), [(0.8, True), (1.2, False)])
+def test_the_insertion_expert_descends_only_once_turned_within_1_deg_of_the_socket(env_factory, off_deg, ready):
+    env = env_factory("peg_insertion")
+    env.reset(11)
+    for sign in (1, -1):
+        _pose_held(env, yaw_deg=np.degrees(env.socket_yaw) + sign * off_deg)
+        assert make_expert(env)._yaw_ready() == ready
+
+
+@pytest.mark.parametrize(("tilt_deg", "upright_now"), [(1.5, True), (2.5, False)])
+def test_the_reorientation_expert_stops_pivoting_within_2_deg_of_upright(env_factory, tilt_deg, upright_now):
+    env = env_factory("peg_reorientation")
+    obs, expert = env.reset(11), make_expert(env)
+    expert.phase, expert.mark = "pivot", np.array([env.wall_x, 0.0, EDGE_Z])
+    _pose_held(env, tilt_about_y_deg=tilt_deg)
+    expert._plan(obs, env.held_pose()[0])
+    assert expert.phase == ("raise" if upright_now else "pivot")
+
+
+def test_an_edge_that_passes_the_wall_unfelt_starts_the_pivot_there(env_factory):
+    """Pushing towards the wall, an edge already past the wall's face with nothing felt (a
+    contact the pads missed) starts the pivot about the point on the wall at the edge's y."""
+    env = env_factory("peg_reorientation")
+    obs, expert = env.reset(11), make_expert(env)
+    expert._rebase(obs)
+    assert expert._felt(obs) <= CONTACT_N  # nothing felt
+    expert.phase = "touch"
+    tip, rot = env.held_pose()
+    edge = tip + rot @ np.array([env.prongs[0][2] / 2, 0.0, 0.0])
+    past = tip + [env.wall_x + 0.0005 - edge[0], 0.0, 0.0]  # the tip moved so its edge is 0.5 mm past the face
+    expert._plan(obs, past)
+    assert expert.phase in ("pivot", "raise")
+    np.testing.assert_allclose(expert.mark, [env.wall_x, edge[1], EDGE_Z], atol=1e-9)
+
+
+@pytest.mark.parametrize(("change_mm", "closed"), [(0.15, True), (0.25, False)])
+def test_the_sorting_grasp_has_closed_once_the_opening_changes_less_than_0_2_mm_a_step(env_factory, change_mm, closed):
+    """Feeling the ball, the expert lifts only once the gripper's opening changed by less than
+    0.2 mm since the last step (the fingers have stopped on the ball)."""
+    env = env_factory("ball_sorting")
+    obs, expert = env.reset(11), make_expert(env)
+    expert.baseline = {pad: np.asarray(obs[pad]) - 1.0 for pad in PADS}
+    assert expert._felt(obs) > CONTACT_N  # the ball is felt
+    expert.phase, expert.mark = "close", env.robot.opening() + change_mm / 1000
+    expert._plan(obs, env.held_pose()[0])
+    assert expert.phase == ("lift" if closed else "close")

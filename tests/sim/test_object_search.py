@@ -198,3 +198,15 @@ def test_a_probe_that_stops_next_to_the_block_without_touching_it_has_not_found_
     assert env.step_forces[env.block.uid] > 0.5
     _hold(env, 4, -sweep)
     assert _hold(env, 6)[-1]
+
+
+@pytest.mark.parametrize(("force_n", "touched"), [(0.4, False), (0.6, True)])
+def test_a_touch_counts_from_a_normal_force_of_0_5_n_in_a_step(search_env, force_n, touched):
+    """The step's largest contact normal force on the block decides whether it was touched."""
+    env = search_env
+    env.reset(11)
+    env.step(np.zeros(7))  # a step away from the block: nothing touched
+    assert not env.touched
+    env.step_forces[env.block.uid] = force_n
+    env._success(0.0)
+    assert env.touched == touched

@@ -10,6 +10,8 @@ import pytest
 from wam.sim.bodies import Box, create_body
 from wam.sim.robot import DOWN, FINGERS, Panda, lowpoly_urdf
 
+from .simtools import GREY
+
 
 def test_the_low_poly_model_is_written_once_into_a_cache_folder_that_may_already_exist(tmp_path):
     cache = tmp_path / "sim"
@@ -61,7 +63,8 @@ def test_the_coupled_fingers_close_on_a_part_off_centre_and_centre_it(panda, off
     the middle; uncoupled, the first finger to touch would leave it where it met it."""
     ee = np.array([0.5, 0.0, 0.3])
     panda.reset(ee, DOWN, opening=0.08)
-    cube = create_body(panda.client, [Box((0.01, 0.01, 0.01))], (ee + [0.0, offset, 0.0]).tolist(), mass=0.05)
+    at = (ee + [0.0, offset, 0.0]).tolist()
+    cube = create_body(panda.client, [Box((0.01, 0.01, 0.01))], at, mass=0.05, rgba=GREY)
     panda.command(ee, DOWN, 0.0)
     for _ in range(240):
         p.stepSimulation(physicsClientId=panda.client)

@@ -12,7 +12,7 @@ from wam.sim.bodies import Box
 from wam.sim.robot import FINGERS
 from wam.sim.signals import CONTACT_N, contact_signal
 
-from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
+from .simtools import GREY, env_factory, move_tip  # noqa: F401  (fixture)
 
 
 def _both(obs) -> np.ndarray:
@@ -120,7 +120,8 @@ def test_a_body_against_the_back_of_a_finger_is_not_felt_by_its_pad(env_factory)
     pad, outward = origin + rot @ np.array([0.0, 0.0, 0.045]), rot[:, 1] * sensor.side
     hit = p.rayTest((pad + 0.05 * outward).tolist(), pad.tolist(), physicsClientId=env.client)[0]
     assert (hit[0], hit[1]) == (env.robot.uid, sensor.link)  # the finger's outer face
-    env.add_body((Box((0.003, 0.003, 0.003)),), (np.asarray(hit[3]) + outward * 0.0027).tolist())  # 0.3 mm into it
+    into = np.asarray(hit[3]) + outward * 0.0027  # 0.3 mm into it
+    env.add_body((Box((0.003, 0.003, 0.003)),), into.tolist(), rgba=GREY)
     p.performCollisionDetection(physicsClientId=env.client)
     assert sensor._contacts(sensor.link)  # the finger does touch the block
     after = sensor.read()
@@ -155,7 +156,7 @@ def test_each_pad_in_the_observation_is_its_own_fingers(env_factory, finger, pad
     face, inward = origin + rot @ np.array([0.0, 0.0, 0.045]), -rot[:, 1] * sensor.side
     hit = p.rayTest((face + 0.004 * inward).tolist(), (face - 0.002 * inward).tolist(), physicsClientId=env.client)[0]
     assert (hit[0], hit[1]) == (env.robot.uid, sensor.link)  # the pad's inner face
-    env.add_body((Box((0.003, 0.0015, 0.003)),), (np.asarray(hit[3]) + inward * 0.0012).tolist())
+    env.add_body((Box((0.003, 0.0015, 0.003)),), (np.asarray(hit[3]) + inward * 0.0012).tolist(), rgba=GREY)
     obs, _ = env.step(np.r_[0.0, 0.0, 0.0, 0, 0, 0, env.robot.opening()])
     other = "tactile_right" if pad == "tactile_left" else "tactile_left"
     assert obs[pad][0].sum() > 1.0, obs[pad][0].sum()

@@ -90,14 +90,16 @@ def create_body(
     client: int,
     shapes: Sequence[Shape],
     position: Sequence[float],
+    *,
+    rgba: Sequence[float],
     mass: float = 0.0,
-    rgba: Sequence[float] = (0.6, 0.6, 0.6, 1.0),
     friction: float = 0.5,
     orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
     skin: float = 0.0,
 ) -> Body:
     """One pybullet body (static when mass == 0) made of `shapes`, placed at `position` (m)
-    with `orientation` (quaternion xyzw)."""
+    with `orientation` (quaternion xyzw), in colour `rgba` (no default: a body's colour is part
+    of every image it appears in, see the tasks' colour table)."""
     arrays = _shape_arrays(shapes)
     centres = [list(s.centre) for s in shapes]
     col = p.createCollisionShapeArray(**arrays, collisionFramePositions=centres, physicsClientId=client)

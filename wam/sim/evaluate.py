@@ -78,7 +78,9 @@ class ZeroPolicy:
 class ExpertPolicy:
     """The task's scripted expert (privileged state), one action per call; run with execute=1.
 
-    Its exploration noise draws from an RNG seeded by the episode seed, so episodes repeat.
+    Its exploration noise draws from np.random.default_rng([seed, 1]) (the episode seed; the
+    scene draws from default_rng(seed), a stream of its own), so episodes repeat, and noisy
+    demonstrations stored under a cache name stay what a new collection would make.
     """
 
     noise: float = 0.0

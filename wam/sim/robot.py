@@ -64,8 +64,7 @@ class Panda:
         # Joint limits and motor forces are the URDF's (its `limit` lower / upper / effort):
         # 87 / 12 N·m on the arm, 20 N per finger (the grip force on a held object), 0.04 m
         # of travel per finger.
-        arm = [p.getJointInfo(self.uid, j, physicsClientId=client) for j in ARM_JOINTS]
-        self._lower, self._upper, self._arm_forces = ([info[k] for info in arm] for k in (8, 9, 10))
+        self._arm_forces = [p.getJointInfo(self.uid, j, physicsClientId=client)[10] for j in ARM_JOINTS]
         finger = p.getJointInfo(self.uid, FINGERS[0], physicsClientId=client)
         self._finger_travel, self._finger_force = finger[9], finger[10]
 
@@ -82,15 +81,16 @@ class Panda:
         self.command(ee_pos, ee_orn, opening)
 
     def _ik(self, pos: Sequence[float], orn: Sequence[float]) -> list[float]:
+        """Arm joint angles (7,) for the EE pose: pybullet's iterative IK from the current joint
+        state, with no null-space target (pybullet reads null-space limits and rest poses only
+        with one entry per movable joint, the fingers' included, and ignored the 7 arm entries
+        once passed here: the solutions are the same without them, measured). The arm's posture
+        follows from `reset` starting the IK at REST_POSE."""
         q = p.calculateInverseKinematics(
             self.uid,
             EE,
             list(pos),
             list(orn),
-            lowerLimits=self._lower,
-            upperLimits=self._upper,
-            jointRanges=[hi - lo for lo, hi in zip(self._lower, self._upper)],
-            restPoses=list(REST_POSE),
             maxNumIterations=100,
             residualThreshold=1e-6,
             physicsClientId=self.client,
