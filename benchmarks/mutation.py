@@ -50,6 +50,7 @@ import argparse
 import json
 import os
 import random
+import re
 import shutil
 import signal
 import statistics
@@ -637,6 +638,12 @@ def collect(args) -> dict[str, list[Mutant]]:
     return by_file
 
 
+def split_ids(text: str) -> set[str]:
+    """`--ids` text -> mutant ids. A comma starts a new id only where a path follows: the scope
+    of a statement assigning several names holds commas itself ("m.py:NEAR,FAR:number:0")."""
+    return set(re.split(r",(?=[^,:]+\.py:)", text))
+
+
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
@@ -674,7 +681,7 @@ def parse_args(argv=None):
     )
     parser.add_argument(
         "--ids",
-        type=lambda v: set(v.split(",")),
+        type=split_ids,
         default=set(),
         help="only these mutants (comma-separated ids, as in the log), e.g. after a test aimed at them",
     )

@@ -187,6 +187,14 @@ def test_ids_narrow_a_campaign_to_the_named_mutants_and_refuse_an_unknown_one(tm
         mutation.collect(mutation.parse_args(["pkg/m.py", "--ids", "pkg/m.py:lead:number:9"]))
 
 
+def test_ids_may_name_a_statement_that_assigns_several_names(tmp_path, monkeypatch):
+    _package(tmp_path, monkeypatch, "NEAR, FAR = 0.01, 1.5\nGAIN = 0.8\n")
+    monkeypatch.setattr(mutation, "TESTS", {"pkg": ("tests",)})
+    wanted = {"pkg/m.py:NEAR,FAR:number:1", "pkg/m.py:GAIN:number:0"}
+    by_file = mutation.collect(mutation.parse_args(["pkg/m.py", "--ids", ",".join(sorted(wanted))]))
+    assert {m.id for m in by_file["pkg/m.py"]} == wanted
+
+
 def test_only_needs_a_rerun_of_the_survivors():
     with pytest.raises(SystemExit):
         mutation.parse_args(["--only", "tests/test_a.py"])
