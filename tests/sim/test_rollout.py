@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -116,17 +117,22 @@ def test_nothing_is_recorded_unless_asked_and_one_runner_works_in_this_process_b
     assert all(r.frames is None and r.steps is None for r in results)
 
 
+def _lifelines() -> int:
+    return sum(t.name == "wam-lifeline" for t in threading.enumerate())
+
+
 def test_a_worker_process_builds_its_env_once_and_runs_torch_on_one_thread():
     """What each worker process runs first (`_worker_init`), here in this process: torch, which
-    policy evaluations preload, is limited to one intra-op thread per simulator process."""
+    policy evaluations preload, is limited to one intra-op thread per simulator process, and a
+    lifeline to the caller's process is armed (wam.lifeline; here it watches this process)."""
     import torch
 
-    threads = torch.get_num_threads()
+    threads, lifelines = torch.get_num_threads(), _lifelines()
     job = EpisodeJob(TASK, IMAGE, None, execute=1, max_steps=2)
     try:
         torch.set_num_threads(2)
         _worker_init(job, os.getpid())
-        assert torch.get_num_threads() == 1
+        assert torch.get_num_threads() == 1 and _lifelines() == lifelines + 1
         assert _WORKER["job"] is job and p.isConnected(_WORKER["env"].client)
     finally:
         torch.set_num_threads(threads)
