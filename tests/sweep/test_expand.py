@@ -205,3 +205,13 @@ def test_a_sweep_that_names_nothing_else_gets_the_documented_defaults(tmp_path):
         [],
     )
     assert load_sweep(write_sweep(tmp_path, name="plain")).spec.latency is None  # no block: no rows
+
+
+def test_the_config_hash_does_not_depend_on_the_order_of_the_keys():
+    """Canonical JSON (sorted keys): the same values in another order are the same trial."""
+    from types import SimpleNamespace
+
+    values = {"train.seed": 3, "model.velocity_width": 256, "task.name": "peg_insertion"}
+    reordered = dict(reversed(list(values.items())))
+    assert list(reordered) != list(values)
+    assert config_hash(SimpleNamespace(flat=lambda: values)) == config_hash(SimpleNamespace(flat=lambda: reordered))

@@ -71,7 +71,7 @@ def test_a_dead_worker_is_worker_died():
 
 
 def test_progress_eta_from_the_step_rate_and_a_line_at_most_every_interval(capsys):
-    progress = Progress(total=4, steps_per_trial=100, every_s=15.0)
+    progress = Progress(total=4, steps_per_trial=100)  # a line at most every 15 s by default
     assert math.isnan(progress.eta_s())  # nothing done yet
     progress.start = time.monotonic() - 30.0  # 30 s into the sweep
     progress.steps = {"a": 100, "b": 50}
@@ -96,13 +96,14 @@ def test_progress_eta_from_the_step_rate_and_a_line_at_most_every_interval(capsy
     assert progress.eta_s() == pytest.approx(396 * 0.5 / 4, rel=0.05)
 
 
-def _recorder(tmp_path, store, every_s: float):
-    """A recorder on a real sqlite store with one started trial, driven as Tune would drive it."""
+def _recorder(tmp_path, store, every_s: float | None):
+    """A recorder on a real sqlite store with one started trial, driven as Tune would drive it
+    (every_s None: the default flush interval)."""
     sweep = load_sweep(write_sweep(tmp_path, name="rec"))
     trial = expand(sweep)[0]
     tracker = Tracker(store, sweep)
     recorder = MlflowRecorder(tracker, tracker.start_sweep([trial]), lambda params: trial, Progress(1, 20))
-    recorder.pending = PendingMetrics(tracker, every_s=every_s)
+    recorder.pending = PendingMetrics(tracker) if every_s is None else PendingMetrics(tracker, every_s=every_s)
     tune_trial = SimpleNamespace(trial_id="t0", config={"trial_id": trial.trial_id}, checkpoint=None)
     recorder.on_trial_start(0, [], tune_trial)
     return recorder, tune_trial, MlflowClient(store)
@@ -128,6 +129,18 @@ def test_metrics_wait_at_most_the_flush_interval_and_keep_the_time_they_were_tak
     assert len(_history(client, run_id)) == 2  # the interval starts again with the next point
     stamps = [m.timestamp for m in client.get_metric_history(run_id, "train/loss")]
     assert all(before <= t <= before + 300 for t in stamps), (before, stamps)  # taken, not written, times
+
+
+def test_by_default_metrics_wait_5_s_for_their_write(tmp_path, store):
+    recorder, trial, client = _recorder(tmp_path, store, every_s=None)
+    run_id = recorder.runs["t0"]
+    recorder.on_trial_result(0, [], trial, {STEP_KEY: 5, "train/loss": 0.2})
+    recorder.pending.oldest[run_id] -= 4.9  # queued 4.9 s ago
+    recorder.on_step_end(1, [])
+    assert _history(client, run_id) == []
+    recorder.pending.oldest[run_id] -= 0.2  # 5.1 s ago
+    recorder.on_step_end(1, [])
+    assert _history(client, run_id) == [(5, 0.2)]
 
 
 def test_a_checkpoint_an_end_and_an_interrupt_each_store_the_queued_metrics_first(tmp_path, store):

@@ -46,6 +46,7 @@ def test_a_resumed_search_draws_from_the_seed_offset_by_the_trials_it_has(kind):
     assert resumed != fresh  # a resumed search does not replay the points it already tried
     plain = optuna.samplers.RandomSampler if kind == "random" else optuna.samplers.TPESampler
     assert resumed == _first_points(plain(seed=3 + 2))
+    assert fresh == _first_points(plain(seed=3))  # a new study: the sweep file's seed itself
     assert isinstance(sampler(search), plain)
 
 

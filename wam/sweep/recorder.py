@@ -6,7 +6,7 @@ and time (steps already logged before a retry are skipped),
 on_trial_complete uploads the best checkpoint and ends the run FINISHED, on_trial_error
 ends it FAILED with a `wam.failure` reason.
 
-Metrics are written to MLflow at most every FLUSH_S seconds per run (PendingMetrics), and at
+Metrics are written to MLflow at most every FLUSH_S (5) seconds per run (PendingMetrics), and at
 once before a checkpoint is registered, a trial ends or the driver stops: every write costs
 the driver ~20 ms of CPU on a sqlite store whatever its size, CPU the trials need on a
 laptop, so one write per result made the driver a measurable share of a 2-core sweep.
@@ -100,7 +100,7 @@ def drop_checkpoint(checkpoint: tune.Checkpoint) -> None:
 
 
 class Progress:
-    """done / running / failed and a step-rate ETA, printed at most every `every_s` seconds."""
+    """done / running / failed and a step-rate ETA, printed at most every `every_s` (15) seconds."""
 
     def __init__(self, total: int, steps_per_trial: int, every_s: float = 15.0):
         self.total, self.steps_per_trial, self.every_s = total, steps_per_trial, every_s
@@ -189,7 +189,7 @@ class MlflowRecorder(tune.Callback):
         self.progress.show(force=True)
 
     def on_trial_result(self, iteration, trials, trial, result, **info):
-        step = int(result.get(STEP_KEY, -1))
+        step = int(result[STEP_KEY])  # every result of the trainable has one
         points = [(int(p["step"]), result_metrics(p["metrics"]), p["time_ms"]) for p in result.get(POINTS_KEY, [])]
         if not result.get(FINAL_KEY):  # the final result repeats the last value of every metric
             points.append((step, result_metrics(result), None))
