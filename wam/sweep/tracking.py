@@ -30,7 +30,6 @@ from wam.sweep.expand import Trial
 from wam.sweep.spec import Sweep
 
 __all__ = ["MetricPoint", "RunInfo", "Runs", "Tracker", "latest_by_hash", "store_dir", "trial_tags"]
-BATCH = 100  # MLflow accepts at most 100 params / tags per batch (1000 metrics)
 
 
 @dataclass(frozen=True)
@@ -151,8 +150,7 @@ class Runs:
         """A RUNNING run in the experiment with `tags`, params = config.flat() and config.yaml."""
         run_id = self.client.create_run(self.experiment_id, tags={**self.common_tags(), **tags}).info.run_id
         params = [Param(k, str(v)[:6000]) for k, v in sorted(config.flat().items())]
-        for i in range(0, len(params), BATCH):
-            self.client.log_batch(run_id, params=params[i : i + BATCH])
+        self.client.log_batch(run_id, params=params)  # MLflow splits it into batches it accepts
         self._artifact_text(run_id, schema.CONFIG_ARTIFACT, yaml.safe_dump(config.to_dict(), sort_keys=False))
         return run_id
 
@@ -161,11 +159,10 @@ class Runs:
         self.log_points(run_id, [MetricPoint(step, metrics)])
 
     def log_points(self, run_id: str, points: Iterable[MetricPoint]) -> None:
-        """Many steps' metrics in as few writes as MLflow allows (1000 metrics a batch), each
-        point with the time it was taken."""
+        """Many steps' metrics in as few writes as MLflow allows (its client splits the batch:
+        1000 metrics a write), each point with the time it was taken."""
         batch = [Metric(k, float(v), p.timestamp_ms, int(p.step)) for p in points for k, v in p.values.items()]
-        for i in range(0, len(batch), 1000):
-            self.client.log_batch(run_id, metrics=batch[i : i + 1000])
+        self.client.log_batch(run_id, metrics=batch)
 
     def set_tags(self, run_id: str, tags: dict[str, str]) -> None:
         self.client.log_batch(run_id, tags=[RunTag(k, str(v)[:8000]) for k, v in tags.items()])
