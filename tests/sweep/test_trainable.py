@@ -19,7 +19,6 @@ from wam.sweep.trainable import (
     FINAL_KEY,
     OBJECTIVE_KEY,
     POINTS_KEY,
-    REPORT_S,
     STEP_KEY,
     Resolver,
     _reporter,
@@ -129,14 +128,17 @@ def test_points_wait_for_the_report_interval(tmp_path):
     reporter.on_metrics(1, {"train/loss": 1.0})
     reporter.on_metrics(2, {"train/loss": 0.5})
     assert sent.results == []
-    reporter.last_report -= REPORT_S  # the interval has passed since the last result
+    reporter.last_report -= 1.9  # 2 s is the interval
     reporter.on_metrics(3, {"train/loss": 0.25})
-    assert len(sent.results) == 1 and sent.results[0][STEP_KEY] == 3
-    assert [step for step, _ in sent.points(0)] == [1, 2, 3]
-    reporter.on_metrics(4, {"train/loss": 0.125})
+    assert sent.results == []  # 1.9 s after the last result
+    reporter.last_report -= 0.1  # the interval has passed since the last result
+    reporter.on_metrics(4, {"train/loss": 0.2})
+    assert len(sent.results) == 1 and sent.results[0][STEP_KEY] == 4
+    assert [step for step, _ in sent.points(0)] == [1, 2, 3, 4]
+    reporter.on_metrics(5, {"train/loss": 0.125})
     assert len(sent.results) == 1  # the interval starts again at each result
     reporter.flush()
-    assert sent.points(1) == [(4, {"train/loss": 0.125})] and sent.files == [None, None]
+    assert sent.points(1) == [(5, {"train/loss": 0.125})] and sent.files == [None, None]
 
 
 def test_a_checkpoint_named_otherwise_is_sent_beside_last_and_best(tmp_path):

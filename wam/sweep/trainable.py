@@ -3,7 +3,7 @@
 The worker never talks to MLflow. It reports metrics and checkpoints through
 `ray.tune.report`; the driver (wam.sweep.recorder) records them.
 
-Metrics go to Tune at most every REPORT_S seconds, each result carrying the points since the
+Metrics go to Tune at most every REPORT_S (2) seconds, each result carrying the points since the
 previous one (POINTS_KEY), and at once with a checkpoint, the final result or an exception:
 Tune's function trainable stops training at every report until the driver has taken the
 result (a round trip of ~10-20 ms), so one report per logged step cost a fast trial several
