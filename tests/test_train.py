@@ -36,6 +36,7 @@ from wam.train import (
     log_train_metrics,
     run_trial,
     save_last,
+    seed_everything,
     to_device,
     train_step,
     validation_loss,
@@ -650,3 +651,18 @@ def test_a_finished_trial_is_not_trained_again_unless_its_deployable_checkpoint_
     retrained = Recorder()
     result = run_trial(config, tmp_path / "w", retrained)
     assert [s for s, _ in retrained.metrics][-1] == 4 and result.deployable.exists()
+
+
+def test_seed_everything_seeds_pythons_numpys_and_torchs_global_generators():
+    """Libraries that draw from the global generators (ours use their own) repeat too."""
+    import random
+
+    def draws() -> tuple[float, float, float]:
+        return random.random(), float(np.random.rand()), float(torch.rand(()))
+
+    seed_everything(5)
+    first = draws()
+    seed_everything(5)
+    assert draws() == first
+    seed_everything(6)
+    assert all(a != b for a, b in zip(draws(), first))

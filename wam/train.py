@@ -129,6 +129,7 @@ class Trainer:
 
 # ---- setup ------------------------------------------------------------------------------
 def seed_everything(seed: int) -> None:
+    """Seed Python's, numpy's and torch's global generators (wam draws from its own; libraries may not)."""
     random.seed(seed)
     np.random.seed(seed)
     torch.manual_seed(seed)
