@@ -5,8 +5,10 @@ through Ray in the slow tests (test_run_local.py, test_driver.py)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 
+import psutil
 import pytest
 import ray
 from mlflow.tracking import MlflowClient
@@ -14,7 +16,7 @@ from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
 from wam.sweep import expand, load_sweep
-from wam.sweep.runner import Outcome, _param_space, _tune_config, make_plan, run_sweep
+from wam.sweep.runner import Outcome, _param_space, _tune_config, init_ray, make_plan, run_sweep
 from wam.sweep.tracking import Tracker
 
 from .conftest import dead_driver, write_sweep
@@ -86,3 +88,28 @@ def test_only_a_local_run_prepares_a_loopback_token_ray(tmp_path, store, local_r
             "RAY_AUTH_MODE": "token",
         }
     )
+
+
+def _descendants() -> list[str]:
+    commands = []
+    for process in psutil.Process().children(recursive=True):
+        with contextlib.suppress(psutil.Error):
+            commands.append(" ".join(process.cmdline()))
+    return commands
+
+
+def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_running_one_is_reused(store):
+    """init_ray for a local sweep: Ray with the CPUs asked for, the watchdog beside it, the API
+    server without the dashboard's modules; asked again while it runs, it reuses that Ray and
+    says so (False: the sweep must not shut down a Ray it did not start)."""
+    assert not ray.is_initialized()
+    try:
+        assert init_ray(None, 1, store) is True
+        assert ray.is_initialized() and ray.cluster_resources()["CPU"] == 1
+        commands = _descendants()
+        assert any("-m wam.sweep.driver" in c for c in commands), commands  # the watchdog
+        api_servers = [c for c in commands if "dashboard/dashboard.py" in c]
+        assert api_servers and all("--modules-to-load=UsageStatsHead" in c for c in api_servers), api_servers
+        assert init_ray(None, 2, store) is False and ray.cluster_resources()["CPU"] == 1
+    finally:
+        ray.shutdown()
