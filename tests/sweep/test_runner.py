@@ -16,7 +16,7 @@ from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
 from wam.sweep import expand, load_sweep
-from wam.sweep.runner import Outcome, _param_space, _tune_config, init_ray, make_plan, run_sweep
+from wam.sweep.runner import Outcome, _param_space, _tune_config, init_ray, local_cpus, make_plan, run_sweep
 from wam.sweep.tracking import Tracker
 
 from .conftest import dead_driver, write_sweep
@@ -113,3 +113,9 @@ def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_runnin
         assert init_ray(None, 2, store) is False and ray.cluster_resources()["CPU"] == 1
     finally:
         ray.shutdown()
+
+
+@pytest.mark.parametrize(("concurrency", "cpu", "cpus"), [(2, 1, 2), (3, 0.5, 2), (1, 0.25, 1), (4, 2, 8)])
+def test_a_local_ray_has_the_cpus_for_the_sweeps_concurrent_trials(tmp_path, concurrency, cpu, cpus):
+    sweep = load_sweep(write_sweep(tmp_path, name="cpus", concurrency=concurrency, resources={"cpu": cpu}))
+    assert local_cpus(sweep) == cpus

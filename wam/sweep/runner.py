@@ -76,6 +76,11 @@ def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
     return True
 
 
+def local_cpus(sweep: Sweep) -> int:
+    """CPUs of a local Ray: enough for `concurrency` trials of `resources.cpu` each at once."""
+    return max(1, math.ceil(sweep.spec.concurrency * sweep.spec.resources.cpu))
+
+
 def start_ray_and_open_store(tracker: Tracker, address: str | None, num_cpus: int, uri: str) -> bool:
     """init_ray while another thread opens the tracking store: a fresh sqlite store's schema
     migration (~2 s) and Ray's start (~3 s) overlap instead of adding up. Returns init_ray's answer."""
@@ -151,8 +156,7 @@ def _run_locked(
         record_latency(tracker, sweep.spec.name, plan.trials, sweep.spec.latency)
     if remaining == 0:
         return Outcome(None, 0, 0, 0)
-    cpus = max(1, math.ceil(sweep.spec.concurrency * sweep.spec.resources.cpu))
-    started = start_ray_and_open_store(tracker, address, cpus, uri)
+    started = start_ray_and_open_store(tracker, address, local_cpus(sweep), uri)
     try:
         parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
         try:
