@@ -12,8 +12,8 @@
 - Norm is `model.target_norm`, without affine parameters:
   "batch" (default): each of the d channels standardised by its running mean and std over
                the training batches (BatchNorm1d statistics, momentum 0.01: updated while the
-               policy trains, frozen in eval mode), so every target channel varies across observations with
-               unit variance and a constant prediction scores about 1;
+               policy trains, frozen in eval mode), so every target channel varies across
+               observations with unit variance and a constant prediction scores about 1;
   "layer":     each target vector standardised over its own d channels (LayerNorm). When the
                encoder's features share a large common component this leaves targets that
                hardly differ between observations (measured with the small CNN: spread 0.03),
