@@ -3,12 +3,13 @@ sqlite MLflow store whose runs the driver's own Tracker wrote; no Ray."""
 
 from __future__ import annotations
 
+import pytest
 from click.testing import CliRunner
 
 from wam import schema
-from wam.sweep import expand, load_sweep
+from wam.sweep import commands, expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
-from wam.sweep.runner import DEFAULT_TRIAL_FN
+from wam.sweep.runner import DEFAULT_TRIAL_FN, SweepInterrupted
 from wam.sweep.tracking import Tracker
 
 from .conftest import dead_driver, write_sweep
@@ -145,3 +146,23 @@ def test_plan_shows_each_grid_trials_point_and_nothing_for_a_plain_trial(tmp_pat
     plain = CliRunner().invoke(sweep_cli, ["plan", str(write_sweep(tmp_path, name="plain")), "--tracking-uri", store])
     header, row = plain.output.splitlines()[:2]
     assert row[header.index("grid") : header.index("hash")].strip() == ""
+
+
+@pytest.mark.parametrize(
+    ("stop", "message"),
+    [
+        (KeyboardInterrupt(), "error: interrupted"),
+        (SweepInterrupted("sweep 'x' interrupted: 1 finished"), "error: sweep 'x' interrupted: 1 finished"),
+    ],
+    ids=["Ctrl-C", "Tune returned early"],
+)
+def test_an_interrupted_run_says_why_on_stderr_and_exits_130(tmp_path, store, monkeypatch, stop, message):
+    """What `wam sweep run` does when the driver is interrupted (the shell's code for SIGINT);
+    the real Ctrl-C of a running sweep is tests/sweep/test_driver.py's."""
+
+    def interrupted(*args, **kwargs):
+        raise stop
+
+    monkeypatch.setattr(commands, "run_sweep", interrupted)
+    result = CliRunner().invoke(sweep_cli, ["run", str(write_sweep(tmp_path)), "--tracking-uri", store])
+    assert (result.exit_code, result.stdout, result.stderr) == (130, "", message + "\n")

@@ -118,7 +118,7 @@ def run(file: str, address: str | None, tracking_uri: str | None, storage: str |
     except (SweepError, ConfigError, TrackingError) as exc:
         _fail(exc)
     except (SweepInterrupted, KeyboardInterrupt) as exc:
-        click.echo(f"error: {exc or 'interrupted'}", err=True)
+        click.echo(f"error: {str(exc) or 'interrupted'}", err=True)
         sys.exit(130)
     click.echo(f"started {outcome.started}, finished {outcome.finished}, failed {outcome.failed}")
     sys.exit(1 if outcome.failed else 0)
