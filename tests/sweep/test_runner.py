@@ -16,7 +16,18 @@ from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
 from wam.sweep import expand, load_sweep
-from wam.sweep.runner import Outcome, _param_space, _tune_config, init_ray, local_cpus, make_plan, run_sweep
+from wam.sweep.runner import (
+    Outcome,
+    SweepInterrupted,
+    _param_space,
+    _tune_config,
+    end_sweep,
+    init_ray,
+    local_cpus,
+    make_plan,
+    run_sweep,
+    sweep_folder,
+)
 from wam.sweep.tracking import Tracker
 
 from .conftest import dead_driver, write_sweep
@@ -119,3 +130,47 @@ def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_runnin
 def test_a_local_ray_has_the_cpus_for_the_sweeps_concurrent_trials(tmp_path, concurrency, cpu, cpus):
     sweep = load_sweep(write_sweep(tmp_path, name="cpus", concurrency=concurrency, resources={"cpu": cpu}))
     assert local_cpus(sweep) == cpus
+
+
+def _parent_after(tmp_path, store, done: int, failed: int, remaining: int, own: bool):
+    """end_sweep on a fresh parent run after Tune returned with `done` + `failed` trials ended
+    -> (its Outcome or the SweepInterrupted raised, the parent run, whether Tune's folder is left)."""
+    sweep = load_sweep(write_sweep(tmp_path, name="ending"))
+    tracker = Tracker(store, sweep)
+    parent = tracker.start_sweep(expand(sweep))
+    tune_folder = sweep_folder(store, "ending") / "tune"
+    (tune_folder / "attempt").mkdir(parents=True)
+    (tune_folder / "attempt" / "checkpoint.pt").write_bytes(b"weights")
+    try:
+        outcome = end_sweep(tracker, parent, done, failed, remaining, tune_folder if own else None)
+    except SweepInterrupted as exc:
+        outcome = exc
+    return outcome, MlflowClient(store).get_run(parent), tune_folder.exists()
+
+
+def test_a_sweep_whose_trials_all_ended_finishes_its_parent_and_drops_its_own_tune_folder(tmp_path, store):
+    outcome, parent, tune_left = _parent_after(tmp_path, store, done=3, failed=0, remaining=3, own=True)
+    assert outcome == Outcome(parent.info.run_id, 3, 3, 0)
+    assert parent.info.status == "FINISHED" and schema.FAILURE not in parent.data.tags
+    assert (parent.data.tags[schema.N_FINISHED], parent.data.tags[schema.N_FAILED]) == ("3", "0")
+    assert not tune_left
+    assert sweep_folder(store, "ending") == tmp_path / "wam_sweeps" / "ending"  # beside the store
+
+
+@pytest.mark.parametrize(("failed", "own"), [(1, True), (0, False)], ids=["a trial failed", "the user's storage"])
+def test_tunes_folder_stays_for_a_failed_trials_retry_and_when_the_user_chose_it(tmp_path, store, failed, own):
+    outcome, parent, tune_left = _parent_after(tmp_path, store, done=3 - failed, failed=failed, remaining=3, own=own)
+    assert outcome == Outcome(parent.info.run_id, 3, 3 - failed, failed) and parent.info.status == "FINISHED"
+    assert parent.data.tags[schema.N_FAILED] == str(failed)
+    assert tune_left
+
+
+def test_a_sweep_tune_returned_from_early_is_killed_with_its_counts_and_keeps_tunes_folder(tmp_path, store):
+    """Ctrl-C: Tune stops its trials and returns; 1 finished + 1 failed of 4 is an interruption."""
+    raised, parent, tune_left = _parent_after(tmp_path, store, done=1, failed=1, remaining=4, own=True)
+    assert isinstance(raised, SweepInterrupted)
+    assert str(raised) == "sweep 'ending' interrupted: 1 finished, 1 failed, 2 not ended; re-run to resume them"
+    assert parent.info.status == "KILLED"
+    assert parent.data.tags[schema.FAILURE] == "interrupted: 2 of 4 trials ended; re-run to resume"
+    assert (parent.data.tags[schema.N_FINISHED], parent.data.tags[schema.N_FAILED]) == ("1", "1")
+    assert tune_left

@@ -66,7 +66,6 @@ def record_latency(runs: Runs, sweep_name: str, trials: list[Trial], spec: Laten
     print(
         f"[wam sweep] latency: {len(todo)} row(s), {spec.runs} timed runs each, on {device}",
         file=sys.stderr,
-        flush=True,
     )
     results = measure_cases([c for c, _, _ in todo], [t for _, t, _ in todo], spec.runs, spec.warmup, device)
     for result, (_, _, case_hash) in zip(results, todo):

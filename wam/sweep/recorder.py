@@ -129,7 +129,6 @@ class Progress:
             f"[wam sweep] {self.done}/{self.total} done, {len(self.running)} running, {self.failed} failed, "
             f"elapsed {(now - self.start) / 60:.1f} min, ETA {eta_text}",
             file=sys.stderr,
-            flush=True,
         )
 
 

@@ -14,6 +14,7 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from wam import schema
 from wam.mlflow_store import resolve_uri
@@ -117,7 +118,7 @@ def run_sweep(
     if not address:
         local_ray_environment()  # before anything imports ray
     tracker = Tracker(uri, sweep)
-    with driver_lock(store_dir(uri) / "wam_sweeps" / sweep.spec.name, sweep.spec.name, driver_id()):
+    with driver_lock(sweep_folder(uri, sweep.spec.name), sweep.spec.name, driver_id()):
         return _run_locked(sweep, tracker, address, uri, trial_fn, storage)
 
 
@@ -129,14 +130,12 @@ def _run_locked(
             f"[wam sweep] closed {run.trial_id or 'the parent run'} {run.run_id[:8]} as KILLED: its driver "
             f"{run.driver} is gone",
             file=sys.stderr,
-            flush=True,
         )
     for run in tracker.foreign_running():
         print(
             f"[wam sweep] warning: {run.trial_id or 'a parent run'} is RUNNING under driver {run.driver} on "
             "another host; if that driver is gone, its trial will run again here",
             file=sys.stderr,
-            flush=True,
         )
     plan = make_plan(sweep, tracker)
     remaining, n_existing = len(plan.todo), 0
@@ -148,7 +147,6 @@ def _run_locked(
         f"[wam sweep] {sweep.spec.name}: {len(plan.trials)} planned, {remaining} to run "
         f"(experiment {sweep.experiment!r}, tracking {uri})",
         file=sys.stderr,
-        flush=True,
     )
     if sweep.spec.latency is not None and plan.trials:
         from wam.sweep.latency_rows import record_latency
@@ -169,18 +167,35 @@ def _run_locked(
             import ray
 
             ray.shutdown()
-    tracker.set_tags(parent, {schema.N_FINISHED: str(progress.done), schema.N_FAILED: str(progress.failed)})
-    ended = progress.done + progress.failed
-    if ended < remaining:  # Tune stops gracefully on Ctrl-C and returns
+    own_tune_folder = sweep_folder(uri, sweep.spec.name) / "tune" if storage is None else None
+    return end_sweep(tracker, parent, progress.done, progress.failed, remaining, own_tune_folder)
+
+
+def sweep_folder(uri: str, name: str) -> Path:
+    """Where a sweep keeps its driver lock, trial folders and (by default) Tune's storage."""
+    return store_dir(uri) / "wam_sweeps" / name
+
+
+def end_sweep(
+    tracker: Tracker, parent: str, done: int, failed: int, remaining: int, own_tune_folder: Path | None
+) -> Outcome:
+    """Close the parent run once Tune has returned: its counts as tags, FINISHED when all
+    `remaining` trials ended, else KILLED with the reason and SweepInterrupted (Tune stops
+    gracefully on Ctrl-C and returns). `own_tune_folder` (the default storage; None for a
+    user's --storage) is removed after a sweep in which no trial failed: every trial is in
+    MLflow, so no attempt needs Tune's checkpoints; a failed trial's stay for its retry."""
+    tracker.set_tags(parent, {schema.N_FINISHED: str(done), schema.N_FAILED: str(failed)})
+    ended = done + failed
+    if ended < remaining:
         tracker.end(parent, "KILLED", f"interrupted: {ended} of {remaining} trials ended; re-run to resume")
         raise SweepInterrupted(
-            f"sweep '{sweep.spec.name}' interrupted: {progress.done} finished, "
-            f"{progress.failed} failed, {remaining - ended} not ended; re-run to resume them"
+            f"sweep '{tracker.sweep.spec.name}' interrupted: {done} finished, "
+            f"{failed} failed, {remaining - ended} not ended; re-run to resume them"
         )
     tracker.end(parent, "FINISHED")
-    if storage is None and progress.failed == 0:  # every trial is in MLflow: no attempt needs Tune's folders
-        shutil.rmtree(store_dir(uri) / "wam_sweeps" / sweep.spec.name / "tune", ignore_errors=True)
-    return Outcome(parent, remaining, progress.done, progress.failed)
+    if own_tune_folder is not None and failed == 0:
+        shutil.rmtree(own_tune_folder, ignore_errors=True)
+    return Outcome(parent, remaining, done, failed)
 
 
 def _search_tags(sweep: Sweep) -> dict[str, str]:
@@ -209,7 +224,7 @@ def _execute(
     from wam.sweep.trainable import Resolver, run_one
 
     spec, (remaining, n_existing) = sweep.spec, counts
-    root = store_dir(uri) / "wam_sweeps" / spec.name
+    root = sweep_folder(uri, spec.name)
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     # Tune's CSV and TensorBoard result files repeat what MLflow records, and the TensorBoard
     # writer imports torch into the driver (~2 s); its JSON one stays (Tune reads it back).
