@@ -41,3 +41,18 @@ def fail(config, workdir: Path, callback) -> TrialResult:
     """One step's metrics (no search metric yet), then an exception."""
     callback.on_metrics(1, {"train/loss": 1.0})
     raise ScriptedFailure("the scripted trial failed after step 1")
+
+
+def resumed(config, workdir: Path, callback) -> TrialResult:
+    """Writes what it started from into its folder (no mkdir: the folder must be there), then ends."""
+    last = Path(workdir) / "checkpoints" / "last.pt"
+    (Path(workdir) / "started_from.txt").write_bytes(last.read_bytes() if last.is_file() else b"nothing")
+    (Path(workdir) / "deployable.pt").write_bytes(BEST)
+    return TrialResult(
+        steps=1,
+        success_rate_best=0.0,
+        success_rate_final=0.0,
+        best_checkpoint=None,
+        deployable=Path(workdir) / "deployable.pt",
+        metrics={},
+    )

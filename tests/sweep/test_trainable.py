@@ -182,6 +182,26 @@ def test_a_retry_resumes_from_tunes_checkpoint_unless_its_folder_has_one(tmp_pat
     assert (early / "checkpoints" / "last.pt").read_bytes() == b"tune last"
 
 
+def test_a_retry_on_another_node_starts_from_tunes_checkpoint_in_a_fresh_trial_folder(tmp_path, trial_setup):
+    """The trial's folder (not there yet) is made before the trial function runs, and a retry
+    whose node has no folder for it starts from the last.pt in Tune's storage."""
+    resolver, trial = trial_setup
+    spec = "tests.sweep.scripted_trial:resumed"
+    tune_copy = _tune_checkpoint(tmp_path / "tune", last_pt=b"tune last")
+    for node, checkpoint, started_from in [("first", None, b"nothing"), ("other", tune_copy, b"tune last")]:
+        trials_dir = tmp_path / node / "trials"
+        run_one(
+            {"trial_id": trial.trial_id},
+            resolver,
+            str(trials_dir),
+            spec,
+            send=Sent(),
+            last_checkpoint=lambda checkpoint=checkpoint: checkpoint,
+        )
+        workdir = trials_dir / f"{trial.trial_id}-{trial.config_hash[:10]}"
+        assert (workdir / "started_from.txt").read_bytes() == started_from, node
+
+
 def test_a_trial_function_is_named_module_colon_function():
     assert load_function("tests.sweep.scripted_trial:run") is scripted_trial.run
     with pytest.raises(AttributeError):

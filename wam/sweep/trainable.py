@@ -109,11 +109,11 @@ def _reporter(workdir: Path, objective: str | None, send: Callable[..., None]):
 
 
 def _collect(checkpoints: Path, path: Path, into: Path) -> None:
-    """Copy last.pt / best.pt (and `path` if named otherwise) into `into`."""
+    """Copy last.pt / best.pt, and `path` if named otherwise (FileNotFoundError if it is not there), into `into`."""
     for name in CHECKPOINT_FILES:
         if (checkpoints / name).is_file():
             shutil.copy2(checkpoints / name, into / name)
-    if path.is_file() and not (into / path.name).exists():
+    if not (into / path.name).exists():
         shutil.copy2(path, into / path.name)
 
 
@@ -140,14 +140,17 @@ def run_one(
     trial_fn: str,
     objective: str | None = None,
     send: Callable[..., None] = tune.report,
+    last_checkpoint: Callable[[], tune.Checkpoint | None] = tune.get_checkpoint,
 ) -> None:
     """The Tune function trainable (bound with tune.with_parameters); `send` receives every
-    result and checkpoint (tune.report: Tune persists the checkpoint before it returns)."""
+    result and checkpoint (tune.report: Tune persists the checkpoint before it returns);
+    `last_checkpoint` gives this trial's latest one in Tune's storage (None on a first attempt),
+    which a retry on a node without the trial's folder resumes from."""
     trial = resolver(params)
     # Keyed by the config too: a re-run resumes an interrupted trial, an edited one starts afresh.
     workdir = Path(trials_dir) / f"{trial.trial_id}-{trial.config_hash[:10]}"
     workdir.mkdir(parents=True, exist_ok=True)
-    _restore(workdir, tune.get_checkpoint())
+    _restore(workdir, last_checkpoint())
     reporter = _reporter(workdir, objective, send)
     try:
         result = load_function(trial_fn)(trial.config, workdir, reporter)
