@@ -14,10 +14,11 @@ from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
 from wam import schema
+from wam.config import load_config, with_values
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
-from wam.sweep.tracking import MetricPoint, RunInfo, Tracker, artifact_location, git_commit, latest_by_hash
+from wam.sweep.tracking import MetricPoint, RunInfo, Runs, Tracker, artifact_location, git_commit, latest_by_hash
 
 from .conftest import dead_driver, write_sweep
 
@@ -71,6 +72,36 @@ def test_a_trial_run_holds_every_param_its_config_and_a_failure_reason(tmp_path,
     best = latest_by_hash(tracker.trial_runs())[trials[0].config_hash]
     assert best.run_id == finished and best.status == "FINISHED"
     assert best.start_time == client.get_run(finished).info.start_time > 0
+
+
+def test_values_past_mlflows_limits_are_cut_to_them_and_the_config_file_keeps_the_configs_order(tmp_path, store):
+    """MLflow refuses a param over 6000 characters and a tag over 8000 (a long path, a long
+    traceback as the failure reason): they are stored cut at the limit instead."""
+    long_path = "/data/" + "d" * 7000
+    config = with_values(load_config(), {"data.path": long_path})
+    runs = Runs(store, "limits")
+    run_id = runs.start_run({}, config)
+    runs.end(run_id, "FAILED", "Traceback " + "t" * 9000)
+    client = MlflowClient(store)
+    run = client.get_run(run_id)
+    assert run.data.params["data.path"] == long_path[:6000]
+    assert run.data.tags[schema.FAILURE] == ("Traceback " + "t" * 9000)[:8000]
+    text = open(client.download_artifacts(run_id, schema.CONFIG_ARTIFACT, str(tmp_path / "c"))).read()
+    sections = list(config.to_dict())
+    assert sections != sorted(sections)  # else the order below would prove nothing
+    assert list(yaml.safe_load(text)) == sections  # meta, task, ... as a config file lists them
+
+
+def test_a_grid_points_tag_does_not_depend_on_the_order_the_sweep_lists_its_axes(tmp_path, store):
+    axes = {"train.lr": [0.001], "loss.vis": [0.5]}
+    tags = []
+    for name, grid in [("lr_first", axes), ("vis_first", dict(reversed(list(axes.items()))))]:
+        sweep = load_sweep(write_sweep(tmp_path, name=name, grid=grid))
+        tracker = Tracker(store, sweep)
+        trial = expand(sweep)[0]
+        assert list(trial.grid) == list(grid)
+        tags.append(MlflowClient(store).get_run(tracker.start_trial(tracker.start_sweep([trial]), trial)).data.tags)
+    assert tags[0][schema.GRID] == tags[1][schema.GRID] == '{"loss.vis": 0.5, "train.lr": 0.001}'
 
 
 def test_a_configs_state_is_its_newest_finished_run_else_its_newest_run():
