@@ -11,6 +11,8 @@ import pytest
 from click.testing import CliRunner
 
 from wam.sweep.commands import sweep
+from wam.sweep.spec import _Strict, _validate
+from wam.sweep.yamlfile import SweepError
 
 BAD = sorted((Path(__file__).parent / "fixtures" / "bad").glob("*.yaml"))
 
@@ -81,3 +83,30 @@ def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
         sweep, ["plan", str(tmp_path / "from_one.yaml"), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"]
     )
     assert result.exit_code == 0 and "only.peg_insertion.s0" in result.output, result.output
+
+
+class _Depth(_Strict):
+    depth: int = 0
+
+
+class _Item(_Strict):
+    inner: _Depth = _Depth()
+    size: int = 0
+
+
+class _Root(_Strict):
+    items: dict[str, _Item] = {}
+    rows: list[_Item] = []
+
+
+@pytest.mark.parametrize(
+    ("data", "offered"),
+    [
+        ({"items": {"any name": {"inner": {"bogus": 1}}}}, "depth"),  # past a dict's key
+        ({"rows": [{}, {"inner": {"bogus": 1}}]}, "depth"),  # past a list's index
+        ({"rows": [{"bogus": 1}]}, "inner, size"),
+    ],
+)
+def test_an_unknown_key_is_offered_the_keys_of_the_section_it_is_in(tmp_path, data, offered):
+    with pytest.raises(SweepError, match=f"unknown key 'bogus'; expected one of: {offered}\\."):
+        _validate(_Root, data, tmp_path / "nested.yaml", {})

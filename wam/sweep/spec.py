@@ -22,7 +22,7 @@ NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+    model_config = ConfigDict(extra="forbid")  # a key is only known by its YAML spelling ("from", not "from_")
 
 
 class VariantEntry(_Strict):
@@ -198,13 +198,11 @@ def _allowed_keys(model: type[BaseModel], loc: KeyPath) -> list[str]:
     """Field names (YAML spelling) of the model reached by `loc` (ints and dict keys skipped)."""
     current: Any = model
     for part in loc:
-        if isinstance(part, int) or current is None:
-            continue
         info = current.model_fields.get(part) if hasattr(current, "model_fields") else None
         if info is None:
             continue
         current = _model_in(info.annotation)
-    if current is None or not hasattr(current, "model_fields"):
+    if not hasattr(current, "model_fields"):  # None included
         return []
     return [info.alias or name for name, info in current.model_fields.items()]
 
