@@ -14,7 +14,7 @@ import psutil
 import pytest
 
 from wam.lifeline import POLL_S
-from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog, watch
+from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog, watch, with_descendants
 from wam.sweep.yamlfile import SweepError
 
 
@@ -137,3 +137,22 @@ def test_the_watchdog_lives_in_its_own_session_so_a_ctrl_c_to_the_driver_spares_
     finally:
         watchdog.kill()
         watchdog.wait()
+
+
+def test_what_a_remembered_process_started_since_is_a_victim_however_deep():
+    """A process the watchdog saw starts a child that starts a grandchild after its last look
+    (their driver already gone, so they are no longer its descendants): both are killed too."""
+    seen = subprocess.Popen(["sh", "-c", "sh -c 'sleep 31 & wait' & wait"])
+    try:
+        process = psutil.Process(seen.pid)
+        deadline = time.monotonic() + 10
+        while len(process.children(recursive=True)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        victims = with_descendants([process])
+        assert sorted(p.name() for p in victims) == ["sh", "sh", "sleep"]
+        assert victims[0] == process
+    finally:
+        for child in psutil.Process(seen.pid).children(recursive=True):
+            child.kill()
+        seen.kill()
+        seen.wait()

@@ -55,8 +55,7 @@ def driver_lock(folder: Path, name: str, driver: str) -> Iterator[None]:
     try:
         yield
     finally:
-        fcntl.flock(handle, fcntl.LOCK_UN)
-        handle.close()
+        handle.close()  # releases the lock (a flock belongs to the open file)
 
 
 def local_ray_environment() -> None:
@@ -89,13 +88,19 @@ def watch(driver_pid: int) -> None:
         with contextlib.suppress(psutil.Error):
             seen.update({p.pid: p for p in driver.children(recursive=True) if p.pid != me})
         time.sleep(POLL_S)
-    victims = list(seen.values())
-    for process in list(victims):  # orphans the remembered ones started since
-        with contextlib.suppress(psutil.Error):
-            victims += process.children(recursive=True)
-    for process in victims:
+    for process in with_descendants(list(seen.values())):
         with contextlib.suppress(psutil.Error):
             process.kill()
+
+
+def with_descendants(remembered: list[psutil.Process]) -> list[psutil.Process]:
+    """The remembered processes and every descendant they have now, however deep: what they
+    started after the watchdog last looked (orphans of the driver, no longer its descendants)."""
+    found = list(remembered)
+    for process in remembered:
+        with contextlib.suppress(psutil.Error):
+            found += process.children(recursive=True)
+    return found
 
 
 if __name__ == "__main__":
