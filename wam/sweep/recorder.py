@@ -105,7 +105,7 @@ class Progress:
     def __init__(self, total: int, steps_per_trial: int, every_s: float = 15.0):
         self.total, self.steps_per_trial, self.every_s = total, steps_per_trial, every_s
         self.start = time.monotonic()
-        self.last_print = 0.0
+        self.last_print = -math.inf  # the first show() prints
         self.steps: dict[str, int] = {}
         self.done = self.failed = 0
         self.running: set[str] = set()
@@ -113,7 +113,7 @@ class Progress:
     def eta_s(self) -> float:
         done_steps = sum(self.steps.values())
         elapsed = time.monotonic() - self.start
-        if done_steps == 0 or elapsed <= 0:
+        if done_steps == 0:
             return math.nan
         remaining = self.total * self.steps_per_trial - done_steps
         return max(remaining, 0) * elapsed / done_steps
