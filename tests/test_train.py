@@ -276,6 +276,28 @@ def test_val_loss_is_seeded_and_leaves_the_callers_random_stream_alone():
     first = validation_loss(ZeroPolicy(tiny_config()), loader, torch.device("cpu"))
     torch.testing.assert_close(torch.rand(1), expected_next)
     assert validation_loss(ZeroPolicy(tiny_config()), loader, torch.device("cpu")) == first
+    torch.manual_seed(0)  # the seed: a re-run of a committed study repeats its val/loss to the last digit
+    assert first == pytest.approx(sum(float(torch.rand(())) for _ in range(4)) / 4, rel=1e-6)
+
+
+class NoisyPolicy(ZeroPolicy):
+    """Predicts a chunk of uniform draws, as a sampling policy draws its noise."""
+
+    def predict_action_chunk(self, obs):
+        return torch.rand(len(obs["proprio"]), self.config.horizon.action, self.config.action.dim)
+
+
+def test_action_l1_is_scored_on_noise_seeded_zero_and_leaves_the_callers_random_stream_alone():
+    config = tiny_config()
+    H, A = config.horizon.action, config.action.dim
+    batch = two_sample_batch(torch.zeros(2, H, A), torch.zeros(2, H, dtype=torch.bool))
+    torch.manual_seed(3)
+    expected_next = torch.rand(1)
+    torch.manual_seed(3)
+    first = action_l1(NoisyPolicy(config), batch)
+    torch.testing.assert_close(torch.rand(1), expected_next)
+    torch.manual_seed(0)
+    assert first == pytest.approx(float(torch.rand(2, H, A).mean()), rel=1e-6)
 
 
 def test_the_metric_window_averages_since_the_last_log_and_leaves_excluded_time_out(monkeypatch):
