@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from wam.config import TaskConfig
@@ -48,3 +49,10 @@ def move_tip(env, goal: np.ndarray, steps: int, obs=None):
         delta = np.clip(goal - env.held_pose()[0], -0.01, 0.01)
         obs, info = env.step(np.r_[delta, 0, 0, 0, 0.0])
     return obs, info
+
+
+def constraints(client: int, kind: int) -> list[tuple]:
+    """getConstraintInfo of every constraint of `kind` (p.JOINT_GEAR, ...) in the world: parent
+    body and link [0], [1], child [2], [3], maxAppliedForce [10], gearRatio [11]."""
+    uids = [p.getConstraintUniqueId(i, physicsClientId=client) for i in range(p.getNumConstraints(client))]
+    return [info for uid in uids if (info := p.getConstraintInfo(uid, physicsClientId=client))[4] == kind]

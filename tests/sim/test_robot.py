@@ -10,7 +10,7 @@ import pytest
 from wam.sim.bodies import Box, create_body
 from wam.sim.robot import DOWN, FINGERS, Panda, lowpoly_urdf
 
-from .simtools import GREY
+from .simtools import GREY, constraints
 
 
 def test_the_low_poly_model_is_written_once_into_a_cache_folder_that_may_already_exist(tmp_path):
@@ -54,6 +54,12 @@ def test_the_fingers_grip_with_friction_1_and_torsional_friction_0_1(panda):
     for finger in FINGERS:
         info = p.getDynamicsInfo(panda.uid, finger, physicsClientId=panda.client)
         assert (info[1], info[7]) == pytest.approx((1.0, 0.1))
+
+
+def test_the_fingers_are_geared_to_mirror_each_other_with_up_to_50_newtons(panda):
+    """Read back from pybullet (getConstraintInfo: maxAppliedForce [10], gearRatio [11])."""
+    gears = constraints(panda.client, p.JOINT_GEAR)
+    assert [(g[1], g[3], g[10], g[11]) for g in gears] == [(FINGERS[0], FINGERS[1], 50.0, -1.0)]
 
 
 @pytest.mark.parametrize("offset", [0.006, -0.008])

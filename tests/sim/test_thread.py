@@ -12,7 +12,7 @@ import pytest
 from wam.sim.bodies import body_pose
 from wam.sim.thread import HelicalThread
 
-from .simtools import env_factory, move_tip  # noqa: F401  (fixture)
+from .simtools import constraints, env_factory, move_tip  # noqa: F401  (fixture)
 
 THREADS = ("bulb_screw", "nut_bolt_threading")
 PITCH = {"bulb_screw": 0.00363, "nut_bolt_threading": 0.002}  # m per turn: E26 (7 per inch), M16 coarse
@@ -61,6 +61,16 @@ def test_turning_an_aligned_part_advances_it_by_the_pitch(env_factory, name):
     _screw(env, 20, rate=-TURN)  # unscrew, rising with the thread
     _turn(env, 10, rate=-TURN)  # and further than it went in
     assert env.thread.turned == 0.0 and abs(_depth(env) - engaged_at) < 0.0003, (_depth(env), engaged_at)
+
+
+def test_an_engaged_thread_holds_the_parts_axis_with_up_to_2000_newtons(env_factory):
+    """Two points of the part's axis, each held with at most 2000 N: far above the 20 N grasp,
+    so the thread never gives way to the hand (the measured peak is ~20 N)."""
+    env = env_factory("bulb_screw", socket_yaw_deg=0.0)
+    env.reset(seed=2)
+    _press_on(env, 0.0)
+    assert env.thread.engaged
+    assert [info[10] for info in constraints(env.client, p.JOINT_POINT2POINT)] == [2000.0, 2000.0]
 
 
 @pytest.mark.parametrize("name", THREADS)

@@ -60,6 +60,7 @@ class Panda:
             (0, 0, 0),
             physicsClientId=client,
         )
+        # mirrored fingers; the gear holds with up to 50 N, above the 20 N a finger exerts
         p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50, physicsClientId=client)
         # Joint limits and motor forces are the URDF's (its `limit` lower / upper / effort):
         # 87 / 12 N·m on the arm, 20 N per finger (the grip force on a held object), 0.04 m
