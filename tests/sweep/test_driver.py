@@ -175,7 +175,9 @@ def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path
     driver.send_signal(sig)
     interrupted = driver.communicate(timeout=120)[0]
     if sig == signal.SIGINT:  # the shell's code for an interrupt, and why
-        assert driver.returncode == 130 and "error: " in interrupted and "Traceback" not in interrupted, interrupted
+        assert driver.returncode == 130 and "Traceback" not in interrupted, interrupted
+        # Tune stops its trials on the first SIGINT and returns: neither gated trial had ended
+        assert "error: sweep 'interrupted' interrupted: 0 finished, 0 failed, 2 not ended" in interrupted, interrupted
     else:
         assert driver.returncode == -signal.SIGKILL
     wait_for(
