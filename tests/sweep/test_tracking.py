@@ -74,9 +74,10 @@ def test_a_trial_run_holds_every_param_its_config_and_a_failure_reason(tmp_path,
     assert best.start_time == client.get_run(finished).info.start_time > 0
 
 
-def test_values_past_mlflows_limits_are_cut_to_them_and_the_config_file_keeps_the_configs_order(tmp_path, store):
-    """MLflow refuses a param over 6000 characters and a tag over 8000 (a long path, a long
-    traceback as the failure reason): they are stored cut at the limit instead."""
+def test_values_past_mlflows_limits_are_cut_to_them_and_the_config_file_keeps_the_configs_order(tmp_path, store, capfd):
+    """MLflow keeps 6000 characters of a param and 8000 of a tag (a long path, a long traceback
+    as the failure reason), with a warning for each value it cuts: cut here first, they are
+    stored the same without a warning in the sweep's log."""
     long_path = "/data/" + "d" * 7000
     config = with_values(load_config(), {"data.path": long_path})
     runs = Runs(store, "limits")
@@ -86,6 +87,7 @@ def test_values_past_mlflows_limits_are_cut_to_them_and_the_config_file_keeps_th
     run = client.get_run(run_id)
     assert run.data.params["data.path"] == long_path[:6000]
     assert run.data.tags[schema.FAILURE] == ("Traceback " + "t" * 9000)[:8000]
+    assert "truncated" not in capfd.readouterr().err
     text = open(client.download_artifacts(run_id, schema.CONFIG_ARTIFACT, str(tmp_path / "c"))).read()
     sections = list(config.to_dict())
     assert sections != sorted(sections)  # else the order below would prove nothing

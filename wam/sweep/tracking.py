@@ -149,6 +149,7 @@ class Runs:
     def start_run(self, tags: dict[str, str], config: Config) -> str:
         """A RUNNING run in the experiment with `tags`, params = config.flat() and config.yaml."""
         run_id = self.client.create_run(self.experiment_id, tags={**self.common_tags(), **tags}).info.run_id
+        # 6000 / 8000 characters: MLflow's limits, which it would enforce with a warning per value
         params = [Param(k, str(v)[:6000]) for k, v in sorted(config.flat().items())]
         self.client.log_batch(run_id, params=params)  # MLflow splits it into batches it accepts
         self._artifact_text(run_id, schema.CONFIG_ARTIFACT, yaml.safe_dump(config.to_dict(), sort_keys=False))
