@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from wam import schema
 from wam.sweep import commands, expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
-from wam.sweep.runner import DEFAULT_TRIAL_FN, SweepInterrupted
+from wam.sweep.runner import DEFAULT_TRIAL_FN, Outcome, SweepInterrupted
 from wam.sweep.tracking import Tracker
 
 from .conftest import dead_driver, write_sweep
@@ -166,3 +166,10 @@ def test_an_interrupted_run_says_why_on_stderr_and_exits_130(tmp_path, store, mo
     monkeypatch.setattr(commands, "run_sweep", interrupted)
     result = CliRunner().invoke(sweep_cli, ["run", str(write_sweep(tmp_path)), "--tracking-uri", store])
     assert (result.exit_code, result.stdout, result.stderr) == (130, "", message + "\n")
+
+
+@pytest.mark.parametrize(("failed", "code"), [(0, 0), (1, 1)])
+def test_a_run_prints_its_counts_and_exits_1_when_a_trial_failed(tmp_path, store, monkeypatch, failed, code):
+    monkeypatch.setattr(commands, "run_sweep", lambda *args, **kwargs: Outcome("parent", 3, 3 - failed, failed))
+    result = CliRunner().invoke(sweep_cli, ["run", str(write_sweep(tmp_path)), "--tracking-uri", store])
+    assert (result.exit_code, result.stdout) == (code, f"started 3, finished {3 - failed}, failed {failed}\n")

@@ -174,3 +174,10 @@ def test_a_sweep_tune_returned_from_early_is_killed_with_its_counts_and_keeps_tu
     assert parent.data.tags[schema.FAILURE] == "interrupted: 2 of 4 trials ended; re-run to resume"
     assert (parent.data.tags[schema.N_FINISHED], parent.data.tags[schema.N_FAILED]) == ("1", "1")
     assert tune_left
+
+
+def test_a_finished_sweep_whose_tune_folder_is_already_gone_still_finishes(tmp_path, store):
+    sweep = load_sweep(write_sweep(tmp_path, name="gone"))
+    tracker = Tracker(store, sweep)
+    parent = tracker.start_sweep(expand(sweep))
+    assert end_sweep(tracker, parent, 1, 0, 1, tmp_path / "never_made") == Outcome(parent, 1, 1, 0)
