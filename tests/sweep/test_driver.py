@@ -178,6 +178,7 @@ def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path
         assert driver.returncode == 130 and "Traceback" not in interrupted, interrupted
         # Tune stops its trials on the first SIGINT and returns: neither gated trial had ended
         assert "error: sweep 'interrupted' interrupted: 0 finished, 0 failed, 2 not ended" in interrupted, interrupted
+        assert not [r for r in runs(store, "interrupted") if r.info.status == "RUNNING"]  # it closed its own
     else:
         assert driver.returncode == -signal.SIGKILL
     wait_for(

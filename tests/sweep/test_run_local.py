@@ -67,6 +67,7 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
     trial_files = [f for f in (tmp_path / "wam_sweeps" / "e2e" / "trials").rglob("*") if f.is_file()]
     assert trial_files and not [f for f in trial_files if f.suffix == ".pt" or ".zarr" in f.as_posix()]
     assert sum(f.stat().st_size for f in trial_files) < 1_000_000
+    assert not (tmp_path / "wam_sweeps" / "e2e" / "tune").exists(), "every trial is in MLflow: Tune's folder goes"
 
     again = run_sweep(load_sweep(path), tracking_uri=store)
     assert again.started == 0 and len(runs(store, "e2e", "trial")) == 4
@@ -109,6 +110,11 @@ def test_raising_and_nan_trials_fail_with_reasons_while_the_rest_finish(tmp_path
     assert status.exit_code == 0, status.output
     assert "1 done, 0 running, 2 failed, 0 missing" in status.output
     assert "non_finite_loss" in status.output and "StoreError" in status.output
+    # Failed trials keep Tune's folder, beside the store, for their retries; no CSV or
+    # TensorBoard copies of what MLflow records (Tune's JSON result files stay: it reads them)
+    tune_files = [f for f in (tmp_path / "wam_sweeps" / "faults" / "tune").rglob("*") if f.is_file()]
+    assert [f for f in tune_files if f.name == "result.json"], tune_files
+    assert not [f for f in tune_files if f.name == "progress.csv" or f.name.startswith("events.out")]
 
 
 def test_search_is_seeded_persistent_and_resumes(tmp_path, store, local_ray):

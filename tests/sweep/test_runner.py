@@ -15,7 +15,7 @@ from mlflow.tracking import MlflowClient
 from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
-from wam.sweep import expand, load_sweep
+from wam.sweep import expand, load_sweep, runner
 from wam.sweep.runner import (
     Outcome,
     SweepInterrupted,
@@ -30,7 +30,7 @@ from wam.sweep.runner import (
 )
 from wam.sweep.tracking import Tracker
 
-from .conftest import dead_driver, write_sweep
+from .conftest import dead_driver, runs, write_sweep
 
 
 def test_a_run_with_nothing_left_closes_a_dead_drivers_runs_warns_of_other_hosts_and_starts_no_ray(
@@ -181,3 +181,24 @@ def test_a_finished_sweep_whose_tune_folder_is_already_gone_still_finishes(tmp_p
     tracker = Tracker(store, sweep)
     parent = tracker.start_sweep(expand(sweep))
     assert end_sweep(tracker, parent, 1, 0, 1, tmp_path / "never_made") == Outcome(parent, 1, 1, 0)
+
+
+def test_a_driver_stopped_inside_tune_kills_its_parent_run_and_shuts_down_the_ray_it_started(
+    tmp_path, store, monkeypatch, local_ray_env
+):
+    """A second Ctrl-C (or an error) while Tune runs comes out of _execute as an exception: the
+    parent run ends KILLED with its reason, the local Ray started for the sweep is shut down,
+    the exception goes on to the caller (the CLI: exit 130)."""
+    sweep = load_sweep(write_sweep(tmp_path, name="stopped"))
+
+    def stopped(*args, **kwargs):
+        assert ray.is_initialized()  # the sweep's own local Ray is up
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "_execute", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, tracking_uri=store)
+    assert not ray.is_initialized()
+    (parent,) = runs(store, "stopped", "sweep")
+    assert parent.info.status == "KILLED"
+    assert parent.data.tags[schema.FAILURE] == "interrupted: KeyboardInterrupt in the driver; re-run to resume"
