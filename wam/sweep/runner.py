@@ -247,14 +247,7 @@ def _execute(
         trainable,
         param_space=_param_space(plan),
         tune_config=_tune_config(sweep, remaining, n_existing, uri),
-        run_config=tune.RunConfig(
-            name=f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}",
-            storage_path=storage or str(root / "tune"),
-            failure_config=tune.FailureConfig(max_failures=spec.max_failures),
-            checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
-            callbacks=[recorder, JsonLoggerCallback()],
-            verbose=0,
-        ),
+        run_config=_run_config(sweep, root, storage, [recorder, JsonLoggerCallback()]),
     )
     try:
         tuner.fit()
@@ -269,6 +262,22 @@ def _param_space(plan: Plan) -> dict:
     if plan.sweep.spec.search is not None:
         return {}
     return {"trial_id": tune.grid_search([t.trial_id for t in plan.todo])}
+
+
+def _run_config(sweep: Sweep, root: Path, storage: str | None, callbacks: list):
+    """Where Tune keeps its folders (`storage`, default root/tune), how often a trial may fail,
+    one checkpoint kept per trial (its latest: what a retry resumes from), and Tune's own
+    console output off (the driver prints its progress line)."""
+    from ray import tune
+
+    return tune.RunConfig(
+        name=f"{sweep.spec.name}-{time.strftime('%Y%m%d-%H%M%S')}",
+        storage_path=storage or str(root / "tune"),
+        failure_config=tune.FailureConfig(max_failures=sweep.spec.max_failures),
+        checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+        callbacks=callbacks,
+        verbose=0,
+    )
 
 
 def _tune_config(sweep: Sweep, remaining: int, n_existing: int, uri: str):
