@@ -13,6 +13,8 @@ import pytest
 import yaml
 from mlflow.tracking import MlflowClient
 
+REPO = Path(__file__).resolve().parents[2]  # the repository root
+
 # A trial that trains in seconds on one CPU core: synthetic task, 32 px, every family's tiny nets.
 TINY = {
     "meta.preset": "tiny",

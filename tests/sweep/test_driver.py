@@ -20,10 +20,9 @@ from mlflow.tracking import MlflowClient
 
 from wam import schema
 
-from .conftest import runs, write_sweep
+from .conftest import REPO, runs, write_sweep
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
-REPO = Path(__file__).resolve().parents[2]
 LOOPBACK = ("127.0.0.1", "::ffff:127.0.0.1", "::1")
 
 

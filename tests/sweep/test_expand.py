@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 from wam.config import load_config
@@ -11,9 +9,7 @@ from wam.sweep import SweepError, config_hash, expand, load_sweep
 from wam.sweep.expand import base_tree, search_trial, space_checks
 from wam.sweep.spec import SpaceDim
 
-from .conftest import write_sweep
-
-REPO = Path(__file__).resolve().parents[2]
+from .conftest import REPO, write_sweep
 
 
 def test_trials_are_the_product_in_nesting_order(tmp_path):

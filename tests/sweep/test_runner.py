@@ -6,7 +6,10 @@ through Ray in the slow tests (test_run_local.py, test_driver.py)."""
 from __future__ import annotations
 
 import contextlib
+import json
 import os
+import subprocess
+import sys
 
 import psutil
 import pytest
@@ -15,7 +18,7 @@ from mlflow.tracking import MlflowClient
 from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
-from wam.sweep import expand, load_sweep, runner
+from wam.sweep import expand, load_sweep
 from wam.sweep.runner import (
     Outcome,
     SweepInterrupted,
@@ -31,7 +34,7 @@ from wam.sweep.runner import (
 )
 from wam.sweep.tracking import Tracker
 
-from .conftest import dead_driver, runs, write_sweep
+from .conftest import REPO, dead_driver, runs, write_sweep
 
 
 def test_a_run_with_nothing_left_closes_a_dead_drivers_runs_warns_of_other_hosts_and_starts_no_ray(
@@ -194,22 +197,39 @@ def test_a_finished_sweep_whose_tune_folder_is_already_gone_still_finishes(tmp_p
     assert end_sweep(tracker, parent, 1, 0, 1, tmp_path / "never_made") == Outcome(parent, 1, 1, 0)
 
 
-def test_a_driver_stopped_inside_tune_kills_its_parent_run_and_shuts_down_the_ray_it_started(
-    tmp_path, store, monkeypatch, local_ray_env
-):
+STOPPED_INSIDE_TUNE = """
+import json, sys
+import ray
+from wam.sweep import load_sweep, runner
+
+def stopped(*args, **kwargs):
+    assert ray.is_initialized()  # the sweep's own local Ray is up
+    raise KeyboardInterrupt
+
+runner._execute = stopped
+try:
+    runner.run_sweep(load_sweep(sys.argv[1]), tracking_uri=sys.argv[2])
+except KeyboardInterrupt:
+    print(json.dumps({"raised": True, "ray_after": ray.is_initialized()}))
+"""
+
+
+def test_a_driver_stopped_inside_tune_kills_its_parent_run_and_shuts_down_the_ray_it_started(tmp_path, store):
     """A second Ctrl-C (or an error) while Tune runs comes out of _execute as an exception: the
     parent run ends KILLED with its reason, the local Ray started for the sweep is shut down,
-    the exception goes on to the caller (the CLI: exit 130)."""
-    sweep = load_sweep(write_sweep(tmp_path, name="stopped"))
-
-    def stopped(*args, **kwargs):
-        assert ray.is_initialized()  # the sweep's own local Ray is up
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(runner, "_execute", stopped)
-    with pytest.raises(KeyboardInterrupt):
-        run_sweep(sweep, tracking_uri=store)
-    assert not ray.is_initialized()
+    the exception goes on to the caller (the CLI: exit 130). In a fresh process: Ray keeps the
+    first auth token a process used, and this sweep makes its own."""
+    path = write_sweep(tmp_path, name="stopped")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    done = subprocess.run(
+        [sys.executable, "-c", STOPPED_INSIDE_TUNE, str(path), store],
+        capture_output=True,
+        text=True,
+        env={**env, "PYTHONPATH": str(REPO)},
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads(done.stdout.splitlines()[-1]) == {"raised": True, "ray_after": False}
     (parent,) = runs(store, "stopped", "sweep")
     assert parent.info.status == "KILLED"
     assert parent.data.tags[schema.FAILURE] == "interrupted: KeyboardInterrupt in the driver; re-run to resume"

@@ -3,8 +3,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import yaml
 from click.testing import CliRunner
@@ -12,7 +10,8 @@ from click.testing import CliRunner
 from wam.report.commands import report as report_cli
 from wam.sweep.commands import sweep as sweep_cli
 
-REPO = Path(__file__).resolve().parents[2]
+from .conftest import REPO
+
 SWEEPS = sorted((REPO / "sweeps").glob("*.yaml"))
 
 
