@@ -208,13 +208,13 @@ def folder_mib(path: Path) -> float:
 
 def disk_per_trial(folder: Path, n: int) -> dict[str, float]:
     """MiB a finished sweep leaves per trial in each place, and one deployable checkpoint's size."""
-    from wam.sweep.runner import sweep_folder
+    from wam.sweep.runner import sweep_folder, tune_folder
 
     deployables = [f for f in (folder / "mlartifacts").rglob("*.pt")]
-    sweep = sweep_folder(f"sqlite:///{folder / 'mlflow.db'}", "bench")
+    uri = f"sqlite:///{folder / 'mlflow.db'}"
     places = {
-        "trial_folders": sweep / "trials",
-        "tune_storage": sweep / "tune",
+        "trial_folders": sweep_folder(uri, "bench") / "trials",
+        "tune_storage": tune_folder(uri, "bench"),
         "mlflow_artifacts": folder / "mlartifacts",
     }
     out = {f"{name}_mib_per_trial": round(folder_mib(path) / n, 2) for name, path in places.items()}

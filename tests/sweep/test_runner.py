@@ -72,14 +72,16 @@ def test_tune_gets_the_trials_to_run_with_reused_workers_and_the_sweeps_concurre
     assert config.search_alg is None
 
 
-def test_tune_keeps_one_checkpoint_per_trial_in_the_sweeps_folder_or_the_given_storage_and_prints_nothing(tmp_path):
+def test_tune_keeps_one_checkpoint_per_trial_in_the_sweeps_folder_or_the_given_storage_and_prints_nothing(
+    tmp_path, store
+):
     sweep = load_sweep(write_sweep(tmp_path, name="where", max_failures=3))
     root = tmp_path / "wam_sweeps" / "where"
-    config = _run_config(sweep, root, None, [])
+    config = _run_config(sweep, store, None, [])
     assert (config.storage_path, config.checkpoint_config.num_to_keep) == (str(root / "tune"), 1)
     assert (config.failure_config.max_failures, config.verbose) == (3, 0)  # the driver prints its own progress
     assert config.name.startswith("where-")
-    assert _run_config(sweep, root, "s3://bucket/sweeps", []).storage_path == "s3://bucket/sweeps"
+    assert _run_config(sweep, store, "s3://bucket/sweeps", []).storage_path == "s3://bucket/sweeps"
 
 
 def test_a_search_asks_tune_for_the_remaining_points_from_its_optuna_study(tmp_path, store):

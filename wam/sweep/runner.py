@@ -167,13 +167,18 @@ def _run_locked(
             import ray
 
             ray.shutdown()
-    own_tune_folder = sweep_folder(uri, sweep.spec.name) / "tune" if storage is None else None
+    own_tune_folder = tune_folder(uri, sweep.spec.name) if storage is None else None
     return end_sweep(tracker, parent, progress.done, progress.failed, remaining, own_tune_folder)
 
 
 def sweep_folder(uri: str, name: str) -> Path:
     """Where a sweep keeps its driver lock, trial folders and (by default) Tune's storage."""
     return store_dir(uri) / "wam_sweeps" / name
+
+
+def tune_folder(uri: str, name: str) -> Path:
+    """Tune's storage of a sweep run without --storage."""
+    return sweep_folder(uri, name) / "tune"
 
 
 def end_sweep(
@@ -224,7 +229,6 @@ def _execute(
     from wam.sweep.trainable import Resolver, run_one
 
     spec, (remaining, n_existing) = sweep.spec, counts
-    root = sweep_folder(uri, spec.name)
     os.environ.setdefault("TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S", "0")
     # Tune's CSV and TensorBoard result files repeat what MLflow records, and the TensorBoard
     # writer imports torch into the driver (~2 s); its JSON one stays (Tune reads it back).
@@ -237,7 +241,7 @@ def _execute(
         tune.with_parameters(
             run_one,
             resolver=resolver,
-            trials_dir=str(root / "trials"),
+            trials_dir=str(sweep_folder(uri, spec.name) / "trials"),
             trial_fn=trial_fn,
             objective=spec.search.metric if spec.search else None,
         ),
@@ -247,7 +251,7 @@ def _execute(
         trainable,
         param_space=_param_space(plan),
         tune_config=_tune_config(sweep, remaining, n_existing, uri),
-        run_config=_run_config(sweep, root, storage, [recorder, JsonLoggerCallback()]),
+        run_config=_run_config(sweep, uri, storage, [recorder, JsonLoggerCallback()]),
     )
     try:
         tuner.fit()
@@ -264,15 +268,15 @@ def _param_space(plan: Plan) -> dict:
     return {"trial_id": tune.grid_search([t.trial_id for t in plan.todo])}
 
 
-def _run_config(sweep: Sweep, root: Path, storage: str | None, callbacks: list):
-    """Where Tune keeps its folders (`storage`, default root/tune), how often a trial may fail,
+def _run_config(sweep: Sweep, uri: str, storage: str | None, callbacks: list):
+    """Where Tune keeps its folders (`storage`, default tune_folder), how often a trial may fail,
     one checkpoint kept per trial (its latest: what a retry resumes from), and Tune's own
     console output off (the driver prints its progress line)."""
     from ray import tune
 
     return tune.RunConfig(
         name=f"{sweep.spec.name}-{time.strftime('%Y%m%d-%H%M%S')}",
-        storage_path=storage or str(root / "tune"),
+        storage_path=storage or str(tune_folder(uri, sweep.spec.name)),
         failure_config=tune.FailureConfig(max_failures=sweep.spec.max_failures),
         checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
         callbacks=callbacks,
