@@ -23,6 +23,7 @@ import torch
 from torch import nn
 
 from wam.config import Config
+from wam.device import seeded_rng
 
 OBS_KEYS = ("image", "tactile", "proprio")  # what predict_action_chunk reads
 
@@ -102,9 +103,7 @@ def eval_mode(policy: nn.Module, seed: int | None = None) -> Iterator[None]:
     try:
         with contextlib.ExitStack() as stack:
             if seed is not None:
-                device = next(policy.parameters()).device
-                stack.enter_context(torch.random.fork_rng(devices=[device] if device.type == "cuda" else []))
-                torch.manual_seed(seed)
+                stack.enter_context(seeded_rng(next(policy.parameters()).device, seed))
             yield
     finally:
         policy.train(was_training)
