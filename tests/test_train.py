@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -18,11 +19,12 @@ import wam.train
 from wam import schema
 from wam.checkpoint import read_checkpoint
 from wam.config import load_config
-from wam.data.sampler import EpisodeWindows
+from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
 from wam.policies.base import Policy
 from wam.train import (
+    VAL_BATCHES,
     Both,
     Callback,
     Ema,
@@ -30,6 +32,7 @@ from wam.train import (
     MetricWindow,
     NonFiniteLossError,
     action_l1,
+    build_loaders,
     build_optimizer,
     build_trainer,
     load_policy,
@@ -200,7 +203,7 @@ def test_ema_copy_is_frozen_and_counts_batch_norm_batches():
 
 
 def test_val_loss_is_the_mean_over_four_held_out_batches():
-    """val/loss averages the first four held-out batches (README: a fixed, seeded estimate)."""
+    """val/loss averages the first four held-out batches (README: fixed windows, noise seed 0)."""
 
     class CountingPolicy(torch.nn.Module):
         def compute_loss(self, batch):
@@ -389,6 +392,40 @@ def small_trainer(tmp_path, **train):
     trainer = build_trainer(config, store, list(range(store.n_episodes)), tmp_path)
     batch = torch.utils.data.default_collate([EpisodeWindows(store, config)[i] for i in range(0, 40, 10)])
     return trainer, to_device(batch, trainer.device)
+
+
+def test_the_trainer_moves_the_policy_and_its_ema_to_the_trainers_device(tmp_path, monkeypatch):
+    """On `meta` (a device a CPU-only machine has, standing in for CUDA): every parameter and
+    buffer of the policy and of its EMA copy lives on the trainer's device."""
+    monkeypatch.setattr(wam.train, "resolve_device", lambda name, source: torch.device("meta"))
+    config = tiny_config(steps=3)
+    store = ensure_synthetic_store(config, tmp_path / "data")
+    trainer = build_trainer(config, store, list(range(store.n_episodes)), tmp_path)
+    assert trainer.device == torch.device("meta")
+    for module in (trainer.policy, trainer.ema.module):
+        assert {t.device.type for t in [*module.parameters(), *module.buffers()]} == {"meta"}
+
+
+def test_training_batches_for_a_cuda_device_are_pinned_and_the_held_out_ones_never_seeded(tmp_path):
+    """The loaders' choices for a CUDA trainer, made without a GPU: pinned host memory for the
+    training batches only on CUDA; held-out batches the same whatever the trial's seed, spread
+    evenly over the held-out windows (the first and the last included)."""
+    held_out = {}
+    for seed in (0, 7):
+        config = tiny_config("data.val_fraction=0.34", seed=seed)
+        store = ensure_synthetic_store(config, tmp_path / "data")
+        train_eps, val_eps = split_episodes(store.n_episodes, config.data.val_fraction)
+        trainer = build_trainer(config, store, train_eps, tmp_path / f"seed{seed}")
+        cpu_loader, held_out[seed] = build_loaders(trainer, store, train_eps, val_eps)
+        cuda_loader, _ = build_loaders(dataclasses.replace(trainer, device=torch.device("cuda")), store, train_eps, [])
+        assert cuda_loader.pin_memory and not cpu_loader.pin_memory
+    batches = list(held_out[0].batch_sampler)
+    assert batches == list(held_out[7].batch_sampler)
+    picks = [i for batch in batches for i in batch]
+    n_windows = len(EpisodeWindows(store, config, val_eps))
+    assert len(batches) == VAL_BATCHES and all(len(b) == config.train.batch_size for b in batches)
+    assert n_windows > len(picks) and picks[0] == 0 and picks[-1] == n_windows - 1
+    assert set(np.diff(picks)) <= {1, 2}, picks  # 32 of 40 windows: gaps of one or two
 
 
 def test_best_pt_is_the_first_evaluation_that_reached_the_highest_success_rate(tmp_path):

@@ -38,11 +38,11 @@ import yaml
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
 from wam.config import RESULT_NEUTRAL_KEYS, Config, flatten
-from wam.data.loader import make_loader
+from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
-from wam.device import resolve_device
+from wam.device import pins_memory, resolve_device, seeded_rng
 from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
 from wam.policies import make_policy
 from wam.policies.base import OBS_KEYS, Policy, eval_mode, masked_l1
@@ -182,13 +182,12 @@ def build_trainer(config: Config, store: EpisodeStore, train_episodes: list[int]
 def build_loaders(trainer: Trainer, store: EpisodeStore, train_eps: list[int], val_eps: list[int]):
     """(training batches from the trainer's step on, held-out batches or None)."""
     config, t = trainer.config, trainer.config.train
-    pin = trainer.device.type == "cuda"
-    loader = make_loader(
-        EpisodeWindows(store, config, train_eps), t.batch_size, t.seed, trainer.step, t.steps, t.num_workers, pin
-    )
+    windows = EpisodeWindows(store, config, train_eps)
+    pin = pins_memory(trainer.device)
+    loader = make_loader(windows, t.batch_size, t.seed, trainer.step, t.steps, t.num_workers, pin)
     if not val_eps:
         return loader, None
-    return loader, make_loader(EpisodeWindows(store, config, val_eps), t.batch_size, t.seed + 1, 0, VAL_BATCHES)
+    return loader, held_out_loader(EpisodeWindows(store, config, val_eps), t.batch_size, VAL_BATCHES)
 
 
 # ---- checkpoints ------------------------------------------------------------------------
@@ -298,8 +297,7 @@ def action_l1(policy: Policy, batch: dict[str, torch.Tensor]) -> float:
 @torch.no_grad()
 def validation_loss(policy: Policy, loader, device: torch.device) -> float:
     """Mean loss of the EMA policy over the first VAL_BATCHES held-out batches."""
-    with torch.random.fork_rng(devices=[device.index or 0] if device.type == "cuda" else []):
-        torch.manual_seed(0)
+    with seeded_rng(device, 0):
         losses = [float(policy.compute_loss(to_device(b, device))[0]) for _, b in zip(range(VAL_BATCHES), loader)]
     return sum(losses) / len(losses)
 

@@ -1,5 +1,6 @@
 """Deterministic batches as a function of the training step, so a resumed run sees the
-same batches as an uninterrupted one.
+same batches as an uninterrupted one; held-out batches are a fixed, seed-free spread of
+the held-out windows, so every trial on a store is scored on the same ones.
 
 The sample stream is the concatenation of per-epoch permutations of the dataset
 (epoch k shuffled by a generator seeded from (seed, k)); the batch of step s is stream
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 
+import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
@@ -62,3 +64,17 @@ def make_loader(
         generator=torch.Generator().manual_seed(seed),
         persistent_workers=False,
     )
+
+
+def spaced(n_total: int, n_max: int) -> np.ndarray:
+    """min(n_total, n_max) indices evenly spaced over range(n_total), first and last included."""
+    if n_total <= n_max:
+        return np.arange(n_total)
+    return np.unique(np.linspace(0, n_total - 1, n_max).round().astype(np.int64))
+
+
+def held_out_loader(dataset: Dataset, batch_size: int, n_batches: int) -> DataLoader:
+    """At most `n_batches` batches of `batch_size` windows of `dataset`, evenly spaced over it
+    (`spaced`): the same batches for every trial on a store, whatever its seed."""
+    picks = spaced(len(dataset), batch_size * n_batches).tolist()
+    return DataLoader(dataset, batch_sampler=[picks[i : i + batch_size] for i in range(0, len(picks), batch_size)])

@@ -33,6 +33,7 @@ import torch
 
 from wam import schema
 from wam.config import Config
+from wam.data.loader import spaced
 from wam.data.sampler import EpisodeWindows
 from wam.data.stats import episode_rows
 from wam.data.store import EpisodeStore
@@ -52,13 +53,6 @@ class HeldOut:
 
     def __len__(self) -> int:
         return len(self.contact)
-
-
-def spaced(n_total: int, n_max: int) -> np.ndarray:
-    """min(n_total, n_max) indices evenly spaced over range(n_total), first and last included."""
-    if n_total <= n_max:
-        return np.arange(n_total)
-    return np.unique(np.linspace(0, n_total - 1, n_max).round().astype(np.int64))
 
 
 def stack(windows: EpisodeWindows, indices: Sequence[int]) -> dict[str, torch.Tensor]:
