@@ -7,7 +7,8 @@ the test passes RAY_AUTH_MODE=token and a fresh RAY_AUTH_TOKEN in the environmen
 
     python cluster_harness.py SWEEP_FILE WORKDIR [--kill-worker]
 
-Writes WORKDIR/harness.json: {"driver_rc", "killed", "nodes", "ray_temp_dir"}.
+Writes WORKDIR/harness.json: {"driver_rc", "killed", "nodes", "ray_temp_dir", "init_ray"}, the
+last what `init_ray` answers for the cluster in a fresh process before the sweep.
 """
 
 from __future__ import annotations
@@ -105,6 +106,23 @@ def kill_worker_node() -> None:
     psutil.wait_procs(victims, timeout=20)
 
 
+def init_ray_on_cluster(tracking_uri: str) -> dict:
+    """What `init_ray` answers for the running cluster in a fresh process ("started": True, so
+    `run_sweep` disconnects at its end), and whether Ray is connected after it."""
+    code = (
+        "import json, sys, ray; from wam.sweep.runner import init_ray; "
+        "started = init_ray(sys.argv[1], 1, sys.argv[2]); "
+        "print(json.dumps({'started': started, 'connected': ray.is_initialized()}))"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, f"127.0.0.1:{HEAD_PORT}", tracking_uri],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1]) if done.returncode == 0 else {"error": done.stderr[-2000:]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("sweep")
@@ -118,6 +136,7 @@ def main() -> None:
     nodes = subprocess.run(
         [BIN / "ray", "status", f"--address=127.0.0.1:{HEAD_PORT}"], capture_output=True, text=True, timeout=60
     ).stdout
+    joined = init_ray_on_cluster(f"http://127.0.0.1:{MLFLOW_PORT}")
     with open(args.workdir / "driver.log", "w") as log:
         driver = subprocess.Popen(
             [
@@ -146,7 +165,9 @@ def main() -> None:
     server.terminate()
     server.wait(timeout=30)
     (args.workdir / "harness.json").write_text(
-        json.dumps({"driver_rc": rc, "killed": args.kill_worker, "nodes": nodes, "ray_temp_dir": temp_dir})
+        json.dumps(
+            {"driver_rc": rc, "killed": args.kill_worker, "nodes": nodes, "ray_temp_dir": temp_dir, "init_ray": joined}
+        )
     )
 
 

@@ -73,6 +73,7 @@ def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
     shutil.rmtree(result["ray_temp_dir"], ignore_errors=True)  # its processes died with the namespace
     assert result["killed"] and result["driver_rc"] == 0, log[-3000:]
     assert result["nodes"].count("node_") >= 2, result["nodes"]
+    assert result["init_ray"] == {"started": True, "connected": True}, "run_sweep leaves a cluster it joined at its end"
 
     store = f"sqlite:///{tmp_path / 'mlflow.db'}"
     children = runs(store, "cluster", "trial")
