@@ -89,6 +89,8 @@ TESTS = {
     "wam/report": ("tests/report",),
     # the store checks before training are tested with the other hostile inputs
     "wam/train.py": ("tests/test_train.py", "tests/test_hostile_inputs.py"),
+    # the device choices training makes (moved out of wam/train.py to be testable without a GPU)
+    "wam/device.py": ("tests/test_device.py", "tests/test_train.py"),
 }
 CHILD_START_S = 2.0  # a forked child's pytest start and collection, s (for --estimate)
 MARKERS = "not cluster and not slow"  # --with-slow: "not cluster" (the cluster tests need unshare)

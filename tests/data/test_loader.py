@@ -1,4 +1,5 @@
-"""Batches are a function of the training step (resume-safe) and cover every window."""
+"""Batches are a function of the training step (resume-safe) and cover every window; held-out
+batches are one fixed, seed-free spread of the held-out windows."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import os
 import pytest
 import torch
 
-from wam.data.loader import StepBatchSampler, make_loader
+from wam.data.loader import StepBatchSampler, held_out_loader, make_loader, spaced
 
 
 def test_batches_depend_only_on_the_step():
@@ -65,3 +66,19 @@ class _ReaderPid(torch.utils.data.Dataset):
 def test_the_default_loader_reads_in_this_process():
     loader = make_loader(_ReaderPid(), batch_size=2, seed=0, start_step=0, total_steps=2)
     assert {int(pid) for batch in loader for pid in batch} == {os.getpid()}
+
+
+def test_spaced_indices_keep_the_first_and_the_last_or_take_a_short_range_whole():
+    assert spaced(10, 4).tolist() == [0, 3, 6, 9]
+    assert spaced(41, 5).tolist() == [0, 10, 20, 30, 40]
+    assert spaced(4, 4).tolist() == [0, 1, 2, 3] and spaced(3, 8).tolist() == [0, 1, 2]
+
+
+def test_held_out_batches_are_spaced_windows_cut_into_batches_of_the_batch_size():
+    dataset = torch.arange(40) * 10
+    loader = held_out_loader(dataset, batch_size=4, n_batches=3)
+    expected = [spaced(40, 12).tolist()[i : i + 4] for i in (0, 4, 8)]
+    assert [batch.tolist() for batch in loader] == [[10 * i for i in b] for b in expected]
+    assert [batch.tolist() for batch in loader] == [[10 * i for i in b] for b in expected]  # again: fixed
+    short = held_out_loader(torch.arange(6), batch_size=4, n_batches=3)
+    assert [batch.tolist() for batch in short] == [[0, 1, 2, 3], [4, 5]]
