@@ -7,6 +7,7 @@ driver is the only MLflow writer (wam.sweep.recorder); workers only call tune.re
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import shutil
@@ -83,10 +84,13 @@ def local_cpus(sweep: Sweep) -> int:
 
 
 def start_ray_and_open_store(tracker: Tracker, address: str | None, num_cpus: int, uri: str) -> bool:
-    """init_ray while another thread opens the tracking store: a fresh sqlite store's schema
-    migration (~2 s) and Ray's start (~3 s) overlap instead of adding up. Returns init_ray's answer."""
+    """init_ray while another thread opens the tracking store and imports Ray Tune: a fresh
+    sqlite store's schema migration (~2 s), Tune's import (~1 s) and Ray's start (~3 s, mostly
+    waiting for its processes) overlap instead of adding up. Returns init_ray's answer."""
+    import ray  # noqa: F401  (imported here before the other thread imports ray.tune from it)
+
     with ThreadPoolExecutor(max_workers=1) as pool:
-        opening = pool.submit(lambda: tracker.client)
+        opening = pool.submit(lambda: (tracker.client, importlib.import_module("ray.tune")))
         started = init_ray(address, num_cpus, uri)
         opening.result()
     return started
