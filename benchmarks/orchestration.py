@@ -2,7 +2,7 @@
 vs. the same trials back to back in a plain Python loop, both on 2 cores.
 
     .venv/bin/python benchmarks/orchestration.py              # 8 trials x 50 steps
-    .venv/bin/python benchmarks/orchestration.py --repeat 3   # three repetitions, each measured alike
+    .venv/bin/python benchmarks/orchestration.py --repeat 3   # three repetitions, the order alternating
     .venv/bin/python benchmarks/orchestration.py --quick      # 2 trials x 10 steps (smoke)
     .venv/bin/python benchmarks/orchestration.py --steps 500 --no-serial --repeat 3   # ~20 s trials
 
@@ -22,6 +22,10 @@ the trials' window between them; *_without_start_stop compare that window with t
 processes, i.e. what the framework costs per trial once it is up. The same sweep is also run
 against a Ray that is already up (`ray start --head` on loopback, as a lab's standing cluster,
 started before timing): *_on_running_ray measure that case instead of computing it.
+
+Repetitions alternate which side runs first (the sweep, or the two plain processes), and each
+records the steal time of its phases (/proc/stat: CPU time the VM's host gave to others), so
+a drift of a shared machine's speed shows instead of passing for framework cost.
 """
 
 from __future__ import annotations
@@ -249,19 +253,41 @@ def against_loop(t_loop: float, t_sweep: float, t_two_loops: float, n: int) -> d
     }
 
 
-def measure(n: int, steps: int, serial: bool = True) -> dict:
+def steal_s() -> float:
+    """CPU time this VM's host gave to others since boot, all cores, s (/proc/stat's steal
+    column; 0 where there is none): how much of a phase's wall time the machine was not ours."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()
+    except OSError:
+        return 0.0
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
+def timed(phase, *args):
+    """phase(*args)'s answer and the steal time during it."""
+    before = steal_s()
+    answer = phase(*args)
+    return answer, round(steal_s() - before, 2)
+
+
+def measure(n: int, steps: int, serial: bool = True, sweep_first: bool = True) -> dict:
     """One repetition; serial=False leaves out the back-to-back loop (and the numbers derived
-    from it), which long workloads make the longest part of a measurement."""
+    from it), which long workloads make the longest part of a measurement. sweep_first=False
+    times the two plain processes before the sweep: alternating the order between repetitions
+    keeps a drift of the machine's speed from favouring either side."""
     with tempfile.TemporaryDirectory(prefix="wam-bench-") as tmp:
         folder = Path(tmp)
         sweep_path = write_sweep(folder, n, steps)
         prepare_store(sweep_path, folder)
-        # The sweep first, so the driver's memory is the sweep driver's alone (the loop would
-        # leave its models and allocator arenas in this process).
-        t_sweep, memory, fixed = time_sweep(sweep_path, folder)
+        if not sweep_first:
+            t_two_loops, steal_two = timed(time_two_loops, sweep_path, folder)
+        # The sweep before the serial loop, so the driver's memory is the sweep driver's alone
+        # (the loop would leave its models and allocator arenas in this process).
+        (t_sweep, memory, fixed), steal_sweep = timed(time_sweep, sweep_path, folder)
         disk = disk_per_trial(folder, n)
         t_loop = time_loop(sweep_path, folder) if serial else None
-        t_two_loops = time_two_loops(sweep_path, folder)
+        if sweep_first:
+            t_two_loops, steal_two = timed(time_two_loops, sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
         standing = folder / "on_running_ray"
@@ -275,7 +301,10 @@ def measure(n: int, steps: int, serial: bool = True) -> dict:
         "cores": 2,
         "cpu_count": os.cpu_count(),
         "machine": platform.node(),
+        "order": "sweep first" if sweep_first else "two plain processes first",
         "sweep_wall_s": round(t_sweep, 2),
+        "sweep_steal_s": steal_sweep,
+        "two_plain_processes_steal_s": steal_two,
         **(against_loop(t_loop, t_sweep, t_two_loops, n) if t_loop is not None else {}),
         "two_plain_processes_wall_s": round(t_two_loops, 2),
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
@@ -323,7 +352,7 @@ def main() -> None:
     os.environ.setdefault("WAM_NO_PROGRESS", "1")
     if not args.quick:
         warm_up()
-    runs = [measure(n, steps, serial=not args.no_serial) for _ in range(args.repeat)]
+    runs = [measure(n, steps, serial=not args.no_serial, sweep_first=i % 2 == 0) for i in range(args.repeat)]
     result = {
         "repetitions": runs,
         **{

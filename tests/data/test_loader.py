@@ -63,9 +63,10 @@ class _ReaderPid(torch.utils.data.Dataset):
         return os.getpid()
 
 
-def test_the_default_loader_reads_in_this_process():
+def test_the_default_loader_reads_in_this_process_into_unpinned_memory():
     loader = make_loader(_ReaderPid(), batch_size=2, seed=0, start_step=0, total_steps=2)
     assert {int(pid) for batch in loader for pid in batch} == {os.getpid()}
+    assert not loader.pin_memory  # pinned host memory only where the caller asks (a CUDA trainer)
 
 
 def test_spaced_indices_keep_the_first_and_the_last_or_take_a_short_range_whole():

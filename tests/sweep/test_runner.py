@@ -18,6 +18,7 @@ from mlflow.tracking import MlflowClient
 from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
+from wam.mlflow_store import TrackingError
 from wam.sweep import expand, load_sweep
 from wam.sweep.runner import (
     Outcome,
@@ -30,6 +31,7 @@ from wam.sweep.runner import (
     local_cpus,
     make_plan,
     run_sweep,
+    start_ray_and_open_store,
     sweep_folder,
 )
 from wam.sweep.tracking import Tracker
@@ -125,10 +127,11 @@ def _descendants() -> list[str]:
     return commands
 
 
-def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_running_one_is_reused(store):
+def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_running_one_is_reused(store, tmp_path):
     """init_ray for a local sweep: Ray with the CPUs asked for, the watchdog beside it, the API
     server without the dashboard's modules; asked again while it runs, it reuses that Ray and
-    says so (False: the sweep must not shut down a Ray it did not start)."""
+    says so (False: the sweep must not shut down a Ray it did not start); a tracking store that
+    cannot be opened meanwhile stops the sweep."""
     assert not ray.is_initialized()
     try:
         assert init_ray(None, 1, store) is True
@@ -138,6 +141,10 @@ def test_a_local_ray_is_the_sweeps_size_watched_without_a_dashboard_and_a_runnin
         api_servers = [c for c in commands if "dashboard/dashboard.py" in c]
         assert api_servers and all("--modules-to-load=UsageStatsHead" in c for c in api_servers), api_servers
         assert init_ray(None, 2, store) is False and ray.cluster_resources()["CPU"] == 1
+        # the store opens in another thread while Ray starts: its error still reaches the caller
+        unreachable = Tracker("http://127.0.0.1:9", load_sweep(write_sweep(tmp_path, name="unreachable")))
+        with pytest.raises(TrackingError, match=r"http://127\.0\.0\.1:9 is not reachable"):
+            start_ray_and_open_store(unreachable, None, 1, "http://127.0.0.1:9")
     finally:
         ray.shutdown()
 
