@@ -58,7 +58,7 @@ def _describe(artist) -> dict | None:
     if isinstance(artist, Line2D):
         return {
             "style": artist.get_linestyle(),
-            "dashes": _r(artist._unscaled_dash_pattern[1] or []),
+            "dashes": [artist._unscaled_dash_pattern[0], _r(artist._unscaled_dash_pattern[1] or [])],
             "width": artist.get_linewidth(),
             "colour": _colour(artist.get_color()),
             "marker": str(artist.get_marker()),

@@ -1,4 +1,5 @@
-"""Paper-sized figures (Agg, no pyplot state): ablation bar panels and learning curves.
+"""Paper-sized figures (Figure objects, no pyplot: they draw and save through Agg whatever
+matplotlib's backend is): ablation bar panels and learning curves.
 
 Black-and-white safe: bars differ by grey level AND hatch, curves by grey AND line style.
 Error bars / bands are the population std over seeds and are drawn only where n >= 2;
@@ -12,16 +13,14 @@ import math
 import textwrap
 
 import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
 
-matplotlib.use("Agg")
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Patch  # noqa: E402
-
-from wam import schema  # noqa: E402
-from wam.report.stats import summarize, wilson_interval  # noqa: E402
-from wam.report.tables import task_label  # noqa: E402
+from wam import schema
+from wam.report.stats import summarize, wilson_interval
+from wam.report.tables import task_label
 
 SINGLE, DOUBLE = 3.5, 7.0
 PANEL_HEIGHT = 2.3
