@@ -23,6 +23,10 @@ processes, i.e. what the framework costs per trial once it is up. The same sweep
 against a Ray that is already up (`ray start --head` on loopback, as a lab's standing cluster,
 started before timing): *_on_running_ray measure that case instead of computing it.
 
+Besides these wall-time figures (a core left idle counts as overhead, and so does time the
+VM's host took), framework_cpu_s_per_trial is the CPU time (user + system) the sweep's
+processes used beyond the two plain processes', per trial: what the framework burns itself.
+
 Repetitions alternate which side runs first (the sweep, or the two plain processes), and each
 records the steal time of its phases (/proc/stat: CPU time the VM's host gave to others), so
 a drift of a shared machine's speed shows instead of passing for framework cost.
@@ -59,12 +63,16 @@ RESULTS = Path(__file__).parent / "results"
 
 
 class MemorySampler(threading.Thread):
-    """Peak RSS (MiB) of this process and of its descendants, sampled every 0.5 s."""
+    """Peak RSS (MiB) of this process and of its descendants, and the CPU time (user + system)
+    each descendant had used when last seen, sampled every 0.5 s (a process's last half
+    second before it exits is missed: well under a second per process)."""
 
     def __init__(self) -> None:
         super().__init__(daemon=True)
         self.me = psutil.Process()
         self.peak_driver = self.peak_children = 0.0
+        self.cpu_by_pid: dict[int, float] = {}
+        self.driver_cpu_s = 0.0  # set by time_sweep: this process's CPU time during the sweep
         self.stop = threading.Event()
 
     def run(self) -> None:
@@ -74,9 +82,20 @@ class MemorySampler(threading.Thread):
             for child in self.me.children(recursive=True):
                 try:
                     total += child.memory_info().rss
+                    times = child.cpu_times()
                 except psutil.Error:
                     continue
+                self.cpu_by_pid[child.pid] = times.user + times.system
             self.peak_children = max(self.peak_children, total / 2**20)
+
+    @property
+    def children_cpu_s(self) -> float:
+        return sum(self.cpu_by_pid.values())
+
+
+def own_cpu_s() -> float:
+    times = psutil.Process().cpu_times()
+    return times.user + times.system
 
 
 def write_sweep(folder: Path, n: int, steps: int) -> Path:
@@ -106,10 +125,10 @@ def time_loop(sweep_path: Path, folder: Path) -> float:
     return time.perf_counter() - start
 
 
-def time_two_loops(sweep_path: Path, folder: Path) -> float:
+def time_two_loops(sweep_path: Path, folder: Path) -> tuple[float, float]:
     """The same trials split over two plain Python processes side by side (no Ray, no MLflow):
     the ceiling the hardware allows, so contention between two trials is not counted as
-    framework overhead."""
+    framework overhead. (wall time, the two processes' CPU time), s."""
     code = (
         "import sys; from pathlib import Path; from wam.sweep import expand, load_sweep; "
         "from wam.train import run_trial; half = int(sys.argv[1]); "
@@ -117,12 +136,15 @@ def time_two_loops(sweep_path: Path, folder: Path) -> float:
         "[run_trial(t.config, Path(sys.argv[3]) / t.trial_id) for t in trials]"
     )
     start = time.perf_counter()
+    sampler = MemorySampler()
+    sampler.start()
     workers = [
         subprocess.Popen([sys.executable, "-c", code, str(half), str(sweep_path), str(folder / "two_loops")])
         for half in (0, 1)
     ]
     assert all(w.wait() == 0 for w in workers), "a plain loop process failed"
-    return time.perf_counter() - start
+    sampler.stop.set()
+    return time.perf_counter() - start, sampler.children_cpu_s
 
 
 def time_sweep(
@@ -135,10 +157,11 @@ def time_sweep(
 
     sampler = MemorySampler()
     sampler.start()
-    start, start_epoch = time.perf_counter(), time.time()
+    start, start_epoch, own = time.perf_counter(), time.time(), own_cpu_s()
     outcome = run_sweep(load_sweep(sweep_path), address, tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
     elapsed, end_epoch = time.perf_counter() - start, time.time()
     sampler.stop.set()
+    sampler.driver_cpu_s = own_cpu_s() - own
     assert outcome.failed == 0 and outcome.finished == outcome.started, outcome
     return elapsed, sampler, start_stop(folder, start_epoch, end_epoch)
 
@@ -280,14 +303,14 @@ def measure(n: int, steps: int, serial: bool = True, sweep_first: bool = True) -
         sweep_path = write_sweep(folder, n, steps)
         prepare_store(sweep_path, folder)
         if not sweep_first:
-            t_two_loops, steal_two = timed(time_two_loops, sweep_path, folder)
+            (t_two_loops, cpu_two), steal_two = timed(time_two_loops, sweep_path, folder)
         # The sweep before the serial loop, so the driver's memory is the sweep driver's alone
         # (the loop would leave its models and allocator arenas in this process).
         (t_sweep, memory, fixed), steal_sweep = timed(time_sweep, sweep_path, folder)
         disk = disk_per_trial(folder, n)
         t_loop = time_loop(sweep_path, folder) if serial else None
         if sweep_first:
-            t_two_loops, steal_two = timed(time_two_loops, sweep_path, folder)
+            (t_two_loops, cpu_two), steal_two = timed(time_two_loops, sweep_path, folder)
         store_mib = (folder / "mlflow.db").stat().st_size / 2**20
         artifacts_mib = folder_mib(folder / "mlartifacts")
         standing = folder / "on_running_ray"
@@ -309,6 +332,9 @@ def measure(n: int, steps: int, serial: bool = True, sweep_first: bool = True) -
         "two_plain_processes_wall_s": round(t_two_loops, 2),
         "framework_efficiency": round(t_two_loops / t_sweep, 3),
         "framework_overhead_core_s_per_trial": round(2 * (t_sweep - t_two_loops) / n, 2),
+        "sweep_cpu_s": round(memory.driver_cpu_s + memory.children_cpu_s, 1),
+        "two_plain_processes_cpu_s": round(cpu_two, 1),
+        "framework_cpu_s_per_trial": round((memory.driver_cpu_s + memory.children_cpu_s - cpu_two) / n, 2),
         "sweep_start_s": fixed["start_s"],
         "sweep_stop_s": fixed["stop_s"],
         "trials_window_s": round(t_trials, 2),
@@ -361,6 +387,7 @@ def main() -> None:
                 "parallel_efficiency",
                 "framework_efficiency",
                 "framework_overhead_core_s_per_trial",
+                "framework_cpu_s_per_trial",
                 "sweep_start_s",
                 "sweep_stop_s",
                 "framework_efficiency_without_start_stop",
