@@ -157,6 +157,7 @@ def test_the_normal_force_is_zero_above_contact_and_saturates_with_depth():
     assert forces == sorted(forces) and forces[0] > 0
     assert forces[1] == pytest.approx(10 * MAX_FORCE * (1 - np.exp(-1)), rel=1e-5)  # 4 mm depth scale
     assert forces[-1] == pytest.approx(10 * MAX_FORCE, rel=1e-4)
+    assert MAX_FORCE == 20.0  # N at full depth, as its definition documents
 
 
 def test_the_pressure_patch_follows_the_misalignment_and_shear_follows_the_motion():
