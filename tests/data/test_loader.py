@@ -30,6 +30,8 @@ def test_global_rng_is_untouched():
     expected = torch.rand(1)
     torch.manual_seed(0)
     list(StepBatchSampler(10, 4, seed=0, start_step=0, total_steps=5))
+    list(make_loader(torch.arange(10), batch_size=4, seed=0, start_step=0, total_steps=2))
+    list(held_out_loader(torch.arange(10), batch_size=2, n_batches=2))
     assert torch.equal(torch.rand(1), expected)
 
 

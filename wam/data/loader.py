@@ -77,4 +77,6 @@ def held_out_loader(dataset: Dataset, batch_size: int, n_batches: int) -> DataLo
     """At most `n_batches` batches of `batch_size` windows of `dataset`, evenly spaced over it
     (`spaced`): the same batches for every trial on a store, whatever its seed."""
     picks = spaced(len(dataset), batch_size * n_batches).tolist()
-    return DataLoader(dataset, batch_sampler=[picks[i : i + batch_size] for i in range(0, len(picks), batch_size)])
+    batches = [picks[i : i + batch_size] for i in range(0, len(picks), batch_size)]
+    # a generator of its own: without one, each iteration draws its base seed from torch's global RNG
+    return DataLoader(dataset, batch_sampler=batches, generator=torch.Generator())
