@@ -62,17 +62,18 @@ TINY = {
 RESULTS = Path(__file__).parent / "results"
 
 
-class MemorySampler(threading.Thread):
+class ProcessSampler(threading.Thread):
     """Peak RSS (MiB) of this process and of its descendants, and the CPU time (user + system)
     each descendant had used when last seen, sampled every 0.5 s (a process's last half
-    second before it exits is missed: well under a second per process)."""
+    second before it exits is missed: well under a second per process); finish() also gives
+    this process's own CPU time since the sampler was made."""
 
     def __init__(self) -> None:
         super().__init__(daemon=True)
         self.me = psutil.Process()
         self.peak_driver = self.peak_children = 0.0
         self.cpu_by_pid: dict[int, float] = {}
-        self.driver_cpu_s = 0.0  # set by time_sweep: this process's CPU time during the sweep
+        self.driver_cpu_s, self._own_at_start = 0.0, own_cpu_s()
         self.stop = threading.Event()
 
     def run(self) -> None:
@@ -91,6 +92,10 @@ class MemorySampler(threading.Thread):
     @property
     def children_cpu_s(self) -> float:
         return sum(self.cpu_by_pid.values())
+
+    def finish(self) -> None:
+        self.stop.set()
+        self.driver_cpu_s = own_cpu_s() - self._own_at_start
 
 
 def own_cpu_s() -> float:
@@ -136,32 +141,31 @@ def time_two_loops(sweep_path: Path, folder: Path) -> tuple[float, float]:
         "[run_trial(t.config, Path(sys.argv[3]) / t.trial_id) for t in trials]"
     )
     start = time.perf_counter()
-    sampler = MemorySampler()
+    sampler = ProcessSampler()
     sampler.start()
     workers = [
         subprocess.Popen([sys.executable, "-c", code, str(half), str(sweep_path), str(folder / "two_loops")])
         for half in (0, 1)
     ]
     assert all(w.wait() == 0 for w in workers), "a plain loop process failed"
-    sampler.stop.set()
+    sampler.finish()
     return time.perf_counter() - start, sampler.children_cpu_s
 
 
 def time_sweep(
     sweep_path: Path, folder: Path, address: str | None = None
-) -> tuple[float, MemorySampler, dict[str, float]]:
-    """Wall time of run_sweep (its own local Ray, or the running Ray at `address`), the memory
+) -> tuple[float, ProcessSampler, dict[str, float]]:
+    """Wall time of run_sweep (its own local Ray, or the running Ray at `address`), the process
     sampler, and start_stop(): its fixed part."""
     from wam.sweep import load_sweep
     from wam.sweep.runner import run_sweep
 
-    sampler = MemorySampler()
+    sampler = ProcessSampler()
     sampler.start()
-    start, start_epoch, own = time.perf_counter(), time.time(), own_cpu_s()
+    start, start_epoch = time.perf_counter(), time.time()
     outcome = run_sweep(load_sweep(sweep_path), address, tracking_uri=f"sqlite:///{folder / 'mlflow.db'}")
     elapsed, end_epoch = time.perf_counter() - start, time.time()
-    sampler.stop.set()
-    sampler.driver_cpu_s = own_cpu_s() - own
+    sampler.finish()
     assert outcome.failed == 0 and outcome.finished == outcome.started, outcome
     return elapsed, sampler, start_stop(folder, start_epoch, end_epoch)
 
