@@ -40,6 +40,23 @@ class Baseline:
     lines: dict[str, dict[int, set[str]]] = field(default_factory=dict)  # file -> executed line -> test ids
     file_seconds: dict[str, float] = field(default_factory=dict)  # test file -> median seconds of its tests
 
+    def restricted(self, paths: tuple[str, ...]) -> Baseline:
+        """This baseline as if it had run only the tests under `paths` (test files or folders):
+        one run over several modules' test sets serves each of them."""
+
+        def kept(test: str) -> bool:
+            file = test.split("::")[0]
+            return any(file == p or file.startswith(p.rstrip("/") + "/") for p in paths)
+
+        def narrowed(by_line: dict[int, set[str]]) -> dict[int, set[str]]:
+            # a line only other tests execute is not executed here; an empty set stays (it ran at import)
+            kept_ids = {n: {t for t in ids if kept(t)} for n, ids in by_line.items()}
+            return {n: ids for n, ids in kept_ids.items() if ids or not by_line[n]}
+
+        lines = {f: narrowed(by) for f, by in self.lines.items()}
+        files = {f: s for f, s in self.file_seconds.items() if kept(f)}
+        return Baseline([t for t in self.order if kept(t)], self.seconds, lines, files)
+
 
 def top_level_lines(text: str) -> set[int]:
     """Lines that run at import: outside every function body (defs, defaults and decorators included)."""

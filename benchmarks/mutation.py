@@ -8,7 +8,8 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     .venv/bin/python benchmarks/mutation.py --planted               # the seven bugs of issue 12 must stay killed
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
-             --resume [--rerun-survivors [--only TESTS]], --ids ID,..., --label NAME, --with-slow
+             --resume [--rerun-survivors [--only TESTS]], --ids ID,..., --label NAME, --with-slow,
+             --order history|learned|static (which selected test runs first; default history)
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
@@ -32,8 +33,13 @@ code that runs at import runs the tests that execute a line naming what it assig
 constant, a class attribute), or the body of the function whose default it changes, else every
 test of its module's set (benchmarks/_selection.py); a line no test executes in-process is
 `no_tests` (counted as survived, not run; code that only runs in Ray or evaluation worker
-processes lands here). Timeout per mutant: min(--timeout, factor x the selected tests'
-baseline seconds + 30 s); a timed-out mutant counts as detected, as in Stryker and mutmut.
+processes lands here). Order (--order): a killed mutant's cost is the tests run before its
+first failure, so the tests that killed mutants before go first: this mutant's killer in the
+earlier logs of benchmarks/results/ (each record names the test that failed first), then the
+tests that killed its neighbours (same statement, scope, file) in this run (benchmarks/_killers.py);
+the same tests run in any order, so verdicts do not depend on it. Timeout per mutant:
+min(--timeout, factor x the selected tests' baseline seconds + 30 s); a timed-out mutant counts
+as detected, as in Stryker and mutmut.
 Score = (killed + timed_out) / generated.
 
 Why not mutmut 3 (3.8.1 was tried here, on wam/report/stats.py): it mutates only inside
@@ -65,6 +71,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _killers import Killers, history  # noqa: E402
 from _mutants import Mutant, mutants, planted  # noqa: E402
 from _selection import Baseline, Selector  # noqa: E402
 
@@ -172,6 +179,8 @@ class Outcome:
     status: str  # killed / survived / timed_out / no_tests / error
     seconds: float = 0.0
     tests: int = 0
+    killer: str | None = None  # killed: the test that failed first
+    ran: int = 0  # killed: the tests started until then, the killer included
 
 
 @dataclass
@@ -218,6 +227,37 @@ def make_copy(where: Path) -> Path:
     return where
 
 
+def _inside(a: str, b: str) -> bool:
+    """Test path `a` is `b` or lies under the folder `b`."""
+    return a == b or a.startswith(b.rstrip("/") + "/")
+
+
+def families(sets: list[tuple[str, ...]]) -> list[list[int]]:
+    """Indices of `sets` (test paths) grouped where they overlap (a path of one inside a path of
+    another, transitively): one baseline over a family's union serves every set in it."""
+    family = list(range(len(sets)))
+
+    def root(i: int) -> int:
+        while family[i] != i:
+            i = family[i]
+        return i
+
+    for i, a in enumerate(sets):
+        for j in range(i):
+            if any(_inside(x, y) or _inside(y, x) for x in a for y in sets[j]):
+                family[root(i)] = root(j)
+    grouped: dict[int, list[int]] = {}
+    for i in range(len(sets)):
+        grouped.setdefault(root(i), []).append(i)
+    return list(grouped.values())
+
+
+def union(sets: list[tuple[str, ...]]) -> tuple[str, ...]:
+    """Every path of `sets`, without those inside another (pytest would collect them twice)."""
+    paths = sorted({p for s in sets for p in s})
+    return tuple(p for p in paths if not any(q != p and _inside(p, q) for q in paths))
+
+
 def tests_for(path: str) -> tuple[str, ...]:
     keys = [k for k in TESTS if path == k or path.startswith(k.rstrip("/") + "/")]
     if not keys:
@@ -256,6 +296,21 @@ def _child(copy: Path, log: Path, run) -> int:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
+
+
+class _FirstFailure:
+    """pytest plugin: at the first test that fails (in setup or call), writes its id and the
+    number of tests started until then to `path` ({"killer": ..., "ran": ...})."""
+
+    def __init__(self, path: Path):
+        self.path, self.started = path, 0
+
+    def pytest_runtest_logstart(self, nodeid, location):
+        self.started += 1
+
+    def pytest_runtest_logreport(self, report):
+        if report.failed and not self.path.exists():
+            self.path.write_text(json.dumps({"killer": report.nodeid, "ran": self.started}))
 
 
 def _pytest(tests: list[str], scratch: Path, markers: str, plugins=(), first_failure_stops: bool = True) -> int:
@@ -394,6 +449,8 @@ class Campaign:
         self.markers = "not cluster" if args.with_slow else MARKERS
         RESULTS.mkdir(parents=True, exist_ok=True)
         self.log_path = RESULTS / f"mutation-{label}.jsonl"
+        logs = sorted(RESULTS.glob("mutation-*.jsonl"), key=lambda f: f.stat().st_mtime)
+        self.killers = Killers(history(logs) if args.order == "history" else {}, learn=args.order != "static")
         self.done: dict[str, dict] = {}
         self.earlier: dict[str, dict] = {}
         if args.resume and self.log_path.exists():
@@ -413,25 +470,31 @@ class Campaign:
         for path in by_file:
             groups.setdefault(tests_for(path), []).append(path)
         self.total = sum(map(len, by_file.values()))
-        try:
-            for tests, paths in groups.items():
-                todo = [m for p in paths for m in by_file[p] if m.id not in self.done]
-                self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
-                if self.args.only:  # re-runs only, against the given tests of this set
-                    todo = [m for m in todo if m.id in self.earlier]
-                    tests = tuple(t for t in self.args.only if any(t == g or t.startswith(g + "/") for g in tests))
-                    if not tests:
-                        self.outcomes += [self._resumed(m, self.earlier) for m in todo]
-                        continue
-                if not todo:
+        plans: list[tuple[tuple[str, ...], list[Mutant]]] = []  # a test set, the mutants it runs against
+        for tests, paths in groups.items():
+            todo = [m for p in paths for m in by_file[p] if m.id not in self.done]
+            self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
+            if self.args.only:  # re-runs only, against the given tests of this set
+                todo = [m for m in todo if m.id in self.earlier]
+                tests = tuple(t for t in self.args.only if any(_inside(t, g) for g in tests))
+                if not tests:
+                    self.outcomes += [self._resumed(m, self.earlier) for m in todo]
                     continue
+            if todo:
                 print(f"{', '.join(paths)}: {len(todo)} mutants, tests {' '.join(tests)}")
-                base = baseline(self.jobs[0], tests, self.markers)
-                selector = Selector(base, source)
+                plans.append((tests, todo))
+        try:
+            for family in families([tests for tests, _ in plans]):
+                base = baseline(self.jobs[0], union([plans[i][0] for i in family]), self.markers)
+                work = []
+                for i in family:
+                    tests, todo = plans[i]
+                    selector = Selector(base.restricted(tests), source)
+                    work += [(m, selector) for m in todo]
                 if self.args.estimate:
-                    self._estimate(todo, base, selector)
+                    self._estimate(work)
                 else:
-                    self._run_group(todo, base, selector)
+                    self._run_group(work)
         finally:
             for job in self.jobs:
                 if job.pid:
@@ -439,12 +502,11 @@ class Campaign:
             shutil.rmtree(self.tmp, ignore_errors=True)
         return self.outcomes
 
-    def _estimate(self, todo: list[Mutant], base: Baseline, selector: Selector) -> None:
-        """Print the worst case (every mutant runs all its tests: survived) of this group."""
-        chosen = [selector.select(m) for m in todo]
-        worst = sum(
-            min(self.args.timeout, sum(base.seconds.get(t, 0.0) for t in c) + CHILD_START_S) for c in chosen if c
-        )
+    def _estimate(self, work: list[tuple[Mutant, Selector]]) -> None:
+        """Print the worst case (every mutant runs all its tests: survived) of this family."""
+        chosen = [selector.select(m) for m, selector in work]
+        seconds = work[0][1].base.seconds
+        worst = sum(min(self.args.timeout, sum(seconds.get(t, 0.0) for t in c) + CHILD_START_S) for c in chosen if c)
         self.estimate_s += worst
         print(
             f"  {sum(c is None for c in chosen)} without tests; at most {worst / 3600:.1f} h on one job "
@@ -454,21 +516,21 @@ class Campaign:
 
     def _resumed(self, m: Mutant, records: dict[str, dict] | None = None) -> Outcome:
         r = (self.done if records is None else records)[m.id]
-        return Outcome(m, r["status"], r["seconds"], r["tests"])
+        return Outcome(m, r["status"], r["seconds"], r["tests"], r.get("killer"), r.get("ran", 0))
 
-    def _run_group(self, todo: list[Mutant], base: Baseline, selector: Selector) -> None:
-        queue = list(todo)
+    def _run_group(self, work: list[tuple[Mutant, Selector]]) -> None:
+        queue = list(work)
         while queue or any(j.pid for j in self.jobs):
             for job in self.jobs:
                 if not job.pid and queue:
-                    mutant = queue.pop(0)
+                    mutant, selector = queue.pop(0)
                     tests = selector.select(mutant)
                     if tests is None and self.args.only:  # none of the given tests runs its line
                         self.outcomes.append(self._resumed(mutant, self.earlier))
                     elif tests is None:
                         self._record(Outcome(mutant, "no_tests"))
                     else:
-                        self._start(job, mutant, tests, base)
+                        self._start(job, mutant, self.killers.order(mutant, tests), selector.base)
             for job in self.jobs:
                 if job.pid:
                     self._poll(job)
@@ -480,8 +542,12 @@ class Campaign:
         budget = self.args.timeout_factor * sum(base.seconds.get(t, 1.0) for t in tests) + 30.0
         job.mutant, job.tests, job.started = mutant, len(tests), time.time()
         job.deadline = job.started + min(self.args.timeout, budget)
+        first_failure = _FirstFailure(job.copy.parent / "killer.json")
+        first_failure.path.unlink(missing_ok=True)
         job.pid = _child(
-            job.copy, job.copy.parent / "mutant.log", lambda scratch: _pytest(tests, scratch, self.markers)
+            job.copy,
+            job.copy.parent / "mutant.log",
+            lambda scratch: _pytest(tests, scratch, self.markers, [first_failure]),
         )
 
     def _poll(self, job: Job) -> None:
@@ -501,10 +567,14 @@ class Campaign:
         except ProcessLookupError:
             pass
         (job.copy / job.mutant.path).write_text(source(job.mutant.path))
+        killer_file = job.copy.parent / "killer.json"
+        first = json.loads(killer_file.read_text()) if verdict == "killed" and killer_file.exists() else {}
+        if first:
+            self.killers.record(job.mutant, first["killer"])
         if verdict == "survived" and self.args.only:  # a narrower set proves nothing: keep the record
             self.outcomes.append(self._resumed(job.mutant, self.earlier))
         else:
-            self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests))
+            self._record(Outcome(job.mutant, verdict, time.time() - job.started, job.tests, **first))
         if verdict == "error":
             kept = RESULTS / f"mutation-{self.label}-error{len(self.outcomes)}.log"
             shutil.copy2(job.copy.parent / "mutant.log", kept)
@@ -514,13 +584,10 @@ class Campaign:
     def _record(self, outcome: Outcome) -> None:
         self.outcomes.append(outcome)
         m = outcome.mutant
+        record = {"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2), "tests": outcome.tests}
         with self.log_path.open("a") as log:
-            log.write(
-                json.dumps(
-                    {"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2), "tests": outcome.tests}
-                )
-                + "\n"
-            )
+            first = {"killer": outcome.killer, "ran": outcome.ran} if outcome.killer else {}
+            log.write(json.dumps({**record, **first}) + "\n")
         n = len(self.outcomes)
         rate = (time.time() - self.t0) / max(1, n - len(self.done))
         print(
@@ -585,6 +652,7 @@ def write_results(label: str, args, outcomes: list[Outcome], seconds: float) -> 
         "markers": "not cluster" if args.with_slow else MARKERS,
         "seconds": round(seconds),
         "jobs": args.jobs,
+        "order": args.order,
         "sample": args.sample,
         **summarize(outcomes),
         "survivors": listing(outcomes, "survived") + listing(outcomes, "no_tests"),
@@ -686,6 +754,13 @@ def parse_args(argv=None):
         type=split_ids,
         default=set(),
         help="only these mutants (comma-separated ids, as in the log), e.g. after a test aimed at them",
+    )
+    parser.add_argument(
+        "--order",
+        choices=("history", "learned", "static"),
+        default="history",
+        help="which selected test runs first: the mutant's killer in earlier logs, then the tests that killed "
+        "its neighbours in this run (history); only the latter (learned); coverage's order alone (static)",
     )
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")

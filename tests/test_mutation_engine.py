@@ -203,3 +203,105 @@ def test_only_needs_a_rerun_of_the_survivors():
 def test_ids_are_refused_with_the_planted_bugs():
     with pytest.raises(SystemExit):
         mutation.parse_args(["--planted", "--ids", "wam/m.py:a:number:0"])
+
+
+def _mutant(line_text: str, operator: str):
+    """The first `operator` mutant of MODULE on the line that reads `line_text`."""
+    line = next(n for n, text in enumerate(MODULE.splitlines(), 1) if text.strip() == line_text)
+    return next(m for m in mutation.mutants("pkg/m.py", MODULE) if m.operator == operator and m.line == line)
+
+
+SELECTED = ["t1", "t2", "t3", "t4"]
+
+
+def test_the_tests_that_killed_a_mutants_neighbours_run_first_narrowest_neighbour_first():
+    """A test that killed a mutant of the same scope (function) goes before one that killed
+    more mutants elsewhere in the file; the same tests run, the others in their given order."""
+    from _killers import Killers
+
+    in_scale, scale_default, in_lead = (
+        _mutant("return x * factor", "binop"),
+        _mutant("def scale(x, factor=7):", "number"),
+        _mutant("return LEAD + BASE", "binop"),
+    )
+    killers = Killers()
+    killers.record(in_scale, "t3")
+    killers.record(in_lead, "t4")
+    killers.record(in_lead, "t4")
+    assert killers.order(scale_default, SELECTED) == ["t3", "t4", "t1", "t2"]
+    assert killers.order(in_lead, SELECTED) == ["t4", "t3", "t1", "t2"]
+    static = Killers(learn=False)
+    static.record(in_scale, "t3")
+    assert static.order(scale_default, SELECTED) == SELECTED
+
+
+def test_a_mutants_own_killer_in_an_earlier_log_runs_first_and_is_never_added(tmp_path):
+    from _killers import Killers, history
+
+    mutant = _mutant("def scale(x, factor=7):", "number")
+    older, newer = tmp_path / "mutation-a.jsonl", tmp_path / "mutation-b.jsonl"
+    older.write_text(json.dumps({"id": mutant.id, "status": "killed", "killer": "t4"}) + "\n")
+    newer.write_text(
+        json.dumps({"id": mutant.id, "status": "killed", "killer": "t2"})
+        + "\n"
+        + json.dumps({"id": "pkg/m.py:LEAD:number:0", "status": "survived"})
+        + "\n"
+    )
+    earlier = history([older, newer])
+    assert earlier == {mutant.id: "t2"}  # the later log wins; a survivor names no killer
+    killers = Killers(earlier)
+    killers.record(_mutant("return x * factor", "binop"), "t3")
+    assert killers.order(mutant, SELECTED) == ["t2", "t3", "t1", "t4"]
+    assert killers.order(mutant, ["t1", "t3"]) == ["t3", "t1"]
+
+
+def test_the_log_names_each_killer_and_the_next_campaign_runs_it_first(tmp_path):
+    """Static order runs the quick test (which passes) before the slow one (which kills): two
+    tests until the kill. The log names the slow one; a campaign in history order reads it
+    there and kills each mutant with its first test."""
+    repo, results = tmp_path / "repo", tmp_path / "results"
+    (repo / "wam").mkdir(parents=True)
+    (repo / "tests").mkdir()
+    (repo / "wam" / "__init__.py").write_text("")
+    (repo / "wam" / "m.py").write_text("def f():\n    return 3\n")
+    (repo / "tests" / "test_a.py").write_text("from wam.m import f\n\n\ndef test_a():\n    assert f() is not None\n")
+    (repo / "tests" / "test_b.py").write_text(
+        "import time\n\nfrom wam.m import f\n\n\ndef test_b():\n    time.sleep(0.2)\n    assert f() == 3\n"
+    )
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    results.mkdir()
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
+
+    def campaign(order: str) -> list[dict]:
+        flags = ["wam/m.py", "--operators", "number", "--label", order, "--order", order]
+        run = subprocess.run(
+            [sys.executable, str(driver), *flags], cwd=repo, capture_output=True, text=True, timeout=120
+        )
+        assert run.returncode == 0, run.stdout + run.stderr
+        return [json.loads(line) for line in (results / f"mutation-{order}.jsonl").read_text().splitlines()]
+
+    static = campaign("static")
+    assert static and {(r["status"], r["killer"], r["ran"]) for r in static} == {
+        ("killed", "tests/test_b.py::test_b", 2)
+    }
+    again = campaign("history")
+    assert [r["id"] for r in again] == [r["id"] for r in static]
+    assert {(r["status"], r["killer"], r["ran"]) for r in again} == {("killed", "tests/test_b.py::test_b", 1)}
+
+
+def test_overlapping_test_sets_share_one_baseline_and_each_module_keeps_its_own_tests():
+    """wam/nn's tests, wam/nn/taam.py's (with one policy test file) and wam/policies' overlap:
+    one coverage baseline over their union, restricted to each set, selects as its own would."""
+    from _selection import Baseline
+
+    sets = [("tests/nn",), ("tests/nn", "tests/policies/test_x.py"), ("tests/data",), ("tests/policies",)]
+    assert mutation.families(sets) == [[0, 1, 3], [2]]
+    assert mutation.union([sets[i] for i in (0, 1, 3)]) == ("tests/nn", "tests/policies")
+    a, x, y = "tests/nn/test_a.py::a", "tests/policies/test_x.py::x", "tests/policies/test_y.py::y"
+    files = {"tests/nn/test_a.py": 1.0, "tests/policies/test_x.py": 2.0, "tests/policies/test_y.py": 3.0}
+    lines = {"wam/m.py": {1: set(), 3: {a, x, y}, 4: {y}}}  # line 1 ran at import, line 4 only in y
+    own = Baseline([a, x, y], {a: 1.0, x: 2.0, y: 3.0}, lines, files).restricted(sets[1])
+    assert own.order == [a, x] and own.lines["wam/m.py"] == {1: set(), 3: {a, x}}
+    assert set(own.file_seconds) == {"tests/nn/test_a.py", "tests/policies/test_x.py"}
