@@ -93,6 +93,13 @@ class Mutant:
     def apply(self, source: str) -> str:
         return source[: self.start] + self.replacement + source[self.end :]
 
+    def change(self, source: str) -> str:
+        """The changed lines only, as "-old" and "+new" lines (no context): what a review of the
+        mutant judged, unchanged by edits elsewhere in the file."""
+        old, new = source.splitlines(keepends=True), self.apply(source).splitlines(keepends=True)
+        lines = difflib.unified_diff(old, new, n=0)
+        return "".join(line for line in lines if line[:1] in "-+" and line[:3] not in ("---", "+++"))
+
     def diff(self, source: str) -> str:
         """A unified diff of the mutated lines (one line of context)."""
         old, new = source.splitlines(keepends=True), self.apply(source).splitlines(keepends=True)

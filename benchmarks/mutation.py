@@ -71,12 +71,14 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _explained  # noqa: E402
 from _killers import Killers, history  # noqa: E402
 from _mutants import Mutant, mutants, planted  # noqa: E402
 from _selection import Baseline, Selector  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
+EXPLAINED = ROOT / "benchmarks" / "explained_mutants.json"  # reviewed survivors: benchmarks/_explained.py
 # source file or folder -> its mirrored tests (the longest matching prefix wins)
 TESTS = {
     "wam/nn": ("tests/nn",),
@@ -606,32 +608,55 @@ def _kill(pid: int) -> None:
 
 
 # ---- summary ----------------------------------------------------------------------------
-def summarize(outcomes: list[Outcome]) -> dict:
+DETECTED = ("killed", "timed_out")
+
+
+def module_of(path: str) -> str:
+    """The core module a file belongs to: the widest key of TESTS holding it (wam/nn/taam.py -> wam/nn)."""
+    return min((k for k in TESTS if _inside(path, k)), key=len, default=path)
+
+
+def summarize(outcomes: list[Outcome], notes: dict[str, dict]) -> dict:
+    """Counts per module, per file and in all; `notes`: the reviewed survivors (_explained.load)."""
+    category = {
+        id(o): _explained.category(notes.get(o.mutant.id), o.mutant.change(source(o.mutant.path)), o.status in DETECTED)
+        for o in outcomes
+    }
+
     def counts(items: list[Outcome]) -> dict:
-        c = Counter(o.status for o in items)
-        generated = len(items)
-        detected = c["killed"] + c["timed_out"]
+        c, kind = Counter(o.status for o in items), Counter(category[id(o)] for o in items)
+        generated, detected = len(items), c["killed"] + c["timed_out"]
+        judged = generated - kind["equivalent"]
         return {
             "generated": generated,
             "killed": c["killed"],
+            "timed_out": c["timed_out"],
             "survived": c["survived"] + c["no_tests"],
             "of_which_no_tests": c["no_tests"],
-            "timed_out": c["timed_out"],
             "errors": c["error"],
+            "equivalent": kind["equivalent"],
+            "killed_by_hand": kind["killed_by_hand"],
+            "unexplained": kind["unexplained"],
             "score": round(detected / generated, 4) if generated else None,
+            "score_non_equivalent": round((detected + kind["killed_by_hand"]) / judged, 4) if judged else None,
         }
 
-    per_file: dict[str, list[Outcome]] = {}
-    for o in outcomes:
-        per_file.setdefault(o.mutant.path, []).append(o)
-    return {"total": counts(outcomes), "per_file": {p: counts(v) for p, v in sorted(per_file.items())}}
+    def grouped(key) -> dict[str, dict]:
+        groups: dict[str, list[Outcome]] = {}
+        for o in outcomes:
+            groups.setdefault(key(o.mutant.path), []).append(o)
+        return {k: counts(v) for k, v in sorted(groups.items())}
+
+    return {"total": counts(outcomes), "per_module": grouped(module_of), "per_file": grouped(lambda p: p)}
 
 
-def listing(outcomes: list[Outcome], status: str) -> list[dict]:
+def listing(outcomes: list[Outcome], statuses: tuple[str, ...], notes: dict[str, dict]) -> list[dict]:
     rows = []
     for o in outcomes:
-        if o.status == status:
+        if o.status in statuses:
             m = o.mutant
+            change = m.change(source(m.path))
+            entry = notes.get(m.id)
             rows.append(
                 {
                     "id": m.id,
@@ -639,13 +664,27 @@ def listing(outcomes: list[Outcome], status: str) -> list[dict]:
                     "line": m.line,
                     "operator": m.operator,
                     "diff": m.diff(source(m.path)),
+                    "change": change,
                     "tests_run": o.tests,
+                    "explained": _explained.category(entry, change, o.status in DETECTED),
+                    **({"why": entry["why"]} if entry and entry["change"] == change else {}),
                 }
             )
     return rows
 
 
-def write_results(label: str, args, outcomes: list[Outcome], seconds: float) -> Path:
+def stale_notes(outcomes: list[Outcome], notes: dict[str, dict]) -> list[dict]:
+    """The entries of `notes` that no longer fit the mutant they name, with why."""
+    rows = []
+    for o in outcomes:
+        entry = notes.get(o.mutant.id)
+        why = _explained.staleness(entry, o.mutant.change(source(o.mutant.path)), o.status in DETECTED)
+        if why:
+            rows.append({"id": o.mutant.id, "stale": why, "entry": entry})
+    return rows
+
+
+def write_results(label: str, args, outcomes: list[Outcome], seconds: float, notes: dict[str, dict]) -> Path:
     path = RESULTS / f"mutation-{label}.json"
     report = {
         "modules": args.modules or sorted(TESTS),
@@ -654,24 +693,27 @@ def write_results(label: str, args, outcomes: list[Outcome], seconds: float) -> 
         "jobs": args.jobs,
         "order": args.order,
         "sample": args.sample,
-        **summarize(outcomes),
-        "survivors": listing(outcomes, "survived") + listing(outcomes, "no_tests"),
-        "timed_out": listing(outcomes, "timed_out"),
-        "errors": listing(outcomes, "error"),
+        **summarize(outcomes, notes),
+        "survivors": listing(outcomes, ("survived", "no_tests"), notes),
+        "timed_out": listing(outcomes, ("timed_out",), notes),
+        "errors": listing(outcomes, ("error",), notes),
+        "stale_explanations": stale_notes(outcomes, notes),
     }
     path.write_text(json.dumps(report, indent=2))
     return path
 
 
 def print_summary(summary: dict) -> None:
-    head = f"{'file':42s}{'generated':>10s}{'killed':>8s}{'survived':>9s}{'no tests':>9s}{'timeout':>8s}{'score':>7s}"
-    print(head)
-    for path, c in [*summary["per_file"].items(), ("total", summary["total"])]:
-        score = "-" if c["score"] is None else f"{100 * c['score']:.0f}%"
-        print(
-            f"{path:42s}{c['generated']:10d}{c['killed']:8d}{c['survived']:9d}{c['of_which_no_tests']:9d}"
-            f"{c['timed_out']:8d}{score:>7s}"
-        )
+    columns = ("generated", "killed", "timed_out", "survived", "of_which_no_tests", "equivalent", "killed_by_hand")
+    names = ("generated", "killed", "timeout", "survived", "no tests", "equiv.", "by hand", "unexpl.")
+    print(f"{'':42s}" + "".join(f"{n:>9s}" for n in names) + f"{'score':>7s}{'non-eq':>8s}")
+    for table in ("per_file", "per_module"):
+        rows = [*summary[table].items(), *([("total", summary["total"])] if table == "per_module" else [])]
+        for name, c in rows:
+            scores = [("-" if c[k] is None else f"{100 * c[k]:.1f}%") for k in ("score", "score_non_equivalent")]
+            cells = "".join(f"{c[k]:9d}" for k in (*columns, "unexplained"))
+            print(f"{name:42s}{cells}{scores[0]:>7s}{scores[1]:>8s}")
+        print()
 
 
 # ---- command line -----------------------------------------------------------------------
@@ -762,6 +804,11 @@ def parse_args(argv=None):
         help="which selected test runs first: the mutant's killer in earlier logs, then the tests that killed "
         "its neighbours in this run (history); only the latter (learned); coverage's order alone (static)",
     )
+    parser.add_argument(
+        "--summary",
+        action="store_true",
+        help="run nothing: summarize the log of --label (its mutants of these files) against explained_mutants.json",
+    )
     parser.add_argument("--label", default=None, help="name of the results files (default: from the modules)")
     parser.add_argument("--with-slow", action="store_true", help="also run tests marked slow (minutes each)")
     args = parser.parse_args(argv)
@@ -775,6 +822,25 @@ def parse_args(argv=None):
     return args
 
 
+def summary_of_log(args, label: str, by_file: dict[str, list[Mutant]], notes: dict[str, dict]) -> int:
+    """--summary: the results of the logged mutants of these files, judged against `notes` now."""
+    log = RESULTS / f"mutation-{label}.jsonl"
+    if not log.exists():
+        raise SystemExit(f"--summary: no log {log}")
+    records = {r["id"]: r for r in map(json.loads, log.read_text().splitlines())}
+    found = [m for ms in by_file.values() for m in ms]
+    outcomes = [
+        Outcome(m, r["status"], r["seconds"], r["tests"], r.get("killer"), r.get("ran", 0))
+        for m in found
+        if (r := records.get(m.id))
+    ]
+    path = write_results(label, args, outcomes, sum(o.seconds for o in outcomes), notes)
+    print_summary(summarize(outcomes, notes))
+    missing = len(found) - len(outcomes)
+    print(f"{len(outcomes)} of {len(found)} mutants in {log.name} ({missing} not measured); saved {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     by_file = collect(args)
@@ -786,6 +852,9 @@ def main(argv=None) -> int:
         return 0
     label = args.label or "-".join(m.strip("/").removesuffix(".py").replace("/", "_") for m in args.modules) or "all"
     label = "planted-" + label if args.planted else label
+    notes = _explained.load(EXPLAINED)  # read before any run: a malformed entry stops here
+    if args.summary:
+        return summary_of_log(args, label, by_file, notes)
     os.environ.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONDONTWRITEBYTECODE="1", MPLBACKEND="Agg")
     sys.dont_write_bytecode = True
     for name in HEAVY:  # imported once here, inherited by every forked child
@@ -797,8 +866,8 @@ def main(argv=None) -> int:
     outcomes = Campaign(args, label).run(by_file)
     if args.estimate:
         return 0
-    path = write_results(label, args, outcomes, time.time() - t0)
-    summary = summarize(outcomes)
+    path = write_results(label, args, outcomes, time.time() - t0, notes)
+    summary = summarize(outcomes, notes)
     print_summary(summary)
     if args.planted:
         for o in outcomes:

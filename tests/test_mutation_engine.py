@@ -305,3 +305,62 @@ def test_overlapping_test_sets_share_one_baseline_and_each_module_keeps_its_own_
     own = Baseline([a, x, y], {a: 1.0, x: 2.0, y: 3.0}, lines, files).restricted(sets[1])
     assert own.order == [a, x] and own.lines["wam/m.py"] == {1: set(), 3: {a, x}}
     assert set(own.file_seconds) == {"tests/nn/test_a.py", "tests/policies/test_x.py"}
+
+
+def test_the_summary_counts_a_survivor_as_explained_only_where_a_reviewed_entry_still_fits_it(tmp_path, monkeypatch):
+    """Survivors judged equivalent (or killed by a test the engine cannot select) leave the
+    non-equivalent score; an entry whose mutant changed, or is now killed, is stale: its mutant
+    counts as what it is now, and the entry is listed for a new judgement."""
+    import _explained
+
+    _package(tmp_path, monkeypatch, MODULE)
+    monkeypatch.setattr(mutation, "TESTS", {"pkg": ("tests",)})
+    found = {m.id: m for m in mutation.mutants("pkg/m.py", MODULE)}
+    equivalent, by_hand, changed, killed, plain = (
+        found["pkg/m.py:Task.pitch:number:0"],
+        found["pkg/m.py:scale:binop:0"],
+        found["pkg/m.py:LEAD:number:0"],
+        found["pkg/m.py:lead:binop:0"],
+        found["pkg/m.py:BASE:number:0"],
+    )
+
+    def entry(m, kind, change=None):
+        return {"id": m.id, "change": change or m.change(MODULE), "kind": kind, "why": "reviewed"}
+
+    notes_file = tmp_path / "explained.json"
+    notes_file.write_text(
+        json.dumps(
+            [
+                entry(equivalent, "equivalent"),
+                entry(by_hand, "killed_by_hand"),
+                entry(changed, "equivalent", change="-LEAD = 0.01\n+LEAD = 0.02\n"),
+                entry(killed, "equivalent"),
+            ]
+        )
+    )
+    notes = _explained.load(notes_file)
+    outcomes = [mutation.Outcome(m, "survived") for m in (equivalent, by_hand, changed, plain)]
+    outcomes.append(mutation.Outcome(killed, "killed"))
+    summary = mutation.summarize(outcomes, notes)
+    assert summary["per_module"] == {"pkg": summary["total"]}
+    total = summary["total"]
+    assert (total["equivalent"], total["killed_by_hand"], total["unexplained"]) == (1, 1, 2)
+    assert total["score"] == 0.2 and total["score_non_equivalent"] == 0.5  # (killed + by hand) / (5 - 1)
+    stale = {row["id"]: row["stale"] for row in mutation.stale_notes(outcomes, notes)}
+    assert set(stale) == {changed.id, killed.id}
+    assert "no longer" in stale[changed.id] and "now detect" in stale[killed.id]
+
+
+def test_a_reviewed_entry_without_its_reason_is_refused_naming_the_file_and_the_entry(tmp_path):
+    import _explained
+
+    notes_file = tmp_path / "explained.json"
+    notes_file.write_text(json.dumps([{"id": "pkg/m.py:LEAD:number:0", "change": "-a\n+b\n", "kind": "equivalent"}]))
+    with pytest.raises(SystemExit, match=r"explained.json: entry 0 \(pkg/m.py:LEAD:number:0\).*missing or wrong: why"):
+        _explained.load(notes_file)
+
+
+def test_module_of_names_the_core_module_a_file_belongs_to():
+    assert mutation.module_of("wam/nn/taam.py") == "wam/nn"
+    assert mutation.module_of("wam/sim/tasks/insertion.py") == "wam/sim"
+    assert mutation.module_of("wam/train.py") == "wam/train.py"
