@@ -148,6 +148,18 @@ def test_the_finger_bars_open_with_the_gripper_and_the_background_is_fixed(width
     assert image[0, 0, 0] == 51  # red background away from the marker
 
 
+@pytest.mark.parametrize("width", [0.0, GRIPPER_OPEN])
+def test_the_finger_bars_edges_lie_where_the_docstring_puts_them(width):
+    """At 80 px the edges fall on whole pixels: bars in the rows below 0.8 S (row 64 is the
+    last without), beyond S (0.1 + 0.35 w / 0.04) px from the centre column (at that distance: gap)."""
+    image = render_image(GOAL + [0.03, 0.03, 0.1], 0.0, width, GOAL, 80).astype(int)
+    bar = image[1] > 100  # (80, 80): the green of a finger bar
+    assert not bar[:65].any() and bar[65:, 0].all()
+    edge = round(80 * (0.1 + 0.35 * width / GRIPPER_OPEN))  # 8 px closed, 36 px open
+    columns = np.flatnonzero(~bar[70])
+    assert (columns.min(), columns.max()) == (40 - edge, 40 + edge)
+
+
 def test_the_normal_force_is_zero_above_contact_and_saturates_with_depth():
     def total(height):
         return float(tactile_field(GOAL + [0, 0, height], np.zeros(3), GOAL, mirror=False)[0].sum())

@@ -17,7 +17,8 @@ image, tactile and expert depend only on the EE's position relative to the goal:
   pixel offset follows the xy error, whose size grows as the EE approaches (std 0.004 S / h
   px across, twice that along the yaw; h: the camera's height, 2 cm above the EE) and whose
   long axis points along (cos yaw, sin yaw) in (u, v); a bar per finger shows the gripper
-  width.
+  width w: the pixels of the rows below 0.8 S (v > 0.8 S) more than S (0.1 + 0.35 w / 0.04)
+  from the centre column (|u - S/2| > that).
 - tactile (3, 10, 14) N: on contact (height below CONTACT_HEIGHT) the normal force rises
   smoothly with depth, spread as a Gaussian patch (std 2 rows, 2.5 columns) centred by the
   xy misalignment (at the pad's edge from 2 cm on); shear is the normal force times the xy
