@@ -35,6 +35,7 @@ from wam.train import (
     build_loaders,
     build_optimizer,
     build_trainer,
+    finished_result,
     load_policy,
     log_train_metrics,
     run_trial,
@@ -551,7 +552,12 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
 
 
 def test_resume_refuses_a_changed_config(tmp_path):
-    run_trial(tiny_config(steps=1, batch_size=2), tmp_path)
+    config = tiny_config(steps=1, batch_size=2)
+    run_trial(config, tmp_path)
+    saved, expected = yaml.safe_load((tmp_path / "config.yaml").read_text()), config.to_dict()
+    assert saved == expected
+    # sections and keys in the schema's order, as a reader of the trial's folder finds them documented
+    assert list(saved) == list(expected) and all(list(saved[k]) == list(expected[k]) for k in expected)
     with pytest.raises(ValueError, match=r"cannot resume, the config changed \(train.lr: 0.001 -> 0.002\)"):
         run_trial(tiny_config(steps=1, batch_size=2, lr=0.002), tmp_path)
 
@@ -707,6 +713,8 @@ def test_a_finished_trial_is_not_trained_again_unless_its_deployable_checkpoint_
     again = Recorder()
     assert run_trial(config, tmp_path / "w", again) == first and again.metrics == []
     first.deployable.unlink()
+    assert finished_result(config, tmp_path / "w") is None
+    assert not (tmp_path / "w" / "result.json").exists()  # discarded: a retrain stopped early cannot return it
     retrained = Recorder()
     result = run_trial(config, tmp_path / "w", retrained)
     assert [s for s, _ in retrained.metrics][-1] == 4 and result.deployable.exists()
