@@ -587,6 +587,7 @@ class Campaign:
         self.outcomes.append(outcome)
         m = outcome.mutant
         record = {"id": m.id, "status": outcome.status, "seconds": round(outcome.seconds, 2), "tests": outcome.tests}
+        record["at"] = round(time.time())  # when it finished (Unix time): a campaign's pace per module
         with self.log_path.open("a") as log:
             first = {"killer": outcome.killer, "ran": outcome.ran} if outcome.killer else {}
             log.write(json.dumps({**record, **first}) + "\n")
