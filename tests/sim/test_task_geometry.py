@@ -353,3 +353,26 @@ def test_each_scene_looks_as_listed(env_factory, name):  # noqa: F811
             colours = {tuple(np.round(v[7][:3], 4)) for v in p.getVisualShapeData(uid, physicsClientId=env.client)}
             seen.append(colours)
     assert seen == [{c} for c in APPEARANCE[name]]
+
+
+# task -> the held part's width across the pads (y) at the grip height, mm: a ring is held from outside
+GRIP_WIDTHS = {
+    "bulb_screw": 48.0,
+    "gear_assembly": 30.0,
+    "nut_bolt_threading": 24.0,
+    "peg_insertion": 12.0,
+    "peg_reorientation": 12.0,
+    "power_plug_insertion": 18.0,
+    "usb_insertion": 8.0,
+}
+
+
+@pytest.mark.parametrize("name", sorted(GRIP_WIDTHS))
+def test_the_pads_close_on_the_held_parts_outer_width_at_the_grip_height(env_factory, name):  # noqa: F811
+    env = env_factory(name)
+    env.reset(0)
+    height = env.scene.grip[2] * MM
+    cut = [s for s in parts(env, env.scene.held.uid) if abs(s.centre[2] - height) <= s.size[2] / 2]
+    outer = 2 * max(abs(s.centre[1]) + s.size[1] / 2 for s in cut)
+    assert outer == pytest.approx(GRIP_WIDTHS[name], abs=1e-3)
+    assert env.scene.grip_width * MM == pytest.approx(outer, abs=1e-3)
