@@ -186,6 +186,18 @@ def test_physics_substeps_per_control_step_are_the_rates_ratio_rounded_and_at_le
     assert env.substeps == substeps
 
 
+@pytest.mark.parametrize("physics_hz, settle_steps", [(240.0, 72), (29.0, 9), (31.0, 9)])
+def test_a_reset_settles_the_grasp_for_0_3_s_to_the_nearest_physics_step(
+    env_factory, monkeypatch, physics_hz, settle_steps
+):
+    """wam.sim.env.SETTLE_S of physics after the grasp closes: 8.7 steps at 29 Hz are 9."""
+    env = env_factory("peg_insertion", physics_hz=physics_hz)
+    steps, step = [], p.stepSimulation
+    monkeypatch.setattr(p, "stepSimulation", lambda **kw: steps.append(1) or step(**kw))
+    env.reset(seed=0)
+    assert len(steps) == settle_steps
+
+
 def test_an_episode_is_done_exactly_at_its_time_limit_and_closing_disconnects_once(env_factory):
     """task.max_steps=3, holding still: steps 1 and 2 are not done, step 3 is; close() ends the
     pybullet connection, and a second close() is harmless."""
