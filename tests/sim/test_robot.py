@@ -41,6 +41,15 @@ def _settle(robot: Panda, opening: float, steps: int = 240) -> float:
     return robot.opening()
 
 
+def test_the_opening_is_both_fingers_travel_even_when_one_is_held_back(panda):
+    """The gear couples the fingers softly: a ball pinned under one pad holds it back by up
+    to 0.6 mm (ball sorting), so the opening adds both fingers' positions."""
+    for left, right in ((0.01, 0.03), (0.03, 0.01)):
+        p.resetJointState(panda.uid, FINGERS[0], left, physicsClientId=panda.client)
+        p.resetJointState(panda.uid, FINGERS[1], right, physicsClientId=panda.client)
+        assert panda.opening() == pytest.approx(0.04, abs=1e-9)
+
+
 def test_the_gripper_opens_as_commanded_up_to_the_fingers_travel(panda):
     assert _settle(panda, 0.03) == pytest.approx(0.03, abs=1e-3)
     assert _settle(panda, 0.08) == pytest.approx(0.08, abs=1e-3)
