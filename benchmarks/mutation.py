@@ -9,7 +9,8 @@ mirrored tests, count the bugs they catch (killed) and the ones they miss (survi
     options: --timeout S (cap per mutant, default 600), --timeout-factor F (3), --jobs N (1),
              --sample K (at most K mutants per file, seeded), --operators compare,binop,...,
              --resume [--rerun-survivors [--only TESTS]], --ids ID,..., --label NAME, --with-slow,
-             --order history|learned|static (which selected test runs first; default history)
+             --order history|learned|static (which selected test runs first; default history),
+             --skip-explained (leave out the survivors explained_mutants.json explains), --summary
 
 Writes benchmarks/results/mutation-<label>.json (summary per file and in all, the surviving
 and timed-out mutants with file, line and diff) and mutation-<label>.jsonl (one line per
@@ -178,7 +179,7 @@ HEAVY = (
 @dataclass
 class Outcome:
     mutant: Mutant
-    status: str  # killed / survived / timed_out / no_tests / error
+    status: str  # killed / survived / timed_out / no_tests / error / skipped (--skip-explained)
     seconds: float = 0.0
     tests: int = 0
     killer: str | None = None  # killed: the test that failed first
@@ -446,8 +447,8 @@ def baseline(job: Job, tests: tuple[str, ...], markers: str) -> Baseline:
 
 # ---- the campaign ---------------------------------------------------------------------
 class Campaign:
-    def __init__(self, args, label: str):
-        self.args, self.label = args, label
+    def __init__(self, args, label: str, notes: dict[str, dict]):
+        self.args, self.label, self.notes = args, label, notes
         self.markers = "not cluster" if args.with_slow else MARKERS
         RESULTS.mkdir(parents=True, exist_ok=True)
         self.log_path = RESULTS / f"mutation-{label}.jsonl"
@@ -458,6 +459,8 @@ class Campaign:
         if args.resume and self.log_path.exists():
             self.done = {r["id"]: r for r in map(json.loads, self.log_path.read_text().splitlines())}
             self.earlier = dict(self.done)  # the last record of every logged mutant
+            # a skipped mutant is judged again each run (its entry may have gone or gone stale)
+            self.done = {k: r for k, r in self.done.items() if r["status"] != "skipped"}
             if args.rerun_survivors:  # after new tests: run the survivors again, keep what was killed
                 self.done = {k: r for k, r in self.done.items() if r["status"] in ("killed", "timed_out")}
         elif self.log_path.exists() and not args.estimate:  # an estimate runs no mutant: keep the log
@@ -476,6 +479,11 @@ class Campaign:
         for tests, paths in groups.items():
             todo = [m for p in paths for m in by_file[p] if m.id not in self.done]
             self.outcomes += [self._resumed(m) for p in paths for m in by_file[p] if m.id in self.done]
+            if self.args.skip_explained:
+                explained = [m for m in todo if self._explained(m)]
+                for m in explained:
+                    self._record(Outcome(m, "skipped"))
+                todo = [m for m in todo if m not in explained]
             if self.args.only:  # re-runs only, against the given tests of this set
                 todo = [m for m in todo if m.id in self.earlier]
                 tests = tuple(t for t in self.args.only if any(_inside(t, g) for g in tests))
@@ -515,6 +523,11 @@ class Campaign:
             f"(all survive; a killed mutant stops at its first failing test); running total "
             f"{self.estimate_s / 3600 / self.args.jobs:.1f} h with --jobs {self.args.jobs}"
         )
+
+    def _explained(self, m: Mutant) -> bool:
+        """A reviewed entry still fits this mutant (same change): --skip-explained does not run it."""
+        entry = self.notes.get(m.id)
+        return entry is not None and entry["change"] == m.change(source(m.path))
 
     def _resumed(self, m: Mutant, records: dict[str, dict] | None = None) -> Outcome:
         r = (self.done if records is None else records)[m.id]
@@ -634,6 +647,7 @@ def summarize(outcomes: list[Outcome], notes: dict[str, dict]) -> dict:
             "timed_out": c["timed_out"],
             "survived": c["survived"] + c["no_tests"],
             "of_which_no_tests": c["no_tests"],
+            "skipped": c["skipped"],
             "errors": c["error"],
             "equivalent": kind["equivalent"],
             "killed_by_hand": kind["killed_by_hand"],
@@ -705,8 +719,9 @@ def write_results(label: str, args, outcomes: list[Outcome], seconds: float, not
 
 
 def print_summary(summary: dict) -> None:
-    columns = ("generated", "killed", "timed_out", "survived", "of_which_no_tests", "equivalent", "killed_by_hand")
-    names = ("generated", "killed", "timeout", "survived", "no tests", "equiv.", "by hand", "unexpl.")
+    columns = ("generated", "killed", "timed_out", "survived", "of_which_no_tests", "skipped")
+    columns += ("equivalent", "killed_by_hand")
+    names = ("generated", "killed", "timeout", "survived", "no tests", "skipped", "equiv.", "by hand", "unexpl.")
     print(f"{'':42s}" + "".join(f"{n:>9s}" for n in names) + f"{'score':>7s}{'non-eq':>8s}")
     for table in ("per_file", "per_module"):
         rows = [*summary[table].items(), *([("total", summary["total"])] if table == "per_module" else [])]
@@ -806,6 +821,12 @@ def parse_args(argv=None):
         "its neighbours in this run (history); only the latter (learned); coverage's order alone (static)",
     )
     parser.add_argument(
+        "--skip-explained",
+        action="store_true",
+        help="do not run the mutants explained_mutants.json explains (their change as judged): "
+        "counted as skipped and explained, not measured",
+    )
+    parser.add_argument(
         "--summary",
         action="store_true",
         help="run nothing: summarize the log of --label (its mutants of these files) against explained_mutants.json",
@@ -864,7 +885,7 @@ def main(argv=None) -> int:
         except ImportError:
             pass
     t0 = time.time()
-    outcomes = Campaign(args, label).run(by_file)
+    outcomes = Campaign(args, label, notes).run(by_file)
     if args.estimate:
         return 0
     path = write_results(label, args, outcomes, time.time() - t0, notes)

@@ -140,6 +140,7 @@ import mutation
 mutation.ROOT = Path({repo!r})
 mutation.RESULTS = Path({results!r})
 mutation.TESTS = {{"wam": ("tests",)}}
+mutation.EXPLAINED = Path({repo!r}) / "explained.json"
 sys.exit(mutation.main(sys.argv[1:]))
 """
 
@@ -364,3 +365,42 @@ def test_module_of_names_the_core_module_a_file_belongs_to():
     assert mutation.module_of("wam/nn/taam.py") == "wam/nn"
     assert mutation.module_of("wam/sim/tasks/insertion.py") == "wam/sim"
     assert mutation.module_of("wam/train.py") == "wam/train.py"
+
+
+def test_skip_explained_leaves_out_a_reviewed_survivor_until_its_entry_no_longer_fits(tmp_path):
+    """--skip-explained logs a mutant whose reviewed entry fits as skipped (explained, not run);
+    once the entry names another change, a --resume runs it: it survives, unexplained."""
+    repo, results = tmp_path / "repo", tmp_path / "results"
+    (repo / "wam").mkdir(parents=True)
+    (repo / "tests").mkdir()
+    (repo / "wam" / "__init__.py").write_text("")
+    (repo / "wam" / "m.py").write_text("def f():\n    return 3\n\n\ndef g():\n    return 5\n")
+    (repo / "tests" / "test_m.py").write_text(
+        "from wam.m import f, g\n\n\ndef test_m():\n    assert f() == 3 and g() > 0\n"
+    )
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    results.mkdir()
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
+    text = (repo / "wam" / "m.py").read_text()
+    [in_g] = [m for m in mutation.mutants("wam/m.py", text) if m.operator == "number" and m.line == 6]
+    entry = {"id": in_g.id, "change": in_g.change(text), "kind": "equivalent", "why": "reviewed"}
+    (repo / "explained.json").write_text(json.dumps([entry]))
+
+    def campaign(*flags: str) -> dict:
+        args = ["wam/m.py", "--operators", "number", "--label", "s", "--skip-explained", *flags]
+        run = subprocess.run(
+            [sys.executable, str(driver), *args], cwd=repo, capture_output=True, text=True, timeout=120
+        )
+        assert run.returncode == 0, run.stdout + run.stderr
+        log = [json.loads(line) for line in (results / "mutation-s.jsonl").read_text().splitlines()]
+        return {"log": {r["id"]: r["status"] for r in log}, **json.loads((results / "mutation-s.json").read_text())}
+
+    first = campaign()
+    assert first["log"][in_g.id] == "skipped" and set(first["log"].values()) == {"killed", "skipped"}
+    assert (first["total"]["skipped"], first["total"]["equivalent"], first["total"]["unexplained"]) == (1, 1, 0)
+    (repo / "explained.json").write_text(json.dumps([{**entry, "change": "-    return 4\n+    return 5\n"}]))
+    again = campaign("--resume")
+    assert again["log"][in_g.id] == "survived" and again["total"]["unexplained"] == 1
+    assert [row["id"] for row in again["stale_explanations"]] == [in_g.id]
