@@ -468,7 +468,7 @@ class Campaign:
         self.tmp = Path(tempfile.mkdtemp(prefix="wam-mutation-"))
         self.jobs = [Job(make_copy(self.tmp / f"job{i}" / "repo")) for i in range(args.jobs)]
         self.outcomes: list[Outcome] = []
-        self.total, self.t0, self.estimate_s = 0, time.time(), 0.0
+        self.total, self.t0, self.estimate_s, self.recorded = 0, time.time(), 0.0, 0
 
     def run(self, by_file: dict[str, list[Mutant]]) -> list[Outcome]:
         groups: dict[tuple[str, ...], list[str]] = {}
@@ -605,7 +605,8 @@ class Campaign:
             first = {"killer": outcome.killer, "ran": outcome.ran} if outcome.killer else {}
             log.write(json.dumps({**record, **first}) + "\n")
         n = len(self.outcomes)
-        rate = (time.time() - self.t0) / max(1, n - len(self.done))
+        self.recorded += 1
+        rate = (time.time() - self.t0) / self.recorded  # per mutant recorded by this run (resumed ones take none)
         print(
             f"[{n}/{self.total}] {m.path}:{m.line} {m.operator:9s} {outcome.status:9s} "
             f"{outcome.seconds:6.1f} s {outcome.tests:4d} tests  (eta {rate * (self.total - n) / 60:.0f} min)",
