@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 
 import pytest
@@ -29,10 +30,28 @@ def overlapping(trial_runs) -> bool:
     return any(a[0] < b[1] and b[0] < a[1] for i, a in enumerate(spans) for b in spans[i + 1 :])
 
 
+class Warnings(logging.Handler):
+    """The messages of the warnings a logger (and those below it) emits."""
+
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record):
+        self.messages.append(record.getMessage())
+
+
 def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, store, local_ray):
     path = write_sweep(tmp_path, name="e2e", variants=TWO_VARIANTS, seeds=[0, 1])
-    outcome = run_sweep(load_sweep(path), tracking_uri=store)
+    tune_warnings = Warnings()
+    logging.getLogger("ray.tune").addHandler(tune_warnings)
+    try:
+        outcome = run_sweep(load_sweep(path), tracking_uri=store)
+    finally:
+        logging.getLogger("ray.tune").removeHandler(tune_warnings)
     assert (outcome.started, outcome.finished, outcome.failed) == (4, 4, 0)
+    # one checkpoint kept per trial forces a snapshot at each report: Tune's warning about it is noise
+    assert not [m for m in tune_warnings.messages if "snapshotting has been triggered" in m]
 
     parents, children = runs(store, "e2e", "sweep"), runs(store, "e2e", "trial")
     assert len(parents) == 1 and len(children) == 4
