@@ -145,30 +145,42 @@ sys.exit(mutation.main(sys.argv[1:]))
 """
 
 
+def _campaign_repo(tmp_path, module: str, tests: dict[str, str]):
+    """A git repository with wam/m.py = module and tests/<name> = text, an empty results
+    folder and the driver script that runs the campaign on them: (repo, results, driver)."""
+    repo, results = tmp_path / "repo", tmp_path / "results"
+    (repo / "wam").mkdir(parents=True)
+    (repo / "tests").mkdir()
+    (repo / "wam" / "__init__.py").write_text("")
+    (repo / "wam" / "m.py").write_text(module)
+    for name, text in tests.items():
+        (repo / "tests" / name).write_text(text)
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
+    results.mkdir()
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
+    return repo, results, driver
+
+
 def test_only_reruns_the_logged_survivors_against_the_given_tests_and_keeps_what_they_miss(tmp_path):
     """After a new test (tests/test_a.py pins A), `--resume --rerun-survivors --only tests/test_a.py`
     logs A's mutant killed; D's, which it runs but does not kill, and B's, which it does not run,
     keep their earlier records (a narrower test set proves nothing); C's, never logged, is left for
     a full run (measured against one file, it would look better than it is)."""
-    repo, results = tmp_path / "repo", tmp_path / "results"
-    (repo / "wam").mkdir(parents=True)
-    (repo / "tests").mkdir()
-    (repo / "wam" / "__init__.py").write_text("")
-    (repo / "wam" / "m.py").write_text(
-        "A = 3\nB = 5\nC = 7\nD = 2\n\n\ndef a():\n    return A + 0 * D\n\n\ndef b():\n    return B\n"
+    repo, results, driver = _campaign_repo(
+        tmp_path,
+        "A = 3\nB = 5\nC = 7\nD = 2\n\n\ndef a():\n    return A + 0 * D\n\n\ndef b():\n    return B\n",
+        {
+            "test_a.py": "from wam.m import a\n\n\ndef test_a():\n    assert a() == 3\n",
+            "test_b.py": "from wam.m import b\n\n\ndef test_b():\n    assert b() == 5\n",
+        },
     )
-    (repo / "tests" / "test_a.py").write_text("from wam.m import a\n\n\ndef test_a():\n    assert a() == 3\n")
-    (repo / "tests" / "test_b.py").write_text("from wam.m import b\n\n\ndef test_b():\n    assert b() == 5\n")
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
     text = (repo / "wam" / "m.py").read_text()
     a, b, c, d = (next(m for m in mutation.mutants("wam/m.py", text) if m.line == n) for n in (1, 2, 3, 4))
-    results.mkdir()
     log = results / "mutation-t.jsonl"
     earlier = [{"id": m.id, "status": "survived", "seconds": 1.0, "tests": 2} for m in (a, b, d)]
     log.write_text("".join(json.dumps(r) + "\n" for r in earlier))
-    driver = tmp_path / "driver.py"
-    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
     flags = ["wam/m.py", "--label", "t", "--resume", "--rerun-survivors", "--only", "tests/test_a.py"]
     run = subprocess.run([sys.executable, str(driver), *flags], cwd=repo, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stdout + run.stderr
@@ -260,20 +272,15 @@ def test_the_log_names_each_killer_and_the_next_campaign_runs_it_first(tmp_path)
     """Static order runs the quick test (which passes) before the slow one (which kills): two
     tests until the kill. The log names the slow one; a campaign in history order reads it
     there and kills each mutant with its first test."""
-    repo, results = tmp_path / "repo", tmp_path / "results"
-    (repo / "wam").mkdir(parents=True)
-    (repo / "tests").mkdir()
-    (repo / "wam" / "__init__.py").write_text("")
-    (repo / "wam" / "m.py").write_text("def f():\n    return 3\n")
-    (repo / "tests" / "test_a.py").write_text("from wam.m import f\n\n\ndef test_a():\n    assert f() is not None\n")
-    (repo / "tests" / "test_b.py").write_text(
-        "import time\n\nfrom wam.m import f\n\n\ndef test_b():\n    time.sleep(0.2)\n    assert f() == 3\n"
+    repo, results, driver = _campaign_repo(
+        tmp_path,
+        "def f():\n    return 3\n",
+        {
+            "test_a.py": "from wam.m import f\n\n\ndef test_a():\n    assert f() is not None\n",
+            "test_b.py": "import time\n\nfrom wam.m import f\n\n\n"
+            "def test_b():\n    time.sleep(0.2)\n    assert f() == 3\n",
+        },
     )
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
-    results.mkdir()
-    driver = tmp_path / "driver.py"
-    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
 
     def campaign(order: str) -> list[dict]:
         flags = ["wam/m.py", "--operators", "number", "--label", order, "--order", order]
@@ -370,19 +377,11 @@ def test_module_of_names_the_core_module_a_file_belongs_to():
 def test_skip_explained_leaves_out_a_reviewed_survivor_until_its_entry_no_longer_fits(tmp_path):
     """--skip-explained logs a mutant whose reviewed entry fits as skipped (explained, not run);
     once the entry names another change, a --resume runs it: it survives, unexplained."""
-    repo, results = tmp_path / "repo", tmp_path / "results"
-    (repo / "wam").mkdir(parents=True)
-    (repo / "tests").mkdir()
-    (repo / "wam" / "__init__.py").write_text("")
-    (repo / "wam" / "m.py").write_text("def f():\n    return 3\n\n\ndef g():\n    return 5\n")
-    (repo / "tests" / "test_m.py").write_text(
-        "from wam.m import f, g\n\n\ndef test_m():\n    assert f() == 3 and g() > 0\n"
+    repo, results, driver = _campaign_repo(
+        tmp_path,
+        "def f():\n    return 3\n\n\ndef g():\n    return 5\n",
+        {"test_m.py": "from wam.m import f, g\n\n\ndef test_m():\n    assert f() == 3 and g() > 0\n"},
     )
-    subprocess.run(["git", "init", "-q", str(repo)], check=True)
-    subprocess.run(["git", "-C", str(repo), "add", "."], check=True)
-    results.mkdir()
-    driver = tmp_path / "driver.py"
-    driver.write_text(DRIVER.format(benchmarks=str(ROOT / "benchmarks"), repo=str(repo), results=str(results)))
     text = (repo / "wam" / "m.py").read_text()
     [in_g] = [m for m in mutation.mutants("wam/m.py", text) if m.operator == "number" and m.line == 6]
     entry = {"id": in_g.id, "change": in_g.change(text), "kind": "equivalent", "why": "reviewed"}
