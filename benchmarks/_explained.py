@@ -34,11 +34,16 @@ def load(path: Path) -> dict[str, dict]:
     return {e["id"]: e for e in entries}
 
 
+def fits(entry: dict | None, change: str) -> bool:
+    """The entry judged this very change (the one place that says when an entry applies)."""
+    return entry is not None and entry["change"] == change
+
+
 def category(entry: dict | None, change: str, detected: bool) -> str:
     """ "detected", the entry's kind where it matches the surviving mutant's change, else "unexplained"."""
     if detected:
         return "detected"
-    return entry["kind"] if entry is not None and entry["change"] == change else "unexplained"
+    return entry["kind"] if fits(entry, change) else "unexplained"
 
 
 def staleness(entry: dict | None, change: str, detected: bool) -> str | None:
@@ -47,4 +52,4 @@ def staleness(entry: dict | None, change: str, detected: bool) -> str | None:
         return None
     if detected:
         return f"listed as {entry['kind']}, but the tests now detect it"
-    return None if entry["change"] == change else "the mutant's change is no longer the one judged"
+    return None if fits(entry, change) else "the mutant's change is no longer the one judged"

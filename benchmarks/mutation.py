@@ -526,8 +526,7 @@ class Campaign:
 
     def _explained(self, m: Mutant) -> bool:
         """A reviewed entry still fits this mutant (same change): --skip-explained does not run it."""
-        entry = self.notes.get(m.id)
-        return entry is not None and entry["change"] == m.change(source(m.path))
+        return _explained.fits(self.notes.get(m.id), m.change(source(m.path)))
 
     def _resumed(self, m: Mutant, records: dict[str, dict] | None = None) -> Outcome:
         r = (self.done if records is None else records)[m.id]
@@ -683,7 +682,7 @@ def listing(outcomes: list[Outcome], statuses: tuple[str, ...], notes: dict[str,
                     "change": change,
                     "tests_run": o.tests,
                     "explained": _explained.category(entry, change, o.status in DETECTED),
-                    **({"why": entry["why"]} if entry and entry["change"] == change else {}),
+                    **({"why": entry["why"]} if _explained.fits(entry, change) else {}),
                 }
             )
     return rows
