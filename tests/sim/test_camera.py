@@ -120,7 +120,8 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
     """visible_fraction on a bare pybullet scene: a 2 cm slab as the target, the eye 30 cm
     above. Rays to points 0.5 mm under its top face end on the target within 1 mm of them:
     seen; a ray to a point 1.5 mm under it ends on the top face 1.5 mm short, and one to a point
-    on its bottom face 2 cm short: hidden by the target itself."""
+    on its bottom face 2 cm short: hidden by the target itself. Half the points seen is not yet
+    occluded (that is fewer than half)."""
     from types import SimpleNamespace
 
     client = p.connect(p.DIRECT)
@@ -135,6 +136,7 @@ def test_a_point_on_the_target_s_own_surface_is_seen_one_behind_it_is_not():
             view_targets=lambda: (slab, points),
         )
         assert visible_fraction(env) == pytest.approx(2 / 4)
+        assert not occluded(env)
     finally:
         p.disconnect(client)
 

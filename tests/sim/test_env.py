@@ -213,12 +213,17 @@ def test_an_episode_is_done_exactly_at_its_time_limit_and_closing_disconnects_on
 
 @pytest.mark.parametrize("name", sorted(TASKS))
 def test_every_task_starts_with_the_hand_on_its_start_pose_and_the_arm_clear_of_its_joint_limits(env_factory, name):
-    """After the grasp has settled, the EE is within 0.5 mm of the scene's start and every arm
-    joint at least 0.5 rad inside the URDF's limits (the threading tasks start with the wrist
-    0.6 rad from its limit: a worse rest pose for the IK leaves them at a limit, or 9 cm off)."""
+    """After the grasp has settled, the EE is within 0.5 mm of the scene's start, the held part
+    within 1 mm of where the scene's grip puts it (ball sorting's ball sinks 0.6 mm into its
+    cup) and every arm joint at least 0.5 rad inside the URDF's limits (the threading tasks
+    start with the wrist 0.6 rad from its limit: a worse rest pose for the IK leaves them at a
+    limit, or 9 cm off)."""
     env = env_factory(name)
     env.reset(seed=0)
-    assert np.linalg.norm(env.robot.ee_pose()[0] - env.scene.ee_start) < 0.0005
+    ee = env.robot.ee_pose()[0]
+    assert np.linalg.norm(ee - env.scene.ee_start) < 0.0005
+    held, rot = env.held_pose()
+    assert np.linalg.norm(ee - held - rot @ np.asarray(env.scene.grip)) < 0.001
     for joint in range(7):
         info = p.getJointInfo(env.robot.uid, joint, physicsClientId=env.client)
         q = p.getJointState(env.robot.uid, joint, physicsClientId=env.client)[0]
