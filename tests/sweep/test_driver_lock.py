@@ -17,6 +17,8 @@ from wam.lifeline import POLL_S
 from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog, watch, with_descendants
 from wam.sweep.yamlfile import SweepError
 
+from .test_driver import wait_for
+
 
 def test_a_second_driver_of_the_same_sweep_is_refused_naming_the_first_until_it_ends(tmp_path):
     with driver_lock(tmp_path / "s", "s", "hostA:11"):
@@ -128,22 +130,15 @@ def test_a_watchdog_for_a_driver_already_gone_returns_at_once():
     assert time.monotonic() - started < 1.0
 
 
-def _cmdline(process: psutil.Process) -> list[str]:
-    """The process's command line once the kernel has set it: Popen returns as soon as the
-    exec has closed the child's descriptors, and /proc/PID/cmdline reads empty until the new
-    image's arguments are in place a moment later (seen once in a loaded CI run)."""
-    deadline = time.monotonic() + 10
-    while not (line := process.cmdline()) and time.monotonic() < deadline:
-        time.sleep(0.01)
-    return line
-
-
 def test_the_watchdog_lives_in_its_own_session_so_a_ctrl_c_to_the_driver_spares_it():
     watchdog = start_watchdog()
     try:
         process = psutil.Process(watchdog.pid)
         assert os.getsid(watchdog.pid) == watchdog.pid != os.getsid(0)
-        assert _cmdline(process)[-3:] == ["-m", "wam.sweep.driver", str(os.getpid())]
+        # Popen returns once the exec has closed the child's descriptors; /proc/PID/cmdline
+        # reads empty until the new image's arguments are in place a moment later
+        command = wait_for(process.cmdline, timeout=10, what="the watchdog's command line")
+        assert command[-3:] == ["-m", "wam.sweep.driver", str(os.getpid())]
     finally:
         watchdog.kill()
         watchdog.wait()
