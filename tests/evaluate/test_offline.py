@@ -10,6 +10,7 @@ import torch
 
 from wam import schema
 from wam.config import load_config
+from wam.data.loader import spaced
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
 from wam.evaluate.offline import chunk_errors, contact_fraction, held_out_windows, reference_metrics
@@ -41,6 +42,12 @@ def held(tmp_path_factory):
     return config, store, held_out_windows(store, config, [7, 8, 9])
 
 
+def _summed_field(store: EpisodeStore) -> np.ndarray:
+    """(n_steps,) both pads' |field| summed at every stored step, in newtons."""
+    pads = store.load(("tactile_left", "tactile_right"))
+    return np.abs(pads["tactile_left"]).sum((1, 2, 3)) + np.abs(pads["tactile_right"]).sum((1, 2, 3))
+
+
 def test_the_demonstrations_own_actions_score_zero(held):
     config, _, windows = held
     errors = chunk_errors(windows.batch["action"], windows, config.horizon.execute)
@@ -59,8 +66,7 @@ def test_the_zero_predictor_scores_the_mean_absolute_action(held):
 def test_the_phase_split_partitions_the_windows(held):
     config, store, windows = held
     h = config.horizon.execute
-    pads = store.load(("tactile_left", "tactile_right"))
-    total = np.abs(pads["tactile_left"]).sum((1, 2, 3)) + np.abs(pads["tactile_right"]).sum((1, 2, 3))
+    total = _summed_field(store)
     assert 0 < windows.contact.sum() < len(windows) and (total > CONTACT_N).any()  # both phases occur
     errors = chunk_errors(torch.zeros_like(windows.batch["action"]), windows, h)
     steps = (~windows.batch["action_is_pad"][:, :h]).sum(1).numpy()
@@ -69,10 +75,24 @@ def test_the_phase_split_partitions_the_windows(held):
     assert blended == pytest.approx(errors["pos_mm_h"], rel=1e-5)
 
 
+def test_each_held_out_windows_contact_flag_is_the_force_over_the_threshold_at_its_step(held):
+    """contact[i] == (summed field > 3 N) at the current step of window i, for 25 windows spread
+    over the held-out episodes (row i is the window of that step: its first action is that step's)."""
+    _, store, _ = held
+    config = load_config("cpu_small", [*TINY, "eval.offline_windows=25"])
+    windows = held_out_windows(store, config, [7, 8, 9])
+    episode_steps = np.concatenate([np.arange(*store.episode_bounds(i)) for i in (7, 8, 9)])
+    steps = episode_steps[spaced(len(episode_steps), 25)]
+    actions = store.load(("action",))["action"]
+    np.testing.assert_array_equal(windows.batch["action"][:, 0].numpy(), actions[steps])
+    expected = _summed_field(store)[steps] > 3.0  # 3 N, as documented
+    assert 0 < expected.sum() < len(steps)  # both phases among the windows
+    np.testing.assert_array_equal(windows.contact, expected)
+
+
 def test_the_contact_share_counts_the_steps_over_the_threshold(held):
     _, store, _ = held
-    pads = store.load(("tactile_left", "tactile_right"))
-    total = np.abs(pads["tactile_left"]).sum((1, 2, 3)) + np.abs(pads["tactile_right"]).sum((1, 2, 3))
+    total = _summed_field(store)
     share = contact_fraction(store)
     assert 0 < share < 1 and share == pytest.approx(np.mean(total > 3.0))  # 3 N, as documented
 
