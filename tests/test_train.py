@@ -429,6 +429,25 @@ def test_training_batches_for_a_cuda_device_are_pinned_and_the_held_out_ones_nev
     assert set(np.diff(picks)) <= {1, 2}, picks  # 32 of 40 windows: gaps of one or two
 
 
+def store_steps(store: EpisodeStore, episodes) -> set[int]:
+    """The store's step indices of `episodes`."""
+    return {int(step) for i in episodes for step in range(*store.episode_bounds(i))}
+
+
+def test_training_windows_lie_only_in_training_episodes_and_the_two_episode_sets_partition_the_store(tmp_path):
+    """No held-out step trains: the training loader's windows start at the steps of the training
+    episodes (every one of them), the held-out loader's in the held-out ones, and the split's
+    two episode sets are disjoint and together the whole store."""
+    config = tiny_config("data.val_fraction=0.34")
+    store = ensure_synthetic_store(config, tmp_path / "data")
+    train_eps, val_eps = split_episodes(store.n_episodes, config.data.val_fraction)
+    assert train_eps and val_eps and not set(train_eps) & set(val_eps)
+    assert sorted(train_eps + val_eps) == list(range(store.n_episodes))
+    loader, held_out = build_loaders(build_trainer(config, store, train_eps, tmp_path), store, train_eps, val_eps)
+    assert set(loader.dataset.start_steps.tolist()) == store_steps(store, train_eps)
+    assert set(held_out.dataset.start_steps.tolist()) <= store_steps(store, val_eps)
+
+
 def test_best_pt_is_the_first_evaluation_that_reached_the_highest_success_rate(tmp_path):
     """Evaluations scoring 0.0, 0.6, 0.6, 0.4: eval/success_rate_best reads the highest so far,
     and best.pt is written at the first evaluation of each new best only (a later tie keeps the
