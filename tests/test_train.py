@@ -22,7 +22,7 @@ from wam.config import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
-from wam.policies.base import Policy
+from wam.policies.base import OBS_KEYS, Policy, eval_mode
 from wam.train import (
     VAL_BATCHES,
     Both,
@@ -39,6 +39,7 @@ from wam.train import (
     load_policy,
     log_train_metrics,
     run_trial,
+    save_deployable,
     save_last,
     seed_everything,
     to_device,
@@ -536,6 +537,26 @@ def test_checkpoint_round_trip_gives_identical_predictions(tmp_path):
     obs = {k: batch[k] for k in ("image", "tactile", "proprio")}
     assert bool(loaded.normalizer.fitted) and not loaded.training
     assert torch.equal(loaded.predict_action_chunk(obs), trainer.ema.module.predict_action_chunk(obs))
+
+
+def predicted_chunk(policy: Policy, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+    """The chunk `policy` predicts for `obs` from an episode's start, in eval mode, noise seed 0."""
+    with eval_mode(policy, seed=0):
+        policy.reset()
+        return policy.predict_action_chunk(obs)
+
+
+def test_the_deployable_checkpoint_loads_to_the_ema_modules_predictions_not_the_raw_policys(tmp_path):
+    """What best.pt / final.pt deploy (both written by save_deployable) is the EMA policy the trial
+    evaluated: after three steps the raw weights predict other chunks, the loaded checkpoint the EMA's."""
+    trainer, batch = small_trainer(tmp_path)
+    for _ in range(3):
+        train_step(trainer, batch)
+    obs = {k: batch[k] for k in OBS_KEYS}
+    loaded = predicted_chunk(load_policy(save_deployable(trainer, "final.pt")), obs)
+    ema, raw = predicted_chunk(trainer.ema.module, obs), predicted_chunk(trainer.policy, obs)
+    assert not torch.allclose(raw, ema, atol=1e-4)  # the two weight sets are told apart
+    torch.testing.assert_close(loaded, ema, rtol=0, atol=0)
 
 
 def test_non_finite_loss_names_step_and_terms(tmp_path):
