@@ -1,5 +1,7 @@
-"""Latency benchmark: every case is timed, floors are cheaper than the policy, the CLI logs
-the latency schema to MLflow and turns bad input into exit code 2."""
+"""Latency benchmark: every case is timed, exactly the timed calls reach the statistics, the CLI
+logs the latency schema to MLflow and turns bad input into exit code 2."""
+
+import time
 
 import mlflow
 import pytest
@@ -8,7 +10,7 @@ from click.testing import CliRunner
 
 from tests.tiny import TINY_MODEL
 from wam.config import load_tree
-from wam.latency import Case, default_cases, latency_command, measure_cases
+from wam.latency import Case, default_cases, latency_command, measure_cases, time_round_robin
 from wam.policies import registered_policies
 
 # A cheap run: small image, two timed runs after one warm-up, no encoder floors.
@@ -22,6 +24,31 @@ def test_measure_cases_times_every_case_and_floors():
     results = measure_cases(cases, tree, n_runs=3, warmup=1, device=torch.device("cpu"))
     assert [r.label for r in results] == [c.label for c in cases]
     assert all(r.latency_ms_median > 0 and r.latency_ms_std >= 0 and r.n_runs == 3 for r in results)
+
+
+SLOW_FIRST_S = 0.3  # the first call of a new shape, exaggerated
+
+
+class SlowFirstCall:
+    """A case stand-in that logs each call under its name; only the first call is slow."""
+
+    def __init__(self, name: str, log: list[str]):
+        self.name, self.log = name, log
+
+    def __call__(self) -> None:
+        if self.name not in self.log:
+            time.sleep(SLOW_FIRST_S)
+        self.log.append(self.name)
+
+
+def test_exactly_n_runs_timings_reach_the_statistics_and_no_warm_up_call_is_among_them():
+    """Two cases, 2 warm-up calls and 3 timed runs each: every case is warmed up on its own, then
+    timed round-robin; each case's statistics get 3 timings, and none is the slow first call."""
+    log: list[str] = []
+    times = time_round_robin([SlowFirstCall("a", log), SlowFirstCall("b", log)], 3, 2, torch.device("cpu"))
+    assert log == ["a", "a", "b", "b"] + ["a", "b"] * 3
+    assert [len(t) for t in times] == [3, 3]
+    assert max(max(t) for t in times) < 1e3 * SLOW_FIRST_S / 3, times
 
 
 def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):

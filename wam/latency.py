@@ -119,6 +119,21 @@ def device_name(device: torch.device) -> str:
     return f"cpu ({torch.get_num_threads()} threads)"
 
 
+def time_round_robin(
+    fns: Sequence[Callable[[], object]], n_runs: int, warmup: int, device: torch.device
+) -> list[list[float]]:
+    """`warmup` untimed calls of each function in turn, then `n_runs` rounds of one timed call
+    of each: per function, the milliseconds of its n_runs timed calls (what the statistics see)."""
+    for fn in fns:
+        for _ in range(warmup):
+            _timed(fn, device)
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(n_runs):
+        for fn, bucket in zip(fns, times):
+            bucket.append(_timed(fn, device))
+    return times
+
+
 def measure_cases(
     cases: Sequence[Case], base_tree: dict | Sequence[dict], n_runs: int, warmup: int, device: torch.device
 ) -> list[LatencyResult]:
@@ -130,13 +145,7 @@ def measure_cases(
     trees = [base_tree] * len(cases) if isinstance(base_tree, dict) else list(base_tree)
     configs = [case_config(tree, case) for tree, case in zip(trees, cases)]
     fns = [case_callable(case, config, device) for case, config in zip(cases, configs)]
-    for fn in fns:
-        for _ in range(warmup):
-            _timed(fn, device)
-    times: list[list[float]] = [[] for _ in cases]
-    for _ in range(n_runs):
-        for fn, bucket in zip(fns, times):
-            bucket.append(_timed(fn, device))
+    times = time_round_robin(fns, n_runs, warmup, device)
     name = device_name(device)
     return [
         LatencyResult(
