@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -358,6 +359,27 @@ def test_after_step_returns_the_seconds_it_spent(tmp_path, clock):
 
     clock[0], trainer.step = 100.0, 1
     assert wam.train.after_step(trainer, SimpleNamespace(active=False), SlowSink()) == 5.0
+
+
+CHECKPOINT_S = 2.0  # wall time the step-2 checkpoint takes (an upload, say)
+
+
+class SlowCheckpoint(Recorder):
+    """Records, and spends CHECKPOINT_S of real time on the checkpoint of step 2."""
+
+    def on_checkpoint(self, step, path, is_best):
+        super().on_checkpoint(step, path, is_best)
+        if step == 2:
+            time.sleep(CHECKPOINT_S)
+
+
+def test_a_trials_step_rate_leaves_out_the_time_its_checkpoints_take(tmp_path):
+    """train/steps_per_s counts training time only: after a checkpoint that took 2 s, the rate
+    logged two steps later is still above 1 step/s (two tiny steps take ~0.3 s here)."""
+    recorder = SlowCheckpoint()
+    run_trial(tiny_config(steps=4, batch_size=2, log_every=2, checkpoint_every=2), tmp_path, recorder)
+    rates = {step: m[schema.STEPS_PER_S] for step, m in recorder.metrics if schema.STEPS_PER_S in m}
+    assert list(rates) == [2, 4] and rates[4] > 2 / CHECKPOINT_S, rates
 
 
 def test_train_threads_sets_torchs_thread_count(tmp_path):
