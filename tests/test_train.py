@@ -21,8 +21,11 @@ from wam import schema
 from wam.checkpoint import read_checkpoint
 from wam.config import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
+from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
+from wam.evaluate.offline import chunk_errors, held_out_windows, predict_chunks, reference_metrics
+from wam.policies import make_policy
 from wam.policies.base import OBS_KEYS, Policy, eval_mode
 from wam.train import (
     VAL_BATCHES,
@@ -39,6 +42,7 @@ from wam.train import (
     finished_result,
     load_policy,
     log_train_metrics,
+    open_training_store,
     run_trial,
     save_deployable,
     save_last,
@@ -795,3 +799,95 @@ def test_seed_everything_seeds_pythons_numpys_and_torchs_global_generators():
     assert draws() == first
     seed_everything(6)
     assert all(a != b for a, b in zip(draws(), first))
+
+
+# ---- invariants of a trial with held-out episodes ----------------------------------------
+HELD_OUT_STEPS, LOG_EVERY, EVAL_EVERY = 7, 3, 2  # cadences that divide neither each other nor the length
+
+
+@pytest.fixture(scope="module")
+def held_out_trial(tmp_path_factory):
+    """(config, result, recorder) of a 7-step trial with two held-out episodes, its training
+    metrics every 3 steps and its evaluation every 2."""
+    torch.set_num_threads(1)
+    config = tiny_config(
+        "data.val_fraction=0.34", f"eval.every={EVAL_EVERY}", steps=HELD_OUT_STEPS, log_every=LOG_EVERY, batch_size=4
+    )
+    recorder = Recorder()
+    result = run_trial(config, tmp_path_factory.mktemp("held_out") / "run", recorder)
+    return config, result, recorder
+
+
+def split_of(config) -> tuple[EpisodeStore, list[int], list[int]]:
+    """The trial's store and its (training, held-out) episodes."""
+    store = open_training_store(config)
+    return store, *split_episodes(store.n_episodes, config.data.val_fraction)
+
+
+def every_and_last(every: int) -> list[int]:
+    """Every `every` steps of the held-out trial, and its last step."""
+    return sorted({*range(every, HELD_OUT_STEPS + 1, every), HELD_OUT_STEPS})
+
+
+def documented_steps(key: str) -> list[int]:
+    """The steps of the held-out trial at which metric `key` is to be logged."""
+    if key.startswith(("ref/", "data/")):
+        return [0]  # once, before training
+    if key.startswith("val/") and key != schema.VAL_LOSS:
+        return every_and_last(EVAL_EVERY)  # the held-out evaluation
+    return every_and_last(LOG_EVERY)  # train/* and val/loss
+
+
+def test_each_metric_is_logged_at_the_steps_its_cadence_names(held_out_trial):
+    """train/* and val/loss every train.log_every steps and at the last (3, 6, 7); the held-out
+    chunk errors every eval.every steps and at the last (2, 4, 6, 7); the data record and the
+    references once, at step 0."""
+    _, _, recorder = held_out_trial
+    steps: dict[str, list[int]] = {}
+    for step, metrics in recorder.metrics:
+        for key in metrics:
+            steps.setdefault(key, []).append(step)
+    assert {schema.TRAIN_LOSS, schema.VAL_LOSS, schema.val_metric("pos_mm_h"), schema.DEMO_CONTACT} <= set(steps)
+    assert steps == {key: documented_steps(key) for key in steps}
+
+
+def test_the_held_out_errors_of_the_last_evaluation_are_the_deployable_checkpoints(held_out_trial):
+    """The numbers a trial reports are the model it ships: the chunk errors logged at the last
+    step equal those of final.pt, loaded on its own, on the held-out windows."""
+    config, result, recorder = held_out_trial
+    store, _, val_eps = split_of(config)
+    held = held_out_windows(store, config, val_eps)
+    shipped = chunk_errors(predict_chunks(load_policy(result.deployable), held), held, config.horizon.execute)
+    last = {k: v for step, m in recorder.metrics if step == HELD_OUT_STEPS for k, v in m.items()}
+    logged = {k: last[schema.val_metric(k)] for k in shipped}
+    assert set(shipped) == set(schema.OFFLINE_METRICS) and logged == pytest.approx(shipped, rel=1e-6)
+
+
+def fitted_normaliser(config, store: EpisodeStore, episodes) -> dict[str, torch.Tensor]:
+    """The normaliser state a fresh policy of `config` gets from the stats of `episodes`."""
+    policy = make_policy(config)
+    policy.set_normalizer(compute_stats(store, config, episodes))
+    return policy.normalizer.state_dict()
+
+
+def test_a_trials_normaliser_is_fitted_on_its_training_episodes_only(held_out_trial):
+    """Statistics come from the training episodes only: the deployed normaliser is the one the
+    training split gives, and the held-out episodes would have changed it."""
+    config, result, _ = held_out_trial
+    store, train_eps, _ = split_of(config)
+    deployed = load_policy(result.deployable).normalizer.state_dict()
+    train_only, everything = fitted_normaliser(config, store, train_eps), fitted_normaliser(config, store, None)
+    assert any(not torch.equal(train_only[k], everything[k]) for k in train_only)
+    assert all(torch.equal(deployed[k], train_only[k]) for k in train_only)
+
+
+def test_the_reference_predictors_know_only_the_training_episodes(held_out_trial):
+    """ref/<predictor>/<metric>, logged at step 0, are the references built from the training
+    episodes alone (a nearest neighbour among the held-out windows would find each exactly)."""
+    config, _, recorder = held_out_trial
+    store, train_eps, val_eps = split_of(config)
+    refs = reference_metrics(store, config, train_eps, held_out_windows(store, config, val_eps))
+    expected = {schema.ref_metric(name, k): v for name, metrics in refs.items() for k, v in metrics.items()}
+    (step, logged), *_ = recorder.metrics
+    assert step == 0 and expected[schema.ref_metric("nn", "pos_mm_h")] > 0
+    assert {k: logged[k] for k in expected} == pytest.approx(expected, rel=1e-6)
