@@ -1,4 +1,5 @@
-"""Every committed sweep passes `wam sweep plan`, and the laptop study's documented command
+"""Every committed sweep passes `wam sweep plan` and evaluates every trial of a task from the
+same starts, none a demonstration's, and the laptop study's documented command
 (plan -> run -> report of sweeps/cpu_study.yaml) works end to end at a tiny budget."""
 
 from __future__ import annotations
@@ -7,7 +8,11 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
+from wam.config import Config
 from wam.report.commands import report as report_cli
+from wam.sim.demos import FIRST_SEED
+from wam.sim.evaluate import ClosedLoopEvaluator
+from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 
 from .conftest import REPO
@@ -20,6 +25,27 @@ def test_every_committed_sweep_plans(path, tmp_path):
     result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", f"sqlite:///{tmp_path / 'm.db'}"])
     assert result.exit_code == 0, result.output
     assert "planned" in result.output and not (tmp_path / "m.db").exists()
+
+
+def demonstration_starts(config: Config) -> set[int]:
+    """The starts a first collection of config's demonstrations may try: attempts FIRST_SEED, ...
+    within collect_demos' default budget of 3 * data.demos + 10 attempts."""
+    return set(range(FIRST_SEED, FIRST_SEED + 3 * config.data.demos + 10))
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=lambda p: p.stem)
+def test_every_trial_of_a_task_is_evaluated_from_the_same_starts_and_none_is_a_demonstration_start(path):
+    """Closed-loop success compares policies on the episodes from eval.seed + i (wam.sim.evaluate):
+    every variant, policy and seed of a task in a committed sweep runs that one list of starts,
+    and none of them is a start its demonstrations were collected from (wam.sim.demos)."""
+    starts: dict[str, set[tuple[int, ...]]] = {}
+    for trial in expand(load_sweep(path)):
+        config = trial.config
+        seeds = ClosedLoopEvaluator(config, config.horizon.execute, config.horizon.obs).seeds
+        assert seeds == [config.eval.seed + i for i in range(config.eval.episodes)], trial.trial_id
+        assert not set(seeds) & demonstration_starts(config), trial.trial_id
+        starts.setdefault(trial.task, set()).add(tuple(seeds))
+    assert starts and all(len(lists) == 1 for lists in starts.values()), starts
 
 
 @pytest.mark.slow
