@@ -1,6 +1,7 @@
 """Held-out metrics (wam.evaluate.offline): the demonstrations' own actions score 0, the zero
-predictor scores the mean absolute action, the contact-phase split partitions the windows, and a
-briefly trained policy beats the constant reference only when there is something to learn."""
+predictor scores the mean absolute action, each window's contact flag is the force at its own
+step over 3 N and the phase split partitions the windows, and a briefly trained policy beats the
+constant reference only when there is something to learn."""
 
 from __future__ import annotations
 
