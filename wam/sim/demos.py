@@ -28,9 +28,10 @@ from wam.locks import exclusive
 from wam.sim.evaluate import ExpertPolicy
 from wam.sim.rollout import EpisodeJob, EpisodeResult, EpisodeRunner
 
-DEMO_FORMAT = 3  # bump when what a demonstration contains changes; it invalidates the cache
+DEMO_FORMAT = 4  # bump when what a demonstration contains changes; it invalidates the cache
 # 2: noisy demonstrations record the expert's clean action (DART)
 # 3: TacFF shear split equally between the pads, pressure spread by the indentation alone
+# 4: the pads also carry the moment of the held part's contacts (tactile.moment_fields); task.correction
 FIRST_SEED = 0
 
 
@@ -98,10 +99,13 @@ def collect_demos(
     noise: float = 0.0,
     progress: bool = True,
     max_attempts: int | None = None,
+    first_seed: int = FIRST_SEED,
 ) -> CollectResult:
     """Make the store at out_path hold n successful expert episodes of config's task.
 
-    Episodes already there are kept; only the missing ones are collected. An flock on
+    Episodes already there are kept; only the missing ones are collected. A new store's
+    attempts start at first_seed (0: training demonstrations; a benchmark measuring the experts
+    starts where they were not tuned). An flock on
     "<out_path>.lock" makes a concurrent collector (a parallel trial's ensure_demos, a second
     `wam demos collect`) wait and then find the store complete, instead of double-writing.
     max_attempts (default 3 * missing + 10) bounds this call's attempts; falling short is a
@@ -109,18 +113,25 @@ def collect_demos(
     """
     path = Path(out_path)
     with exclusive(path.with_name(path.name + ".lock")):
-        return _collect(config, path, n, workers, noise, progress, max_attempts)
+        return _collect(config, path, n, workers, noise, progress, max_attempts, first_seed)
 
 
 def _collect(
-    config: Config, path: Path, n: int, workers: int, noise: float, progress: bool, max_attempts: int | None
+    config: Config,
+    path: Path,
+    n: int,
+    workers: int,
+    noise: float,
+    progress: bool,
+    max_attempts: int | None,
+    first_seed: int,
 ) -> CollectResult:
     store = open_or_create(path, config, noise)
     missing = n - store.n_episodes
     result = CollectResult(path, store.n_episodes, 0, 0, 0)
     if missing <= 0:
         return result
-    first = int(store.seeds.max()) + 1 if store.n_episodes else FIRST_SEED
+    first = int(store.seeds.max()) + 1 if store.n_episodes else first_seed
     budget = max_attempts or 3 * missing + 10
     job = EpisodeJob(
         task=config.task.model_dump(),

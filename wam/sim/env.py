@@ -32,9 +32,10 @@ import pybullet as p
 from wam.config import TaskConfig
 from wam.sim.bodies import Body, Box, Shape, create_body
 from wam.sim.camera import WristCamera
+from wam.sim.contact_patch import held_wrench, surface_points
 from wam.sim.robot import DOWN, Panda
 from wam.sim.signals import ACTION_DIM
-from wam.sim.tactile import TactileSensor
+from wam.sim.tactile import TactileSensor, moment_fields
 
 MAX_LEAD = 0.02  # m: the commanded EE target never runs further than this ahead of the EE
 PAD_GAP = 0.003  # m: opening minus the gap between the pad faces (2 x 1.05 mm), plus 0.9 mm
@@ -99,6 +100,7 @@ class TaskEnv:
         self.robot = Panda(self.client)
         self.add_body(FLOOR, (0, 0, 0), rgba=(0.35, 0.3, 0.25, 1))
         self.scene = self._build(self.rng)
+        self._held_points = surface_points(self.scene.held.shapes)
         self._grasp()
         self.sensors = [TactileSensor(self.robot, i, self.bodies, self.config.tactile_tare) for i in (0, 1)]
         for sensor in self.sensors:
@@ -217,12 +219,22 @@ class TaskEnv:
         pos, orn = self.robot.ee_pose()
         rot = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         proprio = np.concatenate([pos, rot[:, 0], rot[:, 1], [self.robot.opening()]]).astype(np.float32)
-        return {
-            "image": self.camera.render(),
-            "tactile_left": self.sensors[0].read(),
-            "tactile_right": self.sensors[1].read(),
-            "proprio": proprio,
-        }
+        left, right = self._touch()
+        return {"image": self.camera.render(), "tactile_left": left, "tactile_right": right, "proprio": proprio}
+
+    def _touch(self) -> list[np.ndarray]:
+        """Both pads' fields (3, 10, 14) N: each sensor's reading plus the moment that the held
+        body's contacts with the tracked bodies put on the grasp (tactile.moment_fields), taken
+        about the centre of the pads' footprints, where their readings already apply its force."""
+        fields = [sensor.read() for sensor in self.sensors]
+        pads = [sensor.taxels() for sensor in self.sensors]
+        weights = np.concatenate([w for _, _, w in pads])
+        if weights.sum() <= 0:
+            return fields
+        centre = weights @ np.concatenate([points for points, _, _ in pads]) / weights.sum()
+        tracked = {uid: self.bodies[uid] for uid in self.scene.contact_bodies}
+        _, moment = held_wrench(self.client, self.scene.held, self._held_points, tracked, centre)
+        return [field + extra for field, extra in zip(fields, moment_fields(pads, moment, centre))]
 
     def _build(self, rng: np.random.Generator) -> Scene:
         raise NotImplementedError

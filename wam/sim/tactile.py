@@ -22,6 +22,13 @@ Model:
   indeterminate, equal-and-opposite part with internal squeeze that drifts with every
   twist or knock (+-2-15 N per pad after a 30 deg turn or a rim contact, locked in
   afterwards). The net load on the object, which is what the pads can know, is kept.
+- Moment (`moment_fields`): a rigid grasp in pybullet transmits the moment of the held
+  part's contacts (a peg pressed on a rim off its axis) without a trace in the two pads' solver
+  forces. The env passes that moment (contact_patch.py: the external contact force taken at
+  its patch's centre of pressure, about the footprints' centre) to the pads as the taxel
+  forces of least weighted norm (weights: the footprint) that add no net force: an elastic
+  pad's answer, a normal-pressure gradient for a moment in the pad plane and torsional shear
+  for one about the pad normal. The field's own moment (`field_wrench`) then reads it back.
 - Tare: `tare()` stores the current reading; later reads subtract it (shear always — the
   held object's weight and the squeeze of closing; normal only when `tare_normal`). A
   static grasp in free air then reads ~0 on the tared channels.
@@ -53,7 +60,8 @@ def taxel_grid(side: int) -> np.ndarray:
 
 
 class TactileSensor:
-    """One finger pad. `read()` -> (3, 10, 14) float32 N; `tare()` zeroes it."""
+    """One finger pad. `read()` -> (3, 10, 14) float32 N; `tare()` zeroes it; `taxels()` says
+    where its taxels are and which way its channels point."""
 
     def __init__(self, robot: Panda, finger: int, bodies: Mapping[int, Body], tare_normal: bool):
         self.robot, self.link, self.other = robot, FINGERS[finger], FINGERS[1 - finger]
@@ -85,6 +93,14 @@ class TactileSensor:
             field[2] = (friction[2] * share).reshape(ROWS, COLS)
         return field - self._offset
 
+    def taxels(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World taxel points (140, 3) m; world directions (3, 3) of the channels' forces on the
+        pad (rows: normal, shear x, shear z); footprint weights (140,) m (0 where nothing touches)."""
+        origin, rot = self.robot.link_frame(self.link)
+        touching = {c[2] for c in self._contacts(self.link)}
+        weights = self._footprint(origin, rot, touching) if touching else np.zeros(len(self.points))
+        return origin + self.points @ rot.T, channel_axes(rot, self.side), weights
+
     def _contacts(self, link: int) -> list[tuple]:
         """pybullet contact points of a finger link with the bodies the pads can feel."""
         points = p.getContactPoints(bodyA=self.robot.uid, linkIndexA=link, physicsClientId=self.robot.client)
@@ -110,6 +126,51 @@ class TactileSensor:
             give = COMPLIANCE + body.skin
             depth = np.maximum(depth, np.clip(give - world_sdf(self.robot.client, body, world), 0.0, give))
         return depth
+
+
+def channel_axes(rot: np.ndarray, side: int) -> np.ndarray:
+    """World directions (3, 3) of the forces a pad's channels measure (rows: normal, i.e. the
+    push of the object on the pad, then shear along pad x, shear along pad z), for a finger
+    frame with rotation rot (3, 3); side +1 for the left finger, -1 for the right."""
+    return np.stack([side * rot[:, 1], rot[:, 0], rot[:, 2]])
+
+
+def moment_fields(
+    pads: list[tuple[np.ndarray, np.ndarray, np.ndarray]], moment: np.ndarray, centre: np.ndarray
+) -> list[np.ndarray]:
+    """Per pad, the field (3, 10, 14) float32 N that adds no net force and the moment (3,) N m
+    about centre (3,) m (world), with the least weighted norm over the pads' footprints.
+
+    pads: each pad's `taxels()`. Zeros when nothing touches the pads or the moment is 0."""
+    weights = np.concatenate([np.repeat(w, 3) for _, _, w in pads])
+    if not np.any(moment) or weights.sum() <= 0:
+        return [np.zeros((3, ROWS, COLS), np.float32) for _ in pads]
+    wrench_of = np.concatenate([_unit_wrenches(points, axes, centre) for points, axes, _ in pads], axis=1)
+    weighted = wrench_of * weights
+    solution = weighted.T @ np.linalg.lstsq(weighted @ wrench_of.T, np.r_[np.zeros(3), moment], rcond=None)[0]
+    per_pad = solution.reshape(len(pads), ROWS * COLS, 3)
+    return [pad.T.reshape(3, ROWS, COLS).astype(np.float32) for pad in per_pad]
+
+
+def _unit_wrenches(points: np.ndarray, axes: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """(6, 3 N) force and moment about centre of a 1 N reading of each taxel (N, 3) and channel
+    (axes (3, 3)), ordered taxel-major like the field's (taxel, channel) pairs."""
+    forces = np.broadcast_to(axes, (len(points), 3, 3))
+    moments = np.cross((points - centre)[:, None, :], forces)
+    return np.concatenate([forces, moments], axis=2).reshape(-1, 6).T
+
+
+def field_wrench(
+    fields: list[np.ndarray], points: list[np.ndarray], axes: list[np.ndarray], centre: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Net force (3,) N and moment (3,) N m about centre (3,) m of the taxel forces of pad
+    fields (3, 10, 14), with each pad's taxel points (140, 3) and channel axes (3, 3)."""
+    force, moment = np.zeros(3), np.zeros(3)
+    for field, where, axis in zip(fields, points, axes):
+        per_taxel = field.reshape(3, -1).T @ axis  # (140, 3) world force of each taxel
+        force += per_taxel.sum(axis=0)
+        moment += np.cross(where - centre, per_taxel).sum(axis=0)
+    return force, moment
 
 
 def _friction_sum(contacts: list[tuple]) -> np.ndarray:
