@@ -74,6 +74,7 @@ class ObsConfig(Section):
     proprio_dim: int = Field(10, gt=0)  # q_t: EE position (3), EE rotation 6D (6), gripper width (1)
     tactile: bool = True  # use the force field as an input
     tactile_pad: Literal["left", "right"] = "left"  # which gripper pad feeds `tactile`
+    tactile_floor_n: float = Field(0.01, gt=0)  # N: least per-channel std the force field is standardised by
 
 
 class ActionConfig(Section):
@@ -131,7 +132,9 @@ class TaskConfig(Section):
     socket_yaw_deg: float = Field(
         30.0, ge=0, le=180
     )  # socket (hole, shaft, bolt, holder) yaw uniform in +- this per seed; 0 = off
+    socket_width_mm: float | None = Field(None, gt=0)  # socket block's (gear: shaft base's) sides; None: the task's
     tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
+    correction: Literal["oracle", "touch"] = "oracle"  # how the expert corrects after its first contact
 
 
 class TrainConfig(Section):
@@ -267,7 +270,9 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
         if key in user and user[key] != value:
             raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
     preset = user.get("meta.preset", MetaConfig().preset)
-    defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source, setting_values)}
+    setting = _task_setting(user, source, setting_values)
+    _check_correction(user, setting, source)
+    defaults = {**family.defaults, **family.presets.get(preset, {}), **setting}
     for key, value in {**defaults, **implied}.items():
         if key not in user:
             set_dotted(tree, key, value, source)
@@ -285,6 +290,17 @@ def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[
         return setting_values(str(task), str(setting))
     except ValueError as exc:
         raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
+
+
+def _check_correction(user: Mapping[str, Any], setting: Mapping[str, Any], source: str) -> None:
+    """A task.correction (the user's, else the setting's) that the task's expert cannot do is an error."""
+    from wam.sim.settings import correction_problem
+
+    task = str(user.get("task.name", TaskConfig().name))
+    correction = str(user.get("task.correction", setting.get("task.correction", TaskConfig().correction)))
+    problem = correction_problem(task, correction)
+    if problem is not None:
+        raise ConfigError(f"{source}: key 'task.correction': {problem}")
 
 
 def _describe_validation_error(exc: ValidationError, source: str) -> str:

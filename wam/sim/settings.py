@@ -25,10 +25,36 @@ SETTINGS: dict[str, dict[str, Any]] = {
         "task.start_spread_mm": 4.0,
         "task.socket_yaw_deg": 0.0,
     },
+    "contact": {
+        "task.correction": "touch",
+        "task.offset_mm": [2.0, 3.0],
+        "task.socket_width_mm": 240.0,
+        "task.target_spread_mm": 4.0,
+        "task.start_spread_mm": 4.0,
+        "task.socket_yaw_deg": 0.0,
+    },
 }
 
 # Per task, values that replace the generic ones of a setting.
-TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {}
+TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "power_plug_insertion": {"contact": {"task.clearance_mm": 0.6, "task.offset_mm": [1.0, 1.6]}},
+}
+# The tasks a setting is built for (a setting missing here serves every task).
+SETTING_TASKS: dict[str, tuple[str, ...]] = {
+    "contact": ("peg_insertion", "gear_assembly", "usb_insertion", "power_plug_insertion"),
+}
+
+
+# The tasks whose scripted expert can correct in each way (task.correction).
+CORRECTION_TASKS: dict[str, tuple[str, ...] | None] = {"oracle": None, "touch": SETTING_TASKS["contact"]}
+
+
+def correction_problem(task: str, correction: str) -> str | None:
+    """Why `task`'s expert cannot correct as `correction` says (task.correction), or None."""
+    tasks = CORRECTION_TASKS.get(correction)
+    if tasks is None or task in tasks:
+        return None
+    return f"task.correction={correction!r} needs one of {', '.join(tasks)}, not task {task!r}"
 
 
 def setting_names() -> tuple[str, ...]:
@@ -36,7 +62,10 @@ def setting_names() -> tuple[str, ...]:
 
 
 def setting_values(task: str, setting: str) -> dict[str, Any]:
-    """The dotted task.* values of `setting` for `task`; ValueError for an unknown setting."""
+    """The dotted task.* values of `setting` for `task`; ValueError for an unknown setting or a
+    task the setting is not built for."""
     if setting not in SETTINGS:
         raise ValueError(f"unknown task setting {setting!r}; expected one of: {', '.join(SETTINGS)}")
+    if setting in SETTING_TASKS and task not in SETTING_TASKS[setting]:
+        raise ValueError(f"task setting {setting!r} is built for {', '.join(SETTING_TASKS[setting])}, not {task!r}")
     return {**SETTINGS[setting], **TASK_OVERRIDES.get(task, {}).get(setting, {})}

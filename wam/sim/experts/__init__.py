@@ -13,13 +13,14 @@ import numpy as np
 
 from wam.sim.env import TaskEnv
 from wam.sim.experts.base import Expert
-from wam.sim.experts.insertion import InsertionExpert, ThreadExpert
+from wam.sim.experts.insertion import InsertionExpert, ThreadExpert, TouchInsertionExpert
 from wam.sim.experts.reorientation import ReorientationExpert
 from wam.sim.experts.search import SearchExpert
 from wam.sim.experts.sorting import SortingExpert
 
 EXPERTS: dict[str, type[Expert]] = {
     "insertion": InsertionExpert,
+    "insertion_touch": TouchInsertionExpert,
     "thread": ThreadExpert,
     "search": SearchExpert,
     "reorientation": ReorientationExpert,
@@ -28,5 +29,9 @@ EXPERTS: dict[str, type[Expert]] = {
 
 
 def make_expert(env: TaskEnv, noise: float = 0.0, rng: np.random.Generator | None = None) -> Expert:
-    """The scripted expert for env's task (chosen by the task's `expert_kind`)."""
-    return EXPERTS[env.expert_kind](env, noise, rng)
+    """The scripted expert for env's task: its `expert_kind`, corrected by touch alone
+    (`<kind>_touch`) when task.correction is "touch"."""
+    kind = env.expert_kind if env.config.correction == "oracle" else f"{env.expert_kind}_touch"
+    if kind not in EXPERTS:
+        raise ValueError(f"task.correction={env.config.correction!r}: task {env.name!r} has no expert that corrects so")
+    return EXPERTS[kind](env, noise, rng)

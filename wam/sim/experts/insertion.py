@@ -1,4 +1,5 @@
-"""Insertion and threading experts ("oracle correction": on a felt contact, go to the true target).
+"""Insertion and threading experts: "oracle correction" (on a felt contact, go to the true target) and,
+for insertion, correction by touch alone (TouchInsertionExpert).
 
 Insertion: turn the plug to the socket's yaw (privileged, modulo the plug's symmetry; within
 1 deg) while approaching the socket's coarse estimate (off by 2-4 mm, more than the
@@ -18,14 +19,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.experts.base import ARRIVED, GAIN, Expert, align_yaw, upright, yaw_error
+from wam.sim.experts.base import ARRIVED, GAIN, PADS, Expert, align_yaw, upright, yaw_error
 from wam.sim.signals import CONTACT_N
+from wam.sim.tactile import field_wrench
 
 DESCEND = 0.002  # m: the EE target's lead below the EE while pushing
 HOVER = 0.006  # m above the socket top before the final descent
 LIFT = 0.003  # m lifted after the first contact
 ALIGNED = 0.0003  # m: the tip is on the hole axis
 YAW_READY_DEG = 1.0  # the plug is turned to the socket within this before it descends
+BEFORE_CONTACT = frozenset({"start", "approach", "descend"})
+PRESSED_N = 2.0  # N: a felt upward force of at least this presses the part onto something below
+ON_AXIS = 0.0002  # m: a centre of pressure this close to the part's axis is not a rim to slide off
+SLIDE = 0.0005  # m per step slid away from a rim contact
+PRESS_N = 6.0  # N: the press held while sliding
+APPROACH_DESCENT = 0.001  # m per step: the descent onto the socket before the first contact
+FREE_DESCENT = 0.001  # m per step: the descent after it while nothing presses back
+SPRING = 4e-5  # m of EE target per N of press error per step
 
 
 class InsertionExpert(Expert):
@@ -83,3 +93,58 @@ class ThreadExpert(InsertionExpert):
         if self.phase != "screw":
             return super()._turn(rot)
         return upright(rot[:, 2]) + np.array([0.0, 0.0, -self.env.config.max_delta_rad])
+
+
+class TouchInsertionExpert(InsertionExpert):
+    """Insertion corrected by touch alone (task.correction = touch, the `contact` setting).
+
+    Until the first felt contact it is InsertionExpert (privileged state may plan the free-space
+    approach): turn to the socket, approach the coarse estimate, descend APPROACH_DESCENT per step. From
+    then on each action is a function of the current observation alone (both force fields and
+    proprioception), never of the target, so a policy that sees them can imitate it: while a
+    contact off the part's axis presses back (felt vertical force >= PRESSED_N, its centre of
+    pressure more than ON_AXIS from the axis, `felt_offset`), slide SLIDE per step away from
+    that centre (toward it when the held part is the female one, a gear over a shaft) while the
+    press is driven toward PRESS_N (SPRING m per N of error per step); with nothing pressing
+    back, descend FREE_DESCENT per step.
+    """
+
+    correction_phases = frozenset({"slide"})
+
+    def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
+        if self.phase in BEFORE_CONTACT:
+            plan = super()._plan(obs, tip)
+            if self.phase in BEFORE_CONTACT:
+                return np.r_[plan[:2], -APPROACH_DESCENT] if self.phase == "descend" else plan
+        return self._by_touch(obs)
+
+    def _by_touch(self, obs: dict) -> np.ndarray:
+        force, offset = felt_offset(obs, self.env)
+        pressed = force[2] >= PRESSED_N
+        press = -SPRING * (PRESS_N - force[2]) if pressed else -FREE_DESCENT
+        if pressed and np.linalg.norm(offset) > ON_AXIS:
+            self.phase = "slide"
+            toward = 1.0 if self.env.held_is_female else -1.0
+            return np.r_[toward * SLIDE * offset / np.linalg.norm(offset), press]
+        self.phase = "insert"
+        return np.r_[0.0, 0.0, press]
+
+    def _turn(self, rot: np.ndarray) -> np.ndarray:
+        return super()._turn(rot) if self.phase in BEFORE_CONTACT else np.zeros(3)
+
+
+def felt_offset(obs: dict, env) -> tuple[np.ndarray, np.ndarray]:
+    """What the pads tell of a contact below the held part: the felt force (3,) N on the part,
+    world frame, and the lateral offset (2,) m of the contact's centre of pressure from the
+    part's axis, (0, 0) when no force presses up.
+
+    The wrench is the field's own (tactile.field_wrench) about the EE; the contact sits the
+    task's grip height (env.grip_z) below the grip, so M = r x F gives r from M and F. The pads'
+    geometry comes from the finger kinematics (proprioception), the forces from the fields."""
+    pads = [sensor.taxels() for sensor in env.sensors]
+    fields = [np.asarray(obs[pad], np.float64) for pad in PADS]
+    force, moment = field_wrench(fields, [q for q, _, _ in pads], [a for _, a, _ in pads], obs["proprio"][:3])
+    if force[2] <= 0:
+        return force, np.zeros(2)
+    depth = env.grip_z
+    return force, np.array([-(moment[1] + depth * force[0]), moment[0] - depth * force[1]]) / force[2]

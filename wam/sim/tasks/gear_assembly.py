@@ -1,6 +1,7 @@
 """Gear assembly: slide a held gear (a 30 x 30 x 10 mm square ring, 60 g, held at half its
-thickness) onto a fixed 10 x 10 mm shaft standing 25 mm on a 60 x 60 x 10 mm base; clearance
-(bore - shaft width) 0.5-1.5 mm; success when the gear's bottom is >= 8 mm below the shaft
+thickness) onto a fixed 10 x 10 mm shaft standing 25 mm on a 60 x 60 x 10 mm base
+(task.socket_width_mm sets its sides); clearance (bore - shaft width) 0.5-1.5 mm; success
+when the gear's bottom is >= 8 mm below the shaft
 top, centred on it within the clearance.
 
 The inverse of the peg: the hole is in the held part. The plug frame is the gear's bottom
@@ -24,6 +25,8 @@ class GearAssembly(InsertionTask):
     clearance_mm = (0.5, 1.5)
     required_depth = 0.008
     plug_mass = 0.06
+    held_is_female = True
+    socket_size = (0.06, 0.06)  # the shaft's base
 
     @property
     def socket_top_z(self) -> float:
@@ -35,7 +38,8 @@ class GearAssembly(InsertionTask):
 
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         shaft = Box((SHAFT / 2, SHAFT / 2, SHAFT_H / 2), (0.0, 0.0, -SHAFT_H / 2))
-        base = Box((0.03, 0.03, BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
+        half = np.asarray(self.socket_footprint()) / 2
+        base = Box((half[0], half[1], BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
         return self.add_body(
             (shaft, base), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation
         )

@@ -6,9 +6,9 @@ length) m, the housing is boxes above them; the grip centre (placed at the EE, b
 pads) is at `grip_z` on the plug axis. The socket's holes are the prongs' cross sections
 widened by the clearance (hole width - prong width, sampled per episode from
 `clearance_mm` unless task.clearance_mm is set). The socket is a `socket_size` block (60 x
-60 mm unless a task says otherwise) on the table, its holes `hole_depth` deep over a
-`socket_floor` (10 mm) floor; its frame's origin is the centre of its top face. The plug
-weighs `plug_mass` (50 g unless a task says otherwise).
+60 mm unless a task says otherwise; task.socket_width_mm sets both sides, a panel) on the
+table, its holes `hole_depth` deep over a `socket_floor` (10 mm) floor; its frame's origin is
+the centre of its top face. The plug weighs `plug_mass` (50 g unless a task says otherwise).
 
 Randomised per seed: socket position (+-task.target_spread_mm, 20 mm), clearance, EE start
 (+-task.start_spread_mm, 15 mm by default, tip 35-45 mm above the socket), the "coarse
@@ -57,6 +57,7 @@ class InsertionTask(TaskEnv):
     start_spread_mm: ClassVar[float] = 15.0
     yaw_period_deg: ClassVar[float | None] = 90.0  # the plug's symmetry about its axis; None: round
     ee_orn: ClassVar[tuple[float, float, float, float]] = DOWN  # EE start orientation
+    held_is_female: ClassVar[bool] = False  # the hole is in the held part (a gear over a shaft)
 
     def _build(self, rng: np.random.Generator) -> Scene:
         lo, hi = self.clearance_mm
@@ -90,6 +91,11 @@ class InsertionTask(TaskEnv):
         at_grip = [b for b in boxes if abs(b.centre[2] - self.grip_z) <= b.half[2]]
         return 2 * max(abs(b.centre[1]) + b.half[1] for b in at_grip)
 
+    def socket_footprint(self) -> tuple[float, float]:
+        """Sides (x, y) m of the socket's block: task.socket_width_mm on both, or the task's own."""
+        width = self.config.socket_width_mm
+        return self.socket_size if width is None else (width / 1000.0, width / 1000.0)
+
     @property
     def socket_top_z(self) -> float:
         return self.hole_depth + self.socket_floor
@@ -103,9 +109,10 @@ class InsertionTask(TaskEnv):
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         """The socket body, its top-face centre at (centre, socket_top_z), turned by `orientation`."""
         holes = [(cx, cy, wx + self.clearance, wy + self.clearance) for cx, cy, wx, wy, _ in self.prongs]
-        boxes = plate_with_holes(self.socket_size, self.hole_depth, holes, -self.hole_depth)
+        size = self.socket_footprint()
+        boxes = plate_with_holes(size, self.hole_depth, holes, -self.hole_depth)
         floor = Box(
-            (self.socket_size[0] / 2, self.socket_size[1] / 2, self.socket_floor / 2),
+            (size[0] / 2, size[1] / 2, self.socket_floor / 2),
             (0, 0, -self.hole_depth - self.socket_floor / 2),
         )
         return self.add_body(

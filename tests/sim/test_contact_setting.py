@@ -1,0 +1,123 @@
+"""The `contact` task setting: touch carries a rim contact's offset, and the expert corrects from
+what a policy observes only (the force fields and proprioception), never from the target."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import wam
+from wam.sim import make_env, make_expert
+from wam.sim.experts.insertion import BEFORE_CONTACT, felt_offset
+from wam.sim.settings import SETTING_TASKS
+from wam.sim.signals import CONTACT_N, contact_signal
+
+from .simtools import IMAGE
+
+CONTACT_TASKS = SETTING_TASKS["contact"]
+
+
+@pytest.fixture
+def contact_env():
+    """make(name) -> env of `name` on the contact setting; closed after the test."""
+    made = []
+
+    def make(name: str):
+        env = make_env(wam.load_config(None, [f"task.name={name}", "task.setting=contact"]).task, IMAGE)
+        made.append(env)
+        return env
+
+    yield make
+    for env in made:
+        env.close()
+
+
+def _run(env, seed: int, after_contact=None) -> tuple[list[np.ndarray], dict, set[str]]:
+    """An expert episode: its actions, the last info and the phases; after_contact(env) runs
+    once, right after the step on which the expert first left its approach phases."""
+    obs, expert = env.reset(seed), make_expert(env)
+    actions, phases, info = [], set(), {}
+    for _ in range(env.time_limit):
+        actions.append(expert.act(obs))
+        phases.add(expert.phase)
+        if after_contact is not None and expert.phase not in BEFORE_CONTACT:
+            after_contact(env)
+            after_contact = None
+        obs, info = env.step(actions[-1])
+        if info["done"]:
+            break
+    return actions, info, phases
+
+
+def _corrupt_every_target(env) -> None:
+    """Move every privileged target value an expert could read far off; the physical scene stays."""
+    env.coarse_estimate = env.coarse_estimate + np.array([0.03, -0.02, 0.01])
+    wrong = env.socket_position() + np.array([-0.02, 0.03, 0.0])
+    env.socket_position = lambda: wrong.copy()
+    env.socket_yaw = 0.7
+
+
+@pytest.mark.parametrize("name", CONTACT_TASKS)
+def test_the_touch_expert_acts_the_same_after_its_first_contact_when_every_target_value_is_wrong(contact_env, name):
+    env = contact_env(name)
+    clean, info, phases = _run(env, 3)
+    corrupted, info_corrupted, _ = _run(env, 3, after_contact=_corrupt_every_target)
+    assert info["success"] and "slide" in phases  # it touched, slid off the rim by touch and went in
+    assert len(corrupted) == len(clean)
+    np.testing.assert_array_equal(np.array(corrupted), np.array(clean))
+    assert info_corrupted["success"]
+
+
+def test_corrupting_the_target_does_change_the_expert_before_its_first_contact(contact_env):
+    """The check above can fail: the same corruption from the start sends the approach elsewhere."""
+    env = contact_env("peg_insertion")
+    clean, _, _ = _run(env, 3)
+    obs, expert = env.reset(3), make_expert(env)
+    _corrupt_every_target(env)
+    assert np.abs(expert.act(obs) - clean[0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", CONTACT_TASKS)
+def test_every_contact_demonstration_spends_a_tenth_of_its_steps_in_contact(contact_env, name):
+    """A per-episode floor (measured over 100 episodes: 29-54 % of the steps, benchmarks/contact_setting.py);
+    on the laptop setting no step is in contact."""
+    env = contact_env(name)
+    for seed in (21, 22):
+        obs, expert = env.reset(seed), make_expert(env)
+        touching, info = [], {}
+        for _ in range(env.time_limit):
+            obs, info = env.step(expert.act(obs))
+            touching.append(contact_signal(obs) > CONTACT_N)
+            if info["done"]:
+                break
+        assert info["success"], (name, seed)
+        assert np.mean(touching) >= 0.1, (name, seed, np.mean(touching))
+
+
+@pytest.mark.parametrize("name", ["peg_insertion", "gear_assembly"])
+def test_the_pads_read_a_rim_contact_centre_on_the_side_the_part_overhangs(contact_env, name):
+    """Pressed straight down 3 mm off the axis along +x, +y, -x, -y in turn, the felt centre of
+    pressure lies on the rim the part rests on: the offset's side for a peg, the other for a gear."""
+    env = contact_env(name)
+    sign = -1.0 if env.held_is_female else 1.0
+    for offset in (np.array([3.0, 0.0]), np.array([0.0, 3.0]), np.array([-3.0, 0.0]), np.array([0.0, -3.0])):
+        obs = env.reset(5)
+        above = env.socket_position() + np.r_[offset / 1000.0, 0.004]
+        for _ in range(15):  # over the rim, then down onto it
+            obs, _ = env.step(np.r_[np.clip(above - env.held_pose()[0], -0.01, 0.01), 0, 0, 0, 0])
+        for _ in range(8):
+            obs, _ = env.step(np.r_[0, 0, -0.001, 0, 0, 0, 0])
+        force, centre = felt_offset(obs, env)
+        assert force[2] > CONTACT_N
+        cosine = centre @ (sign * offset) / (np.linalg.norm(centre) * np.linalg.norm(offset))
+        assert cosine > np.cos(np.radians(30)), (name, offset, centre)
+
+
+def test_the_contact_setting_is_refused_for_a_task_it_was_not_built_for():
+    with pytest.raises(wam.config.ConfigError, match="task.setting.*built for"):
+        wam.load_config(None, ["task.name=bulb_screw", "task.setting=contact"])
+
+
+def test_a_correction_by_touch_is_refused_when_the_config_is_built_for_a_task_without_one():
+    with pytest.raises(wam.config.ConfigError, match="task.correction.*'touch'.*bulb_screw"):
+        wam.load_config(None, ["task.name=bulb_screw", "task.correction=touch"])
