@@ -51,6 +51,28 @@ def test_a_range_below_the_documented_floor_is_only_centred_and_a_tiny_std_is_fl
     assert torch.allclose(norm.tactile_std, torch.tensor([1e-4]))
 
 
+def test_the_tactile_std_is_floored_at_the_force_the_policy_is_built_with():
+    """A policy passes obs.tactile_floor_n: stds below it (free-air jitter of mN) become it,
+    larger ones are kept."""
+    norm = Normalizer(1, 1, tactile_channels=3, tactile_floor=0.01)
+    norm.load_stats(
+        {
+            "action": {"min": [0.0], "max": [1.0]},
+            "proprio": {"min": [0.0], "max": [1.0]},
+            "tactile": {"mean": [0.0, 0.0, 0.0], "std": [0.0004, 0.02, 0.0099]},
+        }
+    )
+    assert torch.allclose(norm.tactile_std, torch.tensor([0.01, 0.02, 0.01]))
+
+
+def test_policies_standardise_touch_with_the_configured_floor():
+    import wam
+
+    for name in ("agile_wam", "dp"):
+        config = wam.load_config("cpu_small", [f"policy.name={name}", "obs.tactile_floor_n=0.003"])
+        assert wam.make_policy(config).normalizer.tactile_floor == 0.003
+
+
 def test_tactile_is_standardised_per_channel(data):
     action, proprio, tactile = data
     norm = Normalizer(7, 10)

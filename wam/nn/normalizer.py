@@ -11,7 +11,9 @@ torch tensors, numpy arrays or lists, float, per channel):
 
 Action and proprio are min-max scaled to [-1, 1] per dimension; a dimension whose half-range
 is below `EPS` = 1e-4 (of its unit) is only centred (scale 1), so a constant gripper channel
-does not blow up. Tactile is standardised per channel: (x - mean) / std, std floored at `EPS` N.
+does not blow up. Tactile is standardised per channel: (x - mean) / std, the std floored at
+`tactile_floor` N (obs.tactile_floor_n, a physical resolution: a force field that hardly varies
+in the demonstrations is not blown up to unit scale; see the config's docstring).
 Before `load_stats` the module is the identity (`fitted` is False).
 """
 
@@ -35,8 +37,9 @@ _EXPECTED = {
 class Normalizer(nn.Module):
     """Physical units <-> network units for action (B, ..., A), proprio (B, P), tactile (B, 3, 10, 14)."""
 
-    def __init__(self, action_dim: int, proprio_dim: int, tactile_channels: int = 3):
+    def __init__(self, action_dim: int, proprio_dim: int, tactile_channels: int = 3, tactile_floor: float = EPS):
         super().__init__()
+        self.tactile_floor = float(tactile_floor)
         self.register_buffer("action_center", torch.zeros(action_dim))
         self.register_buffer("action_scale", torch.ones(action_dim))
         self.register_buffer("proprio_center", torch.zeros(proprio_dim))
@@ -60,7 +63,7 @@ class Normalizer(nn.Module):
             getattr(self, f"{key}_center").copy_((hi + lo) / 2)
             getattr(self, f"{key}_scale").copy_(torch.where(half < EPS, torch.ones_like(half), half))
         self.tactile_mean.copy_(self._stat(stats, "tactile", "mean"))
-        self.tactile_std.copy_(self._stat(stats, "tactile", "std").clamp_min(EPS))
+        self.tactile_std.copy_(self._stat(stats, "tactile", "std").clamp_min(self.tactile_floor))
         self.fitted.fill_(True)
 
     def _stat(self, stats: Mapping[str, Mapping[str, Any]], key: str, field: str) -> torch.Tensor:

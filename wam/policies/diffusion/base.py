@@ -56,7 +56,7 @@ class DiffusionBase(Policy):
     def __init__(self, config: Config):
         super().__init__(config)
         m, A, P = config.model, config.action.dim, config.obs.proprio_dim
-        self.normalizer = Normalizer(A, P)
+        self.normalizer = Normalizer(A, P, tactile_floor=config.obs.tactile_floor_n)
         self.visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained, norm="group")
         self.tactile = build_tactile_encoder(m.tactile_encoder, norm="group") if config.obs.tactile else None
         self.scheduler = make_scheduler(config)
