@@ -43,13 +43,12 @@ from wam.sim.evaluate import ExpertPolicy, evaluate_callable
 from wam.sim.experts.insertion import BEFORE_CONTACT
 from wam.sim.occlusion import visible_fraction
 from wam.sim.settings import SETTING_TASKS
-from wam.sim.signals import CONTACT_N, contact_signal
+from wam.sim.signals import CONTACT_N, PADS, contact_signal
 
 RESULTS = Path(__file__).parent / "results"
 FIRST_SEED = 10_000
 PROPRIO = 10
 PAD = 3 * 10 * 14
-PADS = ("tactile_left", "tactile_right")
 
 
 def config_for(task: str, image_size: int, extra: list[str]) -> wam.config.Config:

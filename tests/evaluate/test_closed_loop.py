@@ -10,6 +10,7 @@ import torch
 from tests.sim.conftest import TINY_POLICY, tiny_config
 from wam import make_policy
 from wam.checkpoint import load_policy, save_checkpoint
+from wam.evaluate.actors import HeldTouch
 from wam.evaluate.closed_loop import PolicyEvaluator, evaluate_checkpoint, evaluate_policy
 from wam.policies import registered_policies
 from wam.train import run_trial
@@ -89,3 +90,21 @@ def test_every_policy_trains_and_evaluates_closed_loop_on_peg_insertion(name, tm
     assert result.steps == 2 and 0.0 <= result.success_rate_final <= 1.0
     assert result.metrics["eval/episodes"] == 1 and result.deployable.exists()
     assert load_policy(result.deployable).config.policy.name == name
+
+
+def test_a_held_touch_actor_sees_the_episodes_first_force_fields_and_everything_else_live():
+    seen = []
+
+    def factory(env, seed):
+        return lambda history: seen.append({k: np.array(v) for k, v in history.items()}) or np.zeros((4, 7))
+
+    act = HeldTouch(factory)(None, 0)
+    for step in range(3):
+        fields = {"tactile_left": np.full((3, 10, 14), step), "tactile_right": np.full((3, 10, 14), -step)}
+        act({**fields, "proprio": [step]})
+    assert [float(s["tactile_left"].max()) for s in seen] == [0.0, 0.0, 0.0]
+    assert [float(s["tactile_right"].min()) for s in seen] == [0.0, 0.0, 0.0]
+    assert [float(s["proprio"][0]) for s in seen] == [0.0, 1.0, 2.0]
+    again = HeldTouch(factory)(None, 1)  # a new episode holds its own first reading
+    again({"tactile_left": np.full((3, 10, 14), 5.0), "tactile_right": np.zeros((3, 10, 14)), "proprio": [0]})
+    assert float(seen[-1]["tactile_left"].max()) == 5.0

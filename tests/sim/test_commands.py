@@ -84,6 +84,8 @@ def test_bad_input_is_one_paragraph_and_exit_2(tmp_path):
     assert missing.exit_code == 2 and "nothing.pt" in missing.stderr
     neither = wam("eval")
     assert neither.exit_code == 2 and "CHECKPOINT" in neither.stderr
+    held_expert = wam("eval", "--expert", "--hold-touch", *TINY_EVAL)
+    assert held_expert.exit_code == 2 and "--hold-touch applies to a CHECKPOINT" in held_expert.stderr
     nowhere = wam("demos", "collect", "--task", "peg_insertion", "--episodes", "2")
     assert nowhere.exit_code == 2 and "Missing option '--out'" in nowhere.stderr  # nothing collected
 

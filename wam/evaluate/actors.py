@@ -1,10 +1,12 @@
 """Trained policies as actor factories for the simulator ((env, seed) -> act_fn).
 
-`LivePolicy` runs a policy object in this process. `ShippedPolicy` carries only the config
-dict and the path of a weights file, so it pickles small and travels to evaluation worker
-processes with every episode; each worker builds the policy once and reloads weights only
-when `version` changes (a training trial ships new weights at every evaluation, ~0.1 s to
-load instead of ~2-3 s to rebuild).
+`LivePolicy` runs a policy object in this process. `HeldTouch` wraps any factory so its
+actors see both force fields held at the episode's first reading (the grasp at rest in free
+air): the control that tells a policy's use of touch from the capacity its tactile branch adds.
+`ShippedPolicy` carries only the config dict and the path of a weights file, so it pickles
+small and travels to evaluation worker processes with every episode; each worker builds the
+policy once and reloads weights only when `version` changes (a training trial ships new
+weights at every evaluation, ~0.1 s to load instead of ~2-3 s to rebuild).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import torch
 from wam.config import Config, build_config
 from wam.data.obs import env_obs_to_policy
 from wam.policies import make_policy
+from wam.sim.signals import PADS
 
 _BUILT: dict[str, tuple[int, LivePolicy]] = {}  # per worker process: state path -> (version, actor)
 
@@ -39,6 +42,29 @@ class LivePolicy:
         with torch.inference_mode():
             chunk = self.policy.predict_action_chunk(obs)  # (1, H, A)
         return chunk[0].float().cpu().numpy()
+
+
+class HeldTouch:
+    """An actor factory whose actors see the pads' fields frozen at the episode's first observation."""
+
+    def __init__(self, factory: Any):
+        self.factory = factory
+
+    def __call__(self, env: Any, seed: int) -> Any:
+        return _HeldTouchActor(self.factory(env, seed))
+
+
+class _HeldTouchActor:
+    """act_fn wrapper: the first history's force fields (every frame of it is the episode's
+    first observation) replace the pads' fields of every later history."""
+
+    def __init__(self, act: Any):
+        self.act, self.held = act, None
+
+    def __call__(self, history: dict[str, np.ndarray]) -> np.ndarray:
+        if self.held is None:
+            self.held = {pad: np.array(history[pad]) for pad in PADS}
+        return self.act({**history, **self.held})
 
 
 class ShippedPolicy:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from wam.config import Config, ConfigError, TaskConfig, with_values
-from wam.evaluate.actors import LivePolicy, ShippedPolicy
+from wam.evaluate.actors import HeldTouch, LivePolicy, ShippedPolicy
 from wam.policies import model_modules
 from wam.policies.base import eval_mode
 from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
@@ -25,10 +25,11 @@ WORKER_PRELOAD = ("torch", "wam.data.obs", "wam.evaluate.actors", *model_modules
 
 class PolicyEvaluator:
     """Evaluates a policy again and again (a training trial's evaluations) with one worker
-    pool: each `evaluate(policy)` ships the current weights under a new version."""
+    pool: each `evaluate(policy)` ships the current weights under a new version. hold_touch:
+    its actors see the force fields held at each episode's first reading (actors.HeldTouch)."""
 
-    def __init__(self, config: Config):
-        self.config = config
+    def __init__(self, config: Config, hold_touch: bool = False):
+        self.config, self.hold_touch = config, hold_touch
         self.closed_loop = ClosedLoopEvaluator(config, config.horizon.execute, config.horizon.obs, WORKER_PRELOAD)
         self._tmp: tempfile.TemporaryDirectory | None = None
         self._version = 0
@@ -52,14 +53,18 @@ class PolicyEvaluator:
                 factory = ShippedPolicy.save(policy, self.config, path, self._version)
             else:
                 factory = LivePolicy(policy, self.config)
-            return self.closed_loop.evaluate(factory, step, video_path)
+            return self.closed_loop.evaluate(HeldTouch(factory) if self.hold_touch else factory, step, video_path)
 
 
 def evaluate_policy(
-    policy: Any, config: Config, step: int | None = None, video_path: str | Path | None = None
+    policy: Any,
+    config: Config,
+    step: int | None = None,
+    video_path: str | Path | None = None,
+    hold_touch: bool = False,
 ) -> EvalResult:
     """Success rate of `policy` over eval.episodes episodes (one evaluation)."""
-    with PolicyEvaluator(config) as evaluator:
+    with PolicyEvaluator(config, hold_touch) as evaluator:
         return evaluator.evaluate(policy, step, video_path)
 
 
@@ -106,14 +111,16 @@ def evaluate_checkpoint(
     overrides: dict[str, Any] | None = None,
     image_size: int | None = None,
     video_path: str | Path | None = None,
+    hold_touch: bool = False,
 ) -> EvalResult:
     """`wam eval`: load a checkpoint, apply task.* / eval.* overrides, check shapes, evaluate.
 
-    image_size: the env's image side (default: the checkpoint's obs.image_size).
+    image_size: the env's image side (default: the checkpoint's obs.image_size). hold_touch:
+    the policy sees the force fields held at each episode's first reading.
     """
     from wam.checkpoint import load_policy
 
     policy = load_policy(Path(path))
     config = with_eval_overrides(policy.config, overrides or {}, f"checkpoint {path}")
     check_policy_fits(config, config.task, image_size or config.obs.image_size, f"checkpoint {path}")
-    return evaluate_policy(policy, config, video_path=video_path)
+    return evaluate_policy(policy, config, video_path=video_path, hold_touch=hold_touch)

@@ -42,6 +42,11 @@ from wam.sim.signals import MIN_IMAGE_PX
     help="Write the first episode as .gif (or .mp4 with imageio-ffmpeg).",
 )
 @click.option(
+    "--hold-touch",
+    is_flag=True,
+    help="The policy sees both force fields held at each episode's first (free-air) reading.",
+)
+@click.option(
     "--json",
     "json_path",
     type=click.Path(path_type=Path),
@@ -62,6 +67,7 @@ def eval_command(
     max_steps: int | None,
     image_size: int | None,
     video: Path | None,
+    hold_touch: bool,
     json_path: Path | None,
     config_file: str | None,
     sets: tuple[str, ...],
@@ -77,6 +83,8 @@ def eval_command(
         raise ValueError("give either --expert or --policy, not both")
     if checkpoint is not None and (expert or actor):
         raise ValueError(f"give either CHECKPOINT ({checkpoint}) or --expert / --policy, not both")
+    if hold_touch and checkpoint is None:
+        raise ValueError("--hold-touch applies to a CHECKPOINT's policy, not to --expert or --policy")
     if checkpoint is None:
         if not (expert or actor):
             raise ValueError("nothing to evaluate: give a CHECKPOINT, --expert or --policy zero")
@@ -88,8 +96,8 @@ def eval_command(
             check_task(task)
         overrides = dict(parse_override(s) for s in sets)
         overrides.update({k.replace("__", "."): v for k, v in keys.items() if v is not None})
-        result = evaluate_checkpoint(checkpoint, overrides, image_size, video_path=video)
-        label = str(checkpoint)
+        result = evaluate_checkpoint(checkpoint, overrides, image_size, video_path=video, hold_touch=hold_touch)
+        label = f"{checkpoint}{' (touch held at its free-air reading)' if hold_touch else ''}"
     click.echo(f"{label}: {result.summary()}")
     if result.video_path:
         click.echo(f"video: {result.video_path}")

@@ -25,12 +25,11 @@ from scipy.optimize import minimize
 from scipy.special import log_softmax
 
 from wam.data.store import EpisodeStore
-from wam.sim.signals import CONTACT_N, contact_signal
+from wam.sim.signals import CONTACT_N, PADS, contact_signal
 
 MIN_LATERAL = 1e-4  # m: a lateral action at least this long is a correction step
 POOLED = 16  # side of the averaged image
 DIRECTIONS = 8
-PADS = ("tactile_left", "tactile_right")
 
 
 @dataclass

@@ -26,12 +26,13 @@ ACTION_GROUPS: dict[str, tuple[int, int, float]] = {
     "rot_deg": (3, 6, 180.0 / math.pi),
 }
 CONTACT_N = 3.0  # N: sum of |tared field| over both pads that counts as contact
+PADS = ("tactile_left", "tactile_right")  # the observation keys of the two pads' force fields
 MIN_IMAGE_PX = 8  # smallest side (px) of the wrist camera's square image
 
 
 def contact_signal(obs: Mapping[str, np.ndarray]) -> np.ndarray | float:
     """Total |force| (N) over both pads' tared fields: a float for one observation
     (tactile_left/right (3, 10, 14)), an (N,) array for stacked ones ((N, 3, 10, 14))."""
-    left, right = np.asarray(obs["tactile_left"]), np.asarray(obs["tactile_right"])
+    left, right = (np.asarray(obs[pad]) for pad in PADS)
     total = np.abs(left).sum(axis=(-3, -2, -1)) + np.abs(right).sum(axis=(-3, -2, -1))
     return float(total) if total.ndim == 0 else total

@@ -22,13 +22,12 @@ import numpy as np
 
 from wam.sim.bodies import yaw_of
 from wam.sim.env import TaskEnv
-from wam.sim.signals import contact_signal
+from wam.sim.signals import PADS, contact_signal
 
 GAIN = 0.8  # fraction of the remaining tip error commanded per step
 ARRIVED = 0.0015  # m: the tip is at a waypoint
 UPRIGHT_DEG = 1.0  # tilt of the held object in the grasp above which the expert turns it back
 ALIGNED_YAW_DEG = 0.5  # yaw error under which the expert stops turning the part
-PADS = ("tactile_left", "tactile_right")
 
 
 def upright(axis: np.ndarray) -> np.ndarray:

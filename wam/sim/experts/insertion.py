@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from wam.sim.experts.base import ARRIVED, GAIN, PADS, Expert, align_yaw, upright, yaw_error
-from wam.sim.signals import CONTACT_N
+from wam.sim.experts.base import ARRIVED, GAIN, Expert, align_yaw, upright, yaw_error
+from wam.sim.signals import CONTACT_N, PADS
 from wam.sim.tactile import field_wrench
 
 DESCEND = 0.002  # m: the EE target's lead below the EE while pushing
