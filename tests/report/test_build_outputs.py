@@ -44,6 +44,10 @@ def test_heldout_table_counts_each_finished_trial_at_its_last_evaluation(store, 
         "|:---|:---:|:---:|:---:|",
         "| Peg Insertion | 0.350 ± 0.050 <sup>n=2</sup> | 0.800 | **0.300** |",
     ]
+    index = (tmp_path / "index.md").read_text()
+    title = "Held-out chunk error (val/pos_mm_h)"
+    assert lines[0] == f"**{title}**"  # the table's own file keeps its title
+    assert f"\n## {title}\n\n| Task |" in index and f"**{title}**\n" not in index  # the index gives it once
 
 
 def test_outputs_without_data_leave_a_note_and_the_others_are_written(store, tmp_path):

@@ -96,3 +96,23 @@ def test_help():
     assert "most). [default: 1; x>=1]" in options  # --workers: one simulator process unless asked
     assert "[default: 0.0; x>=0.0]" in options  # --noise: the expert as it is
     assert "--progress / --no-progress [default: progress]" in options  # a bar unless told not to
+
+
+def test_eval_and_collect_print_no_pybullet_banner(tmp_path):
+    """pybullet prints 'pybullet build time: ...' on descriptor 2 when it is first imported;
+    wam.sim.engine imports it with that descriptor closed, in the CLI and in the worker pool's
+    forkserver alike."""
+    import subprocess
+    import sys
+
+    commands = [
+        ["eval", "--expert", "--task", "peg_insertion", "--image-size", "16", "--episodes", "2", "--workers", "2"],
+        ["demos", "collect", "--task", "peg_insertion", "--image-size", "16", "--episodes", "1"]
+        + ["--out", str(tmp_path / "d.zarr"), "--no-progress"],
+    ]
+    for args in commands:
+        done = subprocess.run(
+            [sys.executable, "-m", "wam.cli", *args, "--set", "task.max_steps=3"], capture_output=True, text=True
+        )
+        assert "pybullet build time" not in done.stdout + done.stderr, (args, done.stderr)
+        assert done.returncode in (0, 1), done.stderr  # 1: an expert cut off after 3 steps fails to collect

@@ -78,7 +78,8 @@ def _write_table(report: Report, stem: str, table: render.Table, csv: pd.DataFra
         else:
             path.write_text(writers[fmt](table))
         files.append(path.name)
-    report.outputs.append(Output(table.title, files, render.to_markdown(table)))
+    # index.md shows the table under a heading of its title, so its caption leaves the title out
+    report.outputs.append(Output(table.title, files, render.to_markdown(table, title=False)))
 
 
 def _write_figure(report: Report, stem: str, title: str, fig, caption: str) -> None:

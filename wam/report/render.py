@@ -36,11 +36,11 @@ def _md_cell(cell: Cell) -> str:
     return text + (f" <sup>{cell.suffix}</sup>" if cell.suffix else "")
 
 
-def to_markdown(table: Table) -> str:
-    """GitHub Markdown: title, pipe table (first column left, others centred), notes."""
-    lines = [
-        f"**{table.title}**",
-        "",
+def to_markdown(table: Table, title: bool = True) -> str:
+    """GitHub Markdown: title (bold; left out where a heading already gives it), pipe table
+    (first column left, others centred), notes."""
+    lines = [f"**{table.title}**", ""] if title else []
+    lines += [
         "| " + " | ".join(table.header) + " |",
         "|" + "|".join([":---"] + [":---:"] * (len(table.header) - 1)) + "|",
     ]

@@ -11,7 +11,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+
+from wam.sim.engine import p
 
 
 @dataclass(frozen=True)

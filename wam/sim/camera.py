@@ -9,8 +9,8 @@ region when close to it — the occlusion the tactile sensor has to make up for.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 
+from wam.sim.engine import p
 from wam.sim.robot import HAND, Panda
 from wam.sim.signals import MIN_IMAGE_PX
 

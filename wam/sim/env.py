@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-import pybullet as p
 
 from wam.config import TaskConfig
 from wam.sim.bodies import Body, Box, Shape, create_body
 from wam.sim.camera import WristCamera
+from wam.sim.engine import p
 from wam.sim.robot import DOWN, Panda
 from wam.sim.signals import ACTION_DIM
 from wam.sim.tactile import TactileSensor

@@ -14,7 +14,8 @@ A step is near contact when the held object is within 10 mm of the target body.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
+
+from wam.sim.engine import p
 
 NEAR_CONTACT_M = 0.010
 OCCLUDED_BELOW = 0.5  # visible fraction under which the view counts as occluded

@@ -13,8 +13,9 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pybullet_data
+
+from wam.sim.engine import p
 
 ARM_JOINTS = tuple(range(7))
 FINGERS = (9, 10)  # left, right finger links (= their prismatic joints)

@@ -21,9 +21,9 @@ back unscrews to the start, never past it: the part stays engaged). A misaligned
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 
 from wam.sim.bodies import body_pose, yaw_of
+from wam.sim.engine import p
 
 ENGAGE_N = 1.0  # N: contact force that presses the part onto the thread start
 SEAT_M = 0.001  # m: the tip's axial distance from the thread start at which it is seated
