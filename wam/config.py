@@ -31,6 +31,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from wam.shapes import ACTION_DIM
 from wam.yamlio import YamlFileError, read_mapping
 
 PRESET_DIR = Path(__file__).parent / "presets"
@@ -77,7 +78,7 @@ class ObsConfig(Section):
 
 
 class ActionConfig(Section):
-    dim: int = Field(7, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
+    dim: int = Field(ACTION_DIM, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
 
 
 class HorizonConfig(Section):

@@ -25,6 +25,7 @@ from wam.config import Config, ConfigError, apply_delta, build_config, load_tree
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
+from wam.shapes import TACTILE_SHAPE
 
 DEFAULT_POLICIES = registered_policies()
 
@@ -66,7 +67,7 @@ def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str,
     frames = (T,) if T > 1 else ()
     return {
         "image": torch.rand(batch, *frames, 3, S, S, device=device),
-        "tactile": torch.randn(batch, *frames, 3, 10, 14, device=device),
+        "tactile": torch.randn(batch, *frames, *TACTILE_SHAPE, device=device),
         "proprio": torch.randn(batch, *frames, P, device=device),
     }
 

@@ -25,9 +25,9 @@ import numpy as np
 import zarr
 
 from wam.config import Config
+from wam.shapes import TACTILE_SHAPE
 
 FORMAT = "wam-episodes/1"
-TACTILE_SHAPE = (3, 10, 14)
 REQUIRED_ATTRS = ("task", "image_size", "control_hz", "proprio_dim", "action_dim")
 CHUNK_BYTES = 4 * 2**20  # target size of one time chunk of a data array
 

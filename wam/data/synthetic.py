@@ -36,8 +36,9 @@ import numpy as np
 
 from wam.config import Config
 from wam.data.cache import demo_cache_dir
-from wam.data.store import TACTILE_SHAPE, EpisodeStore
+from wam.data.store import EpisodeStore
 from wam.locks import exclusive
+from wam.shapes import TACTILE_SHAPE
 
 TASK = "synthetic"
 FORMAT = 1  # bump when what the generator writes changes; it invalidates cached stores

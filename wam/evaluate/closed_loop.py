@@ -15,8 +15,8 @@ from wam.config import Config, ConfigError, TaskConfig, with_values
 from wam.evaluate.actors import LivePolicy, ShippedPolicy
 from wam.policies import model_modules
 from wam.policies.base import eval_mode
+from wam.shapes import ACTION_DIM
 from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
-from wam.sim.signals import ACTION_DIM
 
 # Keys `evaluate_checkpoint` may override: where and how long to evaluate, never the policy.
 EVAL_OVERRIDABLE = ("task.", "eval.")

@@ -29,11 +29,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from wam.config import TaskConfig
+from wam.shapes import ACTION_DIM
 from wam.sim.bodies import Body, Box, Shape, create_body
 from wam.sim.camera import WristCamera
 from wam.sim.engine import p
 from wam.sim.robot import DOWN, Panda
-from wam.sim.signals import ACTION_DIM
 from wam.sim.tactile import TactileSensor
 
 MAX_LEAD = 0.02  # m: the commanded EE target never runs further than this ahead of the EE

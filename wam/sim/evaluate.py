@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from wam.config import Config
+from wam.shapes import ACTION_DIM
 from wam.sim.rollout import ActFn, ActorFactory, EpisodeJob, EpisodeResult, EpisodeRunner
-from wam.sim.signals import ACTION_DIM
 from wam.sim.video import check_video_path, write_video
 
 

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from wam.lifeline import exit_with
-from wam.sim.signals import ACTION_DIM
+from wam.shapes import ACTION_DIM
 from wam.sim.video import chw_to_hwc
 
 Obs = Mapping[str, np.ndarray]

@@ -1,6 +1,6 @@
 """What the simulator's action and observation vectors mean (pure numpy, no pybullet).
 
-Action (ACTION_DIM = 7): delta EE position (3, m), delta EE rotation as a world-frame
+Action (wam.shapes.ACTION_DIM = 7): delta EE position (3, m), delta EE rotation as a world-frame
 axis-angle vector (3, rad), gripper target opening (1, m). ACTION_GROUPS names the parts whose errors the held-out
 metrics report, with their unit (position in mm, rotation in degrees; the gripper target is
 not scored).
@@ -19,7 +19,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-ACTION_DIM = 7
 # name -> (first dim, end dim, factor from the action's unit to the reported unit)
 ACTION_GROUPS: dict[str, tuple[int, int, float]] = {
     "pos_mm": (0, 3, 1000.0),

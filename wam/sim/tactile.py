@@ -35,10 +35,11 @@ from collections.abc import Mapping
 import numpy as np
 import pybullet as p
 
+from wam.shapes import TACTILE_SHAPE
 from wam.sim.bodies import Body, world_sdf
 from wam.sim.robot import FINGERS, Panda
 
-ROWS, COLS = 10, 14
+_, ROWS, COLS = TACTILE_SHAPE
 PAD_X = (-0.0087, 0.0087)  # m, finger frame
 PAD_Z = (0.0362, 0.0537)  # m, finger frame
 FACE_DEPTH = 0.00105  # m, |y| of the inner face in the finger frame
