@@ -42,23 +42,13 @@ def clean_errors(command: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def check_task(name: str) -> None:
-    """ValueError listing the known tasks unless `name` is one."""
-    from wam.sim import TASKS
-
-    if name not in TASKS:
-        raise ValueError(f"unknown task '{name}'; known tasks: {', '.join(sorted(TASKS))}")
-
-
 def build_run_config(config_file: str | None, sets: Sequence[str], **keys: Any) -> Config:
     """Config file (or defaults) <- --set overrides <- the dotted `keys` that were given.
 
     keys use "__" for "." (task__name="peg_insertion"); None values are left out.
     """
     given = [f"{k.replace('__', '.')}={v}" for k, v in keys.items() if v is not None]
-    config = load_config(config_file, [*sets, *given])
-    check_task(config.task.name)
-    return config
+    return load_config(config_file, [*sets, *given])
 
 
 config_option = click.option(

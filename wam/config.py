@@ -35,6 +35,9 @@ from wam.shapes import ACTION_DIM
 from wam.yamlio import YamlFileError, read_mapping
 
 PRESET_DIR = Path(__file__).parent / "presets"
+# task.name of the data-only task (wam.data.synthetic): no simulator, so no closed-loop evaluation.
+# Every other task.name is a simulated task (wam.sim.TASKS).
+SYNTHETIC_TASK = "synthetic"
 # Keys that label or pace a run, or choose where it runs, but do not change what it learns:
 # left out of the sweep's config hash (dedup) and free to change when a trial resumes.
 RESULT_NEUTRAL_KEYS = frozenset(
@@ -112,12 +115,12 @@ class DataConfig(Section):
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty
     expert_noise_mm: float = Field(0.0, ge=0)  # std of the noise the expert executes (recorded clean, DART)
     val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out episodes (the last ones of the store)
-    synthetic_episodes: int = Field(32, ge=1)  # task "synthetic": episodes generated
-    synthetic_steps: int = Field(40, ge=2)  # task "synthetic": steps per episode
+    synthetic_episodes: int = Field(32, ge=1)  # task SYNTHETIC_TASK: episodes generated
+    synthetic_steps: int = Field(40, ge=2)  # task SYNTHETIC_TASK: steps per episode
 
 
 class TaskConfig(Section):
-    name: str = "peg_insertion"
+    name: str = "peg_insertion"  # a simulated task (wam.sim.TASKS) or SYNTHETIC_TASK; checked by build_config
     setting: str = "standard"  # the named task setting these values came from (wam.sim.settings)
     control_hz: float = Field(10.0, gt=0)
     max_steps: int = Field(150, ge=1)  # time limit of one episode, control steps
@@ -254,13 +257,15 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
     `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
     user's tree. Then the
     policy-name preset (e.g. policy.name=vita implies obs.tactile=false) fills what the user
-    did not set; a user value that contradicts it is an error. The family's rules run last.
+    did not set; a user value that contradicts it is an error. The family's rules run last;
+    `task.name` must name a simulated task or SYNTHETIC_TASK.
     """
     from wam.policies.registry import family_of
     from wam.sim.settings import setting_values
 
     tree = copy.deepcopy(dict(tree))
     user = flatten(tree)
+    _check_task(user.get("task.name", TaskConfig().name), source)
     name = user.get("policy.name", PolicyConfig().name)
     family = family_of(name, source)
     implied = family.policies[name]
@@ -276,6 +281,15 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
         return family.config.model_validate(tree)
     except ValidationError as exc:
         raise ConfigError(_describe_validation_error(exc, source)) from None
+
+
+def _check_task(name: Any, source: str) -> None:
+    """ConfigError naming 'task.name' and every known task unless `name` is one."""
+    from wam.sim import TASKS
+
+    known = (*sorted(TASKS), SYNTHETIC_TASK)
+    if name not in known:
+        raise ConfigError(f"{source}: key 'task.name': unknown task {name!r}; expected one of: {', '.join(known)}")
 
 
 def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[str, Any]:

@@ -37,7 +37,7 @@ import yaml
 
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import RESULT_NEUTRAL_KEYS, Config, flatten
+from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, flatten
 from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
@@ -140,7 +140,7 @@ def open_training_store(config: Config) -> EpisodeStore:
     checked against the config and for non-finite values before anything trains."""
     if config.data.path:
         store = EpisodeStore.open(config.data.path, mode="r")
-    elif config.task.name == "synthetic":
+    elif config.task.name == SYNTHETIC_TASK:
         from wam.data.synthetic import ensure_synthetic_store
 
         store = ensure_synthetic_store(config)  # cache: $WAM_DEMO_CACHE or ~/.cache/wam/demos

@@ -7,8 +7,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from wam.config import TaskConfig
-from wam.sim import TASKS, make_env, make_expert
+from wam.config import ConfigError, TaskConfig, load_config
+from wam.sim import TASKS, make_expert
 from wam.sim.bodies import Box, body_pose
 from wam.sim.tasks.insertion import InsertionTask
 from wam.sim.tasks.threading import ThreadTask
@@ -29,9 +29,12 @@ def test_the_package_exports_the_registry_the_base_class_and_the_factories():
         wam.sim.nope  # noqa: B018
 
 
-def test_unknown_task_lists_the_known_ones():
-    with pytest.raises(ValueError, match="unknown task 'nope'.*peg_insertion.*usb_insertion"):
-        make_env(TaskConfig(name="nope"), IMAGE)
+def test_unknown_task_is_a_config_error_listing_the_known_ones():
+    """task.name is a rule of the config, checked wherever a config is built (not by make_env)."""
+    with pytest.raises(
+        ConfigError, match="key 'task.name': unknown task 'nope'.*peg_insertion.*usb_insertion.*synthetic"
+    ):
+        load_config(None, ["task.name=nope"])
 
 
 @pytest.mark.parametrize("name", sorted(TASKS))

@@ -34,13 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from wam.config import Config
+from wam.config import SYNTHETIC_TASK, Config
 from wam.data.cache import demo_cache_dir
 from wam.data.store import EpisodeStore
 from wam.locks import exclusive
-from wam.shapes import TACTILE_SHAPE
+from wam.shapes import ACTION_DIM, TACTILE_SHAPE
 
-TASK = "synthetic"
 FORMAT = 1  # bump when what the generator writes changes; it invalidates cached stores
 MAX_STEP = 0.01  # m per step, per axis
 CONTACT_HEIGHT = 0.012  # m above the surface where the pads touch
@@ -133,7 +132,7 @@ def synthetic_episode(rng: np.random.Generator, steps: int, image_size: int) -> 
 
 def synthetic_attrs(config: Config) -> dict:
     return {
-        "task": TASK,
+        "task": SYNTHETIC_TASK,
         "image_size": config.obs.image_size,
         "control_hz": config.task.control_hz,
         "proprio_dim": 10,
@@ -146,9 +145,9 @@ def ensure_synthetic_store(config: Config, cache_dir: str | Path | None = None) 
     cache_dir), generated once under a file lock (episode i: seed i), so parallel trials of a
     sweep neither generate it twice nor read a half-written one (the leftover of an
     interrupted generation is discarded)."""
-    if config.obs.proprio_dim != 10 or config.action.dim != 7:
+    if config.obs.proprio_dim != 10 or config.action.dim != ACTION_DIM:
         raise ValueError(
-            f"task synthetic needs obs.proprio_dim=10 and action.dim=7, "
+            f"task {SYNTHETIC_TASK} needs obs.proprio_dim=10 and action.dim={ACTION_DIM}, "
             f"got {config.obs.proprio_dim} and {config.action.dim}"
         )
     d = config.data

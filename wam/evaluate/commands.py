@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from wam.cli_support import build_run_config, check_task, clean_errors, config_option, set_option
+from wam.cli_support import build_run_config, clean_errors, config_option, set_option
 from wam.config import parse_override
 from wam.sim.signals import MIN_IMAGE_PX
 
@@ -84,8 +84,6 @@ def eval_command(
         result = evaluate_named("expert" if expert else actor, config, video_path=video)
         label = f"{'expert' if expert else actor} on {config.task.name}"
     else:
-        if task is not None:
-            check_task(task)
         overrides = dict(parse_override(s) for s in sets)
         overrides.update({k.replace("__", "."): v for k, v in keys.items() if v is not None})
         result = evaluate_checkpoint(checkpoint, overrides, image_size, video_path=video)

@@ -21,11 +21,9 @@ __all__ = ["TASKS", "TaskEnv", "make_env", "make_expert"]
 
 
 def make_env(task_config: TaskConfig, image_size: int) -> TaskEnv:
-    """A fresh env for task_config.name; an unknown name is a ValueError listing the known tasks."""
+    """A fresh env for task_config.name (a name wam.config.build_config has checked)."""
     from wam.sim.tasks import TASKS
 
-    if task_config.name not in TASKS:
-        raise ValueError(f"unknown task '{task_config.name}' (task.name); known tasks: {', '.join(sorted(TASKS))}")
     return TASKS[task_config.name](task_config, image_size)
 
 

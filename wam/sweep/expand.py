@@ -95,15 +95,21 @@ def _trial_tree(
     return tree
 
 
-def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], point_where: str) -> Config:
-    """Validate a trial tree; a bad key is blamed on the variant or the grid/search point."""
+def _build(
+    tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], point_where: str, task: str
+) -> Config:
+    """Validate a trial tree; a bad key is blamed on the variant or the grid/search point, a bad
+    task.name on its entry of `tasks` (the task axis sets task.name last)."""
     try:
         return build_config(tree, "<trial>")
     except ConfigError as exc:
         reason = "; ".join(line.replace("<trial>: ", "") for line in str(exc).splitlines())
         keys = list(variant.delta) + list(point)
         culprit = next((k for k in keys if f"'{k}'" in reason), None) or next((k for k in keys if k in reason), None)
-        if culprit in variant.delta:
+        if "key 'task.name'" in reason:
+            i = sweep.spec.tasks.index(task)
+            origin = f"{sweep.where(('tasks', i))}: key 'tasks.{i}'"
+        elif culprit in variant.delta:
             origin = f"{variant.origin}: variant '{variant.name}', delta key '{culprit}'"
         elif culprit is not None:
             origin = f"{point_where}: key '{culprit}'"
@@ -125,7 +131,7 @@ def make_trial(
 ) -> Trial:
     """Resolve one (variant, task, seed, point) into a Trial."""
     tree = _trial_tree(template, sweep, variant, point, task, seed)
-    config = _build(tree, sweep, variant, point, point_where or str(sweep.path))
+    config = _build(tree, sweep, variant, point, point_where or str(sweep.path), task)
     return Trial(
         trial_id, variant.name, variant.study, variant.hypothesis, task, seed, dict(point), config, config_hash(config)
     )

@@ -270,27 +270,6 @@ def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) ->
     return variants
 
 
-def known_tasks() -> set[str] | None:
-    """Task names the simulator offers plus 'synthetic'; None when wam.sim cannot be imported."""
-    try:
-        from wam.sim import TASKS
-    except ImportError:
-        return None
-    return set(TASKS) | {"synthetic"}
-
-
-def _check_tasks(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) -> None:
-    tasks = known_tasks()
-    if tasks is None:
-        return
-    for i, task in enumerate(spec.tasks):
-        if task not in tasks:
-            raise SweepError(
-                f"{where(path, lines, ('tasks', i))}: key 'tasks.{i}': unknown task {task!r}; "
-                f"expected one of: {', '.join(sorted(tasks))}."
-            )
-
-
 def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: dict[KeyPath, int]) -> None:
     if spec.search is None:
         return
@@ -335,6 +314,5 @@ def load_sweep(path: str | Path) -> Sweep:
     spec: SweepSpec = _validate(SweepSpec, data, path, lines)
     variants = _resolve_variants(spec, path, lines)
     _check_size(spec, variants, path, lines)
-    _check_tasks(spec, path, lines)
     _check_search(spec, variants, path, lines)
     return Sweep(spec, path, variants, lines)
