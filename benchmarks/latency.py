@@ -27,6 +27,8 @@ from wam.config import load_tree
 from wam.device import resolve_device
 from wam.latency import Case, format_table, measure_cases
 from wam.policies import family_of, registered_policies
+from wam.policies.family import MAIN, VISION_BASELINE, VISUOTACTILE_BASELINE
+from wam.policies.registry import with_role
 
 RESULTS = Path(__file__).parent / "results"
 VARIANTS = {  # label suffix -> overrides for the tactile policies
@@ -36,29 +38,33 @@ VARIANTS = {  # label suffix -> overrides for the tactile policies
 }
 
 
-FLOW = set(family_of("agile_wam").policies)
+MAIN_POLICY, VISION, VISUOTACTILE = (with_role(r) for r in (MAIN, VISION_BASELINE, VISUOTACTILE_BASELINE))
+FLOW = set(family_of(MAIN_POLICY).policies)
 SLOW = [p for p in registered_policies() if p not in FLOW]  # 100 denoising steps per chunk
 
 
 def cases_for(size: int) -> list[Case]:
-    cases = [Case(f"vita@{size}", "vita", size), Case(f"encoders:visual@{size}", "vita", size, "visual")]
+    cases = [Case(f"{VISION}@{size}", VISION, size), Case(f"encoders:visual@{size}", VISION, size, "visual")]
     for suffix, overrides in VARIANTS.items():
         cases += [
-            Case(f"agile_wam{suffix}@{size}", "agile_wam", size, "policy", overrides),
-            Case(f"vita_vt{suffix}@{size}", "vita_vt", size, "policy", overrides),
-            Case(f"encoders:visual+tactile{suffix}@{size}", "agile_wam", size, "visual+tactile", overrides),
+            Case(f"{MAIN_POLICY}{suffix}@{size}", MAIN_POLICY, size, "policy", overrides),
+            Case(f"{VISUOTACTILE}{suffix}@{size}", VISUOTACTILE, size, "policy", overrides),
+            Case(f"encoders:visual+tactile{suffix}@{size}", MAIN_POLICY, size, "visual+tactile", overrides),
         ]
-    cases.append(Case(f"flow:agile_wam@{size}", "agile_wam", size, "flow"))
+    cases.append(Case(f"flow:{MAIN_POLICY}@{size}", MAIN_POLICY, size, "flow"))
     return cases
 
 
 def ratios(by_label: dict[str, float], size: int) -> dict[str, float]:
-    """Agile-WAM / VITA and Agile-WAM / its encoders, per variant, from medians."""
+    """The main method / the vision-only baseline and the main method / its encoders, per
+    variant, from medians."""
     out = {}
     for suffix in VARIANTS:
-        agile = by_label[f"agile_wam{suffix}@{size}"]
-        out[f"agile_wam{suffix}/vita@{size}"] = agile / by_label[f"vita@{size}"]
-        out[f"agile_wam{suffix}/encoders{suffix}@{size}"] = agile / by_label[f"encoders:visual+tactile{suffix}@{size}"]
+        main = by_label[f"{MAIN_POLICY}{suffix}@{size}"]
+        out[f"{MAIN_POLICY}{suffix}/{VISION}@{size}"] = main / by_label[f"{VISION}@{size}"]
+        out[f"{MAIN_POLICY}{suffix}/encoders{suffix}@{size}"] = (
+            main / by_label[f"encoders:visual+tactile{suffix}@{size}"]
+        )
     return out
 
 
@@ -90,7 +96,7 @@ def main() -> None:
     print(format_table(results))
     medians = {r.label: r.latency_ms_median for r in results}
     ratio = {k: v for size in sizes for k, v in ratios(medians, size).items()}
-    ratio.update({f"{c.label}/vita": medians[c.label] / medians[f"vita@{c.image_size}"] for c in slow})
+    ratio.update({f"{c.label}/{VISION}": medians[c.label] / medians[f"{VISION}@{c.image_size}"] for c in slow})
     for key, value in ratio.items():
         print(f"{key:44s} {value:6.3f}")
     report = {

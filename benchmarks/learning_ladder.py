@@ -63,8 +63,8 @@ def trial(name: str, overrides: list[str], workdir: Path, base: str) -> dict:
     return row
 
 
-def rungs(policy: str, task: str) -> dict[str, tuple[str, list[str]]]:
-    common = [f"policy.name={policy}", "train.threads=1"]
+def rungs(policy: str | None, task: str) -> dict[str, tuple[str, list[str]]]:
+    common = [*([f"policy.name={policy}"] if policy else []), "train.threads=1"]
     return {
         "1_synthetic": (
             "cpu_small",
@@ -89,7 +89,7 @@ def rungs(policy: str, task: str) -> dict[str, tuple[str, list[str]]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rungs", nargs="+", default=["1", "2", "3"])
-    parser.add_argument("--policy", default="agile_wam")
+    parser.add_argument("--policy", default=None, help="policy.name (default: the registry's main method)")
     parser.add_argument("--task", default="peg_insertion")
     parser.add_argument("--workdir", type=Path, default=None, help="default: a temporary folder")
     args = parser.parse_args()

@@ -14,11 +14,13 @@ from pathlib import Path
 from torch import nn
 
 from wam.config import load_config
-from wam.policies import make_policy
+from wam.policies import family_of, make_policy
+from wam.policies.family import MAIN
+from wam.policies.registry import with_role
 
 RESULTS = Path(__file__).parent / "results"
 PRESETS = ("paper", "cpu_small")
-POLICIES = ("agile_wam", "vita", "vita_vt")
+POLICIES = tuple(family_of(with_role(MAIN)).policies)  # the flow family's
 
 
 def _count(module: nn.Module | None, trainable: bool = True) -> int:
@@ -46,10 +48,11 @@ def main() -> None:
     for preset in PRESETS:
         for name in POLICIES:
             for tactile in ("resnet18", "small_cnn"):
-                if name == "vita" and tactile == "small_cnn":
-                    continue
                 config = load_config(preset, (f"policy.name={name}", f"model.tactile_encoder={tactile}"))
-                table[f"{preset}/{name}/{tactile if name != 'vita' else '-'}"] = components(make_policy(config))
+                if not config.obs.tactile and tactile == "small_cnn":
+                    continue  # a vision-only policy has no tactile encoder to vary
+                key = f"{preset}/{name}/{tactile if config.obs.tactile else '-'}"
+                table[key] = components(make_policy(config))
     columns = list(next(iter(table.values())))
     print(f"{'preset/policy/tactile':34s}" + "".join(f"{c:>18s}" for c in columns))
     for key, counts in table.items():

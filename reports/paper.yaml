@@ -1,5 +1,9 @@
 # Report definition for `wam report --definition reports/paper.yaml` (the default).
-# Which tables and figures are written, in which order the methods appear, and their labels.
+# Which tables and figures are written, the main study, the bootstrap and the tasks' labels.
+# The policies' order, labels and roles (the main method every ablation is compared with, the
+# vision-only baseline the latency table is relative to) come from the policy registry
+# (wam/policies/registry.py); `reference_variant`, `latency_reference`, `method_order` and
+# `labels` here would replace them.
 outputs:
   - success_table      # Table I form: tasks x methods, best-during-training AND final
   - heldout_table      # held-out chunk error (mm) beside the constant and nearest-neighbour references
@@ -8,17 +12,8 @@ outputs:
   - latency_table      # Table III form, from runs tagged wam.role=latency
   - statistics         # IQM with stratified-bootstrap 95% CI; paired ablation deltas
 main_study: policies          # the Table I comparison (ablations/policies.yaml); "" always counts too
-reference_variant: agile_wam   # every ablation panel starts with it; deltas are against it
-latency_reference: vita        # 1.00x in the latency table (first policy when absent)
 bootstrap:
   resamples: 2000
   seed: 0
-method_order: [agile_wam, vita_vt, vita, tactile_wam, dp_vt, dp]
 labels:
-  agile_wam: Agile-WAM
-  vita_vt: VITA-VT
-  vita: VITA
-  tactile_wam: Tactile-WAM
-  dp_vt: DP-VT
-  dp: DP
   usb_insertion: USB Insertion

@@ -70,7 +70,7 @@ class MetaConfig(Section):
 
 
 class PolicyConfig(Section):
-    name: str = "agile_wam"  # a registered policy (wam.policies.registry.policy_names())
+    name: str  # a registered policy (wam.policies.registry); build_config's default: the main method
 
 
 class ObsConfig(Section):
@@ -169,7 +169,7 @@ class Config(Section):
     which adds the family's sections (e.g. `model`, `loss`)."""
 
     meta: MetaConfig = MetaConfig()
-    policy: PolicyConfig = PolicyConfig()
+    policy: PolicyConfig
     obs: ObsConfig = ObsConfig()
     action: ActionConfig = ActionConfig()
     horizon: HorizonConfig = HorizonConfig()
@@ -255,18 +255,19 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
 
     Layers, later wins: the section defaults < the family's defaults < the family's values for
     `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
-    user's tree. Then the
-    policy-name preset (e.g. policy.name=vita implies obs.tactile=false) fills what the user
-    did not set; a user value that contradicts it is an error. The family's rules run last;
+    user's tree. Then what the policy name implies (Family.policies, e.g. obs.tactile=false for
+    a vision-only policy) fills what the user did not set; a user value that contradicts it is
+    an error. policy.name defaults to the registry's main method. The family's rules run last;
     `task.name` must name a simulated task or SYNTHETIC_TASK.
     """
-    from wam.policies.registry import family_of
+    from wam.policies.family import MAIN
+    from wam.policies.registry import family_of, with_role
     from wam.sim.settings import setting_values
 
     tree = copy.deepcopy(dict(tree))
     user = flatten(tree)
     _check_task(user.get("task.name", TaskConfig().name), source)
-    name = user.get("policy.name", PolicyConfig().name)
+    name = user.get("policy.name", with_role(MAIN))
     family = family_of(name, source)
     implied = family.policies[name]
     for key, value in implied.items():
@@ -274,13 +275,13 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
             raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
     preset = user.get("meta.preset", MetaConfig().preset)
     defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source, setting_values)}
-    for key, value in {**defaults, **implied}.items():
+    for key, value in {**defaults, **implied, "policy.name": name}.items():
         if key not in user:
             set_dotted(tree, key, value, source)
     try:
         return family.config.model_validate(tree)
     except ValidationError as exc:
-        raise ConfigError(_describe_validation_error(exc, source)) from None
+        raise ConfigError(describe_validation_error(exc, source)) from None
 
 
 def _check_task(name: Any, source: str) -> None:
@@ -302,7 +303,7 @@ def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[
         raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
 
 
-def _describe_validation_error(exc: ValidationError, source: str) -> str:
+def describe_validation_error(exc: ValidationError, source: str) -> str:
     lines = []
     for err in exc.errors():
         key = ".".join(str(p) for p in err["loc"]) or "<root>"

@@ -25,6 +25,8 @@ from wam.config import Config, ConfigError, apply_delta, build_config, load_tree
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
+from wam.policies.family import VISION_BASELINE, VISUOTACTILE_BASELINE
+from wam.policies.registry import with_role
 from wam.shapes import TACTILE_SHAPE
 
 DEFAULT_POLICIES = registered_policies()
@@ -158,20 +160,23 @@ def measure_cases(
 
 
 def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: bool) -> list[Case]:
-    """Each policy at each size, plus the encoder floors of the flow family (visual; visual + tactile)."""
+    """Each policy at each size, plus the encoder floors (visual: of the vision-only baseline;
+    visual + tactile: of the visuo-tactile baseline; both flow policies)."""
     cases = [Case(f"{p}@{s}", p, s) for s in image_sizes for p in policies]
     if floors:
         for s in image_sizes:
             cases += [
-                Case(f"encoders:visual@{s}", "vita", s, "visual"),
-                Case(f"encoders:visual+tactile@{s}", "vita_vt", s, "visual+tactile"),
+                Case(f"encoders:visual@{s}", with_role(VISION_BASELINE), s, "visual"),
+                Case(f"encoders:visual+tactile@{s}", with_role(VISUOTACTILE_BASELINE), s, "visual+tactile"),
             ]
     return cases
 
 
-def format_table(results: Sequence[LatencyResult], reference: str = "vita") -> str:
-    """Table III form: per case median / mean ± std ms, the ratio to `reference` at the same image
-    size (policy cases), Hz = 1000 / mean, and the inference settings."""
+def format_table(results: Sequence[LatencyResult], reference: str | None = None) -> str:
+    """Table III form: per case median / mean ± std ms, the ratio to `reference` (default: the
+    vision-only baseline) at the same image size (policy cases), Hz = 1000 / mean, and the
+    inference settings."""
+    reference = reference or with_role(VISION_BASELINE)
     ref_ms = {r.image_size: r.latency_ms_mean for r in results if r.kind == "policy" and r.policy == reference}
     lines = [
         f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"

@@ -116,3 +116,20 @@ def test_evaluation_workers_can_preload_every_model_module():
     for name in registered_policies():
         family = family_of(name)
         assert hasattr(importlib.import_module(family.module), family.model.partition(":")[2])
+
+
+def test_every_policy_has_a_label_and_every_role_is_played_once():
+    """The registry is where reports, latency tables and defaults learn a policy's display label
+    and which policy is the main method or a baseline: every role names one registered policy of
+    the family that declares it, and no role is declared twice."""
+    from wam.policies.family import MAIN, ROLES
+    from wam.policies.registry import FAMILIES, labels, with_role
+
+    assert set(labels()) == set(registered_policies()) and all(labels()[n] != n for n in registered_policies())
+    declared = [role for family in FAMILIES for role in family.roles]
+    assert sorted(declared) == sorted(ROLES)
+    for family in FAMILIES:
+        assert set(family.roles.values()) <= set(family.policies) and set(family.labels) <= set(family.policies)
+    assert load_config(None).policy.name == with_role(MAIN)  # the default policy is the main method
+    with pytest.raises(ValueError, match="no policy plays the role 'nope'"):
+        with_role("nope")

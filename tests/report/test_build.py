@@ -56,16 +56,18 @@ def test_reference_listed_in_several_studies_counts_once(store):
     assert [(c.text, c.pm) for c in table.rows[0][1:]] == [("70.00", "8.16"), ("50.00", "0.00")]
     ((study, variants, srows),) = ablation_studies(trials, d)
     assert (study, variants) == ("world_modeling", ["agile_wam", "no_pred"]) and len(srows) == 6
-    assert delta_lines(trials, d)[0].startswith("world_modeling: no_pred vs agile_wam: Δ = -20.0 pp [95% CI")
+    assert delta_lines(trials, d)[0].startswith("world_modeling: no_pred vs Agile-WAM: Δ = -20.0 pp [95% CI")
 
 
 def test_definition_errors_name_file_and_key(tmp_path):
     bad = tmp_path / "def.yaml"
     bad.write_text("outputs: [success_table, pie_chart]\n")
-    with pytest.raises(ReportError, match=r"def\.yaml: key 'outputs' has \['pie_chart'\]"):
+    with pytest.raises(
+        ReportError, match=r"def\.yaml: key 'outputs\.1': Input should be 'success_table', .* \(got 'pie_chart'\)"
+    ):
         load_definition(bad)
     bad.write_text("colour: red\n")
-    with pytest.raises(ReportError, match=r"def\.yaml: unknown key\(s\) \['colour'\]"):
+    with pytest.raises(ReportError, match=r"def\.yaml: unknown key 'colour'"):
         load_definition(bad)
     repo = load_definition(Path(__file__).resolve().parents[2] / "reports" / "paper.yaml")
     assert repo.main_study == "policies" and repo.labels["agile_wam"] == "Agile-WAM"

@@ -40,7 +40,7 @@ def test_heldout_table_counts_each_finished_trial_at_its_last_evaluation(store, 
     _build(client, "heldout", tmp_path, "heldout_table")
     lines = (tmp_path / "heldout.md").read_text().splitlines()
     assert lines[2:5] == [
-        "| Task | vita | ref: const | ref: nn |",
+        "| Task | VITA | ref: const | ref: nn |",  # the registry's label
         "|:---|:---:|:---:|:---:|",
         "| Peg Insertion | 0.350 ± 0.050 <sup>n=2</sup> | 0.800 | **0.300** |",
     ]
@@ -88,4 +88,4 @@ def test_the_latest_latency_run_of_a_policy_counts(store, tmp_path):
     _build(client, "latrerun", tmp_path, "latency_table")
     text = (tmp_path / "latency.md").read_text()
     assert text.startswith("**Inference efficiency**\n")  # one table: no device or size in its title
-    assert "| vita | 10.00 ± 0.10 | 1.00× | 100.00 | 1.00× |" in text
+    assert "| VITA | 10.00 ± 0.10 | 1.00× | 100.00 | 1.00× |" in text

@@ -50,4 +50,4 @@ def test_bootstrap_resamples_and_seed_default_to_2000_and_0(runs, tmp_path, defi
 
 def test_method_order_orders_the_columns(runs, tmp_path):
     text = _tables(runs, tmp_path, "method_order: [dp, vita, agile_wam]\n")["success_best"]
-    assert "| Task | dp | vita | agile_wam |" in text
+    assert "| Task | DP | VITA | Agile-WAM |" in text  # the registry's labels

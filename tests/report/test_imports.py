@@ -1,4 +1,5 @@
-"""Reports read runs; they never import training code, torch or Ray."""
+"""Reports read runs; they never import training code, torch or Ray. Of wam.policies they read
+only the registry's declarations (labels, roles, order: pydantic configs, no model code)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from pathlib import Path
 import wam.report
 
 FORBIDDEN = ("torch", "ray", "wam.train", "wam.sweep", "wam.policies", "wam.nn", "wam.sim", "wam.data")
+DECLARATIONS = ("wam.policies.registry", "wam.policies.family")  # what the report may import of wam.policies
 REPORT = Path(wam.report.__file__).parent
 
 
@@ -23,12 +25,17 @@ def test_report_sources_import_no_training_code():
                 else ([node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             )
             for name in names:
+                if name in DECLARATIONS:
+                    continue
                 assert not any(name == f or name.startswith(f + ".") for f in FORBIDDEN), (path, name)
 
 
+# Loaded with the registry: wam.policies, its registry and family modules, each family's package
+# and config module; never a model module (wam.policies.base, <family>.model, <family>.base).
 FORBIDDEN_LOADED = (
     "m.split('.')[0] in ('torch', 'ray') or "
-    "m.startswith(('wam.train', 'wam.sweep', 'wam.policies', 'wam.nn', 'wam.sim'))"
+    "m.startswith(('wam.train', 'wam.sweep', 'wam.nn', 'wam.sim')) or "
+    "(m.startswith('wam.policies.') and m.split('.')[-1] in ('base', 'model'))"
 )
 
 

@@ -14,7 +14,12 @@ agile_wam, vita and vita_vt. It declares:
   keys for that size; the shared keys of a preset stay in wam/presets/<preset>.yaml;
 - `model`: "module:Class" of its Policy subclass, imported on first build, so reading and
   validating configs never imports torch;
-- `latency`: inference settings printed beside its latency row (e.g. "6 Euler steps").
+- `latency`: inference settings printed beside its latency row (e.g. "6 Euler steps");
+- `labels`: each policy's display name in tables and figures (agile_wam -> "Agile-WAM");
+- `roles`: which of its policies plays a role of the studies (ROLES below), e.g. the flow
+  family's vita is the vision-only baseline. Over the registry each role is played once;
+  every place that needs "the main method" or "the vision-only baseline" asks the registry
+  (wam.policies.registry.with_role) instead of naming a policy.
 """
 
 from __future__ import annotations
@@ -28,6 +33,11 @@ if TYPE_CHECKING:
     from wam.config import Config
     from wam.policies.base import Policy
 
+MAIN = "main"  # the method the studies are about: the default policy.name, every ablation's reference
+VISION_BASELINE = "vision_baseline"  # vision only: 1.00x of the latency tables, the visual encoder floor
+VISUOTACTILE_BASELINE = "visuotactile_baseline"  # the same policy with touch: the visual+tactile encoder floor
+ROLES = (MAIN, VISION_BASELINE, VISUOTACTILE_BASELINE)
+
 
 @dataclass(frozen=True)
 class Family:
@@ -38,6 +48,8 @@ class Family:
     defaults: Mapping[str, Any] = field(default_factory=dict)
     presets: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     latency: Callable[[Config], str] = field(default=lambda config: "")
+    labels: Mapping[str, str] = field(default_factory=dict)
+    roles: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def module(self) -> str:

@@ -1,34 +1,63 @@
-"""Report definitions (reports/*.yaml): which outputs, method order, labels, bootstrap settings."""
+"""Report definitions (reports/*.yaml): which outputs, the main study, bootstrap settings, labels.
+
+What the policy registry declares is not repeated here: the reference of every ablation (the
+main method), the latency tables' 1.00x (the vision-only baseline), the method order
+(registry order) and the policies' labels are its, unless a definition names others; a
+definition's `labels` add to the policies' (e.g. a task's label) or replace them.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal, get_args
 
+from pydantic import Field, ValidationError
+
+from wam.config import Section, describe_validation_error
+from wam.policies.family import MAIN, VISION_BASELINE
+from wam.policies.registry import labels, policy_names, with_role
 from wam.report.errors import ReportError
 from wam.report.stats import BOOT_SEED, N_BOOT
 from wam.yamlio import YamlFileError, read_mapping
 
-OUTPUTS = ("success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics")
-_KEYS = {"outputs", "main_study", "reference_variant", "latency_reference", "bootstrap", "method_order", "labels"}
+Output = Literal["success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics"]
+OUTPUTS: tuple[str, ...] = get_args(Output)
 
 
 @dataclass(frozen=True)
 class ReportDefinition:
     outputs: tuple[str, ...] = OUTPUTS
     main_study: str = "policies"
-    reference_variant: str = "agile_wam"
-    latency_reference: str = "vita"
+    reference_variant: str = field(default_factory=lambda: with_role(MAIN))
+    latency_reference: str = field(default_factory=lambda: with_role(VISION_BASELINE))
     resamples: int = N_BOOT
     seed: int = BOOT_SEED
-    method_order: tuple[str, ...] = ()
-    labels: dict[str, str] = field(default_factory=dict)
+    method_order: tuple[str, ...] = field(default_factory=policy_names)
+    labels: dict[str, str] = field(default_factory=labels)
 
     def order(self, variants) -> list[str]:
         """`variants` (deduplicated) sorted by method_order, unknown ones after, in given order."""
         variants = list(dict.fromkeys(variants))
         rank = {v: i for i, v in enumerate(self.method_order)}
         return sorted(variants, key=lambda v: (rank.get(v, len(rank)), variants.index(v)))
+
+
+class _Bootstrap(Section):
+    resamples: int = Field(N_BOOT, ge=1)
+    seed: int = BOOT_SEED
+
+
+class _DefinitionFile(Section):
+    """The keys a definition file may hold (unknown ones are errors); left out: the defaults."""
+
+    outputs: tuple[Output, ...] = get_args(Output)
+    main_study: str = "policies"
+    reference_variant: str | None = None
+    latency_reference: str | None = None
+    bootstrap: _Bootstrap = _Bootstrap()
+    method_order: tuple[str, ...] | None = None
+    labels: dict[str, str] = {}
 
 
 def load_definition(path: Path | None) -> ReportDefinition:
@@ -39,33 +68,19 @@ def load_definition(path: Path | None) -> ReportDefinition:
     if not path.is_file():
         raise ReportError(f"report definition {path} does not exist")
     try:
-        data = read_mapping(path, "a mapping of report settings")[0]
+        spec = _DefinitionFile.model_validate(read_mapping(path, "a mapping of report settings")[0])
     except YamlFileError as exc:
         raise ReportError(f"report definition {exc}") from None
-    unknown = set(data) - _KEYS
-    if unknown:
-        raise ReportError(
-            f"report definition {path}: unknown key(s) {sorted(unknown)}; expected some of {sorted(_KEYS)}"
-        )
+    except ValidationError as exc:
+        raise ReportError(describe_validation_error(exc, f"report definition {path}")) from None
     default = ReportDefinition()
-    outputs = tuple(data.get("outputs", default.outputs))
-    bad = [o for o in outputs if o not in OUTPUTS]
-    if bad:
-        raise ReportError(f"report definition {path}: key 'outputs' has {bad}; known: {list(OUTPUTS)}")
-    boot = data.get("bootstrap") or {}
-    try:
-        resamples, seed = int(boot.get("resamples", default.resamples)), int(boot.get("seed", default.seed))
-    except (TypeError, ValueError):
-        raise ReportError(
-            f"report definition {path}: 'bootstrap.resamples' and 'bootstrap.seed' must be integers"
-        ) from None
     return ReportDefinition(
-        outputs,
-        str(data.get("main_study", default.main_study)),
-        str(data.get("reference_variant", default.reference_variant)),
-        str(data.get("latency_reference", default.latency_reference)),
-        resamples,
-        seed,
-        tuple(data.get("method_order") or default.method_order),
-        dict(data.get("labels") or default.labels),
+        spec.outputs,
+        spec.main_study,
+        spec.reference_variant or default.reference_variant,
+        spec.latency_reference or default.latency_reference,
+        spec.bootstrap.resamples,
+        spec.bootstrap.seed,
+        spec.method_order or default.method_order,
+        {**default.labels, **spec.labels},
     )

@@ -32,7 +32,7 @@ def finished(trials: pd.DataFrame, metric: str) -> pd.DataFrame:
 
 
 def unique_runs(trials: pd.DataFrame, prefer_study: str | None = None) -> pd.DataFrame:
-    """One row per (variant, task, seed): a variant listed in several studies (agile_wam as
+    """One row per (variant, task, seed): a variant listed in several studies (the main method as
     every study's reference) counts once. Preference: rows of `prefer_study`, then FINISHED."""
     key = trials.assign(_other=trials["study"] != prefer_study, _undone=trials["status"] != "FINISHED")
     key = key.sort_values(["_other", "_undone"], kind="stable")

@@ -155,8 +155,9 @@ def heldout_table(
     return Table(f"Held-out chunk error ({metric})", header, rows, notes), stats.assign(metric=metric)
 
 
-def latency_table(latency: pd.DataFrame, labels: dict[str, str], reference: str = "vita") -> tuple[Table, pd.DataFrame]:
-    """Per policy: ms ± std, relative to `reference` (or the first policy), Hz = 1000/ms.
+def latency_table(latency: pd.DataFrame, labels: dict[str, str], reference: str) -> tuple[Table, pd.DataFrame]:
+    """Per policy: ms ± std, relative to `reference` (the report definition's latency_reference,
+    or the first policy where it was not measured), Hz = 1000/ms.
 
     A policy whose run logged no `latency_ms_mean` keeps its row, marked "—" with a footnote.
     """

@@ -9,7 +9,7 @@ Override order, later wins:
       < the grid point (one value per `grid` axis)
       < task / seed / budget: task.name, train.seed, train.steps, eval.every, eval.episodes
 
-Policy presets (policy.name: vita ...) are applied last by `wam.config.build_config`, and
+What a policy name implies (its family's `policies`) is applied last by `wam.config.build_config`; it must
 contradict nothing the user set, or the trial fails to build. A search point (Optuna)
 takes the place of the grid point.
 """

@@ -11,4 +11,5 @@ FAMILY = Family(
     presets=PRESETS,
     model="wam.policies.diffusion.model:DiffusionPolicy",
     latency=lambda config: f"{config.diffusion.inference_steps} denoising steps",
+    labels={"dp_vt": "DP-VT", "dp": "DP"},
 )

@@ -79,7 +79,7 @@ class DiffusionConfig(Config):
         return self
 
 
-POLICIES = {"dp": {"obs.tactile": False}, "dp_vt": {"obs.tactile": True}}
+POLICIES = {"dp_vt": {"obs.tactile": True}, "dp": {"obs.tactile": False}}
 DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
 
 CPU_SMALL = {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64}  # laptop U-Net widths

@@ -93,8 +93,8 @@ NO_PREDICTION = {"predict.vis": False, "predict.tac": False, "loss.vis": 0.0, "l
 
 POLICIES = {
     "agile_wam": {},
-    "vita": {"obs.tactile": False, **NO_PREDICTION},
     "vita_vt": dict(NO_PREDICTION),
+    "vita": {"obs.tactile": False, **NO_PREDICTION},
 }
 
 CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)

@@ -11,4 +11,5 @@ FAMILY = Family(
     presets=PRESETS,
     model="wam.policies.tactile_wam.model:TactileWAM",
     latency=lambda config: f"{config.diffusion.inference_steps} denoising steps",
+    labels={"tactile_wam": "Tactile-WAM"},
 )
