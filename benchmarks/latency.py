@@ -94,7 +94,7 @@ def main() -> None:
     slow_runs = args.slow_runs or n_runs
     results += measure_cases(slow, tree, slow_runs, min(warmup, 3), device)
     print(format_table(results))
-    medians = {r.label: r.latency_ms_median for r in results}
+    medians = {r.label: r.median_ms for r in results}
     ratio = {k: v for size in sizes for k, v in ratios(medians, size).items()}
     ratio.update({f"{c.label}/{VISION}": medians[c.label] / medians[f"{VISION}@{c.image_size}"] for c in slow})
     for key, value in ratio.items():

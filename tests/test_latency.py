@@ -21,7 +21,7 @@ def test_measure_cases_times_every_case_and_floors():
     cases = default_cases(("agile_wam", "vita"), (32,), floors=True) + [Case("flow@32", "agile_wam", 32, "flow")]
     results = measure_cases(cases, tree, n_runs=3, warmup=1, device=torch.device("cpu"))
     assert [r.label for r in results] == [c.label for c in cases]
-    assert all(r.latency_ms_median > 0 and r.latency_ms_std >= 0 and r.n_runs == 3 for r in results)
+    assert all(r.median_ms > 0 and r.std_ms >= 0 and r.n_runs == 3 for r in results)
 
 
 def test_cli_logs_the_latency_schema(tmp_path, monkeypatch):

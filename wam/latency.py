@@ -54,9 +54,9 @@ class LatencyResult:
     warmup: int
     device_name: str
     inference: str  # the family's inference settings, e.g. "6 Euler steps", "100 denoising steps"
-    latency_ms_median: float
-    latency_ms_mean: float
-    latency_ms_std: float
+    median_ms: float
+    mean_ms: float
+    std_ms: float
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -177,15 +177,15 @@ def format_table(results: Sequence[LatencyResult], reference: str | None = None)
     vision-only baseline) at the same image size (policy cases), Hz = 1000 / mean, and the
     inference settings."""
     reference = reference or with_role(VISION_BASELINE)
-    ref_ms = {r.image_size: r.latency_ms_mean for r in results if r.kind == "policy" and r.policy == reference}
+    ref_ms = {r.image_size: r.mean_ms for r in results if r.kind == "policy" and r.policy == reference}
     lines = [
         f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"
     ]
     for r in results:
-        ratio = f"{r.latency_ms_mean / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
+        ratio = f"{r.mean_ms / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
         lines.append(
-            f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f} "
-            f"{ratio:>8s} {1000.0 / r.latency_ms_mean:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
+            f"{r.label:44s} {r.median_ms:10.2f} {r.mean_ms:9.2f} {r.std_ms:8.2f} "
+            f"{ratio:>8s} {1000.0 / r.mean_ms:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
         )
     return "\n".join(lines)
 
@@ -219,9 +219,8 @@ def log_to_mlflow(
         values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
         for key, value in zip(schema.LATENCY_PARAMS, values):
             runs.client.log_param(run, key, value)
-        runs.log_metrics(
-            run, 0, dict(zip(schema.LATENCY_METRICS, (r.latency_ms_mean, r.latency_ms_std, r.latency_ms_median)))
-        )
+        metrics = {schema.LATENCY_MEAN: r.mean_ms, schema.LATENCY_STD: r.std_ms, schema.LATENCY_MEDIAN: r.median_ms}
+        runs.log_metrics(run, 0, metrics)
         runs.end(run, "FINISHED")
 
 

@@ -45,15 +45,18 @@ PARENT_RUN, RUN_NAME = "mlflow.parentRunId", "mlflow.runName"
 
 # ---- artifacts --------------------------------------------------------------------------
 PLAN_ARTIFACT, CONFIG_ARTIFACT = "plan.json", "config.yaml"
+# The fields of one planned trial in PLAN_ARTIFACT (wam.sweep.expand.Trial writes them, wam.report reads them).
+PLAN_FIELDS = ("trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash", "policy")
 
 # ---- metrics ----------------------------------------------------------------------------
-TRAIN_LOSS, GRAD_NORM, LR, STEPS_PER_S = "train/loss", "train/grad_norm", "train/lr", "train/steps_per_s"
-TRAIN_ACTION_L1, VAL_LOSS = "train/action_l1", "val/loss"
-SUCCESS_RATE, EPISODE_LENGTH, EPISODES = "eval/success_rate", "eval/episode_length", "eval/episodes"
-SUCCESS_RATE_BEST = "eval/success_rate_best"
+TRAIN_PREFIX, EVAL_PREFIX, VAL_PREFIX, REF_PREFIX = "train/", "eval/", "val/", "ref/"
+TRAIN_LOSS, GRAD_NORM = f"{TRAIN_PREFIX}loss", f"{TRAIN_PREFIX}grad_norm"
+LR, STEPS_PER_S, TRAIN_ACTION_L1 = f"{TRAIN_PREFIX}lr", f"{TRAIN_PREFIX}steps_per_s", f"{TRAIN_PREFIX}action_l1"
+VAL_LOSS = f"{VAL_PREFIX}loss"
+SUCCESS_RATE, EPISODE_LENGTH = f"{EVAL_PREFIX}success_rate", f"{EVAL_PREFIX}episode_length"
+EPISODES, SUCCESS_RATE_BEST = f"{EVAL_PREFIX}episodes", f"{EVAL_PREFIX}success_rate_best"
 SUCCESS_BEST, SUCCESS_FINAL = "success_rate_best", "success_rate_final"
 SUCCESS_SUMMARIES = (SUCCESS_BEST, SUCCESS_FINAL)
-VAL_PREFIX, REF_PREFIX = "val/", "ref/"
 # Share of the store's demonstration steps in contact (tared |force field| > signals.CONTACT_N),
 # logged once per trial: a touch-based comparison means little where it is ~0.
 DEMO_CONTACT = "data/contact_fraction"
@@ -68,7 +71,8 @@ REFERENCE_PREDICTORS = ("const", "nn")
 HEADLINE_OFFLINE = "pos_mm_h"
 
 LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference")
-LATENCY_METRICS = ("latency_ms_mean", "latency_ms_std", "latency_ms_median")
+LATENCY_MEAN, LATENCY_STD, LATENCY_MEDIAN = "latency_ms_mean", "latency_ms_std", "latency_ms_median"
+LATENCY_METRICS = (LATENCY_MEAN, LATENCY_STD, LATENCY_MEDIAN)
 
 
 def loss_metric(term: str) -> str:

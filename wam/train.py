@@ -82,14 +82,7 @@ class TrialResult:
     def from_json(cls, text: str) -> TrialResult:
         data = json.loads(text)
         best = data["best_checkpoint"]
-        return cls(
-            data["steps"],
-            data["success_rate_best"],
-            data["success_rate_final"],
-            Path(best) if best else None,
-            Path(data["deployable"]),
-            data["metrics"],
-        )
+        return cls(**{**data, "best_checkpoint": Path(best) if best else None, "deployable": Path(data["deployable"])})
 
 
 class Ema:

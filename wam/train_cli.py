@@ -52,7 +52,7 @@ class Console(Callback):
         self.step = max(self.step, step)
         if schema.TRAIN_LOSS in metrics:
             self.bar.set_postfix(loss=f"{metrics[schema.TRAIN_LOSS]:.4f}")
-        if any(k.startswith((schema.VAL_PREFIX + "pos", schema.REF_PREFIX, "eval/")) for k in metrics):
+        if any(k.startswith((schema.VAL_PREFIX + "pos", schema.REF_PREFIX, schema.EVAL_PREFIX)) for k in metrics):
             tqdm.write(format_line(step, metrics), file=sys.stderr)
 
     def close(self) -> None:

@@ -25,7 +25,6 @@ from wam.report.definition import ReportDefinition
 from wam.report.stats import paired_delta, pairs_needed, unique_runs
 
 FORMATS = ("md", "tex", "csv")
-METRICS = ("success_rate_best", "success_rate_final")
 CURVE_STATUSES = ("FINISHED", "RUNNING")  # a FAILED run's partial curve would bias the mean
 
 
@@ -89,9 +88,9 @@ def _write_figure(report: Report, stem: str, title: str, fig, caption: str) -> N
 
 
 def success_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
-    """One success-rate table (mean ± std over seeds) per metric in METRICS."""
+    """One success-rate table (mean ± std over seeds) per metric in schema.SUCCESS_SUMMARIES."""
     rows = main_rows(runs.trials, d)
-    for metric in METRICS:
+    for metric in schema.SUCCESS_SUMMARIES:
         table, csv = tables.success_table(rows, metric, d.order(rows["variant"]), d.labels)
         _write_table(report, f"success_{metric.removeprefix('success_rate_')}", table, csv, formats)
 
@@ -105,7 +104,7 @@ def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> No
             f"the main study {d.main_study!r})."
         )
         return
-    fig, caption = figures.ablation_figure(studies, "success_rate_best", d.labels)
+    fig, caption = figures.ablation_figure(studies, schema.SUCCESS_BEST, d.labels)
     _write_figure(report, "ablation", "Ablation studies (best success rate during training)", fig, caption)
 
 
@@ -162,10 +161,10 @@ def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d:
 
 def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
     """One latency table per (device, image size): policies are compared on equal terms."""
-    if latency["latency_ms_mean"].isna().all():
+    if latency[schema.LATENCY_MEAN].isna().all():
         report.notes.append(
-            "Latency table: no FINISHED run tagged `wam.role=latency` with metric "
-            "`latency_ms_mean` (run `wam latency`, or pass --latency-experiment)."
+            f"Latency table: no FINISHED run tagged `{schema.ROLE}={schema.ROLE_LATENCY}` with metric "
+            f"`{schema.LATENCY_MEAN}` (run `wam latency`, or pass --latency-experiment)."
         )
         return
     groups = list(latency.groupby(["device_name", "image_size"], sort=False))
@@ -187,7 +186,7 @@ def _slug(text: str) -> str:
 def statistics_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
     rows = main_rows(runs.trials, d)
     table, csv = tables.interval_table(
-        rows, "success_rate_best", d.order(rows["variant"]), d.labels, d.resamples, d.seed
+        rows, schema.SUCCESS_BEST, d.order(rows["variant"]), d.labels, d.resamples, d.seed
     )
     table.notes += delta_lines(runs.trials, d)
     _write_table(report, "statistics", table, csv, formats)
@@ -199,7 +198,7 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
     ref_label = d.labels.get(ref, ref)
     for study, variants, rows in ablation_studies(trials, d):
         for v in (v for v in variants if v != ref):
-            r = paired_delta(rows, "success_rate_best", v, ref, d.resamples, d.seed)
+            r = paired_delta(rows, schema.SUCCESS_BEST, v, ref, d.resamples, d.seed)
             name = f"{study}: {d.labels.get(v, v)} vs {ref_label}"
             if r["n_pairs"] == 0:
                 lines.append(f"{name}: no (task, seed) pair where both finished, no Δ.")

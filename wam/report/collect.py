@@ -33,19 +33,10 @@ from wam.report.errors import ReportError
 from wam.yamlio import YamlFileError, read_yaml
 
 TRIAL_COLUMNS = (
-    "trial_id",
-    "variant",
-    "study",
-    "hypothesis",
-    "task",
-    "seed",
-    "grid",
-    "config_hash",
-    "policy",
+    *schema.PLAN_FIELDS,
     "status",
     "failure",
-    "success_rate_best",
-    "success_rate_final",
+    *schema.SUCCESS_SUMMARIES,
     "last_step",
     "run_id",
     "attempts",
@@ -64,7 +55,6 @@ HISTORY_KEYS = (
     *(schema.ref_metric(p, m) for p in schema.REFERENCE_PREDICTORS for m in schema.OFFLINE_METRICS),
 )
 _STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
-_PLAN_KEYS = ("trial_id", "variant", "study", "hypothesis", "task", "seed", "grid", "config_hash")
 
 
 @dataclass(frozen=True)
@@ -192,8 +182,7 @@ def run_row(run: Run) -> dict:
         "status": run.info.status,
         "sweep": tags.get(schema.SWEEP, ""),
         "failure": tags.get(schema.FAILURE, ""),
-        "success_rate_best": metrics.get(schema.SUCCESS_BEST),
-        "success_rate_final": metrics.get(schema.SUCCESS_FINAL),
+        **{name: metrics.get(name) for name in schema.SUCCESS_SUMMARIES},
         "git_commit": tags.get(schema.GIT_COMMIT),
         "preset": tags.get(schema.PRESET),
         "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
@@ -218,10 +207,10 @@ def best_attempts(rows: list[dict]) -> pd.DataFrame:
 
 def merge_plan(plan: list[dict], attempts: pd.DataFrame) -> pd.DataFrame:
     """Planned trials left-joined with their best attempt; unplanned attempts appended."""
-    planned = pd.DataFrame([{k: t.get(k, "") for k in (*_PLAN_KEYS, "policy")} for t in plan])
+    planned = pd.DataFrame([{k: t.get(k, "") for k in schema.PLAN_FIELDS} for t in plan])
     planned["grid"] = planned["grid"].map(_canonical_grid)
     planned["seed"] = planned["seed"].map(_int_or_none)
-    outcome = attempts.drop(columns=[k for k in _PLAN_KEYS[1:] if k in attempts] + ["policy"])
+    outcome = attempts.drop(columns=[k for k in schema.PLAN_FIELDS if k in attempts and k != "trial_id"])
     merged = planned.merge(outcome, on="trial_id", how="left")
     merged["status"] = merged["status"].fillna("MISSING")
     merged["attempts"] = merged["attempts"].fillna(0).astype(int)
@@ -239,7 +228,7 @@ def _finish(df: pd.DataFrame) -> pd.DataFrame:
     df["reused_from"] = df["reused_from"].fillna("")
     df["study"] = df["study"].fillna("")
     df["seed"] = df["seed"].astype("Int64")
-    for col in ("success_rate_best", "success_rate_final"):
+    for col in schema.SUCCESS_SUMMARIES:
         df[col] = pd.to_numeric(df[col], errors="coerce")
     return df[list(TRIAL_COLUMNS)].reset_index(drop=True)  # plan order: the sweep author's
 
@@ -253,12 +242,11 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
     hit = (trials["status"] == "MISSING") & trials["config_hash"].isin(by_hash.index)
     if not hit.any():
         return trials
-    trials = trials.astype({c: object for c in ("success_rate_best", "success_rate_final")})
+    trials = trials.astype({c: object for c in schema.SUCCESS_SUMMARIES})
     take = [
         "status",
         "failure",
-        "success_rate_best",
-        "success_rate_final",
+        *schema.SUCCESS_SUMMARIES,
         "run_id",
         "git_commit",
         "preset",

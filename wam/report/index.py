@@ -76,8 +76,8 @@ def _problem_sections(trials: pd.DataFrame) -> list[str]:
         ("Missing trials (planned, never started)", trials["status"] == "MISSING", False),
         ("Running trials (not in the tables yet)", trials["status"].isin(("RUNNING", "SCHEDULED")), False),
         (
-            "Finished without `success_rate_best`",
-            (trials["status"] == "FINISHED") & trials["success_rate_best"].isna(),
+            f"Finished without `{schema.SUCCESS_BEST}`",
+            (trials["status"] == "FINISHED") & trials[schema.SUCCESS_BEST].isna(),
             False,
         ),
         ("Runs not in the plan", ~trials["planned"].astype(bool), False),

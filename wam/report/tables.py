@@ -9,12 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from wam import schema
 from wam.report.render import EMPTY, Cell, Table
 from wam.report.stats import method_intervals, summarize
 
 METRIC_NAMES = {
-    "success_rate_best": "best during training (the paper's metric)",
-    "success_rate_final": "at the final training step",
+    schema.SUCCESS_BEST: "best during training (the paper's metric)",
+    schema.SUCCESS_FINAL: "at the final training step",
 }
 
 
@@ -159,34 +160,35 @@ def latency_table(latency: pd.DataFrame, labels: dict[str, str], reference: str)
     """Per policy: ms ± std, relative to `reference` (the report definition's latency_reference,
     or the first policy where it was not measured), Hz = 1000/ms.
 
-    A policy whose run logged no `latency_ms_mean` keeps its row, marked "—" with a footnote.
+    A policy whose run logged no schema.LATENCY_MEAN keeps its row, marked "—" with a footnote.
     """
+    mean, std = schema.LATENCY_MEAN, schema.LATENCY_STD
     df = latency.reset_index(drop=True)
-    measured = df.dropna(subset=["latency_ms_mean"])
+    measured = df.dropna(subset=[mean])
     ref = reference if reference in set(measured["policy"]) else measured["policy"].iloc[0]
-    ref_ms = float(measured.loc[measured["policy"] == ref, "latency_ms_mean"].iloc[0])
-    df["relative_ms"] = df["latency_ms_mean"] / ref_ms
-    df["hz"] = 1000.0 / df["latency_ms_mean"]
+    ref_ms = float(measured.loc[measured["policy"] == ref, mean].iloc[0])
+    df["relative_ms"] = df[mean] / ref_ms
+    df["hz"] = 1000.0 / df[mean]
     df["relative_hz"] = df["hz"] / (1000.0 / ref_ms)
     rows = [
-        [Cell(labels.get(r.policy, r.policy))]
+        [Cell(labels.get(r["policy"], r["policy"]))]
         + (
             [Cell(EMPTY, suffix="a")] + [Cell(EMPTY)] * 3
-            if pd.isna(r.latency_ms_mean)
+            if pd.isna(r[mean])
             else [
-                Cell(f"{r.latency_ms_mean:.2f}", pm=_fmt(r.latency_ms_std)),
-                Cell(f"{r.relative_ms:.2f}×"),
-                Cell(f"{r.hz:.2f}"),
-                Cell(f"{r.relative_hz:.2f}×"),
+                Cell(f"{r[mean]:.2f}", pm=_fmt(r[std])),
+                Cell(f"{r['relative_ms']:.2f}×"),
+                Cell(f"{r['hz']:.2f}"),
+                Cell(f"{r['relative_hz']:.2f}×"),
             ]
         )
-        for r in df.itertuples()
+        for _, r in df.iterrows()
     ]
     header = ["Model", "Inference time (ms)", "Relative", "Control frequency (Hz)", "Relative"]
     notes = [_reference_note(ref, reference, labels), latency_note(measured)]
-    unmeasured = [labels.get(p, p) for p in df.loc[df["latency_ms_mean"].isna(), "policy"]]
+    unmeasured = [labels.get(p, p) for p in df.loc[df[mean].isna(), "policy"]]
     if unmeasured:
-        notes.append(f"a: {EMPTY} the latency run logged no `latency_ms_mean`: {', '.join(unmeasured)}.")
+        notes.append(f"a: {EMPTY} the latency run logged no `{mean}`: {', '.join(unmeasured)}.")
     return Table("Inference efficiency", header, rows, notes), df
 
 

@@ -8,6 +8,7 @@ from collections import Counter
 
 import click
 
+from wam import schema
 from wam.config import ConfigError
 from wam.mlflow_store import TrackingError, resolve_uri
 from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
@@ -42,7 +43,7 @@ def _seconds_per_step(tracker: Tracker) -> tuple[float, str]:
     rates = []
     for run in tracker.trial_runs():
         if run.status == "FINISHED":
-            value = tracker.client.get_run(run.run_id).data.metrics.get("train/steps_per_s")
+            value = tracker.client.get_run(run.run_id).data.metrics.get(schema.STEPS_PER_S)
             if value:
                 rates.append(1.0 / value)
     if rates:

@@ -24,6 +24,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from wam import schema
 from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
 from wam.sweep.spec import SpaceDim, Sweep, Variant
 from wam.sweep.yamlfile import SweepError
@@ -43,19 +44,14 @@ class Trial:
     config: Config = field(repr=False)
     config_hash: str = ""
 
+    @property
+    def policy(self) -> str:
+        return self.config.policy.name
+
     def plan_entry(self) -> dict[str, Any]:
-        """The plan.json record: the parent run stores one per trial; reports read it (wam.report.collect)."""
-        return {
-            "trial_id": self.trial_id,
-            "variant": self.variant,
-            "study": self.study,
-            "hypothesis": self.hypothesis,
-            "task": self.task,
-            "seed": self.seed,
-            "grid": self.grid,
-            "config_hash": self.config_hash,
-            "policy": self.config.policy.name,
-        }
+        """The plan.json record (schema.PLAN_FIELDS): the parent run stores one per trial; reports
+        read it (wam.report.collect)."""
+        return {key: getattr(self, key) for key in schema.PLAN_FIELDS}
 
 
 def config_hash(config: Config) -> str:

@@ -9,13 +9,13 @@ names the file, the key path, what was expected and the line.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from wam import schema
 from wam.sweep.yamlfile import KeyPath, SweepError, read_yaml_lines, where
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -71,7 +71,7 @@ class SpaceDim(_Strict):
 
 class SearchSpec(_Strict):
     sampler: Literal["tpe", "random"] = "tpe"
-    metric: str = "success_rate_best"
+    metric: str = schema.SUCCESS_BEST
     direction: Literal["maximize", "minimize"] = "maximize"
     n_trials: int = Field(ge=1)
     seed: int = 0
@@ -285,13 +285,12 @@ def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: d
             f"one seed without a grid, but this sweep has several {', '.join(axes)}; "
             f"split it into one sweep per search."
         )
-    if re.match(r"^(train|eval)/", spec.search.metric) is None and spec.search.metric not in (
-        "success_rate_best",
-        "success_rate_final",
-    ):
+    metric = spec.search.metric
+    if not metric.startswith((schema.TRAIN_PREFIX, schema.EVAL_PREFIX)) and metric not in schema.SUCCESS_SUMMARIES:
         raise SweepError(
-            f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {spec.search.metric!r} is not a "
-            f"reported metric; expected success_rate_best, success_rate_final or a train/... or eval/... name."
+            f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {metric!r} is not a reported "
+            f"metric; expected {', '.join(schema.SUCCESS_SUMMARIES)} or a {schema.TRAIN_PREFIX}... or "
+            f"{schema.EVAL_PREFIX}... name."
         )
 
 
