@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import statistics
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -21,7 +20,8 @@ import click
 import torch
 
 from wam import schema
-from wam.config import Config, ConfigError, apply_delta, build_config, load_tree, parse_override
+from wam.cli_support import clean_errors
+from wam.config import Config, apply_delta, build_config, load_tree, parse_override
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
@@ -237,18 +237,15 @@ def log_to_mlflow(
 @click.option("--threads", type=int, default=0, help="torch intra-op threads; 0 keeps torch's default.")
 @click.option("--floors/--no-floors", default=True, show_default=True, help="Also time the encoders alone.")
 @click.option("--experiment", default=None, help="Log one MLflow run per policy case to this experiment.")
+@clean_errors
 def latency_command(config_path, overrides, policies, image_sizes, n_runs, warmup, device, threads, floors, experiment):
     """Batch-1 FP32 inference latency of policies (median/mean/std in ms)."""
-    try:
-        if threads:
-            torch.set_num_threads(threads)
-        tree, _ = load_tree(config_path, overrides)
-        sizes = image_sizes or (build_config(tree).obs.image_size,)
-        dev = resolve_device(device, "--device")
-        results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
-    except (ConfigError, ValueError, NotImplementedError) as exc:
-        click.echo(f"wam latency: {exc}", err=True)
-        sys.exit(2)
+    if threads:
+        torch.set_num_threads(threads)
+    tree, _ = load_tree(config_path, overrides)
+    sizes = image_sizes or (build_config(tree).obs.image_size,)
+    dev = resolve_device(device, "--device")
+    results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
     click.echo(format_table(results))
     if experiment:
         log_to_mlflow(results, experiment, dev)

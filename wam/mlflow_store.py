@@ -43,8 +43,8 @@ PROBE_TIMEOUT_S = 5.0
 SQLITE = "sqlite:///"
 
 
-class TrackingError(RuntimeError):
-    """The tracking store cannot be used; the message names the URI."""
+class TrackingError(ValueError):
+    """The tracking store cannot be used (bad input to the command: exit 2); the message names the URI."""
 
 
 def resolve_uri(tracking_uri: str | None) -> str:

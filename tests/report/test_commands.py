@@ -199,7 +199,7 @@ def test_out_must_be_a_folder(small_sweep, tmp_path):
 def test_errors_go_to_stderr(paper_sweep, tmp_path):
     result = _run("nope", "--experiment", "exp-paper", "--tracking-uri", paper_sweep[1], "--out", str(tmp_path))
     assert result.exit_code == 2 and result.stdout == ""
-    assert result.stderr.startswith("wam report: no runs of sweep 'nope'")
+    assert result.stderr.startswith("report: error: no runs of sweep 'nope'")  # the one format (wam.cli_support)
 
 
 def test_help_shows_the_default_formats():

@@ -51,7 +51,7 @@ def test_bad_sweep_is_one_paragraph_and_runs_nothing(tmp_path, path, command):
     result = CliRunner().invoke(sweep, [command, str(path), "--tracking-uri", f"sqlite:///{store}"])
     message = result.output.strip()
     assert result.exit_code == 2, message
-    assert message.startswith("error: ") and "\n" not in message and "Traceback" not in message
+    assert message.startswith(f"sweep {command}: error: ") and "\n" not in message and "Traceback" not in message
     assert path.name in message, "the error must name the file"
     assert expected(path) in message
     assert ("more problem(s)" in message) == ("more problem(s)" in expected(path)), (

@@ -105,7 +105,9 @@ def test_plan_on_an_empty_store_uses_the_nominal_speed_and_describes_the_search(
 def test_errors_go_to_stderr_and_a_folder_is_not_a_sweep_file(tmp_path, store):
     for command in ("plan", "run", "status"):
         result = CliRunner().invoke(sweep_cli, [command, str(tmp_path / "missing.yaml"), "--tracking-uri", store])
-        assert result.exit_code == 2 and result.stdout == "" and result.stderr.startswith("error: "), command
+        assert (
+            result.exit_code == 2 and result.stdout == "" and result.stderr.startswith(f"sweep {command}: error: ")
+        ), command
         folder = CliRunner().invoke(sweep_cli, [command, str(tmp_path), "--tracking-uri", store])
         assert folder.exit_code == 2 and "is a directory" in folder.output, (command, folder.output)
 
@@ -151,8 +153,8 @@ def test_plan_shows_each_grid_trials_point_and_nothing_for_a_plain_trial(tmp_pat
 @pytest.mark.parametrize(
     ("stop", "message"),
     [
-        (KeyboardInterrupt(), "error: interrupted"),
-        (SweepInterrupted("sweep 'x' interrupted: 1 finished"), "error: sweep 'x' interrupted: 1 finished"),
+        (KeyboardInterrupt(), "sweep run: error: interrupted"),
+        (SweepInterrupted("sweep 'x' interrupted: 1 finished"), "sweep run: error: sweep 'x' interrupted: 1 finished"),
     ],
     ids=["Ctrl-C", "Tune returned early"],
 )

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import click
 
-from wam.cli_support import build_run_config, clean_errors, config_option, set_option
-from wam.config import parse_override
+from wam.cli_support import clean_errors, config_option, given, set_option
+from wam.config import load_config, parse_override
 from wam.sim.signals import MIN_IMAGE_PX
 
 
@@ -80,12 +80,11 @@ def eval_command(
     if checkpoint is None:
         if not (expert or actor):
             raise ValueError("nothing to evaluate: give a CHECKPOINT, --expert or --policy zero")
-        config = build_run_config(config_file, sets, obs__image_size=image_size, **keys)
+        config = load_config(config_file, [*sets, *given(obs__image_size=image_size, **keys)])
         result = evaluate_named("expert" if expert else actor, config, video_path=video)
         label = f"{'expert' if expert else actor} on {config.task.name}"
     else:
-        overrides = dict(parse_override(s) for s in sets)
-        overrides.update({k.replace("__", "."): v for k, v in keys.items() if v is not None})
+        overrides = dict(parse_override(s) for s in [*sets, *given(**keys)])
         result = evaluate_checkpoint(checkpoint, overrides, image_size, video_path=video)
         label = str(checkpoint)
     click.echo(f"{label}: {result.summary()}")

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import os
 import re
-import sys
 from pathlib import Path
 
 import click
 
+from wam.cli_support import clean_errors
 from wam.report.errors import ReportError
 
 DEFAULT_DEFINITION = Path("reports/paper.yaml")
@@ -39,7 +39,7 @@ def run_report(
     definition: Path | None,
 ) -> Path:
     """Collect, write every output and the index; returns the index path."""
-    from wam.mlflow_store import TrackingError, connect, exists, resolve_uri
+    from wam.mlflow_store import connect, exists, resolve_uri
     from wam.report import collect
     from wam.report.build import build_report
     from wam.report.definition import load_definition
@@ -49,10 +49,7 @@ def run_report(
     uri = resolve_uri(tracking_uri)
     if not exists(uri):
         raise ReportError(f"no MLflow store at {uri} (nothing was tracked there; pass --tracking-uri)")
-    try:
-        client = connect(uri)
-    except TrackingError as exc:
-        raise ReportError(str(exc)) from None
+    client = connect(uri)
     if sweep:
         runs = collect.collect_sweep(client, collect.resolve_sweep(sweep, experiment))
     elif experiment:
@@ -96,6 +93,7 @@ def run_report(
     default=None,
     help=f"Report definition YAML (default: {DEFAULT_DEFINITION} if present, else built-in).",
 )
+@clean_errors
 def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition):
     """Write tables (md/tex/csv), figures (png/pdf) and index.md for a sweep, read from MLflow.
 
@@ -105,13 +103,9 @@ def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # plan.json only
     if definition is None and DEFAULT_DEFINITION.is_file():
         definition = DEFAULT_DEFINITION
-    try:
-        if sweep and filter_string:
-            raise ReportError("--filter works with --experiment and no sweep argument, not with a sweep")
-        index = run_report(
-            sweep, experiment, filter_string, tracking_uri, out, _formats(formats), latency_experiment, definition
-        )
-    except ReportError as err:
-        click.echo(f"wam report: {err}", err=True)
-        sys.exit(2)
+    if sweep and filter_string:
+        raise ReportError("--filter works with --experiment and no sweep argument, not with a sweep")
+    index = run_report(
+        sweep, experiment, filter_string, tracking_uri, out, _formats(formats), latency_experiment, definition
+    )
     click.echo(f"report written: {index}")

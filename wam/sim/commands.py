@@ -9,7 +9,8 @@ from pathlib import Path
 
 import click
 
-from wam.cli_support import build_run_config, clean_errors, config_option, set_option
+from wam.cli_support import clean_errors, config_option, given, set_option
+from wam.config import load_config
 from wam.sim.signals import MIN_IMAGE_PX
 
 
@@ -66,7 +67,7 @@ def collect(
     """Collect expert demonstrations; re-running resumes and only collects missing ones."""
     from wam.sim.demos import collect_demos
 
-    config = build_run_config(config_file, sets, task__name=task, obs__image_size=image_size)
+    config = load_config(config_file, [*sets, *given(task__name=task, obs__image_size=image_size)])
     n = episodes or config.data.demos
     result = collect_demos(config, out_path, n, workers=workers, noise=noise, progress=progress)
     click.echo(result.summary())

@@ -9,28 +9,15 @@ from collections import Counter
 import click
 
 from wam import schema
-from wam.config import ConfigError
-from wam.mlflow_store import TrackingError, resolve_uri
+from wam.cli_support import clean_errors, fail
+from wam.mlflow_store import resolve_uri
 from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
-from wam.sweep.spec import Sweep, load_sweep
+from wam.sweep.spec import load_sweep
 from wam.sweep.tracking import Tracker, driver_state, latest_by_hash
-from wam.sweep.yamlfile import SweepError
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
 TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
-
-
-def _load(file: str) -> Sweep:
-    try:
-        return load_sweep(file)
-    except (SweepError, ConfigError) as exc:
-        _fail(exc)
-
-
-def _fail(exc: Exception):
-    click.echo(f"error: {exc}", err=True)
-    sys.exit(2)
 
 
 @click.group()
@@ -85,14 +72,12 @@ def _print_plan(plan: Plan, tracker: Tracker) -> None:
 @sweep.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+@clean_errors
 def plan(file: str, tracking_uri: str | None) -> None:
     """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
-    loaded = _load(file)
+    loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
-    try:
-        _print_plan(make_plan(loaded, tracker), tracker)
-    except (SweepError, ConfigError) as exc:
-        _fail(exc)
+    _print_plan(make_plan(loaded, tracker), tracker)
 
 
 @sweep.command()
@@ -111,16 +96,14 @@ def plan(file: str, tracking_uri: str | None) -> None:
     show_default=True,
     help="module:function that trains one trial (config, workdir, callback).",
 )
+@clean_errors
 def run(file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str) -> None:
     """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
-    loaded = _load(file)
+    loaded = load_sweep(file)
     try:
         outcome = run_sweep(loaded, address, resolve_uri(tracking_uri), trial_fn, storage)
-    except (SweepError, ConfigError, TrackingError) as exc:
-        _fail(exc)
     except (SweepInterrupted, KeyboardInterrupt) as exc:
-        click.echo(f"error: {str(exc) or 'interrupted'}", err=True)
-        sys.exit(130)
+        fail(str(exc) or "interrupted", 130)
     click.echo(f"started {outcome.started}, finished {outcome.finished}, failed {outcome.failed}")
     sys.exit(1 if outcome.failed else 0)
 
@@ -128,15 +111,13 @@ def run(file: str, address: str | None, tracking_uri: str | None, storage: str |
 @sweep.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+@clean_errors
 def status(file: str, tracking_uri: str | None) -> None:
     """Done / running / failed / missing trials of FILE, with failure reasons, from MLflow."""
-    loaded = _load(file)
+    loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
-    try:
-        runs = latest_by_hash(tracker.trial_runs())
-        trials = make_plan(loaded, None).trials
-    except (SweepError, ConfigError, TrackingError) as exc:
-        _fail(exc)
+    runs = latest_by_hash(tracker.trial_runs())
+    trials = make_plan(loaded, None).trials
     # A search has no fixed trial list: its trials are the runs recorded so far.
     rows = (
         [(r.trial_id, r) for r in runs.values()]
