@@ -1,10 +1,10 @@
 """The sweep driver's own safety: one driver per sweep, a local Ray that only loopback can
 reach, and no Ray process left behind when the driver dies.
 
-- `driver_lock(folder)`: an exclusive, non-blocking flock on `<folder>/driver.lock` (the
-  sweep's folder beside its store), holding the driver's host:pid. A second `wam sweep run` of
-  the same sweep refuses at once, naming the running driver; the lock goes with the process,
-  so a killed driver never leaves it stale.
+- `driver_lock(folder)`: the one file lock (wam.locks), not waited for, on
+  `<folder>/driver.lock` (the sweep's folder beside its store), holding the driver's host:pid.
+  A second `wam sweep run` of the same sweep refuses at once, naming the running driver; the
+  lock goes with the process, so a killed driver never leaves it stale.
 - `local_ray_environment()`: set before `ray` is imported (Ray reads it at import time):
   RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 binds the GCS, raylet, workers and agents of a local Ray
   to 127.0.0.1, and a random per-driver token (RAY_AUTH_MODE=token, RAY_AUTH_TOKEN) makes
@@ -17,7 +17,6 @@ reach, and no Ray process left behind when the driver dies.
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import secrets
 import subprocess
@@ -29,33 +28,24 @@ from pathlib import Path
 import psutil
 
 from wam.lifeline import POLL_S, is_alive
+from wam.locks import LockHeld, exclusive
 from wam.sweep.yamlfile import SweepError
 
 
 @contextlib.contextmanager
 def driver_lock(folder: Path, name: str, driver: str) -> Iterator[None]:
     """Hold `<folder>/driver.lock` for the sweep `name`; SweepError if another driver holds it."""
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / "driver.lock"
-    handle = open(path, "a+")
     try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        handle.seek(0)
-        holder = handle.read().strip() or "another process"
-        handle.close()
+        with exclusive(path, wait=False, holder=f"{driver} since {time.strftime('%Y-%m-%d %H:%M:%S')}"):
+            yield
+    except LockHeld as held:
+        if held.path != path:
+            raise  # another lock, taken inside the sweep
         raise SweepError(
-            f"sweep '{name}' is already being run by driver {holder} (lock {path}); wait for "
-            "it to end, or stop it (Ctrl-C) and run again: finished trials are kept."
+            f"sweep '{name}' is already being run by driver {held.holder or 'another process'} (lock {path}); "
+            "wait for it to end, or stop it (Ctrl-C) and run again: finished trials are kept."
         ) from None
-    handle.seek(0)
-    handle.truncate()
-    handle.write(f"{driver} since {time.strftime('%Y-%m-%d %H:%M:%S')}\n")
-    handle.flush()
-    try:
-        yield
-    finally:
-        handle.close()  # releases the lock (a flock belongs to the open file)
 
 
 def local_ray_environment() -> None:
