@@ -37,7 +37,7 @@ import yaml
 
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, flatten
+from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, flatten, read_config_file
 from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
@@ -423,7 +423,7 @@ def finished_result(config: Config, workdir: Path) -> TrialResult | None:
     path = workdir / "result.json"
     if not path.exists():
         return None
-    saved = yaml.safe_load((workdir / "config.yaml").read_text())
+    saved = read_config_file(workdir / "config.yaml")
     check_same_config(saved, config, workdir / "config.yaml")
     result = TrialResult.from_json(path.read_text())
     if not result.deployable.exists():

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from wam.config import Section
 from wam.sweep.commands import sweep
-from wam.sweep.spec import _Strict, _validate
+from wam.sweep.spec import _validate
 from wam.sweep.yamlfile import SweepError
 
 BAD = sorted((Path(__file__).parent / "fixtures" / "bad").glob("*.yaml"))
@@ -85,16 +86,16 @@ def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
     assert result.exit_code == 0 and "only.peg_insertion.s0" in result.output, result.output
 
 
-class _Depth(_Strict):
+class _Depth(Section):
     depth: int = 0
 
 
-class _Item(_Strict):
+class _Item(Section):
     inner: _Depth = _Depth()
     size: int = 0
 
 
-class _Root(_Strict):
+class _Root(Section):
     items: dict[str, _Item] = {}
     rows: list[_Item] = []
 

@@ -1,4 +1,5 @@
-"""The sweep and ablation YAML schemas (pydantic, unknown keys forbidden) and their loaders.
+"""The sweep and ablation YAML schemas (wam.config.Section models: unknown keys are errors, and a
+key is known only by its YAML spelling, "from", not "from_") and their loaders.
 
 A sweep file names a base config, named variants (inline or pulled from ablations/*.yaml),
 tasks, seeds, an optional grid and an optional Optuna search, a training budget and the
@@ -13,19 +14,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
 from wam import schema
+from wam.config import Section
 from wam.sweep.yamlfile import KeyPath, SweepError, read_yaml_lines, where
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")  # a key is only known by its YAML spelling ("from", not "from_")
-
-
-class VariantEntry(_Strict):
+class VariantEntry(Section):
     """Either an inline variant (`name`, `hypothesis`, `delta`) or `from: FILE` (+ `only`)."""
 
     name: str | None = Field(None, pattern=NAME_PATTERN)
@@ -45,7 +43,7 @@ class VariantEntry(_Strict):
         return self
 
 
-class SpaceDim(_Strict):
+class SpaceDim(Section):
     """One search dimension: float/int in [low, high] (log scale optional) or categorical."""
 
     type: Literal["float", "int", "categorical"]
@@ -69,7 +67,7 @@ class SpaceDim(_Strict):
         return self
 
 
-class SearchSpec(_Strict):
+class SearchSpec(Section):
     sampler: Literal["tpe", "random"] = "tpe"
     metric: str = schema.SUCCESS_BEST
     direction: Literal["maximize", "minimize"] = "maximize"
@@ -78,18 +76,18 @@ class SearchSpec(_Strict):
     space: dict[str, SpaceDim] = Field(min_length=1)
 
 
-class BudgetSpec(_Strict):
+class BudgetSpec(Section):
     steps: int | None = Field(None, ge=1)  # -> train.steps
     eval_every: int | None = Field(None, ge=0)  # -> eval.every (0 = never)
     eval_episodes: int | None = Field(None, ge=0)  # -> eval.episodes
 
 
-class ResourcesSpec(_Strict):
+class ResourcesSpec(Section):
     cpu: float = Field(1.0, gt=0)  # Ray CPUs per trial
     gpu: float = Field(0.0, ge=0)  # Ray GPUs per trial (fractions share a GPU)
 
 
-class LatencySpec(_Strict):
+class LatencySpec(Section):
     """Table III rows for the sweep's policies, measured by `wam sweep run` on the driver."""
 
     image_sizes: list[int] = Field(default_factory=list)  # px; empty: the first trial's obs.image_size
@@ -98,7 +96,7 @@ class LatencySpec(_Strict):
     device: Literal["auto", "cpu", "cuda"] = "cpu"
 
 
-class SweepSpec(_Strict):
+class SweepSpec(Section):
     name: str = Field(pattern=NAME_PATTERN)
     experiment: str | None = None
     base: str = "paper"
@@ -132,12 +130,12 @@ class SweepSpec(_Strict):
         return values
 
 
-class AblationVariant(_Strict):
+class AblationVariant(Section):
     hypothesis: str = Field(min_length=1)
     delta: dict[str, Any] = {}
 
 
-class AblationSpec(_Strict):
+class AblationSpec(Section):
     study: str = Field(pattern=NAME_PATTERN)
     title: str = ""
     variants: dict[str, AblationVariant] = Field(min_length=1)
