@@ -143,7 +143,12 @@ PLANTED = [
         '"SCHEDULED": 2, "FAILED": 0',
         "5 FAILED ranked like FINISHED",
     ),
-    ("wam/report/stats.py", "cut = int(0.25 * n)", "cut = round(0.25 * n)", "6 IQM cut rounded"),
+    (
+        "wam/report/stats.py",
+        "trim_mean(scores, 0.25, axis=axis)",
+        "trim_mean(scores, 0.2, axis=axis)",
+        "6 IQM trims 20 %",
+    ),
     (
         "wam/sweep/tracking.py",
         'self.trial_runs() if r.status == "FINISHED"}',

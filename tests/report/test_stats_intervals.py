@@ -48,3 +48,26 @@ def test_wilson_interval_stays_a_proportion_for_every_count():
         for k in range(n + 1):
             low, high = wilson_interval(k, n)
             assert 0.0 <= low <= k / n <= high <= 1.0, (k, n)
+
+
+@pytest.mark.parametrize(
+    "k, n, expected",
+    [
+        (0, 10, (0.0, 0.2775328)),
+        (3, 20, (0.0523687, 0.3604189)),
+        (17, 20, (0.6395811, 0.9476313)),
+        (1, 50, (0.0035393, 0.1049544)),
+        (12.000000000000002, 20.0, (0.3865815, 0.7811935)),  # a pooled rate x rollouts sum: 12 of 20
+    ],
+)
+def test_wilson_interval_keeps_the_values_of_the_score_formula(k, n, expected):
+    """Fixed values of Wilson's formula (centre +- z sqrt(p(1-p)/n + z^2/4n^2), over 1 + z^2/n, z = 1.96),
+    as the hand-written interval gave them before scipy computed it."""
+    assert wilson_interval(k, n) == pytest.approx(expected, abs=1e-7)
+
+
+def test_the_normal_quantiles_and_a_sizing_keep_their_values():
+    from wam.report.stats import Z_95, Z_POWER_80, pairs_needed
+
+    assert (Z_95, Z_POWER_80) == pytest.approx((1.959963984540054, 0.8416212335729143), abs=1e-12)
+    assert (pairs_needed(0.1, 0.2), pairs_needed(0.05, 0.3)) == (32, 283)

@@ -1,4 +1,6 @@
-"""Aggregation over seeds and small-sample statistics (numpy; scipy for the t quantile).
+"""Aggregation over seeds and small-sample statistics: scipy where it has the statistic (the
+interquartile mean, Wilson's interval, the normal and t quantiles); the stratified bootstrap,
+which scipy does not do, is ours.
 
 Conventions (stated once, used by every table and figure):
 - std is the POPULATION standard deviation (numpy ddof=0): the paper's Table I numbers
@@ -19,11 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from scipy.stats import binomtest, norm, t, trim_mean
 
 # The bootstrap's resamples and numpy seed where a report definition's `bootstrap:` gives none.
 N_BOOT = 2000
 BOOT_SEED = 0
 CONFIDENCE = 0.95
+POWER = 0.8  # of the comparisons `pairs_needed` sizes
 
 
 def finished(trials: pd.DataFrame, metric: str) -> pd.DataFrame:
@@ -53,32 +57,27 @@ def summarize(trials: pd.DataFrame, metric: str, by: tuple[str, ...] = ("task", 
     return out.reset_index(drop=True)
 
 
-Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
-Z_POWER_80 = 0.8416212335729143  # one-sided normal quantile of power 0.8
+Z_95 = float(norm.ppf(0.5 + CONFIDENCE / 2))  # two-sided 95 % normal quantile, 1.96
+Z_POWER_80 = float(norm.ppf(POWER))  # one-sided normal quantile of power 0.8, 0.84
 
 
-def wilson_interval(successes: float, n: float, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval (low, high) of a binomial proportion successes / n (NaNs for n = 0).
+def wilson_interval(successes: float, n: float, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Wilson score interval (low, high) of a binomial proportion successes / n (NaNs for n = 0):
+    scipy's binomtest(k, n).proportion_ci(method="wilson"), whose bounds are exactly 0 at no
+    successes and 1 at all. `successes` may be a pooled rate x rollouts sum in floating point
+    (12.000000000000002): it is rounded to the count it is.
 
     20 rollouts with 10 successes give (0.30, 0.70): wider than most gaps in the paper's Table I."""
     if n <= 0:
         return (float("nan"), float("nan"))
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    # The bounds are exactly 0 at no successes and 1 at all (the formula's floating point gives
-    # e.g. 5.6e-17 for 0 of 3 and 1.0000000000000002 for 16 of 16); between, they lie inside.
-    low = 0.0 if successes <= 0 else float(centre - half)
-    high = 1.0 if successes >= n else float(centre + half)
-    return (low, high)
+    interval = binomtest(round(successes), round(n)).proportion_ci(confidence, method="wilson")
+    return (float(interval.low), float(interval.high))
 
 
 def iqm(scores: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Interquartile mean: the mean of the middle 50 % (int(n/4) cut from each end)."""
-    scores = np.sort(scores, axis=axis)
-    n = scores.shape[axis]
-    cut = int(0.25 * n)
-    return np.take(scores, np.arange(cut, n - cut), axis=axis).mean(axis=axis)
+    """Interquartile mean: the mean of the middle 50 % (int(n/4) cut from each end), scipy's
+    trim_mean(scores, 0.25)."""
+    return trim_mean(scores, 0.25, axis=axis)
 
 
 def stratified_bootstrap(
@@ -146,8 +145,6 @@ def paired_delta(
 
 def paired_t_interval(diffs: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
     """Student-t interval of the mean of paired differences (n-1 degrees of freedom); NaNs if n < 2."""
-    from scipy.stats import t
-
     n = len(diffs)
     if n < 2:
         return float("nan"), float("nan")
