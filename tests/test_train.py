@@ -22,12 +22,12 @@ from wam.config import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
+from wam.nn.ema import Ema
 from wam.policies.base import Policy
 from wam.train import (
     VAL_BATCHES,
     Both,
     Callback,
-    Ema,
     MetricsFile,
     MetricWindow,
     NonFiniteLossError,

@@ -7,8 +7,8 @@ module imports neither Ray nor MLflow.
 - Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip).
 - Schedule: linear warm-up over train.warmup_steps from lr / (warmup + 1) to lr, then
   cosine decay to 0 at train.steps (torch LinearLR + CosineAnnealingLR in SequentialLR).
-- EMA of all weights (train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n)) after
-  n updates) is the policy that is evaluated, checkpointed and deployed.
+- EMA of all weights (wam.nn.ema.Ema: train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n))
+  after n updates) is the policy that is evaluated, checkpointed and deployed.
 - Determinism: train.seed seeds python/numpy/torch; batches are a function of the step
   (wam.data.loader), so resuming from last.pt gives the run an uninterrupted one gives.
 - Evaluation every eval.every steps and at the end (wam.evaluate.trial): held-out chunk
@@ -23,7 +23,6 @@ module imports neither Ray nor MLflow.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import random
@@ -44,6 +43,7 @@ from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.device import pins_memory, resolve_device, seeded_rng
 from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
+from wam.nn.ema import Ema
 from wam.policies import make_policy
 from wam.policies.base import OBS_KEYS, Policy, eval_mode, masked_l1
 
@@ -83,25 +83,6 @@ class TrialResult:
         data = json.loads(text)
         best = data["best_checkpoint"]
         return cls(**{**data, "best_checkpoint": Path(best) if best else None, "deployable": Path(data["deployable"])})
-
-
-class Ema:
-    """Exponential moving average of a module's parameters and float buffers."""
-
-    def __init__(self, model: torch.nn.Module, decay: float):
-        self.module = copy.deepcopy(model).eval().requires_grad_(False)
-        self.decay, self.updates = decay, 0
-
-    @torch.no_grad()
-    def update(self, model: torch.nn.Module) -> None:
-        """One EMA step towards `model` (same architecture); integer buffers are copied."""
-        self.updates += 1
-        decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
-        for ema, live in zip(self.module.state_dict().values(), model.state_dict().values()):
-            if ema.is_floating_point():
-                ema.lerp_(live, 1.0 - decay)
-            else:
-                ema.copy_(live)
 
 
 @dataclass

@@ -36,6 +36,8 @@ from typing import Literal
 import torch
 from torch import nn
 
+from wam.nn.ema import ema_step
+
 
 class FutureTargetEncoder(nn.Module):
     """(B, ...) future observation -> (B, d) normalised target latent, without gradients."""
@@ -74,12 +76,8 @@ class FutureTargetEncoder(nn.Module):
             return nn.functional.batch_norm(features, self.norm.running_mean, self.norm.running_var, eps=self.norm.eps)
         return self.norm(features)
 
-    @torch.no_grad()
     def update(self, online: nn.Module) -> None:
-        """EMA step: target <- decay * target + (1 - decay) * online; buffers are copied."""
-        if self.ema is None:
-            return
-        for p_target, p_online in zip(self.ema.parameters(), online.parameters()):
-            p_target.lerp_(p_online, 1.0 - self.decay)
-        for b_target, b_online in zip(self.ema.buffers(), online.buffers()):
-            b_target.copy_(b_online)
+        """EMA step (wam.nn.ema): target <- decay * target + (1 - decay) * online; buffers (the
+        online encoder's BatchNorm statistics) are copied."""
+        if self.ema is not None:
+            ema_step(self.ema, online, self.decay, copy_buffers=True)
