@@ -36,7 +36,7 @@ def wilson(successes: float, n: float) -> tuple[float, float]:
 def trial(name: str, overrides: list[str], workdir: Path, base: str) -> dict:
     """Train one trial; its held-out errors, references, success and wall time."""
     from wam import schema
-    from wam.config import load_config
+    from wam.configure import load_config
     from wam.train import run_trial
 
     config = load_config(base, overrides)

@@ -95,7 +95,9 @@ TESTS = {
     "wam/sim/signals.py": ("tests/sim", "tests/evaluate/test_offline.py"),
     "wam/sweep": ("tests/sweep",),
     # the commands' answer to an unreachable tracking server is tested with the store's
-    "wam/sweep/commands.py": ("tests/sweep", "tests/test_mlflow_store.py"),
+    "wam/sweep/commands.py": ("tests/sweep", "tests/test_tracking_store.py"),
+    # the runs of an experiment are tested with the sweep's records; the store on its own
+    "wam/tracking": ("tests/sweep", "tests/test_tracking_store.py"),
     "wam/report": ("tests/report",),
     # the store checks before training are tested with the other hostile inputs
     "wam/train.py": ("tests/test_train.py", "tests/test_hostile_inputs.py"),
@@ -150,7 +152,7 @@ PLANTED = [
         "6 IQM trims 20 %",
     ),
     (
-        "wam/sweep/tracking.py",
+        "wam/tracking/runs.py",
         'self.trial_runs() if r.status == "FINISHED"}',
         "self.trial_runs()}",
         "7 finished set counts any status",

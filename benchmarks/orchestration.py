@@ -261,8 +261,8 @@ def prepare_store(sweep_path: Path, folder: Path) -> None:
     per machine (data preparation is not orchestration; all three runs then read the same
     store). Each sweep still creates its own tracking store in a fresh folder."""
     from wam.data.synthetic import ensure_synthetic_store
-    from wam.mlflow_store import empty_store_template
     from wam.sweep import expand, load_sweep
+    from wam.tracking.store import empty_store_template
 
     os.environ["WAM_DEMO_CACHE"] = str(folder / "store_cache")
     ensure_synthetic_store(expand(load_sweep(sweep_path))[0].config)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from torch import nn
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.policies import family_of, make_policy
 from wam.policies.family import MAIN
 from wam.policies.registry import with_role

@@ -32,7 +32,7 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
     """In this process: steps/s and peak RSS for args.threads threads."""
     import torch
 
-    from wam.config import load_config
+    from wam.configure import load_config
     from wam.data.loader import make_loader
     from wam.data.sampler import EpisodeWindows
     from wam.train import build_trainer, open_training_store, to_device, train_step

@@ -2,7 +2,8 @@
 
 import pytest
 
-from wam.config import ConfigError, build_config, load_config, load_tree
+from wam.config import ConfigError, load_tree
+from wam.configure import build_config, load_config
 from wam.policies import FAMILIES, family_of, registered_policies
 
 

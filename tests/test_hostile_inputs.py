@@ -14,7 +14,7 @@ import zarr
 from click.testing import CliRunner
 
 from wam.cli import main
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.synthetic import ensure_synthetic_store
 
 BAD_YAML = {

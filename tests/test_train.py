@@ -18,7 +18,7 @@ from click.testing import CliRunner
 import wam.train
 from wam import schema
 from wam.checkpoint import read_checkpoint
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode

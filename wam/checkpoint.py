@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from wam.config import Config, build_config
+from wam.config import Config
+from wam.configure import build_config
 from wam.policies import make_policy
 from wam.policies.base import Policy
 

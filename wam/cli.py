@@ -12,7 +12,7 @@ import click
 
 # name -> "module:attribute" of a click command or group
 SUBCOMMANDS = {
-    "demos": "wam.sim.commands:demos",
+    "demos": "wam.demos_cli:demos",
     "train": "wam.train_cli:train_command",
     "eval": "wam.evaluate.commands:eval_command",
     "sweep": "wam.sweep.commands:sweep",

@@ -1,7 +1,10 @@
-"""Typed, validated configuration: one place for every default.
+"""Typed, validated configuration, the bottom layer: the sections, ConfigError, rule_violation and
+the parsing of config files and overrides. One place for every default.
 
 One config path: defaults (the classes below and the policy family's) <- preset or YAML
 file <- dotted overrides. Unknown keys and wrong types fail with the key path and the file.
+The builder that resolves a tree into a config (`load_config`, `build_config`, `with_values`)
+is wam.configure, above the policy registry and the simulator's task list.
 
 The shared sections live here (meta, policy, obs, action, horizon, data, task, train,
 eval). `policy.name` selects a policy family (wam.policies.registry); the family adds its
@@ -23,7 +26,8 @@ frequencies in Hz.
 
 from __future__ import annotations
 
-import copy
+import hashlib
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -187,6 +191,14 @@ class Config(Section):
         return flatten(self.to_dict())
 
 
+def config_hash(config: Config) -> str:
+    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS: the key
+    of a trial's result (`wam.config_hash`: sweeps skip a FINISHED one, reports reuse it)."""
+    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
+    text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def rule_violation(key: str, text: str) -> ValueError:
     """The error a family rule raises: "key 'loss.vis': <text>", so messages (and `wam sweep
     plan`, which points at the line of the offending delta key) name the key."""
@@ -251,60 +263,9 @@ def resolve_config_path(path: str | Path) -> Path:
     raise ConfigError(f"{path}: no such file, and not a preset (known presets: {', '.join(known)})")
 
 
-def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
-    """Validate a nested dict into its policy family's config class.
-
-    Layers, later wins: the section defaults < the family's defaults < the family's values for
-    `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
-    user's tree. Then what the policy name implies (Family.policies, e.g. obs.tactile=false for
-    a vision-only policy) fills what the user did not set; a user value that contradicts it is
-    an error. policy.name defaults to the registry's main method. The family's rules run last;
-    `task.name` must name a simulated task or SYNTHETIC_TASK.
-    """
-    from wam.policies.family import MAIN
-    from wam.policies.registry import family_of, with_role
-    from wam.sim.settings import setting_values
-
-    tree = copy.deepcopy(dict(tree))
-    user = flatten(tree)
-    _check_task(user.get("task.name", TaskConfig().name), source)
-    name = user.get("policy.name", with_role(MAIN))
-    family = family_of(name, source)
-    implied = family.policies[name]
-    for key, value in implied.items():
-        if key in user and user[key] != value:
-            raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
-    preset = user.get("meta.preset", MetaConfig().preset)
-    defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source, setting_values)}
-    for key, value in {**defaults, **implied, "policy.name": name}.items():
-        if key not in user:
-            set_dotted(tree, key, value, source)
-    try:
-        return family.config.model_validate(tree)
-    except ValidationError as exc:
-        raise ConfigError(describe_validation_error(exc, source)) from None
-
-
-def _check_task(name: Any, source: str) -> None:
-    """ConfigError naming 'task.name' and every known task unless `name` is one."""
-    from wam.sim import TASKS
-
-    known = (*sorted(TASKS), SYNTHETIC_TASK)
-    if name not in known:
-        raise ConfigError(f"{source}: key 'task.name': unknown task {name!r}; expected one of: {', '.join(known)}")
-
-
-def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[str, Any]:
-    """The dotted task.* values of the named task setting (`task.setting`) for `task.name`."""
-    task = user.get("task.name", TaskConfig().name)
-    setting = user.get("task.setting", TaskConfig().setting)
-    try:
-        return setting_values(str(task), str(setting))
-    except ValueError as exc:
-        raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
-
-
 def describe_validation_error(exc: ValidationError, source: str) -> str:
+    """One line per problem of a pydantic error: '<source>: unknown key 'a.b'' or
+    '<source>: key 'a.b': <what was expected> (got <value>)'."""
     lines = []
     for err in exc.errors():
         key = ".".join(str(p) for p in err["loc"]) or "<root>"
@@ -323,8 +284,8 @@ def load_tree(path: str | Path | None = None, overrides: Sequence[str] = ()) -> 
     """The user's raw (unvalidated) tree: YAML file or preset name <- dotted overrides.
 
     Returns (tree, source) where source names the file for error messages. Sweeps add
-    their deltas to this tree and validate once with build_config, so policy presets
-    always follow the final policy.name.
+    their deltas to this tree and validate once with wam.configure.build_config, so what a
+    policy name implies always follows the final policy.name.
     """
     tree: dict[str, Any] = {}
     source = "<defaults>"
@@ -342,16 +303,3 @@ def apply_delta(tree: dict[str, Any], delta: Mapping[str, Any], source: str = "<
     """Set dotted-path values in a raw tree in place (an ablation variant, a grid point)."""
     for key, value in delta.items():
         set_dotted(tree, key, value, source)
-
-
-def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:
-    """Defaults <- YAML file or preset name <- dotted overrides ("loss.vis=0.5")."""
-    tree, source = load_tree(path, overrides)
-    return build_config(tree, source)
-
-
-def with_values(config: Config, delta: Mapping[str, Any], source: str = "<delta>") -> Config:
-    """A copy of `config` with dotted values replaced, validated again (rules included)."""
-    tree = config.to_dict()
-    apply_delta(tree, delta, source)
-    return build_config(tree, source)

@@ -21,7 +21,8 @@ import torch
 
 from wam import schema
 from wam.cli_support import clean_errors
-from wam.config import Config, apply_delta, build_config, load_tree, parse_override
+from wam.config import Config, apply_delta, load_tree, parse_override
+from wam.configure import build_config
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
@@ -198,8 +199,8 @@ def log_to_mlflow(
     tags: dict[str, str] | None = None,
 ) -> None:
     """One MLflow run per policy case, in the latency schema of wam.schema (plus `tags`)."""
-    from wam.mlflow_store import resolve_uri
-    from wam.sweep.tracking import Runs
+    from wam.tracking.runs import Runs
+    from wam.tracking.store import resolve_uri
 
     runs = Runs(resolve_uri(tracking_uri), experiment)
     for r in results:

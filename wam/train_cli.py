@@ -16,7 +16,7 @@ from tqdm import tqdm
 
 from wam import schema
 from wam.cli_support import clean_errors
-from wam.config import load_config
+from wam.configure import load_config
 from wam.train import Both, Callback, run_trial
 
 LINE_KEYS = (
@@ -89,8 +89,8 @@ def train_command(
     console = Console(config.train.steps)
     logger = None
     if tracking_uri or experiment:
-        from wam.mlflow_store import resolve_uri
-        from wam.sweep.standalone import MlflowTrialLogger
+        from wam.tracking.standalone import MlflowTrialLogger
+        from wam.tracking.store import resolve_uri
 
         logger = MlflowTrialLogger(resolve_uri(tracking_uri), experiment or "wam-train", config, workdir.name)
     result = None

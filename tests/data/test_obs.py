@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.obs import ObsHistory, env_obs_to_policy
 
 

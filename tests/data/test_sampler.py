@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.store import EpisodeStore, data_layout
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.stats import compute_stats
 from wam.data.synthetic import ensure_synthetic_store
 from wam.nn.normalizer import Normalizer

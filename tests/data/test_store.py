@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import zarr
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.store import EpisodeStore, StoreError, data_layout
 
 ATTRS = {"task": "peg_insertion", "image_size": 8, "control_hz": 10.0, "proprio_dim": 10, "action_dim": 7}

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import (
     CONTACT_HEIGHT,

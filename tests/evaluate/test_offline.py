@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from wam import schema
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
 from wam.evaluate.offline import chunk_errors, contact_fraction, held_out_windows, reference_metrics

@@ -5,7 +5,8 @@ from __future__ import annotations
 import torch
 
 from tests.tiny import TINY_MODEL
-from wam.config import Config, load_config
+from wam.config import Config
+from wam.configure import load_config
 
 TINY = ("obs.image_size=32", *TINY_MODEL)
 

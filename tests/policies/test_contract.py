@@ -6,7 +6,7 @@ import torch
 
 from tests.policies.conftest import make_batch, stats_for, tiny_config
 from wam.checkpoint import load_policy, save_checkpoint
-from wam.config import load_config
+from wam.configure import load_config
 from wam.policies import family_of, make_policy, model_modules, registered_policies
 from wam.policies.base import OBS_KEYS
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from tests.policies.conftest import tiny_config
-from wam.config import load_config
+from wam.configure import load_config
 from wam.policies import make_policy
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.policies.registry import policy_names
 
 # (velocity width, hidden, blocks; action, visual, tactile latent; action AE hidden; decoder layers)

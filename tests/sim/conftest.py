@@ -4,7 +4,8 @@ peg insertion at 32 px, 2 evaluation episodes, narrow policy nets. (Owner: sim-h
 from __future__ import annotations
 
 from tests.tiny import TINY_MODEL
-from wam.config import Config, load_config
+from wam.config import Config
+from wam.configure import load_config
 
 TINY_POLICY = TINY_MODEL  # narrow policy nets (tests/tiny.py)
 

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore, StoreError, data_layout
 from wam.sim.demos import collect_demos, demo_cache_key, ensure_demos, store_attrs

@@ -7,7 +7,8 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from wam.config import ConfigError, TaskConfig, load_config
+from wam.config import ConfigError, TaskConfig
+from wam.configure import load_config
 from wam.sim import TASKS, make_expert
 from wam.sim.bodies import Box, body_pose
 from wam.sim.tasks.insertion import InsertionTask

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from wam.config import load_config
-from wam.sweep import SweepError, config_hash, expand, load_sweep
+from wam.config import config_hash
+from wam.configure import load_config
+from wam.sweep import SweepError, expand, load_sweep
 from wam.sweep.expand import base_tree, search_trial, space_checks
 from wam.sweep.spec import SpaceDim
 

@@ -18,7 +18,6 @@ from mlflow.tracking import MlflowClient
 from ray.tune.search import ConcurrencyLimiter
 
 from wam import schema
-from wam.mlflow_store import TrackingError
 from wam.sweep import expand, load_sweep
 from wam.sweep.runner import (
     Outcome,
@@ -35,6 +34,7 @@ from wam.sweep.runner import (
     sweep_folder,
 )
 from wam.sweep.tracking import Tracker
+from wam.tracking.store import TrackingError
 
 from .conftest import REPO, dead_driver, runs, write_sweep
 

@@ -1,4 +1,4 @@
-"""A stand-alone `wam train --tracking-uri` run (wam.sweep.standalone), on a real sqlite store:
+"""A stand-alone `wam train --tracking-uri` run (wam.tracking.standalone), on a real sqlite store:
 one trial run in the sweep schema, its metrics as logged, its deployable checkpoint, and how it
 ends (finished, failed, interrupted)."""
 
@@ -8,9 +8,9 @@ import pytest
 from mlflow.tracking import MlflowClient
 
 from wam import schema
-from wam.config import load_config
-from wam.sweep.expand import config_hash
-from wam.sweep.standalone import MlflowTrialLogger
+from wam.config import config_hash
+from wam.configure import load_config
+from wam.tracking.standalone import MlflowTrialLogger
 from wam.train import TrialResult
 
 

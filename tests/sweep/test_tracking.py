@@ -1,4 +1,4 @@
-"""The driver's MLflow records (wam/sweep/tracking.py), on a real sqlite store, no Ray: what a
+"""The driver's MLflow records (wam/sweep/tracking.py, wam/tracking/runs.py), on a real sqlite store, no Ray: what a
 rerun skips (only configs that FINISHED), what a trial run holds, and how runs a dead driver
 left RUNNING are closed."""
 
@@ -14,11 +14,12 @@ from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
 from wam import schema
-from wam.config import load_config, with_values
+from wam.configure import load_config, with_values
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
-from wam.sweep.tracking import MetricPoint, RunInfo, Runs, Tracker, artifact_location, git_commit, latest_by_hash
+from wam.sweep.tracking import Tracker
+from wam.tracking.runs import MetricPoint, RunInfo, Runs, artifact_location, git_commit, latest_by_hash
 
 from .conftest import dead_driver, write_sweep
 

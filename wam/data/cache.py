@@ -1,6 +1,6 @@
 """Where generated stores live: one cache shared by every trial and every sweep on a machine
 (expert demonstrations of a simulated task, the synthetic task's store, the empty MLflow store
-new tracking stores are copied from: wam.mlflow_store), so a store is created once, under a
+new tracking stores are copied from: wam.tracking.store), so a store is created once, under a
 file lock (wam.locks), and then only read.
 
 The folder is `$WAM_DEMO_CACHE`, else ~/.cache/wam/demos; a store's file name is a function of

@@ -11,7 +11,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from wam.config import Config, ConfigError, TaskConfig, with_values
+from wam.config import Config, ConfigError, TaskConfig
+from wam.configure import with_values
 from wam.evaluate.actors import LivePolicy, ShippedPolicy
 from wam.policies import model_modules
 from wam.policies.base import eval_mode

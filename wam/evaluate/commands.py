@@ -10,7 +10,8 @@ from pathlib import Path
 import click
 
 from wam.cli_support import clean_errors, config_option, given, set_option
-from wam.config import load_config, parse_override
+from wam.config import parse_override
+from wam.configure import load_config
 from wam.sim.signals import MIN_IMAGE_PX
 
 

@@ -39,11 +39,11 @@ def run_report(
     definition: Path | None,
 ) -> Path:
     """Collect, write every output and the index; returns the index path."""
-    from wam.mlflow_store import connect, exists, resolve_uri
     from wam.report import collect
     from wam.report.build import build_report
     from wam.report.definition import load_definition
     from wam.report.index import write_index
+    from wam.tracking.store import connect, exists, resolve_uri
 
     d = load_definition(definition)
     uri = resolve_uri(tracking_uri)

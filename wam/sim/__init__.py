@@ -21,7 +21,7 @@ __all__ = ["TASKS", "TaskEnv", "make_env", "make_expert"]
 
 
 def make_env(task_config: TaskConfig, image_size: int) -> TaskEnv:
-    """A fresh env for task_config.name (a name wam.config.build_config has checked)."""
+    """A fresh env for task_config.name (a name wam.configure.build_config has checked)."""
     from wam.sim.tasks import TASKS
 
     return TASKS[task_config.name](task_config, image_size)

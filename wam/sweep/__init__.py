@@ -5,8 +5,8 @@ expand(sweep) -> list[Trial]     resolved configs, override order in wam.sweep.e
 run_sweep(sweep, address=None, tracking_uri=None)   (wam.sweep.runner)
 """
 
-from wam.sweep.expand import Trial, config_hash, expand
+from wam.sweep.expand import Trial, expand
 from wam.sweep.spec import Sweep, load_sweep
 from wam.sweep.yamlfile import SweepError
 
-__all__ = ["Sweep", "SweepError", "Trial", "config_hash", "expand", "load_sweep"]
+__all__ = ["Sweep", "SweepError", "Trial", "expand", "load_sweep"]

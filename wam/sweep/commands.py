@@ -10,10 +10,11 @@ import click
 
 from wam import schema
 from wam.cli_support import clean_errors, fail
-from wam.mlflow_store import resolve_uri
 from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
 from wam.sweep.spec import load_sweep
-from wam.sweep.tracking import Tracker, driver_state, latest_by_hash
+from wam.sweep.tracking import Tracker
+from wam.tracking.runs import driver_state, latest_by_hash
+from wam.tracking.store import resolve_uri
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}

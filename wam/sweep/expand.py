@@ -9,7 +9,7 @@ Override order, later wins:
       < the grid point (one value per `grid` axis)
       < task / seed / budget: task.name, train.seed, train.steps, eval.every, eval.episodes
 
-What a policy name implies (its family's `policies`) is applied last by `wam.config.build_config`; it must
+What a policy name implies (its family's `policies`) is applied last by `wam.configure.build_config`; it must
 contradict nothing the user set, or the trial fails to build. A search point (Optuna)
 takes the place of the grid point.
 """
@@ -17,15 +17,14 @@ takes the place of the grid point.
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from wam import schema
-from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
+from wam.config import Config, ConfigError, apply_delta, config_hash, load_tree
+from wam.configure import build_config
 from wam.sweep.spec import SpaceDim, Sweep, Variant
 from wam.sweep.yamlfile import SweepError
 
@@ -52,13 +51,6 @@ class Trial:
         """The plan.json record (schema.PLAN_FIELDS): the parent run stores one per trial; reports
         read it (wam.report.collect)."""
         return {key: getattr(self, key) for key in schema.PLAN_FIELDS}
-
-
-def config_hash(config: Config) -> str:
-    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS."""
-    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
-    text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def base_tree(sweep: Sweep) -> tuple[dict[str, Any], str]:

@@ -12,9 +12,10 @@ from __future__ import annotations
 import sys
 
 from wam import schema
-from wam.sweep.expand import Trial, config_hash
+from wam.config import config_hash
+from wam.sweep.expand import Trial
 from wam.sweep.spec import LatencySpec
-from wam.sweep.tracking import Runs
+from wam.tracking.runs import Runs
 
 
 def latency_cases(trials: list[Trial], spec: LatencySpec) -> list[tuple[Trial, int]]:

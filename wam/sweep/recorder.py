@@ -25,8 +25,9 @@ from ray.tune.result import AUTO_RESULT_KEYS
 
 from wam import schema
 from wam.sweep.expand import Trial
-from wam.sweep.tracking import MetricPoint, Tracker
+from wam.sweep.tracking import Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY, Resolver
+from wam.tracking.runs import MetricPoint
 
 SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
     STEP_KEY,

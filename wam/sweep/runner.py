@@ -18,11 +18,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from wam import schema
-from wam.mlflow_store import resolve_uri
 from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog
 from wam.sweep.expand import Trial, base_tree, expand
 from wam.sweep.spec import Sweep
-from wam.sweep.tracking import Tracker, driver_id, store_dir
+from wam.sweep.tracking import Tracker
+from wam.tracking.runs import driver_id
+from wam.tracking.store import resolve_uri, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
 

@@ -1,4 +1,5 @@
-"""`wam demos collect`: scripted-expert demonstrations into an episode store (wam.sim.demos).
+"""`wam demos collect`: scripted-expert demonstrations into an episode store (wam.sim.demos). It
+sits above the config builder (wam.configure), so outside wam/sim, which is below it.
 
 Bad input prints one paragraph to stderr and exits with code 2 (wam.cli_support).
 """
@@ -10,7 +11,7 @@ from pathlib import Path
 import click
 
 from wam.cli_support import clean_errors, config_option, given, set_option
-from wam.config import load_config
+from wam.configure import load_config
 from wam.sim.signals import MIN_IMAGE_PX
 
 

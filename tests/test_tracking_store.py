@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
 from wam.cli import main
-from wam.mlflow_store import connect, empty_store_template, exists, resolve_uri
+from wam.tracking.store import connect, empty_store_template, exists, resolve_uri
 
 DEAD = "http://127.0.0.1:9"  # the discard port: nothing listens there
 SWEEP = Path(__file__).resolve().parents[1] / "sweeps" / "quickstart.yaml"

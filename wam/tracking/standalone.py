@@ -7,9 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from wam import schema
-from wam.config import Config
-from wam.sweep.expand import config_hash
-from wam.sweep.tracking import Runs, trial_tags
+from wam.config import Config, config_hash
+from wam.tracking.runs import Runs, trial_tags
 from wam.train import Callback, TrialResult
 
 

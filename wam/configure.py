@@ -1,0 +1,98 @@
+"""The config builder: a raw tree (defaults <- preset or YAML file <- dotted overrides, see
+wam.config) resolved against the policy registry and the named task settings, then validated
+into its policy family's config class with the family's rules.
+
+    load_config(path, overrides)   the one config path (also `wam.load_config`)
+    build_config(tree, source)     a raw tree, e.g. a sweep's trial with its deltas applied
+    with_values(config, delta)     a built config with dotted values replaced, built again
+
+The sections, their parsing and `ConfigError` are wam.config, below the policy families (whose
+config classes subclass its sections); this module is above the registry (wam.policies.registry)
+and the simulator's task list and settings (wam.sim), so the layers have no cycle.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+import wam.sim
+from wam.config import (
+    SYNTHETIC_TASK,
+    Config,
+    ConfigError,
+    MetaConfig,
+    TaskConfig,
+    apply_delta,
+    describe_validation_error,
+    flatten,
+    load_tree,
+    set_dotted,
+)
+from wam.policies.family import MAIN
+from wam.policies.registry import family_of, with_role
+from wam.sim.settings import setting_values
+
+
+def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
+    """Validate a nested dict into its policy family's config class.
+
+    Layers, later wins: the section defaults < the family's defaults < the family's values for
+    `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
+    user's tree. Then what the policy name implies (Family.policies, e.g. obs.tactile=false for
+    a vision-only policy) fills what the user did not set; a user value that contradicts it is
+    an error. policy.name defaults to the registry's main method. The family's rules run last;
+    `task.name` must name a simulated task or SYNTHETIC_TASK.
+    """
+    tree = copy.deepcopy(dict(tree))
+    user = flatten(tree)
+    _check_task(user.get("task.name", TaskConfig().name), source)
+    name = user.get("policy.name", with_role(MAIN))
+    family = family_of(name, source)
+    implied = family.policies[name]
+    for key, value in implied.items():
+        if key in user and user[key] != value:
+            raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
+    preset = user.get("meta.preset", MetaConfig().preset)
+    defaults = {**family.defaults, **family.presets.get(preset, {}), **_task_setting(user, source)}
+    for key, value in {**defaults, **implied, "policy.name": name}.items():
+        if key not in user:
+            set_dotted(tree, key, value, source)
+    try:
+        return family.config.model_validate(tree)
+    except ValidationError as exc:
+        raise ConfigError(describe_validation_error(exc, source)) from None
+
+
+def _check_task(name: Any, source: str) -> None:
+    """ConfigError naming 'task.name' and every known task unless `name` is one."""
+    known = (*sorted(wam.sim.TASKS), SYNTHETIC_TASK)  # the tasks' modules load on first use (pybullet)
+    if name not in known:
+        raise ConfigError(f"{source}: key 'task.name': unknown task {name!r}; expected one of: {', '.join(known)}")
+
+
+def _task_setting(user: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """The dotted task.* values of the named task setting (`task.setting`) for `task.name`."""
+    task = user.get("task.name", TaskConfig().name)
+    setting = user.get("task.setting", TaskConfig().setting)
+    try:
+        return setting_values(str(task), str(setting))
+    except ValueError as exc:
+        raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
+
+
+def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:
+    """Defaults <- YAML file or preset name <- dotted overrides ("loss.vis=0.5")."""
+    tree, source = load_tree(path, overrides)
+    return build_config(tree, source)
+
+
+def with_values(config: Config, delta: Mapping[str, Any], source: str = "<delta>") -> Config:
+    """A copy of `config` with dotted values replaced, validated again (rules included)."""
+    tree = config.to_dict()
+    apply_delta(tree, delta, source)
+    return build_config(tree, source)

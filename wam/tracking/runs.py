@@ -1,0 +1,214 @@
+"""One MLflow experiment's runs, in the schema of wam.schema: create runs, log to them, read
+trial runs back. A sweep's driver (wam.sweep.tracking.Tracker adds its parent and child runs),
+a stand-alone `wam train --tracking-uri` run and `wam latency --experiment` all write through
+`Runs`; in a sweep only the driver writes, which keeps an embedded `sqlite:///mlflow.db` store
+safe with many parallel trials, and the same code writes to an `mlflow server` on a cluster.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from mlflow.entities import Metric, Param, Run, RunTag
+from mlflow.tracking import MlflowClient
+
+import wam
+from wam import schema
+from wam.config import Config
+from wam.tracking.store import connect, exists, sqlite_path, store_dir
+
+__all__ = ["MetricPoint", "RunInfo", "Runs", "driver_id", "driver_state", "latest_by_hash", "run_info", "trial_tags"]
+
+
+@dataclass(frozen=True)
+class MetricPoint:
+    """The metrics of one training step, and when they were taken (ms since the epoch)."""
+
+    step: int
+    values: dict[str, float]
+    timestamp_ms: int = field(default_factory=schema.now_ms)
+
+
+def git_commit(where: Path) -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 else "unknown"
+
+
+def artifact_location(tracking_uri: str) -> str | None:
+    """Artifacts of an embedded sqlite store go beside the database (MLflow's default is
+    ./mlruns in whatever the cwd is); a tracking server decides for itself (None)."""
+    if sqlite_path(tracking_uri) is None:
+        return None
+    return (store_dir(tracking_uri) / "mlartifacts").as_uri()
+
+
+def driver_id() -> str:
+    """host:pid of this process, recorded on the runs it writes (who is driving a sweep)."""
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def driver_state(driver: str) -> str:
+    """'alive', 'dead' (a process of this host that is gone) or 'unknown' (another host / untagged)."""
+    host, _, pid = driver.rpartition(":")
+    if host != socket.gethostname() or not pid.isdigit():
+        return "unknown"
+    import psutil
+
+    return "alive" if psutil.pid_exists(int(pid)) else "dead"
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    run_id: str
+    status: str
+    config_hash: str
+    trial_id: str
+    failure: str
+    start_time: int
+    driver: str = ""
+
+
+def run_info(run: Run) -> RunInfo:
+    tags = run.data.tags
+    return RunInfo(
+        run.info.run_id,
+        run.info.status,
+        tags.get(schema.CONFIG_HASH, ""),
+        tags.get(schema.TRIAL_ID, ""),
+        tags.get(schema.FAILURE, ""),
+        run.info.start_time or 0,
+        tags.get(schema.DRIVER, ""),
+    )
+
+
+class Runs:
+    """The runs of one MLflow experiment: create runs, log to them, read trial runs back."""
+
+    def __init__(self, tracking_uri: str, experiment: str):
+        self.uri, self.experiment = tracking_uri, experiment
+        self._client: MlflowClient | None = None
+        self.commit = git_commit(Path(wam.__file__).resolve().parent)  # the code that trains
+        self._experiment_id: str | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**self.__dict__, "_client": None}  # Tune pickles its callbacks; the client reopens
+
+    @property
+    def client(self) -> MlflowClient:
+        """Opened on first use, so a sweep that fails validation never creates a store."""
+        if self._client is None:
+            self._client = connect(self.uri)
+        return self._client
+
+    @property
+    def experiment_id(self) -> str:
+        if self._experiment_id is None:
+            exp = self.client.get_experiment_by_name(self.experiment)
+            self._experiment_id = (
+                exp.experiment_id
+                if exp
+                else self.client.create_experiment(self.experiment, artifact_location=artifact_location(self.uri))
+            )
+        return self._experiment_id
+
+    def trial_runs(self) -> list[RunInfo]:
+        """Every trial run in the experiment (any sweep run), newest first."""
+        if not exists(self.uri):
+            return []  # reading must not create an empty store
+        if self.client.get_experiment_by_name(self.experiment) is None:
+            return []
+        runs = self.client.search_runs(
+            [self.experiment_id],
+            f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'",
+            max_results=50_000,
+            order_by=["attributes.start_time DESC"],
+        )
+        return [run_info(r) for r in runs]
+
+    def finished_hashes(self) -> set[str]:
+        return {r.config_hash for r in self.trial_runs() if r.status == "FINISHED"}
+
+    def common_tags(self) -> dict[str, str]:
+        return {schema.VERSION: wam.__version__, schema.GIT_COMMIT: self.commit, schema.DRIVER: driver_id()}
+
+    def start_run(self, tags: dict[str, str], config: Config) -> str:
+        """A RUNNING run in the experiment with `tags`, params = config.flat() and config.yaml."""
+        run_id = self.client.create_run(self.experiment_id, tags={**self.common_tags(), **tags}).info.run_id
+        # 6000 / 8000 characters: MLflow's limits, which it would enforce with a warning per value
+        params = [Param(k, str(v)[:6000]) for k, v in sorted(config.flat().items())]
+        self.client.log_batch(run_id, params=params)  # MLflow splits it into batches it accepts
+        self._artifact_text(run_id, schema.CONFIG_ARTIFACT, yaml.safe_dump(config.to_dict(), sort_keys=False))
+        return run_id
+
+    def log_metrics(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
+        """One step's metrics, stamped now."""
+        self.log_points(run_id, [MetricPoint(step, metrics)])
+
+    def log_points(self, run_id: str, points: Iterable[MetricPoint]) -> None:
+        """Many steps' metrics in as few writes as MLflow allows (its client splits the batch:
+        1000 metrics a write), each point with the time it was taken."""
+        batch = [Metric(k, float(v), p.timestamp_ms, int(p.step)) for p in points for k, v in p.values.items()]
+        self.client.log_batch(run_id, metrics=batch)
+
+    def set_tags(self, run_id: str, tags: dict[str, str]) -> None:
+        self.client.log_batch(run_id, tags=[RunTag(k, str(v)[:8000]) for k, v in tags.items()])
+
+    def end(self, run_id: str, status: str, failure: str | None = None) -> None:
+        if failure is not None:
+            self.set_tags(run_id, {schema.FAILURE: failure})
+        self.client.set_terminated(run_id, status)
+
+    def upload(self, run_id: str, files: Iterable[Path], artifact_path: str) -> None:
+        for file in files:
+            self.client.log_artifact(run_id, str(file), artifact_path)
+
+    def _artifact_text(self, run_id: str, name: str, text: str) -> None:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / name
+            path.write_text(text)
+            self.client.log_artifact(run_id, str(path))
+
+    def _artifact_json(self, run_id: str, name: str, data: Any) -> None:
+        self._artifact_text(run_id, name, json.dumps(data, indent=2, sort_keys=True, default=str))
+
+
+def trial_tags(
+    config: Config, trial_id: str, variant: str, study: str, hypothesis: str, config_hash: str, grid: str = "{}"
+) -> dict[str, str]:
+    """The tags of a trial run (wam.schema), from its resolved config and its identity."""
+    return {
+        schema.ROLE: schema.ROLE_TRIAL,
+        schema.TRIAL_ID: trial_id,
+        schema.VARIANT: variant,
+        schema.STUDY: study,
+        schema.HYPOTHESIS: hypothesis,
+        schema.TASK: config.task.name,
+        schema.TASK_SETTING: config.task.setting,
+        schema.SEED: str(config.train.seed),
+        schema.CONFIG_HASH: config_hash,
+        schema.POLICY: config.policy.name,
+        schema.GRID: grid,
+        schema.PRESET: config.meta.preset,
+    }
+
+
+def latest_by_hash(runs: list[RunInfo]) -> dict[str, RunInfo]:
+    """The run that decides a config's state: a FINISHED one if any, else the newest."""
+    best: dict[str, RunInfo] = {}
+    for run in runs:  # newest first
+        current = best.get(run.config_hash)
+        if current is None or (run.status == "FINISHED" and current.status != "FINISHED"):
+            best[run.config_hash] = run
+    return best
