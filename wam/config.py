@@ -30,7 +30,7 @@ import hashlib
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -182,6 +182,8 @@ class Config(Section):
     task: TaskConfig = TaskConfig()
     train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
+    if TYPE_CHECKING:  # every family adds a `model` section that starts with the encoder keys
+        model: EncoderConfig
 
     def to_dict(self) -> dict[str, Any]:
         return self.model_dump(mode="json")

@@ -15,6 +15,7 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import cast
 
 import click
 import torch
@@ -27,6 +28,7 @@ from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
 from wam.policies.family import VISION_BASELINE, VISUOTACTILE_BASELINE
+from wam.policies.flow.config import FlowConfig
 from wam.policies.registry import with_role
 from wam.shapes import TACTILE_SHAPE
 
@@ -100,7 +102,7 @@ def case_callable(case: Case, config: Config, device: torch.device) -> Callable[
         return lambda: encoder.features(obs["image"], tactile)
     if case.kind == "flow":
         z0 = policy.encode(obs)
-        steps = config.model.flow_steps
+        steps = cast(FlowConfig, config).model.flow_steps  # the flow family's (checked above: it has an obs_encoder)
         return lambda: euler_integrate(policy.velocity.on_grid(steps, device), z0, steps)
     raise ValueError(f"{case.label}: unknown case kind {case.kind!r}")
 

@@ -385,7 +385,7 @@ def finish(trainer: Trainer, callback: Callback, workdir: Path) -> TrialResult:
     final_sr = trainer.latest.get(schema.SUCCESS_RATE) if closed_loop else None
     best_sr = trainer.best_success if final_sr is not None else None
     if final_sr is not None:
-        emit(trainer, callback, {schema.SUCCESS_BEST: best_sr, schema.SUCCESS_FINAL: final_sr})
+        emit(trainer, callback, {schema.SUCCESS_BEST: trainer.best_success, schema.SUCCESS_FINAL: final_sr})
     best = trainer.checkpoints / "best.pt"
     deployable = best if best.exists() else save_deployable(trainer, "final.pt")
     result = TrialResult(

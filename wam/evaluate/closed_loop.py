@@ -47,7 +47,9 @@ class PolicyEvaluator:
     def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
         """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
         with eval_mode(policy):
+            factory: ShippedPolicy | LivePolicy
             if self.closed_loop.parallel:
+                assert self._tmp is not None  # made by __enter__ for the worker pool
                 self._version += 1
                 path = Path(self._tmp.name) / "policy_state.pt"
                 factory = ShippedPolicy.save(policy, self.config, path, self._version)

@@ -82,7 +82,7 @@ def eval_command(
         if not (expert or actor):
             raise ValueError("nothing to evaluate: give a CHECKPOINT, --expert or --policy zero")
         config = load_config(config_file, [*sets, *given(obs__image_size=image_size, **keys)])
-        result = evaluate_named("expert" if expert else actor, config, video_path=video)
+        result = evaluate_named("expert" if expert else str(actor), config, video_path=video)
         label = f"{'expert' if expert else actor} on {config.task.name}"
     else:
         overrides = dict(parse_override(s) for s in [*sets, *given(**keys)])

@@ -55,7 +55,7 @@ class HeldOut:
         return len(self.contact)
 
 
-def stack(windows: EpisodeWindows, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+def stack(windows: EpisodeWindows, indices: Sequence[int] | np.ndarray) -> dict[str, torch.Tensor]:
     items = [windows[int(i)] for i in indices]
     return {k: torch.stack([item[k] for item in items]) for k in items[0]}
 

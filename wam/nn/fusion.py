@@ -57,6 +57,7 @@ class ObservationEncoder(nn.Module):
         return [self.visual(image), self.tactile(tactile)]
 
     def _tactile_in_thread(self, tactile: torch.Tensor, grad: bool) -> torch.Tensor:
+        assert self.tactile is not None  # run only for a policy with touch
         with torch.set_grad_enabled(grad):  # grad mode is thread-local
             return self.tactile(tactile)
 

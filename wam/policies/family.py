@@ -47,7 +47,7 @@ class Family:
     model: str
     defaults: Mapping[str, Any] = field(default_factory=dict)
     presets: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    latency: Callable[[Config], str] = field(default=lambda config: "")
+    latency: Callable[[Any], str] = field(default=lambda config: "")  # called with a config of this family
     labels: Mapping[str, str] = field(default_factory=dict)
     roles: Mapping[str, str] = field(default_factory=dict)
 

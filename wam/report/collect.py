@@ -262,7 +262,7 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
 def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
     """Trials of the sweep `ref` (plan of its latest parent run merged with child runs)."""
     exp_id = experiment_id(client, ref.experiment)
-    parents = search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP: ref.name}))
+    parents = search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_SWEEP, schema.SWEEP: str(ref.name)}))
     rows = [run_row(r) for r in search_all(client, exp_id, _tag_filter({schema.ROLE: schema.ROLE_TRIAL}))]
     own = [r for r in rows if r["sweep"] == ref.name]
     if not parents and not own:

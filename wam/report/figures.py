@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from typing import Any
 
 import matplotlib
 import numpy as np
@@ -62,7 +63,7 @@ def _draw_bars(ax, summary: pd.DataFrame, variants: list[str], tasks: list[str],
     x0 = np.arange(len(tasks))
     handles = []
     for i, variant in enumerate(variants):
-        style = {
+        style: dict[str, Any] = {
             "facecolor": GREYS[i % len(GREYS)],
             "hatch": HATCHES[i % len(HATCHES)],
             "edgecolor": "black",

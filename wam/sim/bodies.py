@@ -164,13 +164,13 @@ def plate_with_holes(
     boxes = []
     zc, hz = z0 + thickness / 2, thickness / 2
     for y0, y1 in zip(ys[:-1], ys[1:]):
-        run_start = None
+        run_start: float | None = None
         for i, (x0, x1) in enumerate(zip(xs[:-1], xs[1:])):
             filled = solid((x0 + x1) / 2, (y0 + y1) / 2)
             if filled and run_start is None:
                 run_start = x0
             end_of_run = run_start is not None and (not filled or i == len(xs) - 2)
-            if end_of_run:
+            if end_of_run and run_start is not None:
                 xe = x1 if filled else x0
                 boxes.append(Box(((xe - run_start) / 2, (y1 - y0) / 2, hz), ((xe + run_start) / 2, (y0 + y1) / 2, zc)))
                 run_start = None

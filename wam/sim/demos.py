@@ -140,6 +140,7 @@ def _collect(
                 result.discarded += 1
                 bar.set_postfix(discarded=result.discarded)
                 continue
+            assert episode.steps is not None  # the collection's job records every step
             store.append_episode(episode.steps, episode.seed)
             result.new, result.episodes = result.new + 1, result.episodes + 1
             bar.update(1)

@@ -134,7 +134,7 @@ class TaskEnv:
         success = bool(self._success(step_penetration))
         failure = None if success else self._failure()
         done = success or failure is not None or self.steps >= self.time_limit
-        info = {"success": success, "done": done, "step": self.steps, "penetration_m": step_penetration}
+        info: dict[str, Any] = {"success": success, "done": done, "step": self.steps, "penetration_m": step_penetration}
         if failure is not None:
             info["failure"] = failure
         return self._observe(), info

@@ -9,6 +9,7 @@ eval.workers > 1 the episodes run in worker processes (forkserver, wam.sim.rollo
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -70,7 +71,7 @@ class ZeroPolicy:
     action_dim: int = ACTION_DIM
 
     def __call__(self, env: Any, seed: int) -> ActFn:
-        chunk = np.zeros((self.horizon, self.action_dim), dtype=np.float32)
+        chunk: np.ndarray = np.zeros((self.horizon, self.action_dim), dtype=np.float32)
         return lambda history: chunk
 
 
@@ -98,7 +99,7 @@ class _ExpertActor:
         self._expert: Any = None
         self.labels: np.ndarray | None = None
 
-    def __call__(self, history: dict[str, np.ndarray]) -> np.ndarray:
+    def __call__(self, history: Mapping[str, np.ndarray]) -> np.ndarray:
         if self._expert is None:  # built at the first call, after env.reset
             from wam.sim import make_expert
 
@@ -156,7 +157,9 @@ class ClosedLoopEvaluator:
         record = self.config.eval.video or video_path is not None
         result = EvalResult.from_episodes(self.runner.map(self.seeds, record, factory), step)
         if video_path is not None and result.episodes:
-            result.video_path = write_video(result.episodes[0].frames, video_path, self.config.task.control_hz)
+            frames = result.episodes[0].frames
+            assert frames is not None  # recorded: a video path was given
+            result.video_path = write_video(frames, video_path, self.config.task.control_hz)
         return result
 
 

@@ -30,7 +30,7 @@ def visible_fraction(env) -> float:
     seen = 0
     for hit, point in zip(hits, points):
         uid, hit_at = hit[0], np.asarray(hit[3])
-        seen += uid < 0 or (uid == body.uid and np.linalg.norm(hit_at - point) <= HIT_TOLERANCE_M)
+        seen += int(uid < 0 or (uid == body.uid and np.linalg.norm(hit_at - point) <= HIT_TOLERANCE_M))
     return seen / len(points)
 
 

@@ -9,11 +9,11 @@ URDF's friction 1.0 and torsional friction 0.1 (pybullet multiplies them with th
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pybullet_data
+from numpy.typing import ArrayLike
 
 from wam.sim.engine import p
 
@@ -70,10 +70,10 @@ class Panda:
         finger = p.getJointInfo(self.uid, FINGERS[0], physicsClientId=client)
         self._finger_travel, self._finger_force = finger[9], finger[10]
 
-    def reset(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
+    def reset(self, ee_pos: ArrayLike, ee_orn: ArrayLike, opening: float) -> None:
         """Teleport the arm so the EE sits at ee_pos/ee_orn (IK from the rest pose)."""
-        for j, q in zip(ARM_JOINTS, REST_POSE):
-            p.resetJointState(self.uid, j, q, physicsClientId=self.client)
+        for j, rest in zip(ARM_JOINTS, REST_POSE):
+            p.resetJointState(self.uid, j, rest, physicsClientId=self.client)
         for _ in range(3):  # IK from the current state, refined
             q = self._ik(ee_pos, ee_orn)
             for j, qj in zip(ARM_JOINTS, q):
@@ -82,7 +82,7 @@ class Panda:
             p.resetJointState(self.uid, j, opening / 2, physicsClientId=self.client)
         self.command(ee_pos, ee_orn, opening)
 
-    def _ik(self, pos: Sequence[float], orn: Sequence[float]) -> list[float]:
+    def _ik(self, pos: ArrayLike, orn: ArrayLike) -> list[float]:
         """Arm joint angles (7,) for the EE pose: pybullet's iterative IK from the current joint
         state, with no null-space target (pybullet reads null-space limits and rest poses only
         with one entry per movable joint, the fingers' included, and ignored the 7 arm entries
@@ -99,7 +99,7 @@ class Panda:
         )
         return list(q[:7])
 
-    def command(self, ee_pos: Sequence[float], ee_orn: Sequence[float], opening: float) -> None:
+    def command(self, ee_pos: ArrayLike, ee_orn: ArrayLike, opening: float) -> None:
         """Set joint position targets for an EE pose (m, quaternion xyzw) and opening (m)."""
         q = self._ik(ee_pos, ee_orn)
         p.setJointMotorControlArray(

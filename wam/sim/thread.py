@@ -41,7 +41,8 @@ class HelicalThread:
         self.pitch, self.tolerance = pitch, tolerance
         self.max_turn = 2 * np.pi * length / pitch
         self.engaged, self.turned = False, 0.0
-        self._yaw, self._start, self._constraints = 0.0, 0.0, []
+        self._yaw, self._start = 0.0, 0.0
+        self._constraints: list[int] = []
 
     @property
     def advance(self) -> float:

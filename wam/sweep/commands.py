@@ -129,7 +129,7 @@ def status(file: str, tracking_uri: str | None) -> None:
     for trial_id, run_info in rows:
         state = STATE_NAMES.get(run_info.status, run_info.status.lower()) if run_info else "missing"
         reason = f"  {run_info.failure}" if run_info and state == "failed" and run_info.failure else ""
-        if state == "running" and driver_state(run_info.driver) == "dead":
+        if run_info and state == "running" and driver_state(run_info.driver) == "dead":
             state, reason = "stale", f"  its driver {run_info.driver} is gone; `wam sweep run` closes and resumes it"
         counts[state] += 1
         click.echo(f"{state:8s} {trial_id}{reason}")

@@ -156,14 +156,14 @@ def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
     their high end, and each further choice of each categorical one (the others at the low end)."""
 
     def end(dim: SpaceDim, bound: float | None) -> Any:
-        if dim.type == "categorical":
+        if dim.choices is not None:  # categorical (SpaceDim's rule: choices only there)
             return dim.choices[0]
-        return int(bound) if dim.type == "int" else bound
+        return int(bound) if dim.type == "int" and bound is not None else bound
 
     low = {key: end(dim, dim.low) for key, dim in space.items()}
     points = [low, {key: end(dim, dim.high) for key, dim in space.items()}]
     for key, dim in space.items():
-        if dim.type == "categorical":
+        if dim.choices is not None:
             points += [{**low, key: choice} for choice in dim.choices[1:]]
     return points
 
@@ -171,6 +171,7 @@ def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
 def _check_space(sweep: Sweep, template: Mapping[str, Any]) -> None:
     """Build the config of every space_checks point, so a bad key or value fails at plan time
     rather than on a worker when the search first samples it."""
+    assert sweep.spec.search is not None  # called for a search sweep only
     for point in space_checks(sweep.spec.search.space):
         make_trial(
             sweep,

@@ -23,9 +23,10 @@ from wam.sweep.trainable import OBJECTIVE_KEY
 def distribution(dim: SpaceDim) -> BaseDistribution:
     if dim.type == "categorical":
         return CategoricalDistribution(dim.choices)
+    low, high = float(dim.low or 0), float(dim.high or 0)  # set for a float or int dimension (SpaceDim's rule)
     if dim.type == "int":
-        return IntDistribution(int(dim.low), int(dim.high), log=dim.log)
-    return FloatDistribution(dim.low, dim.high, log=dim.log)
+        return IntDistribution(int(low), int(high), log=dim.log)
+    return FloatDistribution(low, high, log=dim.log)
 
 
 def sampler(search: SearchSpec, n_existing: int = 0) -> optuna.samplers.BaseSampler:

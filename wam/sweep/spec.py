@@ -222,7 +222,7 @@ def load_ablation(path: Path) -> tuple[AblationSpec, dict[KeyPath, int]]:
 
 
 def _variants_from(entry: VariantEntry, index: int, sweep_path: Path, lines: dict[KeyPath, int]) -> list[Variant]:
-    file = (sweep_path.parent / entry.from_).resolve()
+    file = (sweep_path.parent / str(entry.from_)).resolve()
     if not file.exists():
         raise SweepError(
             f"{where(sweep_path, lines, ('variants', index, 'from'))}: key 'variants.{index}.from': "
@@ -257,7 +257,7 @@ def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) ->
             variants.extend(_variants_from(entry, i, path, lines))
         else:
             origin = where(path, lines, ("variants", i, "delta"))
-            variants.append(Variant(entry.name, entry.hypothesis, dict(entry.delta), "", origin))
+            variants.append(Variant(str(entry.name), entry.hypothesis, dict(entry.delta), "", origin))
     seen: set[str] = set()
     for v in variants:
         if v.name in seen:

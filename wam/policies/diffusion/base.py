@@ -21,13 +21,13 @@ from abc import abstractmethod
 
 import torch
 
-from wam.config import Config
 from wam.nn.encoders import build_tactile_encoder, build_visual_encoder
 from wam.nn.normalizer import Normalizer
 from wam.policies.base import Policy, masked_mean
+from wam.policies.diffusion.config import ScheduledConfig
 
 
-def make_scheduler(config: Config):
+def make_scheduler(config: ScheduledConfig):
     """diffusers' DDPMScheduler from the `diffusion` section."""
     from diffusers.schedulers.scheduling_ddpm import DDPMScheduler  # heavy import: only when built
 
@@ -53,7 +53,9 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, is_pad: torch.Tensor | 
 class DiffusionBase(Policy):
     """Encoders, loss and sampling loop; subclasses build `denoise` and its context."""
 
-    def __init__(self, config: Config):
+    config: ScheduledConfig
+
+    def __init__(self, config: ScheduledConfig):
         super().__init__(config)
         m, A, P = config.model, config.action.dim, config.obs.proprio_dim
         self.normalizer = Normalizer(A, P)

@@ -10,11 +10,17 @@ settings (diffusers' DDPMScheduler) and is shared with the tactile_wam family.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
 from pydantic import Field, model_validator
 
 from wam.config import SMALL_ENCODERS, Config, EncoderConfig, Section, rule_violation
+
+if TYPE_CHECKING:
+    from wam.policies.tactile_wam.config import TaamConfig
+
+# The configs of the families that share this DDPM schedule (`diffusion`) and a `model` section.
+ScheduledConfig: TypeAlias = "DiffusionConfig | TaamConfig"
 
 
 class DiffusionSchedule(Section):
@@ -38,7 +44,7 @@ class UNetConfig(EncoderConfig):
     step_embed_dim: int = Field(128, ge=2)
 
 
-def check_schedule(config: Config) -> None:
+def check_schedule(config: ScheduledConfig) -> None:
     """Rules every diffusion-scheduled family shares."""
     d = config.diffusion
     if d.inference_steps > d.train_steps:
@@ -84,7 +90,7 @@ DEFAULTS = {"horizon.obs": 2}  # n_obs_steps of Diffusion Policy / ManiFeel
 
 CPU_SMALL = {"model.down_dims": [64, 128, 256], "model.step_embed_dim": 64}  # laptop U-Net widths
 
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {
         **SMALL_ENCODERS,

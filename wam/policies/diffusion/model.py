@@ -13,15 +13,16 @@ from __future__ import annotations
 
 import torch
 
-from wam.config import Config
 from wam.nn.unet1d import ConditionalUnet1D
 from wam.policies.diffusion.base import DiffusionBase, flat_condition
+from wam.policies.diffusion.config import DiffusionConfig
 
 
 class DiffusionPolicy(DiffusionBase):
     loss_names = ("diffusion",)
+    config: DiffusionConfig
 
-    def __init__(self, config: Config):
+    def __init__(self, config: DiffusionConfig):
         super().__init__(config)
         m, T, P = config.model, config.horizon.obs, config.obs.proprio_dim
         per_frame = self.visual.out_dim + (self.tactile.out_dim if self.tactile is not None else 0) + P

@@ -10,7 +10,7 @@ and ratio 4); the future latent sizes are ours.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -106,7 +106,7 @@ CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)
     "model.action_ae_hidden": 128,
 }
 
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
         **SMALL_ENCODERS,

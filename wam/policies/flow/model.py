@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import torch
 
-from wam.config import Config
 from wam.nn.action_ae import ActionAutoencoder
 from wam.nn.encoders import build_tactile_encoder, build_visual_encoder
 from wam.nn.flow import euler_integrate, fm_loss, minibatch_ot_permutation, sample_tau
@@ -38,7 +37,7 @@ from wam.nn.normalizer import Normalizer
 from wam.nn.targets import FutureTargetEncoder
 from wam.nn.velocity import VelocityNet
 from wam.policies.base import Policy, masked_l1
-from wam.policies.flow.config import LOSS_NAMES
+from wam.policies.flow.config import LOSS_NAMES, FlowConfig
 
 # future latent segment -> the batch key of the observation it encodes
 _FUTURE_KEYS = {"vis": "future_image", "tac": "future_tactile"}
@@ -49,8 +48,9 @@ class AgileWAM(Policy):
 
     loss_names = LOSS_NAMES
     training_only = ("targets.",)  # the future-target encoders only make training targets
+    config: FlowConfig
 
-    def __init__(self, config: Config):
+    def __init__(self, config: FlowConfig):
         super().__init__(config)
         m, H, A, P = config.model, config.horizon.action, config.action.dim, config.obs.proprio_dim
         self.weights = {n: float(getattr(config.loss, n)) for n in self.loss_names}
@@ -134,6 +134,7 @@ class AgileWAM(Policy):
             if w["act"]:
                 terms["act"] = masked_l1(self.action_ae.decode(z_hat["a"]), action, is_pad)
             if w["consistency"]:
+                assert z_a is not None  # encoded above whenever the consistency weight is on
                 terms["consistency"] = torch.mean((z_hat["a"] - z_a.detach()) ** 2)
             for seg in ("vis", "tac"):
                 if w[seg]:

@@ -10,7 +10,7 @@ Touch-aware bias on action-query -> tactile-key logits:
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -59,7 +59,7 @@ DEFAULTS = {"horizon.obs": 2}  # as the tactile diffusion policy it is built int
 
 CPU_SMALL = {"model.d_model": 128, "model.heads": 4, "model.layers": 3, "model.vis_latent_dim": 32}
 
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {
         **SMALL_ENCODERS,

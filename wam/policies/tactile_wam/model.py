@@ -30,18 +30,19 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from wam.config import Config
 from wam.nn.embedding import sinusoidal_embedding
 from wam.nn.taam import TAAMTransformer, TokenLayout, touch_bias
 from wam.nn.targets import FutureTargetEncoder
 from wam.policies.diffusion.base import DiffusionBase, masked_mse, with_time_axis
+from wam.policies.tactile_wam.config import TaamConfig
 
 
 class TactileWAM(DiffusionBase):
     loss_names = ("diffusion", "vis", "touch")
     training_only = ("target.",)  # the future-visual target encoder
+    config: TaamConfig
 
-    def __init__(self, config: Config):
+    def __init__(self, config: TaamConfig):
         super().__init__(config)
         m, T, H, A, P, D = (
             config.model,
@@ -53,6 +54,7 @@ class TactileWAM(DiffusionBase):
         )
         self.layout = TokenLayout(vis=T + m.vis_queries, tac=T + 1, act=H)
         self.vis_in = nn.Linear(self.visual.out_dim + P, D)
+        assert self.tactile is not None  # the family's policy reads touch (obs.tactile=true)
         self.tac_in = nn.Linear(self.tactile.out_dim, D)
         self.act_in = nn.Linear(A, D)
         self.queries = nn.Parameter(torch.randn(m.vis_queries + 1, D) * 0.02)  # future-visual queries, touch query
