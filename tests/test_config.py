@@ -122,7 +122,7 @@ def test_flat_round_trip():
 def test_task_settings_fill_what_the_user_left_open():
     standard, laptop = load_config("cpu_small"), load_config("cpu_small", ["task.setting=laptop"])
     assert standard.task.socket_yaw_deg == 30.0 and laptop.task.socket_yaw_deg == 0.0  # laptop: sockets never turned
-    documented = {  # the README's table of task settings
+    documented = {  # the table of task settings in docs/simulation.md
         "clearance_mm": 4.0,
         "offset_mm": (0.5, 1.0),
         "target_spread_mm": 4.0,

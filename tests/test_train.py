@@ -204,7 +204,7 @@ def test_ema_copy_is_frozen_and_counts_batch_norm_batches():
 
 
 def test_val_loss_is_the_mean_over_four_held_out_batches():
-    """val/loss averages the first four held-out batches (README: fixed windows, noise seed 0)."""
+    """val/loss averages the first four held-out batches (docs/design.md: fixed windows, noise seed 0)."""
 
     class CountingPolicy(torch.nn.Module):
         def compute_loss(self, batch):

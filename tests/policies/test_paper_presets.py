@@ -1,4 +1,4 @@
-"""Each family's `paper` preset holds the sizes the README documents (the paper's, or the
+"""Each family's `paper` preset holds the sizes docs/design.md documents (the paper's, or the
 published baseline's where the paper is silent), and each family builds at the smallest
 values its config accepts (the validation bounds are the documented ones, not stricter)."""
 

@@ -1,7 +1,7 @@
-"""The small presets hold the sizes the README's preset table documents, family by family:
+"""The small presets hold the sizes the preset table of docs/configuration.md documents, family by family:
 `cpu_small` (paper encoders, laptop widths), `cpu_study` (the same widths on the small CNN
 encoders: the committed laptop study was trained with them) and `tiny` (the tests' nets).
-A change to one of them changes every result made with it, so it is made here, in the README
+A change to one of them changes every result made with it, so it is made here, in docs/configuration.md
 and in the presets together."""
 
 from __future__ import annotations

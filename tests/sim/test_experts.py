@@ -104,7 +104,7 @@ def _run(env, expert, obs, watch):
 
 
 def test_one_expert_serves_episode_after_episode(env_factory):
-    """The README's loop reuses one expert: after env.reset it starts over from its first phase."""
+    """The loop of the wam.sim docstring reuses one expert: after env.reset it starts over from its first phase."""
     env = env_factory("peg_insertion")
     expert = make_expert(env)
     runs = {seed: [] for seed in (11, 12)}

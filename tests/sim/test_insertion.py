@@ -12,11 +12,11 @@ from wam.sim import TASKS
 
 from .simtools import env_factory, move_tip, push_to_the_workspace_edge  # noqa: F401  (fixture)
 
-MAX_PENETRATION_M = 0.0015  # README: "penetration during the step <= 1.5 mm"
+MAX_PENETRATION_M = 0.0015  # docs/simulation.md: "penetration during the step <= 1.5 mm"
 
 
 def _geometry_ok(env) -> bool:
-    """Depth, centring and tilt of the README's success rule, from the true poses."""
+    """Depth, centring and tilt of the success rule of docs/simulation.md, from the true poses."""
     rel, cos_tilt = env.tip_in_socket()
     centred = np.all(np.abs(rel[:2]) <= env.clearance / 2 + 0.0003)
     return bool(-rel[2] >= env.required_depth and centred and cos_tilt >= np.cos(np.radians(10.0)))
@@ -96,7 +96,7 @@ def _rule_at(env, rel_mm, tilt_deg: float = 0.0, penetration_mm: float = 0.0) ->
 
 
 def test_the_success_rule_one_condition_at_a_time_in_the_turned_sockets_frame(env_factory):
-    """Peg, 1 mm clearance, socket turned 20 deg: the README's rule is depth >= 15 mm, tip within
+    """Peg, 1 mm clearance, socket turned 20 deg: the rule of docs/simulation.md is depth >= 15 mm, tip within
     clearance/2 + 0.3 mm = 0.8 mm of the hole's axis along each socket axis, axis within 10 deg,
     penetration during the step <= 1.5 mm; each is checked on both sides of its bound."""
     env = env_factory("peg_insertion", clearance_mm=1.0, socket_yaw_deg=20.0)

@@ -1,4 +1,4 @@
-"""Each task's bodies, measured in pybullet, against the README's task table and the task
+"""Each task's bodies, measured in pybullet, against the task table of docs/simulation.md and the task
 modules' docstrings: part sizes, hole depths, what stands on the table, the fit drawn per seed
 and the start pose. The sizes are read back from pybullet's collision shapes (what the physics
 simulates), not from the task classes; a geometry constant edited by mistake changes what every

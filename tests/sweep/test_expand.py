@@ -174,7 +174,7 @@ def test_a_search_value_the_config_refuses_fails_at_plan_time_naming_the_space(t
 
 
 def test_a_sweep_that_names_nothing_else_gets_the_documented_defaults(tmp_path):
-    """The defaults the README's Sweeps section states; a GPU or a retry by default would
+    """The defaults docs/sweeps.md states; a GPU or a retry by default would
     change what a laptop runs."""
     path = tmp_path / "bare.yaml"
     path.write_text(

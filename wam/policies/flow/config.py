@@ -1,8 +1,8 @@
 """Config sections and rules of the flow family (Agile-WAM; VITA and VITA-VT are its presets).
 
 Sections: `predict` (which future latent segments are in the flow target), `loss` (the λ
-weights) and `model` (sizes and the decisions the paper leaves open; README, "Design
-decisions"). Where the Agile-WAM paper is silent the `paper` sizes follow VITA's published
+weights) and `model` (sizes and the decisions the paper leaves open; docs/design.md, "Model,
+flow family"). Where the Agile-WAM paper is silent the `paper` sizes follow VITA's published
 configuration (512-d action latent, a 3-layer Conv1d action encoder with kernel 5 and
 stride 2, a 4-layer MLP decoder of width 512, a velocity net of 4 adaLN blocks of width 512
 and ratio 4); the future latent sizes are ours.
