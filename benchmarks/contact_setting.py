@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import wam
+from wam.config import Config
 from wam.data.store import EpisodeStore
 from wam.evaluate.offline import contact_fraction
 from wam.evaluate.probe import chance, correction_steps, probe_accuracy, samples_from_store
@@ -47,11 +48,9 @@ from wam.sim.signals import CONTACT_N, PADS, contact_signal
 
 RESULTS = Path(__file__).parent / "results"
 FIRST_SEED = 10_000
-PROPRIO = 10
-PAD = 3 * 10 * 14
 
 
-def config_for(task: str, image_size: int, extra: list[str]) -> wam.config.Config:
+def config_for(task: str, image_size: int, extra: list[str]) -> Config:
     return wam.load_config(None, [f"task.name={task}", "task.setting=contact", f"obs.image_size={image_size}", *extra])
 
 
@@ -83,15 +82,14 @@ def contact_properties(store: EpisodeStore) -> dict:
 
 def probes(store: EpisodeStore) -> dict:
     samples = samples_from_store(store)
-    touch, image, labels = samples.touch, samples.image, samples.labels
-    left = np.concatenate([touch[:, :PAD], touch[:, -PROPRIO:]], axis=1)
+    labels = samples.labels
     return {
         "samples": len(labels),
         "chance": chance(labels),
-        "touch_both_pads": probe_accuracy(touch, labels),
-        "touch_policy_pad": probe_accuracy(left, labels),
-        "image": probe_accuracy(image, labels),
-        "proprio": probe_accuracy(touch[:, -PROPRIO:], labels),
+        "touch_both_pads": probe_accuracy(samples.touch, labels),
+        "touch_policy_pad": probe_accuracy(samples.pad(0), labels),
+        "image": probe_accuracy(samples.image, labels),
+        "proprio": probe_accuracy(samples.proprio, labels),
     }
 
 

@@ -19,19 +19,19 @@ from click.testing import CliRunner
 import wam.train
 from wam import schema
 from wam.checkpoint import read_checkpoint
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode
 from wam.evaluate.offline import chunk_errors, held_out_windows, predict_chunks, reference_metrics
+from wam.nn.ema import Ema
 from wam.policies import make_policy
 from wam.policies.base import OBS_KEYS, Policy, eval_mode
 from wam.train import (
     VAL_BATCHES,
     Both,
     Callback,
-    Ema,
     MetricsFile,
     MetricWindow,
     NonFiniteLossError,
@@ -210,7 +210,7 @@ def test_ema_copy_is_frozen_and_counts_batch_norm_batches():
 
 
 def test_val_loss_is_the_mean_over_four_held_out_batches():
-    """val/loss averages the first four held-out batches (README: fixed windows, noise seed 0)."""
+    """val/loss averages the first four held-out batches (docs/design.md: fixed windows, noise seed 0)."""
 
     class CountingPolicy(torch.nn.Module):
         def compute_loss(self, batch):

@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from wam.config import Config, build_config
+from wam.config import Config
+from wam.configure import build_config
 from wam.policies import make_policy
 from wam.policies.base import Policy
 
@@ -91,7 +92,7 @@ def rng_state() -> dict[str, Any]:
         "python": random.getstate(),
         "numpy": {
             "kind": kind,
-            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
             "pos": int(pos),
             "has_gauss": int(has_gauss),
             "cached": float(cached),

@@ -1,7 +1,10 @@
-"""Typed, validated configuration: one place for every default.
+"""Typed, validated configuration, the bottom layer: the sections, ConfigError, rule_violation and
+the parsing of config files and overrides. One place for every default.
 
 One config path: defaults (the classes below and the policy family's) <- preset or YAML
 file <- dotted overrides. Unknown keys and wrong types fail with the key path and the file.
+The builder that resolves a tree into a config (`load_config`, `build_config`, `with_values`)
+is wam.configure, above the policy registry and the simulator's task list.
 
 The shared sections live here (meta, policy, obs, action, horizon, data, task, train,
 eval). `policy.name` selects a policy family (wam.policies.registry); the family adds its
@@ -23,17 +26,22 @@ frequencies in Hz.
 
 from __future__ import annotations
 
-import copy
+import hashlib
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from wam.shapes import ACTION_DIM
 from wam.yamlio import YamlFileError, read_mapping
 
 PRESET_DIR = Path(__file__).parent / "presets"
+# task.name of the data-only task (wam.data.synthetic): no simulator, so no closed-loop evaluation.
+# Every other task.name is a simulated task (wam.sim.TASKS).
+SYNTHETIC_TASK = "synthetic"
 # Keys that label or pace a run, or choose where it runs, but do not change what it learns:
 # left out of the sweep's config hash (dedup) and free to change when a trial resumes.
 RESULT_NEUTRAL_KEYS = frozenset(
@@ -56,7 +64,8 @@ class ConfigError(ValueError):
 
 
 class Section(BaseModel):
-    """Base of every config section: unknown keys are errors, assignments are validated."""
+    """Base of every config section, and of every other YAML schema we read (sweeps, ablations,
+    report definitions): unknown keys are errors, assignments are validated."""
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
@@ -66,7 +75,7 @@ class MetaConfig(Section):
 
 
 class PolicyConfig(Section):
-    name: str = "agile_wam"  # a registered policy (wam.policies.registry.policy_names())
+    name: str  # a registered policy (wam.policies.registry); build_config's default: the main method
 
 
 class ObsConfig(Section):
@@ -78,7 +87,7 @@ class ObsConfig(Section):
 
 
 class ActionConfig(Section):
-    dim: int = Field(7, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
+    dim: int = Field(ACTION_DIM, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
 
 
 class HorizonConfig(Section):
@@ -112,12 +121,12 @@ class DataConfig(Section):
     demos: int = Field(50, ge=1)  # demonstrations to collect when the cache is empty
     expert_noise_mm: float = Field(0.0, ge=0)  # std of the noise the expert executes (recorded clean, DART)
     val_fraction: float = Field(0.1, ge=0, lt=1)  # held-out episodes (the last ones of the store)
-    synthetic_episodes: int = Field(32, ge=1)  # task "synthetic": episodes generated
-    synthetic_steps: int = Field(40, ge=2)  # task "synthetic": steps per episode
+    synthetic_episodes: int = Field(32, ge=1)  # task SYNTHETIC_TASK: episodes generated
+    synthetic_steps: int = Field(40, ge=2)  # task SYNTHETIC_TASK: steps per episode
 
 
 class TaskConfig(Section):
-    name: str = "peg_insertion"
+    name: str = "peg_insertion"  # a simulated task (wam.sim.TASKS) or SYNTHETIC_TASK; checked by build_config
     setting: str = "standard"  # the named task setting these values came from (wam.sim.settings)
     control_hz: float = Field(10.0, gt=0)
     max_steps: int = Field(150, ge=1)  # time limit of one episode, control steps
@@ -168,7 +177,7 @@ class Config(Section):
     which adds the family's sections (e.g. `model`, `loss`)."""
 
     meta: MetaConfig = MetaConfig()
-    policy: PolicyConfig = PolicyConfig()
+    policy: PolicyConfig
     obs: ObsConfig = ObsConfig()
     action: ActionConfig = ActionConfig()
     horizon: HorizonConfig = HorizonConfig()
@@ -176,6 +185,8 @@ class Config(Section):
     task: TaskConfig = TaskConfig()
     train: TrainConfig = TrainConfig()
     eval: EvalConfig = EvalConfig()
+    if TYPE_CHECKING:  # every family adds a `model` section that starts with the encoder keys
+        model: EncoderConfig
 
     def to_dict(self) -> dict[str, Any]:
         return self.model_dump(mode="json")
@@ -183,6 +194,14 @@ class Config(Section):
     def flat(self) -> dict[str, Any]:
         """Dotted-path view, e.g. {"loss.vis": 1.0, ...}."""
         return flatten(self.to_dict())
+
+
+def config_hash(config: Config) -> str:
+    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS: the key
+    of a trial's result (`wam.config_hash`: sweeps skip a FINISHED one, reports reuse it)."""
+    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
+    text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def rule_violation(key: str, text: str) -> ValueError:
@@ -249,61 +268,9 @@ def resolve_config_path(path: str | Path) -> Path:
     raise ConfigError(f"{path}: no such file, and not a preset (known presets: {', '.join(known)})")
 
 
-def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
-    """Validate a nested dict into its policy family's config class.
-
-    Layers, later wins: the section defaults < the family's defaults < the family's values for
-    `meta.preset` and the task setting's values for `task.setting` (wam.sim.settings) < the
-    user's tree. Then the
-    policy-name preset (e.g. policy.name=vita implies obs.tactile=false) fills what the user
-    did not set; a user value that contradicts it is an error. The family's rules run last.
-    """
-    from wam.policies.registry import family_of
-    from wam.sim.settings import setting_values
-
-    tree = copy.deepcopy(dict(tree))
-    user = flatten(tree)
-    name = user.get("policy.name", PolicyConfig().name)
-    family = family_of(name, source)
-    implied = family.policies[name]
-    for key, value in implied.items():
-        if key in user and user[key] != value:
-            raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
-    preset = user.get("meta.preset", MetaConfig().preset)
-    setting = _task_setting(user, source, setting_values)
-    _check_correction(user, setting, source)
-    defaults = {**family.defaults, **family.presets.get(preset, {}), **setting}
-    for key, value in {**defaults, **implied}.items():
-        if key not in user:
-            set_dotted(tree, key, value, source)
-    try:
-        return family.config.model_validate(tree)
-    except ValidationError as exc:
-        raise ConfigError(_describe_validation_error(exc, source)) from None
-
-
-def _task_setting(user: Mapping[str, Any], source: str, setting_values) -> dict[str, Any]:
-    """The dotted task.* values of the named task setting (`task.setting`) for `task.name`."""
-    task = user.get("task.name", TaskConfig().name)
-    setting = user.get("task.setting", TaskConfig().setting)
-    try:
-        return setting_values(str(task), str(setting))
-    except ValueError as exc:
-        raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
-
-
-def _check_correction(user: Mapping[str, Any], setting: Mapping[str, Any], source: str) -> None:
-    """A task.correction (the user's, else the setting's) that the task's expert cannot do is an error."""
-    from wam.sim.settings import correction_problem
-
-    task = str(user.get("task.name", TaskConfig().name))
-    correction = str(user.get("task.correction", setting.get("task.correction", TaskConfig().correction)))
-    problem = correction_problem(task, correction)
-    if problem is not None:
-        raise ConfigError(f"{source}: key 'task.correction': {problem}")
-
-
-def _describe_validation_error(exc: ValidationError, source: str) -> str:
+def describe_validation_error(exc: ValidationError, source: str) -> str:
+    """One line per problem of a pydantic error: '<source>: unknown key 'a.b'' or
+    '<source>: key 'a.b': <what was expected> (got <value>)'."""
     lines = []
     for err in exc.errors():
         key = ".".join(str(p) for p in err["loc"]) or "<root>"
@@ -322,8 +289,8 @@ def load_tree(path: str | Path | None = None, overrides: Sequence[str] = ()) -> 
     """The user's raw (unvalidated) tree: YAML file or preset name <- dotted overrides.
 
     Returns (tree, source) where source names the file for error messages. Sweeps add
-    their deltas to this tree and validate once with build_config, so policy presets
-    always follow the final policy.name.
+    their deltas to this tree and validate once with wam.configure.build_config, so what a
+    policy name implies always follows the final policy.name.
     """
     tree: dict[str, Any] = {}
     source = "<defaults>"
@@ -341,16 +308,3 @@ def apply_delta(tree: dict[str, Any], delta: Mapping[str, Any], source: str = "<
     """Set dotted-path values in a raw tree in place (an ablation variant, a grid point)."""
     for key, value in delta.items():
         set_dotted(tree, key, value, source)
-
-
-def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:
-    """Defaults <- YAML file or preset name <- dotted overrides ("loss.vis=0.5")."""
-    tree, source = load_tree(path, overrides)
-    return build_config(tree, source)
-
-
-def with_values(config: Config, delta: Mapping[str, Any], source: str = "<delta>") -> Config:
-    """A copy of `config` with dotted values replaced, validated again (rules included)."""
-    tree = config.to_dict()
-    apply_delta(tree, delta, source)
-    return build_config(tree, source)

@@ -12,19 +12,25 @@ from __future__ import annotations
 
 import copy
 import statistics
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from typing import cast
 
 import click
 import torch
 
 from wam import schema
-from wam.config import Config, ConfigError, apply_delta, build_config, load_tree, parse_override
+from wam.cli_support import clean_errors
+from wam.config import Config, apply_delta, load_tree, parse_override
+from wam.configure import build_config
 from wam.device import resolve_device
 from wam.nn.flow import euler_integrate
 from wam.policies import family_of, make_policy, registered_policies
+from wam.policies.family import VISION_BASELINE, VISUOTACTILE_BASELINE
+from wam.policies.flow.config import FlowConfig
+from wam.policies.registry import with_role
+from wam.shapes import TACTILE_SHAPE
 
 DEFAULT_POLICIES = registered_policies()
 
@@ -51,9 +57,9 @@ class LatencyResult:
     warmup: int
     device_name: str
     inference: str  # the family's inference settings, e.g. "6 Euler steps", "100 denoising steps"
-    latency_ms_median: float
-    latency_ms_mean: float
-    latency_ms_std: float
+    median_ms: float
+    mean_ms: float
+    std_ms: float
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -66,7 +72,7 @@ def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str,
     frames = (T,) if T > 1 else ()
     return {
         "image": torch.rand(batch, *frames, 3, S, S, device=device),
-        "tactile": torch.randn(batch, *frames, 3, 10, 14, device=device),
+        "tactile": torch.randn(batch, *frames, *TACTILE_SHAPE, device=device),
         "proprio": torch.randn(batch, *frames, P, device=device),
     }
 
@@ -96,7 +102,7 @@ def case_callable(case: Case, config: Config, device: torch.device) -> Callable[
         return lambda: encoder.features(obs["image"], tactile)
     if case.kind == "flow":
         z0 = policy.encode(obs)
-        steps = config.model.flow_steps
+        steps = cast(FlowConfig, config).model.flow_steps  # the flow family's (checked above: it has an obs_encoder)
         return lambda: euler_integrate(policy.velocity.on_grid(steps, device), z0, steps)
     raise ValueError(f"{case.label}: unknown case kind {case.kind!r}")
 
@@ -166,29 +172,32 @@ def measure_cases(
 
 
 def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: bool) -> list[Case]:
-    """Each policy at each size, plus the encoder floors of the flow family (visual; visual + tactile)."""
+    """Each policy at each size, plus the encoder floors (visual: of the vision-only baseline;
+    visual + tactile: of the visuo-tactile baseline; both flow policies)."""
     cases = [Case(f"{p}@{s}", p, s) for s in image_sizes for p in policies]
     if floors:
         for s in image_sizes:
             cases += [
-                Case(f"encoders:visual@{s}", "vita", s, "visual"),
-                Case(f"encoders:visual+tactile@{s}", "vita_vt", s, "visual+tactile"),
+                Case(f"encoders:visual@{s}", with_role(VISION_BASELINE), s, "visual"),
+                Case(f"encoders:visual+tactile@{s}", with_role(VISUOTACTILE_BASELINE), s, "visual+tactile"),
             ]
     return cases
 
 
-def format_table(results: Sequence[LatencyResult], reference: str = "vita") -> str:
-    """Table III form: per case median / mean ± std ms, the ratio to `reference` at the same image
-    size (policy cases), Hz = 1000 / mean, and the inference settings."""
-    ref_ms = {r.image_size: r.latency_ms_mean for r in results if r.kind == "policy" and r.policy == reference}
+def format_table(results: Sequence[LatencyResult], reference: str | None = None) -> str:
+    """Table III form: per case median / mean ± std ms, the ratio to `reference` (default: the
+    vision-only baseline) at the same image size (policy cases), Hz = 1000 / mean, and the
+    inference settings."""
+    reference = reference or with_role(VISION_BASELINE)
+    ref_ms = {r.image_size: r.mean_ms for r in results if r.kind == "policy" and r.policy == reference}
     lines = [
         f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"
     ]
     for r in results:
-        ratio = f"{r.latency_ms_mean / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
+        ratio = f"{r.mean_ms / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
         lines.append(
-            f"{r.label:44s} {r.latency_ms_median:10.2f} {r.latency_ms_mean:9.2f} {r.latency_ms_std:8.2f} "
-            f"{ratio:>8s} {1000.0 / r.latency_ms_mean:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
+            f"{r.label:44s} {r.median_ms:10.2f} {r.mean_ms:9.2f} {r.std_ms:8.2f} "
+            f"{ratio:>8s} {1000.0 / r.mean_ms:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
         )
     return "\n".join(lines)
 
@@ -201,8 +210,8 @@ def log_to_mlflow(
     tags: dict[str, str] | None = None,
 ) -> None:
     """One MLflow run per policy case, in the latency schema of wam.schema (plus `tags`)."""
-    from wam.mlflow_store import resolve_uri
-    from wam.sweep.tracking import Runs
+    from wam.tracking.runs import Runs
+    from wam.tracking.store import resolve_uri
 
     runs = Runs(resolve_uri(tracking_uri), experiment)
     for r in results:
@@ -222,9 +231,8 @@ def log_to_mlflow(
         values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
         for key, value in zip(schema.LATENCY_PARAMS, values):
             runs.client.log_param(run, key, value)
-        runs.log_metrics(
-            run, 0, dict(zip(schema.LATENCY_METRICS, (r.latency_ms_mean, r.latency_ms_std, r.latency_ms_median)))
-        )
+        metrics = {schema.LATENCY_MEAN: r.mean_ms, schema.LATENCY_STD: r.std_ms, schema.LATENCY_MEDIAN: r.median_ms}
+        runs.log_metrics(run, 0, metrics)
         runs.end(run, "FINISHED")
 
 
@@ -241,18 +249,15 @@ def log_to_mlflow(
 @click.option("--threads", type=int, default=0, help="torch intra-op threads; 0 keeps torch's default.")
 @click.option("--floors/--no-floors", default=True, show_default=True, help="Also time the encoders alone.")
 @click.option("--experiment", default=None, help="Log one MLflow run per policy case to this experiment.")
+@clean_errors
 def latency_command(config_path, overrides, policies, image_sizes, n_runs, warmup, device, threads, floors, experiment):
     """Batch-1 FP32 inference latency of policies (median/mean/std in ms)."""
-    try:
-        if threads:
-            torch.set_num_threads(threads)
-        tree, _ = load_tree(config_path, overrides)
-        sizes = image_sizes or (build_config(tree).obs.image_size,)
-        dev = resolve_device(device, "--device")
-        results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
-    except (ConfigError, ValueError, NotImplementedError) as exc:
-        click.echo(f"wam latency: {exc}", err=True)
-        sys.exit(2)
+    if threads:
+        torch.set_num_threads(threads)
+    tree, _ = load_tree(config_path, overrides)
+    sizes = image_sizes or (build_config(tree).obs.image_size,)
+    dev = resolve_device(device, "--device")
+    results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
     click.echo(format_table(results))
     if experiment:
         log_to_mlflow(results, experiment, dev)

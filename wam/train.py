@@ -7,8 +7,8 @@ module imports neither Ray nor MLflow.
 - Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip).
 - Schedule: linear warm-up over train.warmup_steps from lr / (warmup + 1) to lr, then
   cosine decay to 0 at train.steps (torch LinearLR + CosineAnnealingLR in SequentialLR).
-- EMA of all weights (train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n)) after
-  n updates) is the policy that is evaluated, checkpointed and deployed.
+- EMA of all weights (wam.nn.ema.Ema: train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n))
+  after n updates) is the policy that is evaluated, checkpointed and deployed.
 - Determinism: train.seed seeds python/numpy/torch; batches are a function of the step
   (wam.data.loader), so resuming from last.pt gives the run an uninterrupted one gives.
 - Evaluation every eval.every steps and at the end (wam.evaluate.trial): held-out chunk
@@ -23,7 +23,6 @@ module imports neither Ray nor MLflow.
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import random
@@ -37,13 +36,14 @@ import yaml
 
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import RESULT_NEUTRAL_KEYS, Config, flatten
+from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, flatten, read_config_file
 from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.device import pins_memory, resolve_device, seeded_rng
 from wam.evaluate.trial import TrialEvaluator, closed_loop_enabled, evaluation_due
+from wam.nn.ema import Ema
 from wam.policies import make_policy
 from wam.policies.base import OBS_KEYS, Policy, eval_mode, masked_l1
 
@@ -82,33 +82,7 @@ class TrialResult:
     def from_json(cls, text: str) -> TrialResult:
         data = json.loads(text)
         best = data["best_checkpoint"]
-        return cls(
-            data["steps"],
-            data["success_rate_best"],
-            data["success_rate_final"],
-            Path(best) if best else None,
-            Path(data["deployable"]),
-            data["metrics"],
-        )
-
-
-class Ema:
-    """Exponential moving average of a module's parameters and float buffers."""
-
-    def __init__(self, model: torch.nn.Module, decay: float):
-        self.module = copy.deepcopy(model).eval().requires_grad_(False)
-        self.decay, self.updates = decay, 0
-
-    @torch.no_grad()
-    def update(self, model: torch.nn.Module) -> None:
-        """One EMA step towards `model` (same architecture); integer buffers are copied."""
-        self.updates += 1
-        decay = min(self.decay, (1 + self.updates) / (10 + self.updates))
-        for ema, live in zip(self.module.state_dict().values(), model.state_dict().values()):
-            if ema.is_floating_point():
-                ema.lerp_(live, 1.0 - decay)
-            else:
-                ema.copy_(live)
+        return cls(**{**data, "best_checkpoint": Path(best) if best else None, "deployable": Path(data["deployable"])})
 
 
 @dataclass
@@ -140,7 +114,7 @@ def open_training_store(config: Config) -> EpisodeStore:
     checked against the config and for non-finite values before anything trains."""
     if config.data.path:
         store = EpisodeStore.open(config.data.path, mode="r")
-    elif config.task.name == "synthetic":
+    elif config.task.name == SYNTHETIC_TASK:
         from wam.data.synthetic import ensure_synthetic_store
 
         store = ensure_synthetic_store(config)  # cache: $WAM_DEMO_CACHE or ~/.cache/wam/demos
@@ -411,7 +385,7 @@ def finish(trainer: Trainer, callback: Callback, workdir: Path) -> TrialResult:
     final_sr = trainer.latest.get(schema.SUCCESS_RATE) if closed_loop else None
     best_sr = trainer.best_success if final_sr is not None else None
     if final_sr is not None:
-        emit(trainer, callback, {schema.SUCCESS_BEST: best_sr, schema.SUCCESS_FINAL: final_sr})
+        emit(trainer, callback, {schema.SUCCESS_BEST: trainer.best_success, schema.SUCCESS_FINAL: final_sr})
     best = trainer.checkpoints / "best.pt"
     deployable = best if best.exists() else save_deployable(trainer, "final.pt")
     result = TrialResult(
@@ -430,7 +404,7 @@ def finished_result(config: Config, workdir: Path) -> TrialResult | None:
     path = workdir / "result.json"
     if not path.exists():
         return None
-    saved = yaml.safe_load((workdir / "config.yaml").read_text())
+    saved = read_config_file(workdir / "config.yaml")
     check_same_config(saved, config, workdir / "config.yaml")
     result = TrialResult.from_json(path.read_text())
     if not result.deployable.exists():

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from wam import schema
-from wam.config import load_config
+from wam.configure import load_config
 from wam.data.loader import spaced
 from wam.data.store import EpisodeStore
 from wam.data.synthetic import ensure_synthetic_store, synthetic_attrs, synthetic_episode

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
+from wam.config import Section
 from wam.sweep.commands import sweep
-from wam.sweep.spec import _Strict, _validate
+from wam.sweep.spec import _validate
 from wam.sweep.yamlfile import SweepError
 
 BAD = sorted((Path(__file__).parent / "fixtures" / "bad").glob("*.yaml"))
@@ -51,7 +52,7 @@ def test_bad_sweep_is_one_paragraph_and_runs_nothing(tmp_path, path, command):
     result = CliRunner().invoke(sweep, [command, str(path), "--tracking-uri", f"sqlite:///{store}"])
     message = result.output.strip()
     assert result.exit_code == 2, message
-    assert message.startswith("error: ") and "\n" not in message and "Traceback" not in message
+    assert message.startswith(f"sweep {command}: error: ") and "\n" not in message and "Traceback" not in message
     assert path.name in message, "the error must name the file"
     assert expected(path) in message
     assert ("more problem(s)" in message) == ("more problem(s)" in expected(path)), (
@@ -85,16 +86,16 @@ def test_the_boundaries_of_the_rules_are_accepted(tmp_path):
     assert result.exit_code == 0 and "only.peg_insertion.s0" in result.output, result.output
 
 
-class _Depth(_Strict):
+class _Depth(Section):
     depth: int = 0
 
 
-class _Item(_Strict):
+class _Item(Section):
     inner: _Depth = _Depth()
     size: int = 0
 
 
-class _Root(_Strict):
+class _Root(Section):
     items: dict[str, _Item] = {}
     rows: list[_Item] = []
 

@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from wam.config import Config, build_config
+from wam.config import Config
+from wam.configure import build_config
 from wam.data.obs import env_obs_to_policy
 from wam.policies import make_policy
 from wam.sim.signals import PADS
@@ -59,7 +60,8 @@ class _HeldTouchActor:
     first observation) replace the pads' fields of every later history."""
 
     def __init__(self, act: Any):
-        self.act, self.held = act, None
+        self.act = act
+        self.held: dict[str, np.ndarray] | None = None
 
     def __call__(self, history: dict[str, np.ndarray]) -> np.ndarray:
         if self.held is None:

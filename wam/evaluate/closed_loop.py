@@ -11,12 +11,13 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from wam.config import Config, ConfigError, TaskConfig, with_values
+from wam.config import Config, ConfigError, TaskConfig
+from wam.configure import with_values
 from wam.evaluate.actors import HeldTouch, LivePolicy, ShippedPolicy
 from wam.policies import model_modules
 from wam.policies.base import eval_mode
+from wam.shapes import ACTION_DIM
 from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
-from wam.sim.signals import ACTION_DIM
 
 # Keys `evaluate_checkpoint` may override: where and how long to evaluate, never the policy.
 EVAL_OVERRIDABLE = ("task.", "eval.")
@@ -47,7 +48,9 @@ class PolicyEvaluator:
     def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
         """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
         with eval_mode(policy):
+            factory: ShippedPolicy | LivePolicy
             if self.closed_loop.parallel:
+                assert self._tmp is not None  # made by __enter__ for the worker pool
                 self._version += 1
                 path = Path(self._tmp.name) / "policy_state.pt"
                 factory = ShippedPolicy.save(policy, self.config, path, self._version)

@@ -34,15 +34,31 @@ DIRECTIONS = 8
 
 @dataclass
 class ProbeSamples:
-    """One sample per correction step: touch (N, 2 * 3 * 10 * 14 + P), image (N, 3 * POOLED**2 + P)
-    features and labels (N,) in 0 .. DIRECTIONS - 1; episodes: how many were read, of which
-    `touching` had at least one sample."""
+    """One sample per correction step: each pad's field change since the episode start
+    fields (N, 2, 3 * 10 * 14) N, the pooled image (N, 3 * POOLED**2) in [0, 1], proprio (N, P)
+    and labels (N,) in 0 .. DIRECTIONS - 1; episodes: how many were read, of which `touching`
+    had at least one sample."""
 
-    touch: np.ndarray
-    image: np.ndarray
+    fields: np.ndarray
+    pooled: np.ndarray
+    proprio: np.ndarray
     labels: np.ndarray
     episodes: int
     touching: int
+
+    @property
+    def touch(self) -> np.ndarray:
+        """(N, 2 * 3 * 10 * 14 + P): both force fields + proprioception."""
+        return np.concatenate([self.fields.reshape(len(self.labels), -1), self.proprio], axis=1)
+
+    @property
+    def image(self) -> np.ndarray:
+        """(N, 3 * POOLED**2 + P): the pooled image + proprioception."""
+        return np.concatenate([self.pooled, self.proprio], axis=1)
+
+    def pad(self, index: int) -> np.ndarray:
+        """(N, 3 * 10 * 14 + P): the force field of PADS[index] + proprioception."""
+        return np.concatenate([self.fields[:, index], self.proprio], axis=1)
 
 
 def direction_class(lateral: np.ndarray) -> np.ndarray:
@@ -70,21 +86,22 @@ def pooled_image(image: np.ndarray) -> np.ndarray:
 
 def samples_from_store(store: EpisodeStore) -> ProbeSamples:
     """The probe's samples of every episode of a demonstration store (see the module docstring)."""
-    touch, image, labels, touching = [], [], [], 0
+    fields, pooled, proprio, labels, touching = [], [], [], [], 0
     for i in range(store.n_episodes):
         episode = store.episode(i)
         steps = correction_steps(episode)
         touching += len(steps) > 0
         for step in steps:
-            proprio = episode["proprio"][step]
-            fields = [(episode[pad][step] - episode[pad][0]).ravel() for pad in PADS]
-            touch.append(np.concatenate([*fields, proprio]))
-            image.append(np.concatenate([pooled_image(episode["image"][step]), proprio]))
+            fields.append([(episode[pad][step] - episode[pad][0]).ravel() for pad in PADS])
+            pooled.append(pooled_image(episode["image"][step]))
+            proprio.append(episode["proprio"][step])
             labels.append(episode["action"][step, :2])
     if not labels:
-        return ProbeSamples(np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0, int), store.n_episodes, 0)
+        empty = np.zeros((0, 0))
+        return ProbeSamples(np.zeros((0, len(PADS), 0)), empty, empty, np.zeros(0, int), store.n_episodes, 0)
     lateral = direction_class(np.asarray(labels))
-    return ProbeSamples(np.asarray(touch), np.asarray(image), lateral, store.n_episodes, touching)
+    fields_, pooled_, proprio_ = (np.asarray(a, dtype=np.float64) for a in (fields, pooled, proprio))
+    return ProbeSamples(fields_, pooled_, proprio_, lateral, store.n_episodes, touching)
 
 
 def chance(labels: np.ndarray) -> float:

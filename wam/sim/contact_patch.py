@@ -47,7 +47,8 @@ def _box_faces(box: Box, spacing: float) -> np.ndarray:
     faces = []
     for normal in range(3):
         u, v = [a for a in range(3) if a != normal]
-        gu, gv = np.meshgrid(axes[u], axes[v], indexing="ij")
+        grid: tuple[np.ndarray, ...] = tuple(np.meshgrid(axes[u], axes[v], indexing="ij"))
+        gu, gv = grid  # (nu, nv) m each
         for side in (-1.0, 1.0):
             face = np.zeros((gu.size, 3))
             face[:, u], face[:, v], face[:, normal] = gu.ravel(), gv.ravel(), side * half[normal]

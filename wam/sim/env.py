@@ -27,14 +27,14 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-import pybullet as p
 
 from wam.config import TaskConfig
+from wam.shapes import ACTION_DIM
 from wam.sim.bodies import Body, Box, Shape, create_body
 from wam.sim.camera import WristCamera
 from wam.sim.contact_patch import held_wrench, surface_points
+from wam.sim.engine import p
 from wam.sim.robot import DOWN, Panda
-from wam.sim.signals import ACTION_DIM
 from wam.sim.tactile import TactileSensor, moment_fields
 
 MAX_LEAD = 0.02  # m: the commanded EE target never runs further than this ahead of the EE
@@ -136,7 +136,7 @@ class TaskEnv:
         success = bool(self._success(step_penetration))
         failure = None if success else self._failure()
         done = success or failure is not None or self.steps >= self.time_limit
-        info = {"success": success, "done": done, "step": self.steps, "penetration_m": step_penetration}
+        info: dict[str, Any] = {"success": success, "done": done, "step": self.steps, "penetration_m": step_penetration}
         if failure is not None:
             info["failure"] = failure
         return self._observe(), info

@@ -14,7 +14,8 @@ A step is near contact when the held object is within 10 mm of the target body.
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
+
+from wam.sim.engine import p
 
 NEAR_CONTACT_M = 0.010
 OCCLUDED_BELOW = 0.5  # visible fraction under which the view counts as occluded
@@ -29,7 +30,7 @@ def visible_fraction(env) -> float:
     seen = 0
     for hit, point in zip(hits, points):
         uid, hit_at = hit[0], np.asarray(hit[3])
-        seen += uid < 0 or (uid == body.uid and np.linalg.norm(hit_at - point) <= HIT_TOLERANCE_M)
+        seen += int(uid < 0 or (uid == body.uid and np.linalg.norm(hit_at - point) <= HIT_TOLERANCE_M))
     return seen / len(points)
 
 

@@ -21,9 +21,9 @@ back unscrews to the start, never past it: the part stays engaged). A misaligned
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 
 from wam.sim.bodies import body_pose, yaw_of
+from wam.sim.engine import p
 
 ENGAGE_N = 1.0  # N: contact force that presses the part onto the thread start
 SEAT_M = 0.001  # m: the tip's axial distance from the thread start at which it is seated
@@ -41,7 +41,8 @@ class HelicalThread:
         self.pitch, self.tolerance = pitch, tolerance
         self.max_turn = 2 * np.pi * length / pitch
         self.engaged, self.turned = False, 0.0
-        self._yaw, self._start, self._constraints = 0.0, 0.0, []
+        self._yaw, self._start = 0.0, 0.0
+        self._constraints: list[int] = []
 
     @property
     def advance(self) -> float:

@@ -9,7 +9,7 @@ Override order, later wins:
       < the grid point (one value per `grid` axis)
       < task / seed / budget: task.name, train.seed, train.steps, eval.every, eval.episodes
 
-Policy presets (policy.name: vita ...) are applied last by `wam.config.build_config`, and
+What a policy name implies (its family's `policies`) is applied last by `wam.configure.build_config`; it must
 contradict nothing the user set, or the trial fails to build. A search point (Optuna)
 takes the place of the grid point.
 """
@@ -17,14 +17,14 @@ takes the place of the grid point.
 from __future__ import annotations
 
 import copy
-import hashlib
 import itertools
-import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from wam.config import RESULT_NEUTRAL_KEYS, Config, ConfigError, apply_delta, build_config, load_tree
+from wam import schema
+from wam.config import Config, ConfigError, apply_delta, config_hash, load_tree
+from wam.configure import build_config
 from wam.sweep.spec import SpaceDim, Sweep, Variant
 from wam.sweep.yamlfile import SweepError
 
@@ -43,26 +43,14 @@ class Trial:
     config: Config = field(repr=False)
     config_hash: str = ""
 
+    @property
+    def policy(self) -> str:
+        return self.config.policy.name
+
     def plan_entry(self) -> dict[str, Any]:
-        """The plan.json record: the parent run stores one per trial; reports read it (wam.report.collect)."""
-        return {
-            "trial_id": self.trial_id,
-            "variant": self.variant,
-            "study": self.study,
-            "hypothesis": self.hypothesis,
-            "task": self.task,
-            "seed": self.seed,
-            "grid": self.grid,
-            "config_hash": self.config_hash,
-            "policy": self.config.policy.name,
-        }
-
-
-def config_hash(config: Config) -> str:
-    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS."""
-    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
-    text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
-    return hashlib.sha256(text.encode()).hexdigest()
+        """The plan.json record (schema.PLAN_FIELDS): the parent run stores one per trial; reports
+        read it (wam.report.collect)."""
+        return {key: getattr(self, key) for key in schema.PLAN_FIELDS}
 
 
 def base_tree(sweep: Sweep) -> tuple[dict[str, Any], str]:
@@ -95,15 +83,21 @@ def _trial_tree(
     return tree
 
 
-def _build(tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], point_where: str) -> Config:
-    """Validate a trial tree; a bad key is blamed on the variant or the grid/search point."""
+def _build(
+    tree: dict[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], point_where: str, task: str
+) -> Config:
+    """Validate a trial tree; a bad key is blamed on the variant or the grid/search point, a bad
+    task.name on its entry of `tasks` (the task axis sets task.name last)."""
     try:
         return build_config(tree, "<trial>")
     except ConfigError as exc:
         reason = "; ".join(line.replace("<trial>: ", "") for line in str(exc).splitlines())
         keys = list(variant.delta) + list(point)
         culprit = next((k for k in keys if f"'{k}'" in reason), None) or next((k for k in keys if k in reason), None)
-        if culprit in variant.delta:
+        if "key 'task.name'" in reason:
+            i = sweep.spec.tasks.index(task)
+            origin = f"{sweep.where(('tasks', i))}: key 'tasks.{i}'"
+        elif culprit in variant.delta:
             origin = f"{variant.origin}: variant '{variant.name}', delta key '{culprit}'"
         elif culprit is not None:
             origin = f"{point_where}: key '{culprit}'"
@@ -125,7 +119,7 @@ def make_trial(
 ) -> Trial:
     """Resolve one (variant, task, seed, point) into a Trial."""
     tree = _trial_tree(template, sweep, variant, point, task, seed)
-    config = _build(tree, sweep, variant, point, point_where or str(sweep.path))
+    config = _build(tree, sweep, variant, point, point_where or str(sweep.path), task)
     return Trial(
         trial_id, variant.name, variant.study, variant.hypothesis, task, seed, dict(point), config, config_hash(config)
     )
@@ -162,14 +156,14 @@ def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
     their high end, and each further choice of each categorical one (the others at the low end)."""
 
     def end(dim: SpaceDim, bound: float | None) -> Any:
-        if dim.type == "categorical":
+        if dim.choices is not None:  # categorical (SpaceDim's rule: choices only there)
             return dim.choices[0]
-        return int(bound) if dim.type == "int" else bound
+        return int(bound) if dim.type == "int" and bound is not None else bound
 
     low = {key: end(dim, dim.low) for key, dim in space.items()}
     points = [low, {key: end(dim, dim.high) for key, dim in space.items()}]
     for key, dim in space.items():
-        if dim.type == "categorical":
+        if dim.choices is not None:
             points += [{**low, key: choice} for choice in dim.choices[1:]]
     return points
 
@@ -177,6 +171,7 @@ def space_checks(space: Mapping[str, SpaceDim]) -> list[dict[str, Any]]:
 def _check_space(sweep: Sweep, template: Mapping[str, Any]) -> None:
     """Build the config of every space_checks point, so a bad key or value fails at plan time
     rather than on a worker when the search first samples it."""
+    assert sweep.spec.search is not None  # called for a search sweep only
     for point in space_checks(sweep.spec.search.space):
         make_trial(
             sweep,

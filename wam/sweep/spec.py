@@ -1,4 +1,5 @@
-"""The sweep and ablation YAML schemas (pydantic, unknown keys forbidden) and their loaders.
+"""The sweep and ablation YAML schemas (wam.config.Section models: unknown keys are errors, and a
+key is known only by its YAML spelling, "from", not "from_") and their loaders.
 
 A sweep file names a base config, named variants (inline or pulled from ablations/*.yaml),
 tasks, seeds, an optional grid and an optional Optuna search, a training budget and the
@@ -9,23 +10,20 @@ names the file, the key path, what was expected and the line.
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
+from wam import schema
+from wam.config import Section
 from wam.sweep.yamlfile import KeyPath, SweepError, read_yaml_lines, where
 
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")  # a key is only known by its YAML spelling ("from", not "from_")
-
-
-class VariantEntry(_Strict):
+class VariantEntry(Section):
     """Either an inline variant (`name`, `hypothesis`, `delta`) or `from: FILE` (+ `only`)."""
 
     name: str | None = Field(None, pattern=NAME_PATTERN)
@@ -45,7 +43,7 @@ class VariantEntry(_Strict):
         return self
 
 
-class SpaceDim(_Strict):
+class SpaceDim(Section):
     """One search dimension: float/int in [low, high] (log scale optional) or categorical."""
 
     type: Literal["float", "int", "categorical"]
@@ -69,27 +67,27 @@ class SpaceDim(_Strict):
         return self
 
 
-class SearchSpec(_Strict):
+class SearchSpec(Section):
     sampler: Literal["tpe", "random"] = "tpe"
-    metric: str = "success_rate_best"
+    metric: str = schema.SUCCESS_BEST
     direction: Literal["maximize", "minimize"] = "maximize"
     n_trials: int = Field(ge=1)
     seed: int = 0
     space: dict[str, SpaceDim] = Field(min_length=1)
 
 
-class BudgetSpec(_Strict):
+class BudgetSpec(Section):
     steps: int | None = Field(None, ge=1)  # -> train.steps
     eval_every: int | None = Field(None, ge=0)  # -> eval.every (0 = never)
     eval_episodes: int | None = Field(None, ge=0)  # -> eval.episodes
 
 
-class ResourcesSpec(_Strict):
+class ResourcesSpec(Section):
     cpu: float = Field(1.0, gt=0)  # Ray CPUs per trial
     gpu: float = Field(0.0, ge=0)  # Ray GPUs per trial (fractions share a GPU)
 
 
-class LatencySpec(_Strict):
+class LatencySpec(Section):
     """Table III rows for the sweep's policies, measured by `wam sweep run` on the driver."""
 
     image_sizes: list[int] = Field(default_factory=list)  # px; empty: the first trial's obs.image_size
@@ -98,7 +96,7 @@ class LatencySpec(_Strict):
     device: Literal["auto", "cpu", "cuda"] = "cpu"
 
 
-class SweepSpec(_Strict):
+class SweepSpec(Section):
     name: str = Field(pattern=NAME_PATTERN)
     experiment: str | None = None
     base: str = "paper"
@@ -132,12 +130,12 @@ class SweepSpec(_Strict):
         return values
 
 
-class AblationVariant(_Strict):
+class AblationVariant(Section):
     hypothesis: str = Field(min_length=1)
     delta: dict[str, Any] = {}
 
 
-class AblationSpec(_Strict):
+class AblationSpec(Section):
     study: str = Field(pattern=NAME_PATTERN)
     title: str = ""
     variants: dict[str, AblationVariant] = Field(min_length=1)
@@ -224,7 +222,7 @@ def load_ablation(path: Path) -> tuple[AblationSpec, dict[KeyPath, int]]:
 
 
 def _variants_from(entry: VariantEntry, index: int, sweep_path: Path, lines: dict[KeyPath, int]) -> list[Variant]:
-    file = (sweep_path.parent / entry.from_).resolve()
+    file = (sweep_path.parent / str(entry.from_)).resolve()
     if not file.exists():
         raise SweepError(
             f"{where(sweep_path, lines, ('variants', index, 'from'))}: key 'variants.{index}.from': "
@@ -259,7 +257,7 @@ def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) ->
             variants.extend(_variants_from(entry, i, path, lines))
         else:
             origin = where(path, lines, ("variants", i, "delta"))
-            variants.append(Variant(entry.name, entry.hypothesis, dict(entry.delta), "", origin))
+            variants.append(Variant(str(entry.name), entry.hypothesis, dict(entry.delta), "", origin))
     seen: set[str] = set()
     for v in variants:
         if v.name in seen:
@@ -268,27 +266,6 @@ def _resolve_variants(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) ->
             )
         seen.add(v.name)
     return variants
-
-
-def known_tasks() -> set[str] | None:
-    """Task names the simulator offers plus 'synthetic'; None when wam.sim cannot be imported."""
-    try:
-        from wam.sim import TASKS
-    except ImportError:
-        return None
-    return set(TASKS) | {"synthetic"}
-
-
-def _check_tasks(spec: SweepSpec, path: Path, lines: dict[KeyPath, int]) -> None:
-    tasks = known_tasks()
-    if tasks is None:
-        return
-    for i, task in enumerate(spec.tasks):
-        if task not in tasks:
-            raise SweepError(
-                f"{where(path, lines, ('tasks', i))}: key 'tasks.{i}': unknown task {task!r}; "
-                f"expected one of: {', '.join(sorted(tasks))}."
-            )
 
 
 def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: dict[KeyPath, int]) -> None:
@@ -306,13 +283,12 @@ def _check_search(spec: SweepSpec, variants: list[Variant], path: Path, lines: d
             f"one seed without a grid, but this sweep has several {', '.join(axes)}; "
             f"split it into one sweep per search."
         )
-    if re.match(r"^(train|eval)/", spec.search.metric) is None and spec.search.metric not in (
-        "success_rate_best",
-        "success_rate_final",
-    ):
+    metric = spec.search.metric
+    if not metric.startswith((schema.TRAIN_PREFIX, schema.EVAL_PREFIX)) and metric not in schema.SUCCESS_SUMMARIES:
         raise SweepError(
-            f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {spec.search.metric!r} is not a "
-            f"reported metric; expected success_rate_best, success_rate_final or a train/... or eval/... name."
+            f"{where(path, lines, ('search', 'metric'))}: key 'search.metric': {metric!r} is not a reported "
+            f"metric; expected {', '.join(schema.SUCCESS_SUMMARIES)} or a {schema.TRAIN_PREFIX}... or "
+            f"{schema.EVAL_PREFIX}... name."
         )
 
 
@@ -335,6 +311,5 @@ def load_sweep(path: str | Path) -> Sweep:
     spec: SweepSpec = _validate(SweepSpec, data, path, lines)
     variants = _resolve_variants(spec, path, lines)
     _check_size(spec, variants, path, lines)
-    _check_tasks(spec, path, lines)
     _check_search(spec, variants, path, lines)
     return Sweep(spec, path, variants, lines)

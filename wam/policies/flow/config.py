@@ -1,8 +1,8 @@
 """Config sections and rules of the flow family (Agile-WAM; VITA and VITA-VT are its presets).
 
 Sections: `predict` (which future latent segments are in the flow target), `loss` (the λ
-weights) and `model` (sizes and the decisions the paper leaves open; README, "Design
-decisions"). Where the Agile-WAM paper is silent the `paper` sizes follow VITA's published
+weights) and `model` (sizes and the decisions the paper leaves open; docs/design.md, "Model,
+flow family"). Where the Agile-WAM paper is silent the `paper` sizes follow VITA's published
 configuration (512-d action latent, a 3-layer Conv1d action encoder with kernel 5 and
 stride 2, a 4-layer MLP decoder of width 512, a velocity net of 4 adaLN blocks of width 512
 and ratio 4); the future latent sizes are ours.
@@ -10,7 +10,7 @@ and ratio 4); the future latent sizes are ours.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -93,8 +93,8 @@ NO_PREDICTION = {"predict.vis": False, "predict.tac": False, "loss.vis": 0.0, "l
 
 POLICIES = {
     "agile_wam": {},
-    "vita": {"obs.tactile": False, **NO_PREDICTION},
     "vita_vt": dict(NO_PREDICTION),
+    "vita": {"obs.tactile": False, **NO_PREDICTION},
 }
 
 CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)
@@ -106,7 +106,7 @@ CPU_SMALL = {  # laptop widths, paper encoders (ResNet-18)
     "model.action_ae_hidden": 128,
 }
 
-PRESETS = {
+PRESETS: dict[str, dict[str, Any]] = {
     "cpu_study": {**CPU_SMALL, **SMALL_ENCODERS},  # the laptop study
     "tiny": {  # smoke tests: builds and runs in well under a second on one core
         **SMALL_ENCODERS,

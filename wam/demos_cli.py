@@ -1,4 +1,5 @@
-"""`wam demos collect`: scripted-expert demonstrations into an episode store (wam.sim.demos).
+"""`wam demos collect`: scripted-expert demonstrations into an episode store (wam.sim.demos). It
+sits above the config builder (wam.configure), so outside wam/sim, which is below it.
 
 Bad input prints one paragraph to stderr and exits with code 2 (wam.cli_support).
 """
@@ -9,7 +10,8 @@ from pathlib import Path
 
 import click
 
-from wam.cli_support import build_run_config, clean_errors, config_option, set_option
+from wam.cli_support import clean_errors, config_option, given, set_option
+from wam.configure import load_config
 from wam.sim.signals import MIN_IMAGE_PX
 
 
@@ -66,7 +68,7 @@ def collect(
     """Collect expert demonstrations; re-running resumes and only collects missing ones."""
     from wam.sim.demos import collect_demos
 
-    config = build_run_config(config_file, sets, task__name=task, obs__image_size=image_size)
+    config = load_config(config_file, [*sets, *given(task__name=task, obs__image_size=image_size)])
     n = episodes or config.data.demos
     result = collect_demos(config, out_path, n, workers=workers, noise=noise, progress=progress)
     click.echo(result.summary())

@@ -1,0 +1,19 @@
+# Does touch matter on the `contact` task setting? VITA-VT against VITA (the same flow policy
+# without its tactile branch) on peg and USB insertion, 3 seeds each: 6 task x seed pairs, the
+# setting's validation before any study runs on it (reports/contact_study/). `cpu_study`
+# preset (64 px, 2000 steps, 20 rollouts every 500 steps) on the contact setting. The held-touch
+# control re-evaluates each VITA-VT trial's best checkpoint with its force fields frozen at the
+# free-air reading: `wam eval <trial workdir>/checkpoints/best.pt --hold-touch --episodes 50`.
+#   wam sweep run sweeps/contact_touch.yaml && wam report sweeps/contact_touch.yaml
+name: contact_touch
+experiment: agile-wam-contact
+base: cpu_study
+overrides: {task.setting: contact}
+variants:
+  - from: ../ablations/policies.yaml
+    only: [vita_vt, vita]
+tasks: [peg_insertion, usb_insertion]
+seeds: [0, 1, 2]
+resources: {cpu: 1, gpu: 0}
+concurrency: 2
+max_failures: 1
