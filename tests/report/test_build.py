@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pandas as pd
 import pytest
 from conftest import TrialSpec, log_sweep
 
-from wam.report.build import ablation_studies, delta_lines, main_rows
+from wam.report.build import ablation_studies, delta_lines, main_rows, verdict
 from wam.report.collect import collect_sweep, resolve_sweep
 from wam.report.definition import ReportDefinition, load_definition
 from wam.report.errors import ReportError
+from wam.report.stats import paired_delta
 from wam.report.tables import success_table
 
 
@@ -71,3 +73,28 @@ def test_definition_errors_name_file_and_key(tmp_path):
         load_definition(bad)
     repo = load_definition(Path(__file__).resolve().parents[2] / "reports" / "paper.yaml")
     assert repo.main_study == "policies" and repo.labels["agile_wam"] == "Agile-WAM"
+
+
+def _paired(scores: dict[str, list[float]]) -> pd.DataFrame:
+    """FINISHED rows of one task, seed i of each variant at scores[variant][i]."""
+    rows = [
+        {"variant": v, "task": "peg_insertion", "seed": i, "status": "FINISHED", "success_rate_best": x}
+        for v, xs in scores.items()
+        for i, x in enumerate(xs)
+    ]
+    return pd.DataFrame(rows)
+
+
+@pytest.mark.parametrize(
+    ("scores", "ends"),
+    [
+        ([0.5, 0.4, 0.3], "over 3 pairs: lower than Agile-WAM"),
+        ([1.0, 0.9, 0.85], "over 3 pairs: higher than Agile-WAM"),
+        ([0.95, 0.6, 0.8], "over 3 pairs: not resolved from Agile-WAM"),
+        ([0.2], "(1 pair, no interval)"),
+    ],
+)
+def test_the_verdict_says_what_the_paired_interval_resolves(scores, ends):
+    rows = _paired({"agile_wam": [0.9, 0.8, 0.7][: len(scores)], "variant": scores})
+    text = verdict(paired_delta(rows, "success_rate_best", "variant", "agile_wam", 200, 0), "Agile-WAM")
+    assert text.endswith(ends), text

@@ -58,11 +58,22 @@ def test_ablation_panels_are_titled_labelled_and_accounted_for_in_the_caption():
     assert [t.get_text() for t in first.get_xticklabels()] == ["Peg"]
     assert list(first.get_yticks()) == [0, 25, 50, 75, 100]
     assert first.get_xlim() == (-0.5, 0.5)  # one slot per task, the slots fill the panel
-    assert "(a) wm. agile_wam: reference. no_wm: no_wm hurts. vis_only: vis_only hurts." in caption
+    assert (
+        '(a) wm. agile_wam: reference. no_wm: hypothesis "no_wm hurts". vis_only: hypothesis "vis_only hurts".'
+        in caption
+    )
     assert "One seed, so no error bar: vis_only. Seeds per bar: 1, 2, 3." in caption
-    assert "(b) hz. agile_wam: reference. same_h: same_h hurts. gone: no hypothesis tag." in caption
+    assert '(b) hz. agile_wam: reference. same_h: hypothesis "same_h hurts". gone: no hypothesis tag.' in caption
     assert "gone: no FINISHED run, no bar. Seeds per bar: 2, 3." in caption
     assert caption.count("no FINISHED run") == 1  # one seed is a run, not a missing bar
+
+
+def test_the_measured_verdict_stands_beside_the_hypothesis_not_in_its_place():
+    verdicts = {("wm", "no_wm"): "lower than agile_wam", ("hz", "same_h"): "not resolved from agile_wam"}
+    _, caption = ablation_figure(_two_studies(), "success_rate_best", {}, verdicts)
+    assert 'no_wm: hypothesis "no_wm hurts"; measured: lower than agile_wam.' in caption
+    assert 'same_h: hypothesis "same_h hurts"; measured: not resolved from agile_wam.' in caption
+    assert 'vis_only: hypothesis "vis_only hurts".' in caption  # no verdict given, none invented
 
 
 def test_error_bars_are_the_population_std_where_there_are_two_seeds_or_more():

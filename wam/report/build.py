@@ -104,7 +104,12 @@ def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> No
             f"the main study {d.main_study!r})."
         )
         return
-    fig, caption = figures.ablation_figure(studies, schema.SUCCESS_BEST, d.labels)
+    ref, verdicts = d.reference_variant, {}
+    for study, variants, rows in studies:
+        for v in (v for v in variants if v != ref):
+            r = paired_delta(rows, schema.SUCCESS_BEST, v, ref, d.resamples, d.seed)
+            verdicts[(study, v)] = verdict(r, d.labels.get(ref, ref))
+    fig, caption = figures.ablation_figure(studies, schema.SUCCESS_BEST, d.labels, verdicts)
     _write_figure(report, "ablation", "Ablation studies (best success rate during training)", fig, caption)
 
 
@@ -210,6 +215,25 @@ def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
                     f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs{_sizing(r)}."
                 )
     return lines
+
+
+def verdict(r: dict, ref_label: str) -> str:
+    """What a paired_delta result says in a few words: Δ, its paired t interval, and whether
+    the variant is resolved above, below, or not apart from the reference."""
+    if r["n_pairs"] == 0:
+        return f"no (task, seed) pair with {ref_label} finished"
+    if r["n_pairs"] == 1:
+        return f"Δ = {100 * r['delta']:+.1f} pp vs {ref_label} (1 pair, no interval)"
+    if r["t_low"] > 0:
+        finding = f"higher than {ref_label}"
+    elif r["t_high"] < 0:
+        finding = f"lower than {ref_label}"
+    else:
+        finding = f"not resolved from {ref_label}"
+    return (
+        f"Δ = {100 * r['delta']:+.1f} pp, paired t 95% CI [{100 * r['t_low']:+.1f}, {100 * r['t_high']:+.1f}] "
+        f"over {r['n_pairs']} pairs: {finding}"
+    )
 
 
 def _sizing(r: dict) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from collections.abc import Mapping
 from typing import Any
 
 import matplotlib
@@ -105,13 +106,27 @@ def _legend_in_panel(ax, handles: list) -> int:
 
 
 def _panel_caption(
-    letter: str, study: str, variants: list[str], rows: pd.DataFrame, summary: pd.DataFrame, labels: dict
+    letter: str,
+    study: str,
+    variants: list[str],
+    rows: pd.DataFrame,
+    summary: pd.DataFrame,
+    labels: dict,
+    verdicts: Mapping[tuple[str, str], str],
 ) -> str:
+    """Per variant: the reference, or its hypothesis labelled as one with the measured verdict
+    (verdicts[(study, variant)], e.g. the paired difference from the reference) beside it."""
     hyps = rows.drop_duplicates("variant").set_index("variant")["hypothesis"].fillna("")
     main = set(rows.loc[rows["study"] != study, "variant"])
-    parts = [
-        f"{labels.get(v, v)}: {hyps.get(v) or ('reference' if v in main else 'no hypothesis tag')}" for v in variants
-    ]
+
+    def part(v: str) -> str:
+        if v in main:
+            return f"{labels.get(v, v)}: reference"
+        hypothesis = f'hypothesis "{hyps[v].rstrip(".")}"' if hyps.get(v) else "no hypothesis tag"
+        measured = verdicts.get((study, v))
+        return f"{labels.get(v, v)}: {hypothesis}" + (f"; measured: {measured}" if measured else "")
+
+    parts = [part(v) for v in variants]
     parts += [
         f"{labels.get(v, v)}: no FINISHED run, no bar"
         for v in variants
@@ -126,18 +141,30 @@ def _panel_caption(
 
 
 def ablation_figure(
-    studies: list[tuple[str, list[str], pd.DataFrame]], metric: str, labels: dict
+    studies: list[tuple[str, list[str], pd.DataFrame]],
+    metric: str,
+    labels: dict,
+    verdicts: Mapping[tuple[str, str], str] | None = None,
 ) -> tuple[Figure, str]:
     """One panel per ablation study: grouped bars (tasks) per variant, mean ± std over seeds.
 
-    studies: [(study name, variants in bar order, its trial rows: one per variant/task/seed)].
-    Returns the figure and its caption (also drawn in the figure's caption area).
+    studies: [(study name, variants in bar order, its trial rows: one per variant/task/seed)];
+    verdicts: {(study, variant): what was measured against the reference}, printed beside
+    the variant's hypothesis. Returns the figure and its caption (also drawn in the figure's
+    caption area).
     """
+    verdicts = verdicts or {}
     panels = []
     for i, (study, variants, rows) in enumerate(studies):
         summary = summarize(rows, metric)
         panels.append(
-            (study, variants, rows, summary, _panel_caption(chr(ord("a") + i), study, variants, rows, summary, labels))
+            (
+                study,
+                variants,
+                rows,
+                summary,
+                _panel_caption(chr(ord("a") + i), study, variants, rows, summary, labels, verdicts),
+            )
         )
     caption = (
         f"Ablations, `{metric}` in %: bars = mean over seeds, error bars = population std "
