@@ -51,6 +51,8 @@ from pathlib import Path
 import psutil
 import yaml
 
+from wam.config import SYNTHETIC_TASK
+
 TINY = {
     "meta.preset": "tiny",
     "obs.image_size": 32,
@@ -108,7 +110,7 @@ def write_sweep(folder: Path, n: int, steps: int) -> Path:
         "name": "bench",
         "base": "cpu_small",
         "overrides": {**TINY, "train.checkpoint_every": steps},
-        "tasks": ["synthetic"],
+        "tasks": [SYNTHETIC_TASK],
         "seeds": list(range(n)),
         "budget": {"steps": steps, "eval_every": 0},
         "resources": {"cpu": 1},

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from wam.config import SYNTHETIC_TASK
 from wam.policies import registered_policies
 
 RESULTS = Path(__file__).parent / "results"
@@ -126,7 +127,7 @@ def main() -> None:
     record = {
         "benchmark": "train_speed",
         "preset": args.preset,
-        "task": "synthetic",
+        "task": SYNTHETIC_TASK,
         "batch": args.batch,
         "image_size": args.image_size,
         "quick": args.quick,
