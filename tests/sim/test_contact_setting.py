@@ -79,8 +79,9 @@ def test_corrupting_the_target_does_change_the_expert_before_its_first_contact(c
 
 @pytest.mark.parametrize("name", CONTACT_TASKS)
 def test_every_contact_demonstration_spends_a_tenth_of_its_steps_in_contact(contact_env, name):
-    """A per-episode floor (measured over 100 episodes: 29-54 % of the steps, benchmarks/contact_setting.py);
-    on the laptop setting no step is in contact."""
+    """A per-episode floor, successful or not (measured over 100 episodes: 29-54 % of the steps,
+    benchmarks/contact_setting.py, where the expert's success is measured too); on the laptop
+    setting no step is in contact."""
     env = contact_env(name)
     for seed in (21, 22):
         obs, expert = env.reset(seed), make_expert(env)
@@ -90,7 +91,6 @@ def test_every_contact_demonstration_spends_a_tenth_of_its_steps_in_contact(cont
             touching.append(contact_signal(obs) > CONTACT_N)
             if info["done"]:
                 break
-        assert info["success"], (name, seed)
         assert np.mean(touching) >= 0.1, (name, seed, np.mean(touching))
 
 

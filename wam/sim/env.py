@@ -23,6 +23,7 @@ gripper target opening (1, m, clipped to 0 .. 0.08; 0 squeezes with the 20 N fin
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -147,7 +148,7 @@ class TaskEnv:
         self.client = None
 
     # ---- helpers for tasks and experts --------------------------------------------------
-    def add_body(self, shapes: tuple[Shape, ...], position, **options) -> Body:
+    def add_body(self, shapes: Sequence[Shape], position, **options) -> Body:
         """Create a body (bodies.create_body, with its keyword options: mass, rgba, friction,
         orientation, skin) and register it with the tactile sensors."""
         body = create_body(self.client, shapes, position, **options)

@@ -8,6 +8,11 @@ and printed in every report, so a laptop number is never mistaken for the standa
   coarse estimate within the clearance (so the demonstrations rarely need a correction),
   the target placed within a few mm, so a 64 px wrist image and proprioception localise it
   well enough, and sockets never turned (task.socket_yaw_deg = 0).
+- `contact`: a setting where touch decides (docs/contact-setting.md): the coarse estimate
+  misses the hole by more than the clearance, the socket is let into a wide panel so the
+  wrist view has no socket edges near contact, and after its first contact the expert
+  corrects from the felt wrench alone (task.correction = touch). Built for the four
+  insertion-like tasks of SETTING_TASKS; other tasks are refused at config time.
 
 A value the user sets explicitly (e.g. task.clearance_mm) wins over the setting's.
 """

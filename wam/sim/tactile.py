@@ -55,6 +55,8 @@ COMPLIANCE = 0.0015  # m, indentation range of the pad skin
 
 def taxel_grid(side: int) -> np.ndarray:
     """Taxel points (ROWS*COLS, 3) in the finger frame; side +1 left finger, -1 right."""
+    z: np.ndarray
+    x: np.ndarray
     z, x = np.meshgrid(np.linspace(*PAD_Z, ROWS), np.linspace(*PAD_X, COLS), indexing="ij")
     y = np.full_like(x, -side * FACE_DEPTH)
     return np.stack([x, y, z], axis=-1).reshape(-1, 3)
@@ -70,7 +72,7 @@ class TactileSensor:
         self.points = taxel_grid(self.side)
         self.bodies = bodies  # uid -> Body: the bodies the pad can feel
         self.tare_normal = tare_normal
-        self._offset = np.zeros((3, ROWS, COLS), np.float32)
+        self._offset: np.ndarray = np.zeros((3, ROWS, COLS), np.float32)
 
     def tare(self) -> None:
         """Zero the sensor at its current reading."""
@@ -84,7 +86,7 @@ class TactileSensor:
         """(3, 10, 14) float32: normal, shear x, shear z per taxel, N, minus the tare."""
         origin, rot = self.robot.link_frame(self.link)
         contacts = self._contacts(self.link)
-        field = np.zeros((3, ROWS, COLS), np.float32)
+        field: np.ndarray = np.zeros((3, ROWS, COLS), np.float32)
         weights = self._footprint(origin, rot, {c[2] for c in contacts})
         if contacts and weights.sum() > 0:
             share = weights / weights.sum()

@@ -18,6 +18,8 @@ contact. `correction_phases` name the phases that follow a felt contact and act 
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from wam.sim.bodies import yaw_of
@@ -59,15 +61,25 @@ def align_yaw(rot: np.ndarray, yaw: float, period_deg: float | None) -> np.ndarr
 
 class Expert:
     """Base: phase bookkeeping, noise and the (7,) action layout. Built by make_expert, the one
-    place of the defaults (no noise, an RNG seeded 0)."""
+    place of the defaults (no noise, an RNG seeded 0).
 
+    An expert drives one kind of task, `task_class`: it reads that task's privileged state
+    (a subclass re-declares `env` as that class), and refuses an env of another class.
+    `mark` is what a phase remembers for a later one: a point (3,) m, or (sorting, while the
+    grasp closes) the last gripper opening (m)."""
+
+    task_class: ClassVar[type[TaskEnv]] = TaskEnv
     quiet_phases: frozenset[str] = frozenset()  # phases whose command is exact (no noise)
     correction_phases: frozenset[str] = frozenset()
 
     def __init__(self, env: TaskEnv, noise: float, rng: np.random.Generator | None):
+        if not isinstance(env, self.task_class):
+            task = self.task_class.__name__
+            raise TypeError(f"{type(self).__name__} drives {task} tasks, not {type(env).__name__} ({env.name!r})")
         self.env, self.noise = env, float(noise)
         self.rng = rng if rng is not None else np.random.default_rng(0)
-        self.phase, self.mark = "start", None
+        self.phase = "start"
+        self.mark: np.ndarray | float | None = None
         self.clean_action: np.ndarray | None = None
         self.baseline: dict[str, np.ndarray] | None = None
 
@@ -90,7 +102,10 @@ class Expert:
 
     def _felt(self, obs: dict) -> float:
         """Summed |change| (N) of both pads' force fields since the last `_rebase`."""
-        return contact_signal({pad: np.asarray(obs[pad]) - self.baseline[pad] for pad in PADS})
+        baseline = self.baseline
+        if baseline is None:
+            raise RuntimeError(f"{type(self).__name__}: no touch baseline to feel against (act() rebases first)")
+        return float(contact_signal({pad: np.asarray(obs[pad]) - baseline[pad] for pad in PADS}))
 
     def _toward(self, tip: np.ndarray, goal: np.ndarray) -> np.ndarray:
         return GAIN * (goal - tip)

@@ -22,6 +22,8 @@ import numpy as np
 from wam.sim.experts.base import ARRIVED, GAIN, Expert, align_yaw, upright, yaw_error
 from wam.sim.signals import CONTACT_N, PADS
 from wam.sim.tactile import field_wrench
+from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.threading import ThreadTask
 
 DESCEND = 0.002  # m: the EE target's lead below the EE while pushing
 HOVER = 0.006  # m above the socket top before the final descent
@@ -39,6 +41,8 @@ SPRING = 4e-5  # m of EE target per N of press error per step
 
 
 class InsertionExpert(Expert):
+    task_class = InsertionTask
+    env: InsertionTask
     correction_phases = frozenset({"lift", "align"})
 
     def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
@@ -58,10 +62,12 @@ class InsertionExpert(Expert):
             else:
                 return np.r_[GAIN * (coarse[:2] - tip[:2]), self._press(obs, DESCEND)]
         if self.phase == "lift":
+            assert isinstance(self.mark, np.ndarray), "the contact marks the point to lift to"
             if abs(self.mark[2] - tip[2]) < 0.001:
                 self.phase = "align"
             return self._toward(tip, self.mark)
         if self.phase == "align":
+            assert isinstance(self.mark, np.ndarray), "the contact marks the height to align at"
             goal = np.r_[true[:2], self.mark[2]]
             if np.linalg.norm(goal[:2] - tip[:2]) < ALIGNED:
                 self.phase = "insert"
@@ -81,6 +87,9 @@ class InsertionExpert(Expert):
 
 
 class ThreadExpert(InsertionExpert):
+    task_class = ThreadTask
+    env: ThreadTask
+
     def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
         env = self.env
         if env.thread.engaged:
@@ -133,7 +142,7 @@ class TouchInsertionExpert(InsertionExpert):
         return super()._turn(rot) if self.phase in BEFORE_CONTACT else np.zeros(3)
 
 
-def felt_offset(obs: dict, env) -> tuple[np.ndarray, np.ndarray]:
+def felt_offset(obs: dict, env: InsertionTask) -> tuple[np.ndarray, np.ndarray]:
     """What the pads tell of a contact below the held part: the felt force (3,) N on the part,
     world frame, and the lateral offset (2,) m of the contact's centre of pressure from the
     part's axis, (0, 0) when no force presses up.

@@ -12,6 +12,7 @@ import numpy as np
 from wam.sim.experts.base import ARRIVED
 from wam.sim.experts.insertion import InsertionExpert
 from wam.sim.signals import CONTACT_N
+from wam.sim.tasks.peg_reorientation import PegReorientation
 
 EDGE_Z = 0.022  # m above the table: where the tip's edge meets the wall
 PIVOT_STEP = np.radians(5.0)  # rad of peg rotation asked for per control step
@@ -22,6 +23,8 @@ PIVOT_PHASES = frozenset({"start", "to_wall", "touch", "pivot", "raise"})
 
 
 class ReorientationExpert(InsertionExpert):
+    task_class = PegReorientation
+    env: PegReorientation
     correction_phases = frozenset({"pivot", "lift", "align"})
 
     def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
@@ -56,6 +59,7 @@ class ReorientationExpert(InsertionExpert):
         ee = self.env.robot.ee_pose()[0]
         lever = rot.T @ (ee - edge)  # the EE seen from the edge, in the peg's frame
         x_axis, z_axis = np.array([np.cos(tilt), 0.0, np.sin(tilt)]), np.array([-np.sin(tilt), 0.0, np.cos(tilt)])
+        assert isinstance(self.mark, np.ndarray), "the touch marks the wall contact to pivot about"
         return self.mark + lever[0] * x_axis + lever[1] * np.array([0.0, 1.0, 0.0]) + lever[2] * z_axis + PRESS - ee
 
     def _turn(self, rot: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ import numpy as np
 
 from wam.sim.experts.base import GAIN, Expert
 from wam.sim.signals import CONTACT_N
+from wam.sim.tasks.object_search import ObjectSearch
 
 SWEEP = 0.004  # m per step along the search slot
 BACK_OFF = 0.003  # m moved back after touching the hidden object
@@ -15,6 +16,8 @@ CLEAR_COVER = 0.065  # m: the probe tip stays this far above the sweep height un
 
 
 class SearchExpert(Expert):
+    task_class = ObjectSearch
+    env: ObjectSearch
     quiet_phases = frozenset({"hold"})  # standing still next to the found object is the goal
     correction_phases = frozenset({"back_off", "hold"})
 

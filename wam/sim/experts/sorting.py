@@ -11,7 +11,7 @@ import numpy as np
 
 from wam.sim.experts.base import ARRIVED, Expert
 from wam.sim.signals import CONTACT_N
-from wam.sim.tasks.ball_sorting import BALL_R, BIN_H, BIN_WALL
+from wam.sim.tasks.ball_sorting import BALL_R, BIN_H, BIN_WALL, BallSorting
 
 CARRY_Z = BIN_H + BALL_R + 0.02  # m: ball centre height while carrying
 DROP_Z = BIN_WALL + BALL_R + 0.003  # m: ball centre height when it is let go (3 mm above the bin's floor)
@@ -20,6 +20,8 @@ SETTLED = 0.0002  # m: the grasp has closed when the opening changes less than t
 
 
 class SortingExpert(Expert):
+    task_class = BallSorting
+    env: BallSorting
     quiet_phases = frozenset({"release"})
     correction_phases = frozenset({"carry"})
 
@@ -34,6 +36,7 @@ class SortingExpert(Expert):
                 return np.zeros(3)
             self.phase, self.mark = "lift", np.r_[tip[:2], CARRY_Z]
         if self.phase == "lift":
+            assert isinstance(self.mark, np.ndarray), "the closed grasp marks the point to lift to"
             if np.linalg.norm(self.mark - tip) < ARRIVED:
                 self.phase = "carry"
             return self._toward(tip, self.mark)

@@ -49,7 +49,6 @@ class InsertionTask(TaskEnv):
     grip_z: ClassVar[float]
     clearance_mm: ClassVar[tuple[float, float]]
     hole_depth: ClassVar[float]
-    required_depth: ClassVar[float]
     socket_size: ClassVar[tuple[float, float]] = (0.06, 0.06)
     socket_floor: ClassVar[float] = 0.01
     plug_mass: ClassVar[float] = 0.05
@@ -86,8 +85,9 @@ class InsertionTask(TaskEnv):
             self.ee_orn,
         )
 
-    def _grip_width(self, boxes: tuple[Shape, ...]) -> float:
+    def _grip_width(self, shapes: tuple[Shape, ...]) -> float:
         """Width (m, along world y) of the plug's boxes at the grip height: what the pads close on."""
+        boxes = plug_boxes(shapes, self.name)
         at_grip = [b for b in boxes if abs(b.centre[2] - self.grip_z) <= b.half[2]]
         return 2 * max(abs(b.centre[1]) + b.half[1] for b in at_grip)
 
@@ -99,6 +99,12 @@ class InsertionTask(TaskEnv):
     @property
     def socket_top_z(self) -> float:
         return self.hole_depth + self.socket_floor
+
+    @property
+    def required_depth(self) -> float:
+        """Tip depth (m) below the socket top that success asks for: each task's own constant
+        (a class attribute), or what its thread advances (ThreadTask)."""
+        raise NotImplementedError(f"{type(self).__name__} does not say its required_depth")
 
     def _plug_shapes(self) -> tuple[Shape, ...]:
         prongs = tuple(
@@ -147,3 +153,13 @@ class InsertionTask(TaskEnv):
             and cos_tilt >= MAX_TILT_COS
             and penetration <= MAX_PENETRATION
         )
+
+
+def plug_boxes(shapes: tuple[Shape, ...], task: str) -> tuple[Box, ...]:
+    """A plug's shapes as the boxes that the insertion task's own grip width is measured on; a
+    TypeError for a plug of other shapes (a bulb), whose task has to measure its own."""
+    boxes = tuple(shape for shape in shapes if isinstance(shape, Box))
+    if len(boxes) != len(shapes):
+        kinds = ", ".join(sorted({type(shape).__name__ for shape in shapes}))
+        raise TypeError(f"{task}: a plug of {kinds} shapes, not boxes alone, needs the task's own _grip_width")
+    return boxes

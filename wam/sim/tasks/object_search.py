@@ -57,7 +57,8 @@ class ObjectSearch(TaskEnv):
         )
         self.slot = (np.array([centre[0] - 0.07, centre[1], TIP_Z]), np.array([centre[0] + 0.07, centre[1], TIP_Z]))
         start = np.array([*(self.slot[0][:2] + self.spread(rng, self.start_spread())), COVER[2] + 0.015 + PROBE_GRIP])
-        self.touched, self.ee_history = False, []
+        self.touched = False
+        self.ee_history: list[np.ndarray] = []  # EE positions (3,) m at the end of each step
         low = np.array([centre[0] - 0.1, centre[1] - 0.04, 0.0])
         return Scene(
             probe,
