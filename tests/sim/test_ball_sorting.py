@@ -69,17 +69,15 @@ def test_touch_tells_the_class_on_every_seed(sorting_env):
     assert max(footprints[HARD]) < min(footprints[SOFT]), footprints  # one threshold separates them
 
 
-class _WrongBin:
-    """The env as an expert sees it, except that it names the other class's bin."""
+class _WrongBin(BallSorting):
+    """The env as an expert sees it (the same state: it shares the env's attributes), except
+    that it names the other class's bin; the env itself still judges by the true one."""
 
-    def __init__(self, env):
-        self._env = env
-
-    def __getattr__(self, name):
-        return getattr(self._env, name)
+    def __init__(self, env: BallSorting):
+        self.__dict__ = env.__dict__
 
     def target_bin(self):
-        return self._env.bins[1 - self._env.ball_class]
+        return self.bins[1 - self.ball_class]
 
 
 def test_the_other_bin_is_a_failure(sorting_env):

@@ -131,7 +131,9 @@ def test_a_body_against_the_back_of_a_finger_is_not_felt_by_its_pad(env_factory)
 def test_the_pads_shear_adds_up_to_the_load_on_the_held_part_shared_equally(env_factory):
     """Pressed down on the socket's rim and held still, the part is pushed up the grasp by the
     rim: the two pads' tared shear along pad z (down the fingers) sums to minus the rim's push
-    (the weight was tared away), half on each pad (the net load, split equally: see tactile.py)."""
+    (the weight was tared away; the rim's moment, added by tactile.moment_fields, adds no net
+    force), and each pad's own reading carries half of it (the net load, split equally: see
+    tactile.py); the moment is what sets the observed pads apart."""
     env = env_factory("peg_insertion", socket_yaw_deg=0.0)
     env.reset(0)
     move_tip(env, env.socket_position() + np.array([0.018, 0.0, 0.003]), 10)  # over the rim, beside the hole
@@ -139,9 +141,11 @@ def test_the_pads_shear_adds_up_to_the_load_on_the_held_part_shared_equally(env_
         obs, _ = env.step(np.r_[0.0, 0.0, -0.002 if k < 4 else 0.0, 0, 0, 0, 0.0])
     rim = env.step_forces[env.socket.uid]
     left, right = (float(obs[pad][2].sum()) for pad in ("tactile_left", "tactile_right"))
+    own_left, own_right = (float(sensor.read()[2].sum()) for sensor in env.sensors)
     assert rim > 20.0  # pressing: the case this test is about
     assert left + right == pytest.approx(-rim, rel=0.03)
-    assert left == pytest.approx(right, rel=1e-4)
+    assert own_left == pytest.approx(own_right, rel=1e-4)
+    assert own_left + own_right == pytest.approx(left + right, rel=1e-4)
 
 
 @pytest.mark.parametrize("finger, pad", [(0, "tactile_left"), (1, "tactile_right")])
