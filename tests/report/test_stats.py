@@ -8,7 +8,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from wam.report.stats import iqm, paired_delta, paired_t_interval, pairs_needed, stratified_bootstrap, summarize
+from wam.report.stats import (
+    finished,
+    iqm,
+    paired_delta,
+    paired_t_interval,
+    pairs_needed,
+    stratified_bootstrap,
+    summarize,
+)
 
 
 def test_iqm_hand_values():
@@ -97,3 +105,30 @@ def test_a_single_pair_has_no_spread_and_warns_nothing():
         r = paired_delta(rows, "success_rate_best", "x", "ref", n_boot=50)
     assert r["n_pairs"] == 1 and r["delta"] == pytest.approx(-0.1)
     assert np.isnan([r["sd"], r["t_low"], r["t_high"]]).all()
+
+
+def test_finished_keeps_the_finished_runs_with_a_value_and_no_other_status():
+    rows = pd.DataFrame(
+        {"status": ["FINISHED", "RUNNING", "KILLED", "FAILED", "FINISHED"], "m": [0.5, 0.6, 0.7, 0.8, None]}
+    )
+    assert finished(rows, "m")["m"].tolist() == [0.5]
+
+
+def test_paired_delta_reads_only_the_two_named_variants():
+    """Variants named before and after both in alphabetical order sit in the same frame, first."""
+    rows = [
+        {"variant": v, "task": "a", "seed": 0, "status": "FINISHED", "success_rate_best": x}
+        for v, x in [("aaa", 0.0), ("zzz", 1.0), ("ref", 0.5), ("x", 0.7)]
+    ]
+    assert paired_delta(pd.DataFrame(rows), "success_rate_best", "x", "ref", n_boot=50)["delta"] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("where", [0, -1])
+def test_a_bootstrap_resample_draws_every_score_equally_often(where):
+    """Ten scores, one of them 1: a resample's mean is Binomial(10, 0.1) / 10, whose 97.5 %
+    quantile is 0.3 (P(X <= 2) = 0.93, P(X <= 3) = 0.987), wherever the 1 sits; a resampler
+    drawing one score twice as often as the others puts it at 0.4 or 0.5."""
+    scores = np.zeros(10)
+    scores[where] = 1.0
+    _, low, high = stratified_bootstrap([scores], statistic=lambda x, axis=-1: np.mean(x, axis=axis), n_boot=4000)
+    assert (low, high) == (0.0, pytest.approx(0.3))

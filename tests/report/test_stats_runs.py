@@ -27,6 +27,10 @@ def _run(study: str, status: str) -> dict:
     [
         ([("world_model", "FINISHED"), ("policies", "FAILED")], ("policies", "FAILED")),  # the study wins
         ([("world_model", "FAILED"), ("horizons", "FINISHED")], ("horizons", "FINISHED")),  # then FINISHED
+        ([("world_model", "RUNNING"), ("horizons", "FINISHED")], ("horizons", "FINISHED")),  # any other status
+        ([("world_model", "KILLED"), ("horizons", "FINISHED")], ("horizons", "FINISHED")),
+        ([("a_study", "FINISHED"), ("policies", "FINISHED")], ("policies", "FINISHED")),  # not by name order
+        ([("z_study", "FINISHED"), ("policies", "FINISHED")], ("policies", "FINISHED")),
     ],
 )
 def test_one_run_per_variant_task_seed_preferring_the_study_then_finished(runs, kept):
