@@ -75,7 +75,10 @@ def setting_note(trials: pd.DataFrame) -> str:
     per_task = known.groupby("task", sort=False)["task_setting"].agg(lambda v: ", ".join(sorted(set(map(str, v)))))
     contact = _contact_shares(known)
     text = "; ".join(f"{task_label(t, {})}: {v}{contact.get(t, '')}" for t, v in per_task.items()) or "not recorded"
-    return f"Task settings: {text} (`standard` is each task's own benchmark setting; others are easier, named ones)."
+    return (
+        f"Task settings: {text} (`standard` is each task's own benchmark setting; `laptop` an easier one for "
+        "CPU budgets; `contact` one where the expert corrects by touch alone: docs/contact-setting.md)."
+    )
 
 
 def _contact_shares(trials: pd.DataFrame) -> dict[str, str]:
