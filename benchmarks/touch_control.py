@@ -9,11 +9,14 @@ checkpoints/best.pt) on `--episodes` starts from `--seed` on, starts no trial wa
 touch policy is evaluated a second time with both force fields held at each episode's first,
 free-air reading (`wam eval --hold-touch`). Per task and seed: the three success rates; over
 the task x seed pairs: the mean paired differences touch - vision and touch - held, with
-the paired t 95 % interval (wam.report.stats).
+the paired t 95 % interval (wam.report.stats); and, for comparison, the sweep's own
+touch - vision difference of the best success during training (the paper's metric, the best
+of the training evaluations), with the pairs a difference of that size would need.
 
 Resumes: each finished evaluation is kept in benchmarks/results/touch_control_<sweep>.json
 (written whole after each one), so a rerun evaluates only what is missing. Prints a markdown
-table. --tracking-uri as for `wam report` (default sqlite:///mlflow.db in the current folder).
+table. --tracking-uri: the sweep's store (default sqlite:///mlflow.db in the current folder,
+where `wam sweep run` writes by default).
 """
 
 from __future__ import annotations
@@ -25,22 +28,28 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from mlflow.tracking import MlflowClient
 
+from wam import schema
 from wam.evaluate.closed_loop import evaluate_checkpoint
 from wam.report.collect import collect_sweep, resolve_sweep
-from wam.report.stats import paired_t_interval
+from wam.report.stats import paired_delta, paired_t_interval, pairs_needed
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # one line per evaluation, not per download
 RESULTS = Path(__file__).parent / "results"
 MODES = ("touch", "held", "vision")  # touch policy, touch policy with touch held, vision policy
 
 
-def trials(client: MlflowClient, sweep: str, touch: str, vision: str) -> list[dict]:
-    """FINISHED trial rows (variant, task, seed, run_id) of the two policies."""
-    df = collect_sweep(client, resolve_sweep(sweep)).trials
-    df = df[(df["status"] == "FINISHED") & df["variant"].isin([touch, vision])]
-    return df[["variant", "task", "seed", "run_id"]].to_dict("records")
+def during_training(trials: pd.DataFrame, touch: str, vision: str) -> str:
+    """The sweep's touch - vision difference of best success during training, paired by (task, seed)."""
+    r = paired_delta(trials, schema.SUCCESS_BEST, touch, vision)
+    needed = pairs_needed(r["delta"], r["sd"])
+    return (
+        f"best success during training, {touch} - {vision}: {100 * r['delta']:+.1f} pp, paired t 95% CI "
+        f"[{100 * r['t_low']:+.1f}, {100 * r['t_high']:+.1f}] over {r['n_pairs']} pairs"
+        + (f" (a true difference of this size needs about {needed} pairs)" if needed else "")
+    )
 
 
 def success(client: MlflowClient, run_id: str, episodes: int, seed: int, workers: int, hold: bool) -> float:
@@ -94,7 +103,9 @@ def main() -> None:
     out = RESULTS / f"touch_control_{Path(args.sweep).stem}.json"
     data = json.loads(out.read_text()) if out.exists() else {"args": vars(args), "cells": {}}
     cells = data["cells"]
-    for row in trials(client, args.sweep, args.touch, args.vision):
+    trials = collect_sweep(client, resolve_sweep(args.sweep)).trials
+    done = trials[(trials["status"] == "FINISHED") & trials["variant"].isin([args.touch, args.vision])]
+    for row in done[["variant", "task", "seed", "run_id"]].to_dict("records"):
         cell = cells.setdefault(f"{row['task']}/{row['seed']}", {})
         modes = ("touch", "held") if row["variant"] == args.touch else ("vision",)
         for mode in (m for m in modes if m not in cell):
@@ -103,6 +114,7 @@ def main() -> None:
             print(f"{row['variant']} {row['task']} seed {row['seed']} {mode}: {100 * cell[mode]:.0f} %", flush=True)
     labels = {"touch": args.touch, "held": f"{args.touch}, touch held", "vision": args.vision}
     print(markdown(cells, labels))
+    print(during_training(trials, args.touch, args.vision))
     print(f"wrote {out}")
 
 

@@ -104,11 +104,8 @@ def ablation_outputs(report: Report, runs: SweepRuns, d: ReportDefinition) -> No
             f"the main study {d.main_study!r})."
         )
         return
-    ref, verdicts = d.reference_variant, {}
-    for study, variants, rows in studies:
-        for v in (v for v in variants if v != ref):
-            r = paired_delta(rows, schema.SUCCESS_BEST, v, ref, d.resamples, d.seed)
-            verdicts[(study, v)] = verdict(r, d.labels.get(ref, ref))
+    ref_label = d.labels.get(d.reference_variant, d.reference_variant)
+    verdicts = {(study, v): verdict(r, ref_label) for study, v, r in ablation_deltas(studies, d)}
     fig, caption = figures.ablation_figure(studies, schema.SUCCESS_BEST, d.labels, verdicts)
     _write_figure(report, "ablation", "Ablation studies (best success rate during training)", fig, caption)
 
@@ -197,23 +194,31 @@ def statistics_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, for
     _write_table(report, "statistics", table, csv, formats)
 
 
+def ablation_deltas(studies: list[tuple[str, list[str], pd.DataFrame]], d: ReportDefinition) -> list[tuple]:
+    """(study, variant, paired_delta result) of each ablation variant against the reference."""
+    ref = d.reference_variant
+    return [
+        (study, v, paired_delta(rows, schema.SUCCESS_BEST, v, ref, d.resamples, d.seed))
+        for study, variants, rows in studies
+        for v in variants
+        if v != ref
+    ]
+
+
 def delta_lines(trials: pd.DataFrame, d: ReportDefinition) -> list[str]:
     """One plain-language line per ablation variant: Δ vs the reference, paired by task and seed."""
-    ref, lines = d.reference_variant, []
-    ref_label = d.labels.get(ref, ref)
-    for study, variants, rows in ablation_studies(trials, d):
-        for v in (v for v in variants if v != ref):
-            r = paired_delta(rows, schema.SUCCESS_BEST, v, ref, d.resamples, d.seed)
-            name = f"{study}: {d.labels.get(v, v)} vs {ref_label}"
-            if r["n_pairs"] == 0:
-                lines.append(f"{name}: no (task, seed) pair where both finished, no Δ.")
-            elif r["n_pairs"] == 1:
-                lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp (1 pair, no CI).")
-            else:
-                lines.append(
-                    f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
-                    f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs{_sizing(r)}."
-                )
+    ref_label, lines = d.labels.get(d.reference_variant, d.reference_variant), []
+    for study, v, r in ablation_deltas(ablation_studies(trials, d), d):
+        name = f"{study}: {d.labels.get(v, v)} vs {ref_label}"
+        if r["n_pairs"] == 0:
+            lines.append(f"{name}: no (task, seed) pair where both finished, no Δ.")
+        elif r["n_pairs"] == 1:
+            lines.append(f"{name}: Δ = {100 * r['delta']:+.1f} pp (1 pair, no CI).")
+        else:
+            lines.append(
+                f"{name}: Δ = {100 * r['delta']:+.1f} pp [95% CI {100 * r['low']:+.1f}, "
+                f"{100 * r['high']:+.1f}] over {r['n_pairs']} (task, seed) pairs{_sizing(r)}."
+            )
     return lines
 
 
