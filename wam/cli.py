@@ -18,6 +18,7 @@ SUBCOMMANDS = {
     "sweep": "wam.sweep.commands:sweep",
     "report": "wam.report.commands:report",
     "latency": "wam.latency:latency_command",
+    "export": "wam.export.commands:export_command",
 }
 
 HELP = {
@@ -27,6 +28,7 @@ HELP = {
     "sweep": "Plan, run and inspect a YAML sweep (Ray + MLflow).",
     "report": "Tables and figures for a sweep, from MLflow.",
     "latency": "Batch-1 inference-latency benchmark over policies.",
+    "export": "A checkpoint as ONNX (or pt2) graphs + manifest, checked against PyTorch.",
 }
 
 

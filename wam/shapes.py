@@ -11,3 +11,16 @@ from __future__ import annotations
 
 ACTION_DIM = 7
 TACTILE_SHAPE = (3, 10, 14)
+
+# (name, size, unit) of the action's parts, in order (sizes sum to ACTION_DIM)
+ACTION_LAYOUT = (
+    ("delta_position", 3, "m, world frame"),
+    ("delta_rotation", 3, "rad, world-frame axis-angle vector"),
+    ("gripper_opening", 1, "m, target opening"),
+)
+# what each policy input holds, in the units the policies take (wam.policies.base)
+OBSERVATION_UNITS = {
+    "image": "RGB in [0, 1], channels first (3, S, S)",
+    "tactile": "N per taxel: normal, shear along pad x, shear along pad z (3, 10, 14)",
+    "proprio": "EE position (3, m), EE rotation as 6D (6), gripper width (1, m)",
+}

@@ -71,19 +71,24 @@ def test_the_mask_and_the_bias_follow_the_published_shape():
 
 def test_inference_biases_every_step_but_the_first_by_the_previous_touch_prediction():
     policy, batch = _policy()
-    seen = []
-    original = policy.run
+    seen, states = [], []
+    original_run, original_denoise = policy.run, policy.denoise
 
     def recording_run(context, noisy, step, bias):
-        seen.append((bias.clone(), None if context["touch_hat"] is None else context["touch_hat"].clone()))
-        return original(context, noisy, step, bias)
+        seen.append(bias.clone())
+        return original_run(context, noisy, step, bias)
 
-    policy.run = recording_run
+    def recording_denoise(noisy, step, context, state):
+        prediction, after = original_denoise(noisy, step, context, state)
+        states.append(after["touch_hat"].clone())
+        return prediction, after
+
+    policy.run, policy.denoise = recording_run, recording_denoise
     counter = CallCounter(policy.transformer)
     policy.predict_action_chunk({k: batch[k] for k in ("image", "tactile", "proprio")})
     assert counter.calls == policy.config.diffusion.inference_steps == len(seen)
-    assert (seen[0][0] == 0).all() and seen[0][1] is None
-    for bias, previous in seen[1:]:
+    assert (seen[0] == 0).all()
+    for bias, previous in zip(seen[1:], states):
         now = policy.touch_summary(batch["tactile"][:, -1])
         assert torch.allclose(bias, policy.bias(previous - now))
 

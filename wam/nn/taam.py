@@ -66,11 +66,19 @@ def touch_bias(delta: torch.Tensor, alpha: float, theta: float, temperature: flo
 def attention_mask(layout: TokenLayout, bias: torch.Tensor) -> torch.Tensor:
     """(B, 1, L, L) additive mask: -inf where a query may not read a key, `bias` (B,) on
     action-query -> tactile-key logits, 0 elsewhere."""
-    b = len(bias)
-    mask = torch.zeros(b, 1, layout.length, layout.length, device=bias.device, dtype=bias.dtype)
-    mask[:, :, layout.vis_slice, layout.vis :] = float("-inf")  # vis reads vis only
-    mask[:, :, layout.act_slice, layout.tac_slice] += bias.view(b, 1, 1, 1)
+    positions = torch.arange(layout.length, device=bias.device)
+    vis, tac, act = (_within(positions, s) for s in (layout.vis_slice, layout.tac_slice, layout.act_slice))
+    blocked = vis[:, None] & ~vis[None, :]  # (L, L): vis reads vis only
+    biased = (act[:, None] & tac[None, :]).to(bias.dtype)  # (L, L): action queries on tactile keys
+    # built without in-place writes, so it traces to one static graph for any batch (wam.export)
+    mask = torch.zeros(blocked.shape, device=bias.device, dtype=bias.dtype).masked_fill(blocked, float("-inf"))
+    mask = mask + bias.view(-1, 1, 1, 1) * biased
     return mask
+
+
+def _within(positions: torch.Tensor, part: slice) -> torch.Tensor:
+    """(L,) bool: which sequence positions lie in `part`."""
+    return (positions >= part.start) & (positions < part.stop)
 
 
 class TransformerLayer(nn.Module):

@@ -96,7 +96,7 @@ class ConditionalUnet1D(nn.Module):
 
     def forward(self, x: torch.Tensor, step: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         """x (B, H, A), step (B,) or (), cond (B, G) -> (B, H, A)."""
-        step = step.expand(len(x)) if step.dim() == 0 else step
+        step = step.expand(x.shape[0]) if step.dim() == 0 else step
         c = torch.cat([self.step_mlp(sinusoidal_embedding(step, self.step_embed_dim)), cond], dim=-1)
         h, skips = x.transpose(1, 2), []  # (B, A, H)
         for block_a, block_b, downsample in self.down:

@@ -80,10 +80,14 @@ class GridVelocity:
     the modulation layers are ~1/3 of the net's weights. Differentiable."""
 
     def __init__(self, net: VelocityNet, steps: int, device: torch.device | str):
-        self.net, self.times = net, euler_times(steps)
-        self.conditioning = net.time_conditioning(torch.tensor(self.times, device=device))
+        self.net, self.times = net, torch.tensor(euler_times(steps), device=device)
+        self.conditioning = net.time_conditioning(self.times)
 
     def __call__(self, z: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
-        k = min(range(len(self.times)), key=lambda i: abs(self.times[i] - float(tau[0])))
-        assert abs(self.times[k] - float(tau[0])) < 1e-6, f"tau={float(tau[0])} is not on the Euler grid {self.times}"
-        return self.net(z, tau, [m[k : k + 1] for m in self.conditioning])
+        """The grid row nearest tau[0] is chosen with tensor ops (argmin, index_select), so
+        the unroll traces into one static graph (wam.export) as well as it runs eagerly."""
+        gap = (self.times - tau[:1]).abs()
+        k = gap.argmin().view(1)
+        if not torch.compiler.is_compiling():
+            assert float(gap[k]) < 1e-6, f"tau={float(tau[0])} is not on the Euler grid {self.times.tolist()}"
+        return self.net(z, tau, [m.index_select(0, k) for m in self.conditioning])

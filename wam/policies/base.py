@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import contextlib
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 
 import torch
 from torch import nn
@@ -26,6 +27,64 @@ from wam.config import Config
 from wam.device import seeded_rng
 
 OBS_KEYS = ("image", "tactile", "proprio")  # what predict_action_chunk reads
+CHUNK, DDPM = "chunk", "ddpm"  # the two inference structures a policy exports (InferenceGraphs.kind)
+
+TensorFn = Callable[[dict[str, torch.Tensor]], dict[str, torch.Tensor]]
+
+
+class GraphModule(nn.Module):
+    """forward(*tensors) = fn(dict(zip(input_names, tensors))) as a tuple, in `output_names`
+    order: a named-tensor function of a policy in the positional form an exporter traces."""
+
+    def __init__(self, policy: nn.Module, fn: TensorFn, input_names: tuple[str, ...], output_names: tuple[str, ...]):
+        super().__init__()
+        self.policy, self.fn = policy, fn  # the policy as a submodule: its weights are the graph's
+        self.input_names, self.output_names = input_names, output_names
+
+    def forward(self, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        out = self.fn(dict(zip(self.input_names, tensors)))
+        return tuple(out[name] for name in self.output_names)
+
+
+@dataclass(frozen=True)
+class Graph:
+    """One inference graph: `module` maps `inputs` (name -> example tensor, batch on axis 0,
+    the order of the graph's inputs) to one batch-first tensor per name of `outputs`."""
+
+    module: GraphModule
+    inputs: dict[str, torch.Tensor]
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return self.module.output_names
+
+    @classmethod
+    def of(cls, policy: nn.Module, fn: TensorFn, inputs: dict[str, torch.Tensor]) -> Graph:
+        """The graph of `fn` on example `inputs`; its output names are those fn returns on them."""
+        with torch.no_grad():
+            names = tuple(fn(inputs))
+        return cls(GraphModule(policy, fn, tuple(inputs), names), dict(inputs))
+
+
+@dataclass(frozen=True)
+class InferenceGraphs:
+    """How a policy runs outside PyTorch (wam.export writes it, wam.runtime runs it).
+
+    kind CHUNK: graphs {"policy"}: observation -> {"action": (B, H, A) physical}.
+    kind DDPM:  graphs {"encoder", "denoiser"}; the denoising loop runs on the host:
+        encoder:  observation -> the context tensors (`context`) and the loop state before the
+                  first iteration (`state`);
+        denoiser: {"sample": (B, H, A) normalised noisy chunk, "timestep": (B,) int64, *context,
+                  *state} -> {"prediction": (B, H, A), "next_<s>" for each s of `state`};
+        the host steps the DDPM schedule on `prediction` and un-normalises the final sample
+        with `action_center` / `action_scale` (A,).
+    """
+
+    kind: str
+    graphs: dict[str, Graph]
+    context: tuple[str, ...] = ()
+    state: tuple[str, ...] = ()
+    host: dict[str, object] = field(default_factory=dict)  # JSON-able numbers the host loop needs (DDPM: the schedule)
 
 
 class Policy(nn.Module, ABC):
@@ -48,6 +107,15 @@ class Policy(nn.Module, ABC):
     @abstractmethod
     def predict_action_chunk(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, H, A) actions in physical units for the observations in `obs`."""
+
+    @abstractmethod
+    def inference_graphs(self, obs: dict[str, torch.Tensor]) -> InferenceGraphs:
+        """The inference of this policy as graphs an exporter can trace, on example `obs`
+        (observation keys of `observation_keys()`, batch first)."""
+
+    def observation_keys(self) -> tuple[str, ...]:
+        """The observation keys this policy reads, in OBS_KEYS order (no tactile without obs.tactile)."""
+        return tuple(k for k in OBS_KEYS if k != "tactile" or self.config.obs.tactile)
 
     @abstractmethod
     def set_normalizer(self, stats: dict[str, dict[str, torch.Tensor]]) -> None:

@@ -23,7 +23,7 @@ import torch
 
 from wam.nn.encoders import build_tactile_encoder, build_visual_encoder
 from wam.nn.normalizer import Normalizer
-from wam.policies.base import Policy, masked_mean
+from wam.policies.base import DDPM, Graph, InferenceGraphs, Policy, masked_mean
 from wam.policies.diffusion.config import ScheduledConfig
 
 
@@ -80,11 +80,18 @@ class DiffusionBase(Policy):
 
     @abstractmethod
     def context(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Whatever `denoise` needs from the observation, computed once per chunk."""
+        """Whatever `denoise` needs from the observation, computed once per chunk: batch-first tensors."""
+
+    def initial_state(self, context: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """What one denoising iteration hands to the next (batch-first tensors), before the first."""
+        return {}
 
     @abstractmethod
-    def denoise(self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
-        """(B, H, A) noisy normalised chunk, (B,) diffusion steps -> (B, H, A) prediction."""
+    def denoise(
+        self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor], state: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """(B, H, A) noisy normalised chunk, (B,) int diffusion steps, the chunk's context and the
+        previous iteration's state -> ((B, H, A) prediction, the state for the next iteration)."""
 
     # -- training -----------------------------------------------------------------------
     def noised(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -98,7 +105,8 @@ class DiffusionBase(Policy):
     def noise_loss(self, batch: dict[str, torch.Tensor], context: dict[str, torch.Tensor]) -> torch.Tensor:
         """The denoising loss of one random diffusion step per sample (module docstring)."""
         noisy, steps, target = self.noised(batch)
-        return masked_mse(self.denoise(noisy, steps, context), target, batch.get("action_is_pad"))
+        prediction, _ = self.denoise(noisy, steps, context, self.initial_state(context))
+        return masked_mse(prediction, target, batch.get("action_is_pad"))
 
     # -- inference ----------------------------------------------------------------------
     @torch.no_grad()
@@ -107,17 +115,95 @@ class DiffusionBase(Policy):
     ) -> torch.Tensor:
         """(B, H, A) physical actions after diffusion.inference_steps denoising steps."""
         context = self.context(obs)
+        state = self.initial_state(context)
         b, device = len(obs["proprio"]), obs["proprio"].device
         shape = (b, self.config.horizon.action, self.config.action.dim)
         chunk = torch.randn(shape, generator=generator, device=device)
         self.scheduler.set_timesteps(self.config.diffusion.inference_steps, device=device)
         for step in self.scheduler.timesteps:
-            prediction = self.denoise(chunk, step.expand(b), context)
+            prediction, state = self.denoise(chunk, step.expand(b), context, state)
             chunk = self.scheduler.step(prediction, step, chunk, generator=generator).prev_sample
         return self.normalizer.unnormalize_action(chunk)
 
     def set_normalizer(self, stats: dict[str, dict[str, torch.Tensor]]) -> None:
         self.normalizer.load_stats(stats)
+
+    # -- export -------------------------------------------------------------------------
+    def inference_graphs(self, obs: dict[str, torch.Tensor]) -> InferenceGraphs:
+        """The encoder (observation -> context + initial loop state) and one denoiser call as
+        graphs; the DDPM loop runs on the host (wam.policies.base.InferenceGraphs, DDPM)."""
+        inputs = {k: obs[k] for k in self.observation_keys()}
+
+        def encode(o: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+            context = self.context(o)
+            return {**context, **self.initial_state(context)}
+
+        with torch.no_grad():
+            context = self.context(inputs)
+            state = self.initial_state(context)
+        b, H, A = len(inputs["proprio"]), self.config.horizon.action, self.config.action.dim
+        step_inputs = {
+            "sample": torch.zeros(b, H, A, device=inputs["proprio"].device),
+            "timestep": torch.zeros(b, dtype=torch.long, device=inputs["proprio"].device),
+            **context,
+            **state,
+        }
+
+        def denoise(d: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+            prediction, after = self.denoise(
+                d["sample"], d["timestep"], {k: d[k] for k in context}, {k: d[k] for k in state}
+            )
+            return {"prediction": prediction, **{f"next_{k}": v for k, v in after.items()}}
+
+        graphs = {"encoder": Graph.of(self, encode, inputs), "denoiser": Graph.of(self, denoise, step_inputs)}
+        return InferenceGraphs(DDPM, graphs, tuple(context), tuple(state), host=self.sampling_schedule())
+
+    def sampling_schedule(self) -> dict[str, object]:
+        """The host's DDPM loop as numbers (JSON-able), from diffusers' scheduler itself:
+
+            x0     = x0_from_sample * sample + x0_from_prediction * prediction   (then clipped
+                     to [-clip, clip] when clip is not None)
+            sample = mean_from_x0 * x0 + mean_from_sample * sample + noise_std * eps,
+                     eps ~ N(0, I) drawn only where noise_std > 0 (diffusers draws none at t = 0)
+
+        per inference step, in order; the chunk starts as N(0, I) of shape (B, H, A) and ends
+        un-normalised by action_center + action_scale * sample (physical units)."""
+        sched = self.scheduler
+        if sched.config.variance_type != "fixed_small" or sched.config.thresholding:
+            raise ValueError(
+                f"the host DDPM loop implements variance_type 'fixed_small' without thresholding, "
+                f"the scheduler has {sched.config.variance_type!r} (thresholding={sched.config.thresholding})"
+            )
+        sched.set_timesteps(self.config.diffusion.inference_steps)
+        kind = sched.config.prediction_type
+        steps = []
+        for t in sched.timesteps:
+            prev = int(sched.previous_timestep(t))
+            ab = sched.alphas_cumprod[t]  # float32, as diffusers computes
+            ab_prev = sched.alphas_cumprod[prev] if prev >= 0 else sched.one
+            alpha, beta = ab / ab_prev, 1 - ab / ab_prev
+            from_sample, from_prediction = {
+                "epsilon": (1 / ab**0.5, -((1 - ab) ** 0.5) / ab**0.5),
+                "sample": (torch.zeros(()), torch.ones(())),
+                "v_prediction": (ab**0.5, -((1 - ab) ** 0.5)),
+            }[kind]
+            variance = torch.clamp((1 - ab_prev) / (1 - ab) * beta, min=1e-20)
+            steps.append(
+                {
+                    "timestep": int(t),
+                    "x0_from_sample": float(from_sample),
+                    "x0_from_prediction": float(from_prediction),
+                    "mean_from_x0": float(ab_prev**0.5 * beta / (1 - ab)),
+                    "mean_from_sample": float(alpha**0.5 * (1 - ab_prev) / (1 - ab)),
+                    "noise_std": float(variance**0.5) if int(t) > 0 else 0.0,
+                }
+            )
+        return {
+            "steps": steps,
+            "clip": float(sched.config.clip_sample_range) if sched.config.clip_sample else None,
+            "action_center": self.normalizer.action_center.tolist(),
+            "action_scale": self.normalizer.action_scale.tolist(),
+        }
 
 
 def flat_condition(features: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -33,8 +33,10 @@ class DiffusionPolicy(DiffusionBase):
     def context(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {"cond": flat_condition(self.frame_features(obs))}
 
-    def denoise(self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
-        return self.unet(noisy, step, context["cond"])
+    def denoise(
+        self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor], state: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return self.unet(noisy, step, context["cond"]), state
 
     def compute_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """(total, {"diffusion": ...}) with total = loss.diffusion * the denoising MSE."""

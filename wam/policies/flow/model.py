@@ -36,7 +36,7 @@ from wam.nn.fusion import ObservationEncoder
 from wam.nn.normalizer import Normalizer
 from wam.nn.targets import FutureTargetEncoder
 from wam.nn.velocity import VelocityNet
-from wam.policies.base import Policy, masked_l1
+from wam.policies.base import CHUNK, Graph, InferenceGraphs, Policy, masked_l1
 from wam.policies.flow.config import LOSS_NAMES, FlowConfig
 
 # future latent segment -> the batch key of the observation it encodes
@@ -194,6 +194,13 @@ class AgileWAM(Policy):
 
     def set_normalizer(self, stats: dict[str, dict[str, torch.Tensor]]) -> None:
         self.normalizer.load_stats(stats)
+
+    def inference_graphs(self, obs: dict[str, torch.Tensor]) -> InferenceGraphs:
+        """One graph: normalisation, the encoders, the model.flow_steps Euler steps (a fixed
+        loop, unrolled when traced) and the action decoder."""
+        inputs = {k: obs[k] for k in self.observation_keys()}
+        graph = Graph.of(self, lambda o: {"action": self.predict_action_chunk(o)}, inputs)
+        return InferenceGraphs(CHUNK, {"policy": graph})
 
 
 def _current(x: torch.Tensor, ndim: int) -> torch.Tensor:

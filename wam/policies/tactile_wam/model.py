@@ -79,13 +79,19 @@ class TactileWAM(DiffusionBase):
         vis = self.vis_in(torch.cat([f["vis"], f["proprio"]], dim=-1))  # (B, T, D)
         tac = self.tac_in(f["tac"])  # (B, T, D)
         now = self.touch_summary(with_time_axis(obs["tactile"], 3)[:, -1])
-        return {"vis": vis, "tac": tac, "touch_now": now, "touch_hat": None}
+        return {"vis": vis, "tac": tac, "touch_now": now}
+
+    def initial_state(self, context: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """{"touch_hat": (B,) the previous iteration's touch prediction, "bias_on": (B,) 0 before
+        the first iteration (no bias), 1 after}: tensors, so the loop state leaves an exported
+        denoiser as outputs and comes back as inputs."""
+        return {"touch_hat": context["touch_now"], "bias_on": torch.zeros_like(context["touch_now"])}
 
     def run(
         self, context: dict[str, torch.Tensor], noisy: torch.Tensor, step: torch.Tensor, bias: torch.Tensor
     ) -> dict[str, torch.Tensor]:
         """One transformer pass -> {"eps": (B, H, A), "z_vis": (B, d_vis), "touch": (B,), "tokens": (B, L, D)}."""
-        b, q = len(noisy), self.config.model.vis_queries
+        b, q = noisy.shape[0], self.config.model.vis_queries
         queries = self.queries.expand(b, -1, -1)
         step_emb = self.step_mlp(sinusoidal_embedding(step.float(), self.config.model.d_model))
         act = self.act_in(noisy) + step_emb[:, None]
@@ -99,13 +105,14 @@ class TactileWAM(DiffusionBase):
             "tokens": out,
         }
 
-    def denoise(self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor]) -> torch.Tensor:
-        """One denoising iteration; remembers this iteration's touch prediction for the next one's bias."""
-        hat = context["touch_hat"]
-        bias = self.bias(hat - context["touch_now"]) if hat is not None else noisy.new_zeros(len(noisy))
+    def denoise(
+        self, noisy: torch.Tensor, step: torch.Tensor, context: dict[str, torch.Tensor], state: dict[str, torch.Tensor]
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """One denoising iteration, biased by the previous iteration's touch prediction (none at
+        the first); hands this iteration's prediction to the next."""
+        bias = state["bias_on"] * self.bias(state["touch_hat"] - context["touch_now"])
         out = self.run(context, noisy, step, bias)
-        context["touch_hat"] = out["touch"]
-        return out["eps"]
+        return out["eps"], {"touch_hat": out["touch"], "bias_on": torch.ones_like(state["bias_on"])}
 
     # -- training -----------------------------------------------------------------------
     def compute_loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:

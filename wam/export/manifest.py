@@ -1,0 +1,67 @@
+"""The manifest of an export (wam.runtime.manifest), from the policy, its config and its graphs."""
+
+from __future__ import annotations
+
+import hashlib
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+from wam.config import Config
+from wam.policies.base import CHUNK, InferenceGraphs
+from wam.runtime.manifest import GraphSpec, Manifest, ObservationSpec
+from wam.shapes import ACTION_DIM, ACTION_LAYOUT, OBSERVATION_UNITS
+
+PRIMARY = {CHUNK: "policy"}  # the graph that reads the observation; "encoder" otherwise
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with Path(path).open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def action_layout(dim: int) -> list[dict[str, object]]:
+    """The simulator's action parts (wam.shapes.ACTION_LAYOUT) when dim matches, else one entry per dimension."""
+    if dim == ACTION_DIM:
+        return [{"name": n, "size": size, "unit": unit} for n, size, unit in ACTION_LAYOUT]
+    return [{"name": f"action_{i}", "size": 1, "unit": "as in the training data"} for i in range(dim)]
+
+
+def build_manifest(
+    config: Config,
+    graphs: InferenceGraphs,
+    graph_format: str,
+    files: dict[str, str],
+    checkpoint: Path,
+    schedule: str | None,
+) -> Manifest:
+    """Everything wam.runtime needs to run the graphs written to `files` (graph name -> file name)."""
+    primary = graphs.graphs[PRIMARY.get(graphs.kind, "encoder")]
+    observations = tuple(
+        ObservationSpec(name, tuple(int(n) for n in x.shape[1:]), "float32", OBSERVATION_UNITS.get(name, ""))
+        for name, x in primary.inputs.items()
+    )
+    return Manifest(
+        policy=config.policy.name,
+        kind=graphs.kind,
+        graph_format=graph_format,
+        graphs={name: GraphSpec(files[name], tuple(g.inputs), tuple(g.outputs)) for name, g in graphs.graphs.items()},
+        observations=observations,
+        action={"dim": config.action.dim, "layout": action_layout(config.action.dim), "unit": "physical (see layout)"},
+        horizon={"action": config.horizon.action, "execute": config.horizon.execute, "obs": config.horizon.obs},
+        context=graphs.context,
+        state=graphs.state,
+        schedule=schedule,
+        config=config.to_dict(),
+        checkpoint={"path": str(checkpoint), "sha256": file_sha256(checkpoint)},
+        exported_with={name: _version(name) for name in ("torch", "onnx", "onnxscript", "onnxruntime")},
+    )
+
+
+def _version(package: str) -> str:
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "not installed"
