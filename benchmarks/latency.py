@@ -1,5 +1,7 @@
-"""CPU (or GPU) batch-1 FP32 latency: the paper's Table III (all six policies) and the flow
-family's variants and encoder floors, side by side.
+"""CPU (or GPU) batch-1 FP32 latency: the paper's Table III (all six policies) under PyTorch
+eager and, on the CPU, under ONNX Runtime (each policy exported by wam.export and
+parity-checked first), the flow family's variants and encoder floors, side by side; then the
+eager time per module of the flow policies (where the time goes).
 
     .venv/bin/python benchmarks/latency.py            # 96 and 256 px, 50 runs, 10 warm-up per case
     .venv/bin/python benchmarks/latency.py --quick    # smoke: 96 px, 5 runs
@@ -10,7 +12,8 @@ denoising steps); Agile-WAM and VITA-VT with model.parallel_encoders=true and wi
 model.tactile_encoder=small_cnn; the encoder floors (visual; visual + tactile in each variant);
 the flow unroll alone. The diffusion-sampled policies (seconds per call on a CPU) are timed as
 their own round-robin group with --slow-runs. Prints the table and the ratios to VITA and
-Agile-WAM / its encoders (targets: <= 1.05 and <= 1.25), saves JSON to benchmarks/results/.
+Agile-WAM / its encoders (targets: <= 1.05 and <= 1.25), every ratio from medians, under each
+runtime; saves JSON to benchmarks/results/.
 """
 
 from __future__ import annotations
@@ -25,7 +28,16 @@ import torch
 
 from wam.config import load_tree
 from wam.device import resolve_device
-from wam.latency import Case, format_table, measure_cases
+from wam.latency import (
+    EAGER,
+    ONNXRUNTIME,
+    Case,
+    case_module_times,
+    format_module_times,
+    format_table,
+    measure_cases,
+    policy_case,
+)
 from wam.policies import family_of, registered_policies
 from wam.policies.family import MAIN, VISION_BASELINE, VISUOTACTILE_BASELINE
 from wam.policies.registry import with_role
@@ -43,7 +55,7 @@ FLOW = set(family_of(MAIN_POLICY).policies)
 SLOW = [p for p in registered_policies() if p not in FLOW]  # 100 denoising steps per chunk
 
 
-def cases_for(size: int) -> list[Case]:
+def cases_for(size: int, onnxruntime: bool) -> list[Case]:
     cases = [Case(f"{VISION}@{size}", VISION, size), Case(f"encoders:visual@{size}", VISION, size, "visual")]
     for suffix, overrides in VARIANTS.items():
         cases += [
@@ -52,7 +64,21 @@ def cases_for(size: int) -> list[Case]:
             Case(f"encoders:visual+tactile{suffix}@{size}", MAIN_POLICY, size, "visual+tactile", overrides),
         ]
     cases.append(Case(f"flow:{MAIN_POLICY}@{size}", MAIN_POLICY, size, "flow"))
+    if onnxruntime:
+        cases += [policy_case(p, size, ONNXRUNTIME) for p in registered_policies() if p in FLOW]
     return cases
+
+
+def runtime_ratios(by_label: dict[str, float], size: int, runtimes: list[str]) -> dict[str, float]:
+    """Each policy / the vision-only baseline at `size` under each runtime, from medians."""
+    out = {}
+    for runtime in runtimes:
+        ref = by_label[policy_case(VISION, size, runtime).label]
+        for p in registered_policies():
+            label = policy_case(p, size, runtime).label
+            if label in by_label:
+                out[f"{label}/{VISION}"] = by_label[label] / ref
+    return out
 
 
 def ratios(by_label: dict[str, float], size: int) -> dict[str, float]:
@@ -79,6 +105,7 @@ def main() -> None:
         "--slow-runs", type=int, default=None, help="timed runs of DP / DP-VT / TAAM (default: --n-runs)"
     )
     parser.add_argument("--threads", type=int, default=0, help="torch intra-op threads (0: default)")
+    parser.add_argument("--no-onnxruntime", action="store_true", help="PyTorch eager rows only")
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda", "auto"])
     args = parser.parse_args()
     if args.threads:
@@ -88,17 +115,25 @@ def main() -> None:
     warmup = args.warmup if args.warmup is not None else (3 if args.quick else 10)
     device = resolve_device(args.device, "--device")
     tree, _ = load_tree(args.config)
-    cases = [case for size in sizes for case in cases_for(size)]
+    runtimes = [EAGER] + ([ONNXRUNTIME] if device.type == "cpu" and not args.no_onnxruntime else [])
+    cases = [case for size in sizes for case in cases_for(size, ONNXRUNTIME in runtimes)]
     results = measure_cases(cases, tree, n_runs, warmup, device)
-    slow = [Case(f"{p}@{size}", p, size) for size in sizes for p in SLOW]
+    slow = [policy_case(p, size, runtime) for runtime in runtimes for size in sizes for p in SLOW]
     slow_runs = args.slow_runs or n_runs
     results += measure_cases(slow, tree, slow_runs, min(warmup, 3), device)
     print(format_table(results))
     medians = {r.label: r.median_ms for r in results}
     ratio = {k: v for size in sizes for k, v in ratios(medians, size).items()}
-    ratio.update({f"{c.label}/{VISION}": medians[c.label] / medians[f"{VISION}@{c.image_size}"] for c in slow})
+    for size in sizes:
+        ratio.update(runtime_ratios(medians, size, runtimes))
     for key, value in ratio.items():
         print(f"{key:44s} {value:6.3f}")
+    modules = {}
+    for size in sizes:
+        for policy in (MAIN_POLICY, VISUOTACTILE, VISION):
+            case = policy_case(policy, size)
+            modules[case.label] = case_module_times(case, tree, n_runs, warmup, device)
+            print(format_module_times(case.label, modules[case.label]))
     report = {
         "config": args.config,
         "quick": args.quick,
@@ -109,6 +144,7 @@ def main() -> None:
         "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "results": [r.as_dict() for r in results],
         "ratios": ratio,
+        "module_ms": modules,
         "slow_runs": slow_runs,
     }
     RESULTS.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,18 @@ from click.testing import CliRunner
 
 from tests.tiny import TINY_MODEL
 from wam.config import load_tree
-from wam.latency import Case, default_cases, latency_command, measure_cases, time_round_robin
+from wam.latency import (
+    ONNXRUNTIME,
+    Case,
+    LatencyResult,
+    default_cases,
+    format_table,
+    latency_command,
+    measure_cases,
+    module_times,
+    policy_case,
+    time_round_robin,
+)
 from wam.policies import registered_policies
 
 # A cheap run: small image, two timed runs after one warm-up, no encoder floors.
@@ -82,3 +93,59 @@ def test_cli_bad_input_exits_2_without_traceback(args):
     result = CliRunner().invoke(latency_command, ["--config", "cpu_small", "--image-size", "32", *args])
     assert result.exit_code == 2
     assert "Traceback" not in result.output
+
+
+def _result(label, policy, median, mean, runtime="eager"):
+    return LatencyResult(label, policy, "policy", 96, 50, 10, "cpu", "", runtime, median, mean, 1.0)
+
+
+def test_the_ratio_and_the_rate_come_from_medians_and_each_runtime_has_its_own_reference():
+    """A stall that doubles a mean (one 224 ms outlier) must not move the ratio: medians only."""
+    rows = [
+        _result("vita@96", "vita", 40.0, 40.0),
+        _result("agile_wam@96", "agile_wam", 50.0, 100.0),
+        _result("vita@96 [onnxruntime]", "vita", 10.0, 10.0, ONNXRUNTIME),
+        _result("agile_wam@96 [onnxruntime]", "agile_wam", 11.0, 30.0, ONNXRUNTIME),
+    ]
+    lines = {
+        line.split()[0] + (" ort" if "onnxruntime" in line else ""): line.split()
+        for line in format_table(rows).splitlines()[1:]
+    }
+    assert "x vita (median)" in format_table(rows).splitlines()[0]
+    assert lines["agile_wam@96"][4:6] == ["1.25", "20.00"]  # 50 / 40; Hz = 1000 / 50
+    assert lines["agile_wam@96 ort"][5:7] == ["1.10", "90.91"]  # against the onnxruntime VITA: 11 / 10
+
+
+def test_an_onnxruntime_case_exports_the_policy_checks_it_and_times_it():
+    torch.set_num_threads(1)
+    tree, _ = load_tree("cpu_small", TINY_MODEL)
+    cases = [policy_case("vita", 32), policy_case("vita", 32, ONNXRUNTIME), policy_case("dp", 32, ONNXRUNTIME)]
+    results = measure_cases(cases, tree, n_runs=2, warmup=1, device=torch.device("cpu"))
+    assert [r.label for r in results] == ["vita@32", "vita@32 [onnxruntime]", "dp@32 [onnxruntime]"]
+    assert [r.runtime for r in results] == ["eager", ONNXRUNTIME, ONNXRUNTIME] and all(r.median_ms > 0 for r in results)
+
+
+def test_module_times_sum_a_module_over_its_calls_and_stay_within_the_chunk():
+    """The velocity net runs once per Euler step: its time per chunk is the sum of its calls."""
+    from wam.configure import load_config
+    from wam.latency import dummy_obs
+    from wam.policies import make_policy
+
+    torch.set_num_threads(1)
+    config = load_config("cpu_small", ("policy.name=agile_wam", "obs.image_size=32", *TINY_MODEL))
+    policy = make_policy(config).eval()
+    obs = dummy_obs(config, torch.device("cpu"))
+    calls = []
+    policy.velocity.register_forward_hook(lambda m, a, o: calls.append(1))
+    times = module_times(policy, obs, n_runs=3)
+    assert len(calls) == 3 * config.model.flow_steps
+    assert {
+        "(chunk)",
+        "obs_encoder",
+        "obs_encoder.visual",
+        "obs_encoder.tactile",
+        "velocity",
+        "action_ae.decoder",
+    } <= set(times)
+    assert all(0 < ms <= times["(chunk)"] for ms in times.values())
+    assert times["obs_encoder.visual"] <= times["obs_encoder"]

@@ -1,6 +1,10 @@
 """Inference latency of policies: batch 1, FP32, median and spread over timed runs.
 
-Every (policy, image size) case is built and warmed up on its own input shape first (the
+Two runtimes: "eager" (the PyTorch policy) and "onnxruntime" (the policy exported by
+wam.export, parity-checked, run by wam.runtime with as many intra-op threads as torch uses).
+Ratios and rates are computed from medians, the statistic robust to a shared machine's stalls
+(one 224 ms outlier in 50 runs moves a mean, not a median).
+Every (policy, image size, runtime) case is built and warmed up on its own input shape first (the
 first calls of a new shape are ~40x slower on CPU), then all cases are timed round-robin,
 one call each per round, so slow drift of a shared machine hits every case alike.
 Encoder "floors" time the observation encoders alone (visual; visual + tactile), the part
@@ -12,10 +16,13 @@ from __future__ import annotations
 
 import copy
 import statistics
+import tempfile
 import time
+from collections import defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from typing import cast
+from pathlib import Path
+from typing import Any, cast
 
 import click
 import torch
@@ -33,18 +40,22 @@ from wam.policies.registry import with_role
 from wam.shapes import TACTILE_SHAPE
 
 DEFAULT_POLICIES = registered_policies()
+EAGER, ONNXRUNTIME = "eager", "onnxruntime"
+RUNTIMES = (EAGER, ONNXRUNTIME)
 
 
 @dataclass(frozen=True)
 class Case:
     """One thing to time: `label` names it; `kind` is "policy" (predict_action_chunk), "visual"
-    or "visual+tactile" (encoders alone) or "flow" (the Euler unroll of the velocity net alone)."""
+    or "visual+tactile" (encoders alone) or "flow" (the Euler unroll of the velocity net alone);
+    `runtime` is EAGER or ONNXRUNTIME (policy cases only)."""
 
     label: str
     policy: str
     image_size: int
     kind: str = "policy"
     overrides: tuple[str, ...] = ()
+    runtime: str = EAGER
 
 
 @dataclass
@@ -57,6 +68,7 @@ class LatencyResult:
     warmup: int
     device_name: str
     inference: str  # the family's inference settings, e.g. "6 Euler steps", "100 denoising steps"
+    runtime: str
     median_ms: float
     mean_ms: float
     std_ms: float
@@ -86,10 +98,13 @@ def case_config(base_tree: dict, case: Case) -> Config:
     return build_config(tree, f"<latency case {case.label}>")
 
 
-def case_callable(case: Case, config: Config, device: torch.device) -> Callable[[], object]:
-    """A no-argument function doing one batch-1 inference of `case` (under no_grad)."""
+def case_callable(case: Case, config: Config, device: torch.device, workdir: Path) -> Callable[[], object]:
+    """A no-argument function doing one batch-1 inference of `case` (under no_grad); an
+    onnxruntime case is exported to a folder under `workdir` first."""
     policy = make_policy(config).to(device).eval()
     obs = dummy_obs(config, device)
+    if case.runtime == ONNXRUNTIME:
+        return _exported_callable(case, policy, config, device, workdir)
     if case.kind == "policy":
         return lambda: (policy.reset(), policy.predict_action_chunk(obs))
     encoder = getattr(policy, "obs_encoder", None)
@@ -105,6 +120,92 @@ def case_callable(case: Case, config: Config, device: torch.device) -> Callable[
         steps = cast(FlowConfig, config).model.flow_steps  # the flow family's (checked above: it has an obs_encoder)
         return lambda: euler_integrate(policy.velocity.on_grid(steps, device), z0, steps)
     raise ValueError(f"{case.label}: unknown case kind {case.kind!r}")
+
+
+def _exported_callable(
+    case: Case, policy: Any, config: Config, device: torch.device, workdir: Path
+) -> Callable[[], object]:
+    from wam.export.write import export_policy
+    from wam.runtime import load_exported
+
+    if case.kind != "policy" or device.type != "cpu":
+        raise ValueError(f"{case.label}: onnxruntime cases time whole policies on the cpu")
+    out = workdir / case.label.replace("@", "-").replace(" ", "")
+    export_policy(policy, dummy_obs(config, device, batch=2), out, "onnx")  # ParityError unless it matches
+    exported = load_exported(out, threads=torch.get_num_threads())
+    obs = {
+        k: v.numpy()
+        for k, v in dummy_obs(config, device).items()
+        if k in exported.manifest.graphs[_first(exported)].inputs
+    }
+
+    def call() -> object:
+        exported.reset()
+        return exported.predict_action_chunk(obs)
+
+    return call
+
+
+def _first(exported: Any) -> str:
+    return "policy" if exported.manifest.kind == "chunk" else "encoder"
+
+
+def module_times(
+    policy: torch.nn.Module, obs: dict[str, torch.Tensor], n_runs: int, depth: int = 2
+) -> dict[str, float]:
+    """Median ms per batch-1 chunk (eager) spent inside each submodule of `policy` down to
+    `depth` dotted levels, from forward hooks; a module called several times per chunk (the
+    velocity net, once per Euler step) is summed over its calls; "(chunk)" is the whole call.
+    Run after a warm-up: the first calls of a shape are slow."""
+    spent: dict[str, float] = defaultdict(float)
+    started: dict[str, float] = {}
+    handles = []
+    for name, module in policy.named_modules():
+        if name and name.count(".") < depth and not isinstance(module, (torch.nn.ModuleList, torch.nn.ModuleDict)):
+            handles.append(
+                module.register_forward_pre_hook(lambda m, a, n=name: started.__setitem__(n, time.perf_counter()))
+            )
+            handles.append(
+                module.register_forward_hook(
+                    lambda m, a, o, n=name: spent.__setitem__(n, spent[n] + time.perf_counter() - started[n])
+                )
+            )
+    runs: dict[str, list[float]] = defaultdict(list)
+    try:
+        for _ in range(n_runs):
+            spent.clear()
+            start = time.perf_counter()
+            with torch.no_grad():
+                policy.reset()
+                policy.predict_action_chunk(obs)
+            runs["(chunk)"].append((time.perf_counter() - start) * 1e3)
+            for name, seconds in spent.items():
+                runs[name].append(seconds * 1e3)
+    finally:
+        for handle in handles:
+            handle.remove()
+    return {name: statistics.median(ms) for name, ms in runs.items()}
+
+
+def case_module_times(case: Case, tree: dict, n_runs: int, warmup: int, device: torch.device) -> dict[str, float]:
+    """module_times of a policy case (eager), after `warmup` untimed calls."""
+    config = case_config(tree, case)
+    policy = make_policy(config).to(device).eval()
+    obs = dummy_obs(config, device)
+    with torch.no_grad():
+        for _ in range(warmup):
+            policy.predict_action_chunk(obs)
+    return module_times(policy, obs, n_runs)
+
+
+def format_module_times(label: str, times: dict[str, float]) -> str:
+    """One line per module, slowest first, with its share of the chunk."""
+    total = times["(chunk)"]
+    lines = [f"{label}: {total:.2f} ms per chunk (median), by module (nested modules are part of their parent)"]
+    for name, ms in sorted(times.items(), key=lambda kv: -kv[1]):
+        if name != "(chunk)":
+            lines.append(f"  {name:40s} {ms:8.2f} ms  {100 * ms / total:5.1f} %")
+    return "\n".join(lines)
 
 
 def _timed(fn: Callable[[], object], device: torch.device) -> float:
@@ -150,8 +251,9 @@ def measure_cases(
         raise ValueError(f"n_runs must be >= 1 and warmup >= 0, got {n_runs}, {warmup}")
     trees = [base_tree] * len(cases) if isinstance(base_tree, dict) else list(base_tree)
     configs = [case_config(tree, case) for tree, case in zip(trees, cases)]
-    fns = [case_callable(case, config, device) for case, config in zip(cases, configs)]
-    times = time_round_robin(fns, n_runs, warmup, device)
+    with tempfile.TemporaryDirectory(prefix="wam-latency-") as workdir:
+        fns = [case_callable(case, config, device, Path(workdir)) for case, config in zip(cases, configs)]
+        times = time_round_robin(fns, n_runs, warmup, device)
     name = device_name(device)
     return [
         LatencyResult(
@@ -163,6 +265,7 @@ def measure_cases(
             warmup,
             name,
             family_of(c.policy).latency(config),
+            c.runtime,
             statistics.median(t),
             statistics.fmean(t),
             statistics.pstdev(t),
@@ -171,10 +274,19 @@ def measure_cases(
     ]
 
 
-def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: bool) -> list[Case]:
-    """Each policy at each size, plus the encoder floors (visual: of the vision-only baseline;
-    visual + tactile: of the visuo-tactile baseline; both flow policies)."""
-    cases = [Case(f"{p}@{s}", p, s) for s in image_sizes for p in policies]
+def policy_case(policy: str, size: int, runtime: str = EAGER, overrides: tuple[str, ...] = ()) -> Case:
+    """The whole-policy case of `policy` at `size` px under `runtime` (labelled "name@size",
+    "name@size [onnxruntime]")."""
+    suffix = "" if runtime == EAGER else f" [{runtime}]"
+    return Case(f"{policy}@{size}{suffix}", policy, size, "policy", overrides, runtime)
+
+
+def default_cases(
+    policies: Sequence[str], image_sizes: Sequence[int], floors: bool, runtimes: Sequence[str] = (EAGER,)
+) -> list[Case]:
+    """Each policy at each size under each runtime, plus the encoder floors (visual: of the
+    vision-only baseline; visual + tactile: of the visuo-tactile baseline; eager)."""
+    cases = [policy_case(p, s, r) for r in runtimes for s in image_sizes for p in policies]
     if floors:
         for s in image_sizes:
             cases += [
@@ -185,19 +297,20 @@ def default_cases(policies: Sequence[str], image_sizes: Sequence[int], floors: b
 
 
 def format_table(results: Sequence[LatencyResult], reference: str | None = None) -> str:
-    """Table III form: per case median / mean ± std ms, the ratio to `reference` (default: the
-    vision-only baseline) at the same image size (policy cases), Hz = 1000 / mean, and the
-    inference settings."""
+    """Table III form: per case median / mean ± std ms, the ratio of medians to `reference`
+    (default: the vision-only baseline) at the same image size under the same runtime (policy
+    cases; encoder floors against the eager reference), Hz = 1000 / median, and the inference
+    settings. Median is the one statistic of the ratio and the rate."""
     reference = reference or with_role(VISION_BASELINE)
-    ref_ms = {r.image_size: r.mean_ms for r in results if r.kind == "policy" and r.policy == reference}
-    lines = [
-        f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {'x ' + reference:>8s} {'Hz':>8s}  inference"
-    ]
+    ref_ms = {(r.image_size, r.runtime): r.median_ms for r in results if r.kind == "policy" and r.policy == reference}
+    ratio_head = f"x {reference} (median)"
+    lines = [f"{'case':44s} {'median ms':>10s} {'mean ms':>9s} {'std ms':>8s} {ratio_head:>17s} {'Hz':>8s}  inference"]
     for r in results:
-        ratio = f"{r.mean_ms / ref_ms[r.image_size]:.2f}" if r.image_size in ref_ms else "-"
+        ref = ref_ms.get((r.image_size, r.runtime))
+        ratio = f"{r.median_ms / ref:.2f}" if ref else "-"
         lines.append(
             f"{r.label:44s} {r.median_ms:10.2f} {r.mean_ms:9.2f} {r.std_ms:8.2f} "
-            f"{ratio:>8s} {1000.0 / r.mean_ms:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
+            f"{ratio:>17s} {1000.0 / r.median_ms:8.2f}  {r.inference if r.kind == 'policy' else r.kind}"
         )
     return "\n".join(lines)
 
@@ -228,7 +341,7 @@ def log_to_mlflow(
                 **(tags or {}),
             },
         ).info.run_id
-        values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference)
+        values = ("fp32", 1, r.image_size, r.n_runs, r.warmup, r.device_name, r.inference, r.runtime)
         for key, value in zip(schema.LATENCY_PARAMS, values):
             runs.client.log_param(run, key, value)
         metrics = {schema.LATENCY_MEAN: r.mean_ms, schema.LATENCY_STD: r.std_ms, schema.LATENCY_MEDIAN: r.median_ms}
@@ -248,16 +361,43 @@ def log_to_mlflow(
 @click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="cpu", show_default=True)
 @click.option("--threads", type=int, default=0, help="torch intra-op threads; 0 keeps torch's default.")
 @click.option("--floors/--no-floors", default=True, show_default=True, help="Also time the encoders alone.")
+@click.option(
+    "--runtimes",
+    default=EAGER,
+    show_default=True,
+    help=f"Comma-separated, of: {', '.join(RUNTIMES)} (onnxruntime: the policy exported and parity-checked first).",
+)
+@click.option("--breakdown", is_flag=True, help="Also print each policy's eager time per module.")
 @click.option("--experiment", default=None, help="Log one MLflow run per policy case to this experiment.")
 @clean_errors
-def latency_command(config_path, overrides, policies, image_sizes, n_runs, warmup, device, threads, floors, experiment):
-    """Batch-1 FP32 inference latency of policies (median/mean/std in ms)."""
+def latency_command(
+    config_path,
+    overrides,
+    policies,
+    image_sizes,
+    n_runs,
+    warmup,
+    device,
+    threads,
+    floors,
+    runtimes,
+    breakdown,
+    experiment,
+):
+    """Batch-1 FP32 inference latency of policies (median/mean/std in ms; ratios and Hz from medians)."""
     if threads:
         torch.set_num_threads(threads)
+    chosen = tuple(runtimes.split(","))
+    unknown = [r for r in chosen if r not in RUNTIMES]
+    if unknown:
+        raise ValueError(f"--runtimes: unknown {unknown}; expected a comma-separated list of {', '.join(RUNTIMES)}")
     tree, _ = load_tree(config_path, overrides)
     sizes = image_sizes or (build_config(tree).obs.image_size,)
     dev = resolve_device(device, "--device")
-    results = measure_cases(default_cases(policies.split(","), sizes, floors), tree, n_runs, warmup, dev)
+    results = measure_cases(default_cases(policies.split(","), sizes, floors, chosen), tree, n_runs, warmup, dev)
     click.echo(format_table(results))
+    if breakdown:
+        for case in default_cases(policies.split(","), sizes, floors=False):
+            click.echo(format_module_times(case.label, case_module_times(case, tree, n_runs, warmup, dev)))
     if experiment:
         log_to_mlflow(results, experiment, dev)

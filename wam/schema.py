@@ -70,7 +70,8 @@ OFFLINE_METRICS = tuple(f"{g}_{s}" for g in OFFLINE_GROUPS for s in OFFLINE_SPAN
 REFERENCE_PREDICTORS = ("const", "nn")
 HEADLINE_OFFLINE = "pos_mm_h"
 
-LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference")
+LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference", "runtime")
+LATENCY_EAGER = ("", "eager")  # runtime param of the PyTorch eager runs (runs older than the param: "")
 LATENCY_MEAN, LATENCY_STD, LATENCY_MEDIAN = "latency_ms_mean", "latency_ms_std", "latency_ms_median"
 LATENCY_METRICS = (LATENCY_MEAN, LATENCY_STD, LATENCY_MEDIAN)
 

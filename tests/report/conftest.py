@@ -161,13 +161,17 @@ def log_latency(
     device: str = "cpu",
     precision: str = "fp32",
     image_size: int = 96,
+    runtime: str = "eager",
 ) -> str:
     exp_id = _experiment(client, experiment, root)
     run = client.create_run(
         exp_id, tags={schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy, schema.DEVICE: device}
     )
     params = dict(
-        zip(schema.LATENCY_PARAMS, (precision, "1", str(image_size), "50", "10", f"test-{device}", "6 Euler steps"))
+        zip(
+            schema.LATENCY_PARAMS,
+            (precision, "1", str(image_size), "50", "10", f"test-{device}", "6 Euler steps", runtime),
+        )
     )
     now = int(time.time() * 1000)
     metrics = [] if mean is None else [Metric(k, v, now, 0) for k, v in zip(schema.LATENCY_METRICS, (mean, std, mean))]

@@ -78,6 +78,17 @@ def test_latency_tables_come_in_the_order_measured(store, tmp_path):
     assert [o.files for o in report.outputs] == [["latency_test_cpu_96px.md"], ["latency_test_cpu_256px.md"]]
 
 
+def test_table_iii_reports_pytorch_eager_and_never_an_onnxruntime_row_of_the_same_policy(store, tmp_path):
+    """`wam latency --runtimes eager,onnxruntime` logs both; the report's Table III is the eager one."""
+    client, _, root = store
+    log_sweep(client, root, "exp-latrt", "latrt", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    log_latency(client, root, "exp-latrt", "vita", 20.0, 0.1)
+    time.sleep(0.01)
+    log_latency(client, root, "exp-latrt", "vita", 5.0, 0.1, runtime="onnxruntime")  # the later run
+    _build(client, "latrt", tmp_path, "latency_table")
+    assert "| VITA | 20.00 ± 0.10 | 1.00× | 50.00 | 1.00× |" in (tmp_path / "latency.md").read_text()
+
+
 def test_the_latest_latency_run_of_a_policy_counts(store, tmp_path):
     """`wam latency` run twice for the same policy, device and image size: the later run is reported."""
     client, _, root = store

@@ -34,7 +34,7 @@ def build_manifest(
     graphs: InferenceGraphs,
     graph_format: str,
     files: dict[str, str],
-    checkpoint: Path,
+    checkpoint: Path | None,
     schedule: str | None,
 ) -> Manifest:
     """Everything wam.runtime needs to run the graphs written to `files` (graph name -> file name)."""
@@ -55,7 +55,7 @@ def build_manifest(
         state=graphs.state,
         schedule=schedule,
         config=config.to_dict(),
-        checkpoint={"path": str(checkpoint), "sha256": file_sha256(checkpoint)},
+        checkpoint={"path": str(checkpoint), "sha256": file_sha256(checkpoint)} if checkpoint else {},
         exported_with={name: _version(name) for name in ("torch", "onnx", "onnxscript", "onnxruntime")},
     )
 

@@ -14,13 +14,15 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import torch
+
 from wam.checkpoint import load_policy
 from wam.data.store import EpisodeStore
 from wam.export.graphs import SUFFIX, write_graph
 from wam.export.manifest import build_manifest
 from wam.export.parity import Parity, ParityError, check_parity, store_observations
 from wam.export.pt2 import load_pt2
-from wam.policies.base import DDPM
+from wam.policies.base import DDPM, Policy
 from wam.runtime.manifest import MANIFEST, Manifest
 from wam.runtime.policy import ExportedPolicy, load_exported
 from wam.train import open_training_store
@@ -64,6 +66,17 @@ def export_checkpoint(
         store = EpisodeStore.open(store_path, mode="r")
         store.validate_for(config)  # StoreError naming the store and each shape that does not fit the checkpoint
     obs = store_observations(store, config, n_observations)
+    result = export_policy(policy, obs, out_dir, graph_format, checkpoint)
+    return replace(result, total_s=time.perf_counter() - start)
+
+
+def export_policy(
+    policy: Policy, obs: dict[str, torch.Tensor], out_dir: Path, graph_format: str, checkpoint: Path | None = None
+) -> ExportResult:
+    """Export `policy` (in eval mode) to `out_dir`, checking parity on `obs` (batch first, the
+    observation keys); out_dir is replaced. checkpoint: recorded (path, sha256) in the manifest."""
+    start = time.perf_counter()
+    policy.eval()
     graphs = policy.inference_graphs(obs)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
@@ -78,15 +91,15 @@ def export_checkpoint(
         if graphs.kind == DDPM:
             schedule = SCHEDULE
             (tmp / SCHEDULE).write_text(json.dumps(graphs.host, indent=1) + "\n")
-        manifest = build_manifest(config, graphs, graph_format, files, checkpoint, schedule)
+        manifest = build_manifest(policy.config, graphs, graph_format, files, checkpoint, schedule)
         (tmp / MANIFEST).write_text(manifest.to_json())
         parity = check_parity(policy, graphs.kind, _load(tmp, graph_format), obs)
         if not parity.passed:
             raise ParityError(
-                f"{checkpoint}: the {graph_format} graphs of {config.policy.name} differ from the PyTorch policy by "
-                f"{parity.max_error:.2e} of the action scale (tolerance {parity.tolerance:.0e}; "
-                f"{parity.max_abs_error:.2e} in physical units) on {parity.observations} observations "
-                f"of the store: nothing was written to {out_dir}"
+                f"{checkpoint or policy.config.policy.name}: the {graph_format} graphs of {policy.config.policy.name} "
+                f"differ from the PyTorch policy by {parity.max_error:.2e} of the action scale (tolerance "
+                f"{parity.tolerance:.0e}; {parity.max_abs_error:.2e} in physical units) on {parity.observations} "
+                f"observations: nothing was written to {out_dir}"
             )
         manifest = replace(manifest, parity=parity.as_dict())
         (tmp / MANIFEST).write_text(manifest.to_json())

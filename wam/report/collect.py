@@ -328,7 +328,8 @@ LATENCY_PARAMS, LATENCY_METRICS = schema.LATENCY_PARAMS, schema.LATENCY_METRICS
 
 
 def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
-    """Latency runs (wam.role=latency): the latest FINISHED run per (policy, device, image size)."""
+    """Latency runs (wam.role=latency) of PyTorch eager, the runtime of Table III: the latest
+    FINISHED run per (policy, device, image size). ONNX Runtime rows are `wam latency`'s output."""
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         return pd.DataFrame(columns=["policy", "device", *LATENCY_PARAMS, *LATENCY_METRICS])
@@ -346,5 +347,6 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
         if r.info.status == "FINISHED"
     ]
     df = pd.DataFrame(rows, columns=["policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS])
+    df = df[df["runtime"].isin(schema.LATENCY_EAGER)]
     df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
     return df.reset_index(drop=True)
