@@ -20,7 +20,7 @@ ACTION_LAYOUT = (
 )
 # what each policy input holds, in the units the policies take (wam.policies.base)
 OBSERVATION_UNITS = {
-    "image": "RGB in [0, 1], channels first (3, S, S)",
-    "tactile": "N per taxel: normal, shear along pad x, shear along pad z (3, 10, 14)",
+    "image": "RGB in [0, 1], channels first",
+    "tactile": "N per taxel, channels: normal, shear along pad x, shear along pad z",
     "proprio": "EE position (3, m), EE rotation as 6D (6), gripper width (1, m)",
 }
