@@ -33,15 +33,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wam.shapes import ACTION_DIM
+from wam.shapes import ACTION_DIM, TACTILE_SHAPE
 from wam.yamlio import YamlFileError, read_mapping
 
 PRESET_DIR = Path(__file__).parent / "presets"
 # task.name of the data-only task (wam.data.synthetic): no simulator, so no closed-loop evaluation.
 # Every other task.name is a simulated task (wam.sim.TASKS).
 SYNTHETIC_TASK = "synthetic"
+# No simulator: train on the store at data.path (e.g. a robot's demonstrations, `wam data
+# import`) and measure the held-out errors only; there is no closed-loop evaluation.
+DATASET_TASK = "dataset"
+NO_SIMULATOR_TASKS = (SYNTHETIC_TASK, DATASET_TASK)
 # Keys that label or pace a run, or choose where it runs, but do not change what it learns:
 # left out of the sweep's config hash (dedup) and free to change when a trial resumes.
 RESULT_NEUTRAL_KEYS = frozenset(
@@ -79,11 +83,26 @@ class PolicyConfig(Section):
 
 
 class ObsConfig(Section):
-    image_size: int = Field(256, gt=0)  # square wrist image side, px
+    image_size: int = Field(256, gt=0)  # square wrist image side the policy sees, px
+    # how a store image of another size (e.g. a 320x240 camera) becomes image_size x image_size:
+    # "exact" (no conversion: a store of another size is an error), "resize" (the whole frame,
+    # aspect ratio not kept), "center_crop" (the central square, then resized)
+    image_fit: Literal["exact", "resize", "center_crop"] = "exact"
     proprio_dim: int = Field(10, gt=0)  # q_t: EE position (3), EE rotation 6D (6), gripper width (1)
     tactile: bool = True  # use the force field as an input
     tactile_pad: Literal["left", "right"] = "left"  # which gripper pad feeds `tactile`
+    # (C, H, W) of one pad's reading: the simulator's force field (normal, shear x, shear y) x
+    # taxel rows x columns, or e.g. (1, 32, 32) for a pressure map; channel 0 is the normal
+    # force / pressure (Tactile-WAM's touch state reads it)
+    tactile_shape: tuple[int, int, int] = TACTILE_SHAPE
     tactile_floor_n: float = Field(0.01, gt=0)  # N: least per-channel std the force field is standardised by
+
+    @field_validator("tactile_shape")
+    @classmethod
+    def _positive_shape(cls, shape: tuple[int, int, int]) -> tuple[int, int, int]:
+        if min(shape) < 1:
+            raise ValueError(f"obs.tactile_shape must be three positive sizes (C, H, W), got {list(shape)}")
+        return shape
 
 
 class ActionConfig(Section):
@@ -126,7 +145,9 @@ class DataConfig(Section):
 
 
 class TaskConfig(Section):
-    name: str = "peg_insertion"  # a simulated task (wam.sim.TASKS) or SYNTHETIC_TASK; checked by build_config
+    name: str = (
+        "peg_insertion"  # a simulated task (wam.sim.TASKS) or one of NO_SIMULATOR_TASKS; checked by build_config
+    )
     setting: str = "standard"  # the named task setting these values came from (wam.sim.settings)
     control_hz: float = Field(10.0, gt=0)
     max_steps: int = Field(150, ge=1)  # time limit of one episode, control steps
@@ -196,10 +217,21 @@ class Config(Section):
         return flatten(self.to_dict())
 
 
+# Keys added after results were recorded, with the value every earlier config implicitly had:
+# left out of the hash while they hold it, so a trial recorded before the key existed keeps its
+# hash (its sweep still skips it, its report still finds it).
+LATER_KEYS_AT_THEIR_ORIGIN = {"obs.image_fit": "exact", "obs.tactile_shape": list(TACTILE_SHAPE)}
+
+
 def config_hash(config: Config) -> str:
-    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS: the key
-    of a trial's result (`wam.config_hash`: sweeps skip a FINISHED one, reports reuse it)."""
-    flat = {k: v for k, v in config.flat().items() if k not in RESULT_NEUTRAL_KEYS}
+    """sha256 of the canonical JSON of the resolved config, minus RESULT_NEUTRAL_KEYS and the
+    LATER_KEYS_AT_THEIR_ORIGIN that hold their original value: the key of a trial's result
+    (`wam.config_hash`: sweeps skip a FINISHED one, reports reuse it)."""
+    flat = {
+        k: v
+        for k, v in config.flat().items()
+        if k not in RESULT_NEUTRAL_KEYS and LATER_KEYS_AT_THEIR_ORIGIN.get(k, object()) != v
+    }
     text = json.dumps(flat, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return hashlib.sha256(text.encode()).hexdigest()
 

@@ -22,7 +22,8 @@ from pydantic import ValidationError
 
 import wam.sim
 from wam.config import (
-    SYNTHETIC_TASK,
+    DATASET_TASK,
+    NO_SIMULATOR_TASKS,
     Config,
     ConfigError,
     MetaConfig,
@@ -35,6 +36,7 @@ from wam.config import (
 )
 from wam.policies.family import MAIN
 from wam.policies.registry import family_of, with_role
+from wam.shapes import TACTILE_SHAPE
 from wam.sim.settings import correction_problem, setting_values
 
 
@@ -46,9 +48,12 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
     user's tree. Then what the policy name implies (Family.policies, e.g. obs.tactile=false for
     a vision-only policy) fills what the user did not set; a user value that contradicts it is
     an error. policy.name defaults to the registry's main method. The family's rules run last;
-    `task.name` must name a simulated task or SYNTHETIC_TASK.
+    `task.name` must name a simulated task or one of NO_SIMULATOR_TASKS. With `data.path` the
+    sensor and action sizes come from the store (`store_values`).
     """
     tree = copy.deepcopy(dict(tree))
+    for key, value in store_values(flatten(tree), source).items():
+        set_dotted(tree, key, value, source)
     user = flatten(tree)
     _check_task(user.get("task.name", TaskConfig().name), source)
     name = user.get("policy.name", with_role(MAIN))
@@ -65,16 +70,72 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
         if key not in user:
             set_dotted(tree, key, value, source)
     try:
-        return family.config.model_validate(tree)
+        config = family.config.model_validate(tree)
     except ValidationError as exc:
         raise ConfigError(describe_validation_error(exc, source)) from None
+    _check_sensor_fits_task(config, source)
+    return config
 
 
 def _check_task(name: Any, source: str) -> None:
     """ConfigError naming 'task.name' and every known task unless `name` is one."""
-    known = (*sorted(wam.sim.TASKS), SYNTHETIC_TASK)  # the tasks' modules load on first use (pybullet)
+    known = (*sorted(wam.sim.TASKS), *NO_SIMULATOR_TASKS)  # the tasks' modules load on first use (pybullet)
     if name not in known:
         raise ConfigError(f"{source}: key 'task.name': unknown task {name!r}; expected one of: {', '.join(known)}")
+
+
+def _check_sensor_fits_task(config: Config, source: str) -> None:
+    """The simulator's pads read (3, 10, 14) force fields; a dataset task needs its store."""
+    if config.task.name == DATASET_TASK and config.data.path is None:
+        raise ConfigError(f"{source}: key 'data.path': task.name={DATASET_TASK} trains on a store: give its path")
+    if config.task.name not in (DATASET_TASK,) and tuple(config.obs.tactile_shape) != TACTILE_SHAPE:
+        raise ConfigError(
+            f"{source}: key 'obs.tactile_shape': task {config.task.name} reads the simulator's pads, "
+            f"{list(TACTILE_SHAPE)}, not {list(config.obs.tactile_shape)}"
+        )
+
+
+# config key -> the store attribute it must equal (with data.path, taken from the store)
+STORE_KEYS = {
+    "obs.proprio_dim": "proprio_dim",
+    "action.dim": "action_dim",
+    "obs.tactile_shape": "tactile_shape",
+    "task.control_hz": "control_hz",
+}
+
+
+def store_values(user: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """With `data.path`, the dotted values the store fixes (STORE_KEYS; obs.tactile_pad when the
+    store holds one pad; task.name=dataset for a store no simulator made) that the user did not
+    set; ConfigError naming both values where a set one disagrees with the store. A path where
+    nothing is yet fixes nothing: the store is checked against the config when training opens it."""
+    path = user.get("data.path")
+    if path is None or not Path(path).exists():  # not made yet: training checks it (validate_for)
+        return {}
+    from wam.data.store import EpisodeStore, StoreError, pads, tactile_shape  # zarr: only with a store
+
+    try:
+        attrs = EpisodeStore.open(path, mode="r").attrs
+    except StoreError as exc:
+        raise ConfigError(f"{source}: key 'data.path': {exc}") from None
+    stored = {key: attrs.get(attr) for key, attr in STORE_KEYS.items()}
+    stored["obs.tactile_shape"] = list(tactile_shape(attrs))
+    if len(pads(attrs)) == 1:
+        stored["obs.tactile_pad"] = pads(attrs)[0].removeprefix("tactile_")
+    if attrs.get("task") not in wam.sim.TASKS and attrs.get("task") not in NO_SIMULATOR_TASKS:
+        stored["task.name"] = DATASET_TASK
+    out = {}
+    for key, value in stored.items():
+        given = user.get(key)
+        if given is None:
+            out[key] = value
+        elif _as_list(given) != _as_list(value):
+            raise ConfigError(f"{source}: key '{key}': {key}={given!r} was set, but the store {path} holds {value!r}")
+    return out
+
+
+def _as_list(value: Any) -> Any:
+    return list(value) if isinstance(value, (list, tuple)) else value
 
 
 def _task_setting(user: Mapping[str, Any], source: str) -> dict[str, Any]:

@@ -37,7 +37,6 @@ from wam.policies import family_of, make_policy, registered_policies
 from wam.policies.family import VISION_BASELINE, VISUOTACTILE_BASELINE
 from wam.policies.flow.config import FlowConfig
 from wam.policies.registry import with_role
-from wam.shapes import TACTILE_SHAPE
 
 DEFAULT_POLICIES = registered_policies()
 EAGER, ONNXRUNTIME = "eager", "onnxruntime"
@@ -84,7 +83,7 @@ def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str,
     frames = (T,) if T > 1 else ()
     return {
         "image": torch.rand(batch, *frames, 3, S, S, device=device),
-        "tactile": torch.randn(batch, *frames, *TACTILE_SHAPE, device=device),
+        "tactile": torch.randn(batch, *frames, *config.obs.tactile_shape, device=device),
         "proprio": torch.randn(batch, *frames, P, device=device),
     }
 

@@ -174,3 +174,19 @@ def test_visual_encoders_by_name_and_norm():
         build_visual_encoder("small_cnn", pretrained="weights.pth")
     with pytest.raises(ConfigError, match="model.visual_encoder='vit': expected 'resnet18' or 'small_cnn'"):
         build_visual_encoder("vit")
+
+
+def test_the_tactile_stems_take_any_reading_and_keep_a_small_sensors_resolution():
+    """A 1x32x32 pressure map and the 3x10x14 field keep a stride-1 stem; an optical sensor's
+    3x96x128 image gets the 7x7 stride-2 stem and the max-pool."""
+    from wam.nn.encoders import build_tactile_encoder
+
+    for shape, stride in (((1, 32, 32), 1), ((3, 10, 14), 1), ((3, 96, 128), 2)):
+        for name in ("resnet18", "small_cnn"):
+            encoder = build_tactile_encoder(name, shape).eval()
+            with torch.no_grad():
+                out = encoder(torch.randn(2, *shape))
+            assert out.shape == (2, encoder.out_dim)
+        resnet = build_tactile_encoder("resnet18", shape)
+        assert resnet.backbone.conv1.in_channels == shape[0] and resnet.backbone.conv1.stride == (stride, stride)
+        assert isinstance(resnet.backbone.maxpool, torch.nn.Identity) == (stride == 1)

@@ -1,8 +1,13 @@
 """Raw (env or store) observations -> the policy's observation tensors.
 
 One conversion for training and evaluation, so both see identical observation handling:
-    image    uint8 (..., 3, S, S)        -> float32 in [0, 1]
-    tactile  tactile_<obs.tactile_pad>   -> float32 newtons (..., 3, 10, 14)
+    image    uint8 (..., 3, H, W)        -> float32 in [0, 1], (..., 3, S, S), S = obs.image_size:
+                                            a store of another size is converted by
+                                            obs.image_fit (resize: the whole frame, bilinear
+                                            with antialiasing; center_crop: the central square,
+                                            then resized; exact: never reached, the store check
+                                            refuses it)
+    tactile  tactile_<obs.tactile_pad>   -> float32 (..., C, h, w) = obs.tactile_shape, newtons
     proprio  (..., P)                    -> float32
 With horizon.obs = T > 1 every key carries a time axis (T, ...) before the step shape;
 frames before the episode start repeat the first frame (see ObsHistory and the sampler).
@@ -32,6 +37,29 @@ def image_to_float(image: np.ndarray | torch.Tensor) -> torch.Tensor:
     return image.to(torch.float32) / 255.0
 
 
+def fit_image(image: torch.Tensor, size: int, fit: str) -> torch.Tensor:
+    """(..., 3, H, W) float -> (..., 3, size, size) by `fit` (module docstring); unchanged when square of `size`."""
+    h, w = image.shape[-2:]
+    if (h, w) == (size, size):
+        return image
+    if fit == "center_crop":
+        side = min(h, w)
+        top, left = (h - side) // 2, (w - side) // 2
+        image = image[..., top : top + side, left : left + side]
+    elif fit != "resize":
+        raise ValueError(f"image of {h}x{w} px, obs.image_size={size} and obs.image_fit={fit!r}: nothing converts it")
+    flat = image.reshape(-1, 3, *image.shape[-2:])
+    resized = torch.nn.functional.interpolate(
+        flat, size=(size, size), mode="bilinear", antialias=True, align_corners=False
+    )
+    return resized.reshape(*image.shape[:-3], 3, size, size).clamp(0.0, 1.0)
+
+
+def policy_image(image: np.ndarray | torch.Tensor, config: Config) -> torch.Tensor:
+    """uint8 (..., 3, H, W) -> the policy's float32 (..., 3, S, S) in [0, 1]."""
+    return fit_image(image_to_float(image), config.obs.image_size, config.obs.image_fit)
+
+
 def raw_to_policy(raw: Mapping[str, np.ndarray], config: Config) -> dict[str, torch.Tensor]:
     """Unbatched conversion: {image, tactile_left/right, proprio} -> {image, tactile, proprio}.
 
@@ -42,7 +70,7 @@ def raw_to_policy(raw: Mapping[str, np.ndarray], config: Config) -> dict[str, to
     if missing:
         raise ValueError(f"observation lacks {missing} (has {sorted(raw)})")
     return {
-        "image": image_to_float(raw["image"]),
+        "image": policy_image(raw["image"], config),
         "tactile": torch.as_tensor(np.asarray(raw[key], dtype=np.float32)),
         "proprio": torch.as_tensor(np.asarray(raw["proprio"], dtype=np.float32)),
     }

@@ -23,7 +23,7 @@ import torch
 from torch.utils.data import Dataset
 
 from wam.config import Config
-from wam.data.obs import image_to_float, raw_to_policy, tactile_key
+from wam.data.obs import policy_image, raw_to_policy, tactile_key
 from wam.data.store import EpisodeStore
 
 
@@ -87,7 +87,7 @@ class EpisodeWindows(Dataset):
         item["action_is_pad"] = torch.from_numpy(action_pad)
         vis_idx, vis_pad = _clamped(np.array(t + self.offsets.vis), lo, last)
         tac_idx, tac_pad = _clamped(np.array(t + self.offsets.tac), lo, last)
-        item["future_image"] = image_to_float(self._data["image"][int(vis_idx)])
+        item["future_image"] = policy_image(self._data["image"][int(vis_idx)], self.config)
         item["future_image_is_pad"] = torch.tensor(bool(vis_pad))
         item["future_tactile"] = torch.from_numpy(self._data[self._tactile_key][int(tac_idx)])
         item["future_tactile_is_pad"] = torch.tensor(bool(tac_pad))

@@ -2,7 +2,7 @@
 
     {"action":  {"min": (A,), "max": (A,)},     physical units
      "proprio": {"min": (P,), "max": (P,)},
-     "tactile": {"mean": (3,), "std": (3,)}}    newtons, per force-field channel
+     "tactile": {"mean": (C,), "std": (C,)}}    per channel of the pad's reading (newtons)
 
 Computed over the committed steps of the chosen episodes (the training split), tactile
 from the pad that feeds the policy (obs.tactile_pad). Values are float32 torch tensors.
@@ -37,7 +37,7 @@ def compute_stats(
     if len(rows) == 0:
         raise ValueError(f"{store.path}: no steps to compute normalisation statistics from")
     action, proprio = data["action"][rows], data["proprio"][rows]
-    tactile = data[key][rows].astype(np.float64)  # (N, 3, 10, 14)
+    tactile = data[key][rows].astype(np.float64)  # (N, C, h, w)
     return {
         "action": {"min": _tensor(action.min(0)), "max": _tensor(action.max(0))},
         "proprio": {"min": _tensor(proprio.min(0)), "max": _tensor(proprio.max(0))},

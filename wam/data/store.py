@@ -1,14 +1,18 @@
 """Episode store: a zarr v3 group in the diffusion_policy layout.
 
-    data/image          uint8   (N, 3, S, S)     S = attrs["image_size"]
-    data/tactile_left   float32 (N, 3, 10, 14)   newtons (normal, shear x, shear y)
-    data/tactile_right  float32 (N, 3, 10, 14)   newtons
+    data/image          uint8   (N, 3, H, W)     H x W = attrs image_height x image_width
+                                                 (a square store may give image_size instead)
+    data/tactile_left   float32 (N, C, h, w)     (C, h, w) = attrs["tactile_shape"], default
+    data/tactile_right  float32 (N, C, h, w)     (3, 10, 14): newtons (normal, shear x, shear y)
     data/proprio        float32 (N, P)           P = attrs["proprio_dim"]
     data/action         float32 (N, A)           A = attrs["action_dim"]
     meta/episode_ends   int64   (E,)             exclusive cumulative ends
-    meta/episode_seeds  int64   (E,)             env seed of each episode
+    meta/episode_seeds  int64   (E,)             env seed of each episode (an imported store: its index)
 
-Group attrs: format, task, image_size, control_hz (Hz), proprio_dim, action_dim.
+Group attrs: format, task, image_size or image_height + image_width, control_hz (Hz),
+proprio_dim, action_dim; optional: tactile_shape, pads (the tactile keys present, default
+both: a one-pad sensor stores one), arrays ({key: {"meaning", "unit"}}), source (where the
+data came from). The simulator's stores are square with both pads and the default field.
 
 Appends are single-writer and commit in order data -> seeds -> episode_ends, so an
 interrupted append leaves a readable store: everything past episode_ends[-1] (data rows,
@@ -24,11 +28,12 @@ from typing import Any
 import numpy as np
 import zarr
 
-from wam.config import Config
+from wam.config import DATASET_TASK, Config
 from wam.shapes import TACTILE_SHAPE
 
 FORMAT = "wam-episodes/1"
-REQUIRED_ATTRS = ("task", "image_size", "control_hz", "proprio_dim", "action_dim")
+REQUIRED_ATTRS = ("task", "control_hz", "proprio_dim", "action_dim")
+PAD_KEYS = ("tactile_left", "tactile_right")
 CHUNK_BYTES = 4 * 2**20  # target size of one time chunk of a data array
 
 
@@ -36,13 +41,30 @@ class StoreError(ValueError):
     """A store that cannot be read or does not fit; the message names the store path."""
 
 
+def image_shape(attrs: Mapping[str, Any]) -> tuple[int, int]:
+    """(H, W) of the stored images: image_height x image_width, or image_size x image_size."""
+    if "image_height" in attrs:
+        return int(attrs["image_height"]), int(attrs["image_width"])
+    return int(attrs["image_size"]), int(attrs["image_size"])
+
+
+def tactile_shape(attrs: Mapping[str, Any]) -> tuple[int, int, int]:
+    """(C, h, w) of one pad's stored reading."""
+    c, h, w = (int(n) for n in attrs.get("tactile_shape", TACTILE_SHAPE))
+    return c, h, w
+
+
+def pads(attrs: Mapping[str, Any]) -> tuple[str, ...]:
+    """The tactile data keys the store holds (both pads unless attrs.pads says otherwise)."""
+    return tuple(attrs.get("pads", PAD_KEYS))
+
+
 def data_layout(attrs: Mapping[str, Any]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Per-step shape and dtype of every data key, from the group attrs."""
-    s = int(attrs["image_size"])
+    field = tactile_shape(attrs)
     return {
-        "image": ((3, s, s), np.dtype(np.uint8)),
-        "tactile_left": (TACTILE_SHAPE, np.dtype(np.float32)),
-        "tactile_right": (TACTILE_SHAPE, np.dtype(np.float32)),
+        "image": ((3, *image_shape(attrs)), np.dtype(np.uint8)),
+        **{pad: (field, np.dtype(np.float32)) for pad in pads(attrs)},
         "proprio": ((int(attrs["proprio_dim"]),), np.dtype(np.float32)),
         "action": ((int(attrs["action_dim"]),), np.dtype(np.float32)),
     }
@@ -99,8 +121,13 @@ class EpisodeStore:
         """A new empty store at `path` (which must not exist)."""
         path = Path(path)
         missing = [k for k in REQUIRED_ATTRS if k not in attrs]
+        if "image_size" not in attrs and not {"image_height", "image_width"} <= set(attrs):
+            missing.append("image_size (or image_height and image_width)")
         if missing:
-            raise StoreError(f"{path}: attrs lack {missing}; required: {list(REQUIRED_ATTRS)}")
+            raise StoreError(f"{path}: attrs lack {missing}; required: {list(REQUIRED_ATTRS)} and the image size")
+        unknown = sorted(set(pads(attrs)) - set(PAD_KEYS))
+        if unknown or not pads(attrs):
+            raise StoreError(f"{path}: attrs.pads is {list(pads(attrs))}: one or both of {list(PAD_KEYS)}")
         if path.exists():
             raise StoreError(f"{path}: already exists; open it or choose a new path")
         group = zarr.open_group(str(path), mode="w-", zarr_format=3)
@@ -173,8 +200,10 @@ class EpisodeStore:
         n = self.n_steps
         return {k: self._read(f"data/{k}", n) for k in (keys or self.keys)}
 
-    def check_finite(self, keys: tuple[str, ...] = ("tactile_left", "tactile_right", "proprio", "action")) -> None:
-        """StoreError naming the array, the episode and the step of the first NaN / inf value."""
+    def check_finite(self, keys: tuple[str, ...] | None = None) -> None:
+        """StoreError naming the array, the episode and the step of the first NaN / inf value
+        (default keys: every float array, i.e. all but the image)."""
+        keys = keys or tuple(k for k in data_layout(self.attrs) if k != "image")
         for key, values in self.load(keys).items():
             bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
             if bad.any():
@@ -225,8 +254,7 @@ class EpisodeStore:
         """Raise StoreError naming the store and every mismatch with `config`."""
         attrs = self.attrs
         expected = {
-            "task": config.task.name,
-            "image_size": config.obs.image_size,
+            **({} if config.task.name == DATASET_TASK else {"task": config.task.name}),  # a dataset keeps its own name
             "proprio_dim": config.obs.proprio_dim,
             "action_dim": config.action.dim,
             "control_hz": config.task.control_hz,
@@ -234,12 +262,32 @@ class EpisodeStore:
         problems = [
             f"attrs.{k} is {attrs.get(k)!r}, config expects {v!r}" for k, v in expected.items() if attrs.get(k) != v
         ]
-        for key, (shape, dtype) in data_layout({**attrs, **expected}).items():
+        problems += self._image_problems(config)
+        if tactile_shape(attrs) != tuple(config.obs.tactile_shape):
+            problems.append(
+                f"attrs.tactile_shape is {list(tactile_shape(attrs))}, config expects obs.tactile_shape="
+                f"{list(config.obs.tactile_shape)}"
+            )
+        wanted_pad = f"tactile_{config.obs.tactile_pad}"
+        if wanted_pad not in pads(attrs):  # even without obs.tactile: the batches carry the pad's field
+            problems.append(f"obs.tactile_pad={config.obs.tactile_pad} but the store holds only {list(pads(attrs))}")
+        for key, (shape, dtype) in data_layout(attrs).items():
             problems += self._array_problems(key, shape, dtype)
         if self.n_episodes == 0:
             problems.append("it holds no episodes")
         if problems:
             raise StoreError(f"episode store {self.path} does not fit the config: " + "; ".join(problems))
+
+    def _image_problems(self, config: Config) -> list[str]:
+        """With obs.image_fit=exact the stored images must be image_size x image_size."""
+        h, w = image_shape(self.attrs)
+        size = config.obs.image_size
+        if config.obs.image_fit != "exact" or (h, w) == (size, size):
+            return []
+        hint = " (set obs.image_fit=resize or center_crop to convert)"
+        if "image_height" in self.attrs:
+            return [f"attrs.image_height x image_width is {h}x{w}, config expects obs.image_size={size}{hint}"]
+        return [f"attrs.image_size is {h}, config expects {size}{hint}"]
 
     def _array_problems(self, key: str, shape: tuple[int, ...], dtype: np.dtype) -> list[str]:
         name = f"data/{key}"

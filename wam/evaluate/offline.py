@@ -37,8 +37,9 @@ from wam.data.loader import spaced
 from wam.data.sampler import EpisodeWindows
 from wam.data.stats import episode_rows
 from wam.data.store import EpisodeStore
+from wam.data.store import pads as store_pads
 from wam.policies.base import OBS_KEYS, Policy, eval_mode
-from wam.sim.signals import ACTION_GROUPS, CONTACT_N, PADS, contact_signal
+from wam.sim.signals import ACTION_GROUPS, CONTACT_N, contact_signal
 
 NN_POOL = 8  # side of the pooled image in the nearest-neighbour features
 Predictor = Callable[[dict[str, torch.Tensor]], torch.Tensor]  # batch -> (N, H, A) physical
@@ -67,14 +68,14 @@ def held_out_windows(store: EpisodeStore, config: Config, episodes: Sequence[int
     windows = EpisodeWindows(store, config, episodes)
     pick = spaced(len(windows), config.eval.offline_windows)
     steps = windows.start_steps[pick]
-    pads = store.load(PADS)
+    pads = store.load(store_pads(store.attrs))
     contact = contact_signal({k: v[steps] for k, v in pads.items()}) > CONTACT_N
     return HeldOut(stack(windows, pick), np.asarray(contact, dtype=bool))
 
 
 def contact_fraction(store: EpisodeStore) -> float:
-    """Share of all stored steps in contact (both pads' tared |field| summed > CONTACT_N)."""
-    pads = store.load(PADS)
+    """Share of all stored steps in contact (the pads' tared |field| summed > CONTACT_N)."""
+    pads = store.load(store_pads(store.attrs))
     return float(np.mean(contact_signal(pads) > CONTACT_N)) if store.n_steps else 0.0
 
 

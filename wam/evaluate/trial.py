@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from wam import schema
-from wam.config import SYNTHETIC_TASK, Config
+from wam.config import NO_SIMULATOR_TASKS, Config
 from wam.data.store import EpisodeStore
 from wam.evaluate import offline
 from wam.evaluate.closed_loop import PolicyEvaluator
@@ -23,7 +23,7 @@ from wam.sim.evaluate import EvalResult
 
 
 def closed_loop_enabled(config: Config) -> bool:
-    return config.eval.every > 0 and config.eval.episodes > 0 and config.task.name != SYNTHETIC_TASK
+    return config.eval.every > 0 and config.eval.episodes > 0 and config.task.name not in NO_SIMULATOR_TASKS
 
 
 def evaluation_due(config: Config, step: int) -> bool:

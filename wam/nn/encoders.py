@@ -4,9 +4,13 @@ Visual (`model.visual_encoder`): torchvision ResNet-18 (fc removed, 512 features
 input normalisation inside, optional pretrained weights from a local torchvision state_dict
 (nothing is ever downloaded); or `small_cnn`, a 4-layer CNN for laptop presets whose
 spatial-softmax keypoints keep where things are in the image (global pooling loses it).
-Tactile: the 3x10x14 force field (channels normal, shear x, shear y; standardised by the
-Normalizer before it gets here) through either a from-scratch ResNet-18 with a 3x3 stride-1
-stem and no max-pool (10x14 -> 10x14 -> 5x7 -> 3x4 -> 2x2), or a small 3-layer CNN.
+Tactile: one pad's reading (C, h, w), standardised by the Normalizer before it gets here (the
+simulator's 3x10x14 force field: normal, shear x, shear y; a 1x32x32 pressure map), through
+either a from-scratch ResNet-18 or a small 3-layer CNN, each taking C input channels. The
+ResNet's stem adapts to the reading's size: below 64 taxels a side a 3x3 stride-1 stem and
+no max-pool, so a small sensor keeps its resolution into the residual stages (10x14 -> 10x14
+-> 5x7 -> 3x4 -> 2x2; 32x32 -> 32x32 -> 16 -> 8 -> 4); from 64 up (an optical sensor's
+image) torchvision's 7x7 stride-2 stem and max-pool.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from torch import nn
 from torchvision.models import resnet18
 
 from wam.config import ConfigError
+from wam.shapes import TACTILE_SHAPE
 
 RESNET_FEATURES = 512
 SMALL_CNN_FEATURES = 128
@@ -77,16 +82,23 @@ def load_resnet18_weights(backbone: nn.Module, path: str) -> None:
         raise ConfigError(f"{where}: not a torchvision ResNet-18 state_dict: {exc}") from exc
 
 
+SMALL_SENSOR_SIDE = 64  # taxels: below it on the shorter side, the ResNet keeps a stride-1 stem
+
+
 class TactileResNet18(nn.Module):
-    """(B, 3, 10, 14) standardised force field -> (B, 512); ResNet-18 from scratch, small-input stem."""
+    """(B, C, h, w) standardised reading -> (B, 512); ResNet-18 from scratch, stem by size (module docstring)."""
 
     out_dim = RESNET_FEATURES
 
-    def __init__(self, norm: str = "batch"):
+    def __init__(self, shape: tuple[int, int, int] = TACTILE_SHAPE, norm: str = "batch"):
         super().__init__()
+        channels, h, w = shape
         self.backbone = resnet18(weights=None, norm_layer=NORMS[norm])
-        self.backbone.conv1 = nn.Conv2d(3, 64, kernel_size=3, stride=1, padding=1, bias=False)
-        self.backbone.maxpool = nn.Identity()
+        if min(h, w) < SMALL_SENSOR_SIDE:
+            self.backbone.conv1 = nn.Conv2d(channels, 64, kernel_size=3, stride=1, padding=1, bias=False)
+            self.backbone.maxpool = nn.Identity()
+        else:
+            self.backbone.conv1 = nn.Conv2d(channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
         self.backbone.fc = nn.Identity()
 
     def forward(self, tactile: torch.Tensor) -> torch.Tensor:
@@ -94,13 +106,13 @@ class TactileResNet18(nn.Module):
 
 
 class SmallTactileCNN(nn.Module):
-    """(B, 3, 10, 14) standardised force field -> (B, 128); three 3x3 conv layers + global pool."""
+    """(B, C, h, w) standardised reading -> (B, 128); three 3x3 conv layers + global pool."""
 
     out_dim = SMALL_CNN_FEATURES
 
-    def __init__(self):
+    def __init__(self, channels: int = TACTILE_SHAPE[0]):
         super().__init__()
-        widths = (3, 32, 64, SMALL_CNN_FEATURES)
+        widths = (channels, 32, 64, SMALL_CNN_FEATURES)
         layers: list[nn.Module] = []
         for i, (c_in, c_out) in enumerate(zip(widths[:-1], widths[1:])):
             stride = 1 if i == 0 else 2  # 10x14 -> 10x14 -> 5x7 -> 3x4
@@ -161,10 +173,11 @@ def build_visual_encoder(name: str, pretrained: str | None = None, norm: str = "
     raise ConfigError(f"model.visual_encoder={name!r}: expected 'resnet18' or 'small_cnn'")
 
 
-def build_tactile_encoder(name: str, norm: str = "batch") -> nn.Module:
-    """`model.tactile_encoder` -> module with `.out_dim` (norm as for build_visual_encoder)."""
+def build_tactile_encoder(name: str, shape: tuple[int, int, int] = TACTILE_SHAPE, norm: str = "batch") -> nn.Module:
+    """`model.tactile_encoder` for readings of `shape` (C, h, w: obs.tactile_shape) -> module
+    with `.out_dim` (norm as for build_visual_encoder)."""
     if name == "resnet18":
-        return TactileResNet18(norm)
+        return TactileResNet18(shape, norm)
     if name == "small_cnn":
-        return SmallTactileCNN()
+        return SmallTactileCNN(shape[0])
     raise ConfigError(f"model.tactile_encoder={name!r}: expected 'resnet18' or 'small_cnn'")

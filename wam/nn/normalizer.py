@@ -6,7 +6,7 @@ torch tensors, numpy arrays or lists, float, per channel):
     {
         "action":  {"min": (A,), "max": (A,)},      physical action units (m, rad, m)
         "proprio": {"min": (P,), "max": (P,)},      physical proprio units (m, 6D rotation, m)
-        "tactile": {"mean": (3,), "std": (3,)},     newtons, per force-field channel
+        "tactile": {"mean": (C,), "std": (C,)},     per channel of the pad's reading (newtons)
     }
 
 Action and proprio are min-max scaled to [-1, 1] per dimension; a dimension whose half-range
@@ -35,7 +35,7 @@ _EXPECTED = {
 
 
 class Normalizer(nn.Module):
-    """Physical units <-> network units for action (B, ..., A), proprio (B, P), tactile (B, 3, 10, 14)."""
+    """Physical units <-> network units for action (B, ..., A), proprio (B, P), tactile (B, C, h, w)."""
 
     def __init__(self, action_dim: int, proprio_dim: int, tactile_channels: int = 3, tactile_floor: float = EPS):
         super().__init__()
@@ -90,6 +90,6 @@ class Normalizer(nn.Module):
         return (proprio - self.proprio_center) / self.proprio_scale
 
     def normalize_tactile(self, tactile: torch.Tensor) -> torch.Tensor:
-        """(B, 3, 10, 14) newtons -> standardised per channel."""
+        """(B, C, h, w) physical (newtons) -> standardised per channel."""
         shape = (-1, 1, 1)
         return (tactile - self.tactile_mean.view(shape)) / self.tactile_std.view(shape)

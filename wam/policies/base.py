@@ -2,7 +2,8 @@
 
 Observation dict (physical units, channels first):
     image    (B, 3, S, S) float in [0, 1]          S = obs.image_size
-    tactile  (B, 3, 10, 14) newtons                 channels: normal, shear x, shear y
+    tactile  (B, C, h, w) = obs.tactile_shape       the simulator's: (3, 10, 14) newtons, channels
+                                                     normal, shear x, shear y
     proprio  (B, P)                                  P = obs.proprio_dim
 With horizon.obs = T > 1 each observation key gains a time axis after the batch: (B, T, ...).
 
@@ -10,7 +11,7 @@ A training batch adds
     action          (B, H, A)     H = horizon.action, A = action.dim, physical units
     action_is_pad   (B, H) bool   steps past the episode end (repeated last action)
     future_image    (B, 3, S, S)  the frame at t + horizon.vis
-    future_tactile  (B, 3, 10, 14) the force field at t + horizon.tac
+    future_tactile  (B, C, h, w)  the pad's reading at t + horizon.tac
 """
 
 from __future__ import annotations
@@ -108,10 +109,11 @@ class Policy(nn.Module, ABC):
     def predict_action_chunk(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, H, A) actions in physical units for the observations in `obs`."""
 
-    @abstractmethod
     def inference_graphs(self, obs: dict[str, torch.Tensor]) -> InferenceGraphs:
         """The inference of this policy as graphs an exporter can trace, on example `obs`
-        (observation keys of `observation_keys()`, batch first)."""
+        (observation keys of `observation_keys()`, batch first). Every registered family
+        implements it (tests/export run each one); `wam export` refuses a policy that does not."""
+        raise NotImplementedError(f"{type(self).__name__} declares no inference graphs: it cannot be exported")
 
     def observation_keys(self) -> tuple[str, ...]:
         """The observation keys this policy reads, in OBS_KEYS order (no tactile without obs.tactile)."""

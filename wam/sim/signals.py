@@ -30,8 +30,11 @@ MIN_IMAGE_PX = 8  # smallest side (px) of the wrist camera's square image
 
 
 def contact_signal(obs: Mapping[str, np.ndarray]) -> np.ndarray | float:
-    """Total |force| (N) over both pads' tared fields: a float for one observation
-    (tactile_left/right (3, 10, 14)), an (N,) array for stacked ones ((N, 3, 10, 14))."""
-    left, right = (np.asarray(obs[pad]) for pad in PADS)
-    total = np.abs(left).sum(axis=(-3, -2, -1)) + np.abs(right).sum(axis=(-3, -2, -1))
-    return float(total) if total.ndim == 0 else total
+    """Total |reading| over the pads' tared fields (N; both pads in the simulator, the pads a
+    store holds otherwise): a float for one observation (tactile_left/right (C, h, w)), an (N,)
+    array for stacked ones ((N, C, h, w))."""
+    present = [np.abs(np.asarray(obs[pad])).sum(axis=(-3, -2, -1)) for pad in PADS if pad in obs]
+    if not present:
+        raise KeyError(f"contact_signal needs at least one of {PADS}, got {sorted(obs)}")
+    total = sum(present[1:], present[0])
+    return float(total) if np.ndim(total) == 0 else total

@@ -2,7 +2,7 @@
 encoders, the noise-prediction loss and the denoising loop (diffusers' DDPMScheduler).
 
 Observation (wam.policies.base), T = horizon.obs frames: image (B, T, 3, S, S), tactile
-(B, T, 3, 10, 14), proprio (B, T, P); a batch without the time axis is one frame (T = 1).
+(B, T, C, h, w) (obs.tactile_shape), proprio (B, T, P); a batch without the time axis is one frame (T = 1).
 Encoders (GroupNorm instead of BatchNorm, from scratch): f_vis (B, T, F_vis), f_tac (B, T,
 F_tac) when obs.tactile, proprio scaled to [-1, 1].
 
@@ -58,9 +58,10 @@ class DiffusionBase(Policy):
     def __init__(self, config: ScheduledConfig):
         super().__init__(config)
         m, A, P = config.model, config.action.dim, config.obs.proprio_dim
-        self.normalizer = Normalizer(A, P, tactile_floor=config.obs.tactile_floor_n)
+        self.normalizer = Normalizer(A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n)
         self.visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained, norm="group")
-        self.tactile = build_tactile_encoder(m.tactile_encoder, norm="group") if config.obs.tactile else None
+        shape = config.obs.tactile_shape
+        self.tactile = build_tactile_encoder(m.tactile_encoder, shape, norm="group") if config.obs.tactile else None
         self.scheduler = make_scheduler(config)
 
     # -- observation --------------------------------------------------------------------

@@ -60,9 +60,9 @@ class AgileWAM(Policy):
         if config.predict.tac:
             self.segments["tac"] = m.tac_latent_dim
         latent_dim = sum(self.segments.values())
-        self.normalizer = Normalizer(A, P, tactile_floor=config.obs.tactile_floor_n)
+        self.normalizer = Normalizer(A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n)
         visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained)
-        tactile = build_tactile_encoder(m.tactile_encoder) if config.obs.tactile else None
+        tactile = build_tactile_encoder(m.tactile_encoder, config.obs.tactile_shape) if config.obs.tactile else None
         self.obs_encoder = ObservationEncoder(visual, tactile, P, latent_dim, parallel=m.parallel_encoders)
         self.action_ae = ActionAutoencoder(
             H,

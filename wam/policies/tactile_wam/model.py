@@ -66,7 +66,7 @@ class TactileWAM(DiffusionBase):
 
     # -- pieces -------------------------------------------------------------------------
     def touch_summary(self, tactile: torch.Tensor) -> torch.Tensor:
-        """(B, 3, 10, 14) newtons -> (B,) mean standardised normal force (the touch state c)."""
+        """(B, C, h, w) reading -> (B,) mean standardised channel 0 (normal force / pressure: the touch state c)."""
         return self.normalizer.normalize_tactile(tactile)[:, 0].mean(dim=(1, 2))
 
     def bias(self, delta: torch.Tensor) -> torch.Tensor:
