@@ -46,6 +46,20 @@ SYNTHETIC_TASK = "synthetic"
 # import`) and measure the held-out errors only; there is no closed-loop evaluation.
 DATASET_TASK = "dataset"
 NO_SIMULATOR_TASKS = (SYNTHETIC_TASK, DATASET_TASK)
+
+
+def store_task_label(path: str | Path) -> str:
+    """A dataset task's name in trial ids, tags and reports: its store's file name without .zarr."""
+    return Path(path).name.removesuffix(".zarr")
+
+
+def task_label(config: Config) -> str:
+    """The task's name in trial ids, tags and reports: task.name, a dataset task's store label."""
+    if config.task.name == DATASET_TASK and config.data.path is not None:
+        return store_task_label(config.data.path)
+    return config.task.name
+
+
 # Keys that label or pace a run, or choose where it runs, but do not change what it learns:
 # left out of the sweep's config hash (dedup) and free to change when a trial resumes.
 RESULT_NEUTRAL_KEYS = frozenset(

@@ -54,3 +54,36 @@ def test_sim_sweep_logs_success_metrics_and_reports_them(tmp_path, store, ray_wi
     success = (out / "success_best.md").read_text()
     assert "Peg Insertion" in success and "—" not in success.split("\n\n")[1]
     assert (out / "ablation.png").stat().st_size > 0
+
+
+def test_a_sweep_entry_naming_a_robots_store_trains_on_it_and_the_report_says_there_is_no_simulator(
+    tmp_path, store, ray_with_demo_cache
+):
+    """A store from a robot (no simulator made it) in place of a task: the trials train on it,
+    log the held-out errors and their references, and no success; the report says so."""
+    from tests.data.test_sensor_shapes import robot_store
+
+    robot = robot_store(tmp_path / "my_robot.zarr", episodes=(9, 7, 8, 6))
+    overrides = {**TINY, "obs.image_fit": "resize", "data.val_fraction": 0.5, "train.log_every": 2}
+    path = write_sweep(
+        tmp_path,
+        name="robotdata",
+        overrides=overrides,
+        tasks=["my_robot.zarr"],
+        variants=[{"from": str(ABLATION), "only": ["agile_wam"]}],
+        budget={"steps": 4, "eval_every": 2, "eval_episodes": 1},
+    )
+    outcome = run_sweep(load_sweep(path), tracking_uri=store)
+    assert (outcome.started, outcome.finished, outcome.failed) == (1, 1, 0)
+    (trial,) = runs(store, "robotdata", "trial")
+    assert trial.data.tags["wam.task"] == "my_robot" and trial.data.tags["wam.trial_id"] == "agile_wam.my_robot.s0"
+    assert "success_rate_best" not in trial.data.metrics and "eval/success_rate" not in trial.data.metrics
+    metrics = trial.data.metrics
+    assert "val/pos_mm_h" in metrics and "ref/const/pos_mm_h" in metrics and "ref/nn/pos_mm_h" in metrics
+    assert robot.path.exists()
+
+    out = tmp_path / "report"
+    result = CliRunner().invoke(report_cli, [str(path), "--tracking-uri", store, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    index = (out / "index.md").read_text()
+    assert "my_robot: no simulator, so no closed-loop evaluation" in index

@@ -45,6 +45,7 @@ TRIAL_COLUMNS = (
     "git_commit",
     "preset",
     "task_setting",
+    "simulated",
     "demo_contact",
 )
 HISTORY_KEYS = (
@@ -186,6 +187,7 @@ def run_row(run: Run) -> dict:
         "git_commit": tags.get(schema.GIT_COMMIT),
         "preset": tags.get(schema.PRESET),
         "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
+        "simulated": tags.get(schema.SIMULATED, "true") != "false",  # runs older than the tag: simulated
         "demo_contact": metrics.get(schema.DEMO_CONTACT),
         "last_step": None,
         "run_id": run.info.run_id,
@@ -251,6 +253,7 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
         "git_commit",
         "preset",
         "task_setting",
+        "simulated",
         "demo_contact",
     ]
     for col in take:

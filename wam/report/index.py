@@ -22,6 +22,11 @@ def _tag(runs: SweepRuns, key: str, column: str | None = None) -> str:
     return ", ".join(values) if values else "not recorded"
 
 
+def simulated(trials: pd.DataFrame) -> pd.Series:
+    """Per trial: does a simulator run its task (unknown, e.g. a trial never started: yes)."""
+    return trials["simulated"].fillna(True).astype(bool) if "simulated" in trials else pd.Series(True, trials.index)
+
+
 def status_counts(trials: pd.DataFrame) -> dict[str, int]:
     s = trials["status"]
     return {
@@ -63,6 +68,11 @@ def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
     ]
     if not runs.has_plan:
         lines.append("- No plan.json (parent run) found: MISSING trials cannot be determined.")
+    for task in sorted(set(runs.trials.loc[~simulated(runs.trials), "task"])):
+        lines.append(
+            f"- {task}: no simulator, so no closed-loop evaluation: its trials appear in the held-out "
+            "tables only (success on the robot: `wam trials record`, Table II)"
+        )
     commits = set(runs.trials["git_commit"].dropna())
     if len(commits) > 1:
         lines.append(f"- Trials ran at several commits: {', '.join(sorted(commits))}")
@@ -77,7 +87,7 @@ def _problem_sections(trials: pd.DataFrame) -> list[str]:
         ("Running trials (not in the tables yet)", trials["status"].isin(("RUNNING", "SCHEDULED")), False),
         (
             f"Finished without `{schema.SUCCESS_BEST}`",
-            (trials["status"] == "FINISHED") & trials[schema.SUCCESS_BEST].isna(),
+            (trials["status"] == "FINISHED") & trials[schema.SUCCESS_BEST].isna() & simulated(trials),
             False,
         ),
         ("Runs not in the plan", ~trials["planned"].astype(bool), False),

@@ -7,7 +7,8 @@ Override order, later wins:
       < sweep `overrides`
       < the variant's `delta`
       < the grid point (one value per `grid` axis)
-      < task / seed / budget: task.name, train.seed, train.steps, eval.every, eval.episodes
+      < task / seed / budget: task.name (and data.path for a store entry: task_entry),
+        train.seed, train.steps, eval.every, eval.episodes
 
 What a policy name implies (its family's `policies`) is applied last by `wam.configure.build_config`; it must
 contradict nothing the user set, or the trial fails to build. A search point (Optuna)
@@ -20,10 +21,11 @@ import copy
 import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from wam import schema
-from wam.config import Config, ConfigError, apply_delta, config_hash, load_tree
+from wam.config import DATASET_TASK, Config, ConfigError, apply_delta, config_hash, load_tree, store_task_label
 from wam.configure import build_config
 from wam.sweep.spec import SpaceDim, Sweep, Variant
 from wam.sweep.yamlfile import SweepError
@@ -65,6 +67,20 @@ def base_tree(sweep: Sweep) -> tuple[dict[str, Any], str]:
     return tree, source
 
 
+STORE_SUFFIX = ".zarr"
+
+
+def task_entry(entry: str, sweep: Sweep) -> tuple[str, dict[str, Any]]:
+    """(the task's name in trial ids and reports, the dotted values it sets) for one entry of
+    `tasks`: a simulated task by its name, or an episode store by its path (ending in .zarr,
+    relative to the sweep file; e.g. a robot's demonstrations from `wam data import`), trained
+    as task.name=dataset (held-out metrics, no closed-loop evaluation) and named after its file."""
+    if not entry.endswith(STORE_SUFFIX):
+        return entry, {"task.name": entry}
+    path = Path(entry) if Path(entry).is_absolute() else (sweep.path.parent / entry).resolve()
+    return store_task_label(path), {"task.name": DATASET_TASK, "data.path": str(path)}
+
+
 def _trial_tree(
     template: Mapping[str, Any], sweep: Sweep, variant: Variant, point: Mapping[str, Any], task: str, seed: int
 ) -> dict[str, Any]:
@@ -73,7 +89,7 @@ def _trial_tree(
     apply_delta(tree, point)
     budget = sweep.spec.budget
     last = {
-        "task.name": task,
+        **task_entry(task, sweep)[1],
         "train.seed": seed,
         "train.steps": budget.steps,
         "eval.every": budget.eval_every,
@@ -120,8 +136,9 @@ def make_trial(
     """Resolve one (variant, task, seed, point) into a Trial."""
     tree = _trial_tree(template, sweep, variant, point, task, seed)
     config = _build(tree, sweep, variant, point, point_where or str(sweep.path), task)
+    label = task_entry(task, sweep)[0]
     return Trial(
-        trial_id, variant.name, variant.study, variant.hypothesis, task, seed, dict(point), config, config_hash(config)
+        trial_id, variant.name, variant.study, variant.hypothesis, label, seed, dict(point), config, config_hash(config)
     )
 
 
@@ -144,7 +161,7 @@ def expand(sweep: Sweep) -> list[Trial]:
         sweep.variants, sweep.spec.tasks, sweep.spec.seeds, enumerate(points)
     ):
         suffix = f".g{k}" if sweep.spec.grid else ""
-        trial_id = f"{variant.name}.{task}.s{seed}{suffix}"
+        trial_id = f"{variant.name}.{task_entry(task, sweep)[0]}.s{seed}{suffix}"
         trials.append(make_trial(sweep, template, variant, task, seed, point, trial_id, sweep.where(("grid",))))
     if sweep.spec.search is not None:
         _check_space(sweep, template)
@@ -189,7 +206,15 @@ def search_trial(sweep: Sweep, point: Mapping[str, Any], template: Mapping[str, 
     """The trial for one search point; its id carries a short hash of the resolved config."""
     variant, task, seed = sweep.variants[0], sweep.spec.tasks[0], sweep.spec.seeds[0]
     trial = make_trial(sweep, template, variant, task, seed, point, "pending", sweep.where(("search", "space")))
-    trial_id = f"{variant.name}.{task}.s{seed}.q{trial.config_hash[:8]}"
+    trial_id = f"{variant.name}.{trial.task}.s{seed}.q{trial.config_hash[:8]}"
     return Trial(
-        trial_id, trial.variant, trial.study, trial.hypothesis, task, seed, trial.grid, trial.config, trial.config_hash
+        trial_id,
+        trial.variant,
+        trial.study,
+        trial.hypothesis,
+        trial.task,
+        seed,
+        trial.grid,
+        trial.config,
+        trial.config_hash,
     )

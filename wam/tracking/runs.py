@@ -23,7 +23,7 @@ from mlflow.tracking import MlflowClient
 
 import wam
 from wam import schema
-from wam.config import Config
+from wam.config import NO_SIMULATOR_TASKS, Config, task_label
 from wam.tracking.store import connect, exists, sqlite_path, store_dir
 
 __all__ = ["MetricPoint", "RunInfo", "Runs", "driver_id", "driver_state", "latest_by_hash", "run_info", "trial_tags"]
@@ -194,7 +194,8 @@ def trial_tags(
         schema.VARIANT: variant,
         schema.STUDY: study,
         schema.HYPOTHESIS: hypothesis,
-        schema.TASK: config.task.name,
+        schema.TASK: task_label(config),
+        schema.SIMULATED: str(config.task.name not in NO_SIMULATOR_TASKS).lower(),
         schema.TASK_SETTING: config.task.setting,
         schema.SEED: str(config.train.seed),
         schema.CONFIG_HASH: config_hash,
