@@ -3,6 +3,12 @@
     .venv/bin/python benchmarks/train_speed.py                       # every policy, cpu_small, batch 16, 64 px
     .venv/bin/python benchmarks/train_speed.py --preset cpu_study --batch 32 --threads 1   # the laptop study's setting
     .venv/bin/python benchmarks/train_speed.py --quick               # a smoke run (tiny, seconds)
+    .venv/bin/python benchmarks/train_speed.py --robot-shapes --threads 2   # also a robot's data, side by side
+
+--robot-shapes adds, per policy and thread count, the same training on a store shaped like the
+paper's real robot (a 320x240 camera resized to --image-size by obs.image_fit=resize, one
+32x32 pressure pad, 8-d state, 7-d actions; random values, 8 episodes of 60 steps), so the
+cost of the resize and of the other sensor is the ratio of the two rows.
 
 Each (policy, thread count) runs in its own process (so torch's thread pool and the peak RSS
 are its own): build the synthetic store and the policy, run --warmup steps, then time --steps
@@ -39,8 +45,9 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
     from wam.train import build_trainer, open_training_store, to_device, train_step
 
     torch.set_num_threads(args.threads)
+    data = ["task.name=synthetic"] if args.store is None else [f"data.path={args.store}", "obs.image_fit=resize"]
     overrides = [
-        "task.name=synthetic",
+        *data,
         f"obs.image_size={args.image_size}",
         f"train.batch_size={args.batch}",
         f"train.threads={args.threads}",
@@ -64,6 +71,7 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
         seconds = time.perf_counter() - start
     return {
         "policy": args.policy,
+        "data": "sim" if args.store is None else "robot 240x320 + 1x32x32",
         "threads": args.threads,
         "steps": args.steps,
         "seconds": round(seconds, 3),
@@ -73,7 +81,29 @@ def measure_one(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def run_child(args: argparse.Namespace, policy: str, threads: int) -> dict[str, Any]:
+def robot_store(path: Path) -> Path:
+    """A store shaped like the paper's real robot (see the module docstring), random values."""
+    import numpy as np
+
+    from wam.data.store import EpisodeStore
+
+    attrs = {"task": "robot_shapes", "image_height": 240, "image_width": 320, "control_hz": 30.0, "proprio_dim": 8,
+             "action_dim": 7, "tactile_shape": [1, 32, 32], "pads": ["tactile_left"]}  # fmt: skip
+    store, rng = EpisodeStore.create(path, attrs), np.random.default_rng(0)
+    for episode in range(8):
+        store.append_episode(
+            {
+                "image": rng.integers(0, 256, (60, 3, 240, 320), dtype=np.uint8),
+                "tactile_left": rng.gamma(2.0, 5.0, (60, 1, 32, 32)).astype(np.float32),
+                "proprio": rng.normal(size=(60, 8)).astype(np.float32),
+                "action": rng.normal(scale=0.01, size=(60, 7)).astype(np.float32),
+            },
+            seed=episode,
+        )
+    return path
+
+
+def run_child(args: argparse.Namespace, policy: str, threads: int, store: Path | None = None) -> dict[str, Any]:
     cmd = [
         sys.executable,
         __file__,
@@ -92,6 +122,7 @@ def run_child(args: argparse.Namespace, policy: str, threads: int) -> dict[str, 
         policy,
         "--preset",
         args.preset,
+        *(["--store", str(store)] if store else []),
     ]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
@@ -107,7 +138,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--policies", default=",".join(registered_policies()), help="comma-separated policy names")
     parser.add_argument("--preset", default="cpu_small", help="meta.preset whose family sizes are used")
+    parser.add_argument("--robot-shapes", action="store_true", help="also train on a robot-shaped store (docstring)")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--store", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         args.threads, args.policy = args.threads[0], args.policies
@@ -115,11 +148,13 @@ def main() -> None:
         return
     if args.quick:
         args.steps, args.warmup, args.batch, args.image_size, args.threads, args.preset = 2, 1, 4, 32, [1], "tiny"
-    rows = [run_child(args, p, n) for p in args.policies.split(",") for n in args.threads]
-    print(f"{'policy':>12} {'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
+    with tempfile.TemporaryDirectory() as tmp:
+        stores = [None] + ([robot_store(Path(tmp) / "robot_shapes.zarr")] if args.robot_shapes else [])
+        rows = [run_child(args, p, n, s) for p in args.policies.split(",") for n in args.threads for s in stores]
+    print(f"{'policy':>12} {'data':>24} {'threads':>7} {'steps/s':>8} {'samples/s':>10} {'peak RSS MB':>12}")
     for r in rows:
         print(
-            f"{r['policy']:>12} {r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} "
+            f"{r['policy']:>12} {r['data']:>24} {r['threads']:>7} {r['steps_per_s']:>8.2f} {r['samples_per_s']:>10.1f} "
             f"{r['peak_rss_mb']:>12.0f}"
         )
     import torch
@@ -137,7 +172,8 @@ def main() -> None:
         "results": rows,
     }
     RESULTS.mkdir(exist_ok=True)
-    out = RESULTS / ("train_speed_quick.json" if args.quick else f"train_speed_{args.preset}.json")
+    suffix = "_robot" if args.robot_shapes else ""
+    out = RESULTS / ("train_speed_quick.json" if args.quick else f"train_speed_{args.preset}{suffix}.json")
     out.write_text(json.dumps(record, indent=2))
     print(f"wrote {out}")
 

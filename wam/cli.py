@@ -13,22 +13,28 @@ import click
 # name -> "module:attribute" of a click command or group
 SUBCOMMANDS = {
     "demos": "wam.demos_cli:demos",
+    "data": "wam.datasets.commands:data",
     "train": "wam.train_cli:train_command",
     "eval": "wam.evaluate.commands:eval_command",
     "sweep": "wam.sweep.commands:sweep",
     "report": "wam.report.commands:report",
     "latency": "wam.latency:latency_command",
     "export": "wam.export.commands:export_command",
+    "run": "wam.deploy.commands:run_command",
+    "trials": "wam.trials_cli:trials",
 }
 
 HELP = {
     "demos": "Scripted-expert demonstrations into an episode store.",
+    "data": "Robot datasets (LeRobot v3.0, zarr replay buffers) in and out of an episode store.",
     "train": "One training trial from a config file plus dotted overrides.",
     "eval": "Closed-loop success rate of a checkpoint on a task.",
     "sweep": "Plan, run and inspect a YAML sweep (Ray + MLflow).",
     "report": "Tables and figures for a sweep, from MLflow.",
     "latency": "Batch-1 inference-latency benchmark over policies.",
     "export": "A checkpoint as ONNX (or pt2) graphs + manifest, checked against PyTorch.",
+    "run": "A checkpoint or export in a fixed-rate control loop on a task (timing stats).",
+    "trials": "Record a trial's success on a real robot (Table II of the report).",
 }
 
 

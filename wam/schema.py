@@ -36,6 +36,7 @@ ROLE, ROLE_SWEEP, ROLE_TRIAL, ROLE_LATENCY = "wam.role", "sweep", "trial", "late
 SWEEP, SWEEP_FILE, DRIVER = "wam.sweep", "wam.sweep_file", "wam.driver"
 TRIAL_ID, VARIANT, STUDY, HYPOTHESIS = "wam.trial_id", "wam.variant", "wam.study", "wam.hypothesis"
 TASK, TASK_SETTING, SEED, GRID = "wam.task", "wam.task_setting", "wam.seed", "wam.grid"
+ROBOT_OUTCOME = "wam.robot."  # + task: a trial's success on a real robot, JSON {"successes", "episodes", ...}
 SIMULATED = "wam.simulated"  # "false" for a task no simulator runs (a robot's store): no closed-loop evaluation
 CONFIG_HASH, POLICY, PRESET = "wam.config_hash", "wam.policy", "wam.preset"
 VERSION, GIT_COMMIT, DEVICE = "wam.version", "wam.git_commit", "wam.device"

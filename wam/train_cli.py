@@ -16,6 +16,7 @@ from tqdm import tqdm
 
 from wam import schema
 from wam.cli_support import clean_errors
+from wam.config import NO_SIMULATOR_TASKS, task_label
 from wam.configure import load_config
 from wam.train import Both, Callback, run_trial
 
@@ -105,6 +106,11 @@ def train_command(
     if logger is not None:
         logger.close(result)
     click.echo(f"trained {result.steps} steps; deployable checkpoint {result.deployable}")
+    if config.task.name in NO_SIMULATOR_TASKS:
+        click.echo(
+            f"  task {task_label(config)} has no simulator: no closed-loop evaluation, held-out metrics only "
+            "(measure success on the robot; `wam trials record` attaches it to an MLflow run)"
+        )
     for name in (
         schema.TRAIN_LOSS,
         schema.TRAIN_ACTION_L1,

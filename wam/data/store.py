@@ -91,11 +91,11 @@ class EpisodeStore:
             )
         self._seeds = seeds[: len(self._ends)]
 
-    def _read(self, name: str, stop: int | None = None) -> np.ndarray:
-        """Array `name` (rows :stop); StoreError naming the store and the array if it cannot be read."""
+    def _read(self, name: str, stop: int | None = None, start: int = 0) -> np.ndarray:
+        """Array `name` (rows start:stop); StoreError naming the store and the array if it cannot be read."""
         try:
             array = self._group[name]
-            return np.asarray(array[:stop] if stop is not None else array[:])
+            return np.asarray(array[start:stop])
         except Exception as exc:  # zarr/numcodecs raise many types for corrupt chunks
             raise StoreError(
                 f"{self.path}: cannot read array '{name}' ({type(exc).__name__}: {exc}); "
@@ -193,7 +193,7 @@ class EpisodeStore:
     def episode(self, i: int) -> dict[str, np.ndarray]:
         """Episode i as {key: (T, ...) array}."""
         start, end = self.episode_bounds(i)
-        return {k: self._read(f"data/{k}", end)[start:] for k in self.keys}
+        return {k: self._read(f"data/{k}", end, start) for k in self.keys}  # only its rows: O(T) per episode
 
     def load(self, keys: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
         """Every committed step of the chosen keys in memory: {key: (N, ...) array}."""

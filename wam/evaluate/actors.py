@@ -1,6 +1,7 @@
 """Trained policies as actor factories for the simulator ((env, seed) -> act_fn).
 
-`LivePolicy` runs a policy object in this process. `HeldTouch` wraps any factory so its
+`LivePolicy` runs a policy object in this process (through `predict_chunks`, the PyTorch
+inference call wam.deploy's PyTorch adapter shares). `HeldTouch` wraps any factory so its
 actors see both force fields held at the episode's first reading (the grasp at rest in free
 air): the control that tells a policy's use of touch from the capacity its tactile branch adds.
 `ShippedPolicy` carries only the config dict and the path of a weights file, so it pickles
@@ -11,6 +12,7 @@ weights at every evaluation, ~0.1 s to load instead of ~2-3 s to rebuild).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -38,11 +40,16 @@ class LivePolicy:
 
     def act(self, history: dict[str, np.ndarray]) -> np.ndarray:
         """(H, A) physical actions for the observation history."""
-        device = next(self.policy.parameters()).device
-        obs = {k: v.to(device) for k, v in env_obs_to_policy(history, self.config).items()}
-        with torch.inference_mode():
-            chunk = self.policy.predict_action_chunk(obs)  # (1, H, A)
-        return chunk[0].float().cpu().numpy()
+        return predict_chunks(self.policy, env_obs_to_policy(history, self.config))[0]
+
+
+def predict_chunks(policy: Any, obs: Mapping[str, torch.Tensor]) -> np.ndarray:
+    """(B, H, A) float32 physical actions of `policy` for policy-input tensors (batch first),
+    run on the policy's device under inference_mode."""
+    device = next(policy.parameters()).device
+    with torch.inference_mode():
+        chunk = policy.predict_action_chunk({k: v.to(device) for k, v in obs.items()})
+    return chunk.float().cpu().numpy()
 
 
 class HeldTouch:

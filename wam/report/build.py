@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from wam import schema
-from wam.report import figures, render, tables
+from wam.report import figures, render, robot, tables
 from wam.report.collect import SweepRuns
 from wam.report.definition import ReportDefinition
 from wam.report.stats import paired_delta, pairs_needed, unique_runs
@@ -194,6 +194,16 @@ def statistics_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, for
     _write_table(report, "statistics", table, csv, formats)
 
 
+def robot_outputs(report: Report, runs: SweepRuns, d: ReportDefinition, formats) -> None:
+    """Table II: success on the robot, from the outcomes recorded on the trial runs."""
+    counts = robot.robot_counts(runs.trials)
+    if counts.empty:
+        report.notes.append("Robot table: no FINISHED trial has robot outcomes (record them with `wam trials record`).")
+        return
+    table, csv = robot.robot_table(counts, d.order(counts["variant"]), d.reference_variant, d.labels)
+    _write_table(report, "robot_success", table, csv, formats)
+
+
 def ablation_deltas(studies: list[tuple[str, list[str], pd.DataFrame]], d: ReportDefinition) -> list[tuple]:
     """(study, variant, paired_delta result) of each ablation variant against the reference."""
     ref = d.reference_variant
@@ -273,6 +283,7 @@ def build_report(
         "heldout_table": lambda: heldout_outputs(report, histories, runs, definition, formats),
         "latency_table": lambda: latency_outputs(report, latency, definition, formats),
         "statistics": lambda: statistics_outputs(report, runs, definition, formats),
+        "robot_table": lambda: robot_outputs(report, runs, definition, formats),
     }
     for name in definition.outputs:
         steps[name]()

@@ -30,6 +30,7 @@ from mlflow.entities import Run, ViewType
 
 from wam import schema
 from wam.report.errors import ReportError
+from wam.tracking.outcomes import outcomes_of
 from wam.yamlio import YamlFileError, read_yaml
 
 TRIAL_COLUMNS = (
@@ -46,6 +47,7 @@ TRIAL_COLUMNS = (
     "preset",
     "task_setting",
     "simulated",
+    "robot",
     "demo_contact",
 )
 HISTORY_KEYS = (
@@ -188,6 +190,7 @@ def run_row(run: Run) -> dict:
         "preset": tags.get(schema.PRESET),
         "task_setting": tags.get(schema.TASK_SETTING, "not recorded"),
         "simulated": tags.get(schema.SIMULATED, "true") != "false",  # runs older than the tag: simulated
+        "robot": outcomes_of(tags),  # {robot task: (successes, episodes)}: `wam trials record`
         "demo_contact": metrics.get(schema.DEMO_CONTACT),
         "last_step": None,
         "run_id": run.info.run_id,
@@ -254,6 +257,7 @@ def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:
         "preset",
         "task_setting",
         "simulated",
+        "robot",
         "demo_contact",
     ]
     for col in take:

@@ -21,7 +21,9 @@ from wam.report.errors import ReportError
 from wam.report.stats import BOOT_SEED, N_BOOT
 from wam.yamlio import YamlFileError, read_mapping
 
-Output = Literal["success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics"]
+Output = Literal[
+    "success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics", "robot_table"
+]
 OUTPUTS: tuple[str, ...] = get_args(Output)
 
 

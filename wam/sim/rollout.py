@@ -65,8 +65,10 @@ class ChunkError(ValueError):
     """An act_fn output that cannot be executed."""
 
 
-class _History:
-    """The last n raw observations, padded at the episode start by repeating the first."""
+class History:
+    """The last n observations (any dicts of arrays: raw env ones here, policy-unit ones in
+    wam.deploy), padded at the episode start by repeating the first; `view()` is the act_fn's
+    input: the latest dict for n = 1, else every key stacked (n, ...), oldest first."""
 
     def __init__(self, first: Obs, n: int):
         self.n = n
@@ -81,15 +83,16 @@ class _History:
         return {k: np.stack([f[k] for f in self._frames]) for k in self._frames[-1]}
 
 
-def check_chunk(raw: Any, execute: int, action_dim: int = ACTION_DIM) -> np.ndarray:
-    """act_fn output -> (H, A) float32 array; ChunkError unless H >= execute, A = action_dim, finite."""
+def check_chunk(raw: Any, execute: int, action_dim: int = ACTION_DIM, source: str = "act_fn") -> np.ndarray:
+    """`source`'s output -> (H, A) float32 array; ChunkError unless H >= execute, A = action_dim, finite."""
     chunk = np.asarray(raw, dtype=np.float64)
     if chunk.ndim != 2 or chunk.shape[0] < execute or chunk.shape[1] != action_dim:
         raise ChunkError(
-            f"act_fn returned an array of shape {chunk.shape}, expected (H, {action_dim}) with H >= execute = {execute}"
+            f"{source} returned an array of shape {chunk.shape}, "
+            f"expected (H, {action_dim}) with H >= execute = {execute}"
         )
     if not np.isfinite(chunk).all():
-        raise ChunkError(f"act_fn returned non-finite actions ({int((~np.isfinite(chunk)).sum())} NaN/inf values)")
+        raise ChunkError(f"{source} returned non-finite actions ({int((~np.isfinite(chunk)).sum())} NaN/inf values)")
     return chunk.astype(np.float32)
 
 
@@ -132,7 +135,7 @@ def rollout(
     """
     max_steps = int(env.time_limit if max_steps is None else max_steps)
     obs = env.reset(seed)
-    history = _History(obs, n_obs)
+    history = History(obs, n_obs)
     recorder = _Recorder(obs, record_video, record_steps)
     t, success, failure = 0, False, None
     while failure is None and not success:
