@@ -110,7 +110,7 @@ def store_values(user: Mapping[str, Any], source: str) -> dict[str, Any]:
     set; ConfigError naming both values where a set one disagrees with the store. A path where
     nothing is yet fixes nothing: the store is checked against the config when training opens it."""
     path = user.get("data.path")
-    if path is None or not Path(path).exists():  # not made yet: training checks it (validate_for)
+    if path is None or not _exists(str(path)):  # not made yet: training checks it (validate_for)
         return {}
     from wam.data.store import EpisodeStore, StoreError, pads, tactile_shape  # zarr: only with a store
 
@@ -132,6 +132,13 @@ def store_values(user: Mapping[str, Any], source: str) -> dict[str, Any]:
         elif _as_list(given) != _as_list(value):
             raise ConfigError(f"{source}: key '{key}': {key}={given!r} was set, but the store {path} holds {value!r}")
     return out
+
+
+def _exists(path: str) -> bool:
+    try:
+        return Path(path).exists()
+    except OSError:  # e.g. a name longer than the file system allows: no store there
+        return False
 
 
 def _as_list(value: Any) -> Any:

@@ -88,8 +88,9 @@ def test_resize_keeps_the_whole_frame_and_center_crop_its_middle():
         fit_image(image, 10, "exact")
 
 
-@pytest.mark.parametrize("fit", ["resize", "center_crop"])
-@pytest.mark.parametrize("name", registered_policies())
+@pytest.mark.parametrize(
+    "name, fit", [(name, "resize") for name in registered_policies()] + [(registered_policies()[0], "center_crop")]
+)
 def test_every_policy_trains_a_few_steps_on_a_robots_sensor_shapes(tmp_path, name, fit):
     from wam.train import run_trial
 

@@ -17,9 +17,12 @@ from wam.policies import registered_policies
 from wam.runtime import load_exported
 from wam.runtime.manifest import FORMAT, MANIFEST
 
+# ONNX (the default) for every policy; pt2 (the same torch.export program) for a flow and a
+# diffusion family's main policy, each of the two export structures once
+FORMATS = [(name, "onnx") for name in registered_policies()] + [("agile_wam", "pt2"), ("tactile_wam", "pt2")]
 
-@pytest.mark.parametrize("fmt", ["onnx", "pt2"])
-@pytest.mark.parametrize("name", registered_policies())
+
+@pytest.mark.parametrize("name, fmt", FORMATS)
 def test_every_policy_exports_and_its_chunks_equal_the_pytorch_chunks(exported, name, fmt):
     out, checkpoint, store, result = exported(name, fmt)
     assert result.parity.passed and result.parity.max_error <= 1e-4 and result.parity.observations == 8
