@@ -131,7 +131,8 @@ def _exported_callable(
         raise ValueError(f"{case.label}: onnxruntime cases time whole policies on the cpu")
     out = workdir / case.label.replace("@", "-").replace(" ", "")
     export_policy(policy, dummy_obs(config, device, batch=2), out, "onnx")  # ParityError unless it matches
-    exported = load_exported(out, threads=torch.get_num_threads())
+    # no spinning: its idle threads would take the cores from the case timed next (round-robin)
+    exported = load_exported(out, threads=torch.get_num_threads(), spin=False)
     obs = {
         k: v.numpy()
         for k, v in dummy_obs(config, device).items()

@@ -25,13 +25,25 @@ class OnnxGraphs:
     """run(graph, inputs) -> outputs, by name, for the graphs of an ONNX export.
 
     threads: onnxruntime's intra-op threads (0: its default). providers: execution providers in
-    order of preference (default: CPU)."""
+    order of preference (default: CPU). spin: onnxruntime's default, its idle threads spin for a
+    while after each call (lower latency for back-to-back calls, the cores kept busy); False
+    when the process does other work between calls that should get the cores (a benchmark
+    timing other cases in turn: spinning threads slow whatever runs next)."""
 
-    def __init__(self, directory: Path, manifest: Manifest, threads: int = 0, providers: Sequence[str] | None = None):
+    def __init__(
+        self,
+        directory: Path,
+        manifest: Manifest,
+        threads: int = 0,
+        providers: Sequence[str] | None = None,
+        spin: bool = True,
+    ):
         ort = _onnxruntime()
         options = ort.SessionOptions()
         if threads:
             options.intra_op_num_threads = threads
+        if not spin:
+            options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         self.sessions = {}
         for name, graph in manifest.graphs.items():
             path = directory / graph.file

@@ -81,9 +81,10 @@ class ExportedPolicy:
 
 
 def load_exported(
-    directory: str | Path, seed: int = 0, threads: int = 0, providers: list[str] | None = None
+    directory: str | Path, seed: int = 0, threads: int = 0, providers: list[str] | None = None, spin: bool = True
 ) -> ExportedPolicy:
-    """The policy of an ONNX export directory (`wam export`), run by onnxruntime."""
+    """The policy of an ONNX export directory (`wam export`), run by onnxruntime (threads,
+    providers, spin: wam.runtime.onnx.OnnxGraphs)."""
     manifest = Manifest.read(directory)
     if manifest.graph_format != "onnx":
         raise ExportFormatError(
@@ -92,4 +93,4 @@ def load_exported(
         )
     from wam.runtime.onnx import OnnxGraphs
 
-    return ExportedPolicy(directory, manifest, OnnxGraphs(Path(directory), manifest, threads, providers), seed)
+    return ExportedPolicy(directory, manifest, OnnxGraphs(Path(directory), manifest, threads, providers, spin), seed)
