@@ -1,11 +1,13 @@
-"""Shared pieces of the dataset import/export tests: the committed fixtures (read-only: a test
-that needs a bad input edits a copy in tmp_path), and the fixture generator's analytic camera
-frames as ground truth for the decoded video."""
+"""Shared pieces of the dataset import/export tests: the committed LeRobot fixture and the
+replay buffer written once per session by its generator (both read-only: a test that needs a
+bad input edits a copy in tmp_path), and the LeRobot generator's analytic camera frames as
+ground truth for the decoded video."""
 
 from __future__ import annotations
 
 import ast
 import shutil
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,7 +16,6 @@ import pytest
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "datasets"
 LEROBOT = FIXTURES / "lerobot_pressure32"
-REPLAY = FIXTURES / "manifeel_replay.zarr"
 LENGTHS = [12, 15, 10]
 
 
@@ -30,9 +31,21 @@ def lerobot_copy(tmp_path) -> Path:
     return copy_of(LEROBOT, tmp_path)
 
 
+@pytest.fixture(scope="session")
+def replay(tmp_path_factory) -> Path:
+    """The diffusion_policy/ManiFeel replay buffer (zarr v2, Blosc), written by the real zarr
+    library from tests/fixtures/datasets/make_zarr_fixture.py."""
+    sys.path.insert(0, str(FIXTURES))
+    try:
+        from make_zarr_fixture import write
+    finally:
+        sys.path.remove(str(FIXTURES))
+    return write(tmp_path_factory.mktemp("replay") / "manifeel_replay.zarr")
+
+
 @pytest.fixture
-def replay_copy(tmp_path) -> Path:
-    return copy_of(REPLAY, tmp_path)
+def replay_copy(replay, tmp_path) -> Path:
+    return copy_of(replay, tmp_path)
 
 
 def fixture_wrist_image() -> Callable[[int, int, int], np.ndarray]:

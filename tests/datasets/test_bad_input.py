@@ -15,7 +15,7 @@ import pytest
 import zarr
 from click.testing import CliRunner
 
-from tests.datasets.conftest import LEROBOT, REPLAY, copy_of, nothing_left
+from tests.datasets.conftest import LEROBOT, copy_of, nothing_left
 from wam.cli import main
 from wam.data.store import EpisodeStore
 from wam.datasets.errors import DatasetError
@@ -221,7 +221,7 @@ def test_a_failure_while_writing_leaves_nothing(lerobot_copy, tmp_path):
     assert nothing_left(out)
 
 
-def test_existing_output_and_unknown_formats(tmp_path):
+def test_existing_output_and_unknown_formats(replay, tmp_path):
     out = tmp_path / "out.zarr"
     out.mkdir()
     with pytest.raises(DatasetError, match="already exists; give --force"):
@@ -235,7 +235,7 @@ def test_existing_output_and_unknown_formats(tmp_path):
     with pytest.raises(DatasetError, match="already a wam episode store"):
         import_dataset(out, tmp_path / "y.zarr", KeyMap(fps=30.0))
     with pytest.raises(DatasetError, match="the output would overwrite or sit inside the input"):
-        import_dataset(REPLAY, REPLAY / "inside.zarr", KeyMap(fps=30.0))
+        import_dataset(replay, replay / "inside.zarr", KeyMap(fps=30.0))
 
 
 def test_older_lerobot_versions_are_refused(tmp_path):

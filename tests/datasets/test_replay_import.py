@@ -7,19 +7,18 @@ import pytest
 import zarr
 from click.testing import CliRunner
 
-from tests.datasets.conftest import REPLAY
 from wam.cli import main
 from wam.data.store import EpisodeStore
 from wam.datasets.importer import import_dataset
 from wam.datasets.keymap import KeyMap
 
 
-def test_fixture_arrays_exactly_hwc_to_chw(tmp_path):
+def test_fixture_arrays_exactly_hwc_to_chw(replay, tmp_path):
     out = tmp_path / "manifeel.zarr"
-    result = CliRunner().invoke(main, ["data", "import", str(REPLAY), str(out), "--fps", "10", "--task", "insert"])
+    result = CliRunner().invoke(main, ["data", "import", str(replay), str(out), "--fps", "10", "--task", "insert"])
     assert result.exit_code == 0, result.output
     store = EpisodeStore.open(out, mode="r")
-    source = zarr.open_group(str(REPLAY), mode="r")
+    source = zarr.open_group(str(replay), mode="r")
     assert store.episode_ends.tolist() == [12, 27, 37] and store.seeds.tolist() == [0, 1, 2]
     data = store.load()
     np.testing.assert_array_equal(data["image"], source["data/img"][:].transpose(0, 3, 1, 2))
@@ -35,9 +34,9 @@ def test_fixture_arrays_exactly_hwc_to_chw(tmp_path):
     assert "from hwc" in attrs["arrays"]["tactile_left"]["meaning"]
 
 
-def test_no_frame_rate_is_refused(tmp_path):
+def test_no_frame_rate_is_refused(replay, tmp_path):
     with pytest.raises(ValueError, match="records no frame rate; give --fps"):
-        import_dataset(REPLAY, tmp_path / "out.zarr", KeyMap())
+        import_dataset(replay, tmp_path / "out.zarr", KeyMap())
     assert not (tmp_path / "out.zarr").exists()
 
 

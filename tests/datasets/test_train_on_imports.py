@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.datasets.conftest import LEROBOT, REPLAY
+from tests.datasets.conftest import LEROBOT
 from tests.policies.conftest import TINY
 from wam.configure import load_config
 from wam.datasets.importer import import_dataset
@@ -19,10 +19,10 @@ STEPS = ("train.steps=2", "train.batch_size=4", "train.log_every=1", "train.thre
 
 
 @pytest.fixture(scope="module")
-def imported(tmp_path_factory):
+def imported(tmp_path_factory, replay):
     root = tmp_path_factory.mktemp("imports")
     import_dataset(LEROBOT, root / "lerobot_peg.zarr", KeyMap())
-    import_dataset(REPLAY, root / "manifeel.zarr", KeyMap(fps=30.0))
+    import_dataset(replay, root / "manifeel.zarr", KeyMap(fps=30.0))
     return root
 
 
