@@ -133,21 +133,13 @@ def _exported_callable(
     export_policy(policy, dummy_obs(config, device, batch=2), out, "onnx")  # ParityError unless it matches
     # no spinning: its idle threads would take the cores from the case timed next (round-robin)
     exported = load_exported(out, threads=torch.get_num_threads(), spin=False)
-    obs = {
-        k: v.numpy()
-        for k, v in dummy_obs(config, device).items()
-        if k in exported.manifest.graphs[_first(exported)].inputs
-    }
+    obs = {k: v.numpy() for k, v in dummy_obs(config, device).items()}  # keys it does not read are ignored
 
     def call() -> object:
         exported.reset()
         return exported.predict_action_chunk(obs)
 
     return call
-
-
-def _first(exported: Any) -> str:
-    return "policy" if exported.manifest.kind == "chunk" else "encoder"
 
 
 def module_times(

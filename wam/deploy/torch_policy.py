@@ -10,22 +10,9 @@ import numpy as np
 import torch
 
 from wam.evaluate.actors import predict_chunks
+from wam.export.manifest import observation_specs
 from wam.policies.base import Policy
-from wam.runtime.manifest import ObservationSpec
 from wam.runtime.observation import batched_observation
-from wam.shapes import OBSERVATION_UNITS
-
-
-def observation_specs(policy: Policy) -> tuple[ObservationSpec, ...]:
-    """The inputs `policy` reads as an export's manifest lists them: one sample, float32, with
-    a leading time axis (T, ...) when horizon.obs = T > 1."""
-    config = policy.config
-    size, frames = config.obs.image_size, (config.horizon.obs,) if config.horizon.obs > 1 else ()
-    step = {"image": (3, size, size), "tactile": tuple(config.obs.tactile_shape), "proprio": (config.obs.proprio_dim,)}
-    return tuple(
-        ObservationSpec(key, (*frames, *step[key]), "float32", OBSERVATION_UNITS[key])
-        for key in policy.observation_keys()
-    )
 
 
 class TorchChunkPolicy:

@@ -6,12 +6,9 @@ import hashlib
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from wam.config import Config
-from wam.policies.base import CHUNK, InferenceGraphs
+from wam.policies.base import InferenceGraphs, Policy
 from wam.runtime.manifest import GraphSpec, Manifest, ObservationSpec
 from wam.shapes import ACTION_DIM, ACTION_LAYOUT, OBSERVATION_UNITS
-
-PRIMARY = {CHUNK: "policy"}  # the graph that reads the observation; "encoder" otherwise
 
 
 def file_sha256(path: Path) -> str:
@@ -29,8 +26,20 @@ def action_layout(dim: int) -> list[dict[str, object]]:
     return [{"name": f"action_{i}", "size": 1, "unit": "as in the training data"} for i in range(dim)]
 
 
+def observation_specs(policy: Policy) -> tuple[ObservationSpec, ...]:
+    """The inputs `policy` reads, as a manifest lists them: one sample, float32, with a leading
+    time axis (T, ...) when horizon.obs = T > 1."""
+    config = policy.config
+    size, frames = config.obs.image_size, (config.horizon.obs,) if config.horizon.obs > 1 else ()
+    step = {"image": (3, size, size), "tactile": tuple(config.obs.tactile_shape), "proprio": (config.obs.proprio_dim,)}
+    return tuple(
+        ObservationSpec(key, (*frames, *step[key]), "float32", OBSERVATION_UNITS[key])
+        for key in policy.observation_keys()
+    )
+
+
 def build_manifest(
-    config: Config,
+    policy: Policy,
     graphs: InferenceGraphs,
     graph_format: str,
     files: dict[str, str],
@@ -38,17 +47,13 @@ def build_manifest(
     schedule: str | None,
 ) -> Manifest:
     """Everything wam.runtime needs to run the graphs written to `files` (graph name -> file name)."""
-    primary = graphs.graphs[PRIMARY.get(graphs.kind, "encoder")]
-    observations = tuple(
-        ObservationSpec(name, tuple(int(n) for n in x.shape[1:]), "float32", OBSERVATION_UNITS.get(name, ""))
-        for name, x in primary.inputs.items()
-    )
+    config = policy.config
     return Manifest(
         policy=config.policy.name,
         kind=graphs.kind,
         graph_format=graph_format,
         graphs={name: GraphSpec(files[name], tuple(g.inputs), tuple(g.outputs)) for name, g in graphs.graphs.items()},
-        observations=observations,
+        observations=observation_specs(policy),
         action={"dim": config.action.dim, "layout": action_layout(config.action.dim), "unit": "physical (see layout)"},
         horizon={"action": config.horizon.action, "execute": config.horizon.execute, "obs": config.horizon.obs},
         context=graphs.context,

@@ -19,7 +19,8 @@ from wam.config import Config
 from wam.data.loader import spaced
 from wam.data.sampler import EpisodeWindows
 from wam.data.store import EpisodeStore
-from wam.policies.base import DDPM, Policy
+from wam.evaluate.offline import stack
+from wam.policies.base import DDPM, OBS_KEYS, Policy
 from wam.runtime.policy import ExportedPolicy
 
 TOLERANCE = 1e-4  # largest |exported - torch| / action scale, per dimension
@@ -45,8 +46,8 @@ class Parity:
 def store_observations(store: EpisodeStore, config: Config, n: int) -> dict[str, torch.Tensor]:
     """The observation keys of `n` windows evenly spaced over the store (batch first)."""
     windows = EpisodeWindows(store, config)
-    items = [windows[int(i)] for i in spaced(len(windows), n)]
-    return {k: torch.stack([item[k] for item in items]) for k in ("image", "tactile", "proprio")}
+    batch = stack(windows, spaced(len(windows), n))
+    return {k: batch[k] for k in OBS_KEYS}
 
 
 def _noise(shape: tuple[int, ...], draws: int, seed: int) -> list[np.ndarray]:

@@ -91,7 +91,7 @@ def export_policy(
         if graphs.kind == DDPM:
             schedule = SCHEDULE
             (tmp / SCHEDULE).write_text(json.dumps(graphs.host, indent=1) + "\n")
-        manifest = build_manifest(policy.config, graphs, graph_format, files, checkpoint, schedule)
+        manifest = build_manifest(policy, graphs, graph_format, files, checkpoint, schedule)
         (tmp / MANIFEST).write_text(manifest.to_json())
         parity = check_parity(policy, graphs.kind, _load(tmp, graph_format), obs)
         if not parity.passed:
