@@ -37,7 +37,7 @@ from wam.config import (
 from wam.policies.family import MAIN
 from wam.policies.registry import family_of, with_role
 from wam.shapes import TACTILE_SHAPE
-from wam.sim.settings import correction_problem, setting_values
+from wam.sim.settings import VALUE_TASKS, setting_values, value_problem
 
 
 def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
@@ -64,7 +64,7 @@ def build_config(tree: Mapping[str, Any], source: str = "<dict>") -> Config:
             raise ConfigError(f"{source}: policy.name={name} requires {key}={value!r}, but {key}={user[key]!r} was set")
     preset = user.get("meta.preset", MetaConfig().preset)
     setting = _task_setting(user, source)
-    _check_correction(user, setting, source)
+    _check_task_values(user, setting, source)
     defaults = {**family.defaults, **family.presets.get(preset, {}), **setting}
     for key, value in {**defaults, **implied, "policy.name": name}.items():
         if key not in user:
@@ -155,13 +155,15 @@ def _task_setting(user: Mapping[str, Any], source: str) -> dict[str, Any]:
         raise ConfigError(f"{source}: key 'task.setting': {exc}") from None
 
 
-def _check_correction(user: Mapping[str, Any], setting: Mapping[str, Any], source: str) -> None:
-    """A task.correction (the user's, else the setting's) that the task's expert cannot do is an error."""
+def _check_task_values(user: Mapping[str, Any], setting: Mapping[str, Any], source: str) -> None:
+    """A value of VALUE_TASKS (the user's, else the setting's) that the task cannot take is an error."""
     task = str(user.get("task.name", TaskConfig().name))
-    correction = str(user.get("task.correction", setting.get("task.correction", TaskConfig().correction)))
-    problem = correction_problem(task, correction)
-    if problem is not None:
-        raise ConfigError(f"{source}: key 'task.correction': {problem}")
+    for key in sorted({key for key, _ in VALUE_TASKS}):
+        field = key.removeprefix("task.")
+        value = str(user.get(key, setting.get(key, getattr(TaskConfig(), field))))
+        problem = value_problem(task, key, value)
+        if problem is not None:
+            raise ConfigError(f"{source}: key '{key}': {problem}")
 
 
 def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:

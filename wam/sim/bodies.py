@@ -97,19 +97,36 @@ def create_body(
     friction: float = 0.5,
     orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
     skin: float = 0.0,
+    drawn: Sequence[Shape] | None = None,
 ) -> Body:
     """One pybullet body (static when mass == 0) made of `shapes`, placed at `position` (m)
     with `orientation` (quaternion xyzw), in colour `rgba` (no default: a body's colour is part
-    of every image it appears in, see the tasks' colour table)."""
+    of every image it appears in, see the tasks' colour table). The camera sees `drawn`
+    (default: `shapes` themselves); physics and touch always use `shapes`."""
     arrays = _shape_arrays(shapes)
     centres = [list(s.centre) for s in shapes]
     col = p.createCollisionShapeArray(**arrays, collisionFramePositions=centres, physicsClientId=client)
-    vis = p.createVisualShapeArray(
-        **arrays, visualFramePositions=centres, rgbaColors=[list(rgba)] * len(shapes), physicsClientId=client
-    )
+    vis = _visual_shape(client, shapes if drawn is None else drawn, rgba)
     uid = p.createMultiBody(mass, col, vis, list(position), list(orientation), physicsClientId=client)
     p.changeDynamics(uid, -1, lateralFriction=friction, physicsClientId=client)
     return Body(uid, tuple(shapes), skin)
+
+
+def _visual_shape(client: int, shapes: Sequence[Shape], rgba: Sequence[float]) -> int:
+    """A pybullet visual shape of `shapes` (body frame) in colour `rgba`."""
+    return p.createVisualShapeArray(
+        **_shape_arrays(shapes),
+        visualFramePositions=[list(s.centre) for s in shapes],
+        rgbaColors=[list(rgba)] * len(shapes),
+        physicsClientId=client,
+    )
+
+
+def create_mark(client: int, shapes: Sequence[Shape], position: Sequence[float], *, rgba: Sequence[float]) -> int:
+    """A body the camera sees and nothing touches (no collision shape, so no physics and no
+    touch): e.g. a mark printed on a surface. Returns its pybullet uid."""
+    vis = _visual_shape(client, shapes, rgba)
+    return p.createMultiBody(0.0, -1, vis, list(position), physicsClientId=client)
 
 
 def body_pose(client: int, uid: int) -> tuple[np.ndarray, np.ndarray]:

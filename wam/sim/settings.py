@@ -11,7 +11,10 @@ and printed in every report, so a laptop number is never mistaken for the standa
 - `contact`: a setting where touch decides (docs/contact-setting.md): the coarse estimate
   misses the hole by more than the clearance, the socket is let into a wide panel so the
   wrist view has no socket edges near contact, and after its first contact the expert
-  corrects from the felt wrench alone (task.correction = touch). Built for the four
+  corrects from the felt wrench alone (task.correction = touch); the camera does not see the
+  hole (or shaft): the socket is drawn as a plain block with a printed mark at the coarse
+  estimate (task.socket_view = mark), so the image shows where to go but never how far off
+  that is. Built for the four
   insertion-like tasks of SETTING_TASKS; other tasks are refused at config time.
 
 A value the user sets explicitly (e.g. task.clearance_mm) wins over the setting's.
@@ -32,6 +35,7 @@ SETTINGS: dict[str, dict[str, Any]] = {
     },
     "contact": {
         "task.correction": "touch",
+        "task.socket_view": "mark",
         "task.offset_mm": [2.0, 3.0],
         "task.socket_width_mm": 240.0,
         "task.target_spread_mm": 4.0,
@@ -50,16 +54,20 @@ SETTING_TASKS: dict[str, tuple[str, ...]] = {
 }
 
 
-# The tasks whose scripted expert can correct in each way (task.correction).
-CORRECTION_TASKS: dict[str, tuple[str, ...] | None] = {"oracle": None, "touch": SETTING_TASKS["contact"]}
+# The tasks that can take each non-default value of a task key: the touch-correcting expert
+# (task.correction) and the socket drawn as a plain block with a mark (task.socket_view).
+VALUE_TASKS: dict[tuple[str, str], tuple[str, ...]] = {
+    ("task.correction", "touch"): SETTING_TASKS["contact"],
+    ("task.socket_view", "mark"): SETTING_TASKS["contact"],
+}
 
 
-def correction_problem(task: str, correction: str) -> str | None:
-    """Why `task`'s expert cannot correct as `correction` says (task.correction), or None."""
-    tasks = CORRECTION_TASKS.get(correction)
+def value_problem(task: str, key: str, value: str) -> str | None:
+    """Why `task` cannot take `key`=`value` (a VALUE_TASKS entry), or None when it can."""
+    tasks = VALUE_TASKS.get((key, value))
     if tasks is None or task in tasks:
         return None
-    return f"task.correction={correction!r} needs one of {', '.join(tasks)}, not task {task!r}"
+    return f"{key}={value!r} needs one of {', '.join(tasks)}, not task {task!r}"
 
 
 def setting_names() -> tuple[str, ...]:

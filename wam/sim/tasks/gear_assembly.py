@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from wam.sim.bodies import Body, Box, body_pose, plate_with_holes
-from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.insertion import SOCKET_RGBA, InsertionTask, plain_block
 
 GEAR, THICK, SHAFT, SHAFT_H, BASE_H = 0.03, 0.01, 0.01, 0.025, 0.01
 
@@ -41,8 +41,16 @@ class GearAssembly(InsertionTask):
         half = np.asarray(self.socket_footprint()) / 2
         base = Box((half[0], half[1], BASE_H / 2), (0.0, 0.0, -SHAFT_H - BASE_H / 2))
         return self.add_body(
-            (shaft, base), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation
+            (shaft, base),
+            (*centre, self.socket_top_z),
+            rgba=SOCKET_RGBA,
+            orientation=orientation,
+            drawn=self._drawn_socket((plain_block(BASE_H, top=-SHAFT_H),)),
         )
+
+    def _mark_z(self) -> float:
+        """The mark is printed on the base (the shaft is not drawn under task.socket_view=mark)."""
+        return BASE_H
 
     def view_targets(self) -> tuple[Body, np.ndarray]:
         """The shaft and its top face (5, 3) world m: corners inset 0.5 mm + centre, 0.5 mm above."""

@@ -16,7 +16,10 @@ estimate" of the socket position a vision system would give: off by task.offset_
 in a random direction — more than the clearance, so an expert that trusts it touches the
 rim and has to correct by touch — and the socket's yaw about the vertical, uniform in
 +-task.socket_yaw_deg (30 deg; 0 = never turned), drawn after everything else so that
-turning it off leaves every other draw of a seed unchanged. The plug starts unturned: it
+turning it off leaves every other draw of a seed unchanged. With task.socket_view=mark the
+camera sees the socket as a plain block with a dark cross printed at the coarse estimate (the
+holes are there, only not drawn): the image shows where the estimate is, never how far off.
+The plug starts unturned: it
 has to be turned to the socket (modulo its symmetry, `yaw_period_deg`). The EE target is
 kept within 80 mm of the socket along x and y, and between the table and 300 mm above it.
 
@@ -33,13 +36,23 @@ from typing import ClassVar
 
 import numpy as np
 
-from wam.sim.bodies import Body, Box, Shape, body_pose, plate_with_holes, yaw_quaternion
+from wam.sim.bodies import Body, Box, Shape, body_pose, create_mark, plate_with_holes, yaw_quaternion
 from wam.sim.env import Scene, TaskEnv
 from wam.sim.robot import DOWN
 
 LATERAL_SLACK = 0.0003  # m, added to clearance/2 in the lateral success test
 MAX_TILT_COS = np.cos(np.radians(10.0))
 MAX_PENETRATION = 0.0015  # m
+SOCKET_RGBA = (0.75, 0.72, 0.65, 1)
+MARK_RGBA = (0.1, 0.1, 0.12, 1)  # the printed mark of task.socket_view=mark
+MARK_ARM, MARK_LINE = 0.02, 0.003  # m: the mark's cross, arm length and line width
+PLAIN_SIDE = 1.0  # m: sides of the plain block drawn for the socket (beyond every wrist view)
+
+
+def plain_block(height: float, top: float = 0.0) -> Box:
+    """A PLAIN_SIDE-wide block `height` m tall below z = `top` (m, socket frame): what
+    task.socket_view=mark draws."""
+    return Box((PLAIN_SIDE / 2, PLAIN_SIDE / 2, height / 2), (0.0, 0.0, top - height / 2))
 
 
 class InsertionTask(TaskEnv):
@@ -70,6 +83,8 @@ class InsertionTask(TaskEnv):
         self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array(
             [np.cos(angle), np.sin(angle), 0]
         )
+        if self.config.socket_view == "mark":
+            self._print_mark(self.coarse_estimate[:2])
         shapes = self._plug_shapes()
         plug = self.add_body(shapes, (0, 0, 1), mass=self.plug_mass, rgba=self.plug_rgba, friction=1.0)
         start = np.array([*start_xy, self.socket_top_z + lift + self.grip_z])
@@ -122,8 +137,33 @@ class InsertionTask(TaskEnv):
             (0, 0, -self.hole_depth - self.socket_floor / 2),
         )
         return self.add_body(
-            (*boxes, floor), (*centre, self.socket_top_z), rgba=(0.75, 0.72, 0.65, 1), orientation=orientation
+            (*boxes, floor),
+            (*centre, self.socket_top_z),
+            rgba=SOCKET_RGBA,
+            orientation=orientation,
+            drawn=self._drawn_socket(self._plain_socket()),
         )
+
+    def _plain_socket(self) -> tuple[Box, ...]:
+        """What the camera sees of the socket under task.socket_view=mark (socket frame): a block
+        of its height with no hole, PLAIN_SIDE wide so that no edge is in view either."""
+        return (plain_block(self.hole_depth + self.socket_floor),)
+
+    def _drawn_socket(self, plain: tuple[Box, ...]) -> tuple[Box, ...] | None:
+        """The socket shapes the camera sees: None (the body's own) unless task.socket_view=mark."""
+        return plain if self.config.socket_view == "mark" else None
+
+    def _mark_z(self) -> float:
+        """Height (m, world) of the surface the mark is printed on: the socket's top face."""
+        return self.socket_top_z
+
+    def _print_mark(self, xy: np.ndarray) -> None:
+        """task.socket_view=mark: a dark cross (MARK_ARM long, MARK_LINE wide) printed on the
+        socket's visible surface at `xy` (world m), the coarse estimate: all the camera shows of
+        where the hole is. Nothing touches it."""
+        arm, line, thick = MARK_ARM / 2, MARK_LINE / 2, 0.0001
+        bars = (Box((arm, line, thick), (0.0, 0.0, 0.0)), Box((line, arm, thick), (0.0, 0.0, 0.0)))
+        create_mark(self.client, bars, (*xy, self._mark_z() + thick), rgba=MARK_RGBA)
 
     def tip_in_socket(self) -> tuple[np.ndarray, float]:
         """Plug tip in the socket frame (3,) m, and cos of the angle between their axes."""
