@@ -9,6 +9,7 @@ Runs
 - trial run (child of its sweep, or stand-alone from `wam train`): tags ROLE=TRIAL and the
   TRIAL_TAGS below; params = the flattened resolved config; metrics with their training
   step; artifacts CONFIG_ARTIFACT, checkpoints/<deployable>.pt, videos/.
+- every run a sweep's driver creates: WRITE_ID (wam.tracking.journal).
 - latency run: tags ROLE=LATENCY, POLICY, DEVICE; params LATENCY_PARAMS; metrics
   LATENCY_METRICS.
 
@@ -44,6 +45,9 @@ FAILURE, RETRIES, LAST_ERROR = "wam.failure", "wam.retries", "wam.last_error"
 N_FINISHED, N_FAILED = "wam.n_finished", "wam.n_failed"
 SEARCH, OPTUNA_VERSION = "wam.search", "wam.optuna_version"
 PARENT_RUN, RUN_NAME = "mlflow.parentRunId", "mlflow.runName"
+WRITE_ID = (
+    "wam.write_id"  # a uuid the driver gives each run it creates: a replayed creation finds it (wam.tracking.journal)
+)
 
 # ---- artifacts --------------------------------------------------------------------------
 PLAN_ARTIFACT, CONFIG_ARTIFACT = "plan.json", "config.yaml"

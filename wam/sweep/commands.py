@@ -10,7 +10,16 @@ import click
 
 from wam import schema
 from wam.cli_support import clean_errors, fail
-from wam.sweep.runner import DEFAULT_TRIAL_FN, Plan, SweepInterrupted, make_plan, run_sweep
+from wam.sweep.runner import (
+    DEFAULT_TRIAL_FN,
+    TRACKING_WAIT_S,
+    Plan,
+    SweepInterrupted,
+    TrackingPending,
+    make_plan,
+    replay_journal,
+    run_sweep,
+)
 from wam.sweep.spec import load_sweep
 from wam.sweep.tracking import Tracker
 from wam.tracking.runs import driver_state, latest_by_hash
@@ -79,6 +88,29 @@ def plan(file: str, tracking_uri: str | None) -> None:
     loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
     _print_plan(make_plan(loaded, tracker), tracker)
+    _warn_pending(tracker)
+
+
+def _warn_pending(tracker: Tracker) -> None:
+    """A line about writes an outage left in the sweep's journal: the server does not show them yet."""
+    waiting = tracker.pending_writes()
+    if waiting:
+        click.echo(
+            f"\n{waiting} tracking writes of an earlier run are not on the server yet (in "
+            f"{tracker.journal_folder()}): trials they finish may show as missing; "
+            f"`wam sweep sync {tracker.sweep.path}` writes them"
+        )
+
+
+@sweep.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+@click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+@clean_errors
+def sync(file: str, tracking_uri: str | None) -> None:
+    """Write to the tracking server what a sweep of FILE buffered while the server was away."""
+    loaded = load_sweep(file)
+    tracker = Tracker(resolve_uri(tracking_uri), loaded)
+    click.echo(f"{replay_journal(tracker)} buffered tracking writes replayed to {tracker.uri}")
 
 
 @sweep.command()
@@ -97,14 +129,26 @@ def plan(file: str, tracking_uri: str | None) -> None:
     show_default=True,
     help="module:function that trains one trial (config, workdir, callback).",
 )
+@click.option(
+    "--tracking-wait",
+    type=click.FloatRange(min=0),
+    default=TRACKING_WAIT_S,
+    show_default=True,
+    help="Seconds to wait at the end for a tracking server that went away during the sweep; "
+    "what it still has not received stays in wam_sweeps/<name>/journal for `wam sweep sync` (exit 3).",
+)
 @clean_errors
-def run(file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str) -> None:
+def run(
+    file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str, tracking_wait: float
+) -> None:
     """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
     loaded = load_sweep(file)
     try:
-        outcome = run_sweep(loaded, address, resolve_uri(tracking_uri), trial_fn, storage)
+        outcome = run_sweep(loaded, address, resolve_uri(tracking_uri), trial_fn, storage, tracking_wait)
     except (SweepInterrupted, KeyboardInterrupt) as exc:
         fail(str(exc) or "interrupted", 130)
+    except TrackingPending as exc:
+        fail(str(exc), 3)
     click.echo(f"started {outcome.started}, finished {outcome.finished}, failed {outcome.failed}")
     sys.exit(1 if outcome.failed else 0)
 
@@ -135,3 +179,4 @@ def status(file: str, tracking_uri: str | None) -> None:
         click.echo(f"{state:8s} {trial_id}{reason}")
     kinds = ("done", "running", "stale", "failed", "missing")
     click.echo(", ".join(f"{counts[k]} {k}" for k in kinds if k != "stale" or counts[k]))
+    _warn_pending(tracker)

@@ -208,8 +208,10 @@ class MlflowRecorder(tune.Callback):
         self.progress.show()
 
     def on_step_end(self, iteration, trials, **info):
-        """After every loop of Tune's controller (results included): write what is due."""
+        """After every loop of Tune's controller (results included): write what is due, and
+        replay what an outage of the tracking server held back once it answers again."""
         self.pending.flush_due()
+        self.tracker.drain()
 
     def on_checkpoint(self, iteration, trials, trial, checkpoint, **info):
         """A retry resumes after this checkpoint and never repeats its steps: store them now."""

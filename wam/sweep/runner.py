@@ -21,11 +21,14 @@ from wam import schema
 from wam.sweep.driver import driver_lock, local_ray_environment, start_watchdog
 from wam.sweep.expand import Trial, base_tree, expand
 from wam.sweep.spec import Sweep
-from wam.sweep.tracking import Tracker
+from wam.sweep.tracking import Tracker, sweep_folder
+from wam.sweep.yamlfile import SweepError
+from wam.tracking.journal import RETRY_S
 from wam.tracking.runs import driver_id
 from wam.tracking.store import resolve_uri, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
+TRACKING_WAIT_S = 300.0  # s a driver waits at the end for a tracking server that went away
 
 
 @dataclass
@@ -56,6 +59,11 @@ def make_plan(sweep: Sweep, tracker: Tracker | None) -> Plan:
 
 class SweepInterrupted(RuntimeError):
     """The driver stopped (Ctrl-C) before every trial ended; finished trials are kept."""
+
+
+class TrackingPending(RuntimeError):
+    """The trials ended but some tracking writes are still in the sweep's journal (the server
+    stayed away); `wam sweep sync` writes them."""
 
 
 def init_ray(address: str | None, num_cpus: int, tracking_uri: str) -> bool:
@@ -111,8 +119,12 @@ def run_sweep(
     tracking_uri: str | None = None,
     trial_fn: str = DEFAULT_TRIAL_FN,
     storage: str | None = None,
+    tracking_wait_s: float = TRACKING_WAIT_S,
 ) -> Outcome:
     """Run every missing trial (grid) or the remaining search trials; return the counts.
+
+    Writes that could not reach a tracking server during the sweep are replayed at its end,
+    waiting up to `tracking_wait_s` for the server; TrackingPending if some are still waiting.
 
     `storage`: Ray Tune's storage_path for trial checkpoints (a shared folder or s3://...;
     on a multi-node cluster every node must reach it). Default: wam_sweeps/<name>/tune
@@ -124,7 +136,48 @@ def run_sweep(
         local_ray_environment()  # before anything imports ray
     tracker = Tracker(uri, sweep)
     with driver_lock(sweep_folder(uri, sweep.spec.name), sweep.spec.name, driver_id()):
-        return _run_locked(sweep, tracker, address, uri, trial_fn, storage)
+        replay_journal(tracker)
+        try:
+            outcome = _run_locked(sweep, tracker, address, uri, trial_fn, storage)
+        except BaseException:
+            _settle_journal(tracker, tracking_wait_s)  # the error in flight is the one to report
+            raise
+        left = _settle_journal(tracker, tracking_wait_s)
+        if left:
+            raise TrackingPending(
+                f"sweep '{sweep.spec.name}': the trials ended, but the tracking server {uri} stayed "
+                f"unreachable for {tracking_wait_s:g} s: {left} tracking writes wait in "
+                f"{tracker.journal_folder()}; run `wam sweep sync {sweep.path}` once it is back"
+            )
+        return outcome
+
+
+def replay_journal(tracker: Tracker) -> int:
+    """Write what an earlier driver left in the sweep's journal (wam.tracking.journal) before
+    anything reads the server (dedup must see those trials FINISHED); the number replayed.
+    SweepError if the server is away."""
+    waiting = tracker.pending_writes()
+    if waiting and not tracker.drain(force=True):
+        raise SweepError(
+            f"{waiting} tracking writes of an earlier run wait in {tracker.journal_folder()} and the "
+            f"tracking server {tracker.uri} does not answer; start it, then run again"
+        )
+    return waiting
+
+
+def _settle_journal(tracker: Tracker, wait_s: float) -> int:
+    """Replay what the driver buffered during an outage, waiting up to `wait_s` seconds for the
+    server; the number of writes still waiting (kept in the journal for `wam sweep sync`)."""
+    deadline = time.monotonic() + wait_s
+    while not tracker.drain(force=True):
+        if time.monotonic() >= deadline:
+            return tracker.pending_writes()
+        print(
+            f"[wam sweep] {tracker.pending_writes()} tracking writes wait for {tracker.uri}; retrying",
+            file=sys.stderr,
+        )
+        time.sleep(RETRY_S)
+    return 0
 
 
 def _run_locked(
@@ -174,11 +227,6 @@ def _run_locked(
             ray.shutdown()
     own_tune_folder = tune_folder(uri, sweep.spec.name) if storage is None else None
     return end_sweep(tracker, parent, progress.done, progress.failed, remaining, own_tune_folder)
-
-
-def sweep_folder(uri: str, name: str) -> Path:
-    """Where a sweep keeps its driver lock, trial folders and (by default) Tune's storage."""
-    return store_dir(uri) / "wam_sweeps" / name
 
 
 def tune_folder(uri: str, name: str) -> Path:

@@ -6,19 +6,28 @@ per trial; runs a dead driver left RUNNING are closed by the next one.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 from wam import schema
 from wam.sweep.expand import Trial
 from wam.sweep.spec import Sweep
 from wam.tracking.runs import RunInfo, Runs, driver_id, driver_state, run_info, trial_tags
-from wam.tracking.store import exists
+from wam.tracking.store import exists, store_dir
+
+
+def sweep_folder(uri: str, name: str) -> Path:
+    """Where a sweep keeps its driver lock, trial folders, tracking journal and (by default)
+    Tune's storage: wam_sweeps/<name> beside the store (the cwd for a tracking server)."""
+    return store_dir(uri) / "wam_sweeps" / name
 
 
 class Tracker(Runs):
-    """The MLflow side of one sweep: its experiment, a parent run, one child run per trial."""
+    """The MLflow side of one sweep: its experiment, a parent run, one child run per trial.
+    Writes to a tracking server wait in the sweep's journal while the server is away
+    (wam.tracking.journal)."""
 
     def __init__(self, tracking_uri: str, sweep: Sweep):
-        super().__init__(tracking_uri, sweep.experiment)
+        super().__init__(tracking_uri, sweep.experiment, sweep_folder(tracking_uri, sweep.spec.name) / "journal")
         self.sweep = sweep
 
     def common_tags(self) -> dict[str, str]:

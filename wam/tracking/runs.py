@@ -24,7 +24,8 @@ from mlflow.tracking import MlflowClient
 import wam
 from wam import schema
 from wam.config import NO_SIMULATOR_TASKS, Config, task_label
-from wam.tracking.store import connect, exists, sqlite_path, store_dir
+from wam.tracking.journal import BufferedClient, Journal
+from wam.tracking.store import TrackingError, connect, exists, is_server, probe, sqlite_path, store_dir
 
 __all__ = ["MetricPoint", "RunInfo", "Runs", "driver_id", "driver_state", "latest_by_hash", "run_info", "trial_tags"]
 
@@ -96,21 +97,47 @@ def run_info(run: Run) -> RunInfo:
 class Runs:
     """The runs of one MLflow experiment: create runs, log to them, read trial runs back."""
 
-    def __init__(self, tracking_uri: str, experiment: str):
+    def __init__(self, tracking_uri: str, experiment: str, journal: Path | None = None):
+        """`journal`: the folder where writes wait while a tracking server is away
+        (wam.tracking.journal); None writes straight to the store, as sqlite stores always do."""
         self.uri, self.experiment = tracking_uri, experiment
-        self._client: MlflowClient | None = None
+        self._client: MlflowClient | BufferedClient | None = None
         self.commit = git_commit(Path(wam.__file__).resolve().parent)  # the code that trains
         self._experiment_id: str | None = None
+        self.journal = Journal(journal) if journal is not None and is_server(tracking_uri) else None
 
     def __getstate__(self) -> dict[str, Any]:
         return {**self.__dict__, "_client": None}  # Tune pickles its callbacks; the client reopens
 
     @property
-    def client(self) -> MlflowClient:
+    def client(self) -> MlflowClient | BufferedClient:
         """Opened on first use, so a sweep that fails validation never creates a store."""
         if self._client is None:
-            self._client = connect(self.uri)
+            client = connect(self.uri)
+            self._client = client if self.journal is None else BufferedClient(client, self.journal, self.reachable)
         return self._client
+
+    def reachable(self) -> bool:
+        """Whether the tracking server answers its health probe now."""
+        try:
+            probe(self.uri)
+        except TrackingError:
+            return False
+        return True
+
+    def pending_writes(self) -> int:
+        """Writes waiting in the journal for the server (0 without a journal)."""
+        return len(self.journal) if self.journal is not None else 0
+
+    def journal_folder(self) -> Path | None:
+        return self.journal.folder if self.journal is not None else None
+
+    def drain(self, force: bool = False) -> bool:
+        """Replay buffered writes if the server is back (wam.tracking.journal); True when none wait."""
+        if not self.pending_writes():
+            return True
+        client = self.client
+        return client.drain(force) if isinstance(client, BufferedClient) else True
 
     @property
     def experiment_id(self) -> str:

@@ -70,6 +70,11 @@ def exists(uri: str) -> bool:
     return path is None or path.exists()
 
 
+def is_server(uri: str) -> bool:
+    """Whether `uri` names a tracking server (http/https) rather than a store this process opens."""
+    return uri.startswith(("http://", "https://"))
+
+
 def probe(uri: str) -> None:
     """TrackingError unless the tracking server at `uri` answers within PROBE_TIMEOUT_S."""
     try:
@@ -87,7 +92,7 @@ def connect(uri: str) -> MlflowClient:
     """An MlflowClient on `uri`; a sqlite store is created/migrated once, under a file lock."""
     path = sqlite_path(uri)
     if path is None:
-        if uri.startswith(("http://", "https://")):
+        if is_server(uri):
             for key, value in HTTP_ENV.items():
                 os.environ.setdefault(key, value)
             probe(uri)
