@@ -120,6 +120,7 @@ def view_at_first_contact(task: str, episodes: int, extra: list[str]) -> dict:
         env.close()
     return {
         "steps_per_s_64px": round(steps / (time.perf_counter() - start), 1),
+        "hole_drawn": config.task.socket_view == "geometry",
         "mouth_visible_at_first_contact": float(np.mean(visible)),
         "mouth_mostly_hidden_share": float(np.mean(np.asarray(visible) < 0.5)),
         "pixel_mm_at_hole_64px": float(np.mean(pixel_mm)),
@@ -149,7 +150,14 @@ def markdown(results: dict) -> str:
         ("probe: image + proprio", lambda r: f"{100 * r['image']:.0f} %"),
         ("probe: proprio alone / chance", lambda r: f"{100 * r['proprio']:.0f} / {100 * r['chance']:.0f} %"),
         ("probe samples (correction steps)", lambda r: f"{r['samples']}"),
-        ("hole mouth seen at first contact", lambda r: f"{100 * r['mouth_visible_at_first_contact']:.0f} %"),
+        (
+            "hole drawn in the wrist image",
+            lambda r: "yes" if r.get("hole_drawn", True) else "no (a mark at the estimate)",
+        ),
+        (
+            "hole mouth in line of sight at first contact",
+            lambda r: f"{100 * r['mouth_visible_at_first_contact']:.0f} %",
+        ),
         ("one 64 px pixel at the hole", lambda r: f"{r['pixel_mm_at_hole_64px']:.1f} mm"),
         ("estimate error / clearance", lambda r: "{:.1f}-{:.1f} / {:.1f}-{:.1f} mm".format(*_ranges(r))),
         ("expert success 64 px", lambda r: f"{100 * r['expert_success_64px']:.0f} % of {r['attempts_64px']}"),

@@ -121,3 +121,31 @@ def test_the_contact_setting_is_refused_for_a_task_it_was_not_built_for():
 def test_a_correction_by_touch_is_refused_when_the_config_is_built_for_a_task_without_one():
     with pytest.raises(wam.config.ConfigError, match="task.correction.*'touch'.*bulb_screw"):
         wam.load_config(None, ["task.name=bulb_screw", "task.correction=touch"])
+
+
+def _image_after_moving_the_socket(env, seed: int, shift_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The wrist image at the start of `seed`, and again with the socket (its holes or shaft)
+    moved by shift_m (x, y) under the gripper, everything else as it was."""
+    import pybullet as p
+
+    before = env.reset(seed)["image"]
+    position, orientation = p.getBasePositionAndOrientation(env.socket.uid, physicsClientId=env.client)
+    moved = np.add(position, (*shift_m, 0.0))
+    p.resetBasePositionAndOrientation(env.socket.uid, moved, orientation, physicsClientId=env.client)
+    return before, env._observe()["image"]
+
+
+@pytest.mark.parametrize("name", CONTACT_TASKS)
+def test_on_the_contact_setting_the_camera_does_not_see_where_the_hole_is(contact_env, name):
+    """Moving the hole 2 mm leaves every pixel as it was (the socket is drawn as a plain block with
+    a mark at the coarse estimate); the control: drawn as built, the same move changes the image."""
+    before, after = _image_after_moving_the_socket(contact_env(name), 3, (0.002, -0.0015))
+    np.testing.assert_array_equal(before, after)
+    built = make_env(
+        wam.load_config(None, [f"task.name={name}", "task.setting=contact", "task.socket_view=geometry"]).task, IMAGE
+    )
+    try:
+        before, after = _image_after_moving_the_socket(built, 3, (0.002, -0.0015))
+    finally:
+        built.close()
+    assert (before != after).any()
