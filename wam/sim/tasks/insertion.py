@@ -17,8 +17,10 @@ in a random direction — more than the clearance, so an expert that trusts it t
 rim and has to correct by touch — and the socket's yaw about the vertical, uniform in
 +-task.socket_yaw_deg (30 deg; 0 = never turned), drawn after everything else so that
 turning it off leaves every other draw of a seed unchanged. With task.socket_view=mark the
-camera sees the socket as a plain block with a dark cross printed at the coarse estimate (the
-holes are there, only not drawn): the image shows where the estimate is, never how far off.
+camera sees the socket as a plain block with a dark square frame printed around the coarse
+estimate (the holes are there, only not drawn): the image shows where the estimate is, never
+how far off; and the estimate, not the socket, is placed at the target place (and the EE start
+around it), so neither says which way the hole lies.
 The plug starts unturned: it
 has to be turned to the socket (modulo its symmetry, `yaw_period_deg`). The EE target is
 kept within 80 mm of the socket along x and y, and between the table and 300 mm above it.
@@ -45,7 +47,7 @@ MAX_TILT_COS = np.cos(np.radians(10.0))
 MAX_PENETRATION = 0.0015  # m
 SOCKET_RGBA = (0.75, 0.72, 0.65, 1)
 MARK_RGBA = (0.1, 0.1, 0.12, 1)  # the printed mark of task.socket_view=mark
-MARK_ARM, MARK_LINE = 0.02, 0.003  # m: the mark's cross, arm length and line width
+MARK_SIDE, MARK_LINE = 0.03, 0.003  # m: the mark's square frame, outer side and line width
 PLAIN_SIDE = 1.0  # m: sides of the plain block drawn for the socket (beyond every wrist view)
 
 
@@ -79,6 +81,10 @@ class InsertionTask(TaskEnv):
         angle, radius = rng.uniform(0, 2 * np.pi), rng.uniform(*self.config.offset_mm) / 1000.0
         start_xy, lift = centre + self.spread(rng, self.start_spread()), rng.uniform(0.035, 0.045)
         self.socket_yaw = float(np.radians(rng.uniform(-1.0, 1.0) * self.config.socket_yaw_deg))
+        if self.config.socket_view == "mark":
+            # The mark (the estimate) takes the target's place and the socket lies off it, so
+            # where the mark is says nothing about the direction of the offset.
+            centre = centre - radius * np.array([np.cos(angle), np.sin(angle)])
         self.socket = self._make_socket(centre, yaw_quaternion(self.socket_yaw))
         self.coarse_estimate = np.array([*centre, self.socket_top_z]) + radius * np.array(
             [np.cos(angle), np.sin(angle), 0]
@@ -158,11 +164,18 @@ class InsertionTask(TaskEnv):
         return self.socket_top_z
 
     def _print_mark(self, xy: np.ndarray) -> None:
-        """task.socket_view=mark: a dark cross (MARK_ARM long, MARK_LINE wide) printed on the
-        socket's visible surface at `xy` (world m), the coarse estimate: all the camera shows of
-        where the hole is. Nothing touches it."""
-        arm, line, thick = MARK_ARM / 2, MARK_LINE / 2, 0.0001
-        bars = (Box((arm, line, thick), (0.0, 0.0, 0.0)), Box((line, arm, thick), (0.0, 0.0, 0.0)))
+        """task.socket_view=mark: a dark square frame (MARK_SIDE outside, MARK_LINE lines) printed
+        on the socket's visible surface around `xy` (world m), the coarse estimate: all the camera
+        shows of where the hole is. A frame rather than a spot, so that it stays in view around
+        the held part down to the contact. Nothing touches it."""
+        half, line, thick = MARK_SIDE / 2, MARK_LINE / 2, 0.0001
+        middle = half - line
+        bars = (
+            Box((half, line, thick), (0.0, middle, 0.0)),
+            Box((half, line, thick), (0.0, -middle, 0.0)),
+            Box((line, half, thick), (middle, 0.0, 0.0)),
+            Box((line, half, thick), (-middle, 0.0, 0.0)),
+        )
         create_mark(self.client, bars, (*xy, self._mark_z() + thick), rgba=MARK_RGBA)
 
     def tip_in_socket(self) -> tuple[np.ndarray, float]:
