@@ -22,10 +22,11 @@ from .test_driver import wait_for
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(1200)]
 # The outage of the first test: 30 s in CI; `WAM_OUTAGE_S=300 pytest tests/sweep/test_outage.py`
-# runs the 5-minute one (its trials train through it: 2 * outage / PAUSE_S steps).
+# runs the 5-minute one. Its trials train through most of it and end before it does, so their
+# last points, checkpoints and FINISHED statuses wait in the journal too.
 OUTAGE_S = float(os.environ.get("WAM_OUTAGE_S", "30"))
 PAUSE_S = 0.5
-STEPS = int(2 * OUTAGE_S / PAUSE_S)
+STEPS = int(0.8 * OUTAGE_S / PAUSE_S)
 
 
 def paced_sweep(path: Path, uri: str, gate: Path, *extra: str, steps: int = STEPS) -> subprocess.Popen:
