@@ -22,6 +22,7 @@ SUBCOMMANDS = {
     "export": "wam.export.commands:export_command",
     "run": "wam.deploy.commands:run_command",
     "trials": "wam.trials_cli:trials",
+    "server": "wam.tracking.server:server_command",
 }
 
 HELP = {
@@ -35,6 +36,7 @@ HELP = {
     "export": "A checkpoint as ONNX (or pt2) graphs + manifest, checked against PyTorch.",
     "run": "A checkpoint or export in a fixed-rate control loop on a task (timing stats).",
     "trials": "Record a trial's success on a real robot (Table II of the report).",
+    "server": "The lab's MLflow tracking server: PostgreSQL, artifacts in S3, optional basic-auth.",
 }
 
 

@@ -1,5 +1,6 @@
-"""Multi-node: head + worker `ray start` (1 CPU each) and an `mlflow server`, all on
-127.0.0.1 inside a network namespace, token auth on; the worker node is killed mid-sweep."""
+"""Multi-node: head + worker `ray start` (1 CPU each) and a lab's tracking server (`wam server`
+on PostgreSQL, artifacts in moto's S3), all on 127.0.0.1 inside a network namespace, token auth
+on; the worker node is killed mid-sweep."""
 
 from __future__ import annotations
 
@@ -12,9 +13,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from mlflow.tracking import MlflowClient
 
-from .conftest import TINY, runs, write_sweep
+from tests.lab_servers import postgres_bin
+from wam.checkpoint import read_checkpoint
+
+from .conftest import TINY, write_sweep
 
 pytestmark = [pytest.mark.slow, pytest.mark.cluster, pytest.mark.timeout(600)]
 
@@ -29,6 +32,9 @@ def can_unshare() -> bool:
 
 
 @pytest.mark.skipif(not can_unshare(), reason="needs root and unshare (network + PID namespaces)")
+@pytest.mark.skipif(
+    postgres_bin() is None, reason="needs PostgreSQL (/usr/lib/postgresql/*/bin): apt-get install postgresql"
+)
 def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
     variants = [{"name": f"v{i}", "delta": {"loss.vis": 0.5 * i}} for i in range(3)]
     path = write_sweep(
@@ -75,25 +81,29 @@ def test_sweep_on_two_nodes_survives_a_killed_worker(tmp_path):
     assert result["nodes"].count("node_") >= 2, result["nodes"]
     assert result["init_ray"] == {"started": True, "connected": True}, "run_sweep leaves a cluster it joined at its end"
 
-    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
-    children = runs(store, "cluster", "trial")
-    assert sorted(c.data.tags["wam.trial_id"] for c in children) == [
+    tracking = result["tracking"]  # recorded inside the namespace, where the servers ran
+    children = [r for r in tracking["runs"] if r["tags"].get("wam.role") == "trial"]
+    assert sorted(c["tags"]["wam.trial_id"] for c in children) == [
         "v0.synthetic.s0",
         "v1.synthetic.s0",
         "v2.synthetic.s0",
     ], "one run per trial, none duplicated"
-    assert all(c.info.status == "FINISHED" for c in children)
-    retried = [c for c in children if "wam.retries" in c.data.tags]
+    assert all(c["status"] == "FINISHED" for c in children)
+    retried = [c for c in children if "wam.retries" in c["tags"]]
     assert retried, "the trial on the killed node must have been retried"
-    assert all(c.data.tags["wam.last_error"].startswith("worker_died") for c in retried), [
-        c.data.tags["wam.last_error"] for c in retried
+    assert all(c["tags"]["wam.last_error"].startswith("worker_died") for c in retried), [
+        c["tags"]["wam.last_error"] for c in retried
     ]
-    client = MlflowClient(store)
     for child in children:
-        steps = [m.step for m in client.get_metric_history(child.info.run_id, "train/loss")]
+        steps = child["loss_steps"]
         assert steps == sorted(set(steps)) and steps[-1] == 40, "metrics of a resumed trial are not logged twice"
-    (parent,) = runs(store, "cluster", "sweep")
-    assert parent.info.status == "FINISHED" and parent.data.tags["wam.n_finished"] == "3"
+        # the deployable checkpoint is in the bucket, and comes back through the server as it is there
+        assert child["downloaded"] == child["stored"] and list(child["stored"]) == ["final.pt"]
+        checkpoint = read_checkpoint(tmp_path / "downloaded" / child["run_id"] / "checkpoints" / "final.pt")
+        variant = int(child["tags"]["wam.variant"][1:])
+        assert checkpoint["step"] == 40 and checkpoint["config"]["loss"]["vis"] == 0.5 * variant
+    (parent,) = [r for r in tracking["runs"] if r["tags"].get("wam.role") == "sweep"]
+    assert parent["status"] == "FINISHED" and parent["tags"]["wam.n_finished"] == "3"
     trial_folders = list((tmp_path / "shared").glob("cluster-*/run_one_*"))
     assert len(trial_folders) == 3, "Tune's trial folders go to --storage, not to a node's disk"
     assert not list((tmp_path / "shared").glob("cluster-*/*/checkpoint_*")), (

@@ -10,7 +10,12 @@
   it (`./mlruns/0` of the creating process).
 - Remote stores (`http(s)://`): bounded retries and timeouts (MLFLOW_HTTP_REQUEST_* unless
   the user set them), and a reachability probe, so an unreachable server is a one-line
-  TrackingError naming the URI within seconds instead of minutes of silent retries.
+  TrackingError naming the URI within seconds instead of minutes of silent retries. Then one
+  authenticated call (the probe's /health is open even under basic-auth): a server that refuses
+  the credentials of MLFLOW_TRACKING_USERNAME / MLFLOW_TRACKING_PASSWORD fails there, before
+  anything starts. Every request a server refuses (HTTP 401: who the user is, 403: what the user
+  may do, such as writing into another user's experiment) is a TrackingError naming the server,
+  the user and the refused call (`ServerClient`).
 - Reading must not create a store: `exists()` says whether a sqlite file is there.
 - Which store: `resolve_uri()` (--tracking-uri, else $MLFLOW_TRACKING_URI, else ./mlflow.db).
 """
@@ -18,15 +23,19 @@
 from __future__ import annotations
 
 import contextlib
+import functools
+import inspect
 import os
 import sqlite3
 import tempfile
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import mlflow
+from mlflow.exceptions import MlflowException
 from mlflow.tracking import MlflowClient
 
 from wam import schema
@@ -88,15 +97,71 @@ def probe(uri: str) -> None:
         ) from None
 
 
+def refusal(uri: str, call: str, exc: MlflowException) -> TrackingError | None:
+    """The TrackingError for a request the server at `uri` refused (HTTP 401 or 403), else None."""
+    status = exc.get_http_status_code()
+    user = os.environ.get("MLFLOW_TRACKING_USERNAME")
+    if status == 401 and not user:
+        return TrackingError(
+            f"tracking server {uri} asks for credentials and none were given: set MLFLOW_TRACKING_USERNAME "
+            "and MLFLOW_TRACKING_PASSWORD to your account on it"
+        )
+    if status == 401:
+        return TrackingError(
+            f"tracking server {uri} refused the credentials of user {user!r} (HTTP 401): check "
+            "MLFLOW_TRACKING_USERNAME and MLFLOW_TRACKING_PASSWORD"
+        )
+    if status == 403:
+        who = f"user {user!r}" if user else "an anonymous client"
+        return TrackingError(
+            f"tracking server {uri} refused {call} to {who} (HTTP 403: no permission on that experiment, "
+            "which another user owns): use an experiment of your own, or ask its owner or an admin of the "
+            "server for EDIT permission on it"
+        )
+    return None
+
+
+class ServerClient(MlflowClient):
+    """An MlflowClient on a tracking server whose refusals (HTTP 401/403) raise TrackingError
+    (`refusal`): every public method of MlflowClient is wrapped below."""
+
+    def __init__(self, uri: str):
+        super().__init__(tracking_uri=uri)
+        self.uri = uri
+
+
+def _naming_refusals(method: Callable[..., Any]) -> Callable[..., Any]:
+    @functools.wraps(method)
+    def call(self: ServerClient, *args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(self, *args, **kwargs)
+        except MlflowException as exc:
+            error = refusal(self.uri, method.__name__, exc)
+            if error is None:
+                raise
+            raise error from None
+
+    return call
+
+
+for _name, _method in inspect.getmembers(MlflowClient, inspect.isfunction):
+    if not _name.startswith("_"):
+        setattr(ServerClient, _name, _naming_refusals(_method))
+
+
 def connect(uri: str) -> MlflowClient:
-    """An MlflowClient on `uri`; a sqlite store is created/migrated once, under a file lock."""
+    """An MlflowClient on `uri`; a sqlite store is created/migrated once, under a file lock; a
+    tracking server must answer and accept the user's credentials (TrackingError)."""
     path = sqlite_path(uri)
     if path is None:
-        if is_server(uri):
-            for key, value in HTTP_ENV.items():
-                os.environ.setdefault(key, value)
-            probe(uri)
-        return MlflowClient(tracking_uri=uri)
+        if not is_server(uri):
+            return MlflowClient(tracking_uri=uri)
+        for key, value in HTTP_ENV.items():
+            os.environ.setdefault(key, value)
+        probe(uri)
+        client = ServerClient(uri)
+        client.search_experiments(max_results=1)  # authenticated, unlike /health
+        return client
     with exclusive(path.with_name(path.name + ".lock")):
         if not path.exists():
             _copy_empty_store(path)
