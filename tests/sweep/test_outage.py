@@ -1,6 +1,7 @@
-"""A tracking server that goes away mid-sweep loses nothing: the trials keep training, the driver
-keeps what it could not write in the sweep's journal, and once the server is back every
-metric point, status and checkpoint reaches it exactly once (wam.tracking.journal)."""
+"""A tracking server (`wam server` on PostgreSQL + moto S3) that goes away mid-sweep loses
+nothing: the trials keep training, the driver keeps what it could not write in the sweep's
+journal, and once the server is back every metric point, status and checkpoint reaches it
+exactly once (wam.tracking.journal)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ from pathlib import Path
 import pytest
 from mlflow.tracking import MlflowClient
 
+from tests.lab_servers import client_env
 from wam import schema
 from wam.tracking.journal import Journal
 
-from .conftest import REPO, runs, write_sweep
+from .conftest import runs, write_sweep
 from .paced_trial import checkpoint_bytes
 from .test_driver import wait_for
 
@@ -31,13 +33,8 @@ STEPS = int(0.8 * OUTAGE_S / PAUSE_S)
 
 def paced_sweep(path: Path, uri: str, gate: Path, *extra: str, steps: int = STEPS) -> subprocess.Popen:
     """`wam sweep run PATH` against `uri` with the paced trial function, in a child process."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "WAM_TEST"))}
-    env.update(
-        WAM_TEST_GATE=str(gate),
-        WAM_TEST_STEPS=str(steps),
-        WAM_TEST_PAUSE_S=str(PAUSE_S),
-        PYTHONPATH=str(REPO),
-    )
+    env = {k: v for k, v in client_env(uri).items() if not k.startswith("WAM_TEST")}
+    env.update(WAM_TEST_GATE=str(gate), WAM_TEST_STEPS=str(steps), WAM_TEST_PAUSE_S=str(PAUSE_S))
     command = ["sweep", "run", str(path), "--tracking-uri", uri, "--trial-fn", "tests.sweep.paced_trial:run", *extra]
     return subprocess.Popen(
         [sys.executable, "-m", "wam.cli", *command],
@@ -72,67 +69,12 @@ def check_every_point_once(uri: str, experiment: str, trials: int, steps: int = 
     return found
 
 
-class Server:
-    """A real `mlflow server` on 127.0.0.1 that can be stopped and started again (same port, store)."""
-
-    def __init__(self, folder: Path, port: int):
-        self.folder, self.port, self.process = folder, port, None
-        self.uri = f"http://127.0.0.1:{port}"
-
-    def start(self) -> None:
-        import urllib.request
-
-        log = open(self.folder / "server.log", "a")
-        self.process = subprocess.Popen(
-            [
-                Path(sys.executable).parent / "mlflow",
-                "server",
-                "--host",
-                "127.0.0.1",
-                "--port",
-                str(self.port),
-                "--workers",
-                "1",
-                "--backend-store-uri",
-                f"sqlite:///{self.folder / 'mlflow.db'}",
-                "--artifacts-destination",
-                str(self.folder / "artifacts"),
-            ],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-
-        def up():
-            try:
-                with urllib.request.urlopen(self.uri + "/health", timeout=2) as r:
-                    return r.status == 200
-            except OSError:
-                return False
-
-        wait_for(up, 120, "mlflow server")
-
-    def stop(self) -> None:
-        import signal
-
-        os.killpg(self.process.pid, signal.SIGKILL)
-        self.process.wait()
-
-
 @pytest.fixture
-def tracking_server(tmp_path):
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    folder = tmp_path / "server"
-    folder.mkdir()
-    server = Server(folder, port)
-    server.start()
+def tracking_server(lab, request):
+    """A `wam server` of its own on the session's PostgreSQL + moto S3, to kill and start again."""
+    server = lab.server(f"outage_{request.node.name[5:40]}").start()
     yield server
-    if server.process.poll() is None:
-        server.stop()
+    server.kill()
 
 
 def test_an_outage_mid_sweep_loses_no_point_and_writes_none_twice(tmp_path, tracking_server):
@@ -143,7 +85,7 @@ def test_an_outage_mid_sweep_loses_no_point_and_writes_none_twice(tmp_path, trac
     try:
         wait_for(lambda: len(progress(gate)) == 2 and min(progress(gate).values()) >= 8, 180, "both trials training")
         wait_for(lambda: len(runs(tracking_server.uri, "outage", schema.ROLE_TRIAL)) == 2, 60, "both runs created")
-        tracking_server.stop()
+        tracking_server.kill()
         down_at, steps_at_stop = time.time(), progress(gate)
         journal = Journal(tmp_path / "wam_sweeps" / "outage" / "journal")
         wait_for(lambda: len(journal) > 0, 60, "the driver to buffer a write")
@@ -177,7 +119,7 @@ def test_an_outage_that_outlasts_the_sweep_is_kept_and_written_by_sweep_sync(tmp
     driver = paced_sweep(path, tracking_server.uri, gate, "--tracking-wait", "2", steps=30)
     try:
         wait_for(lambda: len(runs(tracking_server.uri, "late", schema.ROLE_TRIAL)) == 1, 180, "the run created")
-        tracking_server.stop()
+        tracking_server.kill()
         out, _ = driver.communicate(timeout=300)
     finally:
         if driver.poll() is None:
@@ -188,6 +130,7 @@ def test_an_outage_that_outlasts_the_sweep_is_kept_and_written_by_sweep_sync(tmp
     plan = subprocess.run(
         [sys.executable, "-m", "wam.cli", "sweep", "sync", str(path), "--tracking-uri", tracking_server.uri],
         cwd=tmp_path,
+        env=client_env(tracking_server.uri),
         capture_output=True,
         text=True,
     )
@@ -196,6 +139,7 @@ def test_an_outage_that_outlasts_the_sweep_is_kept_and_written_by_sweep_sync(tmp
     sync = subprocess.run(
         [sys.executable, "-m", "wam.cli", "sweep", "sync", str(path), "--tracking-uri", tracking_server.uri],
         cwd=tmp_path,
+        env=client_env(tracking_server.uri),
         capture_output=True,
         text=True,
     )
