@@ -47,6 +47,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
 # Per task, values that replace the generic ones of a setting.
 TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     "power_plug_insertion": {"contact": {"task.clearance_mm": 0.6, "task.offset_mm": [1.0, 1.6]}},
+    # a 12 mm peg pressed down within ~2 mm of its hole drops in by itself, so a 2-3 mm miss is
+    # often found by an imprecise approach alone; 4-5 mm needs the slide (and still rests the
+    # peg on the rim: it overlaps the hole by 7-8 mm)
+    "peg_insertion": {"contact": {"task.offset_mm": [4.0, 5.0]}},
 }
 # The tasks a setting is built for (a setting missing here serves every task).
 SETTING_TASKS: dict[str, tuple[str, ...]] = {
