@@ -46,6 +46,17 @@ def paced_sweep(path: Path, uri: str, gate: Path, *extra: str, steps: int = STEP
     )
 
 
+def sweep_sync(path: Path, uri: str) -> subprocess.CompletedProcess:
+    """`wam sweep sync PATH` against `uri`, from the folder the driver ran in."""
+    return subprocess.run(
+        [sys.executable, "-m", "wam.cli", "sweep", "sync", str(path), "--tracking-uri", uri],
+        cwd=path.parent,
+        env=client_env(uri),
+        capture_output=True,
+        text=True,
+    )
+
+
 def progress(gate: Path) -> dict[str, int]:
     """Trial folder name -> the latest step its paced trial announced."""
     return {p.name.removeprefix("progress-"): int(p.read_text() or 0) for p in gate.glob("progress-*")}
@@ -127,22 +138,10 @@ def test_an_outage_that_outlasts_the_sweep_is_kept_and_written_by_sweep_sync(tmp
     assert driver.returncode == 3, out
     journal = Journal(tmp_path / "wam_sweeps" / "late" / "journal")
     assert len(journal) > 0 and "wam sweep sync" in out and str(journal.folder) in out
-    plan = subprocess.run(
-        [sys.executable, "-m", "wam.cli", "sweep", "sync", str(path), "--tracking-uri", tracking_server.uri],
-        cwd=tmp_path,
-        env=client_env(tracking_server.uri),
-        capture_output=True,
-        text=True,
-    )
-    assert plan.returncode == 2 and "not reachable" in plan.stderr, plan.stderr
+    early = sweep_sync(path, tracking_server.uri)
+    assert early.returncode == 2 and "not reachable" in early.stderr, early.stderr
     tracking_server.start()
-    sync = subprocess.run(
-        [sys.executable, "-m", "wam.cli", "sweep", "sync", str(path), "--tracking-uri", tracking_server.uri],
-        cwd=tmp_path,
-        env=client_env(tracking_server.uri),
-        capture_output=True,
-        text=True,
-    )
+    sync = sweep_sync(path, tracking_server.uri)
     assert sync.returncode == 0, sync.stderr
     check_every_point_once(tracking_server.uri, "late", 1, steps=30)
     assert not journal.folder.exists()
