@@ -153,7 +153,7 @@ PLANTED = [
     ),
     (
         "wam/tracking/runs.py",
-        'self.trial_runs() if r.status == "FINISHED"}',
+        'self.trial_runs(status="FINISHED")}',
         "self.trial_runs()}",
         "7 finished set counts any status",
     ),

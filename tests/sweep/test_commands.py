@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from click.testing import CliRunner
 
+from tests.statements import Statements
 from wam import schema
 from wam.sweep import commands, expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
@@ -175,3 +176,27 @@ def test_a_run_prints_its_counts_and_exits_1_when_a_trial_failed(tmp_path, store
     monkeypatch.setattr(commands, "run_sweep", lambda *args, **kwargs: Outcome("parent", 3, 3 - failed, failed))
     result = CliRunner().invoke(sweep_cli, ["run", str(write_sweep(tmp_path)), "--tracking-uri", store])
     assert (result.exit_code, result.stdout) == (code, f"started 3, finished {3 - failed}, failed {failed}\n")
+
+
+def test_a_plan_reads_as_much_for_eight_finished_trials_as_for_two(tmp_path, monkeypatch):
+    """The finished trials' hashes come from one search and their speed from one search of the
+    newest RATE_SAMPLE (here 5), never a read per trial: as many SQL statements either way."""
+    monkeypatch.setattr(commands, "RATE_SAMPLE", 5)
+    counts, bases = [], {2: "over 2 finished trial(s)", 8: "over the newest 5 finished trial(s)"}
+    for n, basis in bases.items():
+        store = f"sqlite:///{tmp_path / f'{n}.db'}"
+        path = write_sweep(tmp_path, name=f"n{n}", seeds=list(range(n)))
+        sweep = load_sweep(path)
+        tracker = Tracker(store, sweep)
+        trials = expand(sweep)
+        parent = tracker.start_sweep(trials)
+        for trial in trials:
+            run_id = tracker.start_trial(parent, trial)
+            tracker.log_metrics(run_id, 10, {schema.STEPS_PER_S: 2.0})
+            tracker.end(run_id, "FINISHED")
+        with Statements() as statements:
+            result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store])
+        assert f"{n} planned, {n} already FINISHED in MLflow, 0 will run." in result.output, result.output
+        assert f"x 0.50 s/step (measured {basis})" in result.output
+        counts.append(statements.count)
+    assert counts[0] == counts[1], counts

@@ -19,6 +19,7 @@ from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
 from wam.sweep.tracking import Tracker
+from wam.tracking import runs as runs_module
 from wam.tracking.runs import MetricPoint, RunInfo, Runs, artifact_location, git_commit, latest_by_hash
 
 from .conftest import dead_driver, write_sweep
@@ -174,3 +175,23 @@ def test_a_long_trials_points_are_all_stored_however_many_one_write_brings(tmp_p
     history = MlflowClient(store).get_metric_history(run_id, "train/loss")
     assert sorted(m.step for m in history) == list(range(1500))
     assert {m.timestamp - m.step for m in history} == {1000}
+
+
+def test_trial_runs_are_read_a_page_at_a_time_newest_first_and_filtered_by_the_store(tmp_path, store, monkeypatch):
+    """Five trial runs, two a page: all five newest first, the FINISHED ones, the newest three;
+    each with its metrics' latest values."""
+    monkeypatch.setattr(runs_module, "SEARCH_PAGE", 2)
+    sweep = load_sweep(write_sweep(tmp_path, name="paged", seeds=[0, 1, 2, 3, 4]))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    parent = tracker.start_sweep(trials)
+    ids = []
+    for i, trial in enumerate(trials):
+        ids.append(tracker.start_trial(parent, trial))
+        tracker.log_metrics(ids[-1], 10, {schema.STEPS_PER_S: float(i)})
+        tracker.end(ids[-1], "FINISHED" if i % 2 == 0 else "FAILED")
+    assert [r.run_id for r in tracker.trial_runs()] == ids[::-1]
+    assert [r.run_id for r in tracker.trial_runs(status="FINISHED")] == [ids[4], ids[2], ids[0]]
+    assert [r.run_id for r in tracker.trial_runs(newest=3)] == ids[:1:-1]
+    assert [r.metrics[schema.STEPS_PER_S] for r in tracker.trial_runs()] == [4.0, 3.0, 2.0, 1.0, 0.0]
+    assert tracker.finished_hashes() == {trials[i].config_hash for i in (0, 2, 4)}

@@ -26,11 +26,15 @@ from pathlib import Path
 
 import pandas as pd
 from mlflow import MlflowClient
-from mlflow.entities import Run, ViewType
+from mlflow.entities import Run
+from mlflow.store.tracking.rest_store import RestStore
+from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+from mlflow.utils.rest_utils import http_request, verify_rest_response
 
 from wam import schema
 from wam.report.errors import ReportError
 from wam.tracking.outcomes import outcomes_of
+from wam.tracking.runs import search_all
 from wam.yamlio import YamlFileError, read_yaml
 
 TRIAL_COLUMNS = (
@@ -50,13 +54,21 @@ TRIAL_COLUMNS = (
     "robot",
     "demo_contact",
 )
+# The histories a report draws: the learning curves (success rate with its rollouts, the
+# held-out chunk error, the training loss), the held-out table and their reference lines.
 HISTORY_KEYS = (
     schema.SUCCESS_RATE,
     schema.EPISODES,
     schema.TRAIN_LOSS,
-    *(schema.val_metric(m) for m in schema.OFFLINE_METRICS),
-    *(schema.ref_metric(p, m) for p in schema.REFERENCE_PREDICTORS for m in schema.OFFLINE_METRICS),
+    schema.val_metric(schema.HEADLINE_OFFLINE),
+    *(schema.ref_metric(p, schema.HEADLINE_OFFLINE) for p in schema.REFERENCE_PREDICTORS),
 )
+# A history is read for BULK_RUNS runs at a time, the most an `mlflow server` takes in one
+# request (at /ajax-api/2.0/mlflow/metrics/get-history-bulk, where MLflow's own charts read
+# them), which answers with at most BULK_POINTS points: one request per run and key took
+# ~14 ms on a tracking server, 100 runs' ~50 ms (benchmarks/tracking_scale.py).
+BULK_RUNS, BULK_POINTS = 100, 25_000
+BULK_HISTORY = "/ajax-api/2.0/mlflow/metrics/get-history-bulk"
 _STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
 
 
@@ -117,17 +129,6 @@ def experiment_id(client: MlflowClient, name: str) -> str:
             "(pass --experiment or --tracking-uri)"
         )
     return exp.experiment_id
-
-
-def search_all(client: MlflowClient, exp_id: str, filter_string: str) -> list[Run]:
-    """All active runs matching the filter, following MLflow's pagination."""
-    runs, token = [], None
-    while True:
-        page = client.search_runs([exp_id], filter_string, ViewType.ACTIVE_ONLY, max_results=1000, page_token=token)
-        runs.extend(page)
-        token = page.token
-        if not token:
-            return runs
 
 
 def _tag_filter(tags: dict[str, str]) -> str:
@@ -302,25 +303,65 @@ def collect_filtered(client: MlflowClient, experiment: str, filter_string: str) 
     return SweepRuns(ref, trials, dict(runs[0].data.tags), has_plan=False)
 
 
+def _bulk_history(client: MlflowClient, run_ids: list[str], key: str) -> list[tuple[str, int, float]] | None:
+    """(run id, step, value) of every point of metric `key` of the runs `run_ids`, read in one
+    query of a database store or one request to a tracking server (at most BULK_POINTS of
+    them), through the MLflow store behind the client (MlflowClient has no such read); None
+    for a store that has none (a file store)."""
+    store = client._tracking_client.store
+    if isinstance(store, SqlAlchemyStore):
+        found = store.get_metric_history_bulk(run_ids, key, BULK_POINTS)
+        return [(m.run_id, m.step, m.value) for m in found]
+    if isinstance(store, RestStore):
+        query = {"run_id": run_ids, "metric_key": key, "max_results": BULK_POINTS}
+        reply = http_request(store.get_host_creds(), BULK_HISTORY, "GET", params=query)
+        verify_rest_response(reply, BULK_HISTORY)
+        return [(m["run_id"], int(m["step"]), float(m["value"])) for m in reply.json().get("metrics", [])]
+    return None
+
+
+def run_histories(client: MlflowClient, run_ids: list[str], key: str) -> dict[str, list[tuple[int, float]]]:
+    """{run id: [(step, value), ...] in the order MLflow returns a history} of metric `key`,
+    BULK_RUNS runs per read; fewer at a time where an answer reached BULK_POINTS (the store cut
+    it off), and a run's own paged history where it alone has that many points."""
+    out: dict[str, list[tuple[int, float]]] = {}
+    size, start = BULK_RUNS, 0
+    while start < len(run_ids):
+        batch = run_ids[start : start + size]
+        points = _bulk_history(client, batch, key)
+        if points is not None and len(points) >= BULK_POINTS and size > 1:
+            size //= 2
+            continue
+        if points is None or len(points) >= BULK_POINTS:
+            points = [(run, m.step, m.value) for run in batch for m in client.get_metric_history(run, key)]
+        for run, step, value in points:
+            out.setdefault(run, []).append((step, value))
+        start += len(batch)
+    return out
+
+
 def metric_histories(client: MlflowClient, trials: pd.DataFrame, keys: tuple[str, ...] = HISTORY_KEYS) -> pd.DataFrame:
-    """Long table (trial_id, variant, study, task, seed, key, step, value) of metric histories."""
-    rows = []
-    for trial in trials.dropna(subset=["run_id"]).itertuples():
-        for key in keys:
-            for m in client.get_metric_history(trial.run_id, key):
-                rows.append(
-                    {
-                        "trial_id": trial.trial_id,
-                        "variant": trial.variant,
-                        "study": trial.study,
-                        "task": trial.task,
-                        "seed": trial.seed,
-                        "status": trial.status,
-                        "key": key,
-                        "step": m.step,
-                        "value": m.value,
-                    }
-                )
+    """Long table (trial_id, variant, study, task, seed, status, key, step, value) of the metric
+    histories `keys` of every trial with a run, read many runs at a time (run_histories)."""
+    trials = trials.dropna(subset=["run_id"])
+    run_ids = list(dict.fromkeys(trials["run_id"]))
+    found = {key: run_histories(client, run_ids, key) for key in keys}
+    rows = [
+        {
+            "trial_id": trial.trial_id,
+            "variant": trial.variant,
+            "study": trial.study,
+            "task": trial.task,
+            "seed": trial.seed,
+            "status": trial.status,
+            "key": key,
+            "step": step,
+            "value": value,
+        }
+        for trial in trials.itertuples()
+        for key in keys
+        for step, value in found[key].get(trial.run_id, [])
+    ]
     cols = ["trial_id", "variant", "study", "task", "seed", "status", "key", "step", "value"]
     return pd.DataFrame(rows, columns=cols)
 

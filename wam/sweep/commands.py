@@ -26,6 +26,7 @@ from wam.tracking.runs import driver_state, latest_by_hash
 from wam.tracking.store import resolve_uri
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
+RATE_SAMPLE = 200  # the newest finished trials whose speed prices a plan: one small read, however many the store holds
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
 TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
 
@@ -36,15 +37,13 @@ def sweep() -> None:
 
 
 def _seconds_per_step(tracker: Tracker) -> tuple[float, str]:
-    """Median measured s/step over this experiment's finished trials, else the nominal value."""
-    rates = []
-    for run in tracker.trial_runs():
-        if run.status == "FINISHED":
-            value = tracker.client.get_run(run.run_id).data.metrics.get(schema.STEPS_PER_S)
-            if value:
-                rates.append(1.0 / value)
+    """Median measured s/step (the last train/steps_per_s of a run) over this experiment's newest
+    RATE_SAMPLE finished trials, read from one search of them; else the nominal value."""
+    finished = tracker.trial_runs(status="FINISHED", newest=RATE_SAMPLE)
+    rates = [1.0 / value for run in finished if (value := run.metrics.get(schema.STEPS_PER_S))]
     if rates:
-        return statistics.median(rates), f"measured over {len(rates)} finished trial(s)"
+        newest = "the newest " if len(finished) == RATE_SAMPLE else ""
+        return statistics.median(rates), f"measured over {newest}{len(rates)} finished trial(s)"
     return NOMINAL_S_PER_STEP, "nominal, nothing measured yet"
 
 

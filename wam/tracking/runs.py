@@ -7,18 +7,20 @@ safe with many parallel trials, and the same code writes to an `mlflow server` o
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import os
 import socket
 import subprocess
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
-from mlflow.entities import Metric, Param, Run, RunTag
+from mlflow.entities import Metric, Param, Run, RunTag, ViewType
 from mlflow.tracking import MlflowClient
 
 import wam
@@ -27,7 +29,24 @@ from wam.config import NO_SIMULATOR_TASKS, Config, task_label
 from wam.tracking.journal import BufferedClient, Journal
 from wam.tracking.store import TrackingError, connect, exists, is_server, probe, sqlite_path, store_dir
 
-__all__ = ["MetricPoint", "RunInfo", "Runs", "driver_id", "driver_state", "latest_by_hash", "run_info", "trial_tags"]
+__all__ = [
+    "MetricPoint",
+    "RunInfo",
+    "Runs",
+    "driver_id",
+    "driver_state",
+    "latest_by_hash",
+    "run_info",
+    "search_all",
+    "trial_tags",
+]
+
+# Runs per search request. A search returns every run whole (all its params, tags and latest
+# metrics: ~150 values a trial run); a tracking server builds one page of 500 trial runs in ~3 s
+# on a loaded 2-core VM, well inside the client's 10 s read timeout (wam.tracking.store.HTTP_ENV),
+# where one request for every run of a 5,000-run experiment would exceed it
+# (benchmarks/tracking_scale.py).
+SEARCH_PAGE = 500
 
 
 @dataclass(frozen=True)
@@ -72,6 +91,8 @@ def driver_state(driver: str) -> str:
 
 @dataclass(frozen=True)
 class RunInfo:
+    """What the sweep commands read of a run; `metrics`: the latest value of each of its metrics."""
+
     run_id: str
     status: str
     config_hash: str
@@ -79,6 +100,7 @@ class RunInfo:
     failure: str
     start_time: int
     driver: str = ""
+    metrics: Mapping[str, float] = field(default_factory=dict, compare=False)
 
 
 def run_info(run: Run) -> RunInfo:
@@ -91,7 +113,52 @@ def run_info(run: Run) -> RunInfo:
         tags.get(schema.FAILURE, ""),
         run.info.start_time or 0,
         tags.get(schema.DRIVER, ""),
+        dict(run.data.metrics),
     )
+
+
+@contextlib.contextmanager
+def _paused_gc() -> Iterator[None]:
+    """Python's cyclic garbage collector off inside the block (as it was, after it). A search
+    loads ~150 rows a trial run (its params, tags and latest metrics: MLflow's ORM objects, then
+    its entities), all alive until the search ends, and every pass of the collector walks them
+    all again: with it on, reading 1,000 trial runs of a sqlite store took 3.7 s of CPU, with it
+    off 1.3 s, in the same memory (they hold no reference cycles to speak of)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def search_all(
+    client: MlflowClient | BufferedClient,
+    experiment_id: str,
+    filter_string: str,
+    order_by: list[str] | None = None,
+    limit: int | None = None,
+) -> list[Run]:
+    """The active runs of an experiment that match `filter_string` (evaluated by the store),
+    SEARCH_PAGE per request, following MLflow's page tokens: all of them, or the first `limit`."""
+    runs: list[Run] = []
+    token = None
+    with _paused_gc():
+        while limit is None or len(runs) < limit:
+            page = client.search_runs(
+                [experiment_id],
+                filter_string,
+                ViewType.ACTIVE_ONLY,
+                max_results=SEARCH_PAGE if limit is None else min(SEARCH_PAGE, limit - len(runs)),
+                order_by=order_by,
+                page_token=token,
+            )
+            runs.extend(page)
+            token = page.token
+            if not token:
+                break
+    return runs
 
 
 class Runs:
@@ -150,22 +217,23 @@ class Runs:
             )
         return self._experiment_id
 
-    def trial_runs(self) -> list[RunInfo]:
-        """Every trial run in the experiment (any sweep run), newest first."""
+    def trial_runs(self, status: str | None = None, newest: int | None = None) -> list[RunInfo]:
+        """The trial runs in the experiment (any sweep's), newest first: every one, or those
+        whose status is `status`, or only the `newest` of them (both filters applied by the store)."""
         if not exists(self.uri):
             return []  # reading must not create an empty store
         if self.client.get_experiment_by_name(self.experiment) is None:
             return []
-        runs = self.client.search_runs(
-            [self.experiment_id],
-            f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'",
-            max_results=50_000,
-            order_by=["attributes.start_time DESC"],
-        )
-        return [run_info(r) for r in runs]
+        query = f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
+        if status is not None:
+            query += f" and attributes.status = '{status}'"
+        found = search_all(self.client, self.experiment_id, query, ["attributes.start_time DESC"], newest)
+        unique = {r.info.run_id: r for r in found}  # a run created while paging moves the pages by one
+        return [run_info(r) for r in unique.values()]
 
     def finished_hashes(self) -> set[str]:
-        return {r.config_hash for r in self.trial_runs() if r.status == "FINISHED"}
+        """Config hashes with a FINISHED trial run in the experiment (what a sweep does not run again)."""
+        return {r.config_hash for r in self.trial_runs(status="FINISHED")}
 
     def common_tags(self) -> dict[str, str]:
         return {schema.VERSION: wam.__version__, schema.GIT_COMMIT: self.commit, schema.DRIVER: driver_id()}
