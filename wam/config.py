@@ -237,7 +237,11 @@ class Config(Section):
 # Keys added after results were recorded, with the value every earlier config implicitly had:
 # left out of the hash while they hold it, so a trial recorded before the key existed keeps its
 # hash (its sweep still skips it, its report still finds it).
-LATER_KEYS_AT_THEIR_ORIGIN = {"obs.image_fit": "exact", "obs.tactile_shape": list(TACTILE_SHAPE)}
+LATER_KEYS_AT_THEIR_ORIGIN = {
+    "obs.image_fit": "exact",
+    "obs.tactile_shape": list(TACTILE_SHAPE),
+    "task.socket_view": "geometry",
+}
 
 
 def config_hash(config: Config) -> str:

@@ -21,7 +21,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from wam.config import Config
+from wam.config import LATER_KEYS_AT_THEIR_ORIGIN, Config
 from wam.data.cache import demo_cache_dir
 from wam.data.store import EpisodeStore, StoreError
 from wam.locks import exclusive
@@ -168,8 +168,13 @@ def _collect(
 
 def demo_cache_key(config: Config) -> str:
     """File name of the cached store: task, image size, demo count, control rate, format version,
-    and a hash of every task setting (max_steps, task parameters) and the shape keys."""
-    task = config.task.model_dump(mode="json")
+    and a hash of every task setting (max_steps, task parameters; a key added later leaves the
+    hash alone while it holds its original value, LATER_KEYS_AT_THEIR_ORIGIN) and the shape keys."""
+    task = {
+        key: value
+        for key, value in config.task.model_dump(mode="json").items()
+        if LATER_KEYS_AT_THEIR_ORIGIN.get(f"task.{key}", object()) != value
+    }
     blob = json.dumps(
         {
             "task": task,
