@@ -5,7 +5,7 @@ moto's S3, the stack of tests/lab_servers.py).
 
     .venv/bin/python benchmarks/tracking_scale.py --sizes 1000 2000 5000 --backends sqlite,server-postgres
     .venv/bin/python benchmarks/tracking_scale.py --quick     # sizes 50 and 100, every backend (~4 min)
-    git archive OLD wam | tar -x -C /tmp/old && .venv/bin/python benchmarks/tracking_scale.py --baseline /tmp/old
+    .venv/bin/python benchmarks/tracking_scale.py --code HEAD --baseline OLD    # a commit beside an older one
 
 The runs are written by the sweep's own writer (wam.sweep.tracking.Tracker: start_sweep,
 start_trial, log_points, upload, end), not made by hand: one sweep (cpu_study's base; Agile-WAM,
@@ -33,8 +33,11 @@ FLUSH_S; the same points stored): the population throughput, trials/s.
 At each size the three commands run in a subprocess (`python -m wam.cli`, as `wam` does), as a
 user runs them: wall time, CPU time, the server's CPU time meanwhile and whether it answered
 right (the plan must find every trial FINISHED, the status every trial done, the report must
-be written). With --baseline DIR the same commands also run with the package under DIR (an
-older commit's wam/) on the same stores, each killed after --baseline-timeout (300) s. The
+be written). With --baseline REV the same commands also run with the package `wam` of git
+revision REV on the same stores, each killed after --baseline-timeout (300) s. With --code REV
+everything (the writers and the commands) runs the package of REV, not the working tree's,
+which others may be editing meanwhile (a change of a config's hash mid-run made a grown store's
+runs look unfinished to the plan). The
 growth of each command's time from the smallest size to the largest is reported beside the
 growth of the runs (linear: the same ratio).
 
@@ -276,12 +279,12 @@ def populate(store: Store, sweep_path: Path, done: int, size: int, processes: in
 
 
 def run_command(args: list[str], store: Store, code: Path | None, timeout_s: float) -> dict:
-    """`wam ARGS` in a subprocess in the store's folder, with the package at `code` (a checkout's
-    root) instead of this one if given: wall time, its CPU time, the server's CPU time meanwhile
-    (s), its exit code (None: killed after timeout_s) and its output."""
+    """`wam ARGS` in a subprocess in the store's folder, with the package under `code` (a
+    snapshot) instead of this process's if given: wall time, its CPU time, the server's CPU time
+    meanwhile (s), its exit code (None: killed after timeout_s) and its output."""
     env = dict(os.environ)
     if code is not None:
-        env["PYTHONPATH"] = os.pathsep.join([str(code), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+        env["PYTHONPATH"] = str(code)
     before, server_before = resource.getrusage(resource.RUSAGE_CHILDREN), store.server_cpu_s()
     start = time.perf_counter()
     try:
@@ -308,11 +311,14 @@ def run_command(args: list[str], store: Store, code: Path | None, timeout_s: flo
     }
 
 
-def measure_commands(store: Store, sweep_path: Path, size: int, code: Path | None, timeout_s: float) -> dict:
-    """plan, status and report of the sweep at `size` trials (run_command), each checked against
-    the store: the plan must find every trial FINISHED, the status every trial done."""
+def measure_commands(
+    store: Store, sweep_path: Path, size: int, code: Path | None, timeout_s: float, report: Path
+) -> dict:
+    """plan, status and report (into the folder `report`) of the sweep at `size` trials
+    (run_command), each checked against the store: the plan must find every trial FINISHED, the
+    status every trial done."""
     tracking = ["--tracking-uri", store.uri]
-    definition = ["--definition", str(REPO / "reports/paper.yaml"), "--out", str(store.folder / "report")]
+    definition = ["--definition", str(REPO / "reports/paper.yaml"), "--out", str(report)]
     commands = {
         "plan": ["sweep", "plan", str(sweep_path), *tracking],
         "status": ["sweep", "status", str(sweep_path), *tracking],
@@ -332,6 +338,16 @@ def measure_commands(store: Store, sweep_path: Path, size: int, code: Path | Non
             result["error"] = text[-2000:]
         out[name] = result
     return out
+
+
+def same_report(a: Path, b: Path) -> bool:
+    """Whether two report folders hold the same tables, figures and captions, byte for byte
+    (the PDFs and index.md, which carry when they were made, left out)."""
+
+    def files(folder: Path) -> list[str]:
+        return sorted(p.name for p in folder.iterdir() if p.suffix != ".pdf" and p.name != "index.md")
+
+    return files(a) == files(b) and all((a / name).read_bytes() == (b / name).read_bytes() for name in files(a))
 
 
 def startup_s(folder: Path) -> float:
@@ -354,9 +370,18 @@ def measure_backend(
             sweep_path = write_sweep(store.folder, size)
             growth = populate(store, sweep_path, done, size, processes, sample)
             done = size
-            rows[size] = {**growth, **measure_commands(store, sweep_path, size, None, COMMAND_TIMEOUT_S)}
+            load = os.getloadavg()[0]  # the machine is shared: how busy it was as the commands started
+            report = store.folder / f"report-{size}"
+            rows[size] = {
+                **growth,
+                "load_avg_1min": load,
+                **measure_commands(store, sweep_path, size, None, COMMAND_TIMEOUT_S, report),
+            }
             if baseline is not None:
-                rows[size]["baseline"] = measure_commands(store, sweep_path, size, baseline, cap)
+                before = store.folder / f"report-{size}-baseline"
+                rows[size]["baseline"] = measure_commands(store, sweep_path, size, baseline, cap, before)
+                if rows[size]["report"]["ok"] and rows[size]["baseline"]["report"]["ok"]:
+                    rows[size]["baseline"]["same_report"] = same_report(report, before)
             print(f"[{kind}] {size} runs: {json.dumps(rows[size])}", file=sys.stderr, flush=True)
         os.chdir(REPO)
         db = store.folder / "mlflow.db"
@@ -379,9 +404,23 @@ def growth_ratios(rows: dict[int, dict]) -> dict[str, float]:
     return out
 
 
-def git_commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True)
-    return out.stdout.strip() or "unknown"
+def git_commit(rev: str) -> str:
+    out = subprocess.run(["git", "rev-parse", "--short", rev], cwd=REPO, capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+def snapshot(rev: str, into: Path) -> Path:
+    """The package `wam` as git revision `rev` holds it, written under `into` (a PYTHONPATH entry)."""
+    into.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", rev, "wam"], cwd=REPO, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def working_tree() -> str:
+    """HEAD's short hash, '+ changes' where the working tree's wam/ differs from it."""
+    changed = subprocess.run(["git", "status", "--porcelain", "wam"], cwd=REPO, capture_output=True, text=True).stdout
+    return git_commit("HEAD") + (" + changes" if changed.strip() else "")
 
 
 def _seconds(result: dict) -> str:
@@ -419,12 +458,8 @@ def main() -> None:
     parser.add_argument("--backends", default=",".join(BACKENDS), help=f"comma-separated subset of {BACKENDS}")
     parser.add_argument("--processes", type=int, default=2, help="writer processes populating the store")
     parser.add_argument("--cpu-sample", type=int, default=20, help="trials per size written by this process alone")
-    parser.add_argument(
-        "--baseline",
-        type=Path,
-        help="also time the commands with the package of this checkout (a folder holding wam/, "
-        "e.g. `git archive OLD wam | tar -x -C DIR`) on the same stores",
-    )
+    parser.add_argument("--code", help="git revision whose package `wam` everything runs (default: the working tree)")
+    parser.add_argument("--baseline", help="git revision whose `wam` also runs the commands, on the same stores")
     parser.add_argument("--baseline-timeout", type=float, default=300, help="s before a baseline command is killed")
     parser.add_argument("--quick", action="store_true", help="sizes 50 100, 5 sampled trials (a smoke run)")
     args = parser.parse_args()
@@ -432,17 +467,23 @@ def main() -> None:
     os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
     os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")  # a line per ended run otherwise
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
-    baseline = args.baseline.resolve() if args.baseline else None
-    result = {
-        "date": datetime.date.today().isoformat(),
-        "commit": git_commit(),
-        "machine": {"node": platform.node(), "cpu_count": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
-        "command": " ".join(["benchmarks/tracking_scale.py", *sys.argv[1:]]),
-        "checkpoint_kib": CHECKPOINT_KIB,
-        "backends": {
-            b: measure_backend(b, sizes, args.processes, sample, baseline, args.baseline_timeout) for b in backends
-        },
-    }
+    with tempfile.TemporaryDirectory(prefix="wam-scale-code-") as scratch:
+        baseline = snapshot(args.baseline, Path(scratch) / "baseline") if args.baseline else None
+        if args.code:  # this process, its writer processes and the commands import the snapshot
+            code = str(snapshot(args.code, Path(scratch) / "code"))
+            sys.path.insert(0, code)
+            os.environ["PYTHONPATH"] = code
+        result = {
+            "date": datetime.date.today().isoformat(),
+            "commit": git_commit(args.code) if args.code else working_tree(),
+            "baseline_commit": git_commit(args.baseline) if args.baseline else None,
+            "machine": {"node": platform.node(), "cpu_count": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
+            "command": " ".join(["benchmarks/tracking_scale.py", *sys.argv[1:]]),
+            "checkpoint_kib": CHECKPOINT_KIB,
+            "backends": {
+                b: measure_backend(b, sizes, args.processes, sample, baseline, args.baseline_timeout) for b in backends
+            },
+        }
     print(table(result))
     RESULTS.mkdir(exist_ok=True)
     out = RESULTS / ("tracking_scale_quick.json" if args.quick else "tracking_scale.json")

@@ -1,6 +1,6 @@
 """collect.metric_histories reads the histories a report draws many runs at a time: from a
 sqlite store in as many SQL statements for 40 runs as for 4, from a tracking server (`wam server`
-on PostgreSQL, with and without basic-auth) in one request per BULK_RUNS runs and key; what it
+on PostgreSQL, with and without basic-auth) in one request per 100 runs and key; what it
 reads is MLflow's own history of each run, also where the store cuts an answer off."""
 
 from __future__ import annotations
@@ -63,12 +63,12 @@ def test_a_sqlite_stores_histories_take_as_many_statements_for_40_runs_as_for_4(
 
 
 def test_an_answer_the_store_cut_off_is_read_again_for_fewer_runs(tmp_path, monkeypatch):
-    """With answers cut at 10 points, 3 runs of 4 points are read 2 and 1 at a time, and a run
-    of 12 points alone through its own history."""
+    """With a database's answers cut at 10 points, three runs of 4 points are read again fewer at
+    a time, and a run of 12 points alone through its own history."""
     client = MlflowClient(f"sqlite:///{tmp_path / 'mlflow.db'}")
     trials = pd.concat([log_runs(client, "short", 3), log_runs(client, "long", 1, steps=range(12))])
     trials["trial_id"] = [f"t{i}" for i in range(len(trials))]
-    monkeypatch.setattr(collect, "BULK_POINTS", 10)
+    monkeypatch.setattr(collect, "DATABASE_BULK", (collect.DATABASE_BULK[0], 10))
     assert read(client, trials) == per_run(client, trials)
 
 
@@ -78,7 +78,7 @@ def server_requests(log) -> int:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("auth", "n"), [(False, collect.BULK_RUNS + 5), (True, 3)], ids=["open", "basic-auth"])
+@pytest.mark.parametrize(("auth", "n"), [(False, collect.SERVER_BULK[0] + 5), (True, 3)], ids=["open", "basic-auth"])
 def test_a_tracking_servers_histories_take_one_request_per_hundred_runs_and_key(request, auth, n, monkeypatch):
     """Basic-auth checks a password per request (~0.3 s here): three runs show its bulk reads pass."""
     server = request.getfixturevalue("lab_auth_server" if auth else "lab_server")
@@ -89,5 +89,5 @@ def test_a_tracking_servers_histories_take_one_request_per_hundred_runs_and_key(
     trials = log_runs(client, "server", n)
     before = server_requests(server.log)
     found = read(client, trials)
-    assert server_requests(server.log) - before == -(-n // collect.BULK_RUNS) * len(collect.HISTORY_KEYS)
+    assert server_requests(server.log) - before == -(-n // collect.SERVER_BULK[0]) * len(collect.HISTORY_KEYS)
     assert found == per_run(client, trials)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,12 +64,17 @@ HISTORY_KEYS = (
     schema.val_metric(schema.HEADLINE_OFFLINE),
     *(schema.ref_metric(p, schema.HEADLINE_OFFLINE) for p in schema.REFERENCE_PREDICTORS),
 )
-# A history is read for BULK_RUNS runs at a time, the most an `mlflow server` takes in one
-# request (at /ajax-api/2.0/mlflow/metrics/get-history-bulk, where MLflow's own charts read
-# them), which answers with at most BULK_POINTS points: one request per run and key took
-# ~14 ms on a tracking server, 100 runs' ~50 ms (benchmarks/tracking_scale.py).
-BULK_RUNS, BULK_POINTS = 100, 25_000
+# A history is read for many runs at a time, through the MLflow store behind the client
+# (MlflowClient reads one run's): from a tracking server (runs, points) = SERVER_BULK a request,
+# the most an `mlflow server` takes and answers with (at BULK_HISTORY, where MLflow's own charts
+# read histories); from a database store DATABASE_BULK a query, uncut (900: under the 999
+# values a statement of older SQLite). One read per run and key took ~14 ms on a tracking
+# server, one of 100 runs ~50 ms; and SQLite plans MLflow's read of one run's history as a scan
+# of every point of that key in the store (17 ms a read at 5,000 runs), so read per run, the
+# histories took time growing with the square of the runs (benchmarks/tracking_scale.py).
+SERVER_BULK, DATABASE_BULK = (100, 25_000), (900, 10**9)
 BULK_HISTORY = "/ajax-api/2.0/mlflow/metrics/get-history-bulk"
+Point = tuple[str, int, float]  # a metric point of a bulk read: (run id, step, value)
 _STATUS_RANK = {"FINISHED": 0, "RUNNING": 1, "SCHEDULED": 2, "FAILED": 3, "KILLED": 4}
 
 
@@ -303,37 +309,50 @@ def collect_filtered(client: MlflowClient, experiment: str, filter_string: str) 
     return SweepRuns(ref, trials, dict(runs[0].data.tags), has_plan=False)
 
 
-def _bulk_history(client: MlflowClient, run_ids: list[str], key: str) -> list[tuple[str, int, float]] | None:
-    """(run id, step, value) of every point of metric `key` of the runs `run_ids`, read in one
-    query of a database store or one request to a tracking server (at most BULK_POINTS of
-    them), through the MLflow store behind the client (MlflowClient has no such read); None
-    for a store that has none (a file store)."""
+def _bulk_reader(client: MlflowClient) -> tuple[Callable[[list[str], str], list[Point]], int, int] | None:
+    """How the MLflow store behind `client` reads a metric's history of many runs at once:
+    (read(run ids, key) -> [(run id, step, value), ...], the runs one read takes, the most points
+    it answers with: where it answers that many, some were cut off); None for a store that has
+    no such read (a file store)."""
     store = client._tracking_client.store
     if isinstance(store, SqlAlchemyStore):
-        found = store.get_metric_history_bulk(run_ids, key, BULK_POINTS)
-        return [(m.run_id, m.step, m.value) for m in found]
+        runs, points = DATABASE_BULK
+
+        def query(run_ids: list[str], key: str) -> list[Point]:
+            return [(m.run_id, m.step, m.value) for m in store.get_metric_history_bulk(run_ids, key, points)]
+
+        return query, runs, points
     if isinstance(store, RestStore):
-        query = {"run_id": run_ids, "metric_key": key, "max_results": BULK_POINTS}
-        reply = http_request(store.get_host_creds(), BULK_HISTORY, "GET", params=query)
-        verify_rest_response(reply, BULK_HISTORY)
-        return [(m["run_id"], int(m["step"]), float(m["value"])) for m in reply.json().get("metrics", [])]
+        runs, points = SERVER_BULK
+
+        def request(run_ids: list[str], key: str) -> list[Point]:
+            params = {"run_id": run_ids, "metric_key": key, "max_results": points}
+            reply = http_request(store.get_host_creds(), BULK_HISTORY, "GET", params=params)
+            verify_rest_response(reply, BULK_HISTORY)
+            return [(m["run_id"], int(m["step"]), float(m["value"])) for m in reply.json().get("metrics", [])]
+
+        return request, runs, points
     return None
 
 
 def run_histories(client: MlflowClient, run_ids: list[str], key: str) -> dict[str, list[tuple[int, float]]]:
-    """{run id: [(step, value), ...] in the order MLflow returns a history} of metric `key`,
-    BULK_RUNS runs per read; fewer at a time where an answer reached BULK_POINTS (the store cut
-    it off), and a run's own paged history where it alone has that many points."""
+    """{run id: [(step, value), ...] in the order MLflow returns a history} of metric `key`, read
+    many runs at a time (_bulk_reader); fewer at a time where an answer was cut off, and a run's
+    own paged history where it alone has that many points (or the store reads no other way)."""
+    bulk = _bulk_reader(client)
+    if bulk is None:
+        return {run: [(m.step, m.value) for m in client.get_metric_history(run, key)] for run in run_ids}
+    read, size, limit = bulk
     out: dict[str, list[tuple[int, float]]] = {}
-    size, start = BULK_RUNS, 0
+    start = 0
     while start < len(run_ids):
         batch = run_ids[start : start + size]
-        points = _bulk_history(client, batch, key)
-        if points is not None and len(points) >= BULK_POINTS and size > 1:
+        points = read(batch, key)
+        if len(points) >= limit and size > 1:
             size //= 2
             continue
-        if points is None or len(points) >= BULK_POINTS:
-            points = [(run, m.step, m.value) for run in batch for m in client.get_metric_history(run, key)]
+        if len(points) >= limit:
+            points = [(batch[0], m.step, m.value) for m in client.get_metric_history(batch[0], key)]
         for run, step, value in points:
             out.setdefault(run, []).append((step, value))
         start += len(batch)
