@@ -34,7 +34,9 @@ At each size the three commands run in a subprocess (`python -m wam.cli`, as `wa
 user runs them: wall time, CPU time, the server's CPU time meanwhile and whether it answered
 right (the plan must find every trial FINISHED, the status every trial done, the report must
 be written). With --baseline REV the same commands also run with the package `wam` of git
-revision REV on the same stores, each killed after --baseline-timeout (300) s. With --code REV
+revision REV (or the one in a folder DIR/wam: older reads beside today's config hashing), on
+the same stores, each killed after --baseline-timeout (300) s, and the two reports are
+compared byte for byte. With --code REV
 everything (the writers and the commands) runs the package of REV, not the working tree's,
 which others may be editing meanwhile (a change of a config's hash mid-run made a grown store's
 runs look unfinished to the plan). The
@@ -417,6 +419,15 @@ def snapshot(rev: str, into: Path) -> Path:
     return into
 
 
+def code_at(source: str, scratch: Path) -> tuple[Path, str]:
+    """(a folder holding the package `wam` of `source`, what it is): `source` itself where it is
+    such a folder, else a snapshot of git revision `source` under `scratch`."""
+    given = Path(source)
+    if (given / "wam").is_dir():
+        return given.resolve(), str(given.resolve())
+    return snapshot(source, scratch), git_commit(source)
+
+
 def working_tree() -> str:
     """HEAD's short hash, '+ changes' where the working tree's wam/ differs from it."""
     changed = subprocess.run(["git", "status", "--porcelain", "wam"], cwd=REPO, capture_output=True, text=True).stdout
@@ -458,8 +469,13 @@ def main() -> None:
     parser.add_argument("--backends", default=",".join(BACKENDS), help=f"comma-separated subset of {BACKENDS}")
     parser.add_argument("--processes", type=int, default=2, help="writer processes populating the store")
     parser.add_argument("--cpu-sample", type=int, default=20, help="trials per size written by this process alone")
-    parser.add_argument("--code", help="git revision whose package `wam` everything runs (default: the working tree)")
-    parser.add_argument("--baseline", help="git revision whose `wam` also runs the commands, on the same stores")
+    parser.add_argument(
+        "--code", help="git revision (or a folder holding wam/) whose `wam` everything runs (default: the working tree)"
+    )
+    parser.add_argument(
+        "--baseline",
+        help="git revision (or a folder holding wam/) whose `wam` also runs the commands, on the same stores",
+    )
     parser.add_argument("--baseline-timeout", type=float, default=300, help="s before a baseline command is killed")
     parser.add_argument("--quick", action="store_true", help="sizes 50 100, 5 sampled trials (a smoke run)")
     args = parser.parse_args()
@@ -468,15 +484,16 @@ def main() -> None:
     os.environ.setdefault("MLFLOW_SUPPRESS_PRINTING_URL_TO_STDOUT", "true")  # a line per ended run otherwise
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     with tempfile.TemporaryDirectory(prefix="wam-scale-code-") as scratch:
-        baseline = snapshot(args.baseline, Path(scratch) / "baseline") if args.baseline else None
-        if args.code:  # this process, its writer processes and the commands import the snapshot
-            code = str(snapshot(args.code, Path(scratch) / "code"))
-            sys.path.insert(0, code)
-            os.environ["PYTHONPATH"] = code
+        baseline, baseline_name = code_at(args.baseline, Path(scratch) / "baseline") if args.baseline else (None, None)
+        commit = working_tree()
+        if args.code:  # this process, its writer processes and the commands import that package
+            code, commit = code_at(args.code, Path(scratch) / "code")
+            sys.path.insert(0, str(code))
+            os.environ["PYTHONPATH"] = str(code)
         result = {
             "date": datetime.date.today().isoformat(),
-            "commit": git_commit(args.code) if args.code else working_tree(),
-            "baseline_commit": git_commit(args.baseline) if args.baseline else None,
+            "commit": commit,
+            "baseline": baseline_name,
             "machine": {"node": platform.node(), "cpu_count": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
             "command": " ".join(["benchmarks/tracking_scale.py", *sys.argv[1:]]),
             "checkpoint_kib": CHECKPOINT_KIB,
