@@ -377,6 +377,7 @@ def measure_backend(
             rows[size] = {
                 **growth,
                 "load_avg_1min": load,
+                "probe_s": speed_probe_s(),
                 **measure_commands(store, sweep_path, size, None, COMMAND_TIMEOUT_S, report),
             }
             if baseline is not None:
@@ -395,14 +396,28 @@ def measure_backend(
         }
 
 
+def speed_probe_s() -> float:
+    """How fast the machine runs Python now: the best of three timings of a fixed loop, s. The
+    VM's speed drifted by 2x within an hour here, so each size's timings come with one, and the
+    growth of a command's time is also given in units of it."""
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        sum(i * i for i in range(2_000_000))
+        times.append(time.perf_counter() - start)
+    return round(min(times), 3)
+
+
 def growth_ratios(rows: dict[int, dict]) -> dict[str, float]:
     """Each command's wall time at the largest size over the smallest, beside the runs' ratio
-    (linear growth: the same ratio)."""
+    (linear growth: the same ratio); `<command>_probed`: the same in units of the speed probe."""
     small, large = min(rows), max(rows)
     out = {"runs": round(large / small, 2)}
     for name in ("plan", "status", "report"):
         if rows[small][name]["ok"] and rows[large][name]["ok"]:
-            out[name] = round(rows[large][name]["wall_s"] / rows[small][name]["wall_s"], 2)
+            ratio = rows[large][name]["wall_s"] / rows[small][name]["wall_s"]
+            out[name] = round(ratio, 2)
+            out[f"{name}_probed"] = round(ratio * rows[small]["probe_s"] / rows[large]["probe_s"], 2)
     return out
 
 
