@@ -119,6 +119,11 @@ class TouchInsertionExpert(InsertionExpert):
     """
 
     correction_phases = frozenset({"slide"})
+    # Exploration noise (DART) perturbs the free-space approach only: it scatters the landing
+    # around the coarse estimate as a policy's own landing scatters, and the recorded clean
+    # actions show the touch-driven recovery from each landing. Noise on the press and slide
+    # jams the part on the rim (0 of 34 episodes succeeded with 2 mm).
+    quiet_phases = frozenset({"slide", "insert"})
 
     def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
         if self.phase in BEFORE_CONTACT:
