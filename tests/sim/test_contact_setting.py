@@ -77,6 +77,25 @@ def test_corrupting_the_target_does_change_the_expert_before_its_first_contact(c
     assert np.abs(expert.act(obs) - clean[0]).max() > 1e-3
 
 
+def test_exploration_noise_moves_the_approach_and_never_the_contact_phase(contact_env):
+    """DART on `contact`: the executed action carries noise on the free-space approach and none
+    once the part touches (noise on the press jams it on the rim)."""
+    env = contact_env("peg_insertion")
+    obs, expert = env.reset(3), make_expert(env, noise=0.002, rng=np.random.default_rng(1))
+    noisy = {True: 0, False: 0}  # in the approach phases? -> steps whose executed action had noise
+    for _ in range(env.time_limit):
+        action = expert.act(obs)
+        approach = expert.phase in BEFORE_CONTACT
+        noisy[approach] += int(np.abs(action - expert.clean_action).max() > 0)
+        if not approach:
+            np.testing.assert_array_equal(action, expert.clean_action)
+        obs, info = env.step(action)
+        if info["done"]:
+            break
+    assert noisy[True] > 10 and noisy[False] == 0
+    assert expert.phase not in BEFORE_CONTACT, "the episode reached the contact phase"
+
+
 @pytest.mark.parametrize("name", CONTACT_TASKS)
 def test_every_contact_demonstration_touches_and_a_tenth_of_their_steps_are_in_contact(contact_env, name):
     """Every episode reaches the threshold, and four of them spend at least a tenth of their
