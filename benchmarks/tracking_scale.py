@@ -78,6 +78,9 @@ VARIANTS = [
 ]
 TASKS = ["peg_insertion", "gear_assembly"]
 TRIALS_PER_SEED = 10  # len(variants) x len(tasks)
+# The server's worker processes: `wam server`'s default (4), at most one per core of this machine
+# (the writers, the commands and the server share it).
+SERVER_WORKERS = min(4, os.cpu_count() or 1)
 STEPS, RESULT_EVERY, EVAL_EVERY, EPISODES = 2000, 100, 500, 20
 LOSS_TERMS = ("act", "ae", "consistency", "fm", "tac", "vis")
 CHECKPOINT_KIB = 16
@@ -224,11 +227,11 @@ def open_store(kind: str, folder: Path) -> Iterator[Store]:
     with contextlib.ExitStack() as stack:
         if kind == "server-sqlite":
             backend, artifacts, env = f"sqlite:///{folder / 'mlflow.db'}", str(folder / "mlartifacts"), {}
-            server = lab.MlflowServer(folder / "server", backend, artifacts, env)
+            server = lab.MlflowServer(folder / "server", backend, artifacts, env, workers=SERVER_WORKERS)
             others = []
         elif kind == "server-postgres":
             services = stack.enter_context(lab.lab_stack(folder / "lab"))
-            server = services.server(SWEEP)
+            server = services.server(SWEEP, workers=SERVER_WORKERS)
             postmaster = int((services.postgres.root / "data" / "postmaster.pid").read_text().split()[0])
             others = [postmaster, services.s3.process.pid]
         else:
@@ -512,6 +515,7 @@ def main() -> None:
             "machine": {"node": platform.node(), "cpu_count": os.cpu_count(), "load_avg_at_start": os.getloadavg()},
             "command": " ".join(["benchmarks/tracking_scale.py", *sys.argv[1:]]),
             "checkpoint_kib": CHECKPOINT_KIB,
+            "server_workers": SERVER_WORKERS,
             "backends": {
                 b: measure_backend(b, sizes, args.processes, sample, baseline, args.baseline_timeout) for b in backends
             },

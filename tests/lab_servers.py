@@ -271,8 +271,10 @@ class MlflowServer:
         env: dict[str, str],
         auth_config: Path | None = None,
         port: int | None = None,
+        workers: int = 1,
     ):
-        """`auth_config`: the basic-auth ini file (write_auth_config); None serves without auth."""
+        """`auth_config`: the basic-auth ini file (write_auth_config); None serves without auth.
+        `workers`: server processes (a test needs one; `wam server` defaults to 4)."""
         self.workdir = Path(workdir)
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.port = port or free_port()
@@ -286,7 +288,7 @@ class MlflowServer:
             "--port",
             str(self.port),
             "--workers",
-            "1",
+            str(workers),
             *(["--auth"] if auth_config is not None else []),
         ]
         self.env = {**os.environ, **env, "PYTHONPATH": str(REPO)}
@@ -377,7 +379,9 @@ class LabStack:
         self.s3.bucket(self.bucket)
         return self
 
-    def server(self, database: str, auth: dict[str, str] | None = None, port: int | None = None) -> MlflowServer:
+    def server(
+        self, database: str, auth: dict[str, str] | None = None, port: int | None = None, workers: int = 1
+    ) -> MlflowServer:
         """A server (not started) on a new database `database`, artifacts under s3://bucket/<database>;
         `auth`: {"admin", "password", "default_permission"} turns basic-auth on, its users in
         the database <database>_users."""
@@ -398,6 +402,7 @@ class LabStack:
             self.s3.env,
             auth_config,
             port,
+            workers,
         )
 
     def stop(self) -> None:

@@ -27,6 +27,7 @@ import wam
 from wam import schema
 from wam.config import NO_SIMULATOR_TASKS, Config, task_label
 from wam.tracking.journal import BufferedClient, Journal
+from wam.tracking.server_search import ServerSearch
 from wam.tracking.store import TrackingError, connect, exists, is_server, probe, sqlite_path, store_dir
 
 __all__ = [
@@ -141,10 +142,17 @@ def search_all(
     limit: int | None = None,
 ) -> list[Run]:
     """The active runs of an experiment that match `filter_string` (evaluated by the store),
-    SEARCH_PAGE per request, following MLflow's page tokens: all of them, or the first `limit`."""
-    runs: list[Run] = []
-    token = None
+    SEARCH_PAGE per request, following MLflow's page tokens: all of them, or the first `limit` in
+    `order_by`'s order. On a tracking server, all of them are read in parallel parts
+    (wam.tracking.server_search), in no set order."""
     with _paused_gc():
+        if is_server(client.tracking_uri):
+            search = ServerSearch(client.tracking_uri, experiment_id, SEARCH_PAGE)
+            if order_by is None and limit is None:
+                return search.all(filter_string)
+            return search.pages(filter_string, order_by, limit)
+        runs: list[Run] = []
+        token = None
         while limit is None or len(runs) < limit:
             page = client.search_runs(
                 [experiment_id],
@@ -227,9 +235,10 @@ class Runs:
         query = f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
         if status is not None:
             query += f" and attributes.status = '{status}'"
-        found = search_all(self.client, self.experiment_id, query, ["attributes.start_time DESC"], newest)
+        order = None if newest is None else ["attributes.start_time DESC"]  # all of them: in parallel parts
+        found = search_all(self.client, self.experiment_id, query, order, newest)
         unique = {r.info.run_id: r for r in found}  # a run created while paging moves the pages by one
-        return [run_info(r) for r in unique.values()]
+        return sorted(map(run_info, unique.values()), key=lambda r: r.start_time, reverse=True)
 
     def finished_hashes(self) -> set[str]:
         """Config hashes with a FINISHED trial run in the experiment (what a sweep does not run again)."""
