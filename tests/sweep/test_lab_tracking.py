@@ -172,6 +172,7 @@ def test_a_user_cannot_write_into_another_users_experiment(tmp_path, lab_auth_se
     assert rc == 2, log[-3000:]
     assert f"sweep run: error: tracking server {uri} refused create_run to user 'bob' (HTTP 403" in log, log[-3000:]
     assert "Traceback" not in log
+    assert "Ray instance" not in log, "refused before Ray started"
     assert [r.info.run_id for r in runs(uri, "alice-private")] == [own_run], "bob wrote nothing into it"
 
 

@@ -25,7 +25,7 @@ from wam.sweep.tracking import Tracker, sweep_folder
 from wam.sweep.yamlfile import SweepError
 from wam.tracking.journal import RETRY_S
 from wam.tracking.runs import driver_id
-from wam.tracking.store import resolve_uri, store_dir
+from wam.tracking.store import is_server, resolve_uri, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
 TRACKING_WAIT_S = 300.0  # s a driver waits at the end for a tracking server that went away
@@ -212,14 +212,19 @@ def _run_locked(
         record_latency(tracker, sweep.spec.name, plan.trials, sweep.spec.latency)
     if remaining == 0:
         return Outcome(None, 0, 0, 0)
-    started = start_ray_and_open_store(tracker, address, local_cpus(sweep), uri)
+    # A tracking server may refuse the sweep's first write (an experiment another user owns):
+    # it is made before Ray starts. A sqlite store's first write waits for its schema migration,
+    # which start_ray_and_open_store overlaps with Ray's start.
+    parent = tracker.start_sweep(plan.trials, _search_tags(sweep)) if is_server(uri) else None
+    started = False
     try:
-        parent = tracker.start_sweep(plan.trials, _search_tags(sweep))
-        try:
-            progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), uri, trial_fn, storage)
-        except BaseException as exc:
+        started = start_ray_and_open_store(tracker, address, local_cpus(sweep), uri)
+        parent = parent or tracker.start_sweep(plan.trials, _search_tags(sweep))
+        progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), uri, trial_fn, storage)
+    except BaseException as exc:
+        if parent is not None:
             tracker.end(parent, "KILLED", f"interrupted: {type(exc).__name__} in the driver; re-run to resume")
-            raise
+        raise
     finally:
         if started:
             import ray
