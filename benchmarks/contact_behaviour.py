@@ -20,7 +20,6 @@ Writes benchmarks/results/contact_behaviour_<sweep>.json and prints a markdown t
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from _touch_pair import finished_pair, pair_parser
 from mlflow.tracking import MlflowClient
 
 from wam.checkpoint import load_policy
@@ -37,7 +37,6 @@ from wam.data.sampler import split_episodes
 from wam.data.store import EpisodeStore
 from wam.evaluate.actors import predict_chunks
 from wam.evaluate.probe import chance, correction_steps, direction_class
-from wam.report.collect import collect_sweep, resolve_sweep
 from wam.sim.demos import demo_cache_key
 from wam.sim.signals import PADS
 
@@ -109,17 +108,11 @@ def reconstructed(policy: torch.nn.Module, actions: np.ndarray, step: int) -> np
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("sweep", help="the sweep file (its name and experiment are read)")
-    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
-    ap.add_argument("--touch", default="vita_vt", help="the variant with touch")
-    ap.add_argument("--vision", default="vita", help="its vision-only twin")
-    args = ap.parse_args()
+    args = pair_parser(__doc__).parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(1)
     client = MlflowClient(args.tracking_uri)
-    trials = collect_sweep(client, resolve_sweep(args.sweep)).trials
-    done = trials[(trials["status"] == "FINISHED") & trials["variant"].isin([args.touch, args.vision])]
+    _, done = finished_pair(client, args)
     rows = []
     for trial in done.sort_values(["variant", "task", "seed"]).to_dict("records"):
         with tempfile.TemporaryDirectory() as tmp:

@@ -21,7 +21,6 @@ where `wam sweep run` writes by default).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import tempfile
@@ -29,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from _touch_pair import finished_pair, pair_parser
 from mlflow.tracking import MlflowClient
 
 from wam import schema
 from wam.evaluate.closed_loop import evaluate_checkpoint
-from wam.report.collect import collect_sweep, resolve_sweep
 from wam.report.stats import paired_delta, paired_t_interval, pairs_needed
 
 os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")  # one line per evaluation, not per download
@@ -89,11 +88,7 @@ def markdown(cells: dict, labels: dict[str, str]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("sweep", help="the sweep file (its name and experiment are read)")
-    ap.add_argument("--tracking-uri", default="sqlite:///mlflow.db")
-    ap.add_argument("--touch", default="vita_vt", help="the variant with touch")
-    ap.add_argument("--vision", default="vita", help="its vision-only twin")
+    ap = pair_parser(__doc__)
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--seed", type=int, default=200_000, help="first start (training evaluates from 100000)")
     ap.add_argument("--workers", type=int, default=2)
@@ -103,8 +98,7 @@ def main() -> None:
     out = RESULTS / f"touch_control_{Path(args.sweep).stem}.json"
     data = json.loads(out.read_text()) if out.exists() else {"args": vars(args), "cells": {}}
     cells = data["cells"]
-    trials = collect_sweep(client, resolve_sweep(args.sweep)).trials
-    done = trials[(trials["status"] == "FINISHED") & trials["variant"].isin([args.touch, args.vision])]
+    trials, done = finished_pair(client, args)
     for row in done[["variant", "task", "seed", "run_id"]].to_dict("records"):
         cell = cells.setdefault(f"{row['task']}/{row['seed']}", {})
         modes = ("touch", "held") if row["variant"] == args.touch else ("vision",)
