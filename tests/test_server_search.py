@@ -56,15 +56,6 @@ def test_a_server_search_reads_every_run_mlflow_client_reads(lab_server, experim
     assert len(finished) == sum(1 for i in range(RUNS) if i % 3)
 
 
-def test_a_server_search_with_an_order_and_a_limit_reads_the_first_runs_in_order(lab_server, experiment, monkeypatch):
-    monkeypatch.setattr(runs_module, "SEARCH_PAGE", 2)
-    order = ["attributes.start_time DESC"]
-    theirs = MlflowClient(lab_server.uri).search_runs([experiment], TRIAL, max_results=5, order_by=order)
-    ours = search_all(connect(lab_server.uri), experiment, TRIAL, order, 5)
-    assert [r.info.run_id for r in ours] == [r.info.run_id for r in theirs]
-    assert _comparable(ours) == _comparable(theirs)
-
-
 def test_the_partitions_cover_every_run_id_once():
     run_ids = [uuid.uuid4().hex for _ in range(200)]
     assert sorted(r for digit in PARTITIONS for r in run_ids if r.startswith(digit)) == sorted(run_ids)

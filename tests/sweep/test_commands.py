@@ -179,8 +179,8 @@ def test_a_run_prints_its_counts_and_exits_1_when_a_trial_failed(tmp_path, store
 
 
 def test_a_plan_reads_as_much_for_eight_finished_trials_as_for_two(tmp_path, monkeypatch):
-    """The finished trials' hashes come from one search and their speed from one search of the
-    newest RATE_SAMPLE (here 5), never a read per trial: as many SQL statements either way."""
+    """The finished trials' hashes and the speed of the newest RATE_SAMPLE (here 5) of them come
+    from one search, never a read per trial: as many SQL statements either way."""
     monkeypatch.setattr(commands, "RATE_SAMPLE", 5)
     counts, bases = [], {2: "over 2 finished trial(s)", 8: "over the newest 5 finished trial(s)"}
     for n, basis in bases.items():

@@ -192,6 +192,5 @@ def test_trial_runs_are_read_a_page_at_a_time_newest_first_and_filtered_by_the_s
         tracker.end(ids[-1], "FINISHED" if i % 2 == 0 else "FAILED")
     assert [r.run_id for r in tracker.trial_runs()] == ids[::-1]
     assert [r.run_id for r in tracker.trial_runs(status="FINISHED")] == [ids[4], ids[2], ids[0]]
-    assert [r.run_id for r in tracker.trial_runs(newest=3)] == ids[:1:-1]
     assert [r.metrics[schema.STEPS_PER_S] for r in tracker.trial_runs()] == [4.0, 3.0, 2.0, 1.0, 0.0]
     assert tracker.finished_hashes() == {trials[i].config_hash for i in (0, 2, 4)}

@@ -26,7 +26,7 @@ from wam.tracking.runs import driver_state, latest_by_hash
 from wam.tracking.store import resolve_uri
 
 NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps_per_s ~1.0-1.2)
-RATE_SAMPLE = 200  # the newest finished trials whose speed prices a plan: one small read, however many the store holds
+RATE_SAMPLE = 200  # the newest finished trials whose speed prices a plan
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
 TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
 
@@ -36,10 +36,10 @@ def sweep() -> None:
     """Plan, run and inspect a YAML sweep (Ray Tune executes, MLflow records)."""
 
 
-def _seconds_per_step(tracker: Tracker) -> tuple[float, str]:
-    """Median measured s/step (the last train/steps_per_s of a run) over this experiment's newest
-    RATE_SAMPLE finished trials, read from one search of them; else the nominal value."""
-    finished = tracker.trial_runs(status="FINISHED", newest=RATE_SAMPLE)
+def _seconds_per_step(plan: Plan) -> tuple[float, str]:
+    """Median measured s/step (the last train/steps_per_s of a run) over the experiment's newest
+    RATE_SAMPLE finished trials (the plan read them for its dedup); else the nominal value."""
+    finished = plan.finished_runs[:RATE_SAMPLE]
     rates = [1.0 / value for run in finished if (value := run.metrics.get(schema.STEPS_PER_S))]
     if rates:
         newest = "the newest " if len(finished) == RATE_SAMPLE else ""
@@ -47,7 +47,7 @@ def _seconds_per_step(tracker: Tracker) -> tuple[float, str]:
     return NOMINAL_S_PER_STEP, "nominal, nothing measured yet"
 
 
-def _print_plan(plan: Plan, tracker: Tracker) -> None:
+def _print_plan(plan: Plan) -> None:
     spec = plan.sweep.spec
     rows = [("trial", "variant", "task", "seed", "grid", "hash", "state")]
     for t in plan.trials:
@@ -60,7 +60,7 @@ def _print_plan(plan: Plan, tracker: Tracker) -> None:
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for row in rows:
         click.echo("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
-    s_per_step, basis = _seconds_per_step(tracker)
+    s_per_step, basis = _seconds_per_step(plan)
     steps = sum(t.config.train.steps for t in plan.todo)
     hours = steps * s_per_step / spec.concurrency / 3600
     click.echo(
@@ -86,7 +86,7 @@ def plan(file: str, tracking_uri: str | None) -> None:
     """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
     loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
-    _print_plan(make_plan(loaded, tracker), tracker)
+    _print_plan(make_plan(loaded, tracker))
     _warn_pending(tracker)
 
 

@@ -24,7 +24,7 @@ from wam.sweep.spec import Sweep
 from wam.sweep.tracking import Tracker, sweep_folder
 from wam.sweep.yamlfile import SweepError
 from wam.tracking.journal import RETRY_S
-from wam.tracking.runs import driver_id
+from wam.tracking.runs import RunInfo, driver_id
 from wam.tracking.store import is_server, resolve_uri, store_dir
 
 DEFAULT_TRIAL_FN = "wam.train:run_trial"
@@ -40,13 +40,17 @@ class Plan:
     finished: set[str]
     todo: list[Trial] = field(default_factory=list)
     duplicates: dict[str, str] = field(default_factory=dict)  # trial id -> id of the same config
+    finished_runs: list[RunInfo] = field(default_factory=list)  # the experiment's FINISHED trial runs, newest first
 
 
 def make_plan(sweep: Sweep, tracker: Tracker | None) -> Plan:
-    """Expand, then drop trials whose config already FINISHED (and in-sweep duplicates)."""
+    """Expand, then drop trials whose config already FINISHED (and in-sweep duplicates): one
+    read of the experiment's FINISHED trial runs, kept in the plan (its cost estimate reads
+    their speed)."""
     trials = expand(sweep)
-    finished = tracker.finished_hashes() if tracker is not None else set()
-    plan = Plan(sweep, trials, finished)
+    finished_runs = tracker.trial_runs(status="FINISHED") if tracker is not None else []
+    finished = {run.config_hash for run in finished_runs}
+    plan = Plan(sweep, trials, finished, finished_runs=finished_runs)
     first: dict[str, str] = {}
     for trial in trials:
         if trial.config_hash in first:

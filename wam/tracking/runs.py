@@ -134,39 +134,23 @@ def _paused_gc() -> Iterator[None]:
             gc.enable()
 
 
-def search_all(
-    client: MlflowClient | BufferedClient,
-    experiment_id: str,
-    filter_string: str,
-    order_by: list[str] | None = None,
-    limit: int | None = None,
-) -> list[Run]:
+def search_all(client: MlflowClient | BufferedClient, experiment_id: str, filter_string: str) -> list[Run]:
     """The active runs of an experiment that match `filter_string` (evaluated by the store),
-    SEARCH_PAGE per request, following MLflow's page tokens: all of them, or the first `limit` in
-    `order_by`'s order. On a tracking server, all of them are read in parallel parts
-    (wam.tracking.server_search), in no set order."""
+    SEARCH_PAGE per request, following MLflow's page tokens, in no set order. On a tracking
+    server they are read in parallel parts (wam.tracking.server_search)."""
     with _paused_gc():
         if is_server(client.tracking_uri):
-            search = ServerSearch(client.tracking_uri, experiment_id, SEARCH_PAGE)
-            if order_by is None and limit is None:
-                return search.all(filter_string)
-            return search.pages(filter_string, order_by, limit)
+            return ServerSearch(client.tracking_uri, experiment_id, SEARCH_PAGE).all(filter_string)
         runs: list[Run] = []
         token = None
-        while limit is None or len(runs) < limit:
+        while True:
             page = client.search_runs(
-                [experiment_id],
-                filter_string,
-                ViewType.ACTIVE_ONLY,
-                max_results=SEARCH_PAGE if limit is None else min(SEARCH_PAGE, limit - len(runs)),
-                order_by=order_by,
-                page_token=token,
+                [experiment_id], filter_string, ViewType.ACTIVE_ONLY, max_results=SEARCH_PAGE, page_token=token
             )
             runs.extend(page)
             token = page.token
             if not token:
-                break
-    return runs
+                return runs
 
 
 class Runs:
@@ -225,9 +209,9 @@ class Runs:
             )
         return self._experiment_id
 
-    def trial_runs(self, status: str | None = None, newest: int | None = None) -> list[RunInfo]:
+    def trial_runs(self, status: str | None = None) -> list[RunInfo]:
         """The trial runs in the experiment (any sweep's), newest first: every one, or those
-        whose status is `status`, or only the `newest` of them (both filters applied by the store)."""
+        whose status is `status` (filtered by the store)."""
         if not exists(self.uri):
             return []  # reading must not create an empty store
         if self.client.get_experiment_by_name(self.experiment) is None:
@@ -235,8 +219,7 @@ class Runs:
         query = f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
         if status is not None:
             query += f" and attributes.status = '{status}'"
-        order = None if newest is None else ["attributes.start_time DESC"]  # all of them: in parallel parts
-        found = search_all(self.client, self.experiment_id, query, order, newest)
+        found = search_all(self.client, self.experiment_id, query)
         unique = {r.info.run_id: r for r in found}  # a run created while paging moves the pages by one
         return sorted(map(run_info, unique.values()), key=lambda r: r.start_time, reverse=True)
 

@@ -8,7 +8,7 @@ into entities (benchmarks/tracking_scale.py, on a loaded 2-core VM). Here the sa
 split into PARTITIONS by the first hex digit of the run id (a uuid4: even parts), the parts are
 requested by SEARCH_THREADS threads at once, so a server with several workers (`wam server
 --workers`, default 4) builds them side by side, and the JSON is read straight into MLflow's
-entities. A search with an order and a limit (the newest N) is read page by page in order.
+entities.
 
 Credentials, retries and timeouts are MLflow's own (mlflow.utils.rest_utils.http_request with
 the host credentials MlflowClient would use); a refusal (HTTP 401/403) is the same
@@ -77,17 +77,16 @@ class ServerSearch:
             raise error from None
         return response.json()
 
-    def pages(self, filter_string: str, order_by: list[str] | None, limit: int | None) -> list[Run]:
-        """Page after page of one search, in the server's order: all its runs, or the first `limit`."""
+    def pages(self, filter_string: str) -> list[Run]:
+        """Page after page of one search: all its runs."""
         runs: list[Run] = []
         token = None
-        while limit is None or len(runs) < limit:
+        while True:
             body: dict[str, Any] = {
                 "experiment_ids": [self.experiment_id],
                 "filter": filter_string,
                 "run_view_type": "ACTIVE_ONLY",
-                "max_results": self.page if limit is None else min(self.page, limit - len(runs)),
-                "order_by": order_by or [],
+                "max_results": self.page,
             }
             if token:
                 body["page_token"] = token
@@ -95,13 +94,12 @@ class ServerSearch:
             runs.extend(run_from_json(r) for r in answer.get("runs", []))
             token = answer.get("next_page_token")
             if not token:
-                break
-        return runs
+                return runs
 
     def all(self, filter_string: str) -> list[Run]:
         """Every matching run, the PARTITIONS searched SEARCH_THREADS at a time (in no set order)."""
         where = f"{filter_string} and " if filter_string.strip() else ""
         parts = [f"{where}attributes.run_id LIKE '{digit}%'" for digit in PARTITIONS]
         with ThreadPoolExecutor(SEARCH_THREADS) as pool:
-            found = pool.map(lambda part: self.pages(part, None, None), parts)
+            found = pool.map(self.pages, parts)
             return [run for part in found for run in part]
