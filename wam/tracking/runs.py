@@ -28,7 +28,17 @@ from wam import schema
 from wam.config import NO_SIMULATOR_TASKS, Config, task_label
 from wam.tracking.journal import BufferedClient, Journal
 from wam.tracking.server_search import ServerSearch
-from wam.tracking.store import TrackingError, connect, exists, is_server, probe, sqlite_path, store_dir
+from wam.tracking.store import (
+    TrackingError,
+    connect,
+    database_store,
+    exists,
+    is_server,
+    probe,
+    sqlite_path,
+    store_dir,
+)
+from wam.tracking.summaries import read_summaries
 
 __all__ = [
     "MetricPoint",
@@ -48,6 +58,9 @@ __all__ = [
 # where one request for every run of a 5,000-run experiment would exceed it
 # (benchmarks/tracking_scale.py).
 SEARCH_PAGE = 500
+# What the sweep commands read of a trial run (RunInfo): these tags and the latest values of these metrics.
+SUMMARY_TAGS = (schema.CONFIG_HASH, schema.TRIAL_ID, schema.FAILURE, schema.DRIVER)
+SUMMARY_METRICS = (schema.STEPS_PER_S,)
 
 
 @dataclass(frozen=True)
@@ -92,7 +105,8 @@ def driver_state(driver: str) -> str:
 
 @dataclass(frozen=True)
 class RunInfo:
-    """What the sweep commands read of a run; `metrics`: the latest value of each of its metrics."""
+    """What the sweep commands read of a run; `metrics`: the latest value of those of
+    SUMMARY_METRICS it has."""
 
     run_id: str
     status: str
@@ -105,16 +119,24 @@ class RunInfo:
 
 
 def run_info(run: Run) -> RunInfo:
-    tags = run.data.tags
+    return summary_info(
+        {"run_id": run.info.run_id, "status": run.info.status, "start_time": run.info.start_time},
+        run.data.tags,
+        run.data.metrics,
+    )
+
+
+def summary_info(run: Mapping[str, Any], tags: Mapping[str, str], metrics: Mapping[str, float]) -> RunInfo:
+    """RunInfo of a run's run_id, status and start_time (ms) in `run`, its `tags` and latest `metrics`."""
     return RunInfo(
-        run.info.run_id,
-        run.info.status,
+        run["run_id"],
+        run["status"],
         tags.get(schema.CONFIG_HASH, ""),
         tags.get(schema.TRIAL_ID, ""),
         tags.get(schema.FAILURE, ""),
-        run.info.start_time or 0,
+        run["start_time"] or 0,
         tags.get(schema.DRIVER, ""),
-        dict(run.data.metrics),
+        {key: float(metrics[key]) for key in SUMMARY_METRICS if key in metrics},
     )
 
 
@@ -211,17 +233,30 @@ class Runs:
 
     def trial_runs(self, status: str | None = None) -> list[RunInfo]:
         """The trial runs in the experiment (any sweep's), newest first: every one, or those
-        whose status is `status` (filtered by the store)."""
+        whose status is `status` (filtered by the store). From `wam server` or a database store
+        their summaries (wam.tracking.summaries); from another server, a search for the runs whole."""
         if not exists(self.uri):
             return []  # reading must not create an empty store
         if self.client.get_experiment_by_name(self.experiment) is None:
             return []
-        query = f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
-        if status is not None:
-            query += f" and attributes.status = '{status}'"
-        found = search_all(self.client, self.experiment_id, query)
-        unique = {r.info.run_id: r for r in found}  # a run created while paging moves the pages by one
-        return sorted(map(run_info, unique.values()), key=lambda r: r.start_time, reverse=True)
+        found = self._trial_summaries(status)
+        if found is None:
+            query = f"tags.`{schema.ROLE}` = '{schema.ROLE_TRIAL}'"
+            if status is not None:
+                query += f" and attributes.status = '{status}'"
+            runs = {r.info.run_id: r for r in search_all(self.client, self.experiment_id, query)}
+            found = [run_info(run) for run in runs.values()]  # a run created while paging moves the pages by one
+        return sorted(found, key=lambda r: r.start_time, reverse=True)
+
+    def _trial_summaries(self, status: str | None) -> list[RunInfo] | None:
+        """The trial runs' summaries; None where the store does not serve them (a plain `mlflow server`)."""
+        query = ({schema.ROLE: schema.ROLE_TRIAL}, status, list(SUMMARY_TAGS), list(SUMMARY_METRICS))
+        if is_server(self.uri):
+            found = ServerSearch(self.uri, self.experiment_id, SEARCH_PAGE).summaries(*query)
+        else:
+            store = database_store(self.client)
+            found = read_summaries(store, int(self.experiment_id), *query) if store is not None else None
+        return None if found is None else [summary_info(run, run["tags"], run["metrics"]) for run in found]
 
     def finished_hashes(self) -> set[str]:
         """Config hashes with a FINISHED trial run in the experiment (what a sweep does not run again)."""

@@ -9,7 +9,10 @@ It runs `mlflow server` with
   AWS_SECRET_ACCESS_KEY, MLFLOW_S3_ENDPOINT_URL for an S3 that is not AWS's);
 - optionally MLflow's basic-auth app (`--auth`): users, passwords and permissions, configured by
   the ini file named by MLFLOW_AUTH_CONFIG_PATH (its [mlflow] section: default_permission,
-  database_uri, admin_username, admin_password) and MLFLOW_FLASK_SERVER_SECRET_KEY.
+  database_uri, admin_username, admin_password) and MLFLOW_FLASK_SERVER_SECRET_KEY;
+- the read of run summaries sweeps use (wam.tracking.server_app: MLflow's app, or its
+  basic-auth app, with one more route), which is why it runs as `--app-name wam` or
+  `wam-basic-auth`, never a bare `mlflow server`.
 
 Everything MLflow would only find out later (a backend it cannot open, a missing driver, a bucket
 that is not there, an incomplete auth file) is a one-sentence error naming the option, the
@@ -31,6 +34,7 @@ from pathlib import Path
 import click
 
 from wam.cli_support import clean_errors
+from wam.tracking.server_app import APP_NAMES
 
 LAB_EXTRA = "pip install 'agile-wam-lab[lab]'"
 POSTGRES_SCHEMES = ("postgresql", "postgresql+psycopg2")
@@ -76,9 +80,7 @@ class LabServer:
         ]
         if self.allowed_hosts:
             args += ["--allowed-hosts", self.allowed_hosts]
-        if self.auth:
-            args += ["--app-name", "basic-auth"]
-        return args
+        return [*args, "--app-name", APP_NAMES[self.auth]]
 
     def describe(self) -> str:
         """One line for the log: where the server listens and what it stores where (no passwords)."""
@@ -225,6 +227,20 @@ def check_auth() -> None:
         )
 
 
+def check_installed() -> None:
+    """ServerError unless MLflow finds this package's server apps (its "mlflow.app" entry points,
+    written when the package is installed)."""
+    from importlib.metadata import entry_points
+
+    found = {point.name for point in entry_points(group="mlflow.app")}
+    missing = sorted(set(APP_NAMES.values()) - found)
+    if missing:
+        raise ServerError(
+            f"MLflow does not find the server app(s) {', '.join(missing)} of this package: it is not installed "
+            "(or installed before they existed); run pip install -e . in the repository"
+        )
+
+
 def check(
     backend_store_uri: str,
     destination: str,
@@ -235,6 +251,7 @@ def check(
     auth: bool,
 ) -> LabServer:
     """The settings of `wam server`, checked against the database, the bucket and the auth file."""
+    check_installed()
     backend = sqlalchemy_uri(backend_store_uri, "--backend-store-uri")
     check_database(backend, "--backend-store-uri")
     artifacts = checked_artifacts(destination)

@@ -13,6 +13,10 @@ entities.
 Credentials, retries and timeouts are MLflow's own (mlflow.utils.rest_utils.http_request with
 the host credentials MlflowClient would use); a refusal (HTTP 401/403) is the same
 TrackingError as any other call's (wam.tracking.store.refusal).
+
+Where only a few tags of each run are needed (`wam sweep plan` and `status`), `wam server`
+answers a summaries read instead (wam.tracking.server_app: three SQL queries, not whole runs);
+`run_summaries` falls back to nothing (None) on a server without it, and the caller searches.
 """
 
 from __future__ import annotations
@@ -25,9 +29,11 @@ from mlflow.exceptions import MlflowException
 from mlflow.utils.credentials import get_default_host_creds
 from mlflow.utils.rest_utils import http_request, verify_rest_response
 
+from wam.tracking.server_app import SUMMARIES_PATH
 from wam.tracking.store import refusal
 
 SEARCH_ENDPOINT = "/api/2.0/mlflow/runs/search"
+NOT_SERVED = 404  # a plain `mlflow server` has no SUMMARIES_PATH
 PARTITIONS = tuple("0123456789abcdef")
 SEARCH_THREADS = 4
 
@@ -66,16 +72,32 @@ class ServerSearch:
         self.uri, self.experiment_id, self.page = uri, experiment_id, page
         self.creds = get_default_host_creds(uri)
 
-    def _request(self, body: dict[str, Any]) -> dict[str, Any]:
+    def _request(self, body: dict[str, Any], endpoint: str = SEARCH_ENDPOINT) -> dict[str, Any] | None:
+        """The JSON answer of a POST of `body` to `endpoint`; None where the server does not
+        serve `endpoint` (HTTP 404)."""
         try:
-            response = http_request(self.creds, SEARCH_ENDPOINT, "POST", json=body)
-            verify_rest_response(response, SEARCH_ENDPOINT)
+            response = http_request(self.creds, endpoint, "POST", json=body)
+            if endpoint != SEARCH_ENDPOINT and response.status_code == NOT_SERVED:
+                return None
+            verify_rest_response(response, endpoint)
         except MlflowException as exc:
-            error = refusal(self.uri, "search_runs", exc)
+            error = refusal(self.uri, "search_runs" if endpoint == SEARCH_ENDPOINT else "read_run_summaries", exc)
             if error is None:
                 raise
             raise error from None
         return response.json()
+
+    def summaries(
+        self, match_tags: dict[str, str], status: str | None, tags: list[str], metrics: list[str]
+    ) -> list[dict[str, Any]] | None:
+        """The experiment's active runs carrying `match_tags` (and `status`), each a dict of
+        run_id, status, start_time (ms), its `tags` and the latest values of its `metrics`
+        (wam.tracking.server_app); None on a server that does not serve summaries."""
+        body = {"experiment_id": self.experiment_id, "match_tags": match_tags, "tags": tags, "metrics": metrics}
+        if status is not None:
+            body["status"] = status
+        answer = self._request(body, SUMMARIES_PATH)
+        return None if answer is None else answer["runs"]
 
     def pages(self, filter_string: str) -> list[Run]:
         """Page after page of one search: all its runs."""
@@ -91,6 +113,7 @@ class ServerSearch:
             if token:
                 body["page_token"] = token
             answer = self._request(body)
+            assert answer is not None, "every MLflow server serves its search"
             runs.extend(run_from_json(r) for r in answer.get("runs", []))
             token = answer.get("next_page_token")
             if not token:

@@ -36,6 +36,7 @@ from typing import Any
 
 import mlflow
 from mlflow.exceptions import MlflowException
+from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 from mlflow.tracking import MlflowClient
 
 from wam import schema
@@ -168,6 +169,13 @@ def connect(uri: str) -> MlflowClient:
         client = MlflowClient(tracking_uri=uri)
         client.search_experiments(max_results=1)  # migrates a store of an older MLflow
     return client
+
+
+def database_store(client: Any) -> SqlAlchemyStore | None:
+    """The database store behind `client`, an MlflowClient of an embedded store (MLflow keeps it
+    in the client's tracking service, which has no public accessor); None for any other client."""
+    store = getattr(getattr(client, "_tracking_client", None), "store", None)
+    return store if isinstance(store, SqlAlchemyStore) else None
 
 
 def empty_store_template() -> Path:
