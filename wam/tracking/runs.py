@@ -38,7 +38,6 @@ from wam.tracking.store import (
     sqlite_path,
     store_dir,
 )
-from wam.tracking.summaries import read_summaries
 
 __all__ = [
     "MetricPoint",
@@ -255,7 +254,11 @@ class Runs:
             found = ServerSearch(self.uri, self.experiment_id, SEARCH_PAGE).summaries(*query)
         else:
             store = database_store(self.client)
-            found = read_summaries(store, int(self.experiment_id), *query) if store is not None else None
+            if store is None:
+                return None
+            from wam.tracking.summaries import read_summaries  # MLflow's SQLAlchemy models: only for a database
+
+            found = read_summaries(store, int(self.experiment_id), *query)
         return None if found is None else [summary_info(run, run["tags"], run["metrics"]) for run in found]
 
     def finished_hashes(self) -> set[str]:

@@ -28,8 +28,6 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from flask import Flask, Response
 
-from wam.tracking.summaries import read_summaries
-
 SUMMARIES_PATH = "/api/2.0/wam/runs/summaries"
 APP_NAMES = {False: "wam", True: "wam-basic-auth"}  # by whether basic-auth is on
 
@@ -52,6 +50,8 @@ def summaries() -> Response | tuple[Response, int]:
     from flask import jsonify, request
     from mlflow.server.handlers import _get_tracking_store
     from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+    from wam.tracking.summaries import read_summaries
 
     body = request.get_json(silent=True)
     if not isinstance(body, dict):

@@ -32,16 +32,18 @@ import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mlflow
 from mlflow.exceptions import MlflowException
-from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 from mlflow.tracking import MlflowClient
 
 from wam import schema
 from wam.data.cache import demo_cache_dir
 from wam.locks import exclusive
+
+if TYPE_CHECKING:
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
 HTTP_ENV = {
@@ -173,7 +175,11 @@ def connect(uri: str) -> MlflowClient:
 
 def database_store(client: Any) -> SqlAlchemyStore | None:
     """The database store behind `client`, an MlflowClient of an embedded store (MLflow keeps it
-    in the client's tracking service, which has no public accessor); None for any other client."""
+    in the client's tracking service, which has no public accessor); None for any other client.
+    MLflow's SQLAlchemy store is imported here, not with this module: a tracking server's
+    clients never need it, and it costs ~1.7 s of CPU to import."""
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
     store = getattr(getattr(client, "_tracking_client", None), "store", None)
     return store if isinstance(store, SqlAlchemyStore) else None
 
