@@ -8,7 +8,7 @@ import pytest
 
 import wam
 from wam.sim import make_env, make_expert
-from wam.sim.experts.insertion import BEFORE_CONTACT, felt_offset
+from wam.sim.experts.insertion import BEFORE_CONTACT, SHIFT_LIFT, TouchInsertionExpert, felt_offset
 from wam.sim.settings import SETTING_TASKS
 from wam.sim.signals import CONTACT_N, contact_signal
 
@@ -60,9 +60,9 @@ def _corrupt_every_target(env) -> None:
 @pytest.mark.parametrize("name", CONTACT_TASKS)
 def test_the_touch_expert_acts_the_same_after_its_first_contact_when_every_target_value_is_wrong(contact_env, name):
     env = contact_env(name)
-    clean, info, phases = _run(env, 3)
-    corrupted, info_corrupted, _ = _run(env, 3, after_contact=_corrupt_every_target)
-    assert info["success"] and "slide" in phases  # it touched, slid off the rim by touch and went in
+    clean, info, phases = _run(env, 5)
+    corrupted, info_corrupted, _ = _run(env, 5, after_contact=_corrupt_every_target)
+    assert info["success"] and phases & TouchInsertionExpert.correction_phases  # corrected by touch, went in
     assert len(corrupted) == len(clean)
     np.testing.assert_array_equal(np.array(corrupted), np.array(clean))
     assert info_corrupted["success"]
@@ -75,6 +75,32 @@ def test_corrupting_the_target_does_change_the_expert_before_its_first_contact(c
     obs, expert = env.reset(3), make_expert(env)
     _corrupt_every_target(env)
     assert np.abs(expert.act(obs) - clean[0]).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", ["peg_insertion", "usb_insertion"])
+def test_the_first_rim_contact_shifts_the_expected_miss_toward_the_hole_over_consecutive_steps(contact_env, name):
+    """The correction is in consecutive steps of one chunk: from the first felt contact the
+    expert rises SHIFT_LIFT and moves the middle of task.offset_mm in one direction, toward the
+    hole it cannot see (checked here against the privileged hole position)."""
+    env = contact_env(name)
+    for seed in (3, 5):
+        obs, expert = env.reset(seed), make_expert(env)
+        shift: list[np.ndarray] = []
+        while expert.phase in BEFORE_CONTACT or expert.phase == "shift":
+            action = expert.act(obs)
+            if expert.phase == "shift":
+                if not shift:
+                    to_hole = env.socket_position()[:2] - env.held_pose()[0][:2]
+                shift.append(action[:3].astype(np.float64))
+            obs, _ = env.step(action)
+        moved = np.sum(shift, axis=0)
+        assert 2 <= len(shift) <= 4
+        lateral = [step[:2] / np.linalg.norm(step[:2]) for step in shift if np.linalg.norm(step[:2]) > 1e-4]
+        assert len(lateral) >= 2 and min(float(a @ lateral[0]) for a in lateral) > 0.95  # one direction
+        expected = np.mean(env.config.offset_mm) / 1000
+        assert np.linalg.norm(moved[:2]) == pytest.approx(expected, abs=4e-4)
+        assert moved[2] == pytest.approx(SHIFT_LIFT, abs=4e-4)
+        assert float(moved[:2] @ to_hole) / (np.linalg.norm(moved[:2]) * np.linalg.norm(to_hole)) > 0.95
 
 
 def test_exploration_noise_moves_the_approach_and_never_the_contact_phase(contact_env):

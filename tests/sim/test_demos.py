@@ -209,7 +209,7 @@ def test_the_cache_name_of_a_config_does_not_change_between_versions():
     """A new name for the same demonstrations re-collects every user's cache (minutes per
     task): the name changes only with what the demonstrations depend on, or with DEMO_FORMAT
     on purpose (then update these)."""
-    assert demo_cache_key(load_config("cpu_small")) == "peg_insertion_64px_20demos_10hz_v4_225f92060b"
+    assert demo_cache_key(load_config("cpu_small")) == "peg_insertion_64px_20demos_10hz_v5_1227cdbcd6"
     assert demo_cache_key(load_config("cpu_small", ["task.setting=laptop"])) == (
-        "peg_insertion_64px_20demos_10hz_v4_2a818eadd4"
+        "peg_insertion_64px_20demos_10hz_v5_1357c73fed"
     )

@@ -28,10 +28,11 @@ from wam.locks import exclusive
 from wam.sim.evaluate import ExpertPolicy
 from wam.sim.rollout import EpisodeJob, EpisodeResult, EpisodeRunner
 
-DEMO_FORMAT = 4  # bump when what a demonstration contains changes; it invalidates the cache
+DEMO_FORMAT = 5  # bump when what a demonstration contains changes; it invalidates the cache
 # 2: noisy demonstrations record the expert's clean action (DART)
 # 3: TacFF shear split equally between the pads, pressure spread by the indentation alone
 # 4: the pads also carry the moment of the held part's contacts (tactile.moment_fields); task.correction
+# 5: on `contact` the touch expert shifts by the setting's expected miss at its first rim contact
 FIRST_SEED = 0
 
 

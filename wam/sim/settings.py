@@ -51,6 +51,9 @@ TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # often found by an imprecise approach alone; 4-5 mm needs the slide (and still rests the
     # peg on the rim: it overlaps the hole by 7-8 mm)
     "peg_insertion": {"contact": {"task.offset_mm": [4.0, 5.0]}},
+    # the shift lifts a gear off the shaft's rim it would otherwise slide on: contact in 5-10 % of
+    # its steps instead of the slide's ~37 % (docs/contact-setting.md), so the gear only slides
+    "gear_assembly": {"contact": {"task.touch_shift": False}},
 }
 # The tasks a setting is built for (a setting missing here serves every task).
 SETTING_TASKS: dict[str, tuple[str, ...]] = {

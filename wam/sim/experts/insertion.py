@@ -38,6 +38,9 @@ PRESS_N = 6.0  # N: the press held while sliding
 APPROACH_DESCENT = 0.001  # m per step: the descent onto the socket before the first contact
 FREE_DESCENT = 0.001  # m per step: the descent after it while nothing presses back
 SPRING = 4e-5  # m of EE target per N of press error per step
+SHIFT_LIFT = 0.0006  # m: the shift after the first rim contact rises this much, skimming the rim
+SHIFT_STEP = 0.0015  # m: the shift's longest step (the peg's 4.5 mm: 4 steps of 1.1 mm)
+SHIFT_ARRIVED = 0.0003  # m: the shift's goal is reached
 
 
 class InsertionExpert(Expert):
@@ -108,29 +111,56 @@ class TouchInsertionExpert(InsertionExpert):
     """Insertion corrected by touch alone (task.correction = touch, the `contact` setting).
 
     Until the first felt contact it is InsertionExpert (privileged state may plan the free-space
-    approach): turn to the socket, approach the coarse estimate, descend APPROACH_DESCENT per step. From
-    then on each action is a function of the current observation alone (both force fields and
-    proprioception), never of the target, so a policy that sees them can imitate it: while a
-    contact off the part's axis presses back (felt vertical force >= PRESSED_N, its centre of
-    pressure more than ON_AXIS from the axis, `felt_offset`), slide SLIDE per step away from
-    that centre (toward it when the held part is the female one, a gear over a shaft) while the
-    press is driven toward PRESS_N (SPRING m per N of error per step); with nothing pressing
-    back, descend FREE_DESCENT per step.
+    approach): turn to the socket, approach the coarse estimate, descend APPROACH_DESCENT per step.
+    From then on it acts on what it observes (both force fields and proprioception), never on
+    the target, so a policy that sees them can imitate it:
+
+    - the first contact, if it presses back (felt vertical force >= PRESSED_N) from more than
+      ON_AXIS off the part's axis (`felt_offset`: the rim the part rests on), plans a shift: to
+      the EE position SHIFT_LIFT higher and the setting's expected miss (the middle of
+      task.offset_mm, the same for every episode) away from the felt contact (toward it when the
+      held part is the female one, a gear over a shaft), in equal steps of at most SHIFT_STEP
+      on a straight line (unless task.touch_shift is off);
+    - after it, while a contact off the axis presses back, slide SLIDE per step away from it while
+      the press is driven toward PRESS_N (SPRING m per N of error per step); with nothing pressing
+      back, descend FREE_DESCENT per step.
+
+    The shift puts the correction in consecutive steps of one action chunk. Without it the
+    whole correction was the slide, one-step spikes (a pressed step slides 0.5 mm and lifts, the
+    next, unpressed, descends 1 mm) that the flow policies' chunk autoencoder decoded as a plain
+    descent (docs/contact-setting.md).
     """
 
-    correction_phases = frozenset({"slide"})
+    correction_phases = frozenset({"shift", "slide"})
     # Exploration noise (DART) perturbs the free-space approach only: it scatters the landing
     # around the coarse estimate as a policy's own landing scatters, and the recorded clean
     # actions show the touch-driven recovery from each landing. Noise on the press and slide
     # jams the part on the rim (0 of 34 episodes succeeded with 2 mm).
-    quiet_phases = frozenset({"slide", "insert"})
+    quiet_phases = frozenset({"shift", "slide", "insert"})
 
     def _plan(self, obs: dict, tip: np.ndarray) -> np.ndarray:
         if self.phase in BEFORE_CONTACT:
             plan = super()._plan(obs, tip)
             if self.phase in BEFORE_CONTACT:
                 return np.r_[plan[:2], -APPROACH_DESCENT] if self.phase == "descend" else plan
+            self._plan_shift(obs)  # the first felt contact
+        if self.phase == "shift":
+            assert isinstance(self.mark, np.ndarray), "the first contact marks the shift's goal"
+            to_goal = self.mark - np.asarray(obs["proprio"][:3], np.float64)
+            distance = float(np.linalg.norm(to_goal))
+            if distance > SHIFT_ARRIVED:
+                return to_goal / np.ceil(distance / SHIFT_STEP)  # equal steps on a straight line
         return self._by_touch(obs)
+
+    def _plan_shift(self, obs: dict) -> None:
+        """At the first felt contact: phase "shift" and its goal (mark) if a rim presses back off the axis."""
+        force, offset = felt_offset(obs, self.env)
+        if not self.env.config.touch_shift or force[2] < PRESSED_N or np.linalg.norm(offset) <= ON_AXIS:
+            return
+        toward = 1.0 if self.env.held_is_female else -1.0
+        miss = float(np.mean(self.env.config.offset_mm)) / 1000
+        away = toward * miss * offset / np.linalg.norm(offset)
+        self.phase, self.mark = "shift", np.asarray(obs["proprio"][:3], np.float64) + np.r_[away, SHIFT_LIFT]
 
     def _by_touch(self, obs: dict) -> np.ndarray:
         force, offset = felt_offset(obs, self.env)
