@@ -42,6 +42,17 @@ def test_postgresql_without_psycopg2_says_which_extra_to_install(monkeypatch, tm
     assert "pip install 'agile-wam-lab[lab]'" in output
 
 
+def test_a_package_installed_without_its_server_apps_says_to_reinstall(monkeypatch, sqlite_uri, tmp_path):
+    """`wam server` runs MLflow as this package's app: an install that predates its entry points
+    (or none at all) is told to reinstall, before MLflow fails to find the app."""
+    import importlib.metadata
+
+    monkeypatch.setattr(importlib.metadata, "entry_points", lambda group: [])
+    code, output = server("--backend-store-uri", sqlite_uri, "--artifacts-destination", str(tmp_path))
+    assert code == 2 and "does not find the server app(s) wam, wam-basic-auth" in output, output
+    assert "pip install -e ." in output
+
+
 def test_a_database_that_refuses_the_login_is_named_without_its_password(lab, tmp_path):
     uri = f"postgresql://mlflow:wrong-secret@127.0.0.1:{lab.postgres.port}/postgres"
     code, output = server("--backend-store-uri", uri, "--artifacts-destination", str(tmp_path))
