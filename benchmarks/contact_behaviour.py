@@ -84,7 +84,27 @@ def behaviour(checkpoint: Path, held: bool) -> dict:
     }
     if decoded:
         out.update(measures("ae", np.asarray(decoded, np.float64) * 1000, labels))
+        held_out = [store.episode(i)["action"] for i in split_episodes(store.n_episodes, config.data.val_fraction)[1]]
+        out.update(autoencoder_against_constant(policy, held_out))
     return out
+
+
+def autoencoder_against_constant(policy: torch.nn.Module, episodes: list[np.ndarray]) -> dict:
+    """ae_l1 / constant_l1 (normalised units) and latent_std / latent_abs over every chunk of
+    `episodes` ((T, A) actions each; a chunk from each step, the last action repeated past the end)."""
+    horizon = policy.config.horizon.action
+    chunks = [a[np.minimum(np.arange(s, s + horizon), len(a) - 1)] for a in episodes for s in range(len(a))]
+    with torch.inference_mode():
+        x = policy.normalizer.normalize_action(torch.as_tensor(np.asarray(chunks), dtype=torch.float32))
+        latents = policy.action_ae.encode(x)
+        error = (policy.action_ae.decode(latents) - x).abs().mean()
+    return {
+        "chunks": len(chunks),
+        "ae_l1": float(error),
+        "constant_l1": float((x - x.median(dim=0).values).abs().mean()),
+        "latent_std": float(latents.std(dim=0).mean()),
+        "latent_abs": float(latents.abs().mean()),
+    }
 
 
 def measures(name: str, actions_mm: np.ndarray, labels: np.ndarray) -> dict:
@@ -141,6 +161,14 @@ def main() -> None:
             + (f"{r['ae_z_mm']:+.2f}" if ae else "-")
             + f" / {r['expert_z_mm']:+.2f} |"
         )
+    print("\n| policy | seed | chunks | autoencoder L1 / best constant's L1 | latent std across chunks / latent size |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        if "ae_l1" in r and not r["held"]:
+            print(
+                f"| {r['variant']} | {r['seed']} | {r['chunks']} | {r['ae_l1']:.4f} / {r['constant_l1']:.4f} | "
+                f"{r['latent_std']:.4f} / {r['latent_abs']:.3f} |"
+            )
     print(f"wrote {out}")
 
 
