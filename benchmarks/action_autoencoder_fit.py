@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from contact_behaviour import chunk_at
 
 import wam
 from wam.data.sampler import split_episodes
@@ -37,7 +38,7 @@ def chunks(store: EpisodeStore, episodes: list[int], horizon: int) -> torch.Tens
     out = []
     for i in episodes:
         actions = store.episode(i)["action"]
-        out += [actions[np.minimum(np.arange(s, s + horizon), len(actions) - 1)] for s in range(len(actions))]
+        out += [chunk_at(actions, s, horizon) for s in range(len(actions))]
     return torch.as_tensor(np.asarray(out), dtype=torch.float32)
 
 

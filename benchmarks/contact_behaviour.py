@@ -93,7 +93,7 @@ def autoencoder_against_constant(policy: torch.nn.Module, episodes: list[np.ndar
     """ae_l1 / constant_l1 (normalised units) and latent_std / latent_abs over every chunk of
     `episodes` ((T, A) actions each; a chunk from each step, the last action repeated past the end)."""
     horizon = policy.config.horizon.action
-    chunks = [a[np.minimum(np.arange(s, s + horizon), len(a) - 1)] for a in episodes for s in range(len(a))]
+    chunks = [chunk_at(a, s, horizon) for a in episodes for s in range(len(a))]
     with torch.inference_mode():
         x = policy.normalizer.normalize_action(torch.as_tensor(np.asarray(chunks), dtype=torch.float32))
         latents = policy.action_ae.encode(x)
@@ -116,12 +116,15 @@ def measures(name: str, actions_mm: np.ndarray, labels: np.ndarray) -> dict:
     }
 
 
+def chunk_at(actions: np.ndarray, step: int, horizon: int) -> np.ndarray:
+    """(horizon, A) chunk of the (T, A) `actions` from `step`, the last action repeated past the end."""
+    return actions[np.minimum(np.arange(step, step + horizon), len(actions) - 1)]
+
+
 def reconstructed(policy: torch.nn.Module, actions: np.ndarray, step: int) -> np.ndarray:
     """(A,) first action of the policy's action autoencoder's reconstruction of the expert's
-    chunk from `step` (the episode's last action repeated past its end), physical units."""
-    horizon = policy.config.horizon.action
-    rows = np.minimum(np.arange(step, step + horizon), len(actions) - 1)
-    chunk = torch.as_tensor(actions[rows], dtype=torch.float32)[None]
+    chunk from `step` (chunk_at), physical units."""
+    chunk = torch.as_tensor(chunk_at(actions, step, policy.config.horizon.action), dtype=torch.float32)[None]
     normalizer = policy.normalizer
     with torch.inference_mode():
         return normalizer.unnormalize_action(policy.action_ae(normalizer.normalize_action(chunk)))[0, 0].numpy()

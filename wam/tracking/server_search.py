@@ -16,7 +16,7 @@ TrackingError as any other call's (wam.tracking.store.refusal).
 
 Where only a few tags of each run are needed (`wam sweep plan` and `status`), `wam server`
 answers a summaries read instead (wam.tracking.server_app: three SQL queries, not whole runs);
-`run_summaries` falls back to nothing (None) on a server without it, and the caller searches.
+`ServerSearch.summaries` is None on a server without it, and the caller searches.
 """
 
 from __future__ import annotations

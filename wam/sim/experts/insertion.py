@@ -157,10 +157,9 @@ class TouchInsertionExpert(InsertionExpert):
         force, offset = felt_offset(obs, self.env)
         if not self.env.config.touch_shift or force[2] < PRESSED_N or np.linalg.norm(offset) <= ON_AXIS:
             return
-        toward = 1.0 if self.env.held_is_female else -1.0
         miss = float(np.mean(self.env.config.offset_mm)) / 1000
-        away = toward * miss * offset / np.linalg.norm(offset)
-        self.phase, self.mark = "shift", np.asarray(obs["proprio"][:3], np.float64) + np.r_[away, SHIFT_LIFT]
+        shift = miss * self._correction_direction(offset)
+        self.phase, self.mark = "shift", np.asarray(obs["proprio"][:3], np.float64) + np.r_[shift, SHIFT_LIFT]
 
     def _by_touch(self, obs: dict) -> np.ndarray:
         force, offset = felt_offset(obs, self.env)
@@ -168,10 +167,15 @@ class TouchInsertionExpert(InsertionExpert):
         press = -SPRING * (PRESS_N - force[2]) if pressed else -FREE_DESCENT
         if pressed and np.linalg.norm(offset) > ON_AXIS:
             self.phase = "slide"
-            toward = 1.0 if self.env.held_is_female else -1.0
-            return np.r_[toward * SLIDE * offset / np.linalg.norm(offset), press]
+            return np.r_[SLIDE * self._correction_direction(offset), press]
         self.phase = "insert"
         return np.r_[0.0, 0.0, press]
+
+    def _correction_direction(self, offset: np.ndarray) -> np.ndarray:
+        """(2,) unit vector a felt contact at lateral `offset` (m) says to move: away from it, toward
+        it when the held part is the female one (a gear over a shaft)."""
+        toward = 1.0 if self.env.held_is_female else -1.0
+        return toward * offset / np.linalg.norm(offset)
 
     def _turn(self, rot: np.ndarray) -> np.ndarray:
         return super()._turn(rot) if self.phase in BEFORE_CONTACT else np.zeros(3)
