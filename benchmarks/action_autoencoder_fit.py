@@ -1,9 +1,11 @@
 """Can the flow family's action autoencoder fit a demonstration store's chunks at all? It is
-trained alone (the paper's L1 reconstruction, AdamW, the `cpu_study` preset's sizes, learning
-rate, batch and gradient clip) on the chunks of the store's training episodes, and scored on its
-held-out episodes against the best constant chunk (the per-element median), with the actions
-normalised two ways: min-max to [-1, 1] per dimension (the policies' wam.nn.normalizer) and
-standardised per dimension (mean, std).
+trained alone (the paper's L1 reconstruction; the `cpu_study` preset's sizes, batch, gradient
+clip and optimiser: AdamW with training's warm-up and cosine decay, wam.train.scheduled_adamw)
+on the chunks of the store's training episodes, and scored on its held-out episodes against the
+best constant chunk (the per-element median). Three rows: actions min-max normalised
+(action.normalization=min_max, the default) or standardised (mean_std), at train.lr, and
+standardised at 10x train.lr (model.action_ae_lr_scale=10); the normaliser is the policies' own
+(wam.nn.normalizer) fitted on the training episodes (wam.data.stats).
 
     .venv/bin/python benchmarks/action_autoencoder_fit.py STORE.zarr [--steps 2000]
 
@@ -25,9 +27,11 @@ from contact_behaviour import chunk_at
 
 import wam
 from wam.data.sampler import split_episodes
+from wam.data.stats import compute_stats
 from wam.data.store import EpisodeStore
 from wam.nn.action_ae import ActionAutoencoder
-from wam.nn.normalizer import EPS
+from wam.nn.normalizer import Normalizer
+from wam.train import scheduled_adamw
 
 RESULTS = Path(__file__).parent / "results"
 PRESET = "cpu_study"
@@ -42,23 +46,16 @@ def chunks(store: EpisodeStore, episodes: list[int], horizon: int) -> torch.Tens
     return torch.as_tensor(np.asarray(out), dtype=torch.float32)
 
 
-def scaling(train: torch.Tensor, kind: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """(center, scale) (A,) of the training chunks: "min-max" as the policies' normaliser, or "z-score"."""
-    flat = train.reshape(-1, train.shape[-1])
-    if kind == "min-max":
-        lo, hi = flat.min(0).values, flat.max(0).values
-        center, half = (hi + lo) / 2, (hi - lo) / 2
-    else:
-        center, half = flat.mean(0), flat.std(0)
-    return center, torch.where(half < EPS, torch.ones_like(half), half)
-
-
-def fit(train: torch.Tensor, test: torch.Tensor, kind: str, steps: int, seed: int) -> dict:
-    config = wam.load_config(PRESET)
+def fit(
+    train: torch.Tensor, test: torch.Tensor, stats: dict, kind: str, lr_scale: float, steps: int, seed: int
+) -> dict:
+    """The autoencoder trained `steps` steps on the (N, H, A) physical `train` chunks, scored on `test`."""
+    config = wam.load_config(PRESET, [f"train.steps={steps}"])
     model, opt = config.model, config.train
     torch.manual_seed(seed)
-    center, scale = scaling(train, kind)
-    x_train, x_test = (train - center) / scale, (test - center) / scale
+    normalizer = Normalizer(train.shape[-1], config.obs.proprio_dim, action_normalization=kind)
+    normalizer.load_stats(stats)
+    x_train, x_test = normalizer.normalize_action(train), normalizer.normalize_action(test)
     ae = ActionAutoencoder(
         config.horizon.action,
         train.shape[-1],
@@ -69,7 +66,7 @@ def fit(train: torch.Tensor, test: torch.Tensor, kind: str, steps: int, seed: in
         model.action_encoder_stride,
         model.action_decoder_layers,
     )
-    optimizer = torch.optim.AdamW(ae.parameters(), lr=opt.lr, weight_decay=opt.weight_decay)
+    optimizer, schedule = scheduled_adamw([(list(ae.parameters()), lr_scale)], opt)
     for _ in range(steps):
         batch = x_train[torch.randint(0, len(x_train), (opt.batch_size,))]
         loss = (ae(batch) - batch).abs().mean()
@@ -77,12 +74,14 @@ def fit(train: torch.Tensor, test: torch.Tensor, kind: str, steps: int, seed: in
         loss.backward()
         torch.nn.utils.clip_grad_norm_(ae.parameters(), opt.grad_clip)
         optimizer.step()
+        schedule.step()
     with torch.inference_mode():
         latents = ae.encode(x_test)
         error = float((ae.decode(latents) - x_test).abs().mean())
     constant = float((x_test - x_train.median(dim=0).values).abs().mean())
     return {
         "normalisation": kind,
+        "lr_scale": lr_scale,
         "ae_l1": error,
         "constant_l1": constant,
         "ratio": error / constant,
@@ -102,16 +101,24 @@ def main() -> None:
     config = wam.load_config(PRESET)
     train_ids, test_ids = split_episodes(store.n_episodes, config.data.val_fraction)
     train, test = (chunks(store, ids, config.horizon.action) for ids in (train_ids, test_ids))
-    rows = [fit(train, test, kind, args.steps, args.seed) for kind in ("min-max", "z-score")]
+    stats = compute_stats(store, config, train_ids)
+    rows = [
+        fit(train, test, stats, kind, lr_scale, args.steps, args.seed)
+        for kind, lr_scale in (("min_max", 1.0), ("mean_std", 1.0), ("mean_std", 10.0))
+    ]
     RESULTS.mkdir(parents=True, exist_ok=True)
     out = RESULTS / f"action_autoencoder_fit_{args.store.stem}.json"
     out.write_text(json.dumps({"store": str(args.store), "steps": args.steps, "rows": rows}, indent=2) + "\n")
     print(f"{len(train)} training and {len(test)} held-out chunks, {args.steps} steps\n")
-    print("| normalisation | autoencoder L1 | best constant's L1 | ratio | latent std across chunks / latent size |")
-    print("|---|---|---|---|---|")
+    print(
+        "| action.normalization | action_ae_lr_scale | autoencoder L1 | best constant's L1 | ratio "
+        "| latent std across chunks / latent size |"
+    )
+    print("|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"| {r['normalisation']} | {r['ae_l1']:.4f} | {r['constant_l1']:.4f} | {r['ratio']:.2f} | "
+            f"| {r['normalisation']} | {r['lr_scale']:g} | {r['ae_l1']:.4f} | {r['constant_l1']:.4f} "
+            f"| {r['ratio']:.2f} | "
             f"{r['latent_std']:.4f} / {r['latent_abs']:.3f} |"
         )
     print(f"\nwrote {out}")

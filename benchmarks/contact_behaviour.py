@@ -7,8 +7,10 @@ For each FINISHED trial of `--touch` (VITA-VT) and `--vision` (VITA) in the swee
 checkpoint (the MLflow artifact checkpoints/best.pt) acts on every correction step
 (wam.evaluate.probe.correction_steps: in contact, the expert moving sideways) of the held-out
 episodes of the trial's own demonstration store (the last data.val_fraction of them, which
-training never fitted), fed the stored observation history of that step. The first action of its
-chunk is compared with the expert's recorded one: the median lateral length (mm) of each, the
+training never fitted; `--split training`: of the episodes it was trained on, to tell a policy
+that does not fit them from one that does not generalise), fed the stored observation history
+of that step. The first action of its chunk is compared with the expert's recorded one: the
+median lateral length (mm) of each, the
 share of steps whose 8-way lateral direction matches the expert's (chance: the most common
 direction's share), and the mean vertical action (mm; the expert lifts off a pressed rim, +z).
 The touch policy acts a second time with both force fields held at the episode's first reading.
@@ -55,8 +57,9 @@ def history(episode: dict[str, np.ndarray], step: int, frames: int, held: bool) 
     return obs if frames > 1 else {k: v[0] for k, v in obs.items()}
 
 
-def behaviour(checkpoint: Path, held: bool) -> dict:
-    """The policy's first actions against the expert's on its store's held-out correction steps."""
+def behaviour(checkpoint: Path, held: bool, split: str) -> dict:
+    """The policy's first actions against the expert's on the correction steps of its store's
+    held-out episodes (split "held-out") or of those it was trained on ("training")."""
     policy = load_policy(checkpoint)
     config = policy.config
     path = demo_cache_dir() / f"{demo_cache_key(config)}.zarr"
@@ -65,7 +68,8 @@ def behaviour(checkpoint: Path, held: bool) -> dict:
     store = EpisodeStore.open(path, mode="r")
     autoencoder = getattr(policy, "action_ae", None)
     ours, theirs, decoded = [], [], []
-    for i in split_episodes(store.n_episodes, config.data.val_fraction)[1]:
+    training, held_out = split_episodes(store.n_episodes, config.data.val_fraction)
+    for i in training if split == "training" else held_out:
         episode = store.episode(i)
         for step in correction_steps(episode):
             obs = history(episode, step, config.horizon.obs, held)
@@ -84,8 +88,7 @@ def behaviour(checkpoint: Path, held: bool) -> dict:
     }
     if decoded:
         out.update(measures("ae", np.asarray(decoded, np.float64) * 1000, labels))
-        held_out = [store.episode(i)["action"] for i in split_episodes(store.n_episodes, config.data.val_fraction)[1]]
-        out.update(autoencoder_against_constant(policy, held_out))
+        out.update(autoencoder_against_constant(policy, [store.episode(i)["action"] for i in held_out]))
     return out
 
 
@@ -131,7 +134,14 @@ def reconstructed(policy: torch.nn.Module, actions: np.ndarray, step: int) -> np
 
 
 def main() -> None:
-    args = pair_parser(__doc__).parse_args()
+    parser = pair_parser(__doc__)
+    parser.add_argument(
+        "--split",
+        choices=("held-out", "training"),
+        default="held-out",
+        help="whose correction steps: the held-out episodes' (default) or the trained-on ones' (does it fit them?)",
+    )
+    args = parser.parse_args()
     torch.manual_seed(0)
     torch.set_num_threads(1)
     client = MlflowClient(args.tracking_uri)
@@ -142,10 +152,11 @@ def main() -> None:
             checkpoint = Path(client.download_artifacts(trial["run_id"], "checkpoints/best.pt", tmp))
             for held in (False, True) if trial["variant"] == args.touch else (False,):
                 row = {"variant": trial["variant"], "task": trial["task"], "seed": int(trial["seed"]), "held": held}
-                rows.append({**row, **behaviour(checkpoint, held)})
+                rows.append({**row, "split": args.split, **behaviour(checkpoint, held, args.split)})
                 print(json.dumps(rows[-1]), flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    out = RESULTS / f"contact_behaviour_{Path(args.sweep).stem}.json"
+    suffix = "" if args.split == "held-out" else f"_{args.split}"
+    out = RESULTS / f"contact_behaviour_{Path(args.sweep).stem}{suffix}.json"
     out.write_text(json.dumps(rows, indent=2) + "\n")
     print(
         "| policy | task | seed | steps | lateral mm: policy / its autoencoder / expert | direction match: "

@@ -156,7 +156,7 @@ def test_checkpoints_every_n_and_at_the_end(trained):
 def test_logged_learning_rate_follows_the_warm_up_and_cosine_schedule(trained):
     _, recorder, _ = trained
     config = tiny_config()
-    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    optimizer, scheduler = build_optimizer(make_policy(config), config)
     expected = {}
     for step in range(1, config.train.steps + 1):
         optimizer.step()
@@ -176,7 +176,7 @@ def test_metrics_file_has_one_line_per_logged_step(trained):
 
 def test_schedule_warms_up_then_decays_to_zero():
     config = tiny_config(steps=20, warmup_steps=4, lr=0.1)
-    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    optimizer, scheduler = build_optimizer(make_policy(config), config)
     lrs = []
     for _ in range(20):
         lrs.append(optimizer.param_groups[0]["lr"])
@@ -185,6 +185,26 @@ def test_schedule_warms_up_then_decays_to_zero():
     assert lrs[0] == pytest.approx(0.1 / 5) and lrs[4] == pytest.approx(0.1)
     assert all(a < b for a, b in zip(lrs[:4], lrs[1:5])) and all(a > b for a, b in zip(lrs[4:], lrs[5:]))
     assert optimizer.param_groups[0]["lr"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_the_action_autoencoder_trains_at_its_multiple_of_the_learning_rate_through_the_schedule():
+    """model.action_ae_lr_scale: the autoencoder's group follows the same warm-up and decay at
+    10x; at the default 1 the optimiser keeps its one group of every parameter (resumable
+    optimiser state)."""
+    config = tiny_config("model.action_ae_lr_scale=10", steps=20, warmup_steps=4, lr=0.1)
+    policy = make_policy(config)
+    optimizer, scheduler = build_optimizer(policy, config)
+    rest, ae = optimizer.param_groups
+    assert {id(p) for p in ae["params"]} == {id(p) for p in policy.action_ae.parameters()}
+    trainable = [p for p in policy.parameters() if p.requires_grad]  # not the EMA target encoders
+    assert len(rest["params"]) + len(ae["params"]) == len(trainable)
+    for _ in range(12):
+        assert ae["lr"] == pytest.approx(10 * rest["lr"]) and rest["lr"] > 0
+        optimizer.step()
+        scheduler.step()
+    default = tiny_config(steps=20, warmup_steps=4, lr=0.1)
+    (only,) = build_optimizer(make_policy(default), default)[0].param_groups
+    assert len(only["params"]) == len(trainable)
 
 
 def test_ema_warms_up_and_tracks():
@@ -542,7 +562,7 @@ def test_resuming_from_another_configs_checkpoint_is_refused(tmp_path):
 def test_schedules_without_room_for_the_warm_up_still_end_at_zero(steps, warmup):
     """Warm-up is cut to steps - 1 (the last step still decays); no warm-up starts at the peak."""
     config = tiny_config(steps=steps, warmup_steps=warmup, lr=0.1)
-    optimizer, scheduler = build_optimizer(torch.nn.Linear(2, 2), config)
+    optimizer, scheduler = build_optimizer(make_policy(config), config)
     lrs = []
     for _ in range(steps):
         lrs.append(optimizer.param_groups[0]["lr"])

@@ -121,6 +121,10 @@ class ObsConfig(Section):
 
 class ActionConfig(Section):
     dim: int = Field(ACTION_DIM, gt=0)  # delta EE position (3), delta rotation (3), gripper (1)
+    # how actions become network units (wam.nn.normalizer): "min_max" to [-1, 1] per dimension,
+    # or "mean_std" (standardised). Min-max lets one rare large action (a 6 mm shift) set a
+    # dimension's range, so the common ones (0.5 mm) become a few hundredths; see docs/design.md
+    normalization: Literal["min_max", "mean_std"] = "min_max"
 
 
 class HorizonConfig(Section):
@@ -243,6 +247,8 @@ LATER_KEYS_AT_THEIR_ORIGIN = {
     "obs.image_fit": "exact",
     "obs.tactile_shape": list(TACTILE_SHAPE),
     "task.socket_view": "geometry",
+    "action.normalization": "min_max",
+    "model.action_ae_lr_scale": 1.0,
 }
 
 

@@ -4,7 +4,8 @@
 (the sweep's reports to Ray Tune, `wam train`'s prints lines and can log to MLflow). This
 module imports neither Ray nor MLflow.
 
-- Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip).
+- Optimiser: AdamW (train.lr, train.weight_decay), gradient-norm clipping (train.grad_clip); a
+  family may train a part at a multiple of train.lr (Policy.parameter_groups).
 - Schedule: linear warm-up over train.warmup_steps from lr / (warmup + 1) to lr, then
   cosine decay to 0 at train.steps (torch LinearLR + CosineAnnealingLR in SequentialLR).
 - EMA of all weights (wam.nn.ema.Ema: train.ema_decay, warmed up as min(decay, (1 + n) / (10 + n))
@@ -36,7 +37,7 @@ import yaml
 
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, flatten, read_config_file
+from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, TrainConfig, flatten, read_config_file
 from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
@@ -127,11 +128,18 @@ def open_training_store(config: Config) -> EpisodeStore:
     return store
 
 
-def build_optimizer(policy: torch.nn.Module, config: Config):
-    """AdamW + linear warm-up + cosine decay (see the module docstring)."""
-    t = config.train
+def build_optimizer(policy: Policy, config: Config):
+    """AdamW + linear warm-up + cosine decay (see the module docstring), one parameter group per
+    `policy.parameter_groups()` at its multiple of train.lr."""
+    return scheduled_adamw(policy.parameter_groups(), config.train)
+
+
+def scheduled_adamw(groups: list[tuple[list[torch.nn.Parameter], float]], t: TrainConfig):
+    """(AdamW, its warm-up + cosine schedule) over `groups` of (parameters, multiple of t.lr)."""
     optimizer = torch.optim.AdamW(
-        [p for p in policy.parameters() if p.requires_grad], lr=t.lr, weight_decay=t.weight_decay
+        [{"params": params, "lr": t.lr * scale} for params, scale in groups if params],
+        lr=t.lr,
+        weight_decay=t.weight_decay,
     )
     warmup = min(t.warmup_steps, t.steps - 1)
     cosine = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=max(1, t.steps - warmup))

@@ -29,6 +29,8 @@ def test_stats_match_numpy_and_load_into_the_normalizer(tmp_path):
     tactile = np.concatenate([first["tactile_right"], last["tactile_right"]]).astype(np.float64)
     np.testing.assert_allclose(stats["action"]["min"].numpy(), action.min(0))
     np.testing.assert_allclose(stats["action"]["max"].numpy(), action.max(0))
+    np.testing.assert_allclose(stats["action"]["mean"].numpy(), action.mean(0), rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(stats["action"]["std"].numpy(), action.std(0), rtol=1e-5, atol=1e-9)
     proprio = np.concatenate([first["proprio"], last["proprio"]])
     np.testing.assert_allclose(stats["proprio"]["min"].numpy(), proprio.min(0))
     np.testing.assert_allclose(stats["proprio"]["max"].numpy(), proprio.max(0))

@@ -1,4 +1,5 @@
-"""Normalizer: min-max to [-1, 1], per-channel tactile standardisation, buffers, clear errors."""
+"""Normalizer: min-max to [-1, 1] or standardised actions, per-channel tactile standardisation,
+buffers, clear errors."""
 
 import pytest
 import torch
@@ -8,7 +9,12 @@ from wam.nn.normalizer import Normalizer
 
 def _stats(action, proprio, tactile):
     return {
-        "action": {"min": action.amin(dim=(0, 1)), "max": action.amax(dim=(0, 1))},
+        "action": {
+            "min": action.amin(dim=(0, 1)),
+            "max": action.amax(dim=(0, 1)),
+            "mean": action.mean(dim=(0, 1)),
+            "std": action.std(dim=(0, 1), correction=0),
+        },
         "proprio": {"min": proprio.amin(0), "max": proprio.amax(0)},
         "tactile": {"mean": tactile.mean(dim=(0, 2, 3)), "std": tactile.std(dim=(0, 2, 3))},
     }
@@ -100,3 +106,35 @@ def test_bad_stats_name_the_key(data):
     stats["proprio"]["min"] = torch.zeros(9)
     with pytest.raises(ValueError, match=r"proprio\.min.*expected \(10,\)"):
         norm.load_stats(stats)
+
+
+def test_mean_std_standardises_actions_and_only_centres_a_constant_dimension(data):
+    action, proprio, tactile = data
+    norm = Normalizer(7, 10, action_normalization="mean_std")
+    norm.load_stats(_stats(action, proprio, tactile))
+    a = norm.normalize_action(action)
+    assert torch.allclose(a[..., :6].mean(dim=(0, 1)), torch.zeros(6), atol=1e-4)
+    assert torch.allclose(a[..., :6].std(dim=(0, 1), correction=0), torch.ones(6), atol=1e-4)
+    assert torch.allclose(a[..., 6], torch.zeros(()), atol=1e-6)
+    assert torch.allclose(norm.unnormalize_action(a), action, atol=1e-6)
+    minmax = Normalizer(7, 10)
+    minmax.load_stats(_stats(action, proprio, tactile))
+    assert torch.equal(norm.proprio_scale, minmax.proprio_scale)  # proprio stays min-max
+
+
+def test_mean_std_needs_the_action_mean_and_names_what_is_missing(data):
+    stats = _stats(*data)
+    del stats["action"]["mean"]
+    Normalizer(7, 10).load_stats(stats)  # min-max reads only min and max
+    with pytest.raises(ValueError, match=r"'action' lacks \['mean'\]"):
+        Normalizer(7, 10, action_normalization="mean_std").load_stats(stats)
+    with pytest.raises(ValueError, match="min_max.*mean_std.*'z'"):
+        Normalizer(7, 10, action_normalization="z")
+
+
+def test_policies_normalise_actions_as_configured():
+    import wam
+
+    for name in ("agile_wam", "dp"):
+        config = wam.load_config("cpu_small", [f"policy.name={name}", "action.normalization=mean_std"])
+        assert wam.make_policy(config).normalizer.action_normalization == "mean_std"

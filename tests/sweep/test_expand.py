@@ -78,6 +78,19 @@ def test_config_hash_ignores_pacing_keys_only():
     assert config_hash(a) != config_hash(load_config("cpu_small", ["train.seed=1"]))
 
 
+def test_keys_added_after_trials_were_recorded_keep_their_hashes_at_the_old_behaviour():
+    """A trial recorded before action.normalization / model.action_ae_lr_scale existed ran with
+    min-max actions at one learning rate: at those values its hash is the one it was recorded
+    under (the flat config without the key), at any other value the trial is a new one."""
+    from types import SimpleNamespace
+
+    config = load_config("cpu_small")
+    before = {k: v for k, v in config.flat().items() if k not in ("action.normalization", "model.action_ae_lr_scale")}
+    assert config_hash(config) == config_hash(SimpleNamespace(flat=lambda: before))
+    for changed in ("action.normalization=mean_std", "model.action_ae_lr_scale=10"):
+        assert config_hash(load_config("cpu_small", [changed])) != config_hash(config)
+
+
 def test_a_config_with_an_infinite_value_has_a_hash_of_its_own():
     """`train.grad_clip: .inf` (no clipping) is a valid setting, so a sweep may grid over it."""
     unclipped = config_hash(load_config("cpu_small", ["train.grad_clip=.inf"]))

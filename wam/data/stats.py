@@ -1,6 +1,6 @@
 """Normalisation statistics of an episode store, in the format of wam.nn.normalizer:
 
-    {"action":  {"min": (A,), "max": (A,)},     physical units
+    {"action":  {"min": (A,), "max": (A,), "mean": (A,), "std": (A,)},     physical units
      "proprio": {"min": (P,), "max": (P,)},
      "tactile": {"mean": (C,), "std": (C,)}}    per channel of the pad's reading (newtons)
 
@@ -39,7 +39,12 @@ def compute_stats(
     action, proprio = data["action"][rows], data["proprio"][rows]
     tactile = data[key][rows].astype(np.float64)  # (N, C, h, w)
     return {
-        "action": {"min": _tensor(action.min(0)), "max": _tensor(action.max(0))},
+        "action": {
+            "min": _tensor(action.min(0)),
+            "max": _tensor(action.max(0)),
+            "mean": _tensor(action.astype(np.float64).mean(0)),
+            "std": _tensor(action.astype(np.float64).std(0)),
+        },
         "proprio": {"min": _tensor(proprio.min(0)), "max": _tensor(proprio.max(0))},
         "tactile": {"mean": _tensor(tactile.mean((0, 2, 3))), "std": _tensor(tactile.std((0, 2, 3)))},
     }

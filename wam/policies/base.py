@@ -115,6 +115,11 @@ class Policy(nn.Module, ABC):
         implements it (tests/export run each one); `wam export` refuses a policy that does not."""
         raise NotImplementedError(f"{type(self).__name__} declares no inference graphs: it cannot be exported")
 
+    def parameter_groups(self) -> list[tuple[list[nn.Parameter], float]]:
+        """(trainable parameters, learning-rate multiple of train.lr) per optimiser group; one
+        group at 1.0 unless a family trains a part at another rate."""
+        return [([p for p in self.parameters() if p.requires_grad], 1.0)]
+
     def observation_keys(self) -> tuple[str, ...]:
         """The observation keys this policy reads, in OBS_KEYS order (no tactile without obs.tactile)."""
         return tuple(k for k in OBS_KEYS if k != "tactile" or self.config.obs.tactile)

@@ -58,7 +58,9 @@ class DiffusionBase(Policy):
     def __init__(self, config: ScheduledConfig):
         super().__init__(config)
         m, A, P = config.model, config.action.dim, config.obs.proprio_dim
-        self.normalizer = Normalizer(A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n)
+        self.normalizer = Normalizer(
+            A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n, config.action.normalization
+        )
         self.visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained, norm="group")
         shape = config.obs.tactile_shape
         self.tactile = build_tactile_encoder(m.tactile_encoder, shape, norm="group") if config.obs.tactile else None

@@ -55,6 +55,9 @@ class FlowModelConfig(EncoderConfig):
     action_encoder_kernel: int = Field(5, ge=1)
     action_encoder_stride: int = Field(2, ge=1)
     action_decoder_layers: int = Field(4, ge=2)  # Linear layers of D_a
+    # the action autoencoder's learning rate as a multiple of train.lr (same warm-up and decay):
+    # at a laptop budget (2,000 steps) it otherwise stays near the best constant chunk
+    action_ae_lr_scale: float = Field(1.0, gt=0)
     parallel_encoders: bool = False  # run visual and tactile encoders in two threads
 
 

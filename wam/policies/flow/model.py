@@ -60,7 +60,9 @@ class AgileWAM(Policy):
         if config.predict.tac:
             self.segments["tac"] = m.tac_latent_dim
         latent_dim = sum(self.segments.values())
-        self.normalizer = Normalizer(A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n)
+        self.normalizer = Normalizer(
+            A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n, config.action.normalization
+        )
         visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained)
         tactile = build_tactile_encoder(m.tactile_encoder, config.obs.tactile_shape) if config.obs.tactile else None
         self.obs_encoder = ObservationEncoder(visual, tactile, P, latent_dim, parallel=m.parallel_encoders)
@@ -161,6 +163,18 @@ class AgileWAM(Policy):
         """z_hat_1 (B, D): model.flow_steps Euler steps from z0 (differentiable)."""
         steps = self.config.model.flow_steps
         return euler_integrate(self.velocity.on_grid(steps, z0.device), z0, steps)
+
+    def parameter_groups(self) -> list[tuple[list[torch.nn.Parameter], float]]:
+        """The action autoencoder at model.action_ae_lr_scale, the rest at 1 (at a scale of 1 the
+        one default group, so a run's optimiser state keeps its layout)."""
+        if self.config.model.action_ae_lr_scale == 1.0:
+            return super().parameter_groups()
+        ae = {id(p) for p in self.action_ae.parameters()}
+        trainable = [p for p in self.parameters() if p.requires_grad]
+        return [
+            ([p for p in trainable if id(p) not in ae], 1.0),
+            ([p for p in trainable if id(p) in ae], self.config.model.action_ae_lr_scale),
+        ]
 
     def on_train_step_end(self) -> None:
         for seg, target in self.targets.items():
