@@ -104,12 +104,25 @@ class ObsConfig(Section):
     image_fit: Literal["exact", "resize", "center_crop"] = "exact"
     proprio_dim: int = Field(10, gt=0)  # q_t: EE position (3), EE rotation 6D (6), gripper width (1)
     tactile: bool = True  # use the force field as an input
-    tactile_pad: Literal["left", "right"] = "left"  # which gripper pad feeds `tactile`
+    # which gripper pad feeds `tactile`; "both": the two pads' fields stacked on the channel
+    # axis, left then right (the policy's input is then tactile_input_shape, 2C channels)
+    tactile_pad: Literal["left", "right", "both"] = "left"
     # (C, H, W) of one pad's reading: the simulator's force field (normal, shear x, shear y) x
     # taxel rows x columns, or e.g. (1, 32, 32) for a pressure map; channel 0 is the normal
     # force / pressure (Tactile-WAM's touch state reads it)
     tactile_shape: tuple[int, int, int] = TACTILE_SHAPE
     tactile_floor_n: float = Field(0.01, gt=0)  # N: least per-channel std the force field is standardised by
+
+    @property
+    def tactile_pads(self) -> tuple[str, ...]:
+        """The pads that feed `tactile`, in channel order: ("left",), ("right",) or both."""
+        return ("left", "right") if self.tactile_pad == "both" else (self.tactile_pad,)
+
+    @property
+    def tactile_input_shape(self) -> tuple[int, int, int]:
+        """(C, H, W) of the policy's `tactile` input: the pads' fields stacked on the channel axis."""
+        c, h, w = self.tactile_shape
+        return (c * len(self.tactile_pads), h, w)
 
     @field_validator("tactile_shape")
     @classmethod

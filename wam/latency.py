@@ -83,7 +83,7 @@ def dummy_obs(config: Config, device: torch.device, batch: int = 1) -> dict[str,
     frames = (T,) if T > 1 else ()
     return {
         "image": torch.rand(batch, *frames, 3, S, S, device=device),
-        "tactile": torch.randn(batch, *frames, *config.obs.tactile_shape, device=device),
+        "tactile": torch.randn(batch, *frames, *config.obs.tactile_input_shape, device=device),
         "proprio": torch.randn(batch, *frames, P, device=device),
     }
 

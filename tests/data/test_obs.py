@@ -28,6 +28,22 @@ def test_single_step_conversion_and_pad_choice():
     assert out["proprio"].shape == (1, 10)
 
 
+def test_both_pads_stack_left_then_right_on_the_channel_axis_with_and_without_history():
+    config = load_config(overrides=["obs.image_size=8", "obs.tactile_pad=both"])
+    assert config.obs.tactile_input_shape == (6, 10, 14) and config.obs.tactile_shape == (3, 10, 14)
+    out = env_obs_to_policy(env_obs(7), config)["tactile"]
+    assert out.shape == (1, 6, 10, 14)
+    assert out[0, :3].eq(7.0).all() and out[0, 3:].eq(-7.0).all()
+    history = ObsHistory(
+        load_config(overrides=["policy.name=dp", "obs.image_size=8", "horizon.obs=2", "obs.tactile_pad=both"])
+    )
+    history.push(env_obs(1))
+    stacked = history.push(env_obs(2))["tactile"]
+    assert stacked.shape == (1, 2, 6, 10, 14) and stacked[0, :, 3, 0, 0].tolist() == [-1.0, -2.0]
+    with pytest.raises(ValueError, match="tactile_right"):
+        env_obs_to_policy({k: v for k, v in env_obs(0).items() if k != "tactile_right"}, config)
+
+
 def test_history_repeats_first_frame_then_slides():
     config = load_config(overrides=["policy.name=dp", "obs.image_size=8", "horizon.obs=3"])
     history = ObsHistory(config)

@@ -102,6 +102,16 @@ def test_history_repeats_first_frame_at_episode_start(store, n_obs):
             i += 1
 
 
+def test_both_pads_feed_the_windows_and_their_future_touch(store):
+    data, _ = windows(store, "obs.tactile_pad=both")
+    right, _ = windows(store, "obs.tactile_pad=right")
+    left, _ = windows(store)
+    item = data[3]
+    assert item["tactile"].shape == (6, 10, 14) and item["future_tactile"].shape == (6, 10, 14)
+    for key in ("tactile", "future_tactile"):
+        assert torch.equal(item[key][:3], left[3][key]) and torch.equal(item[key][3:], right[3][key])
+
+
 def test_windows_collate_into_a_batch(store):
     data, config = windows(store, "policy.name=dp", "horizon.obs=2")
     batch = torch.utils.data.default_collate([data[i] for i in range(4)])

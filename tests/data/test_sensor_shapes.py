@@ -53,6 +53,10 @@ def test_the_store_fixes_the_sensor_sizes_and_a_contradicting_value_names_both(t
         ConfigError, match=r"key 'obs.proprio_dim': obs.proprio_dim=10 was set, but the store .* holds 8"
     ):
         load_config("cpu_small", (*TINY, f"data.path={store.path}", "obs.proprio_dim=10"))
+    with pytest.raises(
+        ConfigError, match=r"key 'obs.tactile_pad': obs.tactile_pad='both' was set, but .* holds 'right'"
+    ):
+        load_config("cpu_small", (*TINY, f"data.path={store.path}", "obs.tactile_pad=both"))
     (tmp_path / "not_a_store").mkdir()
     with pytest.raises(ConfigError, match=r"key 'data.path': .*not_a_store: not a zarr group"):
         load_config("cpu_small", (*TINY, f"data.path={tmp_path / 'not_a_store'}"))

@@ -40,14 +40,15 @@ def make_batch(config: Config, batch: int = 4, seed: int = 0) -> dict[str, torch
     is_pad[0, -3:] = True
     T = config.horizon.obs
     frames = (T,) if T > 1 else ()  # observation keys gain a time axis with horizon.obs > 1
+    touch = config.obs.tactile_input_shape
     return {
         "image": torch.rand(batch, *frames, 3, S, S, generator=g),
-        "tactile": torch.randn(batch, *frames, 3, 10, 14, generator=g) * 2.0,
+        "tactile": torch.randn(batch, *frames, *touch, generator=g) * 2.0,
         "proprio": torch.randn(batch, *frames, P, generator=g),
         "action": torch.randn(batch, H, A, generator=g) * 0.02,
         "action_is_pad": is_pad,
         "future_image": torch.rand(batch, 3, S, S, generator=g),
-        "future_tactile": torch.randn(batch, 3, 10, 14, generator=g) * 2.0,
+        "future_tactile": torch.randn(batch, *touch, generator=g) * 2.0,
     }
 
 

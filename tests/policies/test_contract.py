@@ -21,6 +21,22 @@ def setup(request):
     return config, policy, batch
 
 
+@pytest.mark.parametrize("name", [n for n in registered_policies() if tiny_config(n).obs.tactile])
+def test_a_touch_policy_reads_both_pads_when_told(name):
+    """obs.tactile_pad=both: a (6, 10, 14) input, the right pad's channels (3-5) change the chunk."""
+    torch.manual_seed(0)
+    config = tiny_config(name, "obs.tactile_pad=both")
+    policy = make_policy(config)
+    batch = make_batch(config)
+    policy.set_normalizer(stats_for(batch))
+    assert torch.isfinite(policy.compute_loss(batch)[0])
+    policy.eval()
+    obs = {k: batch[k] for k in OBS_KEYS}
+    other = {**obs, "tactile": obs["tactile"].clone()}
+    other["tactile"][..., 3:, :, :] += 5.0
+    assert not torch.allclose(seeded_chunk(policy, obs), seeded_chunk(policy, other))
+
+
 def seeded_chunk(policy, obs, seed=0):
     """predict_action_chunk with the global RNG seeded (diffusion policies sample noise)."""
     torch.manual_seed(seed)

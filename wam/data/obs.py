@@ -7,7 +7,8 @@ One conversion for training and evaluation, so both see identical observation ha
                                             with antialiasing; center_crop: the central square,
                                             then resized; exact: never reached, the store check
                                             refuses it)
-    tactile  tactile_<obs.tactile_pad>   -> float32 (..., C, h, w) = obs.tactile_shape, newtons
+    tactile  tactile_<pad> per pad of    -> float32 (..., C, h, w) = obs.tactile_input_shape, newtons:
+             obs.tactile_pads               one pad's field, or both stacked on the channel axis
     proprio  (..., P)                    -> float32
 With horizon.obs = T > 1 every key carries a time axis (T, ...) before the step shape;
 frames before the episode start repeat the first frame (see ObsHistory and the sampler).
@@ -24,9 +25,15 @@ import torch
 from wam.config import Config
 
 
-def tactile_key(config: Config) -> str:
-    """The store/env key that feeds the policy's `tactile` input."""
-    return f"tactile_{config.obs.tactile_pad}"
+def tactile_keys(config: Config) -> tuple[str, ...]:
+    """The store/env keys that feed the policy's `tactile` input, in channel order."""
+    return tuple(f"tactile_{pad}" for pad in config.obs.tactile_pads)
+
+
+def policy_tactile(raw: Mapping[str, np.ndarray], config: Config) -> torch.Tensor:
+    """float32 (..., C, h, w) per pad of `raw` -> the policy's (..., n_pads * C, h, w)."""
+    fields = [np.asarray(raw[key], dtype=np.float32) for key in tactile_keys(config)]
+    return torch.as_tensor(fields[0] if len(fields) == 1 else np.concatenate(fields, axis=-3))
 
 
 def image_to_float(image: np.ndarray | torch.Tensor) -> torch.Tensor:
@@ -65,13 +72,12 @@ def raw_to_policy(raw: Mapping[str, np.ndarray], config: Config) -> dict[str, to
 
     Leading axes (none, or a time axis) are kept as they are.
     """
-    key = tactile_key(config)
-    missing = [k for k in ("image", key, "proprio") if k not in raw]
+    missing = [k for k in ("image", *tactile_keys(config), "proprio") if k not in raw]
     if missing:
         raise ValueError(f"observation lacks {missing} (has {sorted(raw)})")
     return {
         "image": policy_image(raw["image"], config),
-        "tactile": torch.as_tensor(np.asarray(raw[key], dtype=np.float32)),
+        "tactile": policy_tactile(raw, config),
         "proprio": torch.as_tensor(np.asarray(raw["proprio"], dtype=np.float32)),
     }
 

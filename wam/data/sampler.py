@@ -23,7 +23,7 @@ import torch
 from torch.utils.data import Dataset
 
 from wam.config import Config
-from wam.data.obs import policy_image, raw_to_policy, tactile_key
+from wam.data.obs import policy_image, policy_tactile, raw_to_policy, tactile_keys
 from wam.data.store import EpisodeStore
 
 
@@ -63,8 +63,8 @@ class EpisodeWindows(Dataset):
     def __init__(self, store: EpisodeStore, config: Config, episodes: Sequence[int] | None = None):
         self.config = config
         self.offsets = WindowOffsets.from_config(config)
-        self._tactile_key = tactile_key(config)
-        self._data = store.load(("image", self._tactile_key, "proprio", "action"))
+        self._tactile_keys = tactile_keys(config)
+        self._data = store.load(("image", *self._tactile_keys, "proprio", "action"))
         episodes = range(store.n_episodes) if episodes is None else episodes
         bounds = [store.episode_bounds(i) for i in episodes]
         self._steps = np.concatenate([np.arange(lo, end) for lo, end in bounds]).astype(np.int64)
@@ -89,14 +89,16 @@ class EpisodeWindows(Dataset):
         tac_idx, tac_pad = _clamped(np.array(t + self.offsets.tac), lo, last)
         item["future_image"] = policy_image(self._data["image"][int(vis_idx)], self.config)
         item["future_image_is_pad"] = torch.tensor(bool(vis_pad))
-        item["future_tactile"] = torch.from_numpy(self._data[self._tactile_key][int(tac_idx)])
+        item["future_tactile"] = policy_tactile(
+            {k: self._data[k][int(tac_idx)] for k in self._tactile_keys}, self.config
+        )
         item["future_tactile_is_pad"] = torch.tensor(bool(tac_pad))
         return item
 
     def _observation(self, t: int, lo: int, last: int) -> dict[str, torch.Tensor]:
         idx, pad = _clamped(t + self.offsets.obs, lo, last)
         if len(idx) == 1:
-            frames = {k: self._data[k][int(idx[0])] for k in ("image", self._tactile_key, "proprio")}
+            frames = {k: self._data[k][int(idx[0])] for k in ("image", *self._tactile_keys, "proprio")}
             return raw_to_policy(frames, self.config)
-        frames = {k: self._data[k][idx] for k in ("image", self._tactile_key, "proprio")}
+        frames = {k: self._data[k][idx] for k in ("image", *self._tactile_keys, "proprio")}
         return {**raw_to_policy(frames, self.config), "obs_is_pad": torch.from_numpy(pad)}

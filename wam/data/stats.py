@@ -5,7 +5,8 @@
      "tactile": {"mean": (C,), "std": (C,)}}    per channel of the pad's reading (newtons)
 
 Computed over the committed steps of the chosen episodes (the training split), tactile
-from the pad that feeds the policy (obs.tactile_pad). Values are float32 torch tensors.
+from the pads that feed the policy (obs.tactile_pads, stacked on the channel axis as the policy
+sees them). Values are float32 torch tensors.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 import torch
 
 from wam.config import Config
-from wam.data.obs import tactile_key
+from wam.data.obs import policy_tactile, tactile_keys
 from wam.data.store import EpisodeStore
 
 
@@ -31,13 +32,13 @@ def compute_stats(
     store: EpisodeStore, config: Config, episodes: Sequence[int] | None = None
 ) -> dict[str, dict[str, torch.Tensor]]:
     """Stats over the chosen episodes of `store` (see module docstring for the format)."""
-    key = tactile_key(config)
-    data = store.load(("action", "proprio", key))
+    keys = tactile_keys(config)
+    data = store.load(("action", "proprio", *keys))
     rows = episode_rows(store, episodes)
     if len(rows) == 0:
         raise ValueError(f"{store.path}: no steps to compute normalisation statistics from")
     action, proprio = data["action"][rows], data["proprio"][rows]
-    tactile = data[key][rows].astype(np.float64)  # (N, C, h, w)
+    tactile = policy_tactile({k: data[k][rows] for k in keys}, config).numpy().astype(np.float64)  # (N, C, h, w)
     return {
         "action": {
             "min": _tensor(action.min(0)),

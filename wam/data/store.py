@@ -268,8 +268,7 @@ class EpisodeStore:
                 f"attrs.tactile_shape is {list(tactile_shape(attrs))}, config expects obs.tactile_shape="
                 f"{list(config.obs.tactile_shape)}"
             )
-        wanted_pad = f"tactile_{config.obs.tactile_pad}"
-        if wanted_pad not in pads(attrs):  # even without obs.tactile: the batches carry the pad's field
+        if any(f"tactile_{pad}" not in pads(attrs) for pad in config.obs.tactile_pads):  # even without obs.tactile
             problems.append(f"obs.tactile_pad={config.obs.tactile_pad} but the store holds only {list(pads(attrs))}")
         for key, (shape, dtype) in data_layout(attrs).items():
             problems += self._array_problems(key, shape, dtype)

@@ -31,7 +31,11 @@ def observation_specs(policy: Policy) -> tuple[ObservationSpec, ...]:
     time axis (T, ...) when horizon.obs = T > 1."""
     config = policy.config
     size, frames = config.obs.image_size, (config.horizon.obs,) if config.horizon.obs > 1 else ()
-    step = {"image": (3, size, size), "tactile": tuple(config.obs.tactile_shape), "proprio": (config.obs.proprio_dim,)}
+    step = {
+        "image": (3, size, size),
+        "tactile": tuple(config.obs.tactile_input_shape),
+        "proprio": (config.obs.proprio_dim,),
+    }
     return tuple(
         ObservationSpec(key, (*frames, *step[key]), "float32", OBSERVATION_UNITS[key])
         for key in policy.observation_keys()

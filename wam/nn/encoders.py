@@ -174,7 +174,7 @@ def build_visual_encoder(name: str, pretrained: str | None = None, norm: str = "
 
 
 def build_tactile_encoder(name: str, shape: tuple[int, int, int] = TACTILE_SHAPE, norm: str = "batch") -> nn.Module:
-    """`model.tactile_encoder` for readings of `shape` (C, h, w: obs.tactile_shape) -> module
+    """`model.tactile_encoder` for readings of `shape` (C, h, w: obs.tactile_input_shape) -> module
     with `.out_dim` (norm as for build_visual_encoder)."""
     if name == "resnet18":
         return TactileResNet18(shape, norm)

@@ -2,7 +2,7 @@
 
 Observation dict (physical units, channels first):
     image    (B, 3, S, S) float in [0, 1]          S = obs.image_size
-    tactile  (B, C, h, w) = obs.tactile_shape       the simulator's: (3, 10, 14) newtons, channels
+    tactile  (B, C, h, w) = obs.tactile_input_shape the simulator's: (3, 10, 14) newtons, channels
                                                      normal, shear x, shear y
     proprio  (B, P)                                  P = obs.proprio_dim
 With horizon.obs = T > 1 each observation key gains a time axis after the batch: (B, T, ...).

@@ -2,7 +2,7 @@
 encoders, the noise-prediction loss and the denoising loop (diffusers' DDPMScheduler).
 
 Observation (wam.policies.base), T = horizon.obs frames: image (B, T, 3, S, S), tactile
-(B, T, C, h, w) (obs.tactile_shape), proprio (B, T, P); a batch without the time axis is one frame (T = 1).
+(B, T, C, h, w) (obs.tactile_input_shape), proprio (B, T, P); a batch without the time axis is one frame (T = 1).
 Encoders (GroupNorm instead of BatchNorm, from scratch): f_vis (B, T, F_vis), f_tac (B, T,
 F_tac) when obs.tactile, proprio scaled to [-1, 1].
 
@@ -59,10 +59,10 @@ class DiffusionBase(Policy):
         super().__init__(config)
         m, A, P = config.model, config.action.dim, config.obs.proprio_dim
         self.normalizer = Normalizer(
-            A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n, config.action.normalization
+            A, P, config.obs.tactile_input_shape[0], config.obs.tactile_floor_n, config.action.normalization
         )
         self.visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained, norm="group")
-        shape = config.obs.tactile_shape
+        shape = config.obs.tactile_input_shape
         self.tactile = build_tactile_encoder(m.tactile_encoder, shape, norm="group") if config.obs.tactile else None
         self.scheduler = make_scheduler(config)
 

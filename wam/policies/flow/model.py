@@ -61,10 +61,12 @@ class AgileWAM(Policy):
             self.segments["tac"] = m.tac_latent_dim
         latent_dim = sum(self.segments.values())
         self.normalizer = Normalizer(
-            A, P, config.obs.tactile_shape[0], config.obs.tactile_floor_n, config.action.normalization
+            A, P, config.obs.tactile_input_shape[0], config.obs.tactile_floor_n, config.action.normalization
         )
         visual = build_visual_encoder(m.visual_encoder, m.visual_pretrained)
-        tactile = build_tactile_encoder(m.tactile_encoder, config.obs.tactile_shape) if config.obs.tactile else None
+        tactile = (
+            build_tactile_encoder(m.tactile_encoder, config.obs.tactile_input_shape) if config.obs.tactile else None
+        )
         self.obs_encoder = ObservationEncoder(visual, tactile, P, latent_dim, parallel=m.parallel_encoders)
         self.action_ae = ActionAutoencoder(
             H,
