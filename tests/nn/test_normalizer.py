@@ -135,6 +135,6 @@ def test_mean_std_needs_the_action_mean_and_names_what_is_missing(data):
 def test_policies_normalise_actions_as_configured():
     import wam
 
-    for name in ("agile_wam", "dp"):
-        config = wam.load_config("cpu_small", [f"policy.name={name}", "action.normalization=mean_std"])
+    for name, more in (("agile_wam", []), ("dp", ["diffusion.clip_sample=false"])):
+        config = wam.load_config("cpu_small", [f"policy.name={name}", "action.normalization=mean_std", *more])
         assert wam.make_policy(config).normalizer.action_normalization == "mean_std"

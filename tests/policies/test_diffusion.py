@@ -58,11 +58,19 @@ def test_only_dp_vt_reads_the_force_field(name, sensitive):
         (("diffusion.inference_steps=200",), "diffusion.inference_steps"),
         (("horizon.action=14", "model.down_dims=[16,32,64]"), "horizon.action"),
         (("model.visual_pretrained=weights.pth",), "model.visual_pretrained"),
+        (("action.normalization=mean_std",), "key 'action.normalization': mean_std with diffusion.clip_sample=true"),
     ],
 )
 def test_impossible_configs_are_rejected_when_built(overrides, match):
     with pytest.raises(ConfigError, match=match):
         tiny_config("dp", *overrides)
+
+
+def test_standardised_actions_are_accepted_without_clipping():
+    assert (
+        tiny_config("dp", "action.normalization=mean_std", "diffusion.clip_sample=false").action.normalization
+        == "mean_std"
+    )
 
 
 def test_a_chunk_the_u_net_halves_exactly_is_accepted():

@@ -53,6 +53,13 @@ def check_schedule(config: ScheduledConfig) -> None:
             f"{d.inference_steps} inference steps, but the schedule "
             f"has diffusion.train_steps={d.train_steps} noise levels; it must be <= that",
         )
+    if d.clip_sample and config.action.normalization == "mean_std":
+        raise rule_violation(
+            "action.normalization",
+            "mean_std with diffusion.clip_sample=true would clip every predicted chunk to one "
+            "standard deviation of the demonstrations' actions; set diffusion.clip_sample=false "
+            "(or keep min_max, whose [-1, 1] is the demonstrations' range)",
+        )
     if config.model.visual_pretrained is not None:
         raise rule_violation(
             "model.visual_pretrained",
