@@ -3,7 +3,7 @@ the check that the control loop drives a policy exactly as `wam eval` does.
 
 Episode i starts from env.reset(seeds[i]) (the seeds of wam.sim.evaluate.eval_seeds for the
 same starts as `wam eval`); observe() is the env's latest observation in policy units
-(wam.data.obs.raw_to_policy: image / 255, the obs.tactile_pad pad's field, proprio), act() is
+(wam.data.obs.raw_to_policy: image / 255, the field of the obs.tactile_pads, proprio), act() is
 one env.step; done() and success() come from the env's info (success, failure, time limit
 task.max_steps).
 """

@@ -1,0 +1,32 @@
+# Run 11 of the contact setting's validation (reports/contact_touch_peg/): run 10
+# (sweeps/contact_touch_peg_both.yaml: the autoencoder fix, 6000 steps, VITA-VT on both pads)
+# with the slide-only expert (task.touch_shift: false). The shift was brought in (run 7) for
+# an autoencoder that dropped one-step corrections; that autoencoder was collapsed, and is fixed
+# since run 8. The shift's later steps follow a plan made at the first contact, which a single
+# observation does not show: the touch probe on its correction steps reads 69 % (both pads),
+# against 86 % for the slide-only expert's (docs/contact-setting.md).
+#   wam sweep run sweeps/contact_touch_peg_slide.yaml && wam report sweeps/contact_touch_peg_slide.yaml
+#   python benchmarks/contact_behaviour.py sweeps/contact_touch_peg_slide.yaml [--split training]
+name: contact_touch_peg_slide
+experiment: agile-wam-contact-slide
+base: cpu_study
+overrides:
+  task.setting: contact
+  task.touch_shift: false
+  horizon.execute: 4
+  data.expert_noise_mm: 2.0
+  action.normalization: mean_std
+  model.action_ae_lr_scale: 10.0
+  train.steps: 6000
+  eval.every: 1500
+variants:
+  - name: vita_vt
+    hypothesis: "VITA-VT reading both pads: the expert's slide comes from their wrench."
+    delta: {policy.name: vita_vt, obs.tactile_pad: both}
+  - from: ../ablations/policies.yaml
+    only: [vita]
+tasks: [peg_insertion]
+seeds: [0]
+resources: {cpu: 1, gpu: 0}
+concurrency: 2
+max_failures: 1
