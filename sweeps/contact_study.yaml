@@ -8,6 +8,12 @@
 # tests shared the machine (2.3-3.2 training steps/s); 50 rollouts per evaluation add about
 # 2.5x the evaluation time. The diffusion families' 100-step denoising is not measured on
 # `contact` yet: run one of their trials first and size the rollouts from it.
+# BEFORE RUNNING (2026-12-24): at this budget the flow family's action autoencoder collapses
+# (docs/findings.md). The recipe under which touch first mattered (reports/contact_touch_peg/,
+# run 10) is standardised actions with the autoencoder at 10x the learning rate for the flow
+# variants (action.normalization: mean_std, model.action_ae_lr_scale: 10; the diffusion families
+# refuse mean_std with their clip, so per variant, not in `overrides`), obs.tactile_pad: both
+# for the touch policies, and 6000 steps (18 min per flow trial at concurrency 2).
 #   wam sweep run sweeps/contact_study.yaml && wam report sweeps/contact_study.yaml
 name: contact_study
 experiment: agile-wam-contact-study

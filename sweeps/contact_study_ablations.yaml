@@ -2,6 +2,7 @@
 # predicted modalities, and (c), prediction horizons, on peg and USB, 3 seeds, at the same
 # budget as sweeps/contact_study.yaml (same experiment: Agile-WAM's own config runs once and
 # serves as every study's reference).
+# Before running: the recipe note at the top of sweeps/contact_study.yaml.
 #   wam sweep run sweeps/contact_study_ablations.yaml && wam report sweeps/contact_study_ablations.yaml
 name: contact_study_ablations
 experiment: agile-wam-contact-study
