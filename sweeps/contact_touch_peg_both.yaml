@@ -25,7 +25,7 @@ variants:
   - from: ../ablations/policies.yaml
     only: [vita]
 tasks: [peg_insertion]
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3]  # seed 3 added after the first three
 resources: {cpu: 1, gpu: 0}
 concurrency: 2
 max_failures: 1
