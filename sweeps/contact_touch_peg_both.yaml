@@ -1,6 +1,6 @@
 # Run 10 of the contact setting's validation (reports/contact_touch_peg/): run 9
 # (sweeps/contact_touch_peg_ae_long.yaml: standardised actions, the autoencoder at 10x the
-# learning rate, 6000 steps) with VITA-VT reading both pads (obs.tactile_pad=both), 3 seeds.
+# learning rate, 6000 steps) with VITA-VT reading both pads (obs.tactile_pad=both), 6 seeds.
 # Run 9's VITA-VT (one pad) matched the expert's correction direction on 27 % of held-out
 # correction steps (VITA 16 %, chance 16 %; 9 % with touch held), and the expert decides from
 # the wrench of both pads (a linear probe: both pads 69 %, one pad 50 %).
@@ -25,7 +25,7 @@ variants:
   - from: ../ablations/policies.yaml
     only: [vita]
 tasks: [peg_insertion]
-seeds: [0, 1, 2, 3]  # seed 3 added after the first three
+seeds: [0, 1, 2, 3, 4, 5]  # seed 3 added after the first three, seeds 4-5 after that
 resources: {cpu: 1, gpu: 0}
 concurrency: 2
 max_failures: 1
