@@ -5,7 +5,7 @@
 
 Per task, from seed 10000 on (the experts were tuned on seeds below 100):
 - demonstrations: `--episodes` successful expert episodes at 64 px, collected into
-  benchmarks/results/contact/<task>_64px.zarr (resumed when there); the expert's success at
+  benchmarks/results/contact/<the cache's store name>.zarr (resumed when there); the expert's success at
   64 px is the share of attempts that succeeded, and `--episodes-256` more episodes at 256 px
   give it at 256 px;
 - contact: the share of demonstration steps, and of episodes, reaching the 3 N threshold
@@ -39,7 +39,7 @@ from wam.evaluate.offline import contact_fraction
 from wam.evaluate.probe import chance, correction_steps, probe_accuracy, samples_from_store
 from wam.sim import make_env, make_expert
 from wam.sim.camera import FOV_DEG
-from wam.sim.demos import collect_demos
+from wam.sim.demos import collect_demos, demo_cache_key
 from wam.sim.evaluate import ExpertPolicy, evaluate_callable
 from wam.sim.experts.insertion import BEFORE_CONTACT
 from wam.sim.occlusion import visible_fraction
@@ -54,12 +54,16 @@ def config_for(task: str, image_size: int, extra: list[str]) -> Config:
     return wam.load_config(None, [f"task.name={task}", "task.setting=contact", f"obs.image_size={image_size}", *extra])
 
 
-def demonstrations(task: str, episodes: int, workers: int, extra: list[str], quick: bool) -> tuple[Path, dict]:
-    """The 64 px demonstration store and the expert's success over the attempts it took."""
-    path = RESULTS / "contact" / f"{task}_64px{'_quick' if quick else ''}.zarr"
+def demonstrations(task: str, episodes: int, workers: int, extra: list[str]) -> tuple[Path, dict]:
+    """The 64 px demonstration store and the expert's success over the attempts it took.
+
+    The store is named like the demonstration cache's (wam.sim.demos.demo_cache_key), so a
+    changed expert, format or override collects a new store instead of meeting an old one."""
+    config = config_for(task, 64, [*extra, f"data.demos={episodes}"])
+    path = RESULTS / "contact" / f"{demo_cache_key(config)}.zarr"
     path.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    collect_demos(config_for(task, 64, extra), path, episodes, workers, first_seed=FIRST_SEED, progress=False)
+    collect_demos(config, path, episodes, workers, first_seed=FIRST_SEED, progress=False)
     store = EpisodeStore.open(path, "r")
     attempts = int(store.seeds.max() - FIRST_SEED + 1)  # every seed up to the last stored one was tried
     return path, {
@@ -183,7 +187,7 @@ def main() -> None:
     episodes, episodes_256, view = (6, 4, 3) if args.quick else (args.episodes, args.episodes_256, args.view_episodes)
     results = {}
     for task in args.tasks:
-        path, row = demonstrations(task, episodes, args.workers, args.extra, args.quick)
+        path, row = demonstrations(task, episodes, args.workers, args.extra)
         store = EpisodeStore.open(path, "r")
         row.update(contact_properties(store), **probes(store), **view_at_first_contact(task, view, args.extra))
         row["expert_success_256px"] = success_at(task, 256, episodes_256, args.workers, args.extra)
