@@ -13,7 +13,8 @@
 # run 10) is standardised actions with the autoencoder at 10x the learning rate for the flow
 # variants (action.normalization: mean_std, model.action_ae_lr_scale: 10; the diffusion families
 # refuse mean_std with their clip, so per variant, not in `overrides`), obs.tactile_pad: both
-# for the touch policies, and 6000 steps (18 min per flow trial at concurrency 2).
+# for the touch policies, and 6000 steps (18 min per flow trial at concurrency 2). Run 11
+# (the slide-only expert, now the setting's own) learned it on peg and USB.
 #   wam sweep run sweeps/contact_study.yaml && wam report sweeps/contact_study.yaml
 name: contact_study
 experiment: agile-wam-contact-study

@@ -11,6 +11,7 @@ experiment: agile-wam-contact-ae
 base: cpu_study
 overrides:
   task.setting: contact
+  task.touch_shift: true  # the shift, the contact setting's expert until run 11 (docs/contact-setting.md)
   horizon.execute: 4
   data.expert_noise_mm: 2.0
   action.normalization: mean_std

@@ -8,7 +8,11 @@
 name: contact_touch_peg_shift
 experiment: agile-wam-contact-shift
 base: cpu_study
-overrides: {task.setting: contact, horizon.execute: 4, data.expert_noise_mm: 2.0}
+overrides:
+  task.setting: contact
+  task.touch_shift: true  # the shift, the contact setting's expert until run 11 (docs/contact-setting.md)
+  horizon.execute: 4
+  data.expert_noise_mm: 2.0
 variants:
   - from: ../ablations/policies.yaml
     only: [vita_vt, vita]

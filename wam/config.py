@@ -196,7 +196,8 @@ class TaskConfig(Section):
     socket_width_mm: float | None = Field(None, gt=0)  # socket block's (gear: shaft base's) sides; None: the task's
     tactile_tare: bool = True  # also tare the normal channel (shear is always tared)
     correction: Literal["oracle", "touch"] = "oracle"  # how the expert corrects after its first contact
-    # a touch correction starts with a shift by the expected miss (TouchInsertionExpert); else it only slides
+    # a touch correction starts with a shift by the expected miss (TouchInsertionExpert); else it
+    # only slides. True here keeps earlier trials' hashes; the contact setting sets it false.
     touch_shift: bool = True
     # what the camera sees of the socket: "geometry" (its holes / shaft as built) or "mark" (a
     # plain block with a printed mark at the coarse estimate; the holes are there, not drawn)

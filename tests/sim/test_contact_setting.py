@@ -19,11 +19,11 @@ CONTACT_TASKS = SETTING_TASKS["contact"]
 
 @pytest.fixture
 def contact_env():
-    """make(name) -> env of `name` on the contact setting; closed after the test."""
+    """make(name, *overrides) -> env of `name` on the contact setting; closed after the test."""
     made = []
 
-    def make(name: str):
-        env = make_env(wam.load_config(None, [f"task.name={name}", "task.setting=contact"]).task, IMAGE)
+    def make(name: str, *overrides: str):
+        env = make_env(wam.load_config(None, [f"task.name={name}", "task.setting=contact", *overrides]).task, IMAGE)
         made.append(env)
         return env
 
@@ -57,9 +57,15 @@ def _corrupt_every_target(env) -> None:
     env.socket_yaw = 0.7
 
 
-@pytest.mark.parametrize("name", CONTACT_TASKS)
-def test_the_touch_expert_acts_the_same_after_its_first_contact_when_every_target_value_is_wrong(contact_env, name):
-    env = contact_env(name)
+@pytest.mark.parametrize(
+    ("name", "overrides"),
+    [*((name, ()) for name in CONTACT_TASKS), ("peg_insertion", ("task.touch_shift=true",))],
+    ids=[*CONTACT_TASKS, "peg_insertion-shift"],
+)
+def test_the_touch_expert_acts_the_same_after_its_first_contact_when_every_target_value_is_wrong(
+    contact_env, name, overrides
+):
+    env = contact_env(name, *overrides)
     clean, info, phases = _run(env, 5)
     corrupted, info_corrupted, _ = _run(env, 5, after_contact=_corrupt_every_target)
     assert info["success"] and phases & TouchInsertionExpert.correction_phases  # corrected by touch, went in
@@ -81,8 +87,9 @@ def test_corrupting_the_target_does_change_the_expert_before_its_first_contact(c
 def test_the_first_rim_contact_shifts_the_expected_miss_toward_the_hole_over_consecutive_steps(contact_env, name):
     """The correction is in consecutive steps of one chunk: from the first felt contact the
     expert rises SHIFT_LIFT and moves the middle of task.offset_mm in one direction, toward the
-    hole it cannot see (checked here against the privileged hole position)."""
-    env = contact_env(name)
+    hole it cannot see (checked here against the privileged hole position). The setting's expert
+    only slides; task.touch_shift=true gives it the shift (runs 7-10 of the validation)."""
+    env = contact_env(name, "task.touch_shift=true")
     for seed in (3, 5):
         obs, expert = env.reset(seed), make_expert(env)
         shift: list[np.ndarray] = []

@@ -11,10 +11,10 @@ and printed in every report, so a laptop number is never mistaken for the standa
 - `contact`: a setting where touch decides (docs/contact-setting.md): the coarse estimate
   misses the hole by more than the clearance, the socket is let into a wide panel so the
   wrist view has no socket edges near contact, and after its first contact the expert
-  corrects from the felt wrench alone (task.correction = touch); the camera does not see the
-  hole (or shaft): the socket is drawn as a plain block with a printed mark at the coarse
-  estimate (task.socket_view = mark), so the image shows where to go but never how far off
-  that is. Built for the four
+  corrects from the felt wrench alone (task.correction = touch, by sliding away from the felt
+  contact: task.touch_shift = false); the camera does not see the hole (or shaft): the socket
+  is drawn as a plain block with a printed mark at the coarse estimate (task.socket_view =
+  mark), so the image shows where to go but never how far off that is. Built for the four
   insertion-like tasks of SETTING_TASKS; other tasks are refused at config time.
 
 A value the user sets explicitly (e.g. task.clearance_mm) wins over the setting's.
@@ -41,6 +41,11 @@ SETTINGS: dict[str, dict[str, Any]] = {
         "task.target_spread_mm": 4.0,
         "task.start_spread_mm": 4.0,
         "task.socket_yaw_deg": 0.0,
+        # the expert only slides from its felt contacts; the shift by the expected miss
+        # (task.touch_shift) shortens the contact phase below a quarter of the steps on USB,
+        # the gear and the plug, and its later steps follow a plan one observation does not
+        # show (docs/contact-setting.md)
+        "task.touch_shift": False,
     },
 }
 
@@ -51,9 +56,6 @@ TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     # often found by an imprecise approach alone; 4-5 mm needs the slide (and still rests the
     # peg on the rim: it overlaps the hole by 7-8 mm)
     "peg_insertion": {"contact": {"task.offset_mm": [4.0, 5.0]}},
-    # the shift lifts a gear off the shaft's rim it would otherwise slide on: contact in 5-10 % of
-    # its steps instead of the slide's ~37 % (docs/contact-setting.md), so the gear only slides
-    "gear_assembly": {"contact": {"task.touch_shift": False}},
 }
 # The tasks a setting is built for (a setting missing here serves every task).
 SETTING_TASKS: dict[str, tuple[str, ...]] = {
