@@ -27,7 +27,7 @@ variants:
     delta: {policy.name: vita_vt, obs.tactile_pad: both}
   - from: ../ablations/policies.yaml
     only: [vita]
-tasks: [peg_insertion, usb_insertion]
+tasks: [peg_insertion, usb_insertion, gear_assembly]  # the gear added after the first two
 seeds: [0]
 resources: {cpu: 1, gpu: 0}
 concurrency: 2
