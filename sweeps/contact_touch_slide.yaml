@@ -1,11 +1,12 @@
 # Run 11 of the contact setting's validation (reports/contact_touch_peg/): run 10
 # (sweeps/contact_touch_peg_both.yaml: the autoencoder fix, 6000 steps, VITA-VT on both pads)
-# with the slide-only expert (task.touch_shift: false), on peg and USB insertion. On USB the
-# shift leaves 22 % of steps in contact, under the setting's 25 %; the slide alone 33 %. The
-# shift was brought in (run 7) for an autoencoder that dropped one-step corrections; that
-# autoencoder was collapsed, and is fixed since run 8. The shift's later steps follow a plan made at the first contact, which a single
-# observation does not show: the touch probe on its correction steps reads 69 % (both pads),
-# against 86 % for the slide-only expert's (docs/contact-setting.md).
+# with the slide-only expert (task.touch_shift: false, since run 11 the setting's own), on peg
+# and USB insertion, then the gear. On USB the shift leaves 22 % of steps in contact, under the
+# setting's 25 %; the slide alone 35 %. The shift was brought in (run 7) for an autoencoder
+# that dropped one-step corrections; that autoencoder was collapsed, and is fixed since run 8.
+# The shift's later steps follow a plan made at the first contact, which a single observation
+# does not show: the touch probe on its correction steps reads 69 % (both pads), against 90 %
+# for the slide-only expert's (docs/contact-setting.md).
 #   wam sweep run sweeps/contact_touch_slide.yaml && wam report sweeps/contact_touch_slide.yaml
 #   python benchmarks/contact_behaviour.py sweeps/contact_touch_slide.yaml [--split training]
 #   python benchmarks/touch_control.py sweeps/contact_touch_slide.yaml
