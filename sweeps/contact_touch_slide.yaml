@@ -7,6 +7,9 @@
 # The shift's later steps follow a plan made at the first contact, which a single observation
 # does not show: the touch probe on its correction steps reads 69 % (both pads), against 90 %
 # for the slide-only expert's (docs/contact-setting.md).
+# Run in parts: seed 0 of the three tasks first, then peg and USB at seeds 1 and 2
+# (`--task peg_insertion --task usb_insertion --seed 1 --seed 2`, about 18 min a trial); the
+# gear's seeds 1 and 2 (31 min a trial) are what a plain run of this file still adds.
 #   wam sweep run sweeps/contact_touch_slide.yaml && wam report sweeps/contact_touch_slide.yaml
 #   python benchmarks/contact_behaviour.py sweeps/contact_touch_slide.yaml [--split training]
 #   python benchmarks/touch_control.py sweeps/contact_touch_slide.yaml
@@ -29,7 +32,7 @@ variants:
   - from: ../ablations/policies.yaml
     only: [vita]
 tasks: [peg_insertion, usb_insertion, gear_assembly]  # the gear added after the first two
-seeds: [0]
+seeds: [0, 1, 2]
 resources: {cpu: 1, gpu: 0}
 concurrency: 2
 max_failures: 1

@@ -200,3 +200,34 @@ def test_a_plan_reads_as_much_for_eight_finished_trials_as_for_two(tmp_path, mon
         assert f"x 0.50 s/step (measured {basis})" in result.output
         counts.append(statements.count)
     assert counts[0] == counts[1], counts
+
+
+def test_plan_of_a_part_lists_only_its_tasks_and_seeds_and_the_whole_file_skips_what_it_finished(tmp_path, store):
+    path = write_sweep(tmp_path, name="parts", tasks=["synthetic", "peg_insertion"], seeds=[0, 1, 2])
+    args = ["plan", str(path), "--tracking-uri", store]
+    result = CliRunner().invoke(sweep_cli, [*args, "--task", "peg_insertion", "--seed", "1", "--seed", "2"])
+    assert result.exit_code == 0, result.output
+    listed = [line.split()[0] for line in result.output.splitlines()[1:] if line.startswith("base.")]
+    assert listed == ["base.peg_insertion.s1", "base.peg_insertion.s2"]
+    sweep = load_sweep(path)
+    tracker = Tracker(store, sweep)
+    part = [t for t in expand(sweep) if t.trial_id in listed]
+    parent = tracker.start_sweep(part)
+    for trial in part:
+        tracker.end(tracker.start_trial(parent, trial), "FINISHED")
+    whole = CliRunner().invoke(sweep_cli, args)
+    assert "6 planned, 2 already FINISHED in MLflow, 4 will run." in whole.output
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "message"),
+    [
+        ("--seed", "7", "--seed 7 is not in the sweep's seeds (0, 1)"),
+        ("--task", "gear_assembly", "--task gear_assembly is not in the sweep's tasks (synthetic)"),
+    ],
+)
+def test_a_part_the_sweep_does_not_have_is_refused_naming_the_file(tmp_path, store, flag, value, message):
+    path = write_sweep(tmp_path, name="nopart", seeds=[0, 1])
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store, flag, value])
+    assert result.exit_code != 0
+    assert f"{path}: {message}" in result.output

@@ -21,6 +21,7 @@ from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.runner import (
     Outcome,
+    Part,
     SweepInterrupted,
     _param_space,
     _run_config,
@@ -60,6 +61,16 @@ def test_a_run_with_nothing_left_closes_a_dead_drivers_runs_warns_of_other_hosts
     assert f"[wam sweep] leftovers: 2 planned, 0 to run (experiment 'leftovers', tracking {store})" in err
     client = MlflowClient(store)
     assert client.get_run(parent).info.status == "KILLED" and client.get_run(foreign).info.status == "RUNNING"
+
+
+def test_a_run_of_a_finished_part_starts_no_ray_though_other_seeds_remain(tmp_path, store, capsys, local_ray_env):
+    sweep = load_sweep(write_sweep(tmp_path, name="part", seeds=[0, 1, 2]))
+    tracker = Tracker(store, sweep)
+    trials = expand(sweep)
+    tracker.end(tracker.start_trial(tracker.start_sweep(trials), trials[1]), "FINISHED")
+    assert run_sweep(sweep, tracking_uri=store, part=Part(seeds=(1,))) == Outcome(None, 0, 0, 0)
+    assert not ray.is_initialized()
+    assert "[wam sweep] part: 1 planned, 0 to run" in capsys.readouterr().err
 
 
 def test_tune_gets_the_trials_to_run_with_reused_workers_and_the_sweeps_concurrency(tmp_path, store):

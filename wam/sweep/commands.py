@@ -13,6 +13,7 @@ from wam.cli_support import clean_errors, fail
 from wam.sweep.runner import (
     DEFAULT_TRIAL_FN,
     TRACKING_WAIT_S,
+    Part,
     Plan,
     SweepInterrupted,
     TrackingPending,
@@ -29,6 +30,12 @@ NOMINAL_S_PER_STEP = 1.0  # cpu_small on one core of this 2-core VM (train/steps
 RATE_SAMPLE = 200  # the newest finished trials whose speed prices a plan
 STATE_NAMES = {"FINISHED": "done", "RUNNING": "running", "FAILED": "failed", "KILLED": "failed"}
 TRACKING_HELP = "MLflow tracking URI (default: $MLFLOW_TRACKING_URI or sqlite:///mlflow.db in the cwd)."
+task_option = click.option(
+    "--task", "tasks", multiple=True, help="Only the trials of this task (repeatable; default: every task)."
+)
+seed_option = click.option(
+    "--seed", "seeds", type=int, multiple=True, help="Only the trials of this seed (repeatable; default: every seed)."
+)
 
 
 @click.group()
@@ -81,12 +88,14 @@ def _print_plan(plan: Plan) -> None:
 @sweep.command()
 @click.argument("file", type=click.Path(dir_okay=False))
 @click.option("--tracking-uri", default=None, help=TRACKING_HELP)
+@task_option
+@seed_option
 @clean_errors
-def plan(file: str, tracking_uri: str | None) -> None:
+def plan(file: str, tracking_uri: str | None, tasks: tuple[str, ...], seeds: tuple[int, ...]) -> None:
     """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
     loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
-    _print_plan(make_plan(loaded, tracker))
+    _print_plan(make_plan(loaded, tracker, Part(tasks, seeds)))
     _warn_pending(tracker)
 
 
@@ -136,14 +145,26 @@ def sync(file: str, tracking_uri: str | None) -> None:
     help="Seconds to wait at the end for a tracking server that went away during the sweep; "
     "what it still has not received stays in wam_sweeps/<name>/journal for `wam sweep sync` (exit 3).",
 )
+@task_option
+@seed_option
 @clean_errors
 def run(
-    file: str, address: str | None, tracking_uri: str | None, storage: str | None, trial_fn: str, tracking_wait: float
+    file: str,
+    address: str | None,
+    tracking_uri: str | None,
+    storage: str | None,
+    trial_fn: str,
+    tracking_wait: float,
+    tasks: tuple[str, ...],
+    seeds: tuple[int, ...],
 ) -> None:
-    """Run the trials of FILE that have not FINISHED yet, in parallel on Ray."""
+    """Run the trials of FILE that have not FINISHED yet, in parallel on Ray (with --task or
+    --seed: only those of the named tasks and seeds; a long sweep runs in parts)."""
     loaded = load_sweep(file)
     try:
-        outcome = run_sweep(loaded, address, resolve_uri(tracking_uri), trial_fn, storage, tracking_wait)
+        outcome = run_sweep(
+            loaded, address, resolve_uri(tracking_uri), trial_fn, storage, tracking_wait, Part(tasks, seeds)
+        )
     except (SweepInterrupted, KeyboardInterrupt) as exc:
         fail(str(exc) or "interrupted", 130)
     except TrackingPending as exc:

@@ -43,11 +43,41 @@ class Plan:
     finished_runs: list[RunInfo] = field(default_factory=list)  # the experiment's FINISHED trial runs, newest first
 
 
-def make_plan(sweep: Sweep, tracker: Tracker | None) -> Plan:
-    """Expand, then drop trials whose config already FINISHED (and in-sweep duplicates): one
-    read of the experiment's FINISHED trial runs, kept in the plan (its cost estimate reads
-    their speed)."""
-    trials = expand(sweep)
+@dataclass(frozen=True)
+class Part:
+    """A part of a grid sweep to plan or run: its trials of these tasks and seeds (empty: all).
+
+    A long sweep runs in parts (`wam sweep run FILE --task peg_insertion --seed 1`); a trial's
+    config hash does not depend on the part, so a later run of the whole file skips what a
+    part finished."""
+
+    tasks: tuple[str, ...] = ()
+    seeds: tuple[int, ...] = ()
+
+    def select(self, sweep: Sweep, trials: list[Trial]) -> list[Trial]:
+        """The trials of this part; SweepError for a task or seed the sweep does not have."""
+        for what, asked, known in (
+            ("task", self.tasks, {t.task for t in trials}),
+            ("seed", self.seeds, set(sweep.spec.seeds)),
+        ):
+            unknown = [str(x) for x in asked if x not in known]
+            if unknown:
+                raise SweepError(
+                    f"{sweep.path}: --{what} {', '.join(unknown)} is not in the sweep's {what}s "
+                    f"({', '.join(sorted(str(k) for k in known))})"
+                )
+        if (self.tasks or self.seeds) and sweep.spec.search is not None:
+            raise SweepError(f"{sweep.path}: --task and --seed select trials of a grid sweep, not of a search")
+        return [
+            t for t in trials if (not self.tasks or t.task in self.tasks) and (not self.seeds or t.seed in self.seeds)
+        ]
+
+
+def make_plan(sweep: Sweep, tracker: Tracker | None, part: Part = Part()) -> Plan:
+    """Expand (the trials of `part`), then drop trials whose config already FINISHED (and
+    in-sweep duplicates): one read of the experiment's FINISHED trial runs, kept in the plan
+    (its cost estimate reads their speed)."""
+    trials = part.select(sweep, expand(sweep))
     finished_runs = tracker.trial_runs(status="FINISHED") if tracker is not None else []
     finished = {run.config_hash for run in finished_runs}
     plan = Plan(sweep, trials, finished, finished_runs=finished_runs)
@@ -124,6 +154,7 @@ def run_sweep(
     trial_fn: str = DEFAULT_TRIAL_FN,
     storage: str | None = None,
     tracking_wait_s: float = TRACKING_WAIT_S,
+    part: Part = Part(),
 ) -> Outcome:
     """Run every missing trial (grid) or the remaining search trials; return the counts.
 
@@ -132,7 +163,7 @@ def run_sweep(
 
     `storage`: Ray Tune's storage_path for trial checkpoints (a shared folder or s3://...;
     on a multi-node cluster every node must reach it). Default: wam_sweeps/<name>/tune
-    beside the sqlite store, or in the cwd with a tracking server.
+    beside the sqlite store, or in the cwd with a tracking server. `part`: only its trials.
     """
     uri = resolve_uri(tracking_uri)
     address = address or os.environ.get("RAY_ADDRESS")
@@ -142,7 +173,7 @@ def run_sweep(
     with driver_lock(sweep_folder(uri, sweep.spec.name), sweep.spec.name, driver_id()):
         replay_journal(tracker)
         try:
-            outcome = _run_locked(sweep, tracker, address, uri, trial_fn, storage)
+            outcome = _run_locked(sweep, tracker, address, uri, trial_fn, storage, part)
         except BaseException:
             _settle_journal(tracker, tracking_wait_s)  # the error in flight is the one to report
             raise
@@ -185,7 +216,7 @@ def _settle_journal(tracker: Tracker, wait_s: float) -> int:
 
 
 def _run_locked(
-    sweep: Sweep, tracker: Tracker, address: str | None, uri: str, trial_fn: str, storage: str | None
+    sweep: Sweep, tracker: Tracker, address: str | None, uri: str, trial_fn: str, storage: str | None, part: Part
 ) -> Outcome:
     for run in tracker.close_stale():
         print(
@@ -199,7 +230,7 @@ def _run_locked(
             "another host; if that driver is gone, its trial will run again here",
             file=sys.stderr,
         )
-    plan = make_plan(sweep, tracker)
+    plan = make_plan(sweep, tracker, part)
     remaining, n_existing = len(plan.todo), 0
     if sweep.spec.search is not None:
         from wam.sweep.search import prepare_study, storage_url
