@@ -12,8 +12,9 @@ Per task, from seed 10000 on (the experts were tuned on seeds below 100):
   (both pads' tared |field| summed); episodes with a correction (a touching step with a
   lateral move, wam.evaluate.probe.correction_steps);
 - the probes (wam.evaluate.probe): held-out 8-way accuracy of the correction direction from
-  both force fields + proprioception, from the policy's one pad + proprioception, from the
-  16 x 16 image + proprioception, and from proprioception alone; chance;
+  both force fields + proprioception, from one pad (tactile_left, obs.tactile_pad's default)
+  + proprioception, from the 16 x 16 image + proprioception, and from proprioception alone;
+  chance;
 - at the first felt contact of `--view-episodes` episodes: the share of the hole mouth's
   feature points the wrist camera sees (wam/sim/occlusion.py) and the size (mm) of one
   64 px pixel at the hole, against the coarse estimate's error and the clearance;
@@ -150,7 +151,7 @@ def markdown(results: dict) -> str:
         ("episodes in contact", lambda r: f"{100 * r['contact_share_episodes']:.0f} %"),
         ("episodes with a correction", lambda r: f"{r['episodes_with_correction']} of {r['episodes']}"),
         ("probe: both force fields + proprio", lambda r: f"{100 * r['touch_both_pads']:.0f} %"),
-        ("probe: the policy's pad + proprio", lambda r: f"{100 * r['touch_policy_pad']:.0f} %"),
+        ("probe: one pad (tactile_left) + proprio", lambda r: f"{100 * r['touch_policy_pad']:.0f} %"),
         ("probe: image + proprio", lambda r: f"{100 * r['image']:.0f} %"),
         ("probe: proprio alone / chance", lambda r: f"{100 * r['proprio']:.0f} / {100 * r['chance']:.0f} %"),
         ("probe samples (correction steps)", lambda r: f"{r['samples']}"),

@@ -199,6 +199,7 @@ class TaskConfig(Section):
     # a touch correction starts with a shift by the expected miss (TouchInsertionExpert); else it
     # only slides. True here keeps earlier trials' hashes; the contact setting sets it false.
     touch_shift: bool = True
+    slide_mm: float = Field(0.5, gt=0)  # a touch correction's step slid away from a felt rim contact, mm
     # what the camera sees of the socket: "geometry" (its holes / shaft as built) or "mark" (a
     # plain block with a printed mark at the coarse estimate; the holes are there, not drawn)
     socket_view: Literal["geometry", "mark"] = "geometry"
@@ -263,6 +264,7 @@ LATER_KEYS_AT_THEIR_ORIGIN = {
     "task.socket_view": "geometry",
     "action.normalization": "min_max",
     "model.action_ae_lr_scale": 1.0,
+    "task.slide_mm": 0.5,
 }
 
 

@@ -129,6 +129,21 @@ def test_exploration_noise_moves_the_approach_and_never_the_contact_phase(contac
     assert expert.phase not in BEFORE_CONTACT, "the episode reached the contact phase"
 
 
+@pytest.mark.parametrize(("name", "slide_mm"), [("peg_insertion", 0.5), ("power_plug_insertion", 0.25)])
+def test_each_slide_step_moves_task_slide_mm_away_from_the_rim(contact_env, name, slide_mm):
+    env = contact_env(name, f"task.slide_mm={slide_mm}")
+    obs, expert = env.reset(21), make_expert(env)
+    slides = []
+    for _ in range(env.time_limit):
+        action = expert.act(obs)
+        if expert.phase == "slide":
+            slides.append(float(np.linalg.norm(action[:2])))
+        obs, info = env.step(action)
+        if info["done"]:
+            break
+    assert slides and np.allclose(slides, slide_mm / 1000), slides
+
+
 @pytest.mark.parametrize("name", CONTACT_TASKS)
 def test_every_contact_demonstration_touches_and_a_tenth_of_their_steps_are_in_contact(contact_env, name):
     """Every episode reaches the threshold, and four of them spend at least a tenth of their

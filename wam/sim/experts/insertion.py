@@ -33,7 +33,6 @@ YAW_READY_DEG = 1.0  # the plug is turned to the socket within this before it de
 BEFORE_CONTACT = frozenset({"start", "approach", "descend"})
 PRESSED_N = 2.0  # N: a felt upward force of at least this presses the part onto something below
 ON_AXIS = 0.0002  # m: a centre of pressure this close to the part's axis is not a rim to slide off
-SLIDE = 0.0005  # m per step slid away from a rim contact
 PRESS_N = 6.0  # N: the press held while sliding
 APPROACH_DESCENT = 0.001  # m per step: the descent onto the socket before the first contact
 FREE_DESCENT = 0.001  # m per step: the descent after it while nothing presses back
@@ -121,7 +120,7 @@ class TouchInsertionExpert(InsertionExpert):
       task.offset_mm, the same for every episode) away from the felt contact (toward it when the
       held part is the female one, a gear over a shaft), in equal steps of at most SHIFT_STEP
       on a straight line (unless task.touch_shift is off);
-    - after it, while a contact off the axis presses back, slide SLIDE per step away from it while
+    - after it, while a contact off the axis presses back, slide task.slide_mm per step away from it while
       the press is driven toward PRESS_N (SPRING m per N of error per step); with nothing pressing
       back, descend FREE_DESCENT per step.
 
@@ -167,7 +166,7 @@ class TouchInsertionExpert(InsertionExpert):
         press = -SPRING * (PRESS_N - force[2]) if pressed else -FREE_DESCENT
         if pressed and np.linalg.norm(offset) > ON_AXIS:
             self.phase = "slide"
-            return np.r_[SLIDE * self._correction_direction(offset), press]
+            return np.r_[self.env.config.slide_mm / 1000 * self._correction_direction(offset), press]
         self.phase = "insert"
         return np.r_[0.0, 0.0, press]
 
