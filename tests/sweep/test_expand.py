@@ -112,6 +112,24 @@ def test_from_pulls_all_or_only_named_ablation_variants(tmp_path):
     assert trial.config.predict.vis and trial.config.loss.vis == 0.0 and trial.config.loss.tac == 0.0
 
 
+def test_a_from_entrys_delta_is_a_recipe_every_imported_variant_takes_on_top_of_its_own(tmp_path):
+    ablation = REPO / "ablations" / "policies.yaml"
+    recipe = {"action.normalization": "mean_std", "model.action_ae_lr_scale": 10.0}
+    entries = [
+        {"from": str(ablation), "only": ["agile_wam", "vita"], "delta": recipe},
+        {"from": str(ablation), "only": ["dp"]},
+    ]
+    trials = expand(load_sweep(write_sweep(tmp_path, name="recipe", variants=entries)))
+    assert [(t.variant, t.config.policy.name) for t in trials] == [
+        ("agile_wam", "agile_wam"),
+        ("vita", "vita"),
+        ("dp", "dp"),
+    ]
+    recipes = [(t.config.action.normalization, t.config.flat().get("model.action_ae_lr_scale")) for t in trials]
+    assert recipes == [("mean_std", 10.0), ("mean_std", 10.0), ("min_max", None)]  # dp's model has no autoencoder
+    assert all(t.study == "policies" and t.hypothesis for t in trials)
+
+
 @pytest.mark.parametrize("ablation", sorted((REPO / "ablations").glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_ablation_file_builds_valid_distinct_configs(tmp_path, ablation):
     trials = expand(load_sweep(write_sweep(tmp_path, variants=[{"from": str(ablation)}])))

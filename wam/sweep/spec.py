@@ -24,7 +24,9 @@ NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 
 
 class VariantEntry(Section):
-    """Either an inline variant (`name`, `hypothesis`, `delta`) or `from: FILE` (+ `only`)."""
+    """Either an inline variant (`name`, `hypothesis`, `delta`) or `from: FILE` (+ `only`, and a
+    `delta` every imported variant takes on top of its own: the sweep's recipe for them, which
+    may not set a key the variant itself sets)."""
 
     name: str | None = Field(None, pattern=NAME_PATTERN)
     hypothesis: str = ""
@@ -38,8 +40,8 @@ class VariantEntry(Section):
             raise ValueError("a variant needs exactly one of 'name' (inline) or 'from' (an ablation file)")
         if self.from_ is None and self.only is not None:
             raise ValueError("'only' selects variants of a 'from' file; an inline variant cannot have it")
-        if self.from_ is not None and (self.delta or self.hypothesis):
-            raise ValueError("a 'from' entry takes only 'only'; put 'delta'/'hypothesis' in the ablation file")
+        if self.from_ is not None and self.hypothesis:
+            raise ValueError("a 'from' entry takes 'only' and 'delta', not 'hypothesis'; put it in the ablation file")
         return self
 
 
@@ -236,13 +238,21 @@ def _variants_from(entry: VariantEntry, index: int, sweep_path: Path, lines: dic
             f"{where(sweep_path, lines, ('variants', index, 'only'))}: key 'variants.{index}.only': "
             f"unknown variant(s) {', '.join(unknown)} in {file}; it defines: {', '.join(ablation.variants)}."
         )
+    recipe_where = where(sweep_path, lines, ("variants", index, "delta"))
+    for n in names:
+        own = sorted(set(entry.delta) & set(ablation.variants[n].delta))
+        if own:
+            raise SweepError(
+                f"{recipe_where}: key 'variants.{index}.delta': {', '.join(own)} is set by variant '{n}' "
+                f"itself in {file}; a 'from' entry's delta may only add keys the variants leave alone."
+            )
     return [
         Variant(
             n,
             ablation.variants[n].hypothesis,
-            dict(ablation.variants[n].delta),
+            {**ablation.variants[n].delta, **entry.delta},
             ablation.study,
-            where(file, ab_lines, ("variants", n, "delta")),
+            where(file, ab_lines, ("variants", n, "delta")) + (f" + {recipe_where}" if entry.delta else ""),
         )
         for n in names
     ]
