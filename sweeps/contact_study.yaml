@@ -4,14 +4,18 @@
 # 100 denoising steps. It resumes where it stopped, and runs in parts (`--task`, `--seed`).
 # NOT RUN YET. The budget and recipe are those under which the setting's validation showed
 # touch mattering (reports/contact_touch_peg/, run 11: sweeps/contact_touch_slide.yaml):
-# 6000 steps with an evaluation every 1500, horizon.execute 4, 2 mm DART noise on the
-# demonstrations' approach; the flow policies with standardised actions and their chunk
-# autoencoder at 10x the learning rate (at cpu_study's own recipe it collapses:
-# docs/findings.md; the diffusion families refuse mean_std with their clip, hence a recipe per
-# family, each a `from` entry's delta); every touch policy reads both pads.
-# Cost on the 2-core VM at concurrency 2: a flow trial 18 min on peg and USB, 31 min on the
-# gear (run 11); the diffusion families' 100-step denoising is not measured on `contact` yet:
-# run one of their trials first (`--task peg_insertion --seed 0`) and size the rollouts from it.
+# 6000 steps, horizon.execute 4, 2 mm DART noise on the demonstrations' approach; the flow
+# policies with standardised actions and their chunk autoencoder at 10x the learning rate (at
+# cpu_study's own recipe it collapses: docs/findings.md; the diffusion families refuse mean_std
+# with their clip, hence a recipe per family, each a `from` entry's delta); every touch policy
+# reads both pads. Two evaluations (eval.every 3000, run 11 had four), sized from the cost:
+# measured 2026-12-24 on the 2-core VM beside two training trials, one thread, 64 px
+# (`wam latency --config cpu_study --set task.setting=contact --image-size 64 --threads 1`):
+# a policy call takes 6-8 ms for the flow policies, 130 ms for Tactile-WAM and 690 ms for DP
+# and DP-VT, so a 50-rollout evaluation of a DP that fails (150 steps, 38 calls an episode)
+# costs up to 50 x 38 x 0.69 s = 22 min of policy calls plus ~3 min of simulation; DP trains at
+# 5.5 steps/s (18 min for 6000 steps). A trial then takes about 18 min (flow; gear 30), 30 min
+# (Tactile-WAM) and 70 min (DP, DP-VT): the study's 63 trials about 19 h on 2 cores, in parts.
 #   wam sweep run sweeps/contact_study.yaml && wam report sweeps/contact_study.yaml
 name: contact_study
 experiment: agile-wam-contact-study
@@ -21,7 +25,7 @@ overrides:
   horizon.execute: 4
   data.expert_noise_mm: 2.0
   train.steps: 6000
-  eval.every: 1500
+  eval.every: 3000
 variants:
   - from: ../ablations/policies.yaml          # the flow policies with touch
     only: [agile_wam, vita_vt]

@@ -11,7 +11,7 @@ overrides:
   horizon.execute: 4
   data.expert_noise_mm: 2.0
   train.steps: 6000
-  eval.every: 1500
+  eval.every: 3000
   action.normalization: mean_std
   model.action_ae_lr_scale: 10.0
 variants:
