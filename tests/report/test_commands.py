@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -65,6 +66,40 @@ def test_statistics_lines(written):
     assert "needs about 2 pairs" in text
     assert "horizon: same_h vs Agile-WAM: Δ = -4.0 pp (1 pair, no CI)" in text
     assert "vis_only vs Agile-WAM: no (task, seed) pair where both finished" in text
+
+
+def test_a_report_rebuilt_from_its_trials_csv_matches_it_and_keeps_what_needs_the_store(written, tmp_path):
+    """The store is not read (a wrong --tracking-uri would fail): tables, ablation figure and
+    statistics come out as the full report wrote them; curves, held-out and latency stay listed."""
+    copy = tmp_path / "copy"
+    shutil.copytree(written, copy)
+    for stem in ("success_best.md", "ablation_caption.txt", "statistics.md", "ablation.png"):
+        (copy / stem).unlink()
+    sweep_file = tmp_path / "paper.yaml"
+    sweep_file.write_text("name: paper\nexperiment: exp-paper\n")
+    result = _run(str(sweep_file), "--trials", str(copy / "trials.csv"), "--tracking-uri", "sqlite:///nowhere.db")
+    assert result.exit_code == 0, result.output
+    for stem in ("success_best.md", "ablation_caption.txt", "statistics.md"):
+        assert (copy / stem).read_text() == (written / stem).read_text(), stem
+    assert (copy / "ablation.png").stat().st_size > 1000
+    index = (copy / "index.md").read_text()
+    assert f"trial rows from {copy / 'trials.csv'}" in index
+    for kept in ("curves_train_loss.png", "heldout.md", "latency.md"):
+        assert f"]({kept})" in index
+    assert "latency_table need the store's metric histories or latency runs, so " in index
+    assert index.count("## Learning curves: train/loss") == 1
+
+
+@pytest.mark.parametrize(
+    ("header", "message"),
+    [("trial_id,variant\n", "not a report's trials.csv: no column study, hypothesis"), ("", "cannot read it")],
+)
+def test_a_trials_csv_that_is_not_a_reports_is_refused_naming_it(tmp_path, header, message):
+    csv = tmp_path / "trials.csv"
+    csv.write_text(header)
+    result = _run("paper", "--trials", str(csv), "--out", str(tmp_path / "out"))
+    assert result.exit_code == 2, result.output
+    assert f"--trials {csv}: {message}" in result.output and not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize(

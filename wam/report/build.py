@@ -25,6 +25,9 @@ from wam.report.definition import ReportDefinition
 from wam.report.stats import paired_delta, pairs_needed, unique_runs
 
 FORMATS = ("md", "tex", "csv")
+# The outputs that read only the trial rows (trials.csv holds them); the rest read the store's
+# metric histories (learning curves, held-out table) or its latency runs.
+TRIAL_ROW_OUTPUTS = ("success_table", "ablation_figure", "statistics", "robot_table")
 CURVE_STATUSES = ("FINISHED", "RUNNING")  # a FAILED run's partial curve would bias the mean
 
 

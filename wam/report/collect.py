@@ -57,6 +57,9 @@ TRIAL_COLUMNS = (
 )
 # The histories a report draws: the learning curves (success rate with its rollouts, the
 # held-out chunk error, the training loss), the held-out table and their reference lines.
+# What a trials.csv must hold for the tables to be rebuilt from it.
+CSV_REQUIRED = (*schema.PLAN_FIELDS, "status", *schema.SUCCESS_SUMMARIES, "planned")
+CSV_TEXT = ("study", "hypothesis", "grid", "config_hash", "failure", "run_id", "reused_from", "git_commit")
 HISTORY_KEYS = (
     schema.SUCCESS_RATE,
     schema.EPISODES,
@@ -243,6 +246,25 @@ def _finish(df: pd.DataFrame) -> pd.DataFrame:
     for col in schema.SUCCESS_SUMMARIES:
         df[col] = pd.to_numeric(df[col], errors="coerce")
     return df[list(TRIAL_COLUMNS)].reset_index(drop=True)  # plan order: the sweep author's
+
+
+def runs_from_csv(path: Path, ref: SweepRef) -> SweepRuns:
+    """The trial rows of an earlier report, read back from its trials.csv (for a report whose
+    MLflow store is gone): ReportError naming the file when it cannot be read or lacks a
+    column of CSV_REQUIRED; columns added to reports since (TRIAL_COLUMNS) are left empty."""
+    try:
+        df = pd.read_csv(path, dtype=dict.fromkeys(CSV_TEXT, str))
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"--trials {path}: cannot read it as a report's trials.csv ({exc})") from None
+    missing = [c for c in CSV_REQUIRED if c not in df]
+    if missing:
+        raise ReportError(f"--trials {path}: not a report's trials.csv: no column {', '.join(missing)}")
+    for col in CSV_TEXT:
+        if col in df:
+            df[col] = df[col].fillna("")
+    df["last_step"] = df["last_step"].astype("Int64")
+    source = SweepRef(ref.name, ref.experiment, f"{ref.source}, trial rows from {path}")
+    return SweepRuns(source, _finish(df), {}, True)
 
 
 def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:

@@ -37,6 +37,7 @@ def run_report(
     formats: tuple[str, ...],
     latency_experiment: str | None,
     definition: Path | None,
+    trials_csv: Path | None = None,
 ) -> Path:
     """Collect, write every output and the index; returns the index path."""
     from wam.report import collect
@@ -46,6 +47,8 @@ def run_report(
     from wam.tracking.store import connect, exists, resolve_uri
 
     d = load_definition(definition)
+    if trials_csv is not None:
+        return _report_from_trials(sweep, experiment, trials_csv, out, formats, d)
     uri = resolve_uri(tracking_uri)
     if not exists(uri):
         raise ReportError(f"no MLflow store at {uri} (nothing was tracked there; pass --tracking-uri)")
@@ -61,6 +64,44 @@ def run_report(
     latency = collect.collect_latency(client, latency_experiment or runs.ref.experiment)
     folder = out or Path("reports/generated") / _slug(runs.ref.name or runs.ref.experiment)
     report = build_report(runs, histories, latency, d, folder, formats)
+    write_index(report, runs)
+    return folder / "index.md"
+
+
+def _report_from_trials(
+    sweep: str | None, experiment: str | None, trials_csv: Path, out: Path | None, formats: tuple[str, ...], d
+) -> Path:
+    """The outputs that read only the trial rows, from an earlier report's trials.csv (its
+    MLflow store gone), into `out` (default: the CSV's folder); the index says what it left."""
+    import dataclasses
+
+    import pandas as pd
+
+    from wam.report import collect
+    from wam.report.build import TRIAL_ROW_OUTPUTS, build_report
+    from wam.report.index import outputs_of_index, write_index
+
+    if not sweep:
+        raise ReportError("--trials needs the sweep file or name whose trials it holds")
+    runs = collect.runs_from_csv(trials_csv, collect.resolve_sweep(sweep, experiment))
+    kept = tuple(o for o in d.outputs if o in TRIAL_ROW_OUTPUTS)
+    left = [o for o in d.outputs if o not in TRIAL_ROW_OUTPUTS]
+    folder = out or trials_csv.parent
+    earlier = (folder / "index.md").read_text() if (folder / "index.md").is_file() else ""
+    report = build_report(runs, pd.DataFrame(), pd.DataFrame(), dataclasses.replace(d, outputs=kept), folder, formats)
+    rebuilt = {o.title for o in report.outputs}
+    carried = [o for o in outputs_of_index(earlier, folder) if o.title not in rebuilt]
+    report.outputs += carried
+    if left:
+        report.notes.append(
+            f"Rebuilt from {trials_csv} without its MLflow store: the trial-row outputs; "
+            f"{', '.join(left)} need the store's metric histories or latency runs"
+            + (
+                f", so {', '.join(o.title for o in carried)} are as the report that wrote the trials.csv left them."
+                if carried
+                else ", and are not in this folder."
+            )
+        )
     write_index(report, runs)
     return folder / "index.md"
 
@@ -93,8 +134,15 @@ def run_report(
     default=None,
     help=f"Report definition YAML (default: {DEFAULT_DEFINITION} if present, else built-in).",
 )
+@click.option(
+    "--trials",
+    "trials_csv",
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    help="An earlier report's trials.csv instead of MLflow: rewrites the outputs that need only "
+    "the trial rows (tables, ablation figure, statistics); --out defaults to its folder.",
+)
 @clean_errors
-def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition):
+def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition, trials_csv):
     """Write tables (md/tex/csv), figures (png/pdf) and index.md for a sweep, read from MLflow.
 
     SWEEP_FILE_OR_NAME is a sweep YAML (only its `name` and `experiment` keys are read) or
@@ -106,6 +154,14 @@ def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency
     if sweep and filter_string:
         raise ReportError("--filter works with --experiment and no sweep argument, not with a sweep")
     index = run_report(
-        sweep, experiment, filter_string, tracking_uri, out, _formats(formats), latency_experiment, definition
+        sweep,
+        experiment,
+        filter_string,
+        tracking_uri,
+        out,
+        _formats(formats),
+        latency_experiment,
+        definition,
+        trials_csv,
     )
     click.echo(f"report written: {index}")

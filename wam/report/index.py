@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import datetime as dt
+import re
+from pathlib import Path
 
 import pandas as pd
 
 from wam import schema
-from wam.report.build import Report
+from wam.report.build import Output, Report
 from wam.report.collect import SweepRuns
 from wam.report.tables import setting_note
 
@@ -97,6 +99,30 @@ def _problem_sections(trials: pd.DataFrame) -> list[str]:
         if mask.any():
             lines += ["", f"## {title}", ""] + _trial_table(trials[mask], reason)
     return lines
+
+
+_CONTENTS_LINE = re.compile(r"^- \*\*(?P<title>.+?)\*\*: (?P<links>.+)$")
+_LINK = re.compile(r"\]\(([^)]+)\)")
+
+
+def outputs_of_index(text: str, folder: Path) -> list[Output]:
+    """The tables and figures an earlier index.md lists (its Contents lines and their sections),
+    those whose files are all still in `folder`: what a report rebuilt from trials.csv keeps."""
+    sections = {m.group(1): m.group(2).strip() for m in re.finditer(r"^## (.+?)\n(.*?)(?=^## |\Z)", text, re.M | re.S)}
+    kept = []
+    for line in text.splitlines():
+        m = _CONTENTS_LINE.match(line)
+        if not m or m["title"] not in sections:
+            continue
+        files = _LINK.findall(m["links"])
+        if not files or not all((folder / f).is_file() for f in files):
+            continue
+        body = sections[m["title"]]
+        image = next((f for f in files if f.endswith(".png")), None)
+        if image:
+            body = body.removeprefix(f"![{m['title']}]({image})").strip()
+        kept.append(Output(m["title"], files, body))
+    return kept
 
 
 def write_index(report: Report, runs: SweepRuns) -> str:
