@@ -90,6 +90,38 @@ def test_a_report_rebuilt_from_its_trials_csv_matches_it_and_keeps_what_needs_th
     assert index.count("## Learning curves: train/loss") == 1
 
 
+def test_the_parts_of_a_sweep_in_two_trials_csv_join_into_one_report(written, tmp_path):
+    """A part's report lists the rest of the plan as MISSING; joined, each trial keeps the row
+    of the part that ran it, and the tables equal the one-store report's. A trial in both is refused."""
+    full = pd.read_csv(written / "trials.csv", dtype=str)
+    half = len(full) // 2
+    first, second = full.copy(), full.copy()
+    first.loc[half:, "status"] = "MISSING"
+    second.loc[: half - 1, "status"] = "MISSING"
+    parts = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    for frame, path in zip((first, second), parts):
+        frame.to_csv(path, index=False)
+    sweep_file = tmp_path / "paper.yaml"
+    sweep_file.write_text("name: paper\nexperiment: exp-paper\n")
+    args = [str(sweep_file), "--trials", str(parts[0]), "--trials", str(parts[1])]
+    assert "several --trials files need --out" in _run(*args).output
+    result = _run(*args, "--out", str(tmp_path / "joined"))
+    assert result.exit_code == 0, result.output
+    for stem in ("success_best.md", "ablation_caption.txt", "statistics.md"):
+        assert (tmp_path / "joined" / stem).read_text() == (written / stem).read_text(), stem
+    twice = _run(
+        str(sweep_file),
+        "--trials",
+        str(written / "trials.csv"),
+        "--trials",
+        str(parts[0]),
+        "--out",
+        str(tmp_path / "x"),
+    )
+    assert twice.exit_code == 2 and "give each trial once" in twice.output
+    assert str(parts[0]) in twice.output and str(written / "trials.csv") in twice.output
+
+
 @pytest.mark.parametrize(
     ("header", "message"),
     [("trial_id,variant\n", "not a report's trials.csv: no column study, hypothesis"), ("", "cannot read it")],

@@ -248,9 +248,8 @@ def _finish(df: pd.DataFrame) -> pd.DataFrame:
     return df[list(TRIAL_COLUMNS)].reset_index(drop=True)  # plan order: the sweep author's
 
 
-def runs_from_csv(path: Path, ref: SweepRef) -> SweepRuns:
-    """The trial rows of an earlier report, read back from its trials.csv (for a report whose
-    MLflow store is gone): ReportError naming the file when it cannot be read or lacks a
+def _read_trials_csv(path: Path) -> pd.DataFrame:
+    """One report's trials.csv; ReportError naming the file when it cannot be read or lacks a
     column of CSV_REQUIRED; columns added to reports since (TRIAL_COLUMNS) are left empty."""
     try:
         df = pd.read_csv(path, dtype=dict.fromkeys(CSV_TEXT, str))
@@ -262,9 +261,24 @@ def runs_from_csv(path: Path, ref: SweepRef) -> SweepRuns:
     for col in CSV_TEXT:
         if col in df:
             df[col] = df[col].fillna("")
-    df["last_step"] = df["last_step"].astype("Int64")
-    source = SweepRef(ref.name, ref.experiment, f"{ref.source}, trial rows from {path}")
-    return SweepRuns(source, _finish(df), {}, True)
+    return df.assign(last_step=df["last_step"].astype("Int64"), _file=str(path))
+
+
+def runs_from_csv(paths: list[Path], ref: SweepRef) -> SweepRuns:
+    """The trial rows of earlier reports, read back from their trials.csv (for reports whose
+    MLflow stores are gone; several: the parts of one sweep run in different stores). A
+    trial MISSING in one part and present in another keeps its row there; a trial that ended
+    in two of them is ambiguous: ReportError naming both files."""
+    df = pd.concat([_read_trials_csv(p) for p in paths], ignore_index=True)
+    ran = df[df["status"] != "MISSING"]
+    doubled = ran[ran.duplicated("trial_id", keep=False)]
+    if not doubled.empty:
+        trial = doubled["trial_id"].iloc[0]
+        files = sorted(set(doubled.loc[doubled["trial_id"] == trial, "_file"]))
+        raise ReportError(f"--trials: trial {trial} is in {' and '.join(files)}; give each trial once")
+    df = df[(df["status"] != "MISSING") | ~df["trial_id"].isin(ran["trial_id"])].drop_duplicates("trial_id")
+    source = SweepRef(ref.name, ref.experiment, f"{ref.source}, trial rows from {', '.join(map(str, paths))}")
+    return SweepRuns(source, _finish(df.drop(columns="_file")), {}, True)
 
 
 def reuse_identical(trials: pd.DataFrame, others: pd.DataFrame) -> pd.DataFrame:

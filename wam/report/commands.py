@@ -37,7 +37,7 @@ def run_report(
     formats: tuple[str, ...],
     latency_experiment: str | None,
     definition: Path | None,
-    trials_csv: Path | None = None,
+    trials_csv: tuple[Path, ...] = (),
 ) -> Path:
     """Collect, write every output and the index; returns the index path."""
     from wam.report import collect
@@ -47,7 +47,7 @@ def run_report(
     from wam.tracking.store import connect, exists, resolve_uri
 
     d = load_definition(definition)
-    if trials_csv is not None:
+    if trials_csv:
         return _report_from_trials(sweep, experiment, trials_csv, out, formats, d)
     uri = resolve_uri(tracking_uri)
     if not exists(uri):
@@ -69,10 +69,11 @@ def run_report(
 
 
 def _report_from_trials(
-    sweep: str | None, experiment: str | None, trials_csv: Path, out: Path | None, formats: tuple[str, ...], d
+    sweep: str | None, experiment: str | None, trials_csv: tuple[Path, ...], out: Path | None, formats, d
 ) -> Path:
-    """The outputs that read only the trial rows, from an earlier report's trials.csv (its
-    MLflow store gone), into `out` (default: the CSV's folder); the index says what it left."""
+    """The outputs that read only the trial rows, from earlier reports' trials.csv (their
+    MLflow stores gone), into `out` (default, for one CSV: its folder); the index says what it
+    left."""
     import dataclasses
 
     import pandas as pd
@@ -83,10 +84,12 @@ def _report_from_trials(
 
     if not sweep:
         raise ReportError("--trials needs the sweep file or name whose trials it holds")
-    runs = collect.runs_from_csv(trials_csv, collect.resolve_sweep(sweep, experiment))
+    if len(trials_csv) > 1 and out is None:
+        raise ReportError("several --trials files need --out (a folder for the report that joins them)")
+    runs = collect.runs_from_csv(list(trials_csv), collect.resolve_sweep(sweep, experiment))
     kept = tuple(o for o in d.outputs if o in TRIAL_ROW_OUTPUTS)
     left = [o for o in d.outputs if o not in TRIAL_ROW_OUTPUTS]
-    folder = out or trials_csv.parent
+    folder = out or trials_csv[0].parent
     earlier = (folder / "index.md").read_text() if (folder / "index.md").is_file() else ""
     report = build_report(runs, pd.DataFrame(), pd.DataFrame(), dataclasses.replace(d, outputs=kept), folder, formats)
     rebuilt = {o.title for o in report.outputs}
@@ -94,10 +97,10 @@ def _report_from_trials(
     report.outputs += carried
     if left:
         report.notes.append(
-            f"Rebuilt from {trials_csv} without its MLflow store: the trial-row outputs; "
+            f"Rebuilt from {', '.join(map(str, trials_csv))} without an MLflow store: the trial-row outputs; "
             f"{', '.join(left)} need the store's metric histories or latency runs"
             + (
-                f", so {', '.join(o.title for o in carried)} are as the report that wrote the trials.csv left them."
+                f", so {', '.join(o.title for o in carried)} are as the report that wrote {trials_csv[0]} left them."
                 if carried
                 else ", and are not in this folder."
             )
@@ -137,9 +140,11 @@ def _report_from_trials(
 @click.option(
     "--trials",
     "trials_csv",
+    multiple=True,
     type=click.Path(dir_okay=False, exists=True, path_type=Path),
-    help="An earlier report's trials.csv instead of MLflow: rewrites the outputs that need only "
-    "the trial rows (tables, ablation figure, statistics); --out defaults to its folder.",
+    help="An earlier report's trials.csv instead of MLflow (repeatable: the parts of one sweep): "
+    "rewrites the outputs that need only the trial rows (tables, ablation figure, statistics); "
+    "--out defaults to the one CSV's folder.",
 )
 @clean_errors
 def report(sweep, experiment, filter_string, tracking_uri, out, formats, latency_experiment, definition, trials_csv):
