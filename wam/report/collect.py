@@ -55,11 +55,12 @@ TRIAL_COLUMNS = (
     "robot",
     "demo_contact",
 )
-# The histories a report draws: the learning curves (success rate with its rollouts, the
-# held-out chunk error, the training loss), the held-out table and their reference lines.
-# What a trials.csv must hold for the tables to be rebuilt from it.
+# What a trials.csv must hold for the tables to be rebuilt from it (`wam report --trials`),
+# and its text columns (read as text, empty where blank).
 CSV_REQUIRED = (*schema.PLAN_FIELDS, "status", *schema.SUCCESS_SUMMARIES, "planned")
 CSV_TEXT = ("study", "hypothesis", "grid", "config_hash", "failure", "run_id", "reused_from", "git_commit")
+# The histories a report draws: the learning curves (success rate with its rollouts, the
+# held-out chunk error, the training loss), the held-out table and their reference lines.
 HISTORY_KEYS = (
     schema.SUCCESS_RATE,
     schema.EPISODES,
