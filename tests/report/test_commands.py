@@ -68,25 +68,40 @@ def test_statistics_lines(written):
     assert "vis_only vs Agile-WAM: no (task, seed) pair where both finished" in text
 
 
+def test_the_claims_give_a_verdict_where_both_sides_ran_and_say_which_did_not(written):
+    """The fixture runs Agile-WAM, VITA and DP and times all three (DP 408.59 ms, Agile-WAM 10.35,
+    VITA 9.71): the latency claims on them have verdicts, every claim on the rest is not run."""
+    rows = pd.read_csv(written / "claims.csv", keep_default_na=False).set_index("comparison")
+    assert rows.loc["DP / Agile-WAM ≥ 10×", "verdict"] == "agree"
+    assert float(rows.loc["DP / Agile-WAM ≥ 10×", "ratio"]) == pytest.approx(408.59 / 10.35)
+    assert rows.loc["Agile-WAM / VITA ≤ 1.5×", "verdict"] == "agree"
+    assert rows.loc["DP-VT / Agile-WAM ≥ 10×", "verdict"] == "not run here"
+    assert rows.loc["Agile-WAM > VITA-VT", "detail"] == "vita_vt not in this sweep"
+    text = (written / "claims.md").read_text()
+    assert text.count("| Table I ordering |") == 5 and "**not run here**" in text
+
+
 def test_a_report_rebuilt_from_its_trials_csv_matches_it_and_keeps_what_needs_the_store(written, tmp_path):
-    """The store is not read (a wrong --tracking-uri would fail): tables, ablation figure and
-    statistics come out as the full report wrote them; curves, held-out and latency stay listed."""
+    """The store is not read (a wrong --tracking-uri would fail): tables, ablation figure,
+    statistics, claims and, from latency.csv, the latency table come out as the full report wrote
+    them; curves and held-out stay listed."""
     copy = tmp_path / "copy"
     shutil.copytree(written, copy)
-    for stem in ("success_best.md", "ablation_caption.txt", "statistics.md", "ablation.png"):
+    rebuilt = ("success_best.md", "ablation_caption.txt", "statistics.md", "claims.md", "latency.md")
+    for stem in (*rebuilt, "ablation.png"):
         (copy / stem).unlink()
     sweep_file = tmp_path / "paper.yaml"
     sweep_file.write_text("name: paper\nexperiment: exp-paper\n")
     result = _run(str(sweep_file), "--trials", str(copy / "trials.csv"), "--tracking-uri", "sqlite:///nowhere.db")
     assert result.exit_code == 0, result.output
-    for stem in ("success_best.md", "ablation_caption.txt", "statistics.md"):
+    for stem in rebuilt:
         assert (copy / stem).read_text() == (written / stem).read_text(), stem
     assert (copy / "ablation.png").stat().st_size > 1000
     index = (copy / "index.md").read_text()
     assert f"trial rows from {copy / 'trials.csv'}" in index
-    for kept in ("curves_train_loss.png", "heldout.md", "latency.md"):
+    for kept in ("curves_train_loss.png", "heldout.md", "latency.md", "claims.md"):
         assert f"]({kept})" in index
-    assert "latency_table need the store's metric histories or latency runs, so " in index
+    assert "heldout_table, learning_curves need the store's metric histories or latency runs, so " in index
     assert index.count("## Learning curves: train/loss") == 1
 
 

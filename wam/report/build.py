@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 
 from wam import schema
-from wam.report import figures, render, robot, tables
+from wam.report import claims, figures, render, robot, tables
 from wam.report.collect import SweepRuns
 from wam.report.definition import ReportDefinition
 from wam.report.stats import paired_delta, pairs_needed, unique_runs
@@ -27,7 +27,7 @@ from wam.report.stats import paired_delta, pairs_needed, unique_runs
 FORMATS = ("md", "tex", "csv")
 # The outputs that read only the trial rows (trials.csv holds them); the rest read the store's
 # metric histories (learning curves, held-out table) or its latency runs.
-TRIAL_ROW_OUTPUTS = ("success_table", "ablation_figure", "statistics", "robot_table")
+TRIAL_ROW_OUTPUTS = ("success_table", "ablation_figure", "statistics", "robot_table", "claims")
 CURVE_STATUSES = ("FINISHED", "RUNNING")  # a FAILED run's partial curve would bias the mean
 
 
@@ -267,6 +267,29 @@ def _sizing(r: dict) -> str:
     )
 
 
+def claims_outputs(report: Report, runs: SweepRuns, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
+    """One verdict line per claim of the definition: the success claims on this sweep's trials,
+    the latency claims once per (device, image size) the latency runs measured."""
+    if not d.success_claims and not d.latency_claims:
+        report.notes.append("Claims: the report definition states no claims (`claims:`).")
+        return
+    success = [claims.success_verdict(runs.trials, c, d.labels, d.resamples, d.seed) for c in d.success_claims]
+    groups = list(latency.groupby(["device_name", "image_size"], sort=False)) if not latency.empty else []
+    timed = [
+        claims.latency_verdict(
+            rows,
+            c if len(groups) == 1 else c.model_copy(update={"claim": f"{c.claim} ({device}, {size} px)"}),
+            d.labels,
+        )
+        for (device, size), rows in groups
+        for c in d.latency_claims
+    ]
+    if d.latency_claims and not groups:
+        report.notes.append("Claims: no latency runs, so no verdict on the latency claims.")
+    table, csv = claims.claims_table(success, timed)
+    _write_table(report, "claims", table, csv, formats)
+
+
 def build_report(
     runs: SweepRuns,
     histories: pd.DataFrame,
@@ -287,6 +310,7 @@ def build_report(
         "latency_table": lambda: latency_outputs(report, latency, definition, formats),
         "statistics": lambda: statistics_outputs(report, runs, definition, formats),
         "robot_table": lambda: robot_outputs(report, runs, definition, formats),
+        "claims": lambda: claims_outputs(report, runs, latency, definition, formats),
     }
     for name in definition.outputs:
         steps[name]()

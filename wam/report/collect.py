@@ -431,12 +431,29 @@ def add_last_step(trials: pd.DataFrame, histories: pd.DataFrame) -> pd.DataFrame
 LATENCY_PARAMS, LATENCY_METRICS = schema.LATENCY_PARAMS, schema.LATENCY_METRICS
 
 
+LATENCY_COLUMNS = ("policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS)
+
+
+def latency_from_reports(trials_csv: list[Path]) -> pd.DataFrame:
+    """The latency rows the reports that wrote `trials_csv` left beside them (their latency*.csv,
+    one per device and image size), as collect_latency would return them; empty if none."""
+    files = sorted({f for p in trials_csv for f in Path(p).parent.glob("latency*.csv")})
+    frames = [pd.read_csv(f, keep_default_na=False, na_values=[""]) for f in files]
+    # a param newer than the table (runtime) reads as its unset value
+    frames = [f.reindex(columns=LATENCY_COLUMNS, fill_value="") for f in frames if schema.LATENCY_MEAN in f.columns]
+    if not frames:
+        return pd.DataFrame(columns=list(LATENCY_COLUMNS))
+    df = pd.concat(frames, ignore_index=True)
+    df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
+    return df.reset_index(drop=True)
+
+
 def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
     """Latency runs (wam.role=latency) of PyTorch eager, the runtime of Table III: the latest
     FINISHED run per (policy, device, image size). ONNX Runtime rows are `wam latency`'s output."""
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
-        return pd.DataFrame(columns=["policy", "device", *LATENCY_PARAMS, *LATENCY_METRICS])
+        return pd.DataFrame(columns=list(LATENCY_COLUMNS))
     runs = search_all(client, exp.experiment_id, _tag_filter({schema.ROLE: schema.ROLE_LATENCY}))
     rows = [
         {
@@ -450,7 +467,7 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
         for r in runs
         if r.info.status == "FINISHED"
     ]
-    df = pd.DataFrame(rows, columns=["policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS])
+    df = pd.DataFrame(rows, columns=list(LATENCY_COLUMNS))
     df = df[df["runtime"].isin(schema.LATENCY_EAGER)]
     df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
     return df.reset_index(drop=True)

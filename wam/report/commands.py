@@ -72,8 +72,8 @@ def _report_from_trials(
     sweep: str | None, experiment: str | None, trials_csv: tuple[Path, ...], out: Path | None, formats, d
 ) -> Path:
     """The outputs that read only the trial rows, from earlier reports' trials.csv (their
-    MLflow stores gone), into `out` (default, for one CSV: its folder); the index says what it
-    left."""
+    MLflow stores gone), into `out` (default, for one CSV: its folder), and the latency table and
+    claims from the latency*.csv beside them; the index says what it left."""
     import dataclasses
 
     import pandas as pd
@@ -87,11 +87,13 @@ def _report_from_trials(
     if len(trials_csv) > 1 and out is None:
         raise ReportError("several --trials files need --out (a folder for the report that joins them)")
     runs = collect.runs_from_csv(list(trials_csv), collect.resolve_sweep(sweep, experiment))
-    kept = tuple(o for o in d.outputs if o in TRIAL_ROW_OUTPUTS)
-    left = [o for o in d.outputs if o not in TRIAL_ROW_OUTPUTS]
+    latency = collect.latency_from_reports(list(trials_csv))
+    rebuildable = TRIAL_ROW_OUTPUTS + (("latency_table",) if not latency.empty else ())
+    kept = tuple(o for o in d.outputs if o in rebuildable)
+    left = [o for o in d.outputs if o not in rebuildable]
     folder = out or trials_csv[0].parent
     earlier = (folder / "index.md").read_text() if (folder / "index.md").is_file() else ""
-    report = build_report(runs, pd.DataFrame(), pd.DataFrame(), dataclasses.replace(d, outputs=kept), folder, formats)
+    report = build_report(runs, pd.DataFrame(), latency, dataclasses.replace(d, outputs=kept), folder, formats)
     rebuilt = {o.title for o in report.outputs}
     carried = [o for o in outputs_of_index(earlier, folder) if o.title not in rebuilt]
     report.outputs += carried

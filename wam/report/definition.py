@@ -1,4 +1,5 @@
-"""Report definitions (reports/*.yaml): which outputs, the main study, bootstrap settings, labels.
+"""Report definitions (reports/*.yaml): which outputs, the main study, bootstrap settings, labels,
+and the paper's claims the report gives a verdict on.
 
 What the policy registry declares is not repeated here: the reference of every ablation (the
 main method), the latency tables' 1.00x (the vision-only baseline), the method order
@@ -17,12 +18,20 @@ from pydantic import Field, ValidationError
 from wam.config import Section, describe_validation_error
 from wam.policies.family import MAIN, VISION_BASELINE
 from wam.policies.registry import labels, policy_names, with_role
+from wam.report.claims import LatencyClaim, SuccessClaim
 from wam.report.errors import ReportError
 from wam.report.stats import BOOT_SEED, N_BOOT
 from wam.yamlio import YamlFileError, read_mapping
 
 Output = Literal[
-    "success_table", "heldout_table", "ablation_figure", "learning_curves", "latency_table", "statistics", "robot_table"
+    "success_table",
+    "heldout_table",
+    "ablation_figure",
+    "learning_curves",
+    "latency_table",
+    "statistics",
+    "robot_table",
+    "claims",
 ]
 OUTPUTS: tuple[str, ...] = get_args(Output)
 
@@ -37,6 +46,8 @@ class ReportDefinition:
     seed: int = BOOT_SEED
     method_order: tuple[str, ...] = field(default_factory=policy_names)
     labels: dict[str, str] = field(default_factory=labels)
+    success_claims: tuple[SuccessClaim, ...] = ()
+    latency_claims: tuple[LatencyClaim, ...] = ()
 
     def order(self, variants) -> list[str]:
         """`variants` (deduplicated) sorted by method_order, unknown ones after, in given order."""
@@ -50,6 +61,13 @@ class _Bootstrap(Section):
     seed: int = BOOT_SEED
 
 
+class _Claims(Section):
+    """The paper's claims a report gives a verdict on (wam/report/claims.py)."""
+
+    success: tuple[SuccessClaim, ...] = ()
+    latency: tuple[LatencyClaim, ...] = ()
+
+
 class _DefinitionFile(Section):
     """The keys a definition file may hold (unknown ones are errors); left out: the defaults."""
 
@@ -60,6 +78,7 @@ class _DefinitionFile(Section):
     bootstrap: _Bootstrap = _Bootstrap()
     method_order: tuple[str, ...] | None = None
     labels: dict[str, str] = {}
+    claims: _Claims = _Claims()
 
 
 def load_definition(path: Path | None) -> ReportDefinition:
@@ -85,4 +104,6 @@ def load_definition(path: Path | None) -> ReportDefinition:
         spec.bootstrap.seed,
         spec.method_order or default.method_order,
         {**default.labels, **spec.labels},
+        spec.claims.success,
+        spec.claims.latency,
     )
