@@ -219,11 +219,22 @@ def test_plan_of_a_part_lists_only_its_tasks_and_seeds_and_the_whole_file_skips_
     assert "6 planned, 2 already FINISHED in MLflow, 4 will run." in whole.output
 
 
+def test_a_part_of_some_variants_lists_only_theirs_on_the_tasks_and_seeds_asked(tmp_path, store):
+    variants = [{"name": name, "delta": {"train.lr": lr}} for name, lr in (("slow", 1e-4), ("mid", 3e-4), ("fast", 1e-3))]
+    path = write_sweep(tmp_path, name="byvariant", variants=variants, seeds=[0, 1])
+    args = ["plan", str(path), "--tracking-uri", store, "--variant", "fast", "--variant", "slow", "--seed", "1"]
+    result = CliRunner().invoke(sweep_cli, args)
+    assert result.exit_code == 0, result.output
+    listed = [line.split()[0] for line in result.output.splitlines()[1:] if ".synthetic." in line]
+    assert listed == ["slow.synthetic.s1", "fast.synthetic.s1"]  # the sweep's order, not the flags'
+
+
 @pytest.mark.parametrize(
     ("flag", "value", "message"),
     [
         ("--seed", "7", "--seed 7 is not in the sweep's seeds (0, 1)"),
         ("--task", "gear_assembly", "--task gear_assembly is not in the sweep's tasks (synthetic)"),
+        ("--variant", "vita", "--variant vita is not in the sweep's variants (base)"),
     ],
 )
 def test_a_part_the_sweep_does_not_have_is_refused_naming_the_file(tmp_path, store, flag, value, message):

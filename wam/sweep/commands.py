@@ -36,6 +36,9 @@ task_option = click.option(
 seed_option = click.option(
     "--seed", "seeds", type=int, multiple=True, help="Only the trials of this seed (repeatable; default: every seed)."
 )
+variant_option = click.option(
+    "--variant", "variants", multiple=True, help="Only the trials of this variant (repeatable; default: every variant)."
+)
 
 
 @click.group()
@@ -90,12 +93,15 @@ def _print_plan(plan: Plan) -> None:
 @click.option("--tracking-uri", default=None, help=TRACKING_HELP)
 @task_option
 @seed_option
+@variant_option
 @clean_errors
-def plan(file: str, tracking_uri: str | None, tasks: tuple[str, ...], seeds: tuple[int, ...]) -> None:
+def plan(
+    file: str, tracking_uri: str | None, tasks: tuple[str, ...], seeds: tuple[int, ...], variants: tuple[str, ...]
+) -> None:
     """Show the trials of FILE, what already finished in MLflow and a cost estimate; runs nothing."""
     loaded = load_sweep(file)
     tracker = Tracker(resolve_uri(tracking_uri), loaded)
-    _print_plan(make_plan(loaded, tracker, Part(tasks, seeds)))
+    _print_plan(make_plan(loaded, tracker, Part(tasks, seeds, variants)))
     _warn_pending(tracker)
 
 
@@ -147,6 +153,7 @@ def sync(file: str, tracking_uri: str | None) -> None:
 )
 @task_option
 @seed_option
+@variant_option
 @clean_errors
 def run(
     file: str,
@@ -157,13 +164,15 @@ def run(
     tracking_wait: float,
     tasks: tuple[str, ...],
     seeds: tuple[int, ...],
+    variants: tuple[str, ...],
 ) -> None:
-    """Run the trials of FILE that have not FINISHED yet, in parallel on Ray (with --task or
-    --seed: only those of the named tasks and seeds; a long sweep runs in parts)."""
+    """Run the trials of FILE that have not FINISHED yet, in parallel on Ray (with --task,
+    --seed or --variant: only those of the named tasks, seeds and variants; a long sweep runs in
+    parts)."""
     loaded = load_sweep(file)
     try:
         outcome = run_sweep(
-            loaded, address, resolve_uri(tracking_uri), trial_fn, storage, tracking_wait, Part(tasks, seeds)
+            loaded, address, resolve_uri(tracking_uri), trial_fn, storage, tracking_wait, Part(tasks, seeds, variants)
         )
     except (SweepInterrupted, KeyboardInterrupt) as exc:
         fail(str(exc) or "interrupted", 130)

@@ -45,20 +45,23 @@ class Plan:
 
 @dataclass(frozen=True)
 class Part:
-    """A part of a grid sweep to plan or run: its trials of these tasks and seeds (empty: all).
+    """A part of a grid sweep to plan or run: its trials of these tasks, seeds and variants
+    (each empty: all).
 
-    A long sweep runs in parts (`wam sweep run FILE --task peg_insertion --seed 1`); a trial's
-    config hash does not depend on the part, so a later run of the whole file skips what a
-    part finished."""
+    A long sweep runs in parts (`wam sweep run FILE --task peg_insertion --seed 1 --variant
+    vita`); a trial's config hash does not depend on the part, so a later run of the whole file
+    skips what a part finished."""
 
     tasks: tuple[str, ...] = ()
     seeds: tuple[int, ...] = ()
+    variants: tuple[str, ...] = ()
 
     def select(self, sweep: Sweep, trials: list[Trial]) -> list[Trial]:
-        """The trials of this part; SweepError for a task or seed the sweep does not have."""
+        """The trials of this part; SweepError for a task, seed or variant the sweep does not have."""
         for what, asked, known in (
             ("task", self.tasks, {t.task for t in trials}),
             ("seed", self.seeds, set(sweep.spec.seeds)),
+            ("variant", self.variants, {t.variant for t in trials}),
         ):
             unknown = [str(x) for x in asked if x not in known]
             if unknown:
@@ -66,10 +69,16 @@ class Part:
                     f"{sweep.path}: --{what} {', '.join(unknown)} is not in the sweep's {what}s "
                     f"({', '.join(sorted(str(k) for k in known))})"
                 )
-        if (self.tasks or self.seeds) and sweep.spec.search is not None:
-            raise SweepError(f"{sweep.path}: --task and --seed select trials of a grid sweep, not of a search")
+        if (self.tasks or self.seeds or self.variants) and sweep.spec.search is not None:
+            raise SweepError(
+                f"{sweep.path}: --task, --seed and --variant select trials of a grid sweep, not of a search"
+            )
         return [
-            t for t in trials if (not self.tasks or t.task in self.tasks) and (not self.seeds or t.seed in self.seeds)
+            t
+            for t in trials
+            if (not self.tasks or t.task in self.tasks)
+            and (not self.seeds or t.seed in self.seeds)
+            and (not self.variants or t.variant in self.variants)
         ]
 
 
