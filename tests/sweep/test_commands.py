@@ -220,7 +220,8 @@ def test_plan_of_a_part_lists_only_its_tasks_and_seeds_and_the_whole_file_skips_
 
 
 def test_a_part_of_some_variants_lists_only_theirs_on_the_tasks_and_seeds_asked(tmp_path, store):
-    variants = [{"name": name, "delta": {"train.lr": lr}} for name, lr in (("slow", 1e-4), ("mid", 3e-4), ("fast", 1e-3))]
+    rates = (("slow", 1e-4), ("mid", 3e-4), ("fast", 1e-3))
+    variants = [{"name": name, "delta": {"train.lr": lr}} for name, lr in rates]
     path = write_sweep(tmp_path, name="byvariant", variants=variants, seeds=[0, 1])
     args = ["plan", str(path), "--tracking-uri", store, "--variant", "fast", "--variant", "slow", "--seed", "1"]
     result = CliRunner().invoke(sweep_cli, args)

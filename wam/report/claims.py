@@ -68,7 +68,7 @@ def _verdict_from_interval(low: float, high: float, bound: float, above: bool) -
 def success_verdict(trials: pd.DataFrame, c: SuccessClaim, labels: dict, resamples: int, seed: int) -> dict:
     """One row: the claim, its paired Δ (pp), paired t interval, pairs, pairs needed, verdict."""
     name = f"{labels.get(c.better, c.better)} > {labels.get(c.than, c.than)}"
-    row = {"claim": c.claim, "comparison": name, "paper": c.paper}
+    row: dict[str, object] = {"claim": c.claim, "comparison": name, "paper": c.paper}
     present = set(trials["variant"])
     missing = [v for v in (c.better, c.than) if v not in present]
     if missing:
@@ -85,9 +85,10 @@ def latency_verdict(latency: pd.DataFrame, c: LatencyClaim, labels: dict) -> dic
     """One row: the claim, the measured ratio with its 95 % interval, runs, runs needed, verdict.
     `latency`: one row per policy (one device, one image size) with LATENCY_MEAN/STD and n_runs."""
     bound = c.at_least if c.at_least is not None else c.at_most
+    assert bound is not None  # LatencyClaim holds exactly one
     sign = "≥" if c.at_least is not None else "≤"
     name = f"{labels.get(c.policy, c.policy)} / {labels.get(c.reference, c.reference)} {sign} {bound:g}×"
-    row = {"claim": c.claim, "comparison": name, "paper": f"{c.paper:g}×"}
+    row: dict[str, object] = {"claim": c.claim, "comparison": name, "paper": f"{c.paper:g}×"}
     measured = latency.dropna(subset=[schema.LATENCY_MEAN]).set_index("policy")
     missing = [p for p in (c.policy, c.reference) if p not in measured.index]
     if missing:
