@@ -200,6 +200,9 @@ class TaskConfig(Section):
     # only slides. True here keeps earlier trials' hashes; the contact setting sets it false.
     touch_shift: bool = True
     slide_mm: float = Field(0.5, gt=0)  # a touch correction's step slid away from a felt rim contact, mm
+    # power_plug_insertion: a grounding pin between the blades that leads them by 3 mm (a grounded
+    # plug's), so that the first contact is one rim, not two blades' (docs/contact-setting.md)
+    ground_pin: bool = False
     # what the camera sees of the socket: "geometry" (its holes / shaft as built) or "mark" (a
     # plain block with a printed mark at the coarse estimate; the holes are there, not drawn)
     socket_view: Literal["geometry", "mark"] = "geometry"
@@ -265,6 +268,7 @@ LATER_KEYS_AT_THEIR_ORIGIN = {
     "action.normalization": "min_max",
     "model.action_ae_lr_scale": 1.0,
     "task.slide_mm": 0.5,
+    "task.ground_pin": False,
 }
 
 

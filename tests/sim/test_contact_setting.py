@@ -164,13 +164,19 @@ def test_every_contact_demonstration_touches_and_a_tenth_of_their_steps_are_in_c
     assert min(shares) > 0 and np.mean(shares) >= 0.1, (name, shares)
 
 
-@pytest.mark.parametrize("name", ["peg_insertion", "gear_assembly"])
-def test_the_pads_read_a_rim_contact_centre_on_the_side_the_part_overhangs(contact_env, name):
-    """Pressed straight down 3 mm off the axis along +x, +y, -x, -y in turn, the felt centre of
-    pressure lies on the rim the part rests on: the offset's side for a peg, the other for a gear."""
+@pytest.mark.parametrize(
+    ("name", "miss_mm", "within_deg"),
+    [("peg_insertion", 3.0, 30), ("gear_assembly", 3.0, 30), ("power_plug_insertion", 2.0, 40)],
+)
+def test_the_pads_read_a_rim_contact_centre_on_the_side_the_part_overhangs(contact_env, name, miss_mm, within_deg):
+    """Pressed straight down `miss_mm` off the axis along +x, +y, -x, -y in turn, the felt centre
+    of pressure lies on the rim the part rests on: the offset's side for a peg (and the plug's
+    grounding pin, which alone touches), the other for a gear. The pads' reading scatters by
+    about 0.6 mm across the miss (the peg's too); the pin's rim patch lies only 1.6-2.2 mm off
+    its axis, against the peg's 5-6 mm, hence its wider cone."""
     env = contact_env(name)
     sign = -1.0 if env.held_is_female else 1.0
-    for offset in (np.array([3.0, 0.0]), np.array([0.0, 3.0]), np.array([-3.0, 0.0]), np.array([0.0, -3.0])):
+    for offset in miss_mm * np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]]):
         obs = env.reset(5)
         above = env.socket_position() + np.r_[offset / 1000.0, 0.004]
         for _ in range(15):  # over the rim, then down onto it
@@ -180,7 +186,7 @@ def test_the_pads_read_a_rim_contact_centre_on_the_side_the_part_overhangs(conta
         force, centre = felt_offset(obs, env)
         assert force[2] > CONTACT_N
         cosine = centre @ (sign * offset) / (np.linalg.norm(centre) * np.linalg.norm(offset))
-        assert cosine > np.cos(np.radians(30)), (name, offset, centre)
+        assert cosine > np.cos(np.radians(within_deg)), (name, offset, centre)
 
 
 def test_the_contact_setting_is_refused_for_a_task_it_was_not_built_for():
@@ -191,6 +197,13 @@ def test_the_contact_setting_is_refused_for_a_task_it_was_not_built_for():
 def test_a_correction_by_touch_is_refused_when_the_config_is_built_for_a_task_without_one():
     with pytest.raises(wam.config.ConfigError, match="task.correction.*'touch'.*bulb_screw"):
         wam.load_config(None, ["task.name=bulb_screw", "task.correction=touch"])
+
+
+def test_the_contact_plug_is_grounded_and_a_grounding_pin_is_refused_on_another_task():
+    plug = wam.load_config(None, ["task.name=power_plug_insertion", "task.setting=contact"]).task
+    assert plug.ground_pin and not wam.load_config(None, ["task.name=power_plug_insertion"]).task.ground_pin
+    with pytest.raises(wam.config.ConfigError, match="task.ground_pin.*power_plug_insertion.*usb_insertion"):
+        wam.load_config(None, ["task.name=usb_insertion", "task.ground_pin=true"])
 
 
 def _image_after_moving_the_socket(env, seed: int, shift_m: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:

@@ -131,6 +131,22 @@ def test_plugs_and_sockets_have_the_documented_sizes_fits_and_depths(env_factory
     spans(fits, *FIT_MM[name])
 
 
+def test_a_grounded_plug_leads_with_its_pin_and_its_blades_slots_are_wider_than_the_pins_hole(env_factory):  # noqa: F811
+    """task.ground_pin: a 6 mm square pin on the axis reaches 3 mm below the blades (13 mm
+    long now, their tops where they were), into a hole of the clearance; the blades' slots have
+    0.6 mm more, so that the pin in its hole brings them in."""
+    env = env_factory("power_plug_insertion", ground_pin=True, clearance_mm=0.6)
+    env.reset(0)
+    plug = sorted((s for s in parts(env, env.scene.held.uid) if s.bottom < 10.0), key=lambda s: s.centre[0])
+    found = [(s.size[0], s.size[1], s.centre[0], s.bottom, s.top) for s in plug]
+    expected = [(1.5, 6.0, -6.35, 3.0, 16.0), (6.0, 6.0, 0.0, 0.0, 16.0), (1.5, 6.0, 6.35, 3.0, 16.0)]
+    np.testing.assert_allclose(found, expected, atol=1e-3)
+    socket = parts(env, env.socket.uid)
+    for (wx, wy, cx, _, _), fit in zip(expected, (1.2, 0.6, 1.2)):
+        assert gap(socket, 0, (cx, 0.0, -1.0)) - wx == pytest.approx(fit, abs=1e-3)
+        assert gap(socket, 1, (cx, 0.0, -1.0)) - wy == pytest.approx(fit, abs=1e-3)
+
+
 # task -> the whole plug (x, y, z) and its mass, mm and g; the socket block (x, y, z), mm
 PLUG_AND_SOCKET = {
     "peg_insertion": ((12.0, 12.0, 55.0), 50.0, (60.0, 60.0, 25.0 + 10.0)),

@@ -51,7 +51,10 @@ SETTINGS: dict[str, dict[str, Any]] = {
 
 # Per task, values that replace the generic ones of a setting.
 TASK_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
-    "power_plug_insertion": {"contact": {"task.clearance_mm": 0.6, "task.offset_mm": [1.0, 1.6]}},
+    # the plug leads with its grounding pin: a miss of 2-3 mm rests the pin alone on the rim of
+    # its hole, readable as the peg's is (two blades side by side on their rims are not: one
+    # carries most of the load and moves the felt centre of pressure across them)
+    "power_plug_insertion": {"contact": {"task.clearance_mm": 0.6, "task.ground_pin": True}},
     # a 12 mm peg pressed down within ~2 mm of its hole drops in by itself, so a 2-3 mm miss is
     # often found by an imprecise approach alone; 4-5 mm needs the slide (and still rests the
     # peg on the rim: it overlaps the hole by 7-8 mm)
@@ -68,6 +71,7 @@ SETTING_TASKS: dict[str, tuple[str, ...]] = {
 VALUE_TASKS: dict[tuple[str, str], tuple[str, ...]] = {
     ("task.correction", "touch"): SETTING_TASKS["contact"],
     ("task.socket_view", "mark"): SETTING_TASKS["contact"],
+    ("task.ground_pin", "True"): ("power_plug_insertion",),
 }
 
 

@@ -31,7 +31,7 @@ class ReorientationExpert(InsertionExpert):
         if self.phase not in PIVOT_PHASES:
             return super()._plan(obs, tip)
         env, rot = self.env, self.env.held_pose()[1]
-        edge = tip + rot @ np.array([env.prongs[0][2] / 2, 0.0, 0.0])  # the tip face's edge nearest the wall
+        edge = tip + rot @ np.array([env.prongs[0].wx / 2, 0.0, 0.0])  # the tip face's edge nearest the wall
         if self.phase == "start":
             self.phase = "to_wall"
         if self.phase == "to_wall":

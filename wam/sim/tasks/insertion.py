@@ -1,11 +1,12 @@
 """Shared insertion task: a grasped plug with one or more prongs, a socket with matching holes.
 
 Geometry (subclasses fill the class attributes): the plug frame's origin is the bottom
-centre of its prong group (its tip); prongs are (centre x, centre y, width x, width y,
-length) m, the housing is boxes above them; the grip centre (placed at the EE, between the
+centre of its prong group (its tip); prongs are `Prong`s, (centre x, centre y, width x,
+width y, length) m and optionally the height of their bottom above the tip and an extra width
+of their hole, the housing is boxes above them; the grip centre (placed at the EE, between the
 pads) is at `grip_z` on the plug axis. The socket's holes are the prongs' cross sections
 widened by the clearance (hole width - prong width, sampled per episode from
-`clearance_mm` unless task.clearance_mm is set). The socket is a `socket_size` block (60 x
+`clearance_mm` unless task.clearance_mm is set) and the prong's own slack. The socket is a `socket_size` block (60 x
 60 mm unless a task says otherwise; task.socket_width_mm sets both sides, a panel) on the
 table, its holes `hole_depth` deep over a `socket_floor` (10 mm) floor; its frame's origin is
 the centre of its top face. The plug weighs `plug_mass` (50 g unless a task says otherwise).
@@ -34,7 +35,7 @@ a plug turned against the socket's yaw cannot enter without that interpenetratio
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -51,6 +52,20 @@ MARK_SIDE, MARK_LINE = 0.03, 0.003  # m: the mark's square frame, outer side and
 PLAIN_SIDE = 1.0  # m: sides of the plain block drawn for the socket (beyond every wrist view)
 
 
+class Prong(NamedTuple):
+    """One prong of a plug, m in the plug frame: its centre (x, y), widths (x, y) and length;
+    `bottom`: how far above the tip its lower face is (0: at the tip; a prong that another
+    leads); `slack`: width its hole has beyond the episode's clearance, on both axes."""
+
+    cx: float
+    cy: float
+    wx: float
+    wy: float
+    length: float
+    bottom: float = 0.0
+    slack: float = 0.0
+
+
 def plain_block(height: float, top: float = 0.0) -> Box:
     """A PLAIN_SIDE-wide block `height` m tall below z = `top` (m, socket frame): what
     task.socket_view=mark draws."""
@@ -59,7 +74,7 @@ def plain_block(height: float, top: float = 0.0) -> Box:
 
 class InsertionTask(TaskEnv):
     expert_kind = "insertion"
-    prongs: ClassVar[tuple[tuple[float, float, float, float, float], ...]]
+    prongs: ClassVar[tuple[Prong, ...]]
     housing: ClassVar[tuple[Box, ...]] = ()
     grip_z: ClassVar[float]
     clearance_mm: ClassVar[tuple[float, float]]
@@ -127,15 +142,24 @@ class InsertionTask(TaskEnv):
         (a class attribute), or what its thread advances (ThreadTask)."""
         raise NotImplementedError(f"{type(self).__name__} does not say its required_depth")
 
+    def plug_prongs(self) -> tuple[Prong, ...]:
+        """This episode's prongs: the task's own (a task whose prongs depend on its config says so)."""
+        return self.prongs
+
     def _plug_shapes(self) -> tuple[Shape, ...]:
         prongs = tuple(
-            Box((wx / 2, wy / 2, length / 2), (cx, cy, length / 2)) for cx, cy, wx, wy, length in self.prongs
+            Box((p.wx / 2, p.wy / 2, p.length / 2), (p.cx, p.cy, p.bottom + p.length / 2)) for p in self.plug_prongs()
         )
         return prongs + self.housing
 
+    def _hole_widths(self, prong: Prong) -> tuple[float, float]:
+        """Width (x, y) m of the hole a prong enters: its own, the clearance and its slack."""
+        extra = self.clearance + prong.slack
+        return prong.wx + extra, prong.wy + extra
+
     def _make_socket(self, centre: np.ndarray, orientation: tuple[float, float, float, float]) -> Body:
         """The socket body, its top-face centre at (centre, socket_top_z), turned by `orientation`."""
-        holes = [(cx, cy, wx + self.clearance, wy + self.clearance) for cx, cy, wx, wy, _ in self.prongs]
+        holes = [(p.cx, p.cy, *self._hole_widths(p)) for p in self.plug_prongs()]
         size = self.socket_footprint()
         boxes = plate_with_holes(size, self.hole_depth, holes, -self.hole_depth)
         floor = Box(
@@ -192,9 +216,10 @@ class InsertionTask(TaskEnv):
         """The socket and its holes' mouths (K, 3) world m: corners inset 0.5 mm + centre, 1 mm deep."""
         origin, rot = body_pose(self.client, self.socket.uid)
         local = []
-        for cx, cy, wx, wy, _ in self.prongs:
-            hx, hy = (wx + self.clearance) / 2 - 0.0005, (wy + self.clearance) / 2 - 0.0005
-            local += [(cx + sx * hx, cy + sy * hy, -0.001) for sx, sy in ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0))]
+        for prong in self.plug_prongs():
+            hx, hy = (w / 2 - 0.0005 for w in self._hole_widths(prong))
+            corners = ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, 0))
+            local += [(prong.cx + sx * hx, prong.cy + sy * hy, -0.001) for sx, sy in corners]
         return self.socket, origin + np.asarray(local) @ rot.T
 
     def _success(self, penetration: float) -> bool:

@@ -3,12 +3,12 @@ square hole 25 mm deep; clearance (hole - peg width) 0.5-2 mm; success at >= 15 
 
 from __future__ import annotations
 
-from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.insertion import InsertionTask, Prong
 
 
 class PegInsertion(InsertionTask):
     name = "peg_insertion"
-    prongs = ((0.0, 0.0, 0.012, 0.012, 0.055),)
+    prongs = (Prong(0.0, 0.0, 0.012, 0.012, 0.055),)
     grip_z = 0.045
     clearance_mm = (0.5, 2.0)
     hole_depth = 0.025

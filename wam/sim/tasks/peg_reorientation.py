@@ -23,7 +23,7 @@ import pybullet as p
 
 from wam.sim.bodies import Box
 from wam.sim.env import Scene
-from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.insertion import InsertionTask, Prong
 
 PEG_W, PEG_L, GRIP = 0.012, 0.06, 0.045
 WALL_GAP = 0.07  # m from the holder's centre to the wall face (+x)
@@ -36,7 +36,7 @@ MAX_HAND_TILT = np.cos(np.radians(15.0))
 class PegReorientation(InsertionTask):
     name = "peg_reorientation"
     expert_kind = "reorientation"
-    prongs = ((0.0, 0.0, PEG_W, PEG_W, PEG_L),)
+    prongs = (Prong(0.0, 0.0, PEG_W, PEG_W, PEG_L),)
     grip_z = GRIP
     clearance_mm = (1.5, 3.0)
     hole_depth = 0.015

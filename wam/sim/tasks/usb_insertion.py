@@ -5,12 +5,12 @@ success at >= 8 mm depth."""
 from __future__ import annotations
 
 from wam.sim.bodies import Box
-from wam.sim.tasks.insertion import InsertionTask
+from wam.sim.tasks.insertion import InsertionTask, Prong
 
 
 class UsbInsertion(InsertionTask):
     name = "usb_insertion"
-    prongs = ((0.0, 0.0, 0.012, 0.0045, 0.014),)
+    prongs = (Prong(0.0, 0.0, 0.012, 0.0045, 0.014),)
     housing = (Box((0.008, 0.004, 0.015), (0.0, 0.0, 0.029)),)
     grip_z = 0.032
     clearance_mm = (0.4, 1.2)
