@@ -64,7 +64,11 @@ def test_a_claim_disagrees_when_the_interval_lies_below_zero_and_is_unresolved_a
 def test_one_pair_is_unresolved_and_a_variant_that_did_not_run_has_no_verdict():
     one = _trials([0.3, 0.3, 0.3, 0.3, 0.3, 0.3]).query("task == 'peg_insertion' and seed == 0")
     r = success_verdict(one, CLAIM, {}, 200, 0)
-    assert r["verdict"] == UNRESOLVED and "an interval needs 2" in r["detail"]
+    assert r["verdict"] == UNRESOLVED and r["detail"] == "1 (task, seed) pair: an interval needs 2"
+    unfinished = _trials([0.1] * 6).assign(status=lambda t: t["status"].where(t["variant"] == "a", "RUNNING"))
+    none = success_verdict(unfinished, CLAIM, {}, 200, 0)
+    assert none["verdict"] == UNRESOLVED and none["detail"] == "no (task, seed) pair where both finished"
+    assert "delta_pp" not in none  # the table shows no number, not a nan
     absent = success_verdict(_trials([0.1] * 6), SuccessClaim(claim="x", better="a", than="dp"), {}, 200, 0)
     assert absent["verdict"] == NOT_RUN and absent["detail"] == "dp not in this sweep"
 

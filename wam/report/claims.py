@@ -74,10 +74,12 @@ def success_verdict(trials: pd.DataFrame, c: SuccessClaim, labels: dict, resampl
     if missing:
         return {**row, "verdict": NOT_RUN, "detail": f"{', '.join(missing)} not in this sweep"}
     r = paired_delta(unique_runs(trials), schema.SUCCESS_BEST, c.better, c.than, resamples, seed)
+    if r["n_pairs"] == 0:
+        return {**row, "pairs": 0, "verdict": UNRESOLVED, "detail": "no (task, seed) pair where both finished"}
     row |= {"delta_pp": 100 * r["delta"], "low_pp": 100 * r["t_low"], "high_pp": 100 * r["t_high"]}
     row |= {"pairs": r["n_pairs"], "pairs_needed": pairs_needed(r["delta"], r["sd"])}
     if r["n_pairs"] < 2:
-        return {**row, "verdict": UNRESOLVED, "detail": f"{r['n_pairs']} (task, seed) pair(s): an interval needs 2"}
+        return {**row, "verdict": UNRESOLVED, "detail": "1 (task, seed) pair: an interval needs 2"}
     return {**row, "verdict": _verdict_from_interval(r["t_low"], r["t_high"], 0.0, above=True), "detail": ""}
 
 
