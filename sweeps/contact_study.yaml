@@ -1,8 +1,9 @@
 # The study on the `contact` task setting (reports/contact_study/), part 1: paper Table I (the six
 # policies) and ablation (a), world modelling vs capacity, on peg, USB and gear, 3 seeds, with
 # 50 rollouts per evaluation. The diffusion families (DP, DP-VT, Tactile-WAM) keep their recipe's
-# 100 denoising steps. It resumes where it stopped, and runs in parts (`--task`, `--seed`).
-# NOT RUN YET. The budget and recipe are those under which the setting's validation showed
+# 100 denoising steps. It resumes where it stopped, and runs in parts (`--task`, `--seed`,
+# `--variant`). Its peg insertion, seed 0 trials ran first, on 2026-12-24: reports/contact_study/.
+# The budget and recipe are those under which the setting's validation showed
 # touch mattering (reports/contact_touch_peg/, run 11: sweeps/contact_touch_slide.yaml):
 # 6000 steps, horizon.execute 4, 2 mm DART noise on the demonstrations' approach; the flow
 # policies with standardised actions and their chunk autoencoder at 10x the learning rate (at
