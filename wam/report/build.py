@@ -164,6 +164,11 @@ def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d:
     _write_table(report, "heldout", table, csv, formats)
 
 
+def latency_groups(latency: pd.DataFrame) -> list[tuple[tuple[str, int], pd.DataFrame]]:
+    """[((device, image size), rows)] of the latency runs: policies compare on equal terms only."""
+    return list(latency.groupby(["device_name", "image_size"], sort=False)) if not latency.empty else []
+
+
 def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:
     """One latency table per (device, image size): policies are compared on equal terms."""
     if latency[schema.LATENCY_MEAN].isna().all():
@@ -172,7 +177,7 @@ def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, 
             f"`{schema.LATENCY_MEAN}` (run `wam latency`, or pass --latency-experiment)."
         )
         return
-    groups = list(latency.groupby(["device_name", "image_size"], sort=False))
+    groups = latency_groups(latency)
     for (device, size), rows in groups:
         order = d.order(rows["policy"])
         table, csv = tables.latency_table(
@@ -274,7 +279,7 @@ def claims_outputs(report: Report, runs: SweepRuns, latency: pd.DataFrame, d: Re
         report.notes.append("Claims: the report definition states no claims (`claims:`).")
         return
     success = [claims.success_verdict(runs.trials, c, d.labels, d.resamples, d.seed) for c in d.success_claims]
-    groups = list(latency.groupby(["device_name", "image_size"], sort=False)) if not latency.empty else []
+    groups = latency_groups(latency)
     timed = [
         claims.latency_verdict(
             rows,
