@@ -3,9 +3,10 @@
 
 Runs
 - sweep parent run: tags ROLE=SWEEP, SWEEP, SWEEP_FILE, GIT_COMMIT, VERSION, PRESET, DRIVER
-  (host:pid of the driving process), and at the end N_FINISHED / N_FAILED; artifact
-  PLAN_ARTIFACT (a JSON list of every planned trial: trial_id, variant, study, hypothesis,
-  task, seed, grid, config_hash, policy).
+  (host:pid of the driving process), PART (PART_ALL, or the part it ran: "task=peg_insertion
+  seed=0,1"), and at the end N_FINISHED / N_FAILED; artifact PLAN_ARTIFACT (a JSON list of
+  every trial planned by this run: trial_id, variant, study, hypothesis, task, seed, grid,
+  config_hash, policy; a part's run lists the part's trials).
 - trial run (child of its sweep, or stand-alone from `wam train`): tags ROLE=TRIAL and the
   TRIAL_TAGS below; params = the flattened resolved config; metrics with their training
   step; artifacts CONFIG_ARTIFACT, checkpoints/<deployable>.pt, videos/.
@@ -44,6 +45,7 @@ VERSION, GIT_COMMIT, DEVICE = "wam.version", "wam.git_commit", "wam.device"
 FAILURE, RETRIES, LAST_ERROR = "wam.failure", "wam.retries", "wam.last_error"
 N_FINISHED, N_FAILED = "wam.n_finished", "wam.n_failed"
 SEARCH, OPTUNA_VERSION = "wam.search", "wam.optuna_version"
+PART, PART_ALL = "wam.part", "all"  # which trials of its sweep a parent run planned (wam.sweep.runner.Part)
 PARENT_RUN, RUN_NAME = "mlflow.parentRunId", "mlflow.runName"
 WRITE_ID = (
     "wam.write_id"  # a uuid the driver gives each run it creates: a replayed creation finds it (wam.tracking.journal)

@@ -125,9 +125,10 @@ def log_sweep(
     preset: str = "cpu_small",
     commit: str = "0123abc",
     plan: list | None = None,
+    part: str | None = None,
 ) -> str:
     """Parent run with plan.json listing every trial (or `plan`, written as given) + child runs
-    of the trials with run=True."""
+    of the trials with run=True; `part`: its PART tag (None: none, as before the tag existed)."""
     exp_id = _experiment(client, experiment, root)
     parent = client.create_run(
         exp_id,
@@ -139,6 +140,7 @@ def log_sweep(
             schema.GIT_COMMIT: commit,
             schema.VERSION: "0.1.0",
             schema.PRESET: preset,
+            **({} if part is None else {schema.PART: part}),
         },
     )
     pid = parent.info.run_id

@@ -158,6 +158,44 @@ def test_the_latest_plan_counts(store):
     assert list(trials["status"]) == ["FINISHED", "MISSING"] and trials["planned"].all()
 
 
+def test_a_sweep_run_in_parts_reports_the_trials_of_every_part(store):
+    """Each part's parent run plans only its trials: the report joins them, in the order first
+    planned, a trial planned twice with the newest part's entry (here: its new hypothesis)."""
+    client, _, root = store
+    first = [TrialSpec("vita", "peg_insertion", 0, best=0.2), TrialSpec("dp", "peg_insertion", 0, run=False)]
+    log_sweep(client, root, "exp-parts", "parts", first, part="task=peg_insertion")
+    time.sleep(0.01)
+    second = [
+        TrialSpec("vita", "usb_insertion", 0, best=0.4),
+        TrialSpec("dp", "peg_insertion", 0, best=0.1, hypothesis="reworded"),
+    ]
+    log_sweep(client, root, "exp-parts", "parts", second, part="variant=vita,dp")
+    trials = collect_sweep(client, resolve_sweep("parts", "exp-parts")).trials
+    assert list(trials["trial_id"]) == [
+        "main-vita-peg_insertion-s0",
+        "main-dp-peg_insertion-s0",
+        "main-vita-usb_insertion-s0",
+    ]
+    assert trials["planned"].all() and (trials["status"] == "FINISHED").all()
+    assert list(trials["success_rate_best"]) == [0.2, 0.1, 0.4]
+    assert trials.set_index("variant").loc["dp", "hypothesis"] == "reworded"
+
+
+def test_a_run_of_the_whole_sweep_replaces_the_parts_before_it(store):
+    """A run of the whole file plans everything the file now holds: a trial only an earlier part
+    planned (a variant since removed) is no longer MISSING; one that ran stays, unplanned."""
+    client, _, root = store
+    early = [TrialSpec("old", "peg_insertion", 0, best=0.3), TrialSpec("gone", "peg_insertion", 0, run=False)]
+    log_sweep(client, root, "exp-whole", "whole", early, part="seed=0")
+    time.sleep(0.01)
+    log_sweep(client, root, "exp-whole", "whole", [TrialSpec("vita", "peg_insertion", 0, best=0.5)], part="all")
+    time.sleep(0.01)
+    log_sweep(client, root, "exp-whole", "whole", [TrialSpec("vita", "peg_insertion", 1, best=0.6)], part="seed=1")
+    trials = collect_sweep(client, resolve_sweep("whole", "exp-whole")).trials.set_index("trial_id")
+    assert list(trials.index) == [f"main-vita-peg_insertion-s{s}" for s in (0, 1)] + ["main-old-peg_insertion-s0"]
+    assert list(trials["planned"]) == [True, True, False]
+
+
 def test_only_a_finished_run_with_a_config_hash_is_reused(store):
     """A planned trial never run takes a FINISHED run of its config hash; a FAILED run of that hash
     is no result, and trials without a hash are never matched (to each other or to anything)."""

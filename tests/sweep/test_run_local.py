@@ -11,9 +11,10 @@ import yaml
 from click.testing import CliRunner
 from mlflow.tracking import MlflowClient
 
+from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
-from wam.sweep.runner import run_sweep
+from wam.sweep.runner import Part, run_sweep
 
 from .conftest import runs, write_sweep
 
@@ -96,8 +97,11 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
     assert planned.exit_code == 0, planned.output
     assert "6 planned, 4 already FINISHED in MLflow, 2 will run." in planned.output
     assert "(measured over 4 finished trial(s))" in planned.output
-    more = run_sweep(load_sweep(extended), tracking_uri=store)
+    more = run_sweep(load_sweep(extended), tracking_uri=store, part=Part(seeds=(2,)))
     assert (more.started, more.finished) == (2, 2)
+    # each parent names the part it ran: the report joins the plans of the parts (wam.report.collect)
+    tagged = sorted(r.data.tags[schema.PART] for r in runs(store, "e2e", "sweep"))
+    assert tagged == [schema.PART_ALL, "seed=2"]
     new = runs(store, "e2e", "trial")[4:]
     assert sorted((r.data.tags["wam.variant"], r.data.tags["wam.seed"]) for r in new) == [
         ("vis_half", "2"),

@@ -5,7 +5,11 @@ Reads exactly the schema of wam.schema: a parent run per sweep (tags `wam.role=s
 `wam.variant`, ...), latency runs (`wam.role=latency`).
 
 How the trial table is built:
-- the plan is the `plan.json` of the LATEST parent run of the sweep (by start time);
+- the plan is the union of the `plan.json` of the sweep's parent runs (by start time), from the
+  newest back to its newest run of the whole sweep (tag PART = PART_ALL), that one included: a
+  sweep run in parts (`wam sweep run --task/--seed/--variant`) records each part's plan, and a
+  run of the whole file replaces what came before it. Parent runs without the tag (from before
+  it existed) count as parts. Each trial keeps its first planned position and the newest entry;
 - every child run of the experiment tagged `wam.sweep=<name>` is an attempt of the trial
   named by its `wam.trial_id`; several attempts (a resumed sweep) -> the best one counts:
   FINISHED before RUNNING before FAILED/KILLED, the latest start time among equals;
@@ -157,6 +161,19 @@ def load_plan(client: MlflowClient, parent: Run) -> list[dict]:
     if not isinstance(plan, list) or not all(isinstance(t, dict) and "trial_id" in t for t in plan):
         raise ReportError(f"parent run {parent.info.run_id}: plan.json must be a list of objects with a 'trial_id' key")
     return plan
+
+
+def joined_plan(client: MlflowClient, parents: list[Run]) -> list[dict]:
+    """The plan of a sweep run in parts: the newest parent runs' plans back to the newest run
+    of the whole sweep (see the module docstring); trials in the order first planned."""
+    newest_first = sorted(parents, key=start_time, reverse=True)
+    whole = next((i for i, r in enumerate(newest_first) if r.data.tags.get(schema.PART) == schema.PART_ALL), None)
+    chosen = newest_first if whole is None else newest_first[: whole + 1]
+    entries: dict[str, dict] = {}
+    for parent in reversed(chosen):  # oldest first: a trial keeps its first position, the newest entry
+        for trial in load_plan(client, parent):
+            entries[trial["trial_id"]] = trial
+    return list(entries.values())
 
 
 def _canonical_grid(grid) -> str:
@@ -325,7 +342,7 @@ def collect_sweep(client: MlflowClient, ref: SweepRef) -> SweepRuns:
     if not parents:
         return SweepRuns(ref, _finish(attempts.assign(planned=False)), {}, has_plan=False)
     parent = max(parents, key=start_time)
-    trials = merge_plan(load_plan(client, parent), attempts)
+    trials = merge_plan(joined_plan(client, parents), attempts)
     if rows:
         trials = reuse_identical(trials, pd.DataFrame(rows))
     return SweepRuns(ref, _finish(trials), dict(parent.data.tags), has_plan=True)

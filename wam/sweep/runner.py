@@ -81,6 +81,11 @@ class Part:
             and (not self.variants or t.variant in self.variants)
         ]
 
+    def describe(self) -> str:
+        """The parent run's PART tag: schema.PART_ALL, or e.g. "task=peg_insertion seed=0,1"."""
+        asked = (("task", self.tasks), ("seed", self.seeds), ("variant", self.variants))
+        return " ".join(f"{what}={','.join(map(str, values))}" for what, values in asked if values) or schema.PART_ALL
+
 
 def make_plan(sweep: Sweep, tracker: Tracker | None, part: Part = Part()) -> Plan:
     """Expand (the trials of `part`), then drop trials whose config already FINISHED (and
@@ -259,11 +264,12 @@ def _run_locked(
     # A tracking server may refuse the sweep's first write (an experiment another user owns):
     # it is made before Ray starts. A sqlite store's first write waits for its schema migration,
     # which start_ray_and_open_store overlaps with Ray's start.
-    parent = tracker.start_sweep(plan.trials, _search_tags(sweep)) if is_server(uri) else None
+    tags = {**_search_tags(sweep), schema.PART: part.describe()}
+    parent = tracker.start_sweep(plan.trials, tags) if is_server(uri) else None
     started = False
     try:
         started = start_ray_and_open_store(tracker, address, local_cpus(sweep), uri)
-        parent = parent or tracker.start_sweep(plan.trials, _search_tags(sweep))
+        parent = parent or tracker.start_sweep(plan.trials, tags)
         progress = _execute(sweep, plan, tracker, parent, (remaining, n_existing), uri, trial_fn, storage)
     except BaseException as exc:
         if parent is not None:
