@@ -164,11 +164,12 @@ def log_latency(
     precision: str = "fp32",
     image_size: int = 96,
     runtime: str = "eager",
+    driver: str | None = None,
 ) -> str:
+    """A FINISHED latency run; `driver`: the process that timed it (its batch; None: untagged)."""
     exp_id = _experiment(client, experiment, root)
-    run = client.create_run(
-        exp_id, tags={schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy, schema.DEVICE: device}
-    )
+    tags = {schema.ROLE: schema.ROLE_LATENCY, schema.POLICY: policy, schema.DEVICE: device}
+    run = client.create_run(exp_id, tags=tags | ({} if driver is None else {schema.DRIVER: driver}))
     params = dict(
         zip(
             schema.LATENCY_PARAMS,

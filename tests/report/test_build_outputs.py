@@ -8,6 +8,7 @@ import time
 from conftest import TrialSpec, log_latency, log_sweep
 from mlflow import MlflowClient
 
+from wam import schema
 from wam.report.build import Report, build_report
 from wam.report.collect import collect_latency, collect_sweep, metric_histories, resolve_sweep
 from wam.report.definition import ReportDefinition
@@ -100,3 +101,23 @@ def test_the_latest_latency_run_of_a_policy_counts(store, tmp_path):
     text = (tmp_path / "latency.md").read_text()
     assert text.startswith("**Inference efficiency**\n")  # one table: no device or size in its title
     assert "| VITA | 10.00 ± 0.10 | 1.00× | 100.00 | 1.00× |" in text
+
+
+def test_table_iii_compares_only_policies_timed_side_by_side(store, tmp_path):
+    """A sweep's first driver timed three policies; a later part's driver timed one of them again,
+    on a slower day. Table III keeps the batch that timed the most policies (the newest among
+    equals), never one policy's later time against the others' earlier ones."""
+    client, _, root = store
+    log_sweep(client, root, "exp-latbatch", "latbatch", [TrialSpec("vita", "peg_insertion", 0, best=0.5)])
+    for policy, ms in (("vita", 10.0), ("vita_vt", 11.0), ("dp", 400.0)):
+        log_latency(client, root, "exp-latbatch", policy, ms, 0.1, driver="vm:100")
+    time.sleep(0.01)
+    log_latency(client, root, "exp-latbatch", "vita", 14.0, 0.1, driver="vm:200")
+    rows = collect_latency(client, "exp-latbatch").set_index("policy")
+    assert sorted(rows.index) == ["dp", "vita", "vita_vt"]
+    assert rows.loc["vita", schema.LATENCY_MEAN] == 10.0
+    time.sleep(0.01)
+    for policy, ms in (("vita", 20.0), ("vita_vt", 22.0), ("dp", 800.0)):
+        log_latency(client, root, "exp-latbatch", policy, ms, 0.1, driver="vm:300")
+    rows = collect_latency(client, "exp-latbatch").set_index("policy")
+    assert list(rows.loc[["vita", "vita_vt", "dp"], schema.LATENCY_MEAN]) == [20.0, 22.0, 800.0]

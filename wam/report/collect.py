@@ -466,8 +466,9 @@ def latency_from_reports(trials_csv: list[Path]) -> pd.DataFrame:
 
 
 def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
-    """Latency runs (wam.role=latency) of PyTorch eager, the runtime of Table III: the latest
-    FINISHED run per (policy, device, image size). ONNX Runtime rows are `wam latency`'s output."""
+    """Latency runs (wam.role=latency) of PyTorch eager, the runtime of Table III: per (device,
+    image size) the FINISHED runs of one timing batch (side_by_side), the latest run per policy.
+    ONNX Runtime rows are `wam latency`'s output."""
     exp = client.get_experiment_by_name(experiment)
     if exp is None:
         return pd.DataFrame(columns=list(LATENCY_COLUMNS))
@@ -480,11 +481,27 @@ def collect_latency(client: MlflowClient, experiment: str) -> pd.DataFrame:
             "run_id": r.info.run_id,
             **{p: r.data.params.get(p, "") for p in LATENCY_PARAMS},
             **{m: r.data.metrics.get(m) for m in LATENCY_METRICS},
+            "batch": r.data.tags.get(schema.DRIVER, ""),
         }
         for r in runs
         if r.info.status == "FINISHED"
     ]
-    df = pd.DataFrame(rows, columns=list(LATENCY_COLUMNS))
+    df = pd.DataFrame(rows, columns=[*LATENCY_COLUMNS, "batch"])
     df = df[df["runtime"].isin(schema.LATENCY_EAGER)]
-    df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size"], keep="last")
-    return df.reset_index(drop=True)
+    df = df.sort_values("start_time").drop_duplicates(["policy", "device_name", "image_size", "batch"], keep="last")
+    return side_by_side(df).drop(columns="batch").reset_index(drop=True)
+
+
+def side_by_side(latency: pd.DataFrame) -> pd.DataFrame:
+    """Per (device_name, image_size): only the rows of one timing batch (column `batch`: the
+    process that timed them, tag DRIVER: a sweep's driver or one `wam latency`), the batch that
+    timed the most policies, the newest among equals. Table III's ratios compare policies timed
+    side by side: across batches the machine's state moves them (on the 2-core VM the same flow
+    policy took 9-10 ms in one batch and 13-14 ms in another, a day later). Runs without the tag
+    form one batch."""
+    chosen = []
+    for _, group in latency.groupby(["device_name", "image_size"], sort=False):
+        batches = group.groupby("batch").agg(policies=("policy", "nunique"), newest=("start_time", "max"))
+        best = batches.sort_values(["policies", "newest"]).index[-1]
+        chosen.append(group[group["batch"] == best])
+    return pd.concat(chosen) if chosen else latency
