@@ -61,6 +61,15 @@ def test_a_claim_disagrees_when_the_interval_lies_below_zero_and_is_unresolved_a
     assert across["pairs_needed"] == pytest.approx(2309, rel=0.01)
 
 
+def test_pairs_that_all_differ_by_the_same_amount_say_their_interval_has_no_width():
+    """Two pairs at +76 points each (50 rollouts make such ties common): the t interval is the
+    point +76; the verdict follows it, and the note says why it has no width."""
+    tied = success_verdict(_trials([0.76, 0.76 - 1e-16]), CLAIM, {}, 200, 0)  # one float rounding apart
+    assert tied["verdict"] == AGREE and (tied["low_pp"], tied["high_pp"]) == pytest.approx((76.0, 76.0))
+    assert tied["detail"] == "all 2 pairs differ by the same Δ: no spread, so the interval has no width yet"
+    assert success_verdict(_trials([0.76, 0.74]), CLAIM, {}, 200, 0)["detail"] == ""
+
+
 def test_one_pair_is_unresolved_and_a_variant_that_did_not_run_has_no_verdict():
     one = _trials([0.3, 0.3, 0.3, 0.3, 0.3, 0.3]).query("task == 'peg_insertion' and seed == 0")
     r = success_verdict(one, CLAIM, {}, 200, 0)

@@ -80,7 +80,10 @@ def success_verdict(trials: pd.DataFrame, c: SuccessClaim, labels: dict, resampl
     row |= {"pairs": r["n_pairs"], "pairs_needed": pairs_needed(r["delta"], r["sd"])}
     if r["n_pairs"] < 2:
         return {**row, "verdict": UNRESOLVED, "detail": "1 (task, seed) pair: an interval needs 2"}
-    return {**row, "verdict": _verdict_from_interval(r["t_low"], r["t_high"], 0.0, above=True), "detail": ""}
+    verdict = _verdict_from_interval(r["t_low"], r["t_high"], 0.0, above=True)
+    # success rates are multiples of 1 / rollouts: a few pairs can all differ by exactly the same Δ
+    tied = f"all {r['n_pairs']} pairs differ by the same Δ: no spread, so the interval has no width yet"
+    return {**row, "verdict": verdict, "detail": tied if r["sd"] < 1e-9 else ""}  # (float rounding)
 
 
 def latency_verdict(latency: pd.DataFrame, c: LatencyClaim, labels: dict) -> dict:
