@@ -230,6 +230,19 @@ def test_a_part_of_some_variants_lists_only_theirs_on_the_tasks_and_seeds_asked(
     assert listed == ["slow.synthetic.s1", "fast.synthetic.s1"]  # the sweep's order, not the flags'
 
 
+def test_a_part_plans_the_twins_of_its_trials_which_run_once(tmp_path, store):
+    """`--variant b` where variant a has b's config (as (a)'s no_prediction has VITA-VT's):
+    the part plans both, so the report shows both, and runs the config once."""
+    variants = [{"name": n, "delta": {"loss.vis": w}} for n, w in (("a", 0.5), ("b", 0.5), ("c", 0.2))]
+    path = write_sweep(tmp_path, name="parttwins", variants=variants)
+    result = CliRunner().invoke(sweep_cli, ["plan", str(path), "--tracking-uri", store, "--variant", "b"])
+    assert result.exit_code == 0, result.output
+    rows = {line.split()[0]: line for line in result.output.splitlines()[1:] if ".synthetic." in line}
+    assert list(rows) == ["a.synthetic.s0", "b.synthetic.s0"]
+    assert rows["b.synthetic.s0"].endswith("duplicate of a.synthetic.s0")
+    assert "2 planned, 0 already FINISHED in MLflow, 1 will run." in result.output
+
+
 @pytest.mark.parametrize(
     ("flag", "value", "message"),
     [

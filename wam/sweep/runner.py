@@ -46,7 +46,7 @@ class Plan:
 @dataclass(frozen=True)
 class Part:
     """A part of a grid sweep to plan or run: its trials of these tasks, seeds and variants
-    (each empty: all).
+    (each empty: all), and the trials of other variants with the same config (a twin).
 
     A long sweep runs in parts (`wam sweep run FILE --task peg_insertion --seed 1 --variant
     vita`); a trial's config hash does not depend on the part, so a later run of the whole file
@@ -73,13 +73,16 @@ class Part:
             raise SweepError(
                 f"{sweep.path}: --task, --seed and --variant select trials of a grid sweep, not of a search"
             )
-        return [
-            t
+        chosen = {
+            t.config_hash
             for t in trials
             if (not self.tasks or t.task in self.tasks)
             and (not self.seeds or t.seed in self.seeds)
             and (not self.variants or t.variant in self.variants)
-        ]
+        }
+        # with its twins: a variant whose config equals a chosen trial's (ablation (a)'s
+        # no_prediction is VITA-VT) runs once either way, and the plan lets the report show both
+        return [t for t in trials if t.config_hash in chosen]
 
     def describe(self) -> str:
         """The parent run's PART tag: schema.PART_ALL, or e.g. "task=peg_insertion seed=0,1"."""
