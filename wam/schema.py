@@ -77,6 +77,9 @@ OFFLINE_METRICS = tuple(f"{g}_{s}" for g in OFFLINE_GROUPS for s in OFFLINE_SPAN
 )
 REFERENCE_PREDICTORS = ("const", "nn")
 HEADLINE_OFFLINE = "pos_mm_h"
+# The report's held-out tables: the headline over all held-out steps, then over those in contact,
+# where touch decides (a policy that reads touch errs less there; VITA's error is the floor without)
+HELDOUT_TABLES = (HEADLINE_OFFLINE, "pos_mm_h_contact")
 
 LATENCY_PARAMS = ("precision", "batch_size", "image_size", "n_runs", "warmup", "device_name", "inference", "runtime")
 LATENCY_EAGER = ("", "eager")  # runtime param of the PyTorch eager runs (runs older than the param: "")

@@ -35,6 +35,7 @@ class TrialSpec:
     curve: list[tuple[int, float]] = field(default_factory=list)  # eval/success_rate (step, value)
     episodes: int | None = 50  # eval/episodes logged beside each curve point (None: not logged)
     heldout: list[tuple[int, float]] = field(default_factory=list)  # val/pos_mm_h (step, value)
+    heldout_contact: list[tuple[int, float]] = field(default_factory=list)  # val/pos_mm_h_contact
     references: dict[str, float] = field(default_factory=dict)  # ref/<name>/pos_mm_h at step 0
     contact: float | None = None  # data/contact_fraction at step 0 (None: not logged)
     loss: list[tuple[int, float]] = field(default_factory=list)  # train/loss
@@ -100,6 +101,7 @@ def log_trial(
     metrics += [Metric(schema.EPISODES, spec.episodes, now, s) for s, _ in spec.curve if spec.episodes]
     metrics += [Metric(schema.TRAIN_LOSS, v, now, s) for s, v in spec.loss]
     metrics += [Metric(schema.val_metric(schema.HEADLINE_OFFLINE), v, now, s) for s, v in spec.heldout]
+    metrics += [Metric(schema.val_metric("pos_mm_h_contact"), v, now, s) for s, v in spec.heldout_contact]
     metrics += [
         Metric(schema.ref_metric(name, schema.HEADLINE_OFFLINE), v, now, 0) for name, v in spec.references.items()
     ]

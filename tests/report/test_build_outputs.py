@@ -49,6 +49,24 @@ def test_heldout_table_counts_each_finished_trial_at_its_last_evaluation(store, 
     title = "Held-out chunk error (val/pos_mm_h)"
     assert lines[0] == f"**{title}**"  # the table's own file keeps its title
     assert f"\n## {title}\n\n| Task |" in index and f"**{title}**\n" not in index  # the index gives it once
+    assert "no FINISHED trial logged `val/pos_mm_h_contact`" in index  # the contact table says why it is absent
+
+
+def test_a_second_heldout_table_gives_the_error_at_the_steps_in_contact(store, tmp_path):
+    """Where touch decides: the chunk error at the held-out steps in contact, its own table
+    (heldout_contact.*), last evaluation of each FINISHED trial, VITA-VT beside VITA."""
+    client, _, root = store
+    specs = [
+        TrialSpec(v, "peg_insertion", 0, best=0.5, heldout=[(500, 0.5)], heldout_contact=[(250, 0.3), (500, c)])
+        for v, c in (("vita", 0.15), ("vita_vt", 0.09))
+    ]
+    log_sweep(client, root, "exp-heldc", "heldc", specs)
+    report = _build(client, "heldc", tmp_path, "heldout_table")
+    assert [o.files[0] for o in report.outputs] == ["heldout.md", "heldout_contact.md"]
+    lines = (tmp_path / "heldout_contact.md").read_text().splitlines()
+    assert lines[0] == "**Held-out chunk error (val/pos_mm_h_contact)**"
+    assert lines[4] == "| Peg Insertion | **0.090** <sup>n=1</sup> | 0.150 <sup>n=1</sup> |"
+    assert "at each trial's last evaluation, at the steps in contact: mean absolute error" in lines[-2] + lines[-1]
 
 
 def test_outputs_without_data_leave_a_note_and_the_others_are_written(store, tmp_path):

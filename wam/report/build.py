@@ -149,19 +149,23 @@ def curve_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: R
 
 
 def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d: ReportDefinition, formats) -> None:
-    """The held-out chunk error of the main comparison at each trial's last evaluation."""
-    key = schema.val_metric(schema.HEADLINE_OFFLINE)
+    """The held-out chunk errors of the main comparison at each trial's last evaluation: one
+    table per schema.HELDOUT_TABLES metric (heldout.*, then heldout_contact.*)."""
     rows = main_rows(runs.trials, d)
-    rows = rows[rows["status"] == "FINISHED"]
-    values = histories[(histories["key"] == key) & histories["trial_id"].isin(set(rows["trial_id"]))]
-    if values.empty:
-        report.notes.append(f"Held-out table: no FINISHED trial logged `{key}` (data.val_fraction = 0?).")
-        return
-    last = values.sort_values("step").groupby("trial_id").tail(1)
-    table, csv = tables.heldout_table(
-        last, references(histories, schema.HEADLINE_OFFLINE), key, d.order(last["variant"]), d.labels
-    )
-    _write_table(report, "heldout", table, csv, formats)
+    finished = set(rows.loc[rows["status"] == "FINISHED", "trial_id"])
+    for metric in schema.HELDOUT_TABLES:
+        key = schema.val_metric(metric)
+        values = histories[(histories["key"] == key) & histories["trial_id"].isin(finished)]
+        if values.empty:
+            report.notes.append(f"Held-out table: no FINISHED trial logged `{key}` (data.val_fraction = 0?).")
+            continue
+        last = values.sort_values("step").groupby("trial_id").tail(1)
+        phase = metric.removeprefix(schema.HEADLINE_OFFLINE).lstrip("_")  # "" or one of schema.OFFLINE_PHASES
+        steps = f", at the steps in {phase}" if phase else ""
+        table, csv = tables.heldout_table(
+            last, references(histories, metric), key, d.order(last["variant"]), d.labels, steps
+        )
+        _write_table(report, f"heldout_{phase}" if phase else "heldout", table, csv, formats)
 
 
 def latency_groups(latency: pd.DataFrame) -> list[tuple[tuple[str, int], pd.DataFrame]]:

@@ -69,8 +69,8 @@ HISTORY_KEYS = (
     schema.SUCCESS_RATE,
     schema.EPISODES,
     schema.TRAIN_LOSS,
-    schema.val_metric(schema.HEADLINE_OFFLINE),
-    *(schema.ref_metric(p, schema.HEADLINE_OFFLINE) for p in schema.REFERENCE_PREDICTORS),
+    *(schema.val_metric(m) for m in schema.HELDOUT_TABLES),
+    *(schema.ref_metric(p, m) for m in schema.HELDOUT_TABLES for p in schema.REFERENCE_PREDICTORS),
 )
 # A history is read for many runs at a time, through the MLflow store behind the client
 # (MlflowClient reads one run's): from a tracking server (runs, points) = SERVER_BULK a request,

@@ -111,12 +111,18 @@ def _empty_notes(trials: pd.DataFrame, empty: list, metric: str, labels: dict) -
 
 
 def heldout_table(
-    last: pd.DataFrame, references: dict[str, pd.Series], metric: str, variants: list[str], labels: dict[str, str]
+    last: pd.DataFrame,
+    references: dict[str, pd.Series],
+    metric: str,
+    variants: list[str],
+    labels: dict[str, str],
+    steps: str = "",
 ) -> tuple[Table, pd.DataFrame]:
     """Tasks x (variants, then reference predictors): the held-out `metric` of each trial's last
     evaluation, mean ± population std over seeds; lowest mean per task in bold (lower is better).
 
-    last: one row per trial (task, variant, seed, value); references: {name: value per task}."""
+    last: one row per trial (task, variant, seed, value); references: {name: value per task};
+    steps: which held-out steps the metric covers, as the note words it (", at the steps in ...")."""
     stats = (
         last.groupby(["task", "variant"])["value"]
         .agg(mean="mean", std=lambda v: float(np.std(v, ddof=0)), n="size")
@@ -149,8 +155,8 @@ def heldout_table(
         rows.append(row)
     header = ["Task"] + [labels.get(v, v) for v in variants] + [f"ref: {name}" for name in references]
     notes = [
-        f"`{metric}` on held-out demonstration episodes at each trial's last evaluation: mean absolute "
-        "error of the predicted chunk's position deltas against the demonstration (mm per step, over "
+        f"`{metric}` on held-out demonstration episodes at each trial's last evaluation{steps}: mean "
+        "absolute error of the predicted chunk's position deltas against the demonstration (mm per step, over "
         "the executed h steps); mean ± population std over seeds (n per cell). Lower is better; bold: "
         "lowest per task, the references included.",
         "References on the same windows: const = the mean training action at every step; nn = the chunk "
