@@ -83,6 +83,14 @@ def test_ties_are_all_bold():
     assert "n=2 seeds per cell" in table.notes[0]
 
 
+def test_a_cell_count_is_a_whole_number_where_another_task_lacks_a_variant():
+    """Peg: a with 2 seeds, b with 1; usb: only a (b absent): every cell says n=2 / n=1."""
+    runs = [("a", "peg", 0), ("a", "peg", 1), ("b", "peg", 0), ("a", "usb", 0), ("a", "usb", 1)]
+    rows = [{"variant": v, "task": t, "seed": s, "status": "FINISHED", "success_rate_best": 0.5} for v, t, s in runs]
+    table, _ = success_table(pd.DataFrame(rows), "success_rate_best", ["a", "b"], {})
+    assert [[c.suffix for c in row[1:]] for row in table.rows] == [["n=2", "n=1"], ["n=2", "a"]]
+
+
 def test_paper_std_convention_is_population_std():
     """Table I: 92.67 ± 2.49 and 71.33 ± 0.94 from three 50-rollout seeds are ddof=0 numbers."""
     rows = [

@@ -55,7 +55,7 @@ def success_table(
                 empty.append((task, variant))
                 row.append(Cell(EMPTY, suffix="a"))
                 continue
-            suffix = f"n={stat.n}" if len(ns) > 1 else ""
+            suffix = f"n={int(stat.n)}" if len(ns) > 1 else ""  # reindex makes n float where a cell is absent
             pm = f"{stat.std:.2f}" if stat.n > 1 else ""
             row.append(Cell(f"{stat.mean:.2f}", pm=pm, bold=bool(is_bold), suffix=suffix))
         rows.append(row)
