@@ -545,6 +545,19 @@ def test_a_training_step_runs_in_training_mode_whatever_mode_it_finds(tmp_path):
     assert any(modes[0]) and modes[1] == modes[0]
 
 
+def test_a_checkpoint_from_before_a_later_key_resumes_while_the_key_holds_its_origin(tmp_path):
+    """A trial killed before `task.ground_pin` existed (its checkpoint's config lacks the key) has
+    the same config hash today, so its sweep hands it the old folder: resuming must accept the
+    missing key at its origin value (False), and still refuse it at any other."""
+    config = load_config("cpu_small")
+    saved = config.to_dict()
+    del saved["task"]["ground_pin"]
+    wam.train.check_same_config(saved, config, tmp_path / "last.pt")
+    grounded = config.model_copy(update={"task": config.task.model_copy(update={"ground_pin": True})})
+    with pytest.raises(ValueError, match=r"cannot resume, the config changed \(task.ground_pin: False -> True\)"):
+        wam.train.check_same_config(saved, grounded, tmp_path / "last.pt")
+
+
 def test_resuming_from_another_configs_checkpoint_is_refused(tmp_path):
     """An interrupted run's last.pt copied into a fresh workdir (no config.yaml there): the
     checkpoint's own config is compared too."""

@@ -37,7 +37,15 @@ import yaml
 
 from wam import schema
 from wam.checkpoint import load_policy, read_checkpoint, rng_state, save_checkpoint, set_rng_state
-from wam.config import RESULT_NEUTRAL_KEYS, SYNTHETIC_TASK, Config, TrainConfig, flatten, read_config_file
+from wam.config import (
+    LATER_KEYS_AT_THEIR_ORIGIN,
+    RESULT_NEUTRAL_KEYS,
+    SYNTHETIC_TASK,
+    Config,
+    TrainConfig,
+    flatten,
+    read_config_file,
+)
 from wam.data.loader import held_out_loader, make_loader
 from wam.data.sampler import EpisodeWindows, split_episodes
 from wam.data.stats import compute_stats
@@ -221,8 +229,10 @@ def resume(trainer: Trainer) -> None:
 
 
 def check_same_config(saved: dict, config: Config, path: Path) -> None:
-    """ValueError naming every changed key, unless only RESULT_NEUTRAL_KEYS differ."""
-    saved_flat, current = flatten(saved), config.flat()
+    """ValueError naming every changed key, unless only RESULT_NEUTRAL_KEYS differ. A key added
+    since the checkpoint was written counts as its LATER_KEYS_AT_THEIR_ORIGIN value there (the
+    config hash makes the same assumption, so the sweep hands such a trial its old folder)."""
+    saved_flat, current = {**LATER_KEYS_AT_THEIR_ORIGIN, **flatten(saved)}, config.flat()
     changed = sorted(k for k in current if saved_flat.get(k) != current[k] and k not in RESULT_NEUTRAL_KEYS)
     if changed:
         diffs = ", ".join(f"{k}: {saved_flat.get(k)!r} -> {current[k]!r}" for k in changed)
