@@ -20,7 +20,7 @@ import pandas as pd
 
 from wam import schema
 from wam.report import claims, figures, render, robot, tables
-from wam.report.collect import SweepRuns
+from wam.report.collect import LATENCY_GROUP, SweepRuns
 from wam.report.definition import ReportDefinition
 from wam.report.stats import paired_delta, pairs_needed, unique_runs
 
@@ -170,7 +170,7 @@ def heldout_outputs(report: Report, histories: pd.DataFrame, runs: SweepRuns, d:
 
 def latency_groups(latency: pd.DataFrame) -> list[tuple[tuple[str, int], pd.DataFrame]]:
     """[((device, image size), rows)] of the latency runs: policies compare on equal terms only."""
-    return list(latency.groupby(["device_name", "image_size"], sort=False)) if not latency.empty else []
+    return list(latency.groupby(LATENCY_GROUP, sort=False)) if not latency.empty else []
 
 
 def latency_outputs(report: Report, latency: pd.DataFrame, d: ReportDefinition, formats) -> None:

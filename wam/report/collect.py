@@ -449,6 +449,7 @@ LATENCY_PARAMS, LATENCY_METRICS = schema.LATENCY_PARAMS, schema.LATENCY_METRICS
 
 
 LATENCY_COLUMNS = ("policy", "device", "start_time", "run_id", *LATENCY_PARAMS, *LATENCY_METRICS)
+LATENCY_GROUP = ["device_name", "image_size"]  # policies compare only within one device and image size
 
 
 def latency_from_reports(trials_csv: list[Path]) -> pd.DataFrame:
@@ -500,7 +501,7 @@ def side_by_side(latency: pd.DataFrame) -> pd.DataFrame:
     policy took 9-10 ms in one batch and 13-14 ms in another, a day later). Runs without the tag
     form one batch."""
     chosen = []
-    for _, group in latency.groupby(["device_name", "image_size"], sort=False):
+    for _, group in latency.groupby(LATENCY_GROUP, sort=False):
         batches = group.groupby("batch").agg(policies=("policy", "nunique"), newest=("start_time", "max"))
         best = batches.sort_values(["policies", "newest"]).index[-1]
         chosen.append(group[group["batch"] == best])
