@@ -60,11 +60,12 @@ def make_task_env(name: str, image_size: int):
     return make_env(TaskConfig(name=name), image_size)
 
 
-def write(name: str, args: argparse.Namespace, per_task: dict[str, Any]) -> Path:
-    """Write benchmarks/results/<name>[_quick]_<S>px.json with the machine and the arguments."""
+def write(name: str, args: argparse.Namespace, per_task: dict[str, Any], key: str = "tasks") -> Path:
+    """Write benchmarks/results/<name>[_quick]_<S>px.json with the machine, the arguments and the
+    results under `key`."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}{'_quick' if args.quick else ''}_{args.image_size}px.json"
-    payload = {"machine": platform.platform(), "processor": platform.processor(), "args": vars(args), "tasks": per_task}
+    payload = {"machine": platform.platform(), "processor": platform.processor(), "args": vars(args), key: per_task}
     path.write_text(json.dumps(payload, indent=2))
     print(f"wrote {path}")
     return path

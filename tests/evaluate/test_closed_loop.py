@@ -10,9 +10,11 @@ import torch
 from tests.sim.conftest import TINY_POLICY, tiny_config
 from wam import make_policy
 from wam.checkpoint import load_policy, save_checkpoint
+from wam.configure import with_values
 from wam.evaluate.actors import HeldTouch
 from wam.evaluate.closed_loop import PolicyEvaluator, evaluate_checkpoint, evaluate_policy
 from wam.policies import registered_policies
+from wam.policies.base import eval_mode
 from wam.train import run_trial
 
 
@@ -48,6 +50,43 @@ def test_one_worker_pool_serves_every_evaluation_of_a_trial():
     for a, b in zip(second.episodes, serial.episodes):
         np.testing.assert_allclose(a.final_proprio, b.final_proprio, atol=1e-5)
     assert [e.final_proprio for e in first.episodes] != [e.final_proprio for e in second.episodes]
+
+
+def test_a_policy_in_lockstep_answers_the_running_episodes_in_one_pass(monkeypatch):
+    """eval.batch = 3 over 4 episodes: calls of 3 (then 1), the touch-held control's too; each
+    row of a batched call is the chunk that row's input gets alone (to float rounding: the
+    episodes then differ from one at a time by what the simulator makes of 1e-7; the lockstep
+    itself hands each episode its own chunk, tests/sim/test_lockstep.py). A policy with
+    per-episode state is refused."""
+    config = tiny_config(*TINY_POLICY, "task.max_steps=6", "horizon.execute=2", "eval.episodes=4")
+    torch.manual_seed(0)
+    policy = make_policy(config)
+    calls = []
+    forward = policy.predict_action_chunk
+
+    def recorded(obs):
+        chunks = forward(obs)
+        calls.append((obs, chunks))
+        return chunks
+
+    monkeypatch.setattr(policy, "predict_action_chunk", recorded)
+    lockstep = with_values(config, {"eval.batch": 3})
+    for hold_touch in (False, True):
+        alone = evaluate_policy(policy, config, hold_touch=hold_touch)
+        assert {len(chunks) for _, chunks in calls} == {1}
+        calls.clear()
+        together = evaluate_policy(policy, lockstep, hold_touch=hold_touch)
+        assert [len(chunks) for _, chunks in calls] == [3, 3, 3, 1, 1, 1]  # 3 chunks of 2 steps each
+        assert [e.seed for e in together.episodes] == [e.seed for e in alone.episodes]
+        assert [e.length for e in together.episodes] == [6] * 4
+        with torch.inference_mode(), eval_mode(policy):
+            for obs, chunks in calls[:3]:
+                rows = torch.cat([forward({k: v[i : i + 1] for k, v in obs.items()}) for i in range(3)])
+                torch.testing.assert_close(chunks, rows, atol=1e-5, rtol=0)
+        calls.clear()
+    policy.__class__ = type("Remembers", (type(policy),), {"reset": lambda self: None})
+    with pytest.raises(ValueError, match="Remembers keeps per-episode state"):
+        evaluate_policy(policy, lockstep)
 
 
 def _checkpoint(tmp_path, *overrides):

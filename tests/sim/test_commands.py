@@ -23,7 +23,9 @@ def wam(*args: str):
 
 
 def test_zero_policy_fails_and_expert_succeeds(tmp_path):
-    zero = wam("eval", "--policy", "zero", *TINY_EVAL, "--max-steps", "30", "--json", tmp_path / "z.json")
+    zero = wam(
+        "eval", "--policy", "zero", *TINY_EVAL, "--max-steps", "30", "--batch", "2", "--json", tmp_path / "z.json"
+    )
     expert = wam("eval", "--expert", *TINY_EVAL, "--json", tmp_path / "e.json")
     assert zero.exit_code == 0 and expert.exit_code == 0, zero.output + expert.output
     zero_rate = json.loads((tmp_path / "z.json").read_text())["success_rate"]
@@ -80,6 +82,8 @@ def test_bad_input_is_one_paragraph_and_exit_2(tmp_path):
     )
     mismatch = wam("eval", tmp_path / "a6.pt", "--episodes", "1")
     assert mismatch.exit_code == 2 and "action (6,)" in mismatch.stderr and "action (7,)" in mismatch.stderr
+    both = wam("eval", tmp_path / "a6.pt", "--batch", "2", "--workers", "2")
+    assert both.exit_code == 2 and "eval.batch = 2" in both.stderr and "eval.workers = 2" in both.stderr
     missing = wam("eval", tmp_path / "nothing.pt")
     assert missing.exit_code == 2 and "nothing.pt" in missing.stderr
     neither = wam("eval")

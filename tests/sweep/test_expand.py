@@ -74,6 +74,7 @@ def test_a_variant_naming_an_unknown_key_fails_with_file_variant_and_line(tmp_pa
 def test_config_hash_ignores_pacing_keys_only():
     a = load_config("cpu_small")
     assert config_hash(a) == config_hash(load_config("cpu_small", ["train.log_every=7", "eval.workers=2"]))
+    assert config_hash(a) == config_hash(load_config("cpu_small", ["eval.batch=10"]))
     assert config_hash(a) != config_hash(load_config("cpu_small", ["train.lr=0.001"]))
     assert config_hash(a) != config_hash(load_config("cpu_small", ["train.seed=1"]))
 

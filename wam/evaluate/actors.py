@@ -1,7 +1,8 @@
 """Trained policies as actor factories for the simulator ((env, seed) -> act_fn).
 
 `LivePolicy` runs a policy object in this process (through `predict_chunks`, the PyTorch
-inference call wam.deploy's PyTorch adapter shares). `HeldTouch` wraps any factory so its
+inference call wam.deploy's PyTorch adapter shares); its act_fns join batches when episodes run
+in lockstep (eval.batch, wam.sim.lockstep). `HeldTouch` wraps any factory so its
 actors see both force fields held at the episode's first reading (the grasp at rest in free
 air): the control that tells a policy's use of touch from the capacity its tactile branch adds.
 `ShippedPolicy` carries only the config dict and the path of a weights file, so it pickles
@@ -29,18 +30,35 @@ _BUILT: dict[str, tuple[int, LivePolicy]] = {}  # per worker process: state path
 
 
 class LivePolicy:
-    """Runs `policy` in this process on its own device; resets it at every episode start."""
+    """Runs `policy` in this process on its own device; resets it at every episode start. Its
+    act_fns join batches (wam.sim.lockstep): one forward pass answers every running episode."""
 
     def __init__(self, policy: Any, config: Config):
         self.policy, self.config = policy, config
 
-    def __call__(self, env: Any, seed: int) -> Any:
+    def __call__(self, env: Any, seed: int) -> PolicyActor:
         self.policy.reset()
-        return self.act
+        return PolicyActor(self)
 
-    def act(self, history: dict[str, np.ndarray]) -> np.ndarray:
+    def prepare(self, history: Mapping[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """An observation history -> policy-input tensors with batch dim 1."""
+        return env_obs_to_policy(history, self.config)
+
+    def act_many(self, inputs: list[dict[str, torch.Tensor]]) -> np.ndarray:
+        """(B, H, A) physical actions for B `prepare`d inputs, in one forward pass."""
+        return predict_chunks(self.policy, {k: torch.cat([x[k] for x in inputs]) for k in inputs[0]})
+
+
+class PolicyActor:
+    """One episode's act_fn of a LivePolicy (wam.sim.lockstep.BatchedActFn): alone it is a
+    batch of one; in lockstep its `prepare`d history joins the others' in `batch`."""
+
+    def __init__(self, live: LivePolicy):
+        self.prepare, self.batch = live.prepare, live.act_many
+
+    def __call__(self, history: Mapping[str, np.ndarray]) -> np.ndarray:
         """(H, A) physical actions for the observation history."""
-        return predict_chunks(self.policy, env_obs_to_policy(history, self.config))[0]
+        return self.batch([self.prepare(history)])[0]
 
 
 def predict_chunks(policy: Any, obs: Mapping[str, torch.Tensor]) -> np.ndarray:
@@ -64,16 +82,24 @@ class HeldTouch:
 
 class _HeldTouchActor:
     """act_fn wrapper: the first history's force fields (every frame of it is the episode's
-    first observation) replace the pads' fields of every later history."""
+    first observation) replace the pads' fields of every later history. It joins the batches
+    of the act_fn it wraps (wam.sim.lockstep), if that one does."""
 
     def __init__(self, act: Any):
         self.act = act
+        self.batch = getattr(act, "batch", None)
         self.held: dict[str, np.ndarray] | None = None
 
-    def __call__(self, history: dict[str, np.ndarray]) -> np.ndarray:
+    def held_view(self, history: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         if self.held is None:
             self.held = {pad: np.array(history[pad]) for pad in PADS}
-        return self.act({**history, **self.held})
+        return {**history, **self.held}
+
+    def prepare(self, history: Mapping[str, np.ndarray]) -> Any:
+        return self.act.prepare(self.held_view(history))
+
+    def __call__(self, history: Mapping[str, np.ndarray]) -> np.ndarray:
+        return self.act(self.held_view(history))
 
 
 class ShippedPolicy:
@@ -100,5 +126,4 @@ class ShippedPolicy:
         if version != self.version:
             actor.policy.load_inference_state_dict(torch.load(self.state_path, weights_only=True, mmap=True))
             _BUILT[key] = (self.version, actor)
-        actor.policy.reset()
-        return actor.act
+        return actor(env, seed)

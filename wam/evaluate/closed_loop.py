@@ -2,7 +2,8 @@
 
 Observation history is handled as in training (horizon.obs frames, the first repeated at the
 episode start; wam.data.obs.env_obs_to_policy converts them). With eval.workers > 1 the
-policy travels to the worker processes as a ShippedPolicy (config + weights file).
+policy travels to the worker processes as a ShippedPolicy (config + weights file); with
+eval.batch > 1 it answers that many episodes in one forward pass (wam.sim.lockstep).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from wam.config import Config, ConfigError, TaskConfig
 from wam.configure import with_values
 from wam.evaluate.actors import HeldTouch, LivePolicy, ShippedPolicy
 from wam.policies import model_modules
-from wam.policies.base import eval_mode
+from wam.policies.base import Policy, eval_mode
 from wam.shapes import ACTION_DIM
 from wam.sim.evaluate import ClosedLoopEvaluator, EvalResult
 
@@ -47,6 +48,7 @@ class PolicyEvaluator:
 
     def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
         """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
+        check_lockstep(policy, self.config)
         with eval_mode(policy):
             factory: ShippedPolicy | LivePolicy
             if self.closed_loop.parallel:
@@ -57,6 +59,16 @@ class PolicyEvaluator:
             else:
                 factory = LivePolicy(policy, self.config)
             return self.closed_loop.evaluate(HeldTouch(factory) if self.hold_touch else factory, step, video_path)
+
+
+def check_lockstep(policy: Any, config: Config) -> None:
+    """ValueError for eval.batch > 1 with a policy that keeps per-episode state (overrides
+    Policy.reset): in lockstep its episodes interleave (wam.sim.lockstep)."""
+    if config.eval.batch > 1 and type(policy).reset is not Policy.reset:
+        raise ValueError(
+            f"eval.batch = {config.eval.batch} runs episodes interleaved, but {type(policy).__name__} "
+            "keeps per-episode state (it overrides Policy.reset): evaluate it with eval.batch = 1"
+        )
 
 
 def evaluate_policy(

@@ -28,6 +28,12 @@ from wam.sim.signals import MIN_IMAGE_PX
 @click.option("--task", default=None, help="Task name (default: the checkpoint's/config's).")
 @click.option("--episodes", type=click.IntRange(min=1), default=None, help="Episodes (eval.episodes).")
 @click.option("--workers", type=click.IntRange(min=1), default=None, help="Processes (eval.workers).")
+@click.option(
+    "--batch",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Episodes in lockstep, the policy's calls batched (eval.batch).",
+)
 @click.option("--seed", type=int, default=None, help="First episode seed (eval.seed).")
 @click.option("--max-steps", type=click.IntRange(min=1), default=None, help="Time limit (task.max_steps).")
 @click.option(
@@ -64,6 +70,7 @@ def eval_command(
     task: str | None,
     episodes: int | None,
     workers: int | None,
+    batch: int | None,
     seed: int | None,
     max_steps: int | None,
     image_size: int | None,
@@ -78,7 +85,12 @@ def eval_command(
     from wam.sim.evaluate import evaluate_named
 
     keys = dict(
-        task__name=task, eval__episodes=episodes, eval__workers=workers, eval__seed=seed, task__max_steps=max_steps
+        task__name=task,
+        eval__episodes=episodes,
+        eval__workers=workers,
+        eval__batch=batch,
+        eval__seed=seed,
+        task__max_steps=max_steps,
     )
     if expert and actor:
         raise ValueError("give either --expert or --policy, not both")

@@ -3,7 +3,9 @@
 Episode i starts from env.reset(eval.seed + i), the same starts for every policy. This module
 knows nothing of policies: an actor factory ((env, seed) -> act_fn) is all it runs, e.g. the
 scripted expert, the zero policy, or a trained policy wrapped by wam.evaluate. With
-eval.workers > 1 the episodes run in worker processes (forkserver, wam.sim.rollout).
+eval.workers > 1 the episodes run in worker processes (forkserver, wam.sim.rollout); with
+eval.batch > 1, that many at a time in lockstep in this process, a policy's calls batched
+(wam.sim.lockstep).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from wam.config import Config
 from wam.shapes import ACTION_DIM
+from wam.sim.lockstep import LockstepRunner
 from wam.sim.rollout import ActFn, ActorFactory, EpisodeJob, EpisodeResult, EpisodeRunner
 from wam.sim.video import check_video_path, write_video
 
@@ -120,10 +123,11 @@ def eval_seeds(config: Config) -> list[int]:
 class ClosedLoopEvaluator:
     """eval.episodes episodes per `evaluate` call, from the seeds `eval_seeds(config)`.
 
-    A context manager: with eval.workers > 1 its worker pool (one env per worker) stays up for
-    every call, so a training trial that evaluates every eval.every steps starts it once;
-    each call brings its own actor factory (e.g. new policy weights). `preload`: modules
-    the worker processes import before forking (the policy modules).
+    A context manager: with eval.workers > 1 its worker pool (one env per worker), with
+    eval.batch > 1 its lockstep envs, stay up for every call, so a training trial that
+    evaluates every eval.every steps starts them once; each call brings its own actor factory
+    (e.g. new policy weights). `preload`: modules the worker processes import before forking
+    (the policy modules).
     """
 
     def __init__(self, config: Config, execute: int, n_obs: int, preload: tuple[str, ...] = ()):
@@ -136,7 +140,12 @@ class ClosedLoopEvaluator:
             max_steps=config.task.max_steps,
             n_obs=n_obs,
         )
-        self.runner = EpisodeRunner(job, min(config.eval.workers, max(1, len(self.seeds))), preload)
+        batch = min(config.eval.batch, max(1, len(self.seeds)))
+        self.runner: EpisodeRunner | LockstepRunner = (
+            LockstepRunner(job, batch)
+            if batch > 1
+            else EpisodeRunner(job, min(config.eval.workers, max(1, len(self.seeds))), preload)
+        )
 
     @property
     def parallel(self) -> bool:

@@ -117,6 +117,93 @@ class _Recorder:
         return {k: np.stack(v) for k, v in self.steps.items()}
 
 
+class Episode:
+    """One closed-loop episode, advanced a chunk at a time by its caller: `view()` is the act_fn's
+    input, `act(chunk, labels)` executes a chunk, `fail(exc)` ends it on an act_fn fault;
+    `done` once it succeeded or failed, then `result()`. `rollout` drives one with its act_fn;
+    wam.sim.lockstep drives several at once, their act calls batched.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        seed: int,
+        execute: int,
+        max_steps: int | None = None,
+        record_video: bool = False,
+        n_obs: int = 1,
+        record_steps: bool = False,
+        action_dim: int = ACTION_DIM,
+    ):
+        self.env, self.seed, self.execute, self.action_dim = env, seed, execute, action_dim
+        self.max_steps = int(env.time_limit if max_steps is None else max_steps)
+        self.obs = env.reset(seed)
+        self.history = History(self.obs, n_obs)
+        self.recorder = _Recorder(self.obs, record_video, record_steps)
+        self.t, self.success = 0, False
+        self.failure: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.failure is not None
+
+    def view(self) -> Obs:
+        """The observation history for the next act call (see the module docstring)."""
+        return self.history.view()
+
+    def fail(self, exc: Exception) -> None:
+        """End the episode: the act_fn raised `exc` (or gave a chunk check_chunk refused)."""
+        self.failure = f"act_fn failed at step {self.t}: {type(exc).__name__}: {exc}"
+
+    def act(self, raw: Any, labels: Any = None) -> None:
+        """Execute the first `execute` actions of act_fn output `raw` ((H, A)), recording
+        `labels` ((H, A), default: the chunk) as the steps' actions; a chunk check_chunk refuses
+        fails the episode instead."""
+        try:
+            chunk = check_chunk(raw, self.execute, self.action_dim)
+        except Exception as exc:  # ChunkError, or an output numpy cannot read as an array
+            self.fail(exc)
+            return
+        labels = chunk if labels is None else np.asarray(labels, dtype=np.float32)
+        for action, label in zip(chunk[: self.execute], labels):
+            next_obs, info = self.env.step(action)
+            self.recorder.record(self.obs, label, next_obs)
+            self.obs, self.t = next_obs, self.t + 1
+            self.history.push(self.obs)
+            self.success = bool(info["success"])
+            if self.success:
+                return
+            if info.get("done") or self.t >= self.max_steps:
+                self.failure = _end_reason(info, self.t, self.max_steps)
+                return
+
+    def step(self, act_fn: ActFn) -> None:
+        """Ask `act_fn` once and execute its chunk; any fault of it fails the episode."""
+        try:
+            raw = act_fn(self.view())
+        except Exception as exc:  # any act_fn fault is this episode's failure, never a crash
+            self.fail(exc)
+            return
+        self.act(raw, getattr(act_fn, "labels", None))
+
+    def run(self, act_fn: ActFn) -> EpisodeResult:
+        """Step with `act_fn` until the episode is done; its result."""
+        while not self.done:
+            self.step(act_fn)
+        return self.result()
+
+    def result(self) -> EpisodeResult:
+        return EpisodeResult(
+            seed=self.seed,
+            success=self.success,
+            length=self.t,
+            failure=self.failure,
+            final_proprio=[float(x) for x in self.obs["proprio"]],
+            frames=self.recorder.frames,
+            steps=self.recorder.stacked_steps(),
+        )
+
+
 def rollout(
     env: Any,
     act_fn: ActFn,
@@ -133,39 +220,7 @@ def rollout(
     max_steps defaults to env.time_limit. The episode succeeds iff the env reports
     info["success"]; the first step where it does ends the episode.
     """
-    max_steps = int(env.time_limit if max_steps is None else max_steps)
-    obs = env.reset(seed)
-    history = History(obs, n_obs)
-    recorder = _Recorder(obs, record_video, record_steps)
-    t, success, failure = 0, False, None
-    while failure is None and not success:
-        try:
-            chunk = check_chunk(act_fn(history.view()), execute, action_dim)
-        except Exception as exc:  # any act_fn fault is this episode's failure, never a crash
-            failure = f"act_fn failed at step {t}: {type(exc).__name__}: {exc}"
-            break
-        labels = getattr(act_fn, "labels", None)
-        labels = chunk if labels is None else np.asarray(labels, dtype=np.float32)
-        for action, label in zip(chunk[:execute], labels):
-            next_obs, info = env.step(action)
-            recorder.record(obs, label, next_obs)
-            obs, t = next_obs, t + 1
-            history.push(obs)
-            success = bool(info["success"])
-            if success:
-                break
-            if info.get("done") or t >= max_steps:
-                failure = _end_reason(info, t, max_steps)
-                break
-    return EpisodeResult(
-        seed=seed,
-        success=success,
-        length=t,
-        failure=failure,
-        final_proprio=[float(x) for x in obs["proprio"]],
-        frames=recorder.frames,
-        steps=recorder.stacked_steps(),
-    )
+    return Episode(env, seed, execute, max_steps, record_video, n_obs, record_steps, action_dim).run(act_fn)
 
 
 def _end_reason(info: Mapping[str, Any], t: int, max_steps: int) -> str:
@@ -204,24 +259,25 @@ class EpisodeJob:
 
         return make_env(TaskConfig.model_validate(self.task), self.image_size)
 
+    def actor_factory(self, factory: ActorFactory | None) -> ActorFactory:
+        """`factory`, else the job's; ValueError when neither is given."""
+        factory = factory or self.factory
+        if factory is None:
+            raise ValueError("EpisodeJob: no actor factory (the job has none and none was given)")
+        return factory
+
+    def start(self, env: Any, seed: int, record_video: bool, factory: ActorFactory) -> tuple[ActFn, Episode]:
+        """The episode from env.reset(seed) and its act_fn (`factory` called before the reset)."""
+        actor = factory(env, seed)
+        episode = Episode(env, seed, self.execute, self.max_steps, record_video, self.n_obs, self.record_steps)
+        return actor, episode
+
     def run(
         self, env: Any, seed: int, record_video: bool = False, factory: ActorFactory | None = None
     ) -> EpisodeResult:
         """One episode from env.reset(seed) with `factory`'s actor (default: the job's)."""
-        factory = factory or self.factory
-        if factory is None:
-            raise ValueError("EpisodeJob.run: no actor factory (the job has none and none was given)")
-        actor = factory(env, seed)
-        return rollout(
-            env,
-            actor,
-            seed,
-            self.execute,
-            self.max_steps,
-            record_video=record_video,
-            n_obs=self.n_obs,
-            record_steps=self.record_steps,
-        )
+        actor, episode = self.start(env, seed, record_video, self.actor_factory(factory))
+        return episode.run(actor)
 
 
 _WORKER: dict[str, Any] = {}  # per worker process: its job and its env
