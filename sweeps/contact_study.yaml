@@ -19,6 +19,12 @@
 # costs up to 50 x 38 x 0.69 s = 22 min of policy calls plus ~3 min of simulation; DP trains at
 # 5.5 steps/s (18 min for 6000 steps). A trial then takes about 18 min (flow; gear 30), 30 min
 # (Tactile-WAM) and 70 min (DP, DP-VT): the study's 63 trials about 19 h on 2 cores, in parts.
+# Measured after peg seed 0: a DP's evaluations took 27-32 min each. From then on the diffusion
+# families evaluate 25 episodes in lockstep (eval.batch 25: one forward pass answers the 25
+# running episodes; the same starts, other noise samples from the same distribution;
+# docs/simulation.md), measured by benchmarks/eval_lockstep.py at 7.8x the episodes per minute
+# for DP and 1.9x for Tactile-WAM (2026-12-25, beside two trials). eval.batch is not in the
+# config hash: peg seed 0's diffusion trials, evaluated one episode at a time, still count.
 #   wam sweep run sweeps/contact_study.yaml && wam report sweeps/contact_study.yaml
 name: contact_study
 experiment: agile-wam-contact-study
@@ -38,9 +44,10 @@ variants:
     delta: {action.normalization: mean_std, model.action_ae_lr_scale: 10.0}
   - from: ../ablations/policies.yaml          # the diffusion families with touch
     only: [tactile_wam, dp_vt]
-    delta: {obs.tactile_pad: both}
+    delta: {obs.tactile_pad: both, eval.batch: 25}
   - from: ../ablations/policies.yaml
     only: [dp]
+    delta: {eval.batch: 25}
   - from: ../ablations/world_modeling.yaml    # no_prediction = VITA-VT: runs once
     only: [no_prediction, enlarged_latent_no_wm]
     delta: {action.normalization: mean_std, model.action_ae_lr_scale: 10.0, obs.tactile_pad: both}
