@@ -47,7 +47,6 @@ def test_yaml_file_then_overrides_win(tmp_path):
         (["obs.image_size=0"], "obs.image_size"),
         (["task.socket_yaw_deg=-5"], "task.socket_yaw_deg"),
         (["eval.batch=0"], "eval.batch"),
-        (["eval.batch=4", "eval.workers=2"], "eval.workers = 2"),
     ],
 )
 def test_bad_values_name_the_key_and_the_file(overrides, key):

@@ -231,19 +231,11 @@ class EvalConfig(Section):
     episodes: int = Field(50, ge=0)
     seed: int = 100_000  # episode i starts from seed + i, the same for every policy
     workers: int = Field(1, ge=1)
-    # episodes run in lockstep in one process, their policy calls batched (wam.sim.lockstep)
+    # > 1: evaluation episodes run that many at a time in lockstep in one process, the policy's
+    # calls batched (wam.sim.lockstep); eval.workers then serves demonstration collection only
     batch: int = Field(1, ge=1)
     video: bool = False
     offline_windows: int = Field(512, ge=1)  # held-out windows scored at each evaluation (at most)
-
-    @model_validator(mode="after")
-    def _one_process_for_a_batch(self) -> EvalConfig:
-        if self.batch > 1 and self.workers > 1:
-            raise ValueError(
-                f"eval.batch = {self.batch} runs its episodes in lockstep in one process; "
-                f"eval.workers = {self.workers} asks for worker processes: set one of them to 1"
-            )
-        return self
 
 
 class Config(Section):

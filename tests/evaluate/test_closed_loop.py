@@ -89,6 +89,22 @@ def test_a_policy_in_lockstep_answers_the_running_episodes_in_one_pass(monkeypat
         evaluate_policy(policy, lockstep)
 
 
+def test_a_sampling_policy_draws_the_evaluations_own_noise_and_leaves_the_callers_stream():
+    """DP in lockstep: the same weights give the same episodes twice, and torch's global stream
+    (a training trial's) is where it was before the evaluation."""
+    config = tiny_config(
+        *TINY_POLICY, "policy.name=dp", "task.max_steps=4", "horizon.execute=2", "eval.episodes=3", "eval.batch=2"
+    )
+    torch.manual_seed(0)
+    policy = make_policy(config)
+    before = torch.get_rng_state()
+    first = evaluate_policy(policy, config)
+    assert torch.equal(torch.get_rng_state(), before)
+    again = evaluate_policy(policy, config)
+    assert [e.final_proprio for e in first.episodes] == [e.final_proprio for e in again.episodes]
+    assert len({tuple(e.final_proprio) for e in first.episodes}) == 3
+
+
 def _checkpoint(tmp_path, *overrides):
     config = tiny_config(*TINY_POLICY, *overrides)
     path = tmp_path / "best.pt"
@@ -145,5 +161,29 @@ def test_a_held_touch_actor_sees_the_episodes_first_force_fields_and_everything_
     assert [float(s["tactile_right"].min()) for s in seen] == [0.0, 0.0, 0.0]
     assert [float(s["proprio"][0]) for s in seen] == [0.0, 1.0, 2.0]
     again = HeldTouch(factory)(None, 1)  # a new episode holds its own first reading
+    assert act.batch is None  # the act_fn it wraps joins no batch: neither does it
     again({"tactile_left": np.full((3, 10, 14), 5.0), "tactile_right": np.zeros((3, 10, 14)), "proprio": [0]})
     assert float(seen[-1]["tactile_left"].max()) == 5.0
+
+
+class Batchable:
+    """A batchable act_fn (wam.sim.lockstep.BatchedActFn) whose prepare returns the history."""
+
+    def __init__(self):
+        self.batch = lambda inputs: np.zeros((len(inputs), 4, 7))
+
+    def prepare(self, history):
+        return history
+
+    def __call__(self, history):
+        return self.batch([self.prepare(history)])[0]
+
+
+def test_a_held_touch_actor_joins_its_act_fns_batch_with_the_held_fields():
+    inner = Batchable()
+    act = HeldTouch(lambda env, seed: inner)(None, 0)
+    assert act.batch is inner.batch
+    fields = [{"tactile_left": np.full((3, 10, 14), step), "tactile_right": np.zeros((3, 10, 14))} for step in range(3)]
+    prepared = [act.prepare({**f, "proprio": [step]}) for step, f in enumerate(fields)]
+    assert [float(p["tactile_left"].max()) for p in prepared] == [0.0, 0.0, 0.0]
+    assert [float(p["proprio"][0]) for p in prepared] == [0.0, 1.0, 2.0]

@@ -82,8 +82,8 @@ def test_bad_input_is_one_paragraph_and_exit_2(tmp_path):
     )
     mismatch = wam("eval", tmp_path / "a6.pt", "--episodes", "1")
     assert mismatch.exit_code == 2 and "action (6,)" in mismatch.stderr and "action (7,)" in mismatch.stderr
-    both = wam("eval", tmp_path / "a6.pt", "--batch", "2", "--workers", "2")
-    assert both.exit_code == 2 and "eval.batch = 2" in both.stderr and "eval.workers = 2" in both.stderr
+    both = wam("eval", tmp_path / "a6.pt", "--batch", "2", "--workers", "3")
+    assert both.exit_code == 2 and "--batch 2" in both.stderr and "--workers 3" in both.stderr
     missing = wam("eval", tmp_path / "nothing.pt")
     assert missing.exit_code == 2 and "nothing.pt" in missing.stderr
     neither = wam("eval")

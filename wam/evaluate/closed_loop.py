@@ -47,9 +47,15 @@ class PolicyEvaluator:
             self._tmp.cleanup()
 
     def evaluate(self, policy: Any, step: int | None = None, video_path: str | Path | None = None) -> EvalResult:
-        """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes."""
-        check_lockstep(policy, self.config)
-        with eval_mode(policy):
+        """Success rate of `policy` (put in eval mode for the call) over eval.episodes episodes.
+
+        A sampling policy's noise comes from torch's generators forked and seeded with eval.seed,
+        so every evaluation of the same weights draws the same noise, and the caller's stream
+        (a training trial's) goes on as if no evaluation had run, whatever eval.batch or
+        eval.workers (the keys outside a trial's identity, wam.config.RESULT_NEUTRAL_KEYS)."""
+        if self.closed_loop.batch > 1:
+            check_lockstep(policy, self.closed_loop.batch)
+        with eval_mode(policy, seed=self.config.eval.seed):
             factory: ShippedPolicy | LivePolicy
             if self.closed_loop.parallel:
                 assert self._tmp is not None  # made by __enter__ for the worker pool
@@ -61,12 +67,12 @@ class PolicyEvaluator:
             return self.closed_loop.evaluate(HeldTouch(factory) if self.hold_touch else factory, step, video_path)
 
 
-def check_lockstep(policy: Any, config: Config) -> None:
-    """ValueError for eval.batch > 1 with a policy that keeps per-episode state (overrides
-    Policy.reset): in lockstep its episodes interleave (wam.sim.lockstep)."""
-    if config.eval.batch > 1 and type(policy).reset is not Policy.reset:
+def check_lockstep(policy: Any, batch: int) -> None:
+    """ValueError for a policy that keeps per-episode state (it overrides Policy.reset): in
+    lockstep (`batch` > 1 episodes at a time, wam.sim.lockstep) its episodes would interleave."""
+    if type(policy).reset is not Policy.reset:
         raise ValueError(
-            f"eval.batch = {config.eval.batch} runs episodes interleaved, but {type(policy).__name__} "
+            f"eval.batch = {batch} runs episodes interleaved, but {type(policy).__name__} "
             "keeps per-episode state (it overrides Policy.reset): evaluate it with eval.batch = 1"
         )
 

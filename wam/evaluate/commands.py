@@ -94,6 +94,8 @@ def eval_command(
     )
     if expert and actor:
         raise ValueError("give either --expert or --policy, not both")
+    if batch is not None and workers is not None and batch > 1 and workers > 1:
+        raise ValueError(f"give either --batch {batch} (one process, in lockstep) or --workers {workers}, not both")
     if checkpoint is not None and (expert or actor):
         raise ValueError(f"give either CHECKPOINT ({checkpoint}) or --expert / --policy, not both")
     if hold_touch and checkpoint is None:

@@ -140,10 +140,10 @@ class ClosedLoopEvaluator:
             max_steps=config.task.max_steps,
             n_obs=n_obs,
         )
-        batch = min(config.eval.batch, max(1, len(self.seeds)))
+        self.batch = min(config.eval.batch, max(1, len(self.seeds)))
         self.runner: EpisodeRunner | LockstepRunner = (
-            LockstepRunner(job, batch)
-            if batch > 1
+            LockstepRunner(job, self.batch)
+            if self.batch > 1
             else EpisodeRunner(job, min(config.eval.workers, max(1, len(self.seeds))), preload)
         )
 

@@ -6,9 +6,8 @@ next seed. At every round it asks the act_fns of all running episodes at once: a
 share a `batch` callable (see BatchedActFn) are answered by one call of it, e.g. one forward
 pass of a policy over the observation histories of B episodes (wam.evaluate.actors.LivePolicy);
 any other act_fn (an expert, a test stub) is called alone, as in wam.sim.rollout. On a CPU a
-diffusion policy's 100 denoising steps cost several times less per episode in a batch of ten
-than alone (benchmarks/eval_lockstep.py measures it), so a 50-episode evaluation of one takes
-minutes instead of half an hour.
+diffusion policy's 100 denoising steps cost several times less per episode in a batch than
+alone (benchmarks/eval_lockstep.py: DP 4.3x the episodes per minute at B = 10, 7.8x at 25).
 
 What it changes: nothing about the starts (episode i from env.reset(seeds[i]), results in the
 order of `seeds`, independent of the slot that ran it: an act_fn answered alone gives the
@@ -20,17 +19,17 @@ its episodes draw other samples than one at a time would, from the same distribu
 eval.workers > 1, where each worker draws its own).
 Episodes interleave, so a policy with per-episode state (one that overrides Policy.reset)
 cannot run in lockstep (wam.evaluate.closed_loop refuses it). A batched call that raises, or
-returns other than one chunk per episode, fails every episode it was asked for, with the reason.
+returns other than one chunk per episode, is asked again one episode at a time, with a warning.
 """
 
 from __future__ import annotations
 
+import contextlib
+import warnings
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol, cast
-
-import numpy as np
 
 from wam.sim.rollout import ActFn, ActorFactory, ChunkError, Episode, EpisodeJob, EpisodeResult, Obs
 
@@ -39,8 +38,10 @@ BatchFn = Callable[[list[Any]], Any]  # prepared inputs of B episodes -> (B, H, 
 
 class BatchedActFn(Protocol):
     """An act_fn whose calls can join a batch: the act_fns of a round whose `batch` is the same
-    callable are answered by one `batch([fn.prepare(history) for each episode])`; `batch` may
-    be None (this act_fn is called alone). Calling it is the batch of one."""
+    (hashable) callable are answered by one `batch([fn.prepare(history) for each episode])`;
+    `batch` may be None (this act_fn is called alone). Calling it is the batch of one. A
+    batched chunk is recorded as the steps' actions: `labels` (wam.sim.rollout) is for act_fns
+    called alone."""
 
     batch: BatchFn | None
 
@@ -70,15 +71,21 @@ class LockstepRunner:
             raise ValueError(f"LockstepRunner: batch must be >= 1, got {batch}")
         self.job, self.batch = job, int(batch)
         self._envs: list[Any] = []
+        self._close = contextlib.ExitStack()
 
     def __enter__(self) -> LockstepRunner:
-        self._envs = [self.job.make_env() for _ in range(self.batch)]
+        envs: list[Any] = []
+        with contextlib.ExitStack() as closing:  # an env that fails to build closes those before it
+            for _ in range(self.batch):
+                envs.append(self.job.make_env())
+                closing.callback(envs[-1].close)
+            self._close = closing.pop_all()
+        self._envs = envs
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        for env in self._envs:
-            env.close()
         self._envs = []
+        self._close.close()  # every env, even if one raises on closing
 
     def map(self, seeds: Sequence[int], video_first: bool, factory: ActorFactory | None) -> list[EpisodeResult]:
         """EpisodeResults in the order of `seeds`; the first episode recorded as video if asked."""
@@ -123,7 +130,9 @@ def ask_round(slots: list[_Slot]) -> None:
 
 
 def _ask_batch(batch: BatchFn, slots: list[_Slot]) -> None:
-    """One `batch` call for `slots`; a fault of it fails each of their episodes."""
+    """One `batch` call for `slots`. If it raises or answers other than one chunk per episode,
+    each episode is asked alone instead (a warning says why), so only a fault that also happens
+    one at a time fails an episode (a batch too large for the device's memory does not)."""
     asked, inputs = [], []
     for slot in slots:
         try:
@@ -136,10 +145,16 @@ def _ask_batch(batch: BatchFn, slots: list[_Slot]) -> None:
     try:
         chunks = batch(inputs)
         if len(chunks) != len(asked):
-            raise ChunkError(f"a batched act call for {len(asked)} episodes returned {len(chunks)} chunks")
-    except Exception as exc:  # the whole batch's fault: each of its episodes fails with it
+            raise ChunkError(f"it returned {len(chunks)} chunks")
+    except Exception as exc:
+        warnings.warn(
+            f"a batched act call for {len(asked)} episodes failed ({type(exc).__name__}: {exc}); "
+            "asking each episode alone",
+            RuntimeWarning,
+            stacklevel=2,
+        )
         for slot in asked:
-            slot.episode.fail(exc)
+            slot.episode.step(slot.act)
         return
     for slot, chunk in zip(asked, chunks):
-        slot.episode.act(np.asarray(chunk), getattr(slot.act, "labels", None))
+        slot.episode.act(chunk)  # a batched act_fn's chunk is what its steps record (no labels)
