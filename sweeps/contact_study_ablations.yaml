@@ -1,7 +1,8 @@
 # The study on the `contact` task setting (reports/contact_study/), part 2: ablations (b),
 # predicted modalities, and (c), prediction horizons, on peg and USB, 3 seeds, at the budget and
 # recipe of sweeps/contact_study.yaml (same experiment: Agile-WAM's own config runs once and
-# serves as every study's reference; every variant here is a flow policy). NOT RUN YET.
+# serves as every study's reference; every variant here is a flow policy). Its parts so far:
+# vt_predict_vis on peg seed 0 (2026-12-25).
 #   wam sweep run sweeps/contact_study_ablations.yaml && wam report sweeps/contact_study_ablations.yaml
 name: contact_study_ablations
 experiment: agile-wam-contact-study
