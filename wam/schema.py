@@ -4,7 +4,8 @@
 Runs
 - sweep parent run: tags ROLE=SWEEP, SWEEP, SWEEP_FILE, GIT_COMMIT, VERSION, PRESET, DRIVER
   (host:pid of the driving process), PART (PART_ALL, or the part it ran: "task=peg_insertion
-  seed=0,1"), and at the end N_FINISHED / N_FAILED; artifact PLAN_ARTIFACT (a JSON list of
+  seed=0,1"), SWEEP_TRIALS (how many trials the sweep file's whole plan holds, a part's run
+  too), and at the end N_FINISHED / N_FAILED; artifact PLAN_ARTIFACT (a JSON list of
   every trial planned by this run: trial_id, variant, study, hypothesis, task, seed, grid,
   config_hash, policy; a part's run lists the part's trials).
 - trial run (child of its sweep, or stand-alone from `wam train`): tags ROLE=TRIAL and the
@@ -46,6 +47,7 @@ FAILURE, RETRIES, LAST_ERROR = "wam.failure", "wam.retries", "wam.last_error"
 N_FINISHED, N_FAILED = "wam.n_finished", "wam.n_failed"
 SEARCH, OPTUNA_VERSION = "wam.search", "wam.optuna_version"
 PART, PART_ALL = "wam.part", "all"  # which trials of its sweep a parent run planned (wam.sweep.runner.Part)
+SWEEP_TRIALS = "wam.sweep_trials"  # trials in the sweep file's whole plan when the parent run started
 PARENT_RUN, RUN_NAME = "mlflow.parentRunId", "mlflow.runName"
 WRITE_ID = (
     "wam.write_id"  # a uuid the driver gives each run it creates: a replayed creation finds it (wam.tracking.journal)

@@ -128,9 +128,11 @@ def log_sweep(
     commit: str = "0123abc",
     plan: list | None = None,
     part: str | None = None,
+    file_trials: int | None = None,
 ) -> str:
     """Parent run with plan.json listing every trial (or `plan`, written as given) + child runs
-    of the trials with run=True; `part`: its PART tag (None: none, as before the tag existed)."""
+    of the trials with run=True; `part`: its PART tag, `file_trials` its SWEEP_TRIALS tag (None:
+    none, as before the tags existed)."""
     exp_id = _experiment(client, experiment, root)
     parent = client.create_run(
         exp_id,
@@ -143,6 +145,7 @@ def log_sweep(
             schema.VERSION: "0.1.0",
             schema.PRESET: preset,
             **({} if part is None else {schema.PART: part}),
+            **({} if file_trials is None else {schema.SWEEP_TRIALS: str(file_trials)}),
         },
     )
     pid = parent.info.run_id

@@ -102,6 +102,8 @@ def test_sweep_records_parent_and_children_then_dedups_and_extends(tmp_path, sto
     # each parent names the part it ran: the report joins the plans of the parts (wam.report.collect)
     tagged = sorted(r.data.tags[schema.PART] for r in runs(store, "e2e", "sweep"))
     assert tagged == [schema.PART_ALL, "seed=2"]
+    # and the size of the file's whole plan then, so a report of parts can say what none planned
+    assert sorted(r.data.tags[schema.SWEEP_TRIALS] for r in runs(store, "e2e", "sweep")) == ["4", "6"]
     new = runs(store, "e2e", "trial")[4:]
     assert sorted((r.data.tags["wam.variant"], r.data.tags["wam.seed"]) for r in new) == [
         ("vis_half", "2"),

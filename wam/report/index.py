@@ -53,6 +53,19 @@ def _trial_table(df: pd.DataFrame, with_reason: bool) -> list[str]:
     return lines
 
 
+def _unplanned_part(runs: SweepRuns, planned: int) -> str:
+    """What a sweep run in parts has not planned yet: the newest parent run's count of the sweep
+    file's whole plan (schema.SWEEP_TRIALS; absent before the tag existed) against `planned`."""
+    whole = int(runs.parent_tags.get(schema.SWEEP_TRIALS) or 0)
+    if whole <= planned:
+        return ""
+    file = runs.parent_tags.get(schema.SWEEP_FILE, "FILE")
+    return (
+        f" by the parts run so far, of the {whole} in the sweep file: {whole - planned} are in no part yet "
+        f"(`wam sweep plan {file}` lists what is left to run)"
+    )
+
+
 def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
     name = runs.ref.name or runs.ref.experiment
     lines = [
@@ -64,8 +77,8 @@ def _header(runs: SweepRuns, counts: dict[str, int]) -> list[str]:
         f"- Git commit: `{_tag(runs, schema.GIT_COMMIT, 'git_commit')}`",
         f"- Preset: `{_tag(runs, schema.PRESET, 'preset')}`  (wam version {_tag(runs, schema.VERSION)})",
         f"- {setting_note(runs.trials)}",
-        f"- Trials: {counts['planned']} planned; {counts['finished']} finished, {counts['failed']} "
-        f"failed, {counts['running']} running, {counts['missing']} missing"
+        f"- Trials: {counts['planned']} planned{_unplanned_part(runs, counts['planned'])}; {counts['finished']} "
+        f"finished, {counts['failed']} failed, {counts['running']} running, {counts['missing']} missing"
         + (f"; {counts['unplanned']} runs not in the plan" if counts["unplanned"] else ""),
     ]
     if not runs.has_plan:

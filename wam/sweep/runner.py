@@ -41,6 +41,7 @@ class Plan:
     todo: list[Trial] = field(default_factory=list)
     duplicates: dict[str, str] = field(default_factory=dict)  # trial id -> id of the same config
     finished_runs: list[RunInfo] = field(default_factory=list)  # the experiment's FINISHED trial runs, newest first
+    whole: int = 0  # trials of the sweep file's whole plan; a part's `trials` are some of them
 
 
 @dataclass(frozen=True)
@@ -94,10 +95,11 @@ def make_plan(sweep: Sweep, tracker: Tracker | None, part: Part = Part()) -> Pla
     """Expand (the trials of `part`), then drop trials whose config already FINISHED (and
     in-sweep duplicates): one read of the experiment's FINISHED trial runs, kept in the plan
     (its cost estimate reads their speed)."""
-    trials = part.select(sweep, expand(sweep))
+    everything = expand(sweep)
+    trials = part.select(sweep, everything)
     finished_runs = tracker.trial_runs(status="FINISHED") if tracker is not None else []
     finished = {run.config_hash for run in finished_runs}
-    plan = Plan(sweep, trials, finished, finished_runs=finished_runs)
+    plan = Plan(sweep, trials, finished, finished_runs=finished_runs, whole=len(everything))
     first: dict[str, str] = {}
     for trial in trials:
         if trial.config_hash in first:
@@ -267,7 +269,7 @@ def _run_locked(
     # A tracking server may refuse the sweep's first write (an experiment another user owns):
     # it is made before Ray starts. A sqlite store's first write waits for its schema migration,
     # which start_ray_and_open_store overlaps with Ray's start.
-    tags = {**_search_tags(sweep), schema.PART: part.describe()}
+    tags = {**_search_tags(sweep), schema.PART: part.describe(), schema.SWEEP_TRIALS: str(plan.whole)}
     parent = tracker.start_sweep(plan.trials, tags) if is_server(uri) else None
     started = False
     try:
