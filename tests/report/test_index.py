@@ -70,25 +70,26 @@ def test_a_sweep_run_in_parts_says_how_much_of_its_file_no_part_has_planned(stor
     """Two parts of a sweep file of 6 trials planned 3: the index names the other 3 and the
     command that lists them, so it cannot be read as the whole study; a parent run older than
     the SWEEP_TRIALS tag adds nothing."""
-    client, _, root = store
+    client, _, root = store  # shared by the report tests: this test's names are its own
     first = [TrialSpec("vita", "peg_insertion", 0, best=0.5), TrialSpec("vita", "peg_insertion", 1, best=0.4)]
-    log_sweep(client, root, "exp-parts", "parts", first, part="seed=0,1")
+    log_sweep(client, root, "exp-file-parts", "file_parts", first, part="seed=0,1")
     (tmp_path / "old").mkdir(), (tmp_path / "new").mkdir()
-    index = write_index(Report(tmp_path / "old"), collect_sweep(client, resolve_sweep("parts", "exp-parts")))
+    index = write_index(Report(tmp_path / "old"), collect_sweep(client, resolve_sweep("file_parts", "exp-file-parts")))
     assert "- Trials: 2 planned; 2 finished," in index
     log_sweep(
         client,
         root,
-        "exp-parts",
-        "parts",
+        "exp-file-parts",
+        "file_parts",
         [TrialSpec("vita", "peg_insertion", 2, run=False)],
         part="seed=2",
         file_trials=6,
     )
-    index = write_index(Report(tmp_path / "new"), collect_sweep(client, resolve_sweep("parts", "exp-parts")))
+    index = write_index(Report(tmp_path / "new"), collect_sweep(client, resolve_sweep("file_parts", "exp-file-parts")))
     assert (
         "- Trials: 3 planned by the parts run so far, of the 6 in the sweep file: 3 are in no part yet "
-        "(`wam sweep plan sweeps/parts.yaml` lists what is left to run); 2 finished, 0 failed, 0 running, 1 missing\n"
+        "(`wam sweep plan sweeps/file_parts.yaml` lists what is left to run); "
+        "2 finished, 0 failed, 0 running, 1 missing\n"
     ) in index
 
 
