@@ -113,7 +113,7 @@ def trial_results(index: int) -> list[list]:
     import numpy as np
 
     from wam import schema
-    from wam.tracking.runs import MetricPoint
+    from wam.schema import MetricPoint
 
     rng = np.random.default_rng(index)
     skill = rng.uniform(0.2, 0.9)

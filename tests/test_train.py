@@ -93,10 +93,15 @@ class Recorder(Callback):
     def __init__(self, stop_at: int | None = None):
         self.metrics: list[tuple[int, dict[str, float]]] = []
         self.checkpoints: list[tuple[int, Path, bool]] = []
+        self.history: list[list] = []  # each on_history call's points, before the metrics it preceded
         self.stop_at = stop_at
 
     def on_metrics(self, step, metrics):
         self.metrics.append((step, dict(metrics)))
+
+    def on_history(self, points):
+        assert not self.metrics, "the history comes before any new point"
+        self.history.append(list(points))
 
     def on_checkpoint(self, step, path, is_best):
         self.checkpoints.append((step, path, is_best))
@@ -421,17 +426,25 @@ def test_metrics_file_keeps_lines_up_to_the_resumed_step_and_writes_nan(tmp_path
     path.write_text("".join(json.dumps({"step": s, "train/loss": 1.0}) + "\n" for s in (0, 2, 4, 6)) + "\n")
     metrics = MetricsFile(path, start_step=4)
     assert [json.loads(line)["step"] for line in path.read_text().splitlines()] == [0, 2, 4]
+    before = schema.now_ms()
     metrics.on_metrics(6, {"val/loss": math.nan})
-    assert path.read_text().splitlines()[-1] == '{"step": 6, "val/loss": NaN}'
+    last = json.loads(path.read_text().splitlines()[-1])
+    assert last["step"] == 6 and math.isnan(last["val/loss"]) and before <= last["time_ms"] <= schema.now_ms()
+    assert path.read_text().splitlines()[-1].endswith('"val/loss": NaN}')
+    MetricsFile(path, start_step=0)  # a start from scratch (no checkpoint) logs step 0 again: nothing is kept
+    assert path.read_text() == ""
 
 
-def test_both_forwards_metrics_and_checkpoints_to_each_callback_in_order(tmp_path):
+def test_both_forwards_metrics_checkpoints_and_history_to_each_callback_in_order(tmp_path):
     first, second = Recorder(), Recorder()
     both = Both(first, second)
+    history = [schema.MetricPoint(1, {"a": 0.5}, 1000)]
+    both.on_history(history)
     both.on_metrics(3, {"a": 1.0})
     both.on_checkpoint(3, tmp_path / "best.pt", True)
     for r in (first, second):
         assert r.metrics == [(3, {"a": 1.0})] and r.checkpoints == [(3, tmp_path / "best.pt", True)]
+        assert r.history == [history]
 
 
 def small_trainer(tmp_path, **train):
@@ -629,13 +642,20 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
     torch.set_num_threads(1)
     config = tiny_config("train.keep_last=true", steps=8, batch_size=4, log_every=2, checkpoint_every=4)
     run_trial(config, tmp_path / "a")
+    first = Recorder(stop_at=4)
     with pytest.raises(KeyboardInterrupt):
-        run_trial(config, tmp_path / "b", Recorder(stop_at=4))
+        run_trial(config, tmp_path / "b", first)
+    assert first.history == [] and [s for s, _ in first.metrics] == [0, 2, 4]
     resumed = Recorder()
     run_trial(config, tmp_path / "b", resumed)
     assert [s for s, _ in resumed.metrics] == [6, 8]
-    steps = [json.loads(line)["step"] for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()]
-    assert steps == [0, 2, 4, 6, 8]  # the data record once, then each logged step once
+    # what the first attempt emitted comes back once, as emitted, with the times it was taken
+    (history,) = resumed.history
+    assert [(p.step, p.values) for p in history] == [(s, pytest.approx(m, nan_ok=True)) for s, m in first.metrics]
+    lines = [json.loads(line) for line in (tmp_path / "b" / "metrics.jsonl").read_text().splitlines()]
+    assert [p.timestamp_ms for p in history] == [line["time_ms"] for line in lines[:3]]
+    assert history[-1].timestamp_ms <= schema.now_ms() and history[0].timestamp_ms > schema.now_ms() - 600_000
+    assert [line["step"] for line in lines] == [0, 2, 4, 6, 8]  # the data record once, then each logged step once
     a, b = (read_checkpoint(tmp_path / d / "checkpoints" / "last.pt") for d in ("a", "b"))
     for name, tensor in a["train"]["model"].items():
         assert torch.equal(tensor, b["train"]["model"][name]), name
@@ -648,6 +668,7 @@ def test_resume_continues_and_matches_uninterrupted_run(tmp_path):
         and finished.metrics == []
         and again.metrics["train/loss"] == resumed.metrics[-1][1]["train/loss"]
     )
+    assert [[p.step for p in points] for points in finished.history] == [[0, 2, 4, 6, 8]]  # all it emitted
 
 
 def test_resume_refuses_a_changed_config(tmp_path):
@@ -781,6 +802,28 @@ def test_cli_prints_evaluation_lines_and_logs_to_mlflow(tmp_path):
     assert run.info.status == "FINISHED" and run.data.tags[schema.ROLE] == schema.ROLE_TRIAL
     assert [m.step for m in client.get_metric_history(run.info.run_id, schema.val_metric("pos_mm_h"))] == [2, 4]
     assert [a.path for a in client.list_artifacts(run.info.run_id, "checkpoints")] == ["checkpoints/final.pt"]
+
+
+def test_cli_rerun_into_a_new_mlflow_run_logs_what_the_workdir_trained_before_with_its_times(tmp_path):
+    """A trial trained without tracking (or by a `wam train` killed after a checkpoint), run
+    again with --tracking-uri: the new run holds every point of metrics.jsonl, taken when the
+    first run took it, not only what the second run trains."""
+    from mlflow.tracking import MlflowClient
+
+    config_file = tmp_path / "tiny.yaml"
+    config_file.write_text(yaml.safe_dump(TINY))
+    args = [str(config_file), "train.steps=4", "train.batch_size=2", "eval.every=2", "--workdir", str(tmp_path / "run")]
+    assert CliRunner().invoke(train_command, args).exit_code == 0
+    store = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    again = CliRunner().invoke(train_command, [*args, "--tracking-uri", store, "--experiment", "later"])
+    assert again.exit_code == 0, again.output
+    client = MlflowClient(store)
+    (run,) = client.search_runs([client.get_experiment_by_name("later").experiment_id])
+    lines = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    for key in (schema.ref_metric("const", "pos_mm_h"), schema.val_metric("pos_mm_h"), schema.TRAIN_LOSS):
+        logged = [(m.step, m.timestamp, m.value) for m in client.get_metric_history(run.info.run_id, key)]
+        assert sorted(logged) == [(line["step"], line["time_ms"], line[key]) for line in lines if key in line], key
+    assert lines[-1]["time_ms"] < run.info.start_time  # taken by the first run, before this one began
 
 
 def test_grad_clip_bounds_the_step_the_weights_take(tmp_path):

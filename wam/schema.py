@@ -27,11 +27,21 @@ Metrics (all carry the training step)
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 
 def now_ms() -> int:
     """MLflow's timestamps: milliseconds since the epoch (a metric point's, a run's times)."""
     return int(time.time() * 1000)
+
+
+@dataclass(frozen=True)
+class MetricPoint:
+    """The metrics of one training step, and when they were taken (ms since the epoch)."""
+
+    step: int
+    values: dict[str, float]
+    timestamp_ms: int = field(default_factory=now_ms)
 
 
 # ---- tags -------------------------------------------------------------------------------

@@ -70,6 +70,13 @@ class Callback:
     def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
         pass
 
+    def on_history(self, points: list[schema.MetricPoint]) -> None:
+        """What a resumed trial emitted before the step it resumes from (a finished one: all it
+        emitted), read back from workdir/metrics.jsonl with the times the points were taken,
+        oldest first; sent once, before any new point. A receiver that did not see them (an
+        MLflow run a new sweep driver or a second `wam train` opened) records them; one that
+        did skips them."""
+
 
 class NonFiniteLossError(RuntimeError):
     """The loss became NaN or inf; the message names the step and the bad terms."""
@@ -320,19 +327,40 @@ class MetricWindow:
         return out
 
 
+TIME_KEY = "time_ms"  # a metrics.jsonl line's time, ms since the epoch (schema.now_ms); lines before it have none
+
+
 class MetricsFile(Callback):
-    """workdir/metrics.jsonl: one JSON line {"step": s, metric: value, ...} per emission; on
-    resume, lines after the resumed step are dropped (they are logged again)."""
+    """workdir/metrics.jsonl: one JSON line {"step": s, "time_ms": t, metric: value, ...} per
+    emission; on resume from step `start_step`, lines after it are dropped (they are logged
+    again), and all of them on a start from scratch (step 0: the step-0 references are logged
+    again too)."""
 
     def __init__(self, path: Path, start_step: int):
         self.path = path
         if path.exists():
             kept = [line for line in path.read_text().splitlines() if line and json.loads(line)["step"] <= start_step]
-            path.write_text("".join(f"{line}\n" for line in kept))
+            path.write_text("".join(f"{line}\n" for line in kept) if start_step > 0 else "")
 
     def on_metrics(self, step: int, metrics: dict[str, float]) -> None:
         with self.path.open("a") as f:
-            f.write(json.dumps({"step": step, **metrics}, allow_nan=True) + "\n")
+            f.write(json.dumps({"step": step, TIME_KEY: schema.now_ms(), **metrics}, allow_nan=True) + "\n")
+
+
+def read_history(path: Path) -> list[schema.MetricPoint]:
+    """The points of a metrics.jsonl, oldest first (none if it does not exist); a line written
+    before lines had a time gets the time of this read."""
+    if not path.exists():
+        return []
+    points = []
+    for line in path.read_text().splitlines():
+        if not line:
+            continue
+        values = json.loads(line)
+        step, taken = values.pop("step"), values.pop(TIME_KEY, None)
+        values = {k: float(v) for k, v in values.items()}
+        points.append(schema.MetricPoint(step, values) if taken is None else schema.MetricPoint(step, values, taken))
+    return points
 
 
 class Both(Callback):
@@ -348,6 +376,10 @@ class Both(Callback):
     def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
         self.first.on_checkpoint(step, path, is_best)
         self.second.on_checkpoint(step, path, is_best)
+
+    def on_history(self, points: list[schema.MetricPoint]) -> None:
+        self.first.on_history(points)
+        self.second.on_history(points)
 
 
 def emit(trainer: Trainer, callback: Callback, metrics: dict[str, float]) -> None:
@@ -434,10 +466,11 @@ def finished_result(config: Config, workdir: Path) -> TrialResult | None:
 # ---- the trial --------------------------------------------------------------------------
 def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -> TrialResult:
     """Train `config` in `workdir` (resuming from workdir/checkpoints/last.pt if present)."""
-    workdir, callback, t = Path(workdir), callback or Callback(), config.train
+    workdir, receiver, t = Path(workdir), callback or Callback(), config.train
     workdir.mkdir(parents=True, exist_ok=True)
     done = finished_result(config, workdir)
     if done is not None:
+        receiver.on_history(read_history(workdir / "metrics.jsonl"))
         return done
     if t.threads:
         torch.set_num_threads(t.threads)
@@ -448,7 +481,9 @@ def run_trial(config: Config, workdir: Path, callback: Callback | None = None) -
     resume(trainer)
     (workdir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
     loader, val_loader = build_loaders(trainer, store, train_eps, val_eps)
-    window, callback = MetricWindow(), Both(MetricsFile(workdir / "metrics.jsonl", trainer.step), callback)
+    window, callback = MetricWindow(), Both(MetricsFile(workdir / "metrics.jsonl", trainer.step), receiver)
+    if trainer.step > 0:
+        receiver.on_history(read_history(workdir / "metrics.jsonl"))  # the lines up to the resumed step
     with TrialEvaluator(config, store, train_eps, val_eps) as evaluator:
         references = evaluator.references() if trainer.step == 0 else {}
         if references:

@@ -4,6 +4,7 @@ with its token, one driver per sweep, concurrent sweeps on one fresh store, and 
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -20,14 +21,22 @@ from mlflow.tracking import MlflowClient
 
 from wam import schema
 
-from .conftest import REPO, runs, write_sweep
+from .conftest import REPO, TINY, runs, write_sweep
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(600)]
 LOOPBACK = ("127.0.0.1", "::ffff:127.0.0.1", "::1")
+HALTING = "tests.sweep.gated_trial:halting"  # its first attempt hangs after its checkpoint at step 10
 
 
-def sweep_process(path: Path, store: str, gate: Path, *extra: str, env_extra: dict | None = None) -> subprocess.Popen:
-    """`wam sweep run PATH` in a child process with the gated trial function."""
+def sweep_process(
+    path: Path,
+    store: str,
+    gate: Path,
+    *extra: str,
+    env_extra: dict | None = None,
+    trial_fn: str = "tests.sweep.gated_trial:run",
+) -> subprocess.Popen:
+    """`wam sweep run PATH` in a child process with a trial function of tests.sweep.gated_trial."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("RAY_", "WAM_TEST"))}
     env.update(WAM_TEST_GATE=str(gate), PYTHONPATH=str(REPO), WAM_NO_PROGRESS="1", **(env_extra or {}))
     return subprocess.Popen(
@@ -41,7 +50,7 @@ def sweep_process(path: Path, store: str, gate: Path, *extra: str, env_extra: di
             "--tracking-uri",
             store,
             "--trial-fn",
-            "tests.sweep.gated_trial:run",
+            trial_fn,
             *extra,
         ],
         cwd=path.parent,
@@ -163,19 +172,35 @@ def test_the_same_sweep_twice_refuses_and_two_sweeps_share_a_fresh_store(tmp_pat
         assert [r.info.status for r in trials] == ["FINISHED"], name  # trained once, not twice
 
 
+def assert_whole_history(client: MlflowClient, run, workdir: Path) -> None:
+    """`run` holds each point of its trial's metrics.jsonl once (references at step 0, then
+    training steps 5-20), those up to the resume checkpoint at step 10 with the times they were
+    taken, before the run began."""
+    lines = {line["step"]: line for line in map(json.loads, (workdir / "metrics.jsonl").read_text().splitlines())}
+    assert list(lines) == [0, 5, 10, 15, 20]
+    for key in (schema.DEMO_CONTACT, schema.TRAIN_LOSS, schema.LR):
+        history = sorted((m.step, m.value) for m in client.get_metric_history(run.info.run_id, key))
+        assert history == [(step, line[key]) for step, line in lines.items() if key in line], key
+    taken = {m.step: m.timestamp for m in client.get_metric_history(run.info.run_id, schema.TRAIN_LOSS)}
+    assert [taken[5], taken[10]] == [lines[5]["time_ms"], lines[10]["time_ms"]] < [run.info.start_time] * 2
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["sigint", "sigkill"])
 def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path, sig):
+    """Both trials are interrupted after their checkpoint at step 10 (by SIGKILL with their
+    latest points perhaps not yet in MLflow); the next driver resumes them from their folders,
+    each in a new run that holds the trial's whole history."""
     gate, store = tmp_path / "gate", f"sqlite:///{tmp_path / 'mlflow.db'}"
     gate.mkdir()
-    path = tiny_sweep(tmp_path, "interrupted")
-    driver = sweep_process(path, store, gate)
-    wait_for(lambda: started(gate, 2), what="both trials to start")
+    path = write_sweep(tmp_path, "interrupted", seeds=[0, 1], overrides={**TINY, "train.checkpoint_every": 10})
+    driver = sweep_process(path, store, gate, trial_fn=HALTING)
+    wait_for(lambda: len(list(gate.glob("halted-*"))) == 2, 180, "both trials' first checkpoint")
     family = [p for p in psutil.Process(driver.pid).children(recursive=True) if "wam.sweep.driver" not in p.cmdline()]
     driver.send_signal(sig)
     interrupted = driver.communicate(timeout=120)[0]
     if sig == signal.SIGINT:  # the shell's code for an interrupt, and why
         assert driver.returncode == 130 and "Traceback" not in interrupted, interrupted
-        # Tune stops its trials on the first SIGINT and returns: neither gated trial had ended
+        # Tune stops its trials on the first SIGINT and returns: neither halted trial had ended
         assert "error: sweep 'interrupted' interrupted: 0 finished, 0 failed, 2 not ended" in interrupted, interrupted
         assert not [r for r in runs(store, "interrupted") if r.info.status == "RUNNING"]  # it closed its own
     else:
@@ -185,16 +210,17 @@ def test_an_interrupted_driver_loses_nothing_and_leaves_nothing_running(tmp_path
         timeout=10,
         what="every Ray process of the driver to end",
     )
-    (gate / "release").touch()
-    rerun = sweep_process(path, store, gate)
+    rerun = sweep_process(path, store, gate, trial_fn=HALTING)
     output = rerun.communicate(timeout=300)[0]
     assert rerun.returncode == 0, output
     trials = runs(store, "interrupted", "trial")
-    finished = [r.data.tags[schema.TRIAL_ID] for r in trials if r.info.status == "FINISHED"]
+    finished = {r.data.tags[schema.TRIAL_ID]: r for r in trials if r.info.status == "FINISHED"}
     assert sorted(finished) == ["base.synthetic.s0", "base.synthetic.s1"]  # each exactly once
     everything = runs(store, "interrupted")
     assert not [r for r in everything if r.info.status == "RUNNING"]
     killed = [r for r in everything if r.info.status == "KILLED"]
     assert killed and all(r.data.tags.get(schema.FAILURE, "").startswith("interrupted") for r in killed)
     client = MlflowClient(store)
-    assert client.get_experiment_by_name("interrupted") is not None
+    for trial_id, run in finished.items():
+        (workdir,) = (tmp_path / "wam_sweeps" / "interrupted" / "trials").glob(f"{trial_id}-*")
+        assert_whole_history(client, run, workdir)

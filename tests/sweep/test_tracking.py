@@ -15,12 +15,13 @@ from mlflow.tracking import MlflowClient
 
 from wam import schema
 from wam.configure import load_config, with_values
+from wam.schema import MetricPoint
 from wam.sweep import expand, load_sweep
 from wam.sweep.commands import sweep as sweep_cli
 from wam.sweep.runner import make_plan
 from wam.sweep.tracking import Tracker
 from wam.tracking import runs as runs_module
-from wam.tracking.runs import MetricPoint, RunInfo, Runs, artifact_location, git_commit, latest_by_hash
+from wam.tracking.runs import RunInfo, Runs, artifact_location, git_commit, latest_by_hash
 
 from .conftest import dead_driver, write_sweep
 

@@ -13,6 +13,7 @@ import pytest
 from ray import tune
 
 from tests.sweep import scripted_trial
+from wam import schema
 from wam.sweep import expand, load_sweep
 from wam.sweep.expand import base_tree
 from wam.sweep.trainable import (
@@ -139,6 +140,22 @@ def test_points_wait_for_the_report_interval(tmp_path):
     assert len(sent.results) == 1  # the interval starts again at each result
     reporter.flush()
     assert sent.points(1) == [(5, {"train/loss": 0.125})] and sent.files == [None, None]
+
+
+def test_a_resumed_trials_history_goes_with_its_next_result_at_its_own_times(tmp_path):
+    """What run_trial replays of metrics.jsonl on a resume: sent before the new points, each
+    with the time it was taken, and the search metric's latest value seen there counts."""
+    sent = Sent()
+    reporter = _reporter(tmp_path, "eval/success_rate", sent)
+    references, evaluation = {"data/contact_fraction": 0.3}, {"eval/success_rate": 0.4}
+    reporter.on_history([schema.MetricPoint(0, references, 1000), schema.MetricPoint(5, evaluation, 2000)])
+    assert sent.results == []  # it waits for the next result
+    reporter.on_metrics(6, {"train/loss": 0.5})
+    reporter.flush()
+    (result,) = sent.results
+    assert [(p["step"], p["time_ms"]) for p in result[POINTS_KEY][:2]] == [(0, 1000), (5, 2000)]
+    assert [step for step, _ in sent.points(0)] == [0, 5, 6] and sent.points(0)[2] == (6, {"train/loss": 0.5})
+    assert result[OBJECTIVE_KEY] == 0.4
 
 
 def test_a_checkpoint_named_otherwise_is_sent_beside_last_and_best(tmp_path):

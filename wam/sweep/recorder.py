@@ -2,7 +2,9 @@
 
 on_trial_start creates the child run (a retry of the same trial reuses it), on_trial_result
 queues the result's metric points (wam.sweep.trainable batches them) with their training step
-and time (steps already logged before a retry are skipped),
+and time (steps already logged before a retry are skipped; a resumed trial's first result
+carries its points from before the resume, so the run a new driver opens for it holds the
+trial's whole history),
 on_trial_complete uploads the best checkpoint and ends the run FINISHED, on_trial_error
 ends it FAILED with a `wam.failure` reason.
 
@@ -27,7 +29,6 @@ from wam import schema
 from wam.sweep.expand import Trial
 from wam.sweep.tracking import Tracker
 from wam.sweep.trainable import FINAL_KEY, OBJECTIVE_KEY, POINTS_KEY, STEP_KEY, Resolver
-from wam.tracking.runs import MetricPoint
 
 SKIP_KEYS = set(AUTO_RESULT_KEYS) | {
     STEP_KEY,
@@ -139,12 +140,13 @@ class PendingMetrics:
 
     def __init__(self, tracker: Tracker, every_s: float = FLUSH_S):
         self.tracker, self.every_s = tracker, every_s
-        self.points: dict[str, list[MetricPoint]] = {}
+        self.points: dict[str, list[schema.MetricPoint]] = {}
         self.oldest: dict[str, float] = {}  # run id -> monotonic time of its oldest waiting point
 
     def add(self, run_id: str, step: int, metrics: dict[str, float], timestamp_ms: int | None = None) -> None:
         """Queue `metrics` of `step`, taken at timestamp_ms (ms since the epoch; default now)."""
-        point = MetricPoint(step, metrics) if timestamp_ms is None else MetricPoint(step, metrics, timestamp_ms)
+        taken = schema.now_ms() if timestamp_ms is None else timestamp_ms
+        point = schema.MetricPoint(step, metrics, taken)
         self.points.setdefault(run_id, []).append(point)
         self.oldest.setdefault(run_id, time.monotonic())
 

@@ -10,7 +10,8 @@ result (a round trip of ~10-20 ms), so one report per logged step cost a fast tr
 percent of its time.
 
 Resuming: the last checkpoint Tune holds for this trial is copied into the trial's workdir,
-from which run_trial resumes (`workdir/checkpoints/last.pt`). Once the final result (with the
+from which run_trial resumes (`workdir/checkpoints/last.pt`), replaying the metric points from
+before it (`on_history`: the driver logs those its run lacks). Once the final result (with the
 deployable checkpoint) is reported, the worker deletes its local checkpoint files. Episode
 stores (the demonstrations, the synthetic task's) live in the machine's shared cache, not in
 the trial.
@@ -99,6 +100,13 @@ def _reporter(workdir: Path, objective: str | None, send: Callable[..., None]):
             self.points.append({"step": int(step), "time_ms": schema.now_ms(), "metrics": dict(metrics)})
             if time.monotonic() - self.last_report >= REPORT_S:
                 self.flush()
+
+        def on_history(self, points: list[schema.MetricPoint]) -> None:
+            """Sent with the next result: the driver logs what its run lacks (a run a new
+            driver opened for a resumed trial) and skips what it has (a retry's own run)."""
+            for point in points:
+                self.latest.update(point.values)
+                self.points.append({"step": point.step, "time_ms": point.timestamp_ms, "metrics": dict(point.values)})
 
         def on_checkpoint(self, step: int, path: Path, is_best: bool) -> None:
             with tempfile.TemporaryDirectory() as tmp:

@@ -40,7 +40,6 @@ from wam.tracking.store import (
 )
 
 __all__ = [
-    "MetricPoint",
     "RunInfo",
     "Runs",
     "driver_id",
@@ -60,15 +59,6 @@ SEARCH_PAGE = 500
 # What the sweep commands read of a trial run (RunInfo): these tags and the latest values of these metrics.
 SUMMARY_TAGS = (schema.CONFIG_HASH, schema.TRIAL_ID, schema.FAILURE, schema.DRIVER)
 SUMMARY_METRICS = (schema.STEPS_PER_S,)
-
-
-@dataclass(frozen=True)
-class MetricPoint:
-    """The metrics of one training step, and when they were taken (ms since the epoch)."""
-
-    step: int
-    values: dict[str, float]
-    timestamp_ms: int = field(default_factory=schema.now_ms)
 
 
 def git_commit(where: Path) -> str:
@@ -279,9 +269,9 @@ class Runs:
 
     def log_metrics(self, run_id: str, step: int, metrics: dict[str, float]) -> None:
         """One step's metrics, stamped now."""
-        self.log_points(run_id, [MetricPoint(step, metrics)])
+        self.log_points(run_id, [schema.MetricPoint(step, metrics)])
 
-    def log_points(self, run_id: str, points: Iterable[MetricPoint]) -> None:
+    def log_points(self, run_id: str, points: Iterable[schema.MetricPoint]) -> None:
         """Many steps' metrics in as few writes as MLflow allows (its client splits the batch:
         1000 metrics a write), each point with the time it was taken."""
         batch = [Metric(k, float(v), p.timestamp_ms, int(p.step)) for p in points for k, v in p.values.items()]

@@ -24,6 +24,10 @@ class MlflowTrialLogger(Callback):
         if metrics:
             self.runs.log_metrics(self.run_id, step, metrics)
 
+    def on_history(self, points: list[schema.MetricPoint]) -> None:
+        """A resumed `wam train` opens a new run: it gets the points from before the resume too."""
+        self.runs.log_points(self.run_id, points)
+
     def close(self, result: TrialResult | None, error: BaseException | None = None) -> None:
         if result is not None:
             self.runs.upload(self.run_id, [Path(result.deployable)], "checkpoints")
