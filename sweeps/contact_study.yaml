@@ -4,8 +4,8 @@
 # 100 denoising steps. It resumes where it stopped, and runs in parts (`--task`, `--seed`,
 # `--variant`; a part plans the twins of its trials, as no_prediction = VITA-VT). Its parts so far
 # (reports/contact_study/README.md): peg, seed 0, every variant (2026-12-24); the flow variants
-# on peg, USB and gear, seeds 0-2; the diffusion families on USB and gear seed 0 and on peg and
-# USB seed 1 (2026-12-25).
+# on peg, USB and gear, seeds 0-2; the diffusion families on USB and gear seed 0, on peg and
+# USB seed 1 and on gear seeds 1-2 (2026-12-25).
 # The budget and recipe are those under which the setting's validation showed
 # touch mattering (reports/contact_touch_peg/, run 11: sweeps/contact_touch_slide.yaml):
 # 6000 steps, horizon.execute 4, 2 mm DART noise on the demonstrations' approach; the flow
